@@ -1,0 +1,3 @@
+"""biobot-cosim: FMI co-simulation of cardiomyocyte-driven biohybrid microrobots."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,278 @@
+"""One running instance of a cell-model FMU (FMI 2.0 or 3.0 co-simulation).
+
+Owns loading (through fmpy), instantiation, parameter setting, initialisation and a fast
+exchange path for the orchestrator: set inputs, doStep, get outputs in three direct C calls
+with value-reference arrays prepared once. Every FMI call's status is checked; a failure
+raises ``FmuError`` naming the FMU, instance, function, status and the FMU's own log
+messages. It knows nothing of robots or scenarios.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import tempfile
+import zipfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.fmi3 import FMU3Slave
+
+from .errors import FmuError
+
+STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+
+
+def _platform_dir(fmi_version: str) -> list[str]:
+    import fmpy
+
+    return [f"binaries/{fmpy.platform}/", f"binaries/{fmpy.platform_tuple}/"]
+
+
+def load_model_description(path: str | Path):
+    """Read and sanity-check an FMU file; raise ``FmuError`` naming the file on any problem."""
+    path = Path(path)
+    if not path.exists():
+        raise FmuError(f"FMU not found: {path}")
+    if not zipfile.is_zipfile(path):
+        raise FmuError(f"{path} is not an FMU (not a zip archive)")
+    try:
+        md = read_model_description(str(path), validate=True)
+    except Exception as exc:  # fmpy raises plain Exceptions with the parser's message
+        raise FmuError(f"{path}: the model description cannot be read: {exc}") from exc
+    if md.coSimulation is None:
+        raise FmuError(f"{path}: the FMU has no co-simulation interface "
+                       "(model-exchange-only FMUs are not supported yet)")
+    with zipfile.ZipFile(path) as z:
+        names = z.namelist()
+    ident = md.coSimulation.modelIdentifier
+    if not any(n.startswith(d) and Path(n).stem == ident for d in _platform_dir(md.fmiVersion) for n in names):
+        raise FmuError(f"{path}: no binary for this platform ({', '.join(_platform_dir(md.fmiVersion))}{ident}.*)")
+    return md
+
+
+class CellFmu:
+    """A co-simulation FMU instance with name-based access and a fast exchange path.
+
+    Args:
+        path: the .fmu file.
+        instance_name: unique name of this instance (appears in every error).
+        inputs: names of the variables set at each exchange, in order.
+        outputs: names of the variables read after each step, in order.
+        logging_on: pass the FMU's debug logging through.
+
+    Use as a context manager, or call ``close()``.
+    """
+
+    def __init__(self, path: str | Path, instance_name: str, inputs: Sequence[str] = (),
+                 outputs: Sequence[str] = (), logging_on: bool = False):
+        self.path = Path(path)
+        self.instance_name = instance_name
+        self.md = load_model_description(self.path)
+        self.fmi_version = self.md.fmiVersion
+        self.guid = self.md.guid if self.fmi_version.startswith("2") else self.md.instantiationToken
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.messages: list[str] = []
+        self._unzip_dir = tempfile.mkdtemp(prefix="biobot-fmu-")
+        self._fmu = None
+        self._state = "closed"
+        try:
+            with zipfile.ZipFile(self.path) as z:
+                z.extractall(self._unzip_dir)
+            kwargs = dict(guid=self.guid, unzipDirectory=self._unzip_dir,
+                          modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
+            if self.fmi_version.startswith("2"):
+                self._fmu = FMU2Slave(**kwargs)
+                self._callbacks = fmi2CallbackFunctions()
+                self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log2)
+                from fmpy.logging import addLoggerProxy
+
+                addLoggerProxy(ctypes.byref(self._callbacks))
+                self._fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+            else:
+                self._fmu = FMU3Slave(**kwargs)
+                self._fmu.instantiate(loggingOn=logging_on, logMessage=self._log3)
+        except FmuError:
+            self._cleanup()
+            raise
+        except Exception as exc:
+            self._cleanup()
+            raise FmuError(f"{self.path}: instance {instance_name!r} could not be instantiated: {exc}"
+                           + self._message_tail()) from exc
+        self._state = "instantiated"
+        self._prefix = "fmi2" if self.fmi_version.startswith("2") else "fmi3"
+        self._real_type = "Real" if self._prefix == "fmi2" else "Float64"
+        f = self._fmu._functions
+        self._c_set = f[f"{self._prefix}Set{self._real_type}"]
+        self._c_get = f[f"{self._prefix}Get{self._real_type}"]
+        self._c_step = f[f"{self._prefix}DoStep"]
+        self._component = self._fmu.component
+        self.configure_exchange(inputs, outputs)
+
+    # -- logging ------------------------------------------------------------------------
+    def _log2(self, env, instance_name, status, category, message):
+        self.messages.append(f"[{STATUS[status] if status < 6 else status}] {message.decode(errors='replace')}")
+
+    def _log3(self, env, status, category, message):
+        self.messages.append(f"[{STATUS[status] if status < 6 else status}] {message.decode(errors='replace')}")
+
+    def _message_tail(self, n: int = 8) -> str:
+        return ("\n  FMU log: " + "\n  FMU log: ".join(self.messages[-n:])) if self.messages else ""
+
+    def _fail(self, function: str, status: int) -> FmuError:
+        return FmuError(f"{self.path.name} instance {self.instance_name!r}: {function} returned "
+                        f"{STATUS[status] if 0 <= status < 6 else status}" + self._message_tail())
+
+    # -- name lookup ----------------------------------------------------------------------
+    def vr(self, name: str) -> int:
+        """Value reference of variable ``name``; ``FmuError`` if the FMU has none."""
+        try:
+            return self.variables[name].valueReference
+        except KeyError:
+            raise FmuError(f"{self.path.name}: no variable named {name!r}") from None
+
+    def configure_exchange(self, inputs: Sequence[str], outputs: Sequence[str]) -> None:
+        """Prepare the value-reference arrays of the fast path."""
+        self.input_names = tuple(inputs)
+        self.output_names = tuple(outputs)
+        n_in, n_out = len(self.input_names), len(self.output_names)
+        self._vr_in = (ctypes.c_uint32 * n_in)(*[self.vr(n) for n in self.input_names])
+        self._vr_out = (ctypes.c_uint32 * n_out)(*[self.vr(n) for n in self.output_names])
+        self._buf_in = np.zeros(n_in)
+        self._buf_out = np.zeros(n_out)
+        self._p_in = self._buf_in.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        self._p_out = self._buf_out.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+    # -- generic access ---------------------------------------------------------------
+    def _accessors(self, var):
+        """(getter, setter, cast) of fmpy's Python layer for this variable's type."""
+        v2 = self._prefix == "fmi2"
+        if var.type in ("Real", "Float64"):
+            return (self._fmu.getReal, self._fmu.setReal, float) if v2 else \
+                (self._fmu.getFloat64, self._fmu.setFloat64, float)
+        if var.type in ("Integer", "Int32"):
+            return (self._fmu.getInteger, self._fmu.setInteger, int) if v2 else \
+                (self._fmu.getInt32, self._fmu.setInt32, int)
+        if var.type == "Boolean":
+            return self._fmu.getBoolean, self._fmu.setBoolean, bool
+        raise FmuError(f"{self.path.name}: variable {var.name!r} has type {var.type}, which is not supported")
+
+    def _variable(self, name: str):
+        var = self.variables.get(name)
+        if var is None:
+            raise FmuError(f"{self.path.name}: no variable named {name!r}")
+        return var
+
+    def set(self, values: dict[str, float]) -> None:
+        """Set variables by name (parameters before ``initialize``, inputs any time)."""
+        for name, value in values.items():
+            var = self._variable(name)
+            _, setter, cast = self._accessors(var)
+            try:
+                setter([var.valueReference], [cast(value)])
+            except Exception as exc:  # fmpy raises FMICallException; the FMU's log says why
+                raise FmuError(f"{self.path.name} instance {self.instance_name!r}: setting {name} = {value!r} "
+                               f"failed: {exc}" + self._message_tail()) from exc
+
+    def get(self, names: Sequence[str]) -> dict[str, float]:
+        """Read variables by name."""
+        out = {}
+        for name in names:
+            var = self._variable(name)
+            getter, _, _ = self._accessors(var)
+            try:
+                out[name] = getter([var.valueReference])[0]
+            except Exception as exc:  # as in set()
+                raise FmuError(f"{self.path.name} instance {self.instance_name!r}: reading {name} failed: {exc}"
+                               + self._message_tail()) from exc
+        return out
+
+    # -- life cycle -------------------------------------------------------------------
+    def initialize(self, start_time_s: float = 0.0, parameters: dict[str, float] | None = None) -> None:
+        """Set parameters, then run the initialisation mode at ``start_time_s``."""
+        if parameters:
+            self.set(parameters)
+        try:
+            if self._prefix == "fmi2":
+                self._fmu.setupExperiment(startTime=start_time_s)
+                self._fmu.enterInitializationMode()
+                self._fmu.exitInitializationMode()
+            else:
+                self._fmu.enterInitializationMode(startTime=start_time_s)
+                self._fmu.exitInitializationMode()
+        except Exception as exc:
+            raise FmuError(f"{self.path.name} instance {self.instance_name!r}: initialisation failed: {exc}"
+                           + self._message_tail()) from exc
+        self._state = "step"
+        self.time_s = start_time_s
+
+    def exchange(self, t_s: float, dt_s: float, inputs) -> np.ndarray:
+        """Set the inputs, advance from ``t_s`` by ``dt_s`` and return the outputs (a reused array)."""
+        buf = self._buf_in
+        buf[:] = inputs
+        n_in = len(buf)
+        if self._prefix == "fmi2":
+            status = self._c_set(self._component, self._vr_in, n_in, self._p_in)
+            if status:
+                self._raise_if_bad(f"fmi2SetReal({', '.join(self.input_names)})", status)
+            status = self._c_step(self._component, t_s, dt_s, 1)
+            if status:
+                self._raise_if_bad(f"fmi2DoStep(t = {t_s:.9g} s, h = {dt_s:.9g} s)", status)
+            status = self._c_get(self._component, self._vr_out, len(self._buf_out), self._p_out)
+        else:
+            status = self._c_set(self._component, self._vr_in, n_in, self._p_in, n_in)
+            if status:
+                self._raise_if_bad(f"fmi3SetFloat64({', '.join(self.input_names)})", status)
+            status = self._step3(t_s, dt_s)
+            if status:
+                self._raise_if_bad(f"fmi3DoStep(t = {t_s:.9g} s, h = {dt_s:.9g} s)", status)
+            status = self._c_get(self._component, self._vr_out, len(self._buf_out), self._p_out, len(self._buf_out))
+        if status:
+            self._raise_if_bad(f"{self._prefix}Get{self._real_type}", status)
+        return self._buf_out
+
+    def _step3(self, t_s: float, dt_s: float) -> int:
+        b = ctypes.c_bool()
+        last = ctypes.c_double()
+        return self._c_step(self._component, t_s, dt_s, True, ctypes.byref(b), ctypes.byref(b),
+                            ctypes.byref(b), ctypes.byref(last))
+
+    def _raise_if_bad(self, function: str, status: int) -> None:
+        if status == 1:  # warning: keep going, the message is kept in self.messages
+            return
+        raise self._fail(function, status)
+
+    def get_state(self):
+        """Snapshot of the FMU state (for rollback); free with ``free_state``."""
+        return self._fmu.getFMUState()
+
+    def set_state(self, state) -> None:
+        self._fmu.setFMUState(state)
+
+    def free_state(self, state) -> None:
+        self._fmu.freeFMUState(state)
+
+    def close(self) -> None:
+        """Terminate and free the instance; safe to call twice."""
+        if self._fmu is not None and self._state != "closed":
+            try:
+                if self._state == "step":
+                    self._fmu.terminate()
+            except Exception:  # terminating a failed instance may itself fail; freeing must go on
+                pass
+            finally:
+                self._fmu.freeInstance()
+                self._state = "closed"
+        self._cleanup()
+
+    def _cleanup(self) -> None:
+        shutil.rmtree(self._unzip_dir, ignore_errors=True)
+
+    def __enter__(self) -> CellFmu:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

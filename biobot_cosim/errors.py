@@ -1,0 +1,50 @@
+"""The project's exception hierarchy: every error a user can meet is one of these.
+
+``BiobotError`` -> ``ScenarioError`` (bad scenario file: names file and key path),
+``FmuError`` (a missing, broken or non-conforming FMU, or an FMI call that failed: names the
+FMU, instance, function and status), ``SimulationError`` (a failure during a run: names the
+time, participant and the last values).
+"""
+
+from __future__ import annotations
+
+
+class BiobotError(Exception):
+    """Base class of all errors raised by biobot-cosim."""
+
+
+class ScenarioError(BiobotError):
+    """A scenario file is invalid. ``problems`` lists every problem found."""
+
+    def __init__(self, problems: list[str] | str):
+        self.problems = [problems] if isinstance(problems, str) else list(problems)
+        super().__init__("\n".join(self.problems))
+
+
+class FmuError(BiobotError):
+    """An FMU is missing, broken, does not meet the interface, or an FMI call failed."""
+
+    def __init__(self, message: str, problems: list[str] | None = None):
+        self.problems = list(problems or [])
+        text = message if not self.problems else message + "\n" + "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(text)
+
+
+class SimulationError(BiobotError):
+    """A run failed at time ``t_s`` in ``participant``; ``last_values`` holds what was known."""
+
+    def __init__(self, message: str, t_s: float | None = None, participant: str | None = None,
+                 last_values: dict | None = None):
+        self.t_s = t_s
+        self.participant = participant
+        self.last_values = dict(last_values or {})
+        where = []
+        if t_s is not None:
+            where.append(f"t = {t_s:.6g} s")
+        if participant:
+            where.append(participant)
+        text = f"{message} ({', '.join(where)})" if where else message
+        if self.last_values:
+            text += "; last values: " + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
+                                                   for k, v in self.last_values.items())
+        super().__init__(text)

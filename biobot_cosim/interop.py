@@ -1,0 +1,134 @@
+"""Cross-tool validation of a cell model: the same protocol through several tools.
+
+Owns the stretch protocols (isometric, length ramp) and one runner per tool: fmpy (FMI 2.0
+and 3.0, through ``CellFmu``), libcosimpy (FMI 2.0) and rumoca (the Modelica twin in
+``modelica/``). Each runner returns a DataFrame of t_s and T_active_kPa (plus tau_Nm where
+the tool gives it). ``report`` writes the table of maximum differences and overlaid traces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .cell_fmu import CellFmu
+from .errors import BiobotError, FmuError
+
+MODELICA_DIR = Path(__file__).resolve().parent.parent / "modelica"
+
+
+@dataclass(frozen=True)
+class StretchProtocol:
+    """lambda(t) = lambda0 + ramp_rate * (clip(t, t_start, t_end) - t_start)."""
+
+    name: str
+    duration_s: float = 3.0
+    lambda0: float = 1.0
+    ramp_rate_per_s: float = 0.0
+    t_ramp_start_s: float = 0.0
+    t_ramp_end_s: float = 0.0
+
+    def at(self, t_s: float) -> tuple[float, float]:
+        """(lambda, dlambda_dt [1/s]) at t_s."""
+        tc = min(max(t_s, self.t_ramp_start_s), self.t_ramp_end_s)
+        lam = self.lambda0 + self.ramp_rate_per_s * (tc - self.t_ramp_start_s)
+        rate = self.ramp_rate_per_s if self.t_ramp_start_s <= t_s < self.t_ramp_end_s else 0.0
+        return lam, rate
+
+
+PROTOCOLS = {
+    "isometric": StretchProtocol("isometric"),
+    # a 2 % stretch during the rise of the second beat: exercises h(lambda), Ca50(lambda) and zeta
+    "ramp": StretchProtocol("ramp", ramp_rate_per_s=0.1, t_ramp_start_s=1.55, t_ramp_end_s=1.75),
+}
+
+
+def _step_inputs(protocol: StretchProtocol, t_s: float, dt_s: float) -> tuple[float, float]:
+    # midpoint of the communication step: the held input is then second-order accurate
+    return protocol.at(t_s + 0.5 * dt_s)
+
+
+def run_fmpy(fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3,
+             parameters: dict | None = None) -> pd.DataFrame:
+    """The protocol through fmpy (FMI 2.0 or 3.0, whichever the FMU is)."""
+    n = int(round(protocol.duration_s / dt_comm_s))
+    out = np.zeros((n + 1, 2))
+    with CellFmu(fmu, "interop", inputs=["lambda", "dlambda_dt"], outputs=["T_active", "tau"]) as cell:
+        lam0, _ = protocol.at(0.0)
+        cell.initialize(0.0, {"lambda": lam0, **(parameters or {})})
+        out[0] = list(cell.get(["T_active", "tau"]).values())
+        for k in range(n):
+            t = k * dt_comm_s
+            out[k + 1] = cell.exchange(t, dt_comm_s, _step_inputs(protocol, t, dt_comm_s))
+    return pd.DataFrame({"t_s": np.arange(n + 1) * dt_comm_s, "T_active_kPa": out[:, 0], "tau_Nm": out[:, 1]})
+
+
+def run_libcosim(fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3,
+                 parameters: dict | None = None) -> pd.DataFrame:
+    """The protocol through libcosimpy (FMI 2.0 only)."""
+    from fmpy import read_model_description
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimManipulator import CosimManipulator
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    md = read_model_description(str(fmu))
+    if not md.fmiVersion.startswith("2"):
+        raise FmuError(f"{fmu}: libcosim imports FMI 2.0 FMUs only (this is FMI {md.fmiVersion})")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    log_output_level(CosimLogLevel.WARNING)  # libcosim's default debug chatter buries real messages
+    step_ns = int(round(dt_comm_s * 1e9))
+    execution = CosimExecution.from_step_size(step_size=step_ns)
+    index = execution.add_local_slave(CosimLocalSlave(fmu_path=str(fmu.resolve()), instance_name="interop"))
+    lam0, _ = protocol.at(0.0)
+    for name, value in {"lambda": lam0, **(parameters or {})}.items():
+        execution.real_initial_value(index, vr[name], float(value))
+    manipulator = CosimManipulator.create_override()
+    execution.add_manipulator(manipulator)
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    n = int(round(protocol.duration_s / dt_comm_s))
+    out = np.zeros((n + 1, 2))
+    outs = [vr["T_active"], vr["tau"]]
+    for k in range(n):
+        t = k * dt_comm_s
+        manipulator.slave_real_values(index, [vr["lambda"], vr["dlambda_dt"]],
+                                      list(_step_inputs(protocol, t, dt_comm_s)))
+        if not execution.step():
+            raise BiobotError(f"libcosim: step {k} (t = {t:.6g} s) failed")
+        out[k + 1] = observer.last_real_values(index, outs)
+    out[0] = out[1] * np.nan  # libcosim reports values after steps only
+    return pd.DataFrame({"t_s": np.arange(n + 1) * dt_comm_s, "T_active_kPa": out[:, 0], "tau_Nm": out[:, 1]})
+
+
+def run_rumoca(protocol: StretchProtocol, dt_out_s: float = 1e-3, parameters: dict | None = None,
+               model: str = "BiobotCells.LandCardiomyocyte") -> pd.DataFrame:
+    """The protocol through rumoca on the Modelica twin, resampled on the output grid."""
+    import rumoca
+
+    session = rumoca.Session(roots=[str(MODELICA_DIR)])
+    m = session.load(str(MODELICA_DIR / "BiobotCells" / "package.mo"), model=model)
+    params = {"lambda0": protocol.lambda0, "ramp_rate": protocol.ramp_rate_per_s,
+              "t_ramp_start": protocol.t_ramp_start_s, "t_ramp_end": protocol.t_ramp_end_s, **(parameters or {})}
+    # recompile: rumoca 0.10 folds parameters that appear in if-conditions (the ramp times) at
+    # compile time, so simulate(params=...) alone would leave the ramp switched off
+    m = m.with_params(recompile=True, **params)
+    r = m.simulate((0.0, protocol.duration_s), dt=dt_out_s, config=rumoca.SimConfig(rtol=1e-9, atol=1e-12))
+    t = np.asarray(r.time)
+    grid = np.arange(int(round(protocol.duration_s / dt_out_s)) + 1) * dt_out_s
+    # rumoca adds event points (duplicate times); keep the last value at each time
+    keep = np.r_[np.diff(t) > 0, True]
+    return pd.DataFrame({"t_s": grid,
+                         "T_active_kPa": np.interp(grid, t[keep], np.asarray(r["T_active"])[keep]),
+                         "tau_Nm": np.interp(grid, t[keep], np.asarray(r["tau"])[keep])})
+
+
+def max_relative_difference(a: pd.DataFrame, b: pd.DataFrame, column: str = "T_active_kPa") -> float:
+    """max |a - b| over the common samples, relative to the peak of |a|."""
+    x, y = a[column].to_numpy(), b[column].to_numpy()
+    ok = np.isfinite(x) & np.isfinite(y)
+    return float(np.max(np.abs(x[ok] - y[ok])) / np.max(np.abs(x[ok])))

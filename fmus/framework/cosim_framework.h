@@ -1,0 +1,74 @@
+/* Shared co-simulation framework for the project's cell-model FMUs.
+ *
+ * Owns the model instance layout and the services the FMI 2.0 / 3.0 wrappers
+ * (fmi2Functions.c, fmi3Functions.c) and a model's equations (model.c) share:
+ * logging and the value table. It holds no equations and no FMI state machine.
+ *
+ * Each model provides model_variables.h (generated from its variables.toml by
+ * biobot_cosim/fmu_build.py) and implements the four model_* functions below.
+ */
+#ifndef COSIM_FRAMEWORK_H
+#define COSIM_FRAMEWORK_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "model_variables.h"
+
+typedef enum {
+    FW_OK = 0,
+    FW_WARNING = 1,
+    FW_DISCARD = 2,
+    FW_ERROR = 3,
+    FW_FATAL = 4
+} FwStatus;
+
+typedef enum {
+    FW_INSTANTIATED,
+    FW_INITIALIZATION_MODE,
+    FW_STEP_MODE,
+    FW_TERMINATED,
+    FW_ERROR_STATE
+} FwState;
+
+/* Everything that makes up a restorable FMU state; copied by Get/SetFMUState. */
+typedef struct {
+    double time;
+    double r[N_REALS];
+    int32_t i[N_INTEGERS > 0 ? N_INTEGERS : 1];
+    unsigned char user_set[N_REALS]; /* states set by the importer before init */
+} ModelData;
+
+typedef struct ModelInstance ModelInstance;
+typedef void (*FwLogFunction)(ModelInstance *m, FwStatus status, const char *category, const char *message);
+
+struct ModelInstance {
+    char instance_name[128];
+    FwState state;
+    int logging_on;
+    double start_time;
+    ModelData d;
+    FwLogFunction log;         /* set by the FMI wrapper */
+    void *fmi_env;             /* wrapper-specific callback data */
+    const void *fmi_callbacks; /* wrapper-specific callback struct */
+};
+
+/* printf-style logging through the importer's callback. */
+void fw_log(ModelInstance *m, FwStatus status, const char *category, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+
+/* Start values of all variables into m->d. */
+void fw_set_start_values(ModelInstance *m);
+
+/* Implemented by each model (model.c). */
+/* Check parameters; log every problem; return the number of problems. */
+int model_validate(ModelInstance *m);
+/* Compute the initial state (unless set by the importer) and the outputs at d.time. */
+void model_initialize(ModelInstance *m);
+/* Advance from d.time by h seconds; FW_OK, or FW_ERROR/FW_DISCARD with a log message. */
+FwStatus model_do_step(ModelInstance *m, double h);
+
+#endif
