@@ -1,0 +1,105 @@
+"""CLI commands of the orchestrator: ``run``, ``check``, ``report``. Argument handling only."""
+
+from __future__ import annotations
+
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from .errors import BiobotError, ScenarioError
+
+
+def _run_one(path: str, out_root: str, overrides: list[str], overwrite: bool, position: int) -> tuple[str, str, bool]:
+    from tqdm import tqdm
+
+    from . import scenario as scenario_mod
+    from .orchestrator import CoSimulation
+
+    sc = scenario_mod.load(path, overrides)
+    out_dir = Path(out_root) / sc.name
+    bar = tqdm(total=int(round(sc.section("simulation")["duration_s"])), desc=sc.name, unit="sim s",
+               position=position, leave=True, file=sys.stderr)
+
+    def progress(k, n):
+        bar.n = int(k * sc.section("simulation")["dt_comm_s"])
+        bar.refresh()
+
+    with CoSimulation(sc, out_dir, progress) as cs:
+        result = cs.run(overwrite=overwrite)
+    bar.n = bar.total if result.complete else bar.n
+    bar.close()
+    return sc.name, result.message + f" (wall {result.timings_s['wall_s']:.1f} s) -> {out_dir}", result.complete
+
+
+def cmd_run(args) -> int:
+    from . import scenario as scenario_mod
+
+    problems = []
+    for path in args.scenarios:  # validate everything before running anything
+        try:
+            scenario_mod.load(path, args.set)
+        except ScenarioError as exc:
+            problems += exc.problems
+    if problems:
+        raise ScenarioError(problems)
+    jobs = max(1, args.jobs)
+    status = 0
+    if jobs == 1:
+        outcomes = [_run_one(p, args.output, args.set, args.overwrite, 0) for p in args.scenarios]
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futures = [pool.submit(_run_one, p, args.output, args.set, args.overwrite, i)
+                       for i, p in enumerate(args.scenarios)]
+            try:
+                outcomes = [f.result() for f in futures]
+            except KeyboardInterrupt:
+                pool.shutdown(cancel_futures=True)
+                raise
+    for name, message, complete in outcomes:
+        print(f"{name}: {message}")
+        status |= 0 if complete else 1
+    return status
+
+
+def cmd_check(args) -> int:
+    from . import scenario as scenario_mod
+
+    status = 0
+    for path in args.scenarios:
+        try:
+            sc = scenario_mod.load(path, args.set)
+            print(f"{path}: OK ({sc.name}, hash {sc.hash})")
+        except BiobotError as exc:
+            status = 1
+            print(f"{path}: {len(getattr(exc, 'problems', [])) or 1} problem(s)")
+            for p in getattr(exc, "problems", [str(exc)]):
+                print(f"  - {p}")
+    return status
+
+
+def cmd_report(args) -> int:
+    from .report import write_report
+
+    out = write_report([Path(p) for p in args.results], Path(args.output))
+    for p in out:
+        print(f"wrote {p}")
+    return 0
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("run", help="run scenario files")
+    p.add_argument("scenarios", nargs="+")
+    p.add_argument("-o", "--output", default="results")
+    p.add_argument("--jobs", type=int, default=1, help="scenarios run in parallel processes")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key, e.g. --set simulation.duration_s=6")
+    p.add_argument("--overwrite", action="store_true", help="replace results already in the output folders")
+    p.set_defaults(func=cmd_run)
+    p = sub.add_parser("check", help="validate scenario files without running them")
+    p.add_argument("scenarios", nargs="+")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.set_defaults(func=cmd_check)
+    p = sub.add_parser("report", help="comparison table and figures from result folders")
+    p.add_argument("results", nargs="+")
+    p.add_argument("-o", "--output", default="results/report")
+    p.set_defaults(func=cmd_report)

@@ -1,0 +1,326 @@
+"""The H-robot's mechanics: PyBullet multibody dynamics with implicit contact, friction and
+joint elasticity.
+
+Owns one PyBullet client (DIRECT unless a GUI is asked for), the robot built from
+``RobotParameters``, and the time stepping. PyBullet supplies the rigid-body dynamics: the mass
+matrix M(q), the bias forces (Coriolis + gravity, by its inverse dynamics), the contact-point
+Jacobians and the forward kinematics. The stiff force elements (leg normal contact, the
+Armstrong-Helouvry friction, joint springs/dampers and the mechanical stop) are integrated
+implicitly: each step solves
+
+    M (u - qd*) = dt g(u),   qd* = qd + dt M^-1 (tau_act + f_ext - bias),   q' = q + dt u
+
+for the new generalised velocity u by Newton's method, g being the generalised force of those
+elements evaluated at the end of the step. This is the full (not per-leg) implicit scheme: the
+coupling of the legs through the body enters via J M^-1 J^T. See docs/mechanics.md.
+
+Inputs and outputs are SI (N.m, s, m, N); inside everything is in mm-mg-s (see robot_model).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
+from .errors import SimulationError
+from .friction import (
+    FrictionParameters,
+    forward_friction_with_slope,
+    lateral_friction_with_slope,
+    normal_force,
+)
+from .robot_model import FORCE_N, LENGTH_M, TORQUE_NM, VIRTUAL_JOINTS, RobotParameters, build_layout
+
+N_BASE = len(VIRTUAL_JOINTS)
+
+
+@dataclass
+class MechanicsState:
+    """A snapshot in SI units."""
+
+    t_s: float
+    joint_angles_rad: np.ndarray
+    joint_rates_rad_s: np.ndarray
+    rod_position_m: np.ndarray
+    heading_rad: float
+    leg_positions_m: np.ndarray
+    leg_velocities_m_s: np.ndarray
+    leg_normal_forces_N: np.ndarray
+    work_J: float
+    positive_work_J: float
+
+
+class Mechanics:
+    """The robot in its own PyBullet world.
+
+    Args:
+        robot: robot parameters.
+        friction: friction coefficients.
+        dt_s: physics step.
+        gui: open PyBullet's GUI instead of DIRECT.
+        newton_tol_m_s: Newton stops when the leg velocities change less than this.
+    """
+
+    def __init__(self, robot: RobotParameters | None = None, friction: FrictionParameters | None = None,
+                 dt_s: float = 5e-4, gui: bool = False, newton_tol_m_s: float = 1e-9, max_newton: int = 30,
+                 kinematics_every: int = 5):
+        self.robot = robot or RobotParameters()
+        self.friction = friction or FrictionParameters()
+        self.dt_s = float(dt_s)
+        self.newton_tol = newton_tol_m_s / LENGTH_M
+        self.max_newton = max_newton
+        self.kinematics_every = int(kinematics_every)
+        self.layout = build_layout(self.robot)
+        self._client = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        self._urdf_path = None
+        try:
+            self._build_world()
+        except Exception:
+            self.close()
+            raise
+        self.reset()
+
+    # -- set-up ---------------------------------------------------------------------------
+    def _build_world(self) -> None:
+        import tempfile
+
+        c = self._client
+        c.resetSimulation()
+        c.setGravity(0, 0, 0)  # gravity enters through the bias forces below, in scaled units
+        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as fh:
+            fh.write(self.layout.urdf)
+            self._urdf_path = fh.name
+        self.body = c.loadURDF(self._urdf_path, useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        self.joint_index = {c.getJointInfo(self.body, j)[1].decode(): j for j in range(c.getNumJoints(self.body))}
+        self.link_index = {c.getJointInfo(self.body, j)[12].decode(): j for j in range(c.getNumJoints(self.body))}
+        self.n_dof = len(self.joint_index)
+        order = list(VIRTUAL_JOINTS) + self.layout.joint_names
+        if sorted(self.joint_index.values()) != sorted(self.joint_index[n] for n in order):
+            raise RuntimeError("unexpected joint set in the generated URDF")
+        # generalised coordinates in PyBullet's joint order; our views index into them by name
+        self._dof = np.array([self.joint_index[n] for n in order])
+        self._actuated = np.array([self.joint_index[n] for n in self.layout.joint_names])
+        for j in range(-1, self.n_dof):
+            c.changeDynamics(self.body, j, linearDamping=0, angularDamping=0, jointDamping=0)
+        c.setJointMotorControlArray(self.body, list(range(self.n_dof)), pybullet.VELOCITY_CONTROL,
+                                    forces=[0.0] * self.n_dof)
+        legs = self.layout.legs
+        self._leg_links = sorted({self.link_index[leg.link] for leg in legs})
+        self._leg_link_row = np.array([self._leg_links.index(self.link_index[leg.link]) for leg in legs])
+        self._leg_local = np.array([leg.local_point_mm for leg in legs])
+        self._gravity = np.array([0.0, 0.0, -self.robot.gravity_m_s2 / LENGTH_M])
+        r = self.robot
+        self._k_c = r.contact_stiffness_N_m * LENGTH_M / FORCE_N
+        self._b_c = r.contact_damping_N_s_m * LENGTH_M / FORCE_N
+        self._k_j = r.k_joint_N_m_rad / TORQUE_NM
+        self._c_j = r.joint_damping_N_m_s_rad / TORQUE_NM
+        self._k_stop = r.stop_stiffness_factor * self._k_j
+        self._anterior = np.array([n in self.layout.anterior_joints for n in self.layout.joint_names])
+        f = self.friction
+        self._fric = dict(mu_s_fwd=f.mu_s_fwd, mu_k_fwd=f.mu_k_fwd, mu_s_bwd=f.mu_s_bwd, mu_k_bwd=f.mu_k_bwd,
+                          v_s=f.v_s_m_s / LENGTH_M, v_reg=f.v_reg_m_s / LENGTH_M,
+                          sigma=f.sigma_visc_N_s_m * LENGTH_M / FORCE_N)
+        self._lat = dict(mu_lat=f.mu_lat, v_reg=f.v_reg_m_s / LENGTH_M, sigma=f.sigma_visc_N_s_m * LENGTH_M / FORCE_N)
+
+    def reset(self, settle_height_m: float | None = None) -> None:
+        """Put the robot at rest at the origin, heading +x, legs at their static penetration."""
+        n = self.n_dof
+        self.q = np.zeros(n)
+        self.qd = np.zeros(n)
+        weight = self.robot.total_mass_kg * self.robot.gravity_m_s2
+        z0 = self.layout.rest_height_mm - (weight / 4 / self.robot.contact_stiffness_N_m) / LENGTH_M
+        if settle_height_m is not None:
+            z0 = settle_height_m / LENGTH_M
+        self.q[self.joint_index["base_z"]] = z0
+        self.step_count = 0
+        self.work = 0.0
+        self.positive_work = 0.0
+        self.tau_act = np.zeros(len(self._actuated))
+        self.f_ext = np.zeros(3)
+        self._bias_cache = None
+        self._sync()
+        self._kinematics()
+        self.leg_fn = np.zeros(len(self.layout.legs))
+
+    def _sync(self) -> None:
+        cid = self._client._client
+        reset = pybullet.resetJointState
+        for j in range(self.n_dof):
+            reset(self.body, j, self.q[j], 0.0, physicsClientId=cid)
+
+    # -- kinematics -----------------------------------------------------------------------
+    def _kinematics(self) -> None:
+        """M, the leg Jacobians (rows: forward, lateral, up per leg) and leg positions at q."""
+        cid = self._client._client
+        q = list(self.q)
+        zeros = [0.0] * self.n_dof
+        self.M = np.array(pybullet.calculateMassMatrix(self.body, q, physicsClientId=cid))
+        states = pybullet.getLinkStates(self.body, self._leg_links, computeForwardKinematics=1, physicsClientId=cid)
+        jac_lin, jac_ang, frame_pos, frame_rot = [], [], [], []
+        for link, st in zip(self._leg_links, states, strict=True):
+            jl, ja = pybullet.calculateJacobian(self.body, link, [0.0, 0.0, 0.0], q, zeros, zeros,
+                                                physicsClientId=cid)
+            jac_lin.append(np.array(jl))
+            jac_ang.append(np.array(ja))
+            frame_pos.append(st[4])
+            frame_rot.append(np.array(pybullet.getMatrixFromQuaternion(st[5])).reshape(3, 3))
+        jl = np.array(jac_lin)[self._leg_link_row]  # (legs, 3, n)
+        ja = np.array(jac_ang)[self._leg_link_row]
+        rot = np.array(frame_rot)[self._leg_link_row]
+        pts = np.array(frame_pos)[self._leg_link_row] + np.einsum("lij,lj->li", rot, self._leg_local)
+        # calculateJacobian's localPosition is relative to the link (joint) frame, not the COM
+        r = pts - np.array(frame_pos)[self._leg_link_row]
+        # point Jacobian: v_p = v_o + w x r  ->  J_p = J_lin - r x J_ang (column by column)
+        jp = jl - np.cross(r[:, :, None], ja, axis=1)
+        yaw = self.q[self.joint_index["base_yaw"]]
+        e_f = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        e_l = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+        self.heading = yaw
+        self.leg_pos = pts
+        self.J_f = np.einsum("i,lin->ln", e_f, jp)
+        self.J_l = np.einsum("i,lin->ln", e_l, jp)
+        self.J_z = jp[:, 2, :]
+        self.J_all = np.vstack([self.J_f, self.J_l, self.J_z])  # (3 legs, n): forward, lateral, up
+        self.e_f, self.e_l = e_f, e_l
+        # penetration below the ground z = 0 (the supports' points already sit `clearance` higher)
+        self.depth = -pts[:, 2]
+
+    def _bias(self) -> np.ndarray:
+        """Coriolis/centrifugal + gravity generalised forces at (q, qd)."""
+        c = self._client
+        zeros = [0.0] * self.n_dof
+        c.setGravity(*self._gravity)
+        tau = np.array(c.calculateInverseDynamics(self.body, list(self.q), list(self.qd), zeros))
+        return tau
+
+    # -- stepping -------------------------------------------------------------------------
+    def set_joint_torques(self, torques_Nm) -> None:
+        """Actuator torques [N.m] in the order [L_J1..L_J4, R_J1..R_J4], held until changed."""
+        self.tau_act = np.asarray(torques_Nm, dtype=float) / TORQUE_NM
+
+    def set_external_force(self, force_N) -> None:
+        """A constant world-frame force [N] on the rod midpoint (for tests and studies)."""
+        self.f_ext = np.asarray(force_N, dtype=float) / FORCE_N
+
+    def _joint_forces(self, u_act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Spring, damper and stop torques at the end of the step, and their d/du."""
+        dt = self.dt_s
+        theta = self.q[self._actuated] + dt * u_act
+        tau = -self._k_j * theta - self._c_j * u_act
+        dtau = np.full_like(u_act, -self._k_j * dt - self._c_j)
+        engaged = self._anterior & (theta < -self.robot.stop_angle_rad)
+        tau = tau + np.where(engaged, self._k_stop * (-self.robot.stop_angle_rad - theta), 0.0)
+        dtau = dtau - np.where(engaged, self._k_stop * dt, 0.0)
+        return tau, dtau
+
+    def _residual(self, u: np.ndarray, qd_star: np.ndarray):
+        """Residual of the implicit step at u, the leg normal forces, and the Newton matrix."""
+        dt = self.dt_s
+        vf, vl, vz = np.split(self.J_all @ u, 3)
+        d_dot = -vz
+        fn = normal_force(self.depth + dt * d_dot, d_dot, self._k_c, self._b_c)
+        ff, dff = forward_friction_with_slope(vf, fn, **self._fric)
+        fl, dfl = lateral_friction_with_slope(vl, fn, **self._lat)
+        g = self.J_all.T @ np.concatenate([ff, fl, fn])
+        tau_j, dtau_j = self._joint_forces(u[self._actuated])
+        g[self._actuated] += tau_j
+        # d(F_n)/d(v_z); the friction's dependence on F_n is left out (quasi-Newton)
+        dfn = np.where(fn > 0, -(self._k_c * dt + self._b_c), 0.0)
+        dg = (self.J_all.T * np.concatenate([dff, dfl, dfn])) @ self.J_all
+        dg[self._actuated, self._actuated] += dtau_j
+        return self.M @ (u - qd_star) - dt * g, fn, self.M - dt * dg
+
+    def step(self) -> None:
+        """Advance one physics step."""
+        dt = self.dt_s
+        if self.step_count % self.kinematics_every == 0 or self._bias_cache is None:
+            self._bias_cache = self._bias()
+        tau = -self._bias_cache
+        tau[self._actuated] += self.tau_act
+        base = [self.joint_index[n] for n in VIRTUAL_JOINTS[:3]]
+        tau[base] += self.f_ext  # force at the body origin = along the three prismatic axes
+        qd_star = self.qd + dt * np.linalg.solve(self.M, tau)
+        u = qd_star.copy()
+        res, fn, jac = self._residual(u, qd_star)
+        for _ in range(self.max_newton):
+            du = np.linalg.solve(jac, -res)
+            # backtracking keeps Newton monotone through the Stribeck dip and the contact kink
+            norm0 = np.linalg.norm(res)
+            alpha = 1.0
+            while True:
+                trial = u + alpha * du
+                res_t, fn_t, jac_t = self._residual(trial, qd_star)
+                if alpha < 1e-3 or np.linalg.norm(res_t) <= (1 - 1e-4 * alpha) * norm0:
+                    break
+                alpha *= 0.5
+            u, res, fn, jac = trial, res_t, fn_t, jac_t
+            if alpha * np.max(np.abs(self.J_all @ du)) < self.newton_tol:
+                break
+        self.leg_fn = fn
+        u_act = u[self._actuated]
+        power = float(np.dot(self.tau_act, u_act)) * TORQUE_NM
+        self.work += power * dt
+        self.positive_work += max(power, 0.0) * dt
+        self.qd = u
+        self.q = self.q + dt * u
+        self.step_count += 1
+        if self.step_count % self.kinematics_every == 0:
+            self._sync()
+            self._kinematics()
+        else:  # M and J change little over a few steps; the contact depths must follow every step
+            v = np.split(self.J_all @ u, 3)
+            self.depth = self.depth - dt * v[2]
+        if not np.all(np.isfinite(self.q)) or np.max(self.depth) > 20 * self.layout.rest_height_mm:
+            raise SimulationError("mechanics diverged", t_s=self.t_s, participant="mechanics",
+                                  last_values={"max_leg_depth_m": float(np.max(self.depth) * LENGTH_M)})
+
+    def advance(self, n_steps: int) -> None:
+        """Advance ``n_steps`` physics steps with the current torques."""
+        for _ in range(n_steps):
+            self.step()
+
+    # -- outputs (SI) -------------------------------------------------------------------
+    @property
+    def t_s(self) -> float:
+        return self.step_count * self.dt_s
+
+    @property
+    def joint_angles_rad(self) -> np.ndarray:
+        return self.q[self._actuated].copy()
+
+    @property
+    def joint_rates_rad_s(self) -> np.ndarray:
+        return self.qd[self._actuated].copy()
+
+    @property
+    def rod_position_m(self) -> np.ndarray:
+        return self.q[[self.joint_index[n] for n in VIRTUAL_JOINTS[:3]]] * LENGTH_M
+
+    @property
+    def leg_velocities_m_s(self) -> np.ndarray:
+        return np.stack([self.J_f @ self.qd, self.J_l @ self.qd, self.J_z @ self.qd], axis=1) * LENGTH_M
+
+    def state(self) -> MechanicsState:
+        return MechanicsState(self.t_s, self.joint_angles_rad, self.joint_rates_rad_s, self.rod_position_m,
+                              float(self.heading), self.leg_pos * LENGTH_M, self.leg_velocities_m_s,
+                              self.leg_fn * FORCE_N, self.work, self.positive_work)
+
+    def close(self) -> None:
+        import os
+
+        if self._client is not None:
+            try:
+                self._client.disconnect()
+            finally:
+                self._client = None
+        if self._urdf_path and os.path.exists(self._urdf_path):
+            os.unlink(self._urdf_path)
+
+    def __enter__(self) -> Mechanics:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,231 @@
+"""The co-simulation master: eight cell-FMU instances and the mechanics, stepped together.
+
+Owns the loop: at each communication point t_k = k * dt_comm_s it hands each FMU its joint's
+stretch lambda and dlambda/dt (from the mechanics) and its arm's gain (from the O2
+controller), and each joint its FMU's torque; the mechanics advances in whole physics
+substeps. Jacobi (both sides use values at t_k) or Gauss-Seidel (FMUs first, the mechanics
+then uses their torques at t_k+1) ordering. Time-triggered events, recording and failure
+handling live here too. It does not import pybullet or ctypes.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import results
+from .cell_fmu import CellFmu
+from .controller import arm_gains, o2_at
+from .errors import BiobotError, SimulationError
+from .friction import FrictionParameters
+from .mechanics import Mechanics
+from .robot_model import JOINT_NAMES, SIDES, RobotParameters
+from .scenario import Scenario
+
+
+@dataclass
+class RunResult:
+    out_dir: Path | None
+    columns: list[str]
+    data: np.ndarray
+    complete: bool
+    message: str
+    timings_s: dict = field(default_factory=dict)
+
+
+def _columns() -> list[str]:
+    cols = ["t_s", "rod_x_m", "rod_y_m", "rod_z_m", "heading_rad", "gain_L", "gain_R", "work_J", "positive_work_J"]
+    joints = [f"{s}_{j}" for s in SIDES for j in JOINT_NAMES]
+    cols += [f"{j}_angle_rad" for j in joints] + [f"{j}_tau_Nm" for j in joints] + [f"{j}_lambda" for j in joints]
+    cols += [f"{j}_alpha" for j in joints]
+    cols += [f"leg{i}_Fn_N" for i in range(10)]
+    return cols
+
+
+class Stop(Exception):
+    """Raised from the signal handler: stop at the next communication point."""
+
+
+class CoSimulation:
+    """One run of a scenario.
+
+    Args:
+        scenario: a validated scenario.
+        out_dir: where results go (None: keep in memory only).
+        progress: a callable(k, n) for progress reporting, or None.
+    """
+
+    def __init__(self, scenario: Scenario, out_dir: Path | None = None, progress=None):
+        self.scenario = scenario
+        self.out_dir = out_dir
+        self.progress = progress
+        sim = scenario.section("simulation")
+        self.dt_comm = sim["dt_comm_s"]
+        self.n_comm = int(round(sim["duration_s"] / self.dt_comm))
+        self.n_sub = int(round(self.dt_comm / sim["dt_physics_s"]))
+        self.master = sim["master"]
+        self.env = dict(scenario.section("environment"))
+        self.ctrl = dict(scenario.section("controller"))
+        self.events = list(scenario.data["events"])
+        self.decimation = scenario.section("output")["decimation"]
+        robot = RobotParameters(**scenario.section("robot"))
+        self.robot = robot
+        self._stop_requested = False
+        self.mech = Mechanics(robot, FrictionParameters(**scenario.section("friction")),
+                              dt_s=sim["dt_physics_s"], kinematics_every=sim["kinematics_every"])
+        self.cells: list[CellFmu] = []
+        cell = scenario.section("cell")
+        self.seg_len = robot.segment_length_m
+        self.moment_arm = 5e-4
+        try:
+            for side in SIDES:
+                params = scenario.cell_parameters(side)
+                self.moment_arm = params.get("moment_arm", self.moment_arm)
+                for i, jname in enumerate(JOINT_NAMES):
+                    inst = CellFmu(scenario.fmu_path, f"{side}_{jname}", inputs=["lambda", "dlambda_dt", "gain"],
+                                   outputs=["tau", "alpha"])
+                    self.cells.append(inst)
+                    inst.initialize(0.0, {**params, "phase_offset": cell["joint_x_m"][i] / cell["wave_speed_m_s"],
+                                          "tau_sign": float(cell["tau_sign"][i])})
+        except BaseException:
+            self.close()
+            raise
+        self.tau_sign = np.array([float(cell["tau_sign"][i]) for _ in SIDES for i in range(4)])
+        self.anterior_legs = [next(k for k, leg in enumerate(self.mech.layout.legs)
+                                   if leg.side == s and leg.corner and leg.anterior) for s in SIDES]
+
+    def close(self) -> None:
+        for c in self.cells:
+            c.close()
+        self.cells = []
+        if self.mech is not None:
+            self.mech.close()
+            self.mech = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _stretch(self) -> tuple[np.ndarray, np.ndarray]:
+        """Film stretch and rate per joint: lambda = 1 - tau_sign * theta * d / L_seg."""
+        f = self.moment_arm / self.seg_len
+        return 1 - self.tau_sign * self.mech.joint_angles_rad * f, -self.tau_sign * self.mech.joint_rates_rad_s * f
+
+    def _gains(self, t: float) -> tuple[float, float]:
+        c = self.ctrl
+        if not c["enabled"] or t < c["t_enable_s"]:
+            return 1.0, 1.0
+        legs = self.mech.leg_pos[self.anterior_legs] * 1e-3
+        o2 = o2_at(legs, self.env["O2_ref"], self.env["dO2_dx_per_m"], self.env["dO2_dy_per_m"])
+        return arm_gains(o2[0], o2[1], c["k_p"], c["deadband"], c["gain_min"], c["gain_max"])
+
+    def _apply_events(self, t: float) -> None:
+        while self.events and self.events[0]["t_s"] <= t + 1e-12:
+            ev = self.events.pop(0)
+            section, key = ev["set"].split(".")
+            (self.env if section == "environment" else self.ctrl)[key] = ev["value"]
+
+    def run(self, overwrite: bool = False) -> RunResult:
+        """Run to the end (or to a failure or a stop request) and write the results."""
+        cols = _columns()
+        writer = None
+        if self.out_dir is not None:
+            results.prepare_output_dir(self.out_dir, overwrite)
+            writer = results.TimeSeriesWriter(self.out_dir / "timeseries.csv", cols)
+        rows: list[np.ndarray] = []
+        record = writer.append if writer else rows.append
+        t_fmu = t_mech = 0.0
+        wall0 = time.perf_counter()
+        complete, message = False, ""
+        tau = np.zeros(8)
+        alpha = np.zeros(8)
+        old_handlers = self._install_signal_handlers()
+        k = 0
+        try:
+            for k in range(self.n_comm + 1):
+                t = k * self.dt_comm
+                self._apply_events(t)
+                lam, dlam = self._stretch()
+                g_l, g_r = self._gains(t)
+                if k % self.decimation == 0:
+                    s = self.mech
+                    record(np.concatenate([[t], s.rod_position_m, [s.heading, g_l, g_r, s.work, s.positive_work],
+                                           s.joint_angles_rad, tau, lam, alpha, s.leg_fn * 1e-9]))
+                if k == self.n_comm:
+                    break
+                if self._stop_requested:
+                    raise Stop()
+                gains = [g_l] * 4 + [g_r] * 4
+                if self.master == "jacobi":
+                    self.mech.set_joint_torques(tau)
+                c0 = time.perf_counter()
+                for i, cell in enumerate(self.cells):
+                    out = cell.exchange(t, self.dt_comm, (lam[i], dlam[i], gains[i]))
+                    tau[i], alpha[i] = out[0], out[1]
+                c1 = time.perf_counter()
+                if not np.all(np.isfinite(tau)):
+                    bad = int(np.flatnonzero(~np.isfinite(tau))[0])
+                    raise SimulationError("non-finite torque from the cell model", t_s=t + self.dt_comm,
+                                          participant=self.cells[bad].instance_name,
+                                          last_values={"tau_Nm": tau[bad], "lambda": lam[bad]})
+                if self.master == "gauss-seidel":
+                    self.mech.set_joint_torques(tau)
+                self.mech.advance(self.n_sub)
+                t_fmu += c1 - c0
+                t_mech += time.perf_counter() - c1
+                if self.progress and k % 500 == 0:
+                    self.progress(k, self.n_comm)
+            complete, message = True, "complete"
+        except Stop:
+            message = f"stopped by signal at t = {k * self.dt_comm:.6g} s"
+        except BiobotError as exc:
+            message = f"failed: {exc}"
+            if not isinstance(exc, SimulationError):
+                message = f"failed at t = {k * self.dt_comm:.6g} s: {exc}"
+        finally:
+            self._restore_signal_handlers(old_handlers)
+            if writer:
+                writer.close()
+        data = writer.array() if writer else np.array(rows)
+        wall = time.perf_counter() - wall0
+        timings = {"wall_s": wall, "fmu_s": t_fmu, "mechanics_s": t_mech, "orchestration_s": wall - t_fmu - t_mech}
+        result = RunResult(self.out_dir, cols, data, complete, message, timings)
+        if self.out_dir is not None:
+            self._write_metadata(result)
+        return result
+
+    def _write_metadata(self, result: RunResult) -> None:
+        from .metrics import compute_metrics
+
+        sc = self.scenario
+        try:
+            metrics = compute_metrics(result.columns, result.data, sc, self.robot)
+        except (ValueError, IndexError) as exc:  # too little data for some metric
+            metrics = {"error": f"metrics not computed: {exc}"}
+        results.write_json_atomic(self.out_dir / "metrics.json", metrics)
+        results.write_json_atomic(self.out_dir / "metadata.json", {
+            "scenario": sc.name, "scenario_file": str(sc.path), "scenario_hash": sc.hash, "scenario_text": sc.text,
+            "fmu": str(sc.fmu_path), "fmu_guids": sorted({c.guid for c in self.cells}) if self.cells else [],
+            "packages": results.package_versions(), "timings_s": result.timings_s,
+            "complete": result.complete, "message": result.message,
+            "t_end_s": float(result.data[-1, 0]) if len(result.data) else 0.0})
+
+    def _install_signal_handlers(self):
+        def handler(signum, frame):
+            self._stop_requested = True
+
+        try:
+            return {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        except ValueError:  # not in the main thread
+            return {}
+
+    @staticmethod
+    def _restore_signal_handlers(old) -> None:
+        for s, h in old.items():
+            signal.signal(s, h)

@@ -1,0 +1,115 @@
+"""The four-way comparison report: our metrics beside the paper's (Markdown and CSV), the
+per-joint table, and the figures of SPEC section 5 as PNG. Reads result folders only."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+# paper Tables 8-9 (SPEC section 6)
+PAPER = {
+    "speed_um_s": {"AS": 10.05, "VS": 43.73, "AG": 6.03, "VG": 27.55},
+    "distance_mm": {"AS": 0.603, "VS": 2.624, "AG": 0.362, "VG": 1.653},
+    "stride_um": {"AS": 15.16, "VS": 66.17, "AG": 8.98, "VG": 41.23},
+    "stride_cov_percent": {"AS": 8.5, "VS": 1.0, "AG": 9.8, "VG": 11.2},
+    "mean_corner_Fn_uN": {"AS": 19.3, "VS": 23.9, "AG": 17.9, "VG": 22.7},
+    "power_uW": {"AS": 0.022, "VS": 0.089, "AG": 0.013, "VG": 0.056},
+    "cost_of_transport": {"AS": 20.9, "VS": 19.5, "AG": 21.1, "VG": 19.4},
+    "final_heading_deg": {"AG": 2.2, "VG": 6.4},
+}
+
+
+def _load(folder: Path) -> tuple[str, dict, dict]:
+    meta = json.loads((folder / "metadata.json").read_text())
+    metrics = json.loads((folder / "metrics.json").read_text())
+    return meta["scenario"], metrics, meta
+
+
+def write_report(folders: list[Path], out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    runs = {}
+    for f in folders:
+        name, metrics, meta = _load(f)
+        runs[name] = (f, metrics, meta)
+    rows = []
+    for metric, paper in PAPER.items():
+        for name, (_, m, meta) in runs.items():
+            ours = m.get(metric)
+            ref = paper.get(name)
+            rows.append({"metric": metric, "condition": name, "ours": ours, "paper": ref,
+                         "ratio": (ours / ref) if (ours is not None and ref) else None,
+                         "complete": meta["complete"]})
+    table = pd.DataFrame(rows)
+    table.to_csv(out / "comparison.csv", index=False)
+    wide = table.pivot(index="metric", columns="condition", values=["ours", "paper"])
+    lines = ["| metric | " + " | ".join(f"{c} ours | {c} paper" for c in runs) + " |",
+             "|---|" + "---|---|" * len(runs)]
+    for metric in PAPER:
+        cells = []
+        for c in runs:
+            o = wide.loc[metric, ("ours", c)] if ("ours", c) in wide.columns else np.nan
+            p = wide.loc[metric, ("paper", c)] if ("paper", c) in wide.columns else np.nan
+            cells.append(f"{o:.4g} | {p:.4g}" if pd.notna(p) else f"{o:.4g} | -")
+        lines.append(f"| {metric} | " + " | ".join(cells) + " |")
+    joint_rows = []
+    for name, (_, m, _) in runs.items():
+        for side in ("L", "R"):
+            for j in ("J1", "J2", "J3", "J4"):
+                d = m.get(f"{side}_{j}", {})
+                joint_rows.append({"condition": name, "joint": f"{side}_{j}", **d})
+    pd.DataFrame(joint_rows).to_csv(out / "joints.csv", index=False)
+    (out / "comparison.md").write_text("\n".join(lines) + "\n")
+    written = [out / "comparison.md", out / "comparison.csv", out / "joints.csv"]
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, (f, _, _) in runs.items():
+        ts = pd.read_csv(f / "timeseries.csv")
+        ax.plot(ts.t_s, (ts.rod_x_m - ts.rod_x_m[0]) * 1e3, label=name)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("rod-midpoint forward displacement [mm]")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "displacement.png", dpi=120)
+    plt.close(fig)
+    written.append(out / "displacement.png")
+
+    fig, ax = plt.subplots(figsize=(5, 4))
+    for name, (f, _, _) in runs.items():
+        ts = pd.read_csv(f / "timeseries.csv")
+        w = (ts.t_s >= 30) & (ts.t_s <= 31.5)
+        if w.any():
+            ax.plot(ts.L_J1_angle_rad[w], ts.L_J1_tau_Nm[w] * 1e6, label=name)
+    ax.set_xlabel("J1 angle [rad]")
+    ax.set_ylabel("J1 torque [uN.m]")
+    ax.set_title("work loop, t = 30-31.5 s")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "workloop_J1.png", dpi=120)
+    plt.close(fig)
+    written.append(out / "workloop_J1.png")
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for name, (f, _, _) in runs.items():
+        ts = pd.read_csv(f / "timeseries.csv")
+        axes[0].plot(ts.t_s, np.degrees(-ts.heading_rad), label=name)
+        fwd = (ts.rod_x_m - ts.rod_x_m[0]).to_numpy()
+        lat = -(ts.rod_y_m - ts.rod_y_m[0]).to_numpy()
+        axes[1].plot(fwd * 1e3, lat / max(np.max(np.abs(fwd)), 1e-12), label=name)
+    axes[0].set_xlabel("t [s]")
+    axes[0].set_ylabel("heading towards low O2 [deg]")
+    axes[1].set_xlabel("forward distance [mm]")
+    axes[1].set_ylabel("lateral deviation / forward distance")
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(out / "heading_trajectory.png", dpi=120)
+    plt.close(fig)
+    written.append(out / "heading_trajectory.png")
+    return written

@@ -1,0 +1,195 @@
+"""The H-robot's parameter set and its URDF, generated from parameters.
+
+Owns geometry, masses, joint stiffness and damping, leg positions, support clearance and the
+anterior mechanical stop (SI units in names), and the scaled unit system used inside PyBullet
+(millimetre, milligram, second: forces in nN, torques in nN.mm). It does not simulate.
+
+Frames: x forward (the arms' long axis, rear to front), y to the left, z up. The rod lies
+along y at the arms' midpoints; the left arm's centre line is at y = +arm_spacing/2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+# scaled units: 1 length unit = 1 mm, 1 mass unit = 1 mg, 1 time unit = 1 s
+LENGTH_M = 1e-3
+MASS_KG = 1e-6
+FORCE_N = MASS_KG * LENGTH_M  # 1 nN
+TORQUE_NM = FORCE_N * LENGTH_M  # 1 nN.mm = 1e-12 N.m
+
+JOINT_NAMES = ("J1", "J2", "J3", "J4")  # rear to front
+SIDES = ("L", "R")
+VIRTUAL_JOINTS = ("base_x", "base_y", "base_z", "base_yaw", "base_pitch", "base_roll")
+
+
+@dataclass(frozen=True)
+class RobotParameters:
+    """Everything that defines the robot (paper Table 1; choices documented in docs/modelling-choices.md)."""
+
+    arm_length_m: float = 5e-3
+    arm_width_m: float = 1e-3
+    arm_thickness_m: float = 1e-3
+    n_segments: int = 5
+    arm_density_kg_m3: float = 1070.0
+    E_Pa: float = 55e3
+    rod_length_m: float = 3e-3
+    rod_radius_m: float = 25e-6
+    rod_density_kg_m3: float = 19300.0
+    arm_spacing_m: float = 3e-3  # between the arm centre lines (from the steering numbers)
+    leg_radius_m: float = 150e-6
+    corner_leg_x_m: tuple[float, float] = (1e-3, 4e-3)  # from the rear end
+    support_leg_x_m: tuple[float, ...] = (2.0e-3, 2.5e-3, 3.0e-3)
+    support_clearance_m: float = 20e-6  # supports sit this much higher than the corner legs
+    joint_damping_N_m_s_rad: float = 2.29e-10  # the paper's printed value (not 0.05 k)
+    joint_stiffness_N_m_rad: float | None = None  # None: E I / L_seg
+    stop_angle_rad: float = 0.08  # anterior joints: ventral flexion limit
+    stop_stiffness_factor: float = 10.0  # stop stiffness as a multiple of the joint stiffness
+    contact_stiffness_N_m: float = 2.0
+    contact_damping_N_s_m: float = 0.5
+    gravity_m_s2: float = 9.81
+
+    @property
+    def segment_length_m(self) -> float:
+        return self.arm_length_m / self.n_segments
+
+    @property
+    def k_joint_N_m_rad(self) -> float:
+        """E I / L_seg with I = w t^3 / 12 (4.583e-6 N.m/rad for the paper's values)."""
+        if self.joint_stiffness_N_m_rad is not None:
+            return self.joint_stiffness_N_m_rad
+        inertia = self.arm_width_m * self.arm_thickness_m**3 / 12
+        return self.E_Pa * inertia / self.segment_length_m
+
+    @property
+    def segment_mass_kg(self) -> float:
+        return self.arm_density_kg_m3 * self.segment_length_m * self.arm_width_m * self.arm_thickness_m
+
+    @property
+    def rod_mass_kg(self) -> float:
+        return self.rod_density_kg_m3 * math.pi * self.rod_radius_m**2 * self.rod_length_m
+
+    @property
+    def total_mass_kg(self) -> float:
+        return 2 * self.n_segments * self.segment_mass_kg + self.rod_mass_kg
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Leg:
+    """A hemispherical leg: its link, contact point in the link frame [mm], kind and side."""
+
+    name: str
+    link: str
+    local_point_mm: tuple[float, float, float]
+    corner: bool
+    anterior: bool
+    side: str
+    clearance_mm: float = 0.0
+
+
+@dataclass
+class RobotLayout:
+    """Links, joints and legs of the generated robot (scaled units)."""
+
+    urdf: str
+    legs: list[Leg] = field(default_factory=list)
+    joint_names: list[str] = field(default_factory=list)  # actuated, in [L_J1..L_J4, R_J1..R_J4] order
+    anterior_joints: list[str] = field(default_factory=list)
+    rest_height_mm: float = 0.0
+
+
+def _inertial(mass: float, xyz, ixx: float, iyy: float, izz: float) -> str:
+    return (f'<inertial><origin xyz="{xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g}"/><mass value="{mass:.9g}"/>'
+            f'<inertia ixx="{ixx:.9g}" iyy="{iyy:.9g}" izz="{izz:.9g}" ixy="0" ixz="0" iyz="0"/></inertial>')
+
+
+def _box_visual(size, xyz, rgba="0.3 0.5 0.9 1") -> str:
+    return (f'<visual><origin xyz="{xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g}"/><geometry><box size="{size[0]:.9g} '
+            f'{size[1]:.9g} {size[2]:.9g}"/></geometry><material name="m"><color rgba="{rgba}"/></material></visual>')
+
+
+def build_layout(p: RobotParameters) -> RobotLayout:
+    """The URDF (scaled units) and the leg table of robot ``p``."""
+    mm = 1 / LENGTH_M
+    mg = 1 / MASS_KG
+    L = p.segment_length_m * mm
+    w = p.arm_width_m * mm
+    t = p.arm_thickness_m * mm
+    half_gap = 0.5 * p.arm_spacing_m * mm
+    m_seg = p.segment_mass_kg * mg
+    m_rod = p.rod_mass_kg * mg
+    r_rod = p.rod_radius_m * mm
+    l_rod = p.rod_length_m * mm
+    r_leg = p.leg_radius_m * mm
+    i_seg = (m_seg / 12 * (w * w + t * t), m_seg / 12 * (L * L + t * t), m_seg / 12 * (L * L + w * w))
+    mid = p.n_segments // 2  # the middle segment carries the rod
+    x_mid = (mid + 0.5) * L  # body frame origin: rod midpoint, x from the rear end
+    if p.n_segments != 5:
+        raise ValueError("the joint layout J1..J4 assumes 5 segments per arm")
+
+    tiny = 1e-6  # virtual links: negligible mass, keeps the mass matrix regular
+    links = ['<link name="world"/>']
+    joints = []
+    parent = "world"
+    for k, name in enumerate(VIRTUAL_JOINTS):
+        child = "body" if k == len(VIRTUAL_JOINTS) - 1 else f"v_{name}"
+        kind = "prismatic" if k < 3 else "revolute"
+        axis = ["1 0 0", "0 1 0", "0 0 1", "0 0 1", "0 1 0", "1 0 0"][k]
+        joints.append(f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+                      f'<axis xyz="{axis}"/><limit lower="-1e9" upper="1e9" effort="1e30" velocity="1e30"/>'
+                      '<dynamics damping="0" friction="0"/></joint>')
+        if child != "body":
+            links.append(f'<link name="{child}">{_inertial(tiny, (0, 0, 0), tiny, tiny, tiny)}</link>')
+        parent = child
+
+    # body = rod + both middle segments, one rigid link
+    m_body = 2 * m_seg + m_rod
+    ixx = 2 * (i_seg[0] + m_seg * half_gap**2) + m_rod * l_rod**2 / 12
+    iyy = 2 * i_seg[1] + m_rod * r_rod**2 / 2
+    izz = 2 * (i_seg[2] + m_seg * half_gap**2) + m_rod * l_rod**2 / 12
+    visuals = "".join(_box_visual((L, w, t), (0, s * half_gap, 0)) for s in (1, -1))
+    visuals += (f'<visual><origin rpy="1.5707963 0 0"/><geometry><cylinder radius="{r_rod:.9g}" '
+                f'length="{l_rod:.9g}"/></geometry><material name="gold"><color rgba="1 0.8 0 1"/></material></visual>')
+    links.append(f'<link name="body">{_inertial(m_body, (0, 0, 0), ixx, iyy, izz)}{visuals}</link>')
+
+    layout = RobotLayout(urdf="")
+    joint_order = {}
+    for side, sgn in (("L", 1.0), ("R", -1.0)):
+        y = sgn * half_gap
+        # rear chain: body -J2-> seg1 -J1-> seg0 ; front chain: body -J3-> seg3 -J4-> seg4.
+        # Axes make a positive angle a dorsal flexion (the far tip moves up) for every joint.
+        chain = [("J2", "body", f"{side}_seg1", (-0.5 * L, y, 0), "0 1 0", -1),
+                 ("J1", f"{side}_seg1", f"{side}_seg0", (-L, 0, 0), "0 1 0", -1),
+                 ("J3", "body", f"{side}_seg3", (0.5 * L, y, 0), "0 -1 0", +1),
+                 ("J4", f"{side}_seg3", f"{side}_seg4", (L, 0, 0), "0 -1 0", +1)]
+        for jname, par, child, xyz, axis, direction in chain:
+            com = (direction * 0.5 * L, 0, 0)
+            links.append(f'<link name="{child}">{_inertial(m_seg, com, *i_seg)}{_box_visual((L, w, t), com)}</link>')
+            joints.append(f'<joint name="{side}_{jname}" type="revolute"><parent link="{par}"/><child link="{child}"/>'
+                          f'<origin xyz="{xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g}"/><axis xyz="{axis}"/>'
+                          '<limit lower="-3" upper="3" effort="1e30" velocity="1e30"/>'
+                          '<dynamics damping="0" friction="0"/></joint>')
+            joint_order[f"{side}_{jname}"] = True
+        # legs: contact points at the bottom of the hemispheres, in their link's frame
+        z_leg = -0.5 * t - r_leg
+        for x_m in p.corner_leg_x_m:
+            x = x_m * mm
+            anterior = x > x_mid
+            if anterior:  # on seg3 (frame at J3, x = 3 L)
+                layout.legs.append(Leg(f"{side}_corner_front", f"{side}_seg3", (x - 3 * L, 0, z_leg), True, True, side))
+            else:  # on seg1 (frame at J2, x = 2 L)
+                layout.legs.append(Leg(f"{side}_corner_rear", f"{side}_seg1", (x - 2 * L, 0, z_leg), True, False, side))
+        for k, x_m in enumerate(p.support_leg_x_m):
+            x = x_m * mm
+            clearance = p.support_clearance_m * mm
+            layout.legs.append(Leg(f"{side}_support{k}", "body", (x - x_mid, y, z_leg + clearance), False,
+                                   x > x_mid, side, clearance))
+    layout.joint_names = [f"{s}_{j}" for s in SIDES for j in JOINT_NAMES]
+    layout.anterior_joints = [f"{s}_{j}" for s in SIDES for j in ("J3", "J4")]
+    layout.urdf = '<?xml version="1.0"?>\n<robot name="hrobot">\n' + "\n".join(links + joints) + "\n</robot>\n"
+    layout.rest_height_mm = 0.5 * t + r_leg
+    return layout
