@@ -62,6 +62,8 @@ def compute_metrics(columns: list[str], data: np.ndarray, scenario, robot) -> di
     t = col["t_s"]
     t0 = scenario.section("output")["metrics_t_start_s"]
     period = scenario.cell_parameters("L").get("T_period", 1.5)
+    if t[-1] < t0 + period:  # a short run: use all of it rather than nothing
+        t0 = 0.0
     x, y = col["rod_x_m"], col["rod_y_m"]
     v = mean_speed(t, x, y, t0)
     st = strides(t, x, y, period, t0)
@@ -75,6 +77,7 @@ def compute_metrics(columns: list[str], data: np.ndarray, scenario, robot) -> di
     heading = col["heading_rad"]
     out = {
         "t_end_s": float(t[-1]),
+        "metrics_t_start_s": t0,
         "speed_um_s": v * 1e6,
         "distance_mm": float(np.hypot(x[-1] - x[0], y[-1] - y[0]) * 1e3),
         "forward_distance_mm": float((x[-1] - x[0]) * 1e3),

@@ -191,7 +191,7 @@ def validate(data: dict, where: str) -> tuple[dict, list[str]]:
             problems.append(f"{where}: {section}: must be a table")
             given = {}
         sec = {}
-        for key, value in given.items():
+        for key in given:
             if key not in schema:
                 problems.append(f"{where}: {section}.{key}: unknown key (known: {', '.join(sorted(schema))})")
         for key, (types, check, default) in schema.items():

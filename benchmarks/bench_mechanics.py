@@ -1,0 +1,50 @@
+"""Wall time per simulated second of the mechanics under a prescribed travelling-wave torque
+pattern of paper-like magnitude, split into PyBullet calls and our per-step work.
+Target (issue 3): at most 0.25 s of wall time per simulated second.
+
+Run: .venv/bin/python benchmarks/bench_mechanics.py [dt_s]
+"""
+
+from __future__ import annotations
+
+import cProfile
+import pstats
+import sys
+import time
+
+import numpy as np
+
+from biobot_cosim.mechanics import Mechanics
+
+
+def wave_torques(t: float) -> np.ndarray:
+    """0.36 uN.m peaks, 0.25 s apart, signs +,+,-,- (the VS pattern, roughly)."""
+    out = []
+    for i, sign in enumerate((1, 1, -1, -1)):
+        tl = np.mod(t - 0.25 * i, 1.5)
+        a = 0.5 * (1 - np.cos(np.pi * tl / 0.08)) if tl <= 0.08 else np.exp(-(tl - 0.08) / 0.2)
+        out.append(sign * 0.36e-6 * a)
+    return np.array(out * 2)
+
+
+def main(dt_s: float = 1e-3, sim_s: float = 3.0) -> None:
+    with Mechanics(dt_s=dt_s) as m:
+        m.advance(int(0.5 / dt_s))
+        n = int(round(sim_s / dt_s))
+        prof = cProfile.Profile()
+        t0 = time.perf_counter()
+        prof.enable()
+        for k in range(n):
+            m.set_joint_torques(wave_torques(k * dt_s))
+            m.step()
+        prof.disable()
+        wall = time.perf_counter() - t0
+    stats = pstats.Stats(prof)
+    pyb = sum(v[2] for k, v in stats.stats.items() if "pybullet" in str(k[2]) or "built-in method pybullet" in str(k))
+    print(f"dt = {dt_s:g} s: {wall / sim_s:.3f} s wall per simulated second "
+          f"({wall / n * 1e6:.0f} us per step, profiled); PyBullet calls {pyb / sim_s:.3f} s per simulated second, "
+          f"our per-step work (Newton on the implicit contact/friction/joint forces) the rest. Target <= 0.25.")
+
+
+if __name__ == "__main__":
+    main(float(sys.argv[1]) if len(sys.argv) > 1 else 1e-3)

@@ -1,0 +1,91 @@
+"""The H-robot in PyBullet: statics, creep under a push, symmetry, body-frame friction."""
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from biobot_cosim.friction import FrictionParameters, forward_friction
+from biobot_cosim.mechanics import Mechanics
+from biobot_cosim.robot_model import RobotParameters
+
+
+@pytest.fixture(scope="module")
+def settled():
+    m = Mechanics(dt_s=1e-3)
+    m.advance(1000)  # 1 s to settle
+    yield m
+    m.close()
+
+
+def test_total_mass():
+    assert RobotParameters().total_mass_kg == pytest.approx(10.8e-6, rel=0.01)
+
+
+def test_rest_drift_and_static_load(settled):
+    m = settled
+    s0 = m.state()
+    m.advance(5000)
+    s1 = m.state()
+    drift = np.linalg.norm(s1.rod_position_m[:2] - s0.rod_position_m[:2]) / 5.0
+    assert drift < 0.05e-6  # m/s
+    assert abs(np.degrees(s1.heading_rad - s0.heading_rad)) < 0.01
+    weight = m.robot.total_mass_kg * m.robot.gravity_m_s2
+    corner = np.array([leg.corner for leg in m.layout.legs])
+    # supports sit 20 um higher than the 13 um static penetration: the four corners carry the weight
+    assert s1.leg_normal_forces_N[corner] == pytest.approx(weight / 4, rel=0.05)
+    assert np.all(s1.leg_normal_forces_N[~corner] == 0)
+    depth = -s1.leg_positions_m[corner, 2]
+    assert depth == pytest.approx(s1.leg_normal_forces_N[corner] / m.robot.contact_stiffness_N_m, rel=0.10)
+
+
+def _creep_speed(force_N):
+    with Mechanics(dt_s=1e-3) as m:
+        m.advance(500)
+        m.set_external_force([force_N, 0.0, 0.0])
+        m.advance(1000)
+        x0 = m.rod_position_m[0]
+        m.advance(500)
+        v = (m.rod_position_m[0] - x0) / 0.5
+        fn = m.state().leg_normal_forces_N
+    p = FrictionParameters()
+    law = dict(mu_s_fwd=p.mu_s_fwd, mu_k_fwd=p.mu_k_fwd, mu_s_bwd=p.mu_s_bwd, mu_k_bwd=p.mu_k_bwd, v_s=p.v_s_m_s,
+               v_reg=p.v_reg_m_s, sigma=p.sigma_visc_N_s_m)
+    predicted = brentq(lambda u: np.sum(forward_friction(u, fn, **law)) + force_N, -1e-2, 1e-2, xtol=1e-12)
+    return v, predicted
+
+
+def test_creep_under_a_constant_push_matches_the_friction_law():
+    # steady sliding: the push balances the summed friction of the loaded legs at that speed
+    v_fwd, pred_fwd = _creep_speed(30e-6)
+    v_bwd, pred_bwd = _creep_speed(-30e-6)
+    assert v_fwd == pytest.approx(pred_fwd, rel=0.05)
+    assert v_bwd == pytest.approx(pred_bwd, rel=0.05)
+    assert v_fwd > 0 > v_bwd
+    assert abs(v_bwd) < abs(v_fwd) / 2  # the ratchet (measured: 2.6x at 30 uN)
+
+
+def test_symmetric_torques_go_straight():
+    with Mechanics(dt_s=1e-3) as m:
+        m.advance(200)
+        y0, h0 = m.rod_position_m[1], m.heading
+        for k in range(6000):
+            a = max(0.0, np.sin(2 * np.pi * (k * 1e-3) / 1.5))
+            tau = 0.3e-6 * a * np.array([1, 1, -1, -1])
+            m.set_joint_torques(np.concatenate([tau, tau]))
+            m.step()
+        assert abs(m.rod_position_m[1] - y0) < 1e-6
+        assert abs(np.degrees(m.heading - h0)) < 0.05
+
+
+def test_friction_axes_turn_with_the_robot(settled):
+    m = settled
+    yaw = m.joint_index["base_yaw"]
+    q = m.q.copy()
+    m.q[yaw] = np.radians(30)
+    m._sync()
+    m._kinematics()
+    assert m.e_f == pytest.approx([np.cos(np.radians(30)), np.sin(np.radians(30)), 0], abs=1e-12)
+    assert m.e_l == pytest.approx([-np.sin(np.radians(30)), np.cos(np.radians(30)), 0], abs=1e-12)
+    m.q = q
+    m._sync()
+    m._kinematics()

@@ -1,0 +1,70 @@
+"""Short co-simulation runs: the robot crawls, results are written, stops keep data."""
+
+import json
+
+import numpy as np
+import pytest
+
+from biobot_cosim import scenario
+from biobot_cosim.main_paths import PAPER_SCENARIOS
+from biobot_cosim.orchestrator import CoSimulation
+
+
+@pytest.fixture(scope="module")
+def short_vs(land_fmus, tmp_path_factory):
+    out = tmp_path_factory.mktemp("vs")
+    sc = scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=4.5"])
+    with CoSimulation(sc, out / "VS") as cs:
+        result = cs.run()
+    return result, out / "VS"
+
+
+def test_robot_crawls_forward(short_vs):
+    result, _ = short_vs
+    assert result.complete
+    col = {c: result.data[:, i] for i, c in enumerate(result.columns)}
+    # three beats: the ratchet must give net forward motion of at least a few um per cycle
+    assert col["rod_x_m"][-1] - col["rod_x_m"][0] > 5e-6
+    assert abs(col["rod_y_m"][-1]) < 1e-7  # symmetric arms: no lateral drift
+
+
+def test_torques_follow_the_travelling_wave(short_vs):
+    result, _ = short_vs
+    col = {c: result.data[:, i] for i, c in enumerate(result.columns)}
+    t = col["t_s"]
+    peaks = [t[np.argmax(np.abs(col[f"L_{j}_tau_Nm"]) * (t >= 3.0))] for j in ("J1", "J2", "J3", "J4")]
+    # phase offsets x_i / v_C = 0.25 s apart; the torque peaks follow them within 20 ms
+    assert np.diff(peaks) == pytest.approx([0.25, 0.25, 0.25], abs=0.02)
+
+
+def test_results_are_written_with_metadata(short_vs):
+    _, out = short_vs
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["complete"] is True
+    assert len(meta["fmu_guids"]) == 1
+    assert (out / "timeseries.csv").read_text().startswith("t_s,rod_x_m")
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["t_end_s"] == pytest.approx(4.5)
+
+
+def test_existing_results_are_not_overwritten(short_vs):
+    from biobot_cosim.errors import ScenarioError
+
+    _, out = short_vs
+    sc = scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.1"])
+    with CoSimulation(sc, out) as cs, pytest.raises(ScenarioError, match="--overwrite"):
+        cs.run()
+
+
+def test_a_stop_request_keeps_what_was_computed(land_fmus, tmp_path):
+    sc = scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=2"])
+    with CoSimulation(sc, tmp_path / "stop") as cs:
+        def progress(k, n):
+            if k >= 500:
+                cs._stop_requested = True  # what the SIGINT/SIGTERM handler does
+        cs.progress = progress
+        result = cs.run()
+    assert not result.complete and "stopped" in result.message
+    meta = json.loads((tmp_path / "stop" / "metadata.json").read_text())
+    assert meta["complete"] is False
+    assert 0.4 < meta["t_end_s"] < 1.0
