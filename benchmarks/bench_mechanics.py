@@ -27,23 +27,30 @@ def wave_torques(t: float) -> np.ndarray:
     return np.array(out * 2)
 
 
+def _drive(m: Mechanics, n: int, dt_s: float, k0: int) -> None:
+    for k in range(k0, k0 + n):
+        m.set_joint_torques(wave_torques(k * dt_s))
+        m.step()
+
+
 def main(dt_s: float = 1e-3, sim_s: float = 3.0) -> None:
     with Mechanics(dt_s=dt_s) as m:
         m.advance(int(0.5 / dt_s))
         n = int(round(sim_s / dt_s))
-        prof = cProfile.Profile()
         t0 = time.perf_counter()
-        prof.enable()
-        for k in range(n):
-            m.set_joint_torques(wave_torques(k * dt_s))
-            m.step()
-        prof.disable()
+        _drive(m, n, dt_s, 0)
         wall = time.perf_counter() - t0
+        # the split comes from a second, profiled pass (profiling slows everything about 2x)
+        prof = cProfile.Profile()
+        prof.enable()
+        _drive(m, n, dt_s, n)
+        prof.disable()
     stats = pstats.Stats(prof)
-    pyb = sum(v[2] for k, v in stats.stats.items() if "pybullet" in str(k[2]) or "built-in method pybullet" in str(k))
-    print(f"dt = {dt_s:g} s: {wall / sim_s:.3f} s wall per simulated second "
-          f"({wall / n * 1e6:.0f} us per step, profiled); PyBullet calls {pyb / sim_s:.3f} s per simulated second, "
-          f"our per-step work (Newton on the implicit contact/friction/joint forces) the rest. Target <= 0.25.")
+    total = sum(v[2] for v in stats.stats.values())
+    pyb = sum(v[2] for k, v in stats.stats.items() if "pybullet" in str(k))
+    print(f"dt = {dt_s:g} s: {wall / sim_s:.3f} s wall per simulated second ({wall / n * 1e6:.0f} us per step); "
+          f"PyBullet calls {100 * pyb / total:.0f} % of the time, our per-step work (Newton on the implicit "
+          f"contact/friction/joint forces) the rest. Target <= 0.25 s.")
 
 
 if __name__ == "__main__":
