@@ -124,3 +124,14 @@ def test_setting_an_output_is_refused(land_fmus):
         cell.initialize(0.0)
         with pytest.raises(FmuError, match="tau"):
             cell.set({"tau": 1.0})
+
+
+def test_reference_result_is_reproduced(land_fmus):
+    # fmus/LandCardiomyocyte/LandCardiomyocyte_ref.csv: a change of the model shows up here
+    import pandas as pd
+
+    from biobot_cosim.fmu_build import FMU_SOURCES
+
+    ref = pd.read_csv(FMU_SOURCES / "LandCardiomyocyte" / "LandCardiomyocyte_ref.csv")
+    df = simulate_joint(land_fmus[3], 3.0, 1e-3).iloc[::10].reset_index(drop=True)
+    assert np.max(np.abs(df.T_active_kPa - ref.T_active_kPa)) < 1e-8 * ref.T_active_kPa.max()
