@@ -30,7 +30,7 @@ from .friction import (
     FrictionParameters,
     forward_friction_with_slope,
     lateral_friction_with_slope,
-    normal_force,
+    normal_force_with_slope,
 )
 from .robot_model import FORCE_N, LENGTH_M, TORQUE_NM, VIRTUAL_JOINTS, RobotParameters, build_layout
 
@@ -89,7 +89,7 @@ class Mechanics:
 
         c = self._client
         c.resetSimulation()
-        c.setGravity(0, 0, 0)  # gravity enters through the bias forces below, in scaled units
+        c.setGravity(0, 0, -self.robot.gravity_m_s2 / LENGTH_M)  # scaled units; acts through the bias forces
         with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as fh:
             fh.write(self.layout.urdf)
             self._urdf_path = fh.name
@@ -103,6 +103,7 @@ class Mechanics:
         # generalised coordinates in PyBullet's joint order; our views index into them by name
         self._dof = np.array([self.joint_index[n] for n in order])
         self._actuated = np.array([self.joint_index[n] for n in self.layout.joint_names])
+        self._base_xyz = np.array([self.joint_index[n] for n in VIRTUAL_JOINTS[:3]])
         for j in range(-1, self.n_dof):
             c.changeDynamics(self.body, j, linearDamping=0, angularDamping=0, jointDamping=0)
         c.setJointMotorControlArray(self.body, list(range(self.n_dof)), pybullet.VELOCITY_CONTROL,
@@ -111,10 +112,10 @@ class Mechanics:
         self._leg_links = sorted({self.link_index[leg.link] for leg in legs})
         self._leg_link_row = np.array([self._leg_links.index(self.link_index[leg.link]) for leg in legs])
         self._leg_local = np.array([leg.local_point_mm for leg in legs])
-        self._gravity = np.array([0.0, 0.0, -self.robot.gravity_m_s2 / LENGTH_M])
         r = self.robot
         self._k_c = r.contact_stiffness_N_m * LENGTH_M / FORCE_N
         self._b_c = r.contact_damping_N_s_m * LENGTH_M / FORCE_N
+        self._w_c = r.contact_transition_width_m / LENGTH_M
         self._k_j = r.k_joint_N_m_rad / TORQUE_NM
         self._c_j = r.joint_damping_N_m_s_rad / TORQUE_NM
         self._k_stop = r.stop_stiffness_factor * self._k_j
@@ -190,11 +191,9 @@ class Mechanics:
 
     def _bias(self) -> np.ndarray:
         """Coriolis/centrifugal + gravity generalised forces at (q, qd)."""
-        c = self._client
         zeros = [0.0] * self.n_dof
-        c.setGravity(*self._gravity)
-        tau = np.array(c.calculateInverseDynamics(self.body, list(self.q), list(self.qd), zeros))
-        return tau
+        return np.array(pybullet.calculateInverseDynamics(self.body, list(self.q), list(self.qd), zeros,
+                                                          physicsClientId=self._client._client))
 
     # -- stepping -------------------------------------------------------------------------
     def set_joint_torques(self, torques_Nm) -> None:
@@ -219,17 +218,25 @@ class Mechanics:
     def _residual(self, u: np.ndarray, qd_star: np.ndarray):
         """Residual of the implicit step at u, the leg normal forces, and the Newton matrix."""
         dt = self.dt_s
+        n_leg = len(self.depth)
         vf, vl, vz = np.split(self.J_all @ u, 3)
-        d_dot = -vz
-        fn = normal_force(self.depth + dt * d_dot, d_dot, self._k_c, self._b_c)
-        ff, dff = forward_friction_with_slope(vf, fn, **self._fric)
-        fl, dfl = lateral_friction_with_slope(vl, fn, **self._lat)
+        # penetration rate d_dot = -v_z; the depth at the end of the step is depth + dt d_dot
+        fn, dfn_dddot = normal_force_with_slope(self.depth - dt * vz, -vz, self._k_c, self._b_c, self._w_c, dt)
+        ff, dff, dff_dfn = forward_friction_with_slope(vf, fn, **self._fric)
+        fl, dfl, dfl_dfn = lateral_friction_with_slope(vl, fn, **self._lat)
         g = self.J_all.T @ np.concatenate([ff, fl, fn])
         tau_j, dtau_j = self._joint_forces(u[self._actuated])
         g[self._actuated] += tau_j
-        # d(F_n)/d(v_z); the friction's dependence on F_n is left out (quasi-Newton)
-        dfn = np.where(fn > 0, -(self._k_c * dt + self._b_c), 0.0)
-        dg = (self.J_all.T * np.concatenate([dff, dfl, dfn])) @ self.J_all
+        # dF/dv of the 3 x n_leg contact forces, including the friction's dependence on F_n(v_z)
+        dfn = -dfn_dddot
+        dF = np.zeros((3 * n_leg, 3 * n_leg))
+        idx = np.arange(n_leg)
+        dF[idx, idx] = dff
+        dF[n_leg + idx, n_leg + idx] = dfl
+        dF[2 * n_leg + idx, 2 * n_leg + idx] = dfn
+        dF[idx, 2 * n_leg + idx] = dff_dfn * dfn
+        dF[n_leg + idx, 2 * n_leg + idx] = dfl_dfn * dfn
+        dg = self.J_all.T @ dF @ self.J_all
         dg[self._actuated, self._actuated] += dtau_j
         return self.M @ (u - qd_star) - dt * g, fn, self.M - dt * dg
 
@@ -240,10 +247,11 @@ class Mechanics:
             self._bias_cache = self._bias()
         tau = -self._bias_cache
         tau[self._actuated] += self.tau_act
-        base = [self.joint_index[n] for n in VIRTUAL_JOINTS[:3]]
-        tau[base] += self.f_ext  # force at the body origin = along the three prismatic axes
+        tau[self._base_xyz] += self.f_ext  # force at the body origin = along the three prismatic axes
         qd_star = self.qd + dt * np.linalg.solve(self.M, tau)
-        u = qd_star.copy()
+        # start from the last velocity, not qd*: qd* carries the full gravity kick (about 10 mm/s per
+        # ms) that the contacts cancel, and from there Newton crawls through the saturated tanh
+        u = self.qd.copy()
         res, fn, jac = self._residual(u, qd_star)
         for _ in range(self.max_newton):
             du = np.linalg.solve(jac, -res)
@@ -259,6 +267,12 @@ class Mechanics:
             u, res, fn, jac = trial, res_t, fn_t, jac_t
             if alpha * np.max(np.abs(self.J_all @ du)) < self.newton_tol:
                 break
+        else:  # an unconverged step is a wrong step: say so rather than carry on
+            raise SimulationError(f"implicit step did not converge in {self.max_newton} Newton iterations",
+                                  t_s=self.t_s, participant="mechanics",
+                                  last_values={"residual": float(np.linalg.norm(res)),
+                                               "last_leg_velocity_change_m_s":
+                                                   float(alpha * np.max(np.abs(self.J_all @ du)) * LENGTH_M)})
         self.leg_fn = fn
         u_act = u[self._actuated]
         power = float(np.dot(self.tau_act, u_act)) * TORQUE_NM
@@ -297,7 +311,7 @@ class Mechanics:
 
     @property
     def rod_position_m(self) -> np.ndarray:
-        return self.q[[self.joint_index[n] for n in VIRTUAL_JOINTS[:3]]] * LENGTH_M
+        return self.q[self._base_xyz] * LENGTH_M
 
     @property
     def leg_velocities_m_s(self) -> np.ndarray:

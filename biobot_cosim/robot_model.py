@@ -48,6 +48,7 @@ class RobotParameters:
     stop_stiffness_factor: float = 10.0  # stop stiffness as a multiple of the joint stiffness
     contact_stiffness_N_m: float = 2.0
     contact_damping_N_s_m: float = 0.5
+    contact_transition_width_m: float = 1e-6  # s(d, w): the penalty force ramps in over w
     gravity_m_s2: float = 9.81
 
     @property
