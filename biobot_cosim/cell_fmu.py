@@ -26,7 +26,8 @@ from .errors import FmuError
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
 
 
-def _platform_dir(fmi_version: str) -> list[str]:
+def _platform_dirs() -> list[str]:
+    """Binary folders of this platform: FMI 2.0 names (linux64) and FMI 3.0 tuples (x86_64-linux)."""
     import fmpy
 
     return [f"binaries/{fmpy.platform}/", f"binaries/{fmpy.platform_tuple}/"]
@@ -49,8 +50,8 @@ def load_model_description(path: str | Path):
     with zipfile.ZipFile(path) as z:
         names = z.namelist()
     ident = md.coSimulation.modelIdentifier
-    if not any(n.startswith(d) and Path(n).stem == ident for d in _platform_dir(md.fmiVersion) for n in names):
-        raise FmuError(f"{path}: no binary for this platform ({', '.join(_platform_dir(md.fmiVersion))}{ident}.*)")
+    if not any(n.startswith(d) and Path(n).stem == ident for d in _platform_dirs() for n in names):
+        raise FmuError(f"{path}: no binary for this platform ({', '.join(_platform_dirs())}{ident}.*)")
     return md
 
 
@@ -145,6 +146,10 @@ class CellFmu:
         self._buf_out = np.zeros(n_out)
         self._p_in = self._buf_in.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         self._p_out = self._buf_out.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        # fmi3DoStep's four output arguments, allocated once (the flags are not used: no event mode)
+        self._flag, self._last_time = ctypes.c_bool(), ctypes.c_double()
+        self._step3_out = (ctypes.byref(self._flag), ctypes.byref(self._flag), ctypes.byref(self._flag),
+                           ctypes.byref(self._last_time))
 
     # -- generic access ---------------------------------------------------------------
     def _accessors(self, var):
@@ -235,10 +240,7 @@ class CellFmu:
         return self._buf_out
 
     def _step3(self, t_s: float, dt_s: float) -> int:
-        b = ctypes.c_bool()
-        last = ctypes.c_double()
-        return self._c_step(self._component, t_s, dt_s, True, ctypes.byref(b), ctypes.byref(b),
-                            ctypes.byref(b), ctypes.byref(last))
+        return self._c_step(self._component, t_s, dt_s, True, *self._step3_out)
 
     def _raise_if_bad(self, function: str, status: int) -> None:
         if status == 1:  # warning: keep going, the message is kept in self.messages

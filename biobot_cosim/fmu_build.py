@@ -295,14 +295,12 @@ def _cmake() -> str:
     return exe
 
 
-def build(models: tuple[str, ...] = MODELS, build_dir: Path = BUILD_DIR, extra_sources: Path | None = None,
-          quiet: bool = True) -> dict[tuple[str, int], Path]:
+def build(models: tuple[str, ...] = MODELS, build_dir: Path = BUILD_DIR) -> dict[tuple[str, int], Path]:
     """Generate, compile and zip the FMUs of ``models`` for FMI 2.0 and 3.0.
 
     Args:
-        models: model folders under ``fmus/`` (or under ``extra_sources``).
+        models: model folders under ``fmus/``.
         build_dir: output folder (git-ignored); FMUs land in ``build_dir/fmi{2,3}/``.
-        extra_sources: not used yet for out-of-tree models; reserved.
 
     Returns:
         ``{(model, fmi_version): path_to_fmu}``.

@@ -101,7 +101,7 @@ def run_libcosim(fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3,
         if not execution.step():
             raise BiobotError(f"libcosim: step {k} (t = {t:.6g} s) failed")
         out[k + 1] = observer.last_real_values(index, outs)
-    out[0] = out[1] * np.nan  # libcosim reports values after steps only
+    out[0] = np.nan  # libcosim reports values after steps only
     return pd.DataFrame({"t_s": np.arange(n + 1) * dt_comm_s, "T_active_kPa": out[:, 0], "tau_Nm": out[:, 1]})
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .robot_model import JOINT_NAMES, SIDES
+from .robot_model import JOINT_NAMES, SIDES, build_layout
 
 
 def steady(t: np.ndarray, t_start_s: float) -> np.ndarray:
@@ -68,7 +68,8 @@ def compute_metrics(columns: list[str], data: np.ndarray, scenario, robot) -> di
     v = mean_speed(t, x, y, t0)
     st = strides(t, x, y, period, t0)
     m = steady(t, t0)
-    corner = [i for i, leg in enumerate(_legs(robot)) if leg.corner]
+    legs = build_layout(robot).legs
+    corner = [i for i, leg in enumerate(legs) if leg.corner]
     fn_corner = np.array([col[f"leg{i}_Fn_N"][m].mean() for i in corner])
     dt = np.diff(t)
     pw = col["positive_work_J"]
@@ -84,7 +85,7 @@ def compute_metrics(columns: list[str], data: np.ndarray, scenario, robot) -> di
         "stride_um": float(np.mean(st) * 1e6) if len(st) else float("nan"),
         "stride_cov_percent": cov_percent(st),
         "mean_corner_Fn_uN": float(fn_corner.mean() * 1e6),
-        "corner_Fn_uN": {_legs(robot)[i].name: float(f * 1e6) for i, f in zip(corner, fn_corner, strict=True)},
+        "corner_Fn_uN": {legs[i].name: float(f * 1e6) for i, f in zip(corner, fn_corner, strict=True)},
         "power_uW": power * 1e6,
         "cost_of_transport": float(power / (weight * v)) if v > 0 else float("nan"),
         "final_heading_deg": float(np.degrees(-heading[-1])),  # positive: turned right (towards low O2)
@@ -106,8 +107,3 @@ def compute_metrics(columns: list[str], data: np.ndarray, scenario, robot) -> di
                                   "peak_strain_percent": float(np.max(np.abs(lam - 1)) * 100)}
     return out
 
-
-def _legs(robot):
-    from .robot_model import build_layout
-
-    return build_layout(robot).legs

@@ -79,22 +79,25 @@ class CoSimulation:
                               dt_s=sim["dt_physics_s"], kinematics_every=sim["kinematics_every"])
         self.cells: list[CellFmu] = []
         cell = scenario.section("cell")
-        self.seg_len = robot.segment_length_m
-        self.moment_arm = 5e-4
+        stretch_per_rad = []  # d / L_seg per joint: the film's strain per radian of joint angle
         try:
             for side in SIDES:
                 params = scenario.cell_parameters(side)
-                self.moment_arm = params.get("moment_arm", self.moment_arm)
                 for i, jname in enumerate(JOINT_NAMES):
                     inst = CellFmu(scenario.fmu_path, f"{side}_{jname}", inputs=["lambda", "dlambda_dt", "gain"],
                                    outputs=["tau", "alpha"])
                     self.cells.append(inst)
                     inst.initialize(0.0, {**params, "phase_offset": cell["joint_x_m"][i] / cell["wave_speed_m_s"],
                                           "tau_sign": float(cell["tau_sign"][i])})
+                    # the film's moment arm: the FMU's own, else half the arm thickness (the paper's d)
+                    arm = (inst.get(["moment_arm"])["moment_arm"] if "moment_arm" in inst.variables
+                           else 0.5 * robot.arm_thickness_m)
+                    stretch_per_rad.append(arm / robot.segment_length_m)
         except BaseException:
             self.close()
             raise
         self.tau_sign = np.array([float(cell["tau_sign"][i]) for _ in SIDES for i in range(4)])
+        self.stretch_per_rad = np.array(stretch_per_rad)
         self.anterior_legs = [next(k for k, leg in enumerate(self.mech.layout.legs)
                                    if leg.side == s and leg.corner and leg.anterior) for s in SIDES]
 
@@ -114,7 +117,7 @@ class CoSimulation:
 
     def _stretch(self) -> tuple[np.ndarray, np.ndarray]:
         """Film stretch and rate per joint: lambda = 1 - tau_sign * theta * d / L_seg."""
-        f = self.moment_arm / self.seg_len
+        f = self.stretch_per_rad
         return 1 - self.tau_sign * self.mech.joint_angles_rad * f, -self.tau_sign * self.mech.joint_rates_rad_s * f
 
     def _gains(self, t: float) -> tuple[float, float]:

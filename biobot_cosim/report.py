@@ -69,21 +69,24 @@ def write_report(folders: list[Path], out: Path) -> list[Path]:
     (out / "comparison.md").write_text("\n".join(lines) + "\n")
     written = [out / "comparison.md", out / "comparison.csv", out / "joints.csv"]
 
+    series = {name: pd.read_csv(f / "timeseries.csv") for name, (f, _, _) in runs.items()}
+
+    def save(fig, name: str) -> None:
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=120)
+        plt.close(fig)
+        written.append(out / name)
+
     fig, ax = plt.subplots(figsize=(7, 4))
-    for name, (f, _, _) in runs.items():
-        ts = pd.read_csv(f / "timeseries.csv")
+    for name, ts in series.items():
         ax.plot(ts.t_s, (ts.rod_x_m - ts.rod_x_m[0]) * 1e3, label=name)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("rod-midpoint forward displacement [mm]")
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "displacement.png", dpi=120)
-    plt.close(fig)
-    written.append(out / "displacement.png")
+    save(fig, "displacement.png")
 
     fig, ax = plt.subplots(figsize=(5, 4))
-    for name, (f, _, _) in runs.items():
-        ts = pd.read_csv(f / "timeseries.csv")
+    for name, ts in series.items():
         w = (ts.t_s >= 30) & (ts.t_s <= 31.5)
         if w.any():
             ax.plot(ts.L_J1_angle_rad[w], ts.L_J1_tau_Nm[w] * 1e6, label=name)
@@ -91,14 +94,10 @@ def write_report(folders: list[Path], out: Path) -> list[Path]:
     ax.set_ylabel("J1 torque [uN.m]")
     ax.set_title("work loop, t = 30-31.5 s")
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "workloop_J1.png", dpi=120)
-    plt.close(fig)
-    written.append(out / "workloop_J1.png")
+    save(fig, "workloop_J1.png")
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for name, (f, _, _) in runs.items():
-        ts = pd.read_csv(f / "timeseries.csv")
+    for name, ts in series.items():
         axes[0].plot(ts.t_s, np.degrees(-ts.heading_rad), label=name)
         fwd = (ts.rod_x_m - ts.rod_x_m[0]).to_numpy()
         lat = -(ts.rod_y_m - ts.rod_y_m[0]).to_numpy()
@@ -108,8 +107,5 @@ def write_report(folders: list[Path], out: Path) -> list[Path]:
     axes[1].set_xlabel("forward distance [mm]")
     axes[1].set_ylabel("lateral deviation / forward distance")
     axes[0].legend()
-    fig.tight_layout()
-    fig.savefig(out / "heading_trajectory.png", dpi=120)
-    plt.close(fig)
-    written.append(out / "heading_trajectory.png")
+    save(fig, "heading_trajectory.png")
     return written
