@@ -66,13 +66,24 @@ class Mechanics:
 
     def __init__(self, robot: RobotParameters | None = None, friction: FrictionParameters | None = None,
                  dt_s: float = 5e-4, gui: bool = False, newton_tol_m_s: float = 1e-9, max_newton: int = 30,
-                 kinematics_every: int = 5):
+                 kinematics_every: int = 5, max_halvings: int = 4, friction_scheme: str = "implicit",
+                 integrator: str = "bdf2"):
         self.robot = robot or RobotParameters()
         self.friction = friction or FrictionParameters()
         self.dt_s = float(dt_s)
         self.newton_tol = newton_tol_m_s / LENGTH_M
         self.max_newton = max_newton
         self.kinematics_every = int(kinematics_every)
+        self.max_halvings = int(max_halvings)
+        if friction_scheme not in ("implicit", "explicit"):
+            raise ValueError(f"friction_scheme must be 'implicit' or 'explicit', not {friction_scheme!r}")
+        # explicit: friction as a force from the velocities at the start of the step (the fine-step
+        # reference of docs/mechanics.md; stable only below about 1e-5 s)
+        self.explicit_friction = friction_scheme == "explicit"
+        if integrator not in ("bdf2", "euler"):
+            raise ValueError(f"integrator must be 'bdf2' or 'euler', not {integrator!r}")
+        self.bdf2 = integrator == "bdf2"
+        self.halvings = 0  # how often a step had to be split (reported in the run metadata)
         self.layout = build_layout(self.robot)
         self._client = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
         self._urdf_path = None
@@ -142,6 +153,7 @@ class Mechanics:
         self.tau_act = np.zeros(len(self._actuated))
         self.f_ext = np.zeros(3)
         self._bias_cache = None
+        self._prev = None
         self._sync()
         self._kinematics()
         self.leg_fn = np.zeros(len(self.layout.legs))
@@ -204,10 +216,9 @@ class Mechanics:
         """A constant world-frame force [N] on the rod midpoint (for tests and studies)."""
         self.f_ext = np.asarray(force_N, dtype=float) / FORCE_N
 
-    def _joint_forces(self, u_act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Spring, damper and stop torques at the end of the step, and their d/du."""
-        dt = self.dt_s
-        theta = self.q[self._actuated] + dt * u_act
+    def _joint_forces(self, u_act: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Spring, damper and stop torques at the end of a step of dt, and their d/du."""
+        theta = self._q_base[self._actuated] + dt * u_act
         tau = -self._k_j * theta - self._c_j * u_act
         dtau = np.full_like(u_act, -self._k_j * dt - self._c_j)
         engaged = self._anterior & (theta < -self.robot.stop_angle_rad)
@@ -215,17 +226,20 @@ class Mechanics:
         dtau = dtau - np.where(engaged, self._k_stop * dt, 0.0)
         return tau, dtau
 
-    def _residual(self, u: np.ndarray, qd_star: np.ndarray):
-        """Residual of the implicit step at u, the leg normal forces, and the Newton matrix."""
-        dt = self.dt_s
+    def _residual(self, u: np.ndarray, qd_star: np.ndarray, dt: float):
+        """Residual of the implicit step of dt at u, the leg normal forces, and the Newton matrix."""
         n_leg = len(self.depth)
         vf, vl, vz = np.split(self.J_all @ u, 3)
         # penetration rate d_dot = -v_z; the depth at the end of the step is depth + dt d_dot
-        fn, dfn_dddot = normal_force_with_slope(self.depth - dt * vz, -vz, self._k_c, self._b_c, self._w_c, dt)
-        ff, dff, dff_dfn = forward_friction_with_slope(vf, fn, **self._fric)
-        fl, dfl, dfl_dfn = lateral_friction_with_slope(vl, fn, **self._lat)
+        fn, dfn_dddot = normal_force_with_slope(self._depth_base - dt * vz, -vz, self._k_c, self._b_c, self._w_c,
+                                                dt)
+        if self.explicit_friction:
+            ff = fl = dff = dfl = dff_dfn = dfl_dfn = np.zeros(n_leg)
+        else:
+            ff, dff, dff_dfn = forward_friction_with_slope(vf, fn, **self._fric)
+            fl, dfl, dfl_dfn = lateral_friction_with_slope(vl, fn, **self._lat)
         g = self.J_all.T @ np.concatenate([ff, fl, fn])
-        tau_j, dtau_j = self._joint_forces(u[self._actuated])
+        tau_j, dtau_j = self._joint_forces(u[self._actuated], dt)
         g[self._actuated] += tau_j
         # dF/dv of the 3 x n_leg contact forces, including the friction's dependence on F_n(v_z)
         dfn = -dfn_dddot
@@ -245,56 +259,107 @@ class Mechanics:
         dt = self.dt_s
         if self.step_count % self.kinematics_every == 0 or self._bias_cache is None:
             self._bias_cache = self._bias()
+        self._advance_implicit(dt, depth=0)
+        self.step_count += 1
+        if self.step_count % self.kinematics_every == 0:
+            self._sync()
+            self._kinematics()
+        if not np.all(np.isfinite(self.q)) or np.max(self.depth) > 20 * self.layout.rest_height_mm:
+            raise SimulationError("mechanics diverged", t_s=self.t_s, participant="mechanics",
+                                  last_values={"max_leg_depth_m": float(np.max(self.depth) * LENGTH_M)})
+
+    def _advance_implicit(self, dt: float, depth: int) -> None:
+        """One implicit step of dt; where Newton stalls, two steps of dt/2 instead (up to 1/16).
+
+        BDF2 when the previous step had the same length (second order, L-stable), else backward Euler.
+        In both, the end-of-step state is  x' = x_base + h * u  with u solved implicitly:
+        BE: x_base = x, h = dt; BDF2: x_base = (4 x - x_prev) / 3, h = 2 dt / 3 (x = q, qd, depths).
+        """
+        prev = self._prev if (self.bdf2 and self._prev is not None and self._prev[0] == dt) else None
+        if prev is None:
+            self._q_base, qd_base, self._depth_base, h = self.q, self.qd, self.depth, dt
+        else:
+            _, q_p, qd_p, depth_p = prev
+            self._q_base = (4 * self.q - q_p) / 3
+            qd_base = (4 * self.qd - qd_p) / 3
+            self._depth_base = (4 * self.depth - depth_p) / 3
+            h = 2 * dt / 3
         tau = -self._bias_cache
         tau[self._actuated] += self.tau_act
         tau[self._base_xyz] += self.f_ext  # force at the body origin = along the three prismatic axes
-        qd_star = self.qd + dt * np.linalg.solve(self.M, tau)
+        if self.explicit_friction:
+            vf, vl = self.J_f @ self.qd, self.J_l @ self.qd
+            tau += self.J_f.T @ forward_friction_with_slope(vf, self.leg_fn, **self._fric)[0]
+            tau += self.J_l.T @ lateral_friction_with_slope(vl, self.leg_fn, **self._lat)[0]
+        qd_star = qd_base + h * np.linalg.solve(self.M, tau)
+        u, fn, info = self._solve_implicit(qd_star, h)
+        if u is None:
+            if depth >= self.max_halvings:  # an unconverged step is a wrong step: say so
+                raise SimulationError(f"implicit step did not converge (dt = {dt:.3g} s after {depth} halvings)",
+                                      t_s=self.t_s, participant="mechanics", last_values=info)
+            self.halvings += 1
+            self._prev = None
+            self._advance_implicit(0.5 * dt, depth + 1)
+            self._advance_implicit(0.5 * dt, depth + 1)
+            self._prev = None  # the step history is no longer uniform
+            return
+        self.leg_fn = fn
+        power = float(np.dot(self.tau_act, u[self._actuated])) * TORQUE_NM
+        self.work += power * dt
+        self.positive_work += max(power, 0.0) * dt
+        self._prev = (dt, self.q, self.qd, self.depth)
+        self.qd = u
+        self.q = self._q_base + h * u
+        # M and J are refreshed every few steps; the contact depths must follow every step
+        self.depth = self._depth_base - h * (self.J_z @ u)
+
+    def _solve_implicit(self, qd_star: np.ndarray, dt: float):
+        """Newton with backtracking on M (u - qd*) = dt g(u): (u, F_n, info), or (None, None, info)."""
         # start from the last velocity, not qd*: qd* carries the full gravity kick (about 10 mm/s per
         # ms) that the contacts cancel, and from there Newton crawls through the saturated tanh
         u = self.qd.copy()
-        res, fn, jac = self._residual(u, qd_star)
+        res, fn, jac = self._residual(u, qd_star, dt)
+        # a residual this small is a velocity error below newton_tol on the heaviest coordinate
+        res_tol = self.newton_tol * float(np.max(np.diag(self.M)))
         for _ in range(self.max_newton):
+            if np.linalg.norm(res) <= res_tol:
+                return u, fn, {}
             du = np.linalg.solve(jac, -res)
             # backtracking keeps Newton monotone through the Stribeck dip and the contact kink
             norm0 = np.linalg.norm(res)
             alpha = 1.0
             while True:
                 trial = u + alpha * du
-                res_t, fn_t, jac_t = self._residual(trial, qd_star)
-                if alpha < 1e-3 or np.linalg.norm(res_t) <= (1 - 1e-4 * alpha) * norm0:
+                res_t, fn_t, jac_t = self._residual(trial, qd_star, dt)
+                if np.linalg.norm(res_t) <= (1 - 1e-4 * alpha) * norm0:
                     break
+                if alpha < 1e-3:  # no descent along the Newton direction: let the caller halve dt
+                    return None, None, {"residual": float(norm0)}
                 alpha *= 0.5
             u, res, fn, jac = trial, res_t, fn_t, jac_t
             if alpha * np.max(np.abs(self.J_all @ du)) < self.newton_tol:
-                break
-        else:  # an unconverged step is a wrong step: say so rather than carry on
-            raise SimulationError(f"implicit step did not converge in {self.max_newton} Newton iterations",
-                                  t_s=self.t_s, participant="mechanics",
-                                  last_values={"residual": float(np.linalg.norm(res)),
-                                               "last_leg_velocity_change_m_s":
-                                                   float(alpha * np.max(np.abs(self.J_all @ du)) * LENGTH_M)})
-        self.leg_fn = fn
-        u_act = u[self._actuated]
-        power = float(np.dot(self.tau_act, u_act)) * TORQUE_NM
-        self.work += power * dt
-        self.positive_work += max(power, 0.0) * dt
-        self.qd = u
-        self.q = self.q + dt * u
-        self.step_count += 1
-        if self.step_count % self.kinematics_every == 0:
-            self._sync()
-            self._kinematics()
-        else:  # M and J change little over a few steps; the contact depths must follow every step
-            v = np.split(self.J_all @ u, 3)
-            self.depth = self.depth - dt * v[2]
-        if not np.all(np.isfinite(self.q)) or np.max(self.depth) > 20 * self.layout.rest_height_mm:
-            raise SimulationError("mechanics diverged", t_s=self.t_s, participant="mechanics",
-                                  last_values={"max_leg_depth_m": float(np.max(self.depth) * LENGTH_M)})
+                return u, fn, {}
+        return None, None, {"residual": float(np.linalg.norm(res))}
 
-    def advance(self, n_steps: int) -> None:
-        """Advance ``n_steps`` physics steps with the current torques."""
-        for _ in range(n_steps):
+    def advance(self, n_steps: int, torques_end_Nm=None) -> None:
+        """Advance ``n_steps`` physics steps.
+
+        Args:
+            n_steps: whole physics steps.
+            torques_end_Nm: if given, the torques ramp linearly from the current ones to these over
+                the interval (each step takes the value at its midpoint) and are held afterwards;
+                otherwise the current torques are held.
+        """
+        if torques_end_Nm is None:
+            for _ in range(n_steps):
+                self.step()
+            return
+        start = self.tau_act.copy()
+        end = np.asarray(torques_end_Nm, dtype=float) / TORQUE_NM
+        for j in range(n_steps):
+            self.tau_act = start + (j + 0.5) / n_steps * (end - start)
             self.step()
+        self.tau_act = end
 
     # -- outputs (SI) -------------------------------------------------------------------
     @property

@@ -68,6 +68,7 @@ class CoSimulation:
         self.n_comm = int(round(sim["duration_s"] / self.dt_comm))
         self.n_sub = int(round(self.dt_comm / sim["dt_physics_s"]))
         self.master = sim["master"]
+        self.linear_torque = sim["torque_hold"] == "linear"
         self.env = dict(scenario.section("environment"))
         self.ctrl = dict(scenario.section("controller"))
         self.events = list(scenario.data["events"])
@@ -147,6 +148,7 @@ class CoSimulation:
         wall0 = time.perf_counter()
         complete, message = False, ""
         tau = np.zeros(8)
+        tau_prev = np.zeros(8)  # the torques at the previous communication point
         alpha = np.zeros(8)
         old_handlers = self._install_signal_handlers()
         k = 0
@@ -165,8 +167,11 @@ class CoSimulation:
                 if self._stop_requested:
                     raise Stop()
                 gains = [g_l] * 4 + [g_r] * 4
+                # what the mechanics sees over [t_k, t_k+1]: Jacobi knows tau(t_k) (and tau(t_k-1) to
+                # extrapolate), Gauss-Seidel also tau(t_k+1) (to interpolate)
+                tau_start = tau.copy()
                 if self.master == "jacobi":
-                    self.mech.set_joint_torques(tau)
+                    tau_end = 2 * tau - tau_prev if self.linear_torque else tau.copy()
                 c0 = time.perf_counter()
                 for i, cell in enumerate(self.cells):
                     out = cell.exchange(t, self.dt_comm, (lam[i], dlam[i], gains[i]))
@@ -178,8 +183,14 @@ class CoSimulation:
                                           participant=self.cells[bad].instance_name,
                                           last_values={"tau_Nm": tau[bad], "lambda": lam[bad]})
                 if self.master == "gauss-seidel":
-                    self.mech.set_joint_torques(tau)
-                self.mech.advance(self.n_sub)
+                    tau_end = tau
+                if self.linear_torque:
+                    self.mech.set_joint_torques(tau_start)
+                    self.mech.advance(self.n_sub, tau_end)
+                else:
+                    self.mech.set_joint_torques(tau_end)
+                    self.mech.advance(self.n_sub)
+                tau_prev = tau_start
                 t_fmu += c1 - c0
                 t_mech += time.perf_counter() - c1
                 if self.progress and k % 500 == 0:

@@ -46,6 +46,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "dt_comm_s": (_NUM, _pos, 1e-3),
         "dt_physics_s": (_NUM, _pos, 1e-3),
         "master": (str, lambda s: s in ("jacobi", "gauss-seidel"), "jacobi"),
+        "torque_hold": (str, lambda s: s in ("constant", "linear"), "constant"),
         "kinematics_every": (int, _pos, 5),
     },
     "robot": {f.name: ((tuple, list) if "tuple" in str(f.type) else

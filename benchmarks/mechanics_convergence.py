@@ -1,0 +1,65 @@
+"""Time-step convergence of the mechanics and agreement with the fine-step explicit reference.
+
+Under the prescribed travelling-wave torques of bench_mechanics.py (VS-like, 0.36 uN.m peaks), the
+rod-midpoint distance after 6 s of actuation (after 0.5 s of settling) is computed with the
+implicit scheme at several physics steps, and with friction as an explicit force at a fine step.
+Prints each distance, the change on halving the step, and the difference to the reference.
+
+Run: .venv/bin/python benchmarks/mechanics_convergence.py [--quick]
+(about 5 minutes; --quick skips the explicit reference).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_mechanics import wave_torques  # noqa: E402
+
+from biobot_cosim.mechanics import Mechanics  # noqa: E402
+
+SETTLE_S = 0.5
+ACTUATE_S = 6.0
+
+
+def distance_after(dt_s: float, friction_scheme: str = "implicit", dt_torque_s: float = 1e-3) -> tuple[float, float]:
+    """Distance [m] after ACTUATE_S of wave torques, and the wall time [s].
+
+    The torques are sampled every dt_torque_s (as a co-simulation would hand them over) and held.
+    """
+    with Mechanics(dt_s=dt_s, friction_scheme=friction_scheme) as m:
+        m.advance(int(round(SETTLE_S / dt_s)))
+        x0 = m.rod_position_m[0]
+        per = int(round(dt_torque_s / dt_s))
+        t0 = time.perf_counter()
+        for k in range(int(round(ACTUATE_S / dt_torque_s))):
+            m.set_joint_torques(wave_torques(k * dt_torque_s))
+            m.advance(per)
+        return m.rod_position_m[0] - x0, time.perf_counter() - t0
+
+
+def main(quick: bool = False) -> None:
+    steps = [2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4] + ([] if quick else [6.25e-5])
+    results = {}
+    for dt in steps:
+        d, wall = distance_after(dt, dt_torque_s=max(dt, 1e-3))
+        results[dt] = d
+        line = f"implicit dt = {dt:.3g} s: distance {d * 1e6:.3f} um after {ACTUATE_S:g} s (wall {wall:.1f} s)"
+        if dt * 2 in results:
+            line += f"; change from 2 dt: {100 * (d - results[dt * 2]) / d:+.2f} %"
+        print(line, flush=True)
+    if not quick:
+        ref, wall = distance_after(1e-5, "explicit")
+        print(f"explicit friction, dt = 1e-05 s: distance {ref * 1e6:.3f} um (wall {wall:.0f} s)", flush=True)
+        for dt, d in results.items():
+            print(f"  implicit dt = {dt:.3g} s differs from the explicit reference by {100 * (d - ref) / ref:+.2f} %")
+    fine = np.array(list(results.values()))
+    print(f"spread of the implicit distances: {fine.min() * 1e6:.3f} .. {fine.max() * 1e6:.3f} um")
+
+
+if __name__ == "__main__":
+    main("--quick" in sys.argv)
