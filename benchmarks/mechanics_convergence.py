@@ -31,7 +31,9 @@ def distance_after(dt_s: float, friction_scheme: str = "implicit", dt_torque_s: 
 
     The torques are sampled every dt_torque_s (as a co-simulation would hand them over) and held.
     """
-    with Mechanics(dt_s=dt_s, friction_scheme=friction_scheme) as m:
+    # M, J and the bias refreshed every 2 ms (the paper scenarios' default at dt = 1e-4 s)
+    every = max(1, int(round(2e-3 / dt_s)))
+    with Mechanics(dt_s=dt_s, friction_scheme=friction_scheme, kinematics_every=every) as m:
         m.advance(int(round(SETTLE_S / dt_s)))
         x0 = m.rod_position_m[0]
         per = int(round(dt_torque_s / dt_s))
@@ -43,14 +45,15 @@ def distance_after(dt_s: float, friction_scheme: str = "implicit", dt_torque_s: 
 
 
 def main(quick: bool = False) -> None:
-    steps = [2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4] + ([] if quick else [6.25e-5])
+    steps = [1e-3, 5e-4, 2e-4, 1e-4] + ([] if quick else [5e-5])
     results = {}
     for dt in steps:
-        d, wall = distance_after(dt, dt_torque_s=max(dt, 1e-3))
-        results[dt] = d
+        d, wall = distance_after(dt)
         line = f"implicit dt = {dt:.3g} s: distance {d * 1e6:.3f} um after {ACTUATE_S:g} s (wall {wall:.1f} s)"
-        if dt * 2 in results:
-            line += f"; change from 2 dt: {100 * (d - results[dt * 2]) / d:+.2f} %"
+        if results:
+            coarser = list(results)[-1]
+            line += f"; change from dt = {coarser:.3g} s: {100 * (d - results[coarser]) / d:+.2f} %"
+        results[dt] = d
         print(line, flush=True)
     if not quick:
         ref, wall = distance_after(1e-5, "explicit")

@@ -1,15 +1,19 @@
 """Contact laws of the legs: penalty normal contact and the regularised anisotropic
 Armstrong-Helouvry friction of the paper (SPEC section 2).
 
-Pure, vectorised functions of penetration, velocities and normal force; units are whatever the
-caller uses consistently (the mechanics passes scaled mm-mg-s values). No PyBullet here.
+Each law is written once, as a scalar function compiled with numba that returns the force and
+its derivatives (the implicit step in ``implicit_step.py`` calls these directly); the public
+functions below apply them element-wise to arrays. Units are whatever the caller uses
+consistently (the mechanics passes scaled mm-mg-s values). No PyBullet here.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -26,65 +30,111 @@ class FrictionParameters:
     sigma_visc_N_s_m: float = 0.01
 
 
-def forward_friction(v, f_n, mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma):
-    """Friction force along the arm's forward axis (SPEC section 2), opposing v.
+@njit(cache=True)
+def forward_law(v, f_n, mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma):
+    """(F, dF/dv, dF/dF_n) along the arm's forward axis, opposing v.
 
     F = -tanh(v/v_reg) [mu_k F_n + (mu_s - mu_k) F_n exp(-(v/v_s)^2) + sigma |v|],
     mu = 0.5 (1 + s) mu_fwd + 0.5 (1 - s) mu_bwd with s = tanh(v/v_reg).
     """
-    s = np.tanh(v / v_reg)
-    mu_s = 0.5 * (1 + s) * mu_s_fwd + 0.5 * (1 - s) * mu_s_bwd
-    mu_k = 0.5 * (1 + s) * mu_k_fwd + 0.5 * (1 - s) * mu_k_bwd
-    return -s * (mu_k * f_n + (mu_s - mu_k) * f_n * np.exp(-((v / v_s) ** 2)) + sigma * np.abs(v))
-
-
-def lateral_friction(v, f_n, mu_lat, v_reg, sigma):
-    """Sideways friction, regularised like the forward law with one coefficient."""
-    return -np.tanh(v / v_reg) * (mu_lat * f_n + sigma * np.abs(v))
-
-
-def normal_force(d, d_dot, k_c, b, w=0.0):
-    """Penalty contact F_n = s(d, w) max(0, k_c d + b d_dot) (paper: Simscape's spatial contact).
-
-    s is a smoothstep from 0 at d = 0 to 1 at d = w (w = 0: a plain step). Without it the damping
-    term makes F_n jump by b d_dot at touch-down, which stalls the implicit solve.
-    """
-    return normal_force_with_slope(d, d_dot, k_c, b, w, 0.0)[0]
-
-
-def normal_force_with_slope(d, d_dot, k_c, b, w, dt):
-    """F_n and dF_n/d(d_dot) when the penetration follows d = d0 + dt d_dot (implicit step)."""
-    d = np.asarray(d, dtype=float)
-    g = k_c * d + b * d_dot
-    active = (d > 0) & (g > 0)
-    if w > 0:
-        x = np.clip(d / w, 0.0, 1.0)
-        s = x * x * (3 - 2 * x)
-        ds = 6 * x * (1 - x) / w
-    else:
-        s = (d > 0).astype(float)
-        ds = np.zeros_like(d)
-    fn = np.where(active, s * g, 0.0)
-    dfn = np.where(active, ds * dt * g + s * (k_c * dt + b), 0.0)
-    return fn, dfn
-
-
-def forward_friction_with_slope(v, f_n, mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma):
-    """``forward_friction``, dF/dv at fixed F_n, and dF/dF_n (for Newton's method)."""
-    s = np.tanh(v / v_reg)
-    ds = (1 - s * s) / v_reg
+    s = math.tanh(v / v_reg)
+    ds = (1.0 - s * s) / v_reg
     b_s = 0.5 * (mu_s_fwd - mu_s_bwd)
     b_k = 0.5 * (mu_k_fwd - mu_k_bwd)
     mu_s = 0.5 * (mu_s_fwd + mu_s_bwd) + b_s * s
     mu_k = 0.5 * (mu_k_fwd + mu_k_bwd) + b_k * s
-    e = np.exp(-((v / v_s) ** 2))
-    g = mu_k * f_n + (mu_s - mu_k) * f_n * e + sigma * np.abs(v)
-    dg = b_k * ds * f_n + (b_s - b_k) * ds * f_n * e + (mu_s - mu_k) * f_n * (-2 * v / v_s**2) * e + sigma * np.sign(v)
+    e = math.exp(-((v / v_s) ** 2))
+    sign = 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
+    g = mu_k * f_n + (mu_s - mu_k) * f_n * e + sigma * abs(v)
+    dg = b_k * ds * f_n + (b_s - b_k) * ds * f_n * e + (mu_s - mu_k) * f_n * (-2.0 * v / v_s**2) * e + sigma * sign
     return -s * g, -(ds * g + s * dg), -s * (mu_k + (mu_s - mu_k) * e)
 
 
+@njit(cache=True)
+def lateral_law(v, f_n, mu_lat, v_reg, sigma):
+    """(F, dF/dv, dF/dF_n) sideways, regularised like the forward law with one coefficient."""
+    s = math.tanh(v / v_reg)
+    sign = 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
+    g = mu_lat * f_n + sigma * abs(v)
+    return -s * g, -((1.0 - s * s) / v_reg * g + s * sigma * sign), -s * mu_lat
+
+
+@njit(cache=True)
+def normal_law(d, d_dot, k_c, b, w, dt):
+    """(F_n, dF_n/d(d_dot)) of F_n = s(d, w) max(0, k_c d + b d_dot), with d = d0 + dt d_dot.
+
+    s is a smoothstep from 0 at d = 0 to 1 at d = w (paper: Simscape's s(d, w); w = 0: a step).
+    Without it the damping term makes F_n jump by b d_dot at touch-down, which stalls the implicit
+    solve.
+    """
+    g = k_c * d + b * d_dot
+    if d <= 0.0 or g <= 0.0:
+        return 0.0, 0.0
+    if w > 0.0:
+        x = min(d / w, 1.0)
+        s = x * x * (3.0 - 2.0 * x)
+        ds = 6.0 * x * (1.0 - x) / w
+    else:
+        s, ds = 1.0, 0.0
+    return s * g, ds * dt * g + s * (k_c * dt + b)
+
+
+# -- array versions (for users, tests and the explicit-friction reference) ---------------------
+@njit(cache=True)
+def _forward_array(v, f_n, p):
+    out = np.empty((3, v.size))
+    for i in range(v.size):
+        out[0, i], out[1, i], out[2, i] = forward_law(v[i], f_n[i], p[0], p[1], p[2], p[3], p[4], p[5], p[6])
+    return out
+
+
+@njit(cache=True)
+def _lateral_array(v, f_n, p):
+    out = np.empty((3, v.size))
+    for i in range(v.size):
+        out[0, i], out[1, i], out[2, i] = lateral_law(v[i], f_n[i], p[0], p[1], p[2])
+    return out
+
+
+@njit(cache=True)
+def _normal_array(d, d_dot, p):
+    out = np.empty((2, d.size))
+    for i in range(d.size):
+        out[0, i], out[1, i] = normal_law(d[i], d_dot[i], p[0], p[1], p[2], p[3])
+    return out
+
+
+def _apply(kernel, x, y, params):
+    x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    out = kernel(np.ascontiguousarray(x).ravel(), np.ascontiguousarray(y).ravel(), np.array(params, dtype=float))
+    return tuple(row.reshape(x.shape) for row in out)
+
+
+def forward_friction_with_slope(v, f_n, mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma):
+    """``forward_law`` element-wise: (F, dF/dv, dF/dF_n)."""
+    return _apply(_forward_array, v, f_n, (mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma))
+
+
+def forward_friction(v, f_n, mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma):
+    """Friction force along the arm's forward axis (see ``forward_law``)."""
+    return forward_friction_with_slope(v, f_n, mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma)[0]
+
+
 def lateral_friction_with_slope(v, f_n, mu_lat, v_reg, sigma):
-    """``lateral_friction``, dF/dv at fixed F_n, and dF/dF_n."""
-    s = np.tanh(v / v_reg)
-    g = mu_lat * f_n + sigma * np.abs(v)
-    return -s * g, -((1 - s * s) / v_reg * g + s * sigma * np.sign(v)), -s * mu_lat
+    """``lateral_law`` element-wise: (F, dF/dv, dF/dF_n)."""
+    return _apply(_lateral_array, v, f_n, (mu_lat, v_reg, sigma))
+
+
+def lateral_friction(v, f_n, mu_lat, v_reg, sigma):
+    """Sideways friction (see ``lateral_law``)."""
+    return lateral_friction_with_slope(v, f_n, mu_lat, v_reg, sigma)[0]
+
+
+def normal_force_with_slope(d, d_dot, k_c, b, w, dt):
+    """``normal_law`` element-wise: (F_n, dF_n/d(d_dot)) with d = d0 + dt d_dot."""
+    return _apply(_normal_array, d, d_dot, (k_c, b, w, dt))
+
+
+def normal_force(d, d_dot, k_c, b, w=0.0):
+    """Penalty contact F_n = s(d, w) max(0, k_c d + b d_dot) (see ``normal_law``)."""
+    return normal_force_with_slope(d, d_dot, k_c, b, w, 0.0)[0]

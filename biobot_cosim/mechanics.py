@@ -25,12 +25,12 @@ import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
+from . import implicit_step
 from .errors import SimulationError
 from .friction import (
     FrictionParameters,
     forward_friction_with_slope,
     lateral_friction_with_slope,
-    normal_force_with_slope,
 )
 from .robot_model import FORCE_N, LENGTH_M, TORQUE_NM, VIRTUAL_JOINTS, RobotParameters, build_layout
 
@@ -136,6 +136,16 @@ class Mechanics:
                           v_s=f.v_s_m_s / LENGTH_M, v_reg=f.v_reg_m_s / LENGTH_M,
                           sigma=f.sigma_visc_N_s_m * LENGTH_M / FORCE_N)
         self._lat = dict(mu_lat=f.mu_lat, v_reg=f.v_reg_m_s / LENGTH_M, sigma=f.sigma_visc_N_s_m * LENGTH_M / FORCE_N)
+        p = np.zeros(implicit_step.N_PARAMS)
+        p[[implicit_step.K_C, implicit_step.B_C, implicit_step.W_C]] = self._k_c, self._b_c, self._w_c
+        p[implicit_step.FWD:implicit_step.FWD + 7] = [self._fric[k] for k in
+                                                      ("mu_s_fwd", "mu_k_fwd", "mu_s_bwd", "mu_k_bwd", "v_s", "v_reg",
+                                                       "sigma")]
+        p[implicit_step.LAT:implicit_step.LAT + 3] = [self._lat[k] for k in ("mu_lat", "v_reg", "sigma")]
+        p[[implicit_step.K_J, implicit_step.C_J, implicit_step.K_STOP, implicit_step.STOP_ANGLE]] = (
+            self._k_j, self._c_j, self._k_stop, r.stop_angle_rad)
+        p[implicit_step.EXPLICIT_FRICTION] = 1.0 if self.explicit_friction else 0.0
+        self._params = p
 
     def reset(self, settle_height_m: float | None = None) -> None:
         """Put the robot at rest at the origin, heading +x, legs at their static penetration."""
@@ -171,6 +181,7 @@ class Mechanics:
         q = list(self.q)
         zeros = [0.0] * self.n_dof
         self.M = np.array(pybullet.calculateMassMatrix(self.body, q, physicsClientId=cid))
+        self.M_inv = np.linalg.inv(self.M)  # reused by every step until the next refresh
         states = pybullet.getLinkStates(self.body, self._leg_links, computeForwardKinematics=1, physicsClientId=cid)
         jac_lin, jac_ang, frame_pos, frame_rot = [], [], [], []
         for link, st in zip(self._leg_links, states, strict=True):
@@ -216,44 +227,6 @@ class Mechanics:
         """A constant world-frame force [N] on the rod midpoint (for tests and studies)."""
         self.f_ext = np.asarray(force_N, dtype=float) / FORCE_N
 
-    def _joint_forces(self, u_act: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Spring, damper and stop torques at the end of a step of dt, and their d/du."""
-        theta = self._q_base[self._actuated] + dt * u_act
-        tau = -self._k_j * theta - self._c_j * u_act
-        dtau = np.full_like(u_act, -self._k_j * dt - self._c_j)
-        engaged = self._anterior & (theta < -self.robot.stop_angle_rad)
-        tau = tau + np.where(engaged, self._k_stop * (-self.robot.stop_angle_rad - theta), 0.0)
-        dtau = dtau - np.where(engaged, self._k_stop * dt, 0.0)
-        return tau, dtau
-
-    def _residual(self, u: np.ndarray, qd_star: np.ndarray, dt: float):
-        """Residual of the implicit step of dt at u, the leg normal forces, and the Newton matrix."""
-        n_leg = len(self.depth)
-        vf, vl, vz = np.split(self.J_all @ u, 3)
-        # penetration rate d_dot = -v_z; the depth at the end of the step is depth + dt d_dot
-        fn, dfn_dddot = normal_force_with_slope(self._depth_base - dt * vz, -vz, self._k_c, self._b_c, self._w_c,
-                                                dt)
-        if self.explicit_friction:
-            ff = fl = dff = dfl = dff_dfn = dfl_dfn = np.zeros(n_leg)
-        else:
-            ff, dff, dff_dfn = forward_friction_with_slope(vf, fn, **self._fric)
-            fl, dfl, dfl_dfn = lateral_friction_with_slope(vl, fn, **self._lat)
-        g = self.J_all.T @ np.concatenate([ff, fl, fn])
-        tau_j, dtau_j = self._joint_forces(u[self._actuated], dt)
-        g[self._actuated] += tau_j
-        # dF/dv of the 3 x n_leg contact forces, including the friction's dependence on F_n(v_z)
-        dfn = -dfn_dddot
-        dF = np.zeros((3 * n_leg, 3 * n_leg))
-        idx = np.arange(n_leg)
-        dF[idx, idx] = dff
-        dF[n_leg + idx, n_leg + idx] = dfl
-        dF[2 * n_leg + idx, 2 * n_leg + idx] = dfn
-        dF[idx, 2 * n_leg + idx] = dff_dfn * dfn
-        dF[n_leg + idx, 2 * n_leg + idx] = dfl_dfn * dfn
-        dg = self.J_all.T @ dF @ self.J_all
-        dg[self._actuated, self._actuated] += dtau_j
-        return self.M @ (u - qd_star) - dt * g, fn, self.M - dt * dg
-
     def step(self) -> None:
         """Advance one physics step."""
         dt = self.dt_s
@@ -291,7 +264,7 @@ class Mechanics:
             vf, vl = self.J_f @ self.qd, self.J_l @ self.qd
             tau += self.J_f.T @ forward_friction_with_slope(vf, self.leg_fn, **self._fric)[0]
             tau += self.J_l.T @ lateral_friction_with_slope(vl, self.leg_fn, **self._lat)[0]
-        qd_star = qd_base + h * np.linalg.solve(self.M, tau)
+        qd_star = qd_base + h * (self.M_inv @ tau)
         u, fn, info = self._solve_implicit(qd_star, h)
         if u is None:
             if depth >= self.max_halvings:  # an unconverged step is a wrong step: say so
@@ -313,33 +286,14 @@ class Mechanics:
         # M and J are refreshed every few steps; the contact depths must follow every step
         self.depth = self._depth_base - h * (self.J_z @ u)
 
-    def _solve_implicit(self, qd_star: np.ndarray, dt: float):
-        """Newton with backtracking on M (u - qd*) = dt g(u): (u, F_n, info), or (None, None, info)."""
+    def _solve_implicit(self, qd_star: np.ndarray, h: float):
+        """Newton on M (u - qd*) = h g(u) (compiled, implicit_step.solve): (u, F_n, info) or (None, None, info)."""
         # start from the last velocity, not qd*: qd* carries the full gravity kick (about 10 mm/s per
         # ms) that the contacts cancel, and from there Newton crawls through the saturated tanh
-        u = self.qd.copy()
-        res, fn, jac = self._residual(u, qd_star, dt)
-        # a residual this small is a velocity error below newton_tol on the heaviest coordinate
-        res_tol = self.newton_tol * float(np.max(np.diag(self.M)))
-        for _ in range(self.max_newton):
-            if np.linalg.norm(res) <= res_tol:
-                return u, fn, {}
-            du = np.linalg.solve(jac, -res)
-            # backtracking keeps Newton monotone through the Stribeck dip and the contact kink
-            norm0 = np.linalg.norm(res)
-            alpha = 1.0
-            while True:
-                trial = u + alpha * du
-                res_t, fn_t, jac_t = self._residual(trial, qd_star, dt)
-                if np.linalg.norm(res_t) <= (1 - 1e-4 * alpha) * norm0:
-                    break
-                if alpha < 1e-3:  # no descent along the Newton direction: let the caller halve dt
-                    return None, None, {"residual": float(norm0)}
-                alpha *= 0.5
-            u, res, fn, jac = trial, res_t, fn_t, jac_t
-            if alpha * np.max(np.abs(self.J_all @ du)) < self.newton_tol:
-                return u, fn, {}
-        return None, None, {"residual": float(np.linalg.norm(res))}
+        ok, u, fn, norm = implicit_step.solve(self.qd, qd_star, h, self.M, self.J_all, self._depth_base,
+                                              self._q_base[self._actuated], self._actuated, self._anterior,
+                                              self._params, self.newton_tol, self.max_newton)
+        return (u, fn, {}) if ok else (None, None, {"residual": float(norm)})
 
     def advance(self, n_steps: int, torques_end_Nm=None) -> None:
         """Advance ``n_steps`` physics steps.

@@ -1,0 +1,96 @@
+"""The compiled core of one implicit mechanics step: residual, Newton matrix and the Newton
+solve with backtracking, for  M (u - qd*) = h g(u)  (see mechanics.py for the scheme).
+
+Owns only arithmetic on arrays handed in by ``Mechanics`` (M, the stacked leg Jacobian, the
+base state of the step and the force-law parameters); it calls the laws of ``friction.py``
+and knows nothing of PyBullet. Compiled with numba (cached on disk) because the step is a
+few dozen operations on 14- and 30-element arrays, where NumPy's per-call cost dominates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .friction import forward_law, lateral_law, normal_law
+
+# layout of the parameter vector
+K_C, B_C, W_C = 0, 1, 2
+FWD = 3  # 7 values: mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma
+LAT = 10  # 3 values: mu_lat, v_reg, sigma
+K_J, C_J, K_STOP, STOP_ANGLE, EXPLICIT_FRICTION = 13, 14, 15, 16, 17
+N_PARAMS = 18
+
+
+@njit(cache=True)
+def residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p):
+    """(residual, F_n per leg, Newton matrix) of the implicit step of length h at u."""
+    n_leg = J.shape[0] // 3
+    v = J @ u
+    forces = np.zeros(3 * n_leg)
+    A = np.zeros_like(J)  # dF/dv @ J, row by row
+    explicit = p[EXPLICIT_FRICTION] > 0.5
+    fn_out = np.zeros(n_leg)
+    for i in range(n_leg):
+        vf, vl, vz = v[i], v[n_leg + i], v[2 * n_leg + i]
+        # penetration rate d_dot = -v_z; the depth at the end of the step is depth + h d_dot
+        fn, dfn_dddot = normal_law(depth_base[i] - h * vz, -vz, p[K_C], p[B_C], p[W_C], h)
+        dfn = -dfn_dddot  # d F_n / d v_z
+        fn_out[i] = fn
+        forces[2 * n_leg + i] = fn
+        A[2 * n_leg + i] = dfn * J[2 * n_leg + i]
+        if not explicit:
+            ff, dff, dff_dfn = forward_law(vf, fn, p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4],
+                                           p[FWD + 5], p[FWD + 6])
+            fl, dfl, dfl_dfn = lateral_law(vl, fn, p[LAT], p[LAT + 1], p[LAT + 2])
+            forces[i] = ff
+            forces[n_leg + i] = fl
+            # the friction depends on v directly and through F_n(v_z)
+            A[i] = dff * J[i] + dff_dfn * dfn * J[2 * n_leg + i]
+            A[n_leg + i] = dfl * J[n_leg + i] + dfl_dfn * dfn * J[2 * n_leg + i]
+    g = J.T @ forces
+    dg = J.T @ A
+    # joint springs, dampers and the anterior stop at the end of the step
+    for j in range(act.size):
+        k = act[j]
+        theta = q_act_base[j] + h * u[k]
+        tau = -p[K_J] * theta - p[C_J] * u[k]
+        dtau = -p[K_J] * h - p[C_J]
+        if anterior[j] and theta < -p[STOP_ANGLE]:
+            tau += p[K_STOP] * (-p[STOP_ANGLE] - theta)
+            dtau -= p[K_STOP] * h
+        g[k] += tau
+        dg[k, k] += dtau
+    return M @ (u - qd_star) - h * g, fn_out, M - h * dg
+
+
+@njit(cache=True)
+def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, max_newton):
+    """Newton with backtracking from u0: (converged, u, F_n, residual norm).
+
+    Converged when the Newton update moves every leg velocity by less than ``tol`` or the residual
+    is below ``tol`` times the heaviest diagonal entry of M. Not converged when the line search
+    finds no descent (the caller then halves the step) or after ``max_newton`` iterations.
+    """
+    u = u0.copy()
+    res, fn, jac = residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p)
+    res_tol = tol * np.max(np.diag(M))
+    norm = np.sqrt(np.sum(res * res))
+    for _ in range(max_newton):
+        if norm <= res_tol:
+            return True, u, fn, norm
+        du = np.linalg.solve(jac, -res)
+        alpha = 1.0
+        while True:
+            trial = u + alpha * du
+            res_t, fn_t, jac_t = residual(trial, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p)
+            norm_t = np.sqrt(np.sum(res_t * res_t))
+            if norm_t <= (1.0 - 1e-4 * alpha) * norm:
+                break
+            if alpha < 1e-3:
+                return False, u, fn, norm
+            alpha *= 0.5
+        u, res, fn, jac, norm = trial, res_t, fn_t, jac_t, norm_t
+        if alpha * np.max(np.abs(J @ du)) < tol:
+            return True, u, fn, norm
+    return False, u, fn, norm
