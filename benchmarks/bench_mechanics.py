@@ -28,13 +28,16 @@ def wave_torques(t: float) -> np.ndarray:
 
 
 def _drive(m: Mechanics, n: int, dt_s: float, k0: int) -> None:
-    for k in range(k0, k0 + n):
+    """n physics steps; the torques change every 1 ms, as the co-simulation hands them over."""
+    per = max(1, int(round(1e-3 / dt_s)))
+    for k in range(k0, k0 + n, per):
         m.set_joint_torques(wave_torques(k * dt_s))
-        m.step()
+        m.advance(per)
 
 
-def main(dt_s: float = 1e-3, sim_s: float = 3.0) -> None:
-    with Mechanics(dt_s=dt_s) as m:
+def main(dt_s: float = 1e-4, sim_s: float = 3.0) -> None:
+    # M, J and the bias refreshed every 2 ms, as in the paper scenarios
+    with Mechanics(dt_s=dt_s, kinematics_every=max(1, int(round(2e-3 / dt_s)))) as m:
         m.advance(int(0.5 / dt_s))
         n = int(round(sim_s / dt_s))
         t0 = time.perf_counter()
@@ -54,4 +57,4 @@ def main(dt_s: float = 1e-3, sim_s: float = 3.0) -> None:
 
 
 if __name__ == "__main__":
-    main(float(sys.argv[1]) if len(sys.argv) > 1 else 1e-3)
+    main(float(sys.argv[1]) if len(sys.argv) > 1 else 1e-4)

@@ -45,7 +45,7 @@ def distance_after(dt_s: float, friction_scheme: str = "implicit", dt_torque_s: 
 
 
 def main(quick: bool = False) -> None:
-    steps = [1e-3, 5e-4, 2e-4, 1e-4] + ([] if quick else [5e-5])
+    steps = [1e-3, 5e-4, 2e-4, 1e-4, 5e-5] + ([] if quick else [2.5e-5])
     results = {}
     for dt in steps:
         d, wall = distance_after(dt)

@@ -94,3 +94,50 @@ def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, m
         if alpha * np.max(np.abs(J @ du)) < tol:
             return True, u, fn, norm
     return False, u, fn, norm
+
+
+@njit(cache=True)
+def run_steps(n, dt, q, qd, depth, prev_q, prev_qd, prev_depth, has_prev, M, M_inv, J, tau_fixed, tau_start,
+              tau_end, ramp_offset, ramp_len, act, anterior, p, tol, max_newton, torque_to_si, work, leg_fn,
+              use_bdf2):
+    """Up to ``n`` steps of dt with M, J and the bias held (BDF2 after a step of the same length, else
+    backward Euler), updating the state arrays in place. The actuator torque of step j is
+    tau_start + (ramp_offset + j + 0.5) / ramp_len (tau_end - tau_start). Returns the number of
+    steps done; fewer than n means the next step did not converge (the caller halves it).
+    """
+    n_leg = J.shape[0] // 3
+    Jz = J[2 * n_leg:]
+    for j in range(n):
+        tau_act = tau_start + (ramp_offset + j + 0.5) / ramp_len * (tau_end - tau_start)
+        tau = tau_fixed.copy()
+        for a in range(act.size):
+            tau[act[a]] += tau_act[a]
+        if use_bdf2 and has_prev[0]:
+            q_base = (4.0 * q - prev_q) / 3.0
+            qd_base = (4.0 * qd - prev_qd) / 3.0
+            depth_base = (4.0 * depth - prev_depth) / 3.0
+            h = 2.0 * dt / 3.0
+        else:
+            q_base, qd_base, depth_base, h = q.copy(), qd.copy(), depth.copy(), dt
+        qd_star = qd_base + h * (M_inv @ tau)
+        q_act_base = np.empty(act.size)
+        for a in range(act.size):
+            q_act_base[a] = q_base[act[a]]
+        ok, u, fn, _ = solve(qd, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, max_newton)
+        if not ok:
+            return j
+        power = 0.0
+        for a in range(act.size):
+            power += tau_act[a] * u[act[a]]
+        power *= torque_to_si
+        work[0] += power * dt
+        work[1] += max(power, 0.0) * dt
+        prev_q[:] = q
+        prev_qd[:] = qd
+        prev_depth[:] = depth
+        has_prev[0] = True
+        qd[:] = u
+        q[:] = q_base + h * u
+        depth[:] = depth_base - h * (Jz @ u)
+        leg_fn[:] = fn
+    return n

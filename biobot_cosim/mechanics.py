@@ -158,15 +158,14 @@ class Mechanics:
             z0 = settle_height_m / LENGTH_M
         self.q[self.joint_index["base_z"]] = z0
         self.step_count = 0
-        self.work = 0.0
-        self.positive_work = 0.0
         self.tau_act = np.zeros(len(self._actuated))
         self.f_ext = np.zeros(3)
         self._bias_cache = None
-        self._prev = None
+        self._forget_history()
         self._sync()
         self._kinematics()
         self.leg_fn = np.zeros(len(self.layout.legs))
+        self._work = np.zeros(2)  # [net, positive] actuator work in J
 
     def _sync(self) -> None:
         cid = self._client._client
@@ -227,36 +226,79 @@ class Mechanics:
         """A constant world-frame force [N] on the rod midpoint (for tests and studies)."""
         self.f_ext = np.asarray(force_N, dtype=float) / FORCE_N
 
+    def _forget_history(self) -> None:
+        """Drop the previous step (the next step is backward Euler): after a reset or uneven steps."""
+        self._prev_q = np.zeros_like(self.q)
+        self._prev_qd = np.zeros_like(self.q)
+        self._prev_depth = np.zeros(len(self.layout.legs))
+        self._has_prev = np.zeros(1, dtype=np.bool_)
+        self._prev_dt = self.dt_s
+
     def step(self) -> None:
-        """Advance one physics step."""
-        dt = self.dt_s
-        if self.step_count % self.kinematics_every == 0 or self._bias_cache is None:
-            self._bias_cache = self._bias()
-        self._advance_implicit(dt, depth=0)
-        self.step_count += 1
-        if self.step_count % self.kinematics_every == 0:
-            self._sync()
-            self._kinematics()
-        if not np.all(np.isfinite(self.q)) or np.max(self.depth) > 20 * self.layout.rest_height_mm:
-            raise SimulationError("mechanics diverged", t_s=self.t_s, participant="mechanics",
-                                  last_values={"max_leg_depth_m": float(np.max(self.depth) * LENGTH_M)})
+        """Advance one physics step with the current torques."""
+        self.advance(1)
+
+    def advance(self, n_steps: int, torques_end_Nm=None) -> None:
+        """Advance ``n_steps`` physics steps.
+
+        Args:
+            n_steps: whole physics steps.
+            torques_end_Nm: if given, the torques ramp linearly from the current ones to these over
+                the interval (each step takes the value at its midpoint) and are held afterwards;
+                otherwise the current torques are held.
+        """
+        start = self.tau_act.copy()
+        end = start if torques_end_Nm is None else np.asarray(torques_end_Nm, dtype=float) / TORQUE_NM
+        done = 0
+        while done < n_steps:
+            if self.step_count % self.kinematics_every == 0 or self._bias_cache is None:
+                self._bias_cache = self._bias()
+            chunk = min(n_steps - done, self.kinematics_every - self.step_count % self.kinematics_every)
+            if self.explicit_friction:  # the reference path: plain Python, one step at a time
+                self.tau_act = start + (done + 0.5) / n_steps * (end - start)
+                self._advance_implicit(self.dt_s, depth=0)
+                k = 1
+            else:
+                tau_fixed = -self._bias_cache
+                tau_fixed[self._base_xyz] += self.f_ext  # force at the body origin, along the prismatic axes
+                k = implicit_step.run_steps(
+                    chunk, self.dt_s, self.q, self.qd, self.depth, self._prev_q, self._prev_qd, self._prev_depth,
+                    self._has_prev, self.M, self.M_inv, self.J_all, tau_fixed, start, end, float(done),
+                    float(n_steps), self._actuated, self._anterior, self._params, self.newton_tol, self.max_newton,
+                    TORQUE_NM, self._work, self.leg_fn, self.bdf2)
+                if k > 0:
+                    self._prev_dt = self.dt_s
+                if k < chunk:  # that step stalled: take it in halves
+                    self.step_count += k
+                    done += k
+                    self.tau_act = start + (done + 0.5) / n_steps * (end - start)
+                    self._advance_implicit(self.dt_s, depth=0)
+                    k = 1
+            self.step_count += k
+            done += k
+            if self.step_count % self.kinematics_every == 0:
+                self._sync()
+                self._kinematics()
+            if not np.all(np.isfinite(self.q)) or np.max(self.depth) > 20 * self.layout.rest_height_mm:
+                raise SimulationError("mechanics diverged", t_s=self.t_s, participant="mechanics",
+                                      last_values={"max_leg_depth_m": float(np.max(self.depth) * LENGTH_M)})
+        self.tau_act = end
 
     def _advance_implicit(self, dt: float, depth: int) -> None:
-        """One implicit step of dt; where Newton stalls, two steps of dt/2 instead (up to 1/16).
+        """One step of dt in Python; where Newton stalls, two steps of dt/2 instead (up to 1/16).
 
-        BDF2 when the previous step had the same length (second order, L-stable), else backward Euler.
-        In both, the end-of-step state is  x' = x_base + h * u  with u solved implicitly:
+        Used for stalled steps and the explicit-friction reference; ``implicit_step.run_steps`` is the
+        same arithmetic compiled. BDF2 when the previous step had the same length (second order,
+        L-stable), else backward Euler: the end-of-step state is  x' = x_base + h u,  with
         BE: x_base = x, h = dt; BDF2: x_base = (4 x - x_prev) / 3, h = 2 dt / 3 (x = q, qd, depths).
         """
-        prev = self._prev if (self.bdf2 and self._prev is not None and self._prev[0] == dt) else None
-        if prev is None:
-            self._q_base, qd_base, self._depth_base, h = self.q, self.qd, self.depth, dt
-        else:
-            _, q_p, qd_p, depth_p = prev
-            self._q_base = (4 * self.q - q_p) / 3
-            qd_base = (4 * self.qd - qd_p) / 3
-            self._depth_base = (4 * self.depth - depth_p) / 3
+        if self.bdf2 and self._has_prev[0] and self._prev_dt == dt:
+            self._q_base = (4 * self.q - self._prev_q) / 3
+            qd_base = (4 * self.qd - self._prev_qd) / 3
+            self._depth_base = (4 * self.depth - self._prev_depth) / 3
             h = 2 * dt / 3
+        else:
+            self._q_base, qd_base, self._depth_base, h = self.q, self.qd, self.depth, dt
         tau = -self._bias_cache
         tau[self._actuated] += self.tau_act
         tau[self._base_xyz] += self.f_ext  # force at the body origin = along the three prismatic axes
@@ -271,16 +313,17 @@ class Mechanics:
                 raise SimulationError(f"implicit step did not converge (dt = {dt:.3g} s after {depth} halvings)",
                                       t_s=self.t_s, participant="mechanics", last_values=info)
             self.halvings += 1
-            self._prev = None
+            self._has_prev[0] = False
             self._advance_implicit(0.5 * dt, depth + 1)
             self._advance_implicit(0.5 * dt, depth + 1)
-            self._prev = None  # the step history is no longer uniform
+            self._has_prev[0] = False  # the step history is no longer uniform
             return
-        self.leg_fn = fn
+        self.leg_fn[:] = fn
         power = float(np.dot(self.tau_act, u[self._actuated])) * TORQUE_NM
-        self.work += power * dt
-        self.positive_work += max(power, 0.0) * dt
-        self._prev = (dt, self.q, self.qd, self.depth)
+        self._work += (power * dt, max(power, 0.0) * dt)
+        self._prev_q, self._prev_qd, self._prev_depth = self.q, self.qd, self.depth
+        self._has_prev[0] = True
+        self._prev_dt = dt
         self.qd = u
         self.q = self._q_base + h * u
         # M and J are refreshed every few steps; the contact depths must follow every step
@@ -294,26 +337,6 @@ class Mechanics:
                                               self._q_base[self._actuated], self._actuated, self._anterior,
                                               self._params, self.newton_tol, self.max_newton)
         return (u, fn, {}) if ok else (None, None, {"residual": float(norm)})
-
-    def advance(self, n_steps: int, torques_end_Nm=None) -> None:
-        """Advance ``n_steps`` physics steps.
-
-        Args:
-            n_steps: whole physics steps.
-            torques_end_Nm: if given, the torques ramp linearly from the current ones to these over
-                the interval (each step takes the value at its midpoint) and are held afterwards;
-                otherwise the current torques are held.
-        """
-        if torques_end_Nm is None:
-            for _ in range(n_steps):
-                self.step()
-            return
-        start = self.tau_act.copy()
-        end = np.asarray(torques_end_Nm, dtype=float) / TORQUE_NM
-        for j in range(n_steps):
-            self.tau_act = start + (j + 0.5) / n_steps * (end - start)
-            self.step()
-        self.tau_act = end
 
     # -- outputs (SI) -------------------------------------------------------------------
     @property
@@ -340,6 +363,16 @@ class Mechanics:
         return MechanicsState(self.t_s, self.joint_angles_rad, self.joint_rates_rad_s, self.rod_position_m,
                               float(self.heading), self.leg_pos * LENGTH_M, self.leg_velocities_m_s,
                               self.leg_fn * FORCE_N, self.work, self.positive_work)
+
+    @property
+    def work(self) -> float:
+        """Net actuator work [J] since the reset."""
+        return float(self._work[0])
+
+    @property
+    def positive_work(self) -> float:
+        """Positive actuator work [J] since the reset (the basis of power and cost of transport)."""
+        return float(self._work[1])
 
     def close(self) -> None:
         import os

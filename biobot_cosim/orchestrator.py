@@ -158,7 +158,7 @@ class CoSimulation:
                 self._apply_events(t)
                 lam, dlam = self._stretch()
                 g_l, g_r = self._gains(t)
-                if k % self.decimation == 0:
+                if k % self.decimation == 0 or k == self.n_comm:  # the end state always
                     s = self.mech
                     record(np.concatenate([[t], s.rod_position_m, [s.heading, g_l, g_r, s.work, s.positive_work],
                                            s.joint_angles_rad, tau, lam, alpha, s.leg_fn * 1e-9]))

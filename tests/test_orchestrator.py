@@ -60,7 +60,7 @@ def test_a_stop_request_keeps_what_was_computed(land_fmus, tmp_path):
     sc = scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=2"])
     with CoSimulation(sc, tmp_path / "stop") as cs:
         def progress(k, n):
-            if k >= 500:
+            if k * cs.dt_comm >= 0.5:
                 cs._stop_requested = True  # what the SIGINT/SIGTERM handler does
         cs.progress = progress
         result = cs.run()
