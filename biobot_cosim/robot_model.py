@@ -162,9 +162,12 @@ def build_layout(p: RobotParameters) -> RobotLayout:
     for side, sgn in (("L", 1.0), ("R", -1.0)):
         y = sgn * half_gap
         # rear chain: body -J2-> seg1 -J1-> seg0 ; front chain: body -J3-> seg3 -J4-> seg4.
-        # Axes make a positive angle a dorsal flexion (the far tip moves up) for every joint.
-        chain = [("J2", "body", f"{side}_seg1", (-0.5 * L, y, 0), "0 1 0", -1),
-                 ("J1", f"{side}_seg1", f"{side}_seg0", (-L, 0, 0), "0 1 0", -1),
+        # One axis for every joint, -y (to the right), as in a serial chain built rear to front: a
+        # positive angle lowers the rear tip at J1, J2 and lifts the front tip at J3, J4. With the
+        # paper's tau_sign (+, +, -, -) both tips are pushed down: the arch, with the anterior joints
+        # acting downward (docs/modelling-choices.md).
+        chain = [("J2", "body", f"{side}_seg1", (-0.5 * L, y, 0), "0 -1 0", -1),
+                 ("J1", f"{side}_seg1", f"{side}_seg0", (-L, 0, 0), "0 -1 0", -1),
                  ("J3", "body", f"{side}_seg3", (0.5 * L, y, 0), "0 -1 0", +1),
                  ("J4", f"{side}_seg3", f"{side}_seg4", (L, 0, 0), "0 -1 0", +1)]
         for jname, par, child, xyz, axis, direction in chain:
