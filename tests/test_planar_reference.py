@@ -1,0 +1,46 @@
+"""The PyBullet mechanics against the independent planar SciPy model of one arm."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from biobot_cosim.mechanics import Mechanics
+from biobot_cosim.planar_reference import simulate
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+from bench_mechanics import wave_torques  # noqa: E402
+
+
+def _pybullet_distance(duration_s: float, settle_s: float, push_N: float = 0.0) -> float:
+    with Mechanics(dt_s=5e-5, kinematics_every=40) as m:
+        m.advance(int(round(settle_s / 5e-5)))
+        m.set_external_force([push_N, 0.0, 0.0])
+        x0 = m.rod_position_m[0]
+        for k in range(int(round(duration_s / 1e-3))):
+            m.set_joint_torques(wave_torques(k * 1e-3) if push_N == 0.0 else np.zeros(8))
+            m.advance(20)
+        return m.rod_position_m[0] - x0
+
+
+def test_creep_matches_the_planar_model():
+    # a 30 uN push on the whole robot is 15 uN on one arm carrying half the load
+    _, run = simulate(lambda t: np.zeros(4), 1.0, settle_s=0.2, push_N=15e-6)
+    i = np.searchsorted(run.t, 0.5)
+    v_planar = (run.y[0, -1] - run.y[0, i]) / (run.t[-1] - run.t[i]) * 1e-3
+    v_pybullet = _pybullet_distance(0.5, 0.7, push_N=30e-6) / 0.5
+    assert v_pybullet == pytest.approx(v_planar, rel=0.02)
+
+
+def test_crawling_matches_the_planar_model_over_one_cycle():
+    # symmetric torques: the H-robot moves straight, like one arm with half the rod and load
+    # (measured over 1.5 s: see docs/mechanics.md; issue 3 allows 5 %)
+    planar, _ = simulate(lambda t: wave_torques(t)[:4], 1.5, settle_s=0.5)
+    assert _pybullet_distance(1.5, 0.5) == pytest.approx(planar, rel=0.05)
+
+
+@pytest.mark.slow
+def test_forward_speed_matches_the_planar_model_over_six_seconds():
+    planar, _ = simulate(lambda t: wave_torques(t)[:4], 6.0, settle_s=0.5)
+    assert _pybullet_distance(6.0, 0.5) == pytest.approx(planar, rel=0.05)
