@@ -40,18 +40,22 @@ def main(dt_s: float = 1e-4, sim_s: float = 3.0) -> None:
     with Mechanics(dt_s=dt_s, kinematics_every=max(1, int(round(2e-3 / dt_s)))) as m:
         m.advance(int(0.5 / dt_s))
         n = int(round(sim_s / dt_s))
-        t0 = time.perf_counter()
-        _drive(m, n, dt_s, 0)
-        wall = time.perf_counter() - t0
+        walls = []
+        for rep in range(3):  # the machine is shared: report the best of three passes, and the spread
+            t0 = time.perf_counter()
+            _drive(m, n, dt_s, rep * n)
+            walls.append(time.perf_counter() - t0)
+        wall = min(walls)
         # the split comes from a second, profiled pass (profiling slows everything about 2x)
         prof = cProfile.Profile()
         prof.enable()
-        _drive(m, n, dt_s, n)
+        _drive(m, n, dt_s, 3 * n)
         prof.disable()
     stats = pstats.Stats(prof)
     total = sum(v[2] for v in stats.stats.values())
     pyb = sum(v[2] for k, v in stats.stats.items() if "pybullet" in str(k))
-    print(f"dt = {dt_s:g} s: {wall / sim_s:.3f} s wall per simulated second ({wall / n * 1e6:.0f} us per step); "
+    print(f"dt = {dt_s:g} s: {wall / sim_s:.3f} s wall per simulated second ({wall / n * 1e6:.0f} us per step; "
+          f"three passes {min(walls) / sim_s:.3f}-{max(walls) / sim_s:.3f}); "
           f"PyBullet calls {100 * pyb / total:.0f} % of the time, our per-step work (Newton on the implicit "
           f"contact/friction/joint forces) the rest. Target <= 0.25 s.")
 
