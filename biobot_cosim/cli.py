@@ -59,6 +59,18 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _cmd_interop(args) -> int:
+    from . import fmu_build, interop
+
+    fmu2 = Path(args.fmu2) if args.fmu2 else fmu_build.fmu_path("LandCardiomyocyte", 2)
+    fmu3 = Path(args.fmu3) if args.fmu3 else fmu_build.fmu_path("LandCardiomyocyte", 3)
+    table, written = interop.report(interop.run_all(fmu2, fmu3), Path(args.output))
+    print(table.to_string(index=False))
+    for p in written:
+        print(f"wrote {p}")
+    return 0 if table.within_limit.all() else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="biobot-cosim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -75,6 +87,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("paths", nargs="+")
     p.add_argument("--strict", action="store_true", help="require the full LandCardiomyocyte contract")
     p.set_defaults(func=_cmd_fmu_check)
+
+    p = sub.add_parser("interop", help="the cell model through fmpy (FMI 2.0, 3.0), libcosimpy and rumoca")
+    p.add_argument("-o", "--output", default="results/interop")
+    p.add_argument("--fmu2", help="FMI 2.0 FMU (default: the built LandCardiomyocyte)")
+    p.add_argument("--fmu3", help="FMI 3.0 FMU (default: the built LandCardiomyocyte)")
+    p.set_defaults(func=_cmd_interop)
 
     p = sub.add_parser("demo", help="one ventricular joint for 3 s: peak tension and a plot")
     p.add_argument("-o", "--output", default="results/demo")

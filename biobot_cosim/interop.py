@@ -132,3 +132,63 @@ def max_relative_difference(a: pd.DataFrame, b: pd.DataFrame, column: str = "T_a
     x, y = a[column].to_numpy(), b[column].to_numpy()
     ok = np.isfinite(x) & np.isfinite(y)
     return float(np.max(np.abs(x[ok] - y[ok])) / np.max(np.abs(x[ok])))
+
+
+def run_all(fmu2: Path, fmu3: Path, dt_comm_s: float = 1e-3) -> dict[str, dict[str, pd.DataFrame]]:
+    """Every protocol through every tool: {protocol: {tool: trace}}."""
+    out = {}
+    for name, protocol in PROTOCOLS.items():
+        out[name] = {
+            "fmpy FMI 2.0": run_fmpy(fmu2, protocol, dt_comm_s),
+            "fmpy FMI 3.0": run_fmpy(fmu3, protocol, dt_comm_s),
+            "libcosimpy FMI 2.0": run_libcosim(fmu2, protocol, dt_comm_s),
+            "rumoca (Modelica)": run_rumoca(protocol, dt_comm_s),
+        }
+    return out
+
+
+# the agreement limits of issue 2, relative to the peak of T_active over two beats
+LIMITS = {"fmpy FMI 3.0": 0.0, "libcosimpy FMI 2.0": 1e-6, "rumoca (Modelica)": 5e-3}
+REFERENCE = "fmpy FMI 2.0"
+
+
+def report(traces: dict[str, dict[str, pd.DataFrame]], out_dir: Path) -> tuple[pd.DataFrame, list[Path]]:
+    """Table of maximum differences to fmpy FMI 2.0 (Markdown, CSV) and overlaid traces (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for protocol, by_tool in traces.items():
+        ref = by_tool[REFERENCE]
+        for tool, tr in by_tool.items():
+            if tool == REFERENCE:
+                continue
+            diff = max_relative_difference(ref, tr)
+            rows.append({"protocol": protocol, "tool": tool, "max_rel_difference": diff, "limit": LIMITS[tool],
+                         "within_limit": diff <= LIMITS[tool]})
+    table = pd.DataFrame(rows)
+    written = [out_dir / "interop.csv", out_dir / "interop.md"]
+    table.to_csv(written[0], index=False)
+    lines = [f"| protocol | tool | max difference to {REFERENCE} (of peak T_active) | limit | ok |",
+             "|---|---|---|---|---|"]
+    for r in table.itertuples():
+        ok = "yes" if r.within_limit else "NO"
+        lines.append(f"| {r.protocol} | {r.tool} | {r.max_rel_difference:.3g} | {r.limit:g} | {ok} |")
+    written[1].write_text("\n".join(lines) + "\n")
+    for protocol, by_tool in traces.items():
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for (tool, tr), style in zip(by_tool.items(), ["-", "--", ":", "-."], strict=False):
+            ax.plot(tr.t_s, tr.T_active_kPa, style, label=tool)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("T_active [kPa]")
+        ax.set_title(f"LandCardiomyocyte, {protocol} protocol")
+        ax.legend()
+        fig.tight_layout()
+        path = out_dir / f"interop_{protocol}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+    return table, written

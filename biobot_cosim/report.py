@@ -85,8 +85,12 @@ def write_report(folders: list[Path], out: Path) -> list[Path]:
     ax.legend()
     save(fig, "displacement.png")
 
+    # SPEC section 5: the work loop for the straight runs, heading and trajectory for the gradient runs
+    straight = {n: ts for n, ts in series.items() if not n.endswith("G")} or series
+    gradient = {n: ts for n, ts in series.items() if n.endswith("G")} or series
+
     fig, ax = plt.subplots(figsize=(5, 4))
-    for name, ts in series.items():
+    for name, ts in straight.items():
         w = (ts.t_s >= 30) & (ts.t_s <= 31.5)
         if w.any():
             ax.plot(ts.L_J1_angle_rad[w], ts.L_J1_tau_Nm[w] * 1e6, label=name)
@@ -97,7 +101,7 @@ def write_report(folders: list[Path], out: Path) -> list[Path]:
     save(fig, "workloop_J1.png")
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for name, ts in series.items():
+    for name, ts in gradient.items():
         axes[0].plot(ts.t_s, np.degrees(-ts.heading_rad), label=name)
         fwd = (ts.rod_x_m - ts.rod_x_m[0]).to_numpy()
         lat = -(ts.rod_y_m - ts.rod_y_m[0]).to_numpy()

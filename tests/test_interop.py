@@ -21,3 +21,12 @@ def test_modelica_twin_matches_the_c_fmu(land_fmus, protocol):
     a = run_fmpy(land_fmus[2], PROTOCOLS[protocol])
     b = run_rumoca(PROTOCOLS[protocol])
     assert max_relative_difference(a, b) < 5e-3
+
+
+def test_interop_command_writes_the_report(land_fmus, tmp_path):
+    from biobot_cosim.cli import main
+
+    assert main(["interop", "-o", str(tmp_path)]) == 0  # exit 0: every tool within its limit
+    table = (tmp_path / "interop.md").read_text()
+    assert "rumoca (Modelica)" in table and "NO" not in table
+    assert (tmp_path / "interop_ramp.png").stat().st_size > 10_000
