@@ -10,8 +10,10 @@ messages. It knows nothing of robots or scenarios.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import shutil
 import tempfile
+import weakref
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,6 +26,31 @@ from fmpy.fmi3 import FMU3Slave
 from .errors import FmuError
 
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+
+# FMI 2.0 loggers are variadic, so fmpy formats the message in a native proxy; that proxy keeps one
+# Python callback for the whole process. So every FMI 2.0 instance shares the one callback below,
+# which routes each message by the (unique) FMI instance name to the instance that logged it.
+_FMI2_INSTANCES: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+_FMI2_CALLBACKS = None
+_instance_counter = itertools.count()
+
+
+def _route_fmi2(env, instance_name, status, category, message) -> None:
+    target = _FMI2_INSTANCES.get(instance_name.decode(errors="replace") if instance_name else "")
+    if target is not None:
+        target.messages.append(f"[{STATUS[status] if status < 6 else status}] {message.decode(errors='replace')}")
+
+
+def _fmi2_callbacks():
+    global _FMI2_CALLBACKS
+    if _FMI2_CALLBACKS is None:
+        from fmpy.logging import addLoggerProxy
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(_route_fmi2)
+        addLoggerProxy(ctypes.byref(callbacks))
+        _FMI2_CALLBACKS = callbacks  # kept for the life of the process: the proxy points at it
+    return _FMI2_CALLBACKS
 
 
 def _platform_dirs() -> list[str]:
@@ -84,15 +111,12 @@ class CellFmu:
             with zipfile.ZipFile(self.path) as z:
                 z.extractall(self._unzip_dir)
             kwargs = dict(guid=self.guid, unzipDirectory=self._unzip_dir,
-                          modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
+                          modelIdentifier=self.md.coSimulation.modelIdentifier,
+                          instanceName=f"{instance_name}#{next(_instance_counter)}")
             if self.fmi_version.startswith("2"):
                 self._fmu = FMU2Slave(**kwargs)
-                self._callbacks = fmi2CallbackFunctions()
-                self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log2)
-                from fmpy.logging import addLoggerProxy
-
-                addLoggerProxy(ctypes.byref(self._callbacks))
-                self._fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+                _FMI2_INSTANCES[kwargs["instanceName"]] = self
+                self._fmu.instantiate(callbacks=_fmi2_callbacks(), loggingOn=logging_on)
             else:
                 self._fmu = FMU3Slave(**kwargs)
                 self._fmu.instantiate(loggingOn=logging_on, logMessage=self._log3)
@@ -114,9 +138,6 @@ class CellFmu:
         self.configure_exchange(inputs, outputs)
 
     # -- logging ------------------------------------------------------------------------
-    def _log2(self, env, instance_name, status, category, message):
-        self.messages.append(f"[{STATUS[status] if status < 6 else status}] {message.decode(errors='replace')}")
-
     def _log3(self, env, status, category, message):
         self.messages.append(f"[{STATUS[status] if status < 6 else status}] {message.decode(errors='replace')}")
 

@@ -70,10 +70,10 @@ class ModelTable:
     token: str
 
 
-def source_digest(model: str) -> str:
+def source_digest(model: str, sources: Path = FMU_SOURCES) -> str:
     """SHA-256 over the model's and the framework's sources: changes when the binary would."""
     h = hashlib.sha256()
-    files = sorted((FMU_SOURCES / model).glob("*")) + sorted((FMU_SOURCES / "framework").glob("*"))
+    files = sorted((sources / model).glob("*")) + sorted((sources / "framework").glob("*"))
     for f in files:
         if f.is_file():
             h.update(f.name.encode())
@@ -81,9 +81,9 @@ def source_digest(model: str) -> str:
     return h.hexdigest()
 
 
-def load_table(model: str) -> ModelTable:
+def load_table(model: str, sources: Path = FMU_SOURCES) -> ModelTable:
     """Read ``fmus/<model>/variables.toml`` and assign value references."""
-    path = FMU_SOURCES / model / "variables.toml"
+    path = sources / model / "variables.toml"
     try:
         data = tomllib.loads(path.read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
@@ -112,7 +112,8 @@ def load_table(model: str) -> ModelTable:
                                   v.get("start"), v.get("min"), v.get("max")))
     if problems:
         raise FmuError(f"{path}: invalid variable table", problems)
-    token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "biobot-cosim/" + model + "/" + source_digest(model))) + "}"
+    digest = source_digest(model, sources)
+    token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"biobot-cosim/{model}/{digest}")) + "}"
     m = data["model"]
     return ModelTable(m["identifier"], m.get("description", ""), m.get("version", "0"), tuple(variables), token)
 
@@ -295,12 +296,15 @@ def _cmake() -> str:
     return exe
 
 
-def build(models: tuple[str, ...] = MODELS, build_dir: Path = BUILD_DIR) -> dict[tuple[str, int], Path]:
+def build(models: tuple[str, ...] = MODELS, build_dir: Path = BUILD_DIR,
+          sources: Path = FMU_SOURCES) -> dict[tuple[str, int], Path]:
     """Generate, compile and zip the FMUs of ``models`` for FMI 2.0 and 3.0.
 
     Args:
-        models: model folders under ``fmus/``.
+        models: model folders under ``sources``.
         build_dir: output folder (git-ignored); FMUs land in ``build_dir/fmi{2,3}/``.
+        sources: the folder with ``CMakeLists.txt``, ``framework/`` and the models (default ``fmus/``;
+            tests build modified copies elsewhere).
 
     Returns:
         ``{(model, fmi_version): path_to_fmu}``.
@@ -317,7 +321,7 @@ def build(models: tuple[str, ...] = MODELS, build_dir: Path = BUILD_DIR) -> dict
     log.write_text("")
     tables = {}
     for model in models:
-        table = load_table(model)
+        table = load_table(model, sources)
         tables[model] = table
         out = gen_dir / model
         out.mkdir(exist_ok=True)
@@ -325,7 +329,7 @@ def build(models: tuple[str, ...] = MODELS, build_dir: Path = BUILD_DIR) -> dict
         _write_if_changed(out / "fmi2" / "modelDescription.xml", render_fmi2(table))
         _write_if_changed(out / "fmi3" / "modelDescription.xml", render_fmi3(table))
     cmake = _cmake()
-    _run([cmake, "-S", str(FMU_SOURCES), "-B", str(cmake_dir), f"-DMODELS={';'.join(models)}",
+    _run([cmake, "-S", str(sources), "-B", str(cmake_dir), f"-DMODELS={';'.join(models)}",
           f"-DGEN_DIR={gen_dir}", f"-DFMI_HEADERS_DIR={fmi_headers_dir()}", "-DCMAKE_BUILD_TYPE=Release"], log)
     _run([cmake, "--build", str(cmake_dir), "--parallel", "2"], log)
     results = {}
@@ -338,7 +342,7 @@ def build(models: tuple[str, ...] = MODELS, build_dir: Path = BUILD_DIR) -> dict
             with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
                 z.write(gen_dir / model / f"fmi{version}" / "modelDescription.xml", "modelDescription.xml")
                 z.write(lib, f"binaries/{_binary_platform(version)}/{lib.name}")
-                readme = FMU_SOURCES / model / "README.md"
+                readme = sources / model / "README.md"
                 if readme.exists():
                     z.write(readme, "documentation/README.md")
             tmp.replace(target)  # never leave a half-written FMU behind

@@ -1,0 +1,109 @@
+"""Bad FMU files, faults during a run, mechanical divergence and unusable output folders: each is
+reported clearly, and what was computed is kept."""
+
+import json
+import shutil
+import zipfile
+
+import numpy as np
+import pytest
+
+from biobot_cosim import fmu_build, scenario
+from biobot_cosim.cell_fmu import CellFmu, load_model_description
+from biobot_cosim.errors import FmuError, ScenarioError, SimulationError
+from biobot_cosim.main_paths import PAPER_SCENARIOS
+from biobot_cosim.mechanics import Mechanics
+from biobot_cosim.orchestrator import CoSimulation
+from biobot_cosim.results import prepare_output_dir
+from biobot_cosim.robot_model import RobotParameters
+
+FAULT = """    if (m->d.time > 0.5) { /* injected by tests/test_faults.py */
+        x[X_CaTRPN] = NAN;
+    }
+"""
+
+
+@pytest.fixture(scope="module")
+def faulty_fmu(tmp_path_factory):
+    """The cell FMU with a state that turns NaN after t = 0.5 s, built from a modified copy."""
+    root = tmp_path_factory.mktemp("faulty")
+    src = root / "fmus"
+    shutil.copytree(fmu_build.FMU_SOURCES, src)
+    model_c = src / "LandCardiomyocyte" / "model.c"
+    text = model_c.read_text()
+    anchor = "    for (j = 0; j < N_X; j++) {\n        if (!isfinite(x[j])) {"
+    assert anchor in text
+    model_c.write_text(text.replace(anchor, FAULT + anchor))
+    return fmu_build.build(build_dir=root / "build", sources=src)[("LandCardiomyocyte", 2)]
+
+
+def test_an_fmu_fault_stops_the_run_and_keeps_the_results(faulty_fmu, tmp_path):
+    sc = scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=1", f'cell.fmu="{faulty_fmu}"'])
+    with CoSimulation(sc, tmp_path / "run") as cs:
+        result = cs.run()
+    assert not result.complete
+    # the message names the time, the instance and the variable that went wrong
+    assert "t = 0.5" in result.message and "instance 'L_J1'" in result.message
+    assert "state CaTRPN became nan" in result.message
+    meta = json.loads((tmp_path / "run" / "metadata.json").read_text())
+    assert meta["complete"] is False and 0.45 <= meta["t_end_s"] <= 0.5
+    rows = (tmp_path / "run" / "timeseries.csv").read_text().strip().splitlines()
+    assert len(rows) > 40  # the first 0.5 s are on disk (every 10 ms)
+
+
+def _copy_fmu(src, dst, drop=None, replace=None):
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            if drop and drop in item.filename:
+                continue
+            data = zin.read(item.filename)
+            if replace and item.filename == "modelDescription.xml":
+                data = replace(data)
+            zout.writestr(item, data)
+    return dst
+
+
+def test_an_fmu_without_a_binary_for_this_platform(land_fmus, tmp_path):
+    bad = _copy_fmu(land_fmus[2], tmp_path / "NoBinary.fmu", drop="binaries/")
+    with pytest.raises(FmuError, match="no binary for this platform"):
+        load_model_description(bad)
+
+
+def test_a_model_description_that_does_not_parse(land_fmus, tmp_path):
+    bad = _copy_fmu(land_fmus[2], tmp_path / "BadXml.fmu", replace=lambda d: d[: len(d) // 2])
+    with pytest.raises(FmuError, match="model description cannot be read"):
+        load_model_description(bad)
+
+
+def test_an_fmu_that_fails_to_instantiate(land_fmus, tmp_path):
+    # a model description whose GUID does not match the binary: the FMU refuses to instantiate
+    bad = _copy_fmu(land_fmus[2], tmp_path / "WrongGuid.fmu",
+                    replace=lambda d: d.replace(b'guid="{', b'guid="{0'))
+    with pytest.raises(FmuError, match="could not be instantiated"):
+        CellFmu(bad, "x")
+
+
+def test_mechanical_divergence_is_detected():
+    # a contact a million times too soft: the legs sink through the ground within a few steps of
+    # passing 20x the rest height, and the error names the time and the depth
+    with Mechanics(RobotParameters(contact_stiffness_N_m=2e-6, contact_damping_N_s_m=0.0), dt_s=1e-4) as m:
+        with pytest.raises(SimulationError, match="mechanics diverged") as info:
+            m.advance(20000)
+    assert info.value.t_s < 0.2 and info.value.last_values["max_leg_depth_m"] > 20 * 0.65e-3
+
+
+def test_an_output_folder_that_cannot_be_written(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(ScenarioError, match="cannot be written"):
+        prepare_output_dir(blocker / "out", overwrite=False)
+
+
+def test_a_cli_run_with_a_bad_scenario_exits_non_zero_with_the_message(tmp_path, capsys):
+    from biobot_cosim.cli import main
+
+    f = tmp_path / "bad.toml"
+    f.write_text("[simulation]\nduration_s = -1\n")
+    assert main(["run", str(f), "-o", str(tmp_path / "o")]) == 2
+    assert "simulation.duration_s" in capsys.readouterr().err
+    assert not np.any([p.name == "o" for p in tmp_path.iterdir()])  # nothing was started
