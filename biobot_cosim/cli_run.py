@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+import signal
 import sys
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import CancelledError, ProcessPoolExecutor
 from pathlib import Path
 
 from .errors import BiobotError, ScenarioError
+
+_STOP_EVENT = None  # set in each worker of a parallel batch: the batch was interrupted
+
+
+def _init_worker(event) -> None:
+    global _STOP_EVENT
+    _STOP_EVENT = event
 
 
 def _run_one(path: str, out_root: str, overrides: list[str], overwrite: bool, position: int) -> tuple[str, str, bool]:
@@ -16,6 +26,8 @@ def _run_one(path: str, out_root: str, overrides: list[str], overwrite: bool, po
     from .orchestrator import CoSimulation
 
     sc = scenario_mod.load(path, overrides)
+    if _STOP_EVENT is not None and _STOP_EVENT.is_set():  # queued before the interrupt: do not start
+        return sc.name, "not started (batch interrupted)", False
     out_dir = Path(out_root) / sc.name
     bar = tqdm(total=int(round(sc.section("simulation")["duration_s"])), desc=sc.name, unit="sim s",
                position=position, leave=True, file=sys.stderr)
@@ -43,22 +55,53 @@ def cmd_run(args) -> int:
     if problems:
         raise ScenarioError(problems)
     jobs = max(1, args.jobs)
+    outcomes = _run_batch(args, jobs)
     status = 0
-    if jobs == 1:
-        outcomes = [_run_one(p, args.output, args.set, args.overwrite, 0) for p in args.scenarios]
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(_run_one, p, args.output, args.set, args.overwrite, i)
-                       for i, p in enumerate(args.scenarios)]
-            try:
-                outcomes = [f.result() for f in futures]
-            except KeyboardInterrupt:
-                pool.shutdown(cancel_futures=True)
-                raise
-    for name, message, complete in outcomes:
+    for path in args.scenarios:
+        name, message, complete = outcomes.get(path, (Path(path).stem, "not started (batch interrupted)", False))
         print(f"{name}: {message}")
         status |= 0 if complete else 1
     return status
+
+
+def _run_batch(args, jobs: int) -> dict:
+    """Run the scenarios, ``jobs`` at a time. SIGINT/SIGTERM stop every running scenario at its next
+    communication point (each keeps its results) and start no new one."""
+    outcomes: dict = {}
+    stop = {"requested": False}
+    if jobs == 1:
+        for path in args.scenarios:
+            outcomes[path] = _run_one(path, args.output, args.set, args.overwrite, 0)
+            if "stopped by signal" in outcomes[path][1]:
+                break  # the orchestrator caught the signal: do not start the next run
+        return outcomes
+    event = multiprocessing.get_context().Event()
+    with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(event,)) as pool:
+        futures = {pool.submit(_run_one, p, args.output, args.set, args.overwrite, i): p
+                   for i, p in enumerate(args.scenarios)}
+
+        def forward(signum, frame):  # each worker stops its own run when it gets SIGTERM
+            stop["requested"] = True
+            event.set()
+            for f in futures:
+                f.cancel()
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                if proc.is_alive():
+                    os.kill(proc.pid, signal.SIGTERM)
+
+        old = {sig: signal.signal(sig, forward) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            for f, path in futures.items():
+                try:
+                    outcomes[path] = f.result()
+                except CancelledError:
+                    pass
+        finally:
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
+    if stop["requested"]:
+        print("interrupted: running scenarios were stopped and saved, the rest not started", file=sys.stderr)
+    return outcomes
 
 
 def cmd_check(args) -> int:

@@ -107,3 +107,31 @@ def test_a_cli_run_with_a_bad_scenario_exits_non_zero_with_the_message(tmp_path,
     assert main(["run", str(f), "-o", str(tmp_path / "o")]) == 2
     assert "simulation.duration_s" in capsys.readouterr().err
     assert not np.any([p.name == "o" for p in tmp_path.iterdir()])  # nothing was started
+
+
+def test_sigterm_stops_a_parallel_batch_and_keeps_each_run(land_fmus, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "batch"
+    cmd = [sys.executable, "-m", "biobot_cosim.cli", "run", str(PAPER_SCENARIOS["VS"]), str(PAPER_SCENARIOS["AS"]),
+           str(PAPER_SCENARIOS["AG"]), "--jobs", "2", "-o", str(out), "--set", "simulation.duration_s=30"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    # wait until both running scenarios have written some rows
+    while time.time() < deadline:
+        csvs = [out / n / "timeseries.csv" for n in ("VS", "AS")]
+        if all(c.exists() and c.stat().st_size > 20_000 for c in csvs):
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 1
+    assert "interrupted" in stderr
+    for name in ("VS", "AS"):
+        meta = json.loads((out / name / "metadata.json").read_text())
+        assert meta["complete"] is False and "stopped by signal" in meta["message"]
+        assert 0 < meta["t_end_s"] < 30
+    assert "AG: not started" in stdout
