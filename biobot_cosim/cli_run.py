@@ -45,13 +45,18 @@ def _run_one(path: str, out_root: str, overrides: list[str], overwrite: bool, po
 
 def cmd_run(args) -> int:
     from . import scenario as scenario_mod
+    from .results import output_dir_problem
 
     problems = []
-    for path in args.scenarios:  # validate everything before running anything
+    for path in args.scenarios:  # validate everything, output folders included, before running anything
         try:
-            scenario_mod.load(path, args.set)
+            sc = scenario_mod.load(path, args.set)
         except ScenarioError as exc:
             problems += exc.problems
+            continue
+        problem = output_dir_problem(Path(args.output) / sc.name, args.overwrite)
+        if problem:
+            problems.append(problem)
     if problems:
         raise ScenarioError(problems)
     jobs = max(1, args.jobs)

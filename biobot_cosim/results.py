@@ -38,6 +38,18 @@ def write_json_atomic(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
+def output_dir_problem(path: Path, overwrite: bool) -> str | None:
+    """Why results cannot go to ``path`` (without creating anything), or None."""
+    if path.exists() and not path.is_dir():
+        return f"{path}: output folder cannot be written: a file of that name exists"
+    if path.exists() and any(path.iterdir()) and not overwrite:
+        return f"{path}: output folder already holds results; use --overwrite to replace them"
+    parent = next((p for p in [path, *path.parents] if p.exists()), None)
+    if parent is None or not parent.is_dir() or not os.access(parent, os.W_OK):
+        return f"{path}: output folder cannot be written (no writable folder above it)"
+    return None
+
+
 def prepare_output_dir(path: Path, overwrite: bool) -> None:
     """Create ``path``; refuse one that already holds results unless ``overwrite``."""
     if path.exists() and any(path.iterdir()) and not overwrite:

@@ -135,3 +135,15 @@ def test_sigterm_stops_a_parallel_batch_and_keeps_each_run(land_fmus, tmp_path):
         assert meta["complete"] is False and "stopped by signal" in meta["message"]
         assert 0 < meta["t_end_s"] < 30
     assert "AG: not started" in stdout
+
+
+def test_a_batch_with_one_occupied_output_folder_starts_nothing(land_fmus, tmp_path, capsys):
+    from biobot_cosim.cli import main
+
+    (tmp_path / "VS").mkdir()
+    (tmp_path / "VS" / "timeseries.csv").write_text("t_s\n")
+    code = main(["run", str(PAPER_SCENARIOS["AS"]), str(PAPER_SCENARIOS["VS"]), "-o", str(tmp_path),
+                 "--set", "simulation.duration_s=0.01"])
+    assert code == 2
+    assert "VS: output folder already holds results; use --overwrite" in capsys.readouterr().err
+    assert not (tmp_path / "AS").exists()  # checked before anything ran
