@@ -115,6 +115,9 @@ class Mechanics:
         self._dof = np.array([self.joint_index[n] for n in order])
         self._actuated = np.array([self.joint_index[n] for n in self.layout.joint_names])
         self._base_xyz = np.array([self.joint_index[n] for n in VIRTUAL_JOINTS[:3]])
+        # the angles checked for a physical range: body pitch and roll, and the actuated joints
+        self._angle_names = ["base_pitch", "base_roll", *self.layout.joint_names]
+        self._angles = np.array([self.joint_index[n] for n in self._angle_names])
         for j in range(-1, self.n_dof):
             c.changeDynamics(self.body, j, linearDamping=0, angularDamping=0, jointDamping=0)
         c.setJointMotorControlArray(self.body, list(range(self.n_dof)), pybullet.VELOCITY_CONTROL,
@@ -153,7 +156,10 @@ class Mechanics:
         self.q = np.zeros(n)
         self.qd = np.zeros(n)
         weight = self.robot.total_mass_kg * self.robot.gravity_m_s2
-        z0 = self.layout.rest_height_mm - (weight / 4 / self.robot.contact_stiffness_N_m) / LENGTH_M
+        # start at the static penetration of the corner legs (at most a leg radius: a very soft
+        # contact then sinks on its own rather than starting far below the ground)
+        sink = min((weight / 4 / self.robot.contact_stiffness_N_m) / LENGTH_M, self.robot.leg_radius_m / LENGTH_M)
+        z0 = self.layout.rest_height_mm - sink
         if settle_height_m is not None:
             z0 = settle_height_m / LENGTH_M
         self.q[self.joint_index["base_z"]] = z0
@@ -279,10 +285,23 @@ class Mechanics:
             if self.step_count % self.kinematics_every == 0:
                 self._sync()
                 self._kinematics()
-            if not np.all(np.isfinite(self.q)) or np.max(self.depth) > 20 * self.layout.rest_height_mm:
-                raise SimulationError("mechanics diverged", t_s=self.t_s, participant="mechanics",
-                                      last_values={"max_leg_depth_m": float(np.max(self.depth) * LENGTH_M)})
+            self._check_physical()
         self.tau_act = end
+
+    def _check_physical(self) -> None:
+        """Stop with a SimulationError once the state leaves any physical range: a leg far into the
+        ground, a joint or the body tilted beyond 90 degrees, or a speed above 1 m/s."""
+        angles = np.abs(self.q[self._angles])
+        speed = float(np.max(np.abs(self.qd[self._base_xyz])))
+        depth = float(np.max(self.depth))
+        if (np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.qd)) and depth < 20 * self.layout.rest_height_mm
+                and np.max(angles) < 0.5 * np.pi and speed < 1.0 / LENGTH_M):
+            return
+        worst = int(np.argmax(angles))
+        raise SimulationError("mechanics diverged", t_s=self.t_s, participant="mechanics",
+                              last_values={"max_leg_depth_m": depth * LENGTH_M,
+                                           f"{self._angle_names[worst]}_rad": float(self.q[self._angles][worst]),
+                                           "max_body_speed_m_s": speed * LENGTH_M})
 
     def _advance_implicit(self, dt: float, depth: int) -> None:
         """One step of dt in Python; where Newton stalls, two steps of dt/2 instead (up to 1/16).

@@ -84,12 +84,22 @@ def test_an_fmu_that_fails_to_instantiate(land_fmus, tmp_path):
 
 
 def test_mechanical_divergence_is_detected():
-    # a contact a million times too soft: the legs sink through the ground within a few steps of
-    # passing 20x the rest height, and the error names the time and the depth
-    with Mechanics(RobotParameters(contact_stiffness_N_m=2e-6, contact_damping_N_s_m=0.0), dt_s=1e-4) as m:
+    # 1000 times the paper's torque on the rear joints: the tips swing past 90 degrees within a few
+    # ms, and the error names the time and the joint
+    with Mechanics(dt_s=1e-4) as m:
+        m.set_joint_torques([0.3e-3, 0, 0, 0] * 2)
         with pytest.raises(SimulationError, match="mechanics diverged") as info:
-            m.advance(20000)
-    assert info.value.t_s < 0.2 and info.value.last_values["max_leg_depth_m"] > 20 * 0.65e-3
+            m.advance(2000)
+    assert info.value.t_s < 0.05
+    assert abs(info.value.last_values["L_J1_rad"]) > np.pi / 2
+
+
+def test_a_very_soft_contact_sinks_but_starts_above_ground():
+    with Mechanics(RobotParameters(contact_stiffness_N_m=2e-6, contact_damping_N_s_m=0.0), dt_s=1e-4) as m:
+        assert np.max(m.depth) <= 0.15 + 1e-9  # at most a leg radius (mm) at the start
+        with pytest.raises(SimulationError, match="mechanics diverged") as info:
+            m.advance(50000)  # free fall through a contact a million times too soft
+    assert info.value.last_values["max_leg_depth_m"] > 20 * 0.65e-3
 
 
 def test_an_output_folder_that_cannot_be_written(tmp_path):
