@@ -62,9 +62,10 @@ def _cmd_demo(args) -> int:
 def _cmd_interop(args) -> int:
     from . import fmu_build, interop
 
-    fmu2 = Path(args.fmu2) if args.fmu2 else fmu_build.fmu_path("LandCardiomyocyte", 2)
-    fmu3 = Path(args.fmu3) if args.fmu3 else fmu_build.fmu_path("LandCardiomyocyte", 3)
-    table, written = interop.report(interop.run_all(fmu2, fmu3), Path(args.output))
+    fmu2 = Path(args.fmu2) if args.fmu2 else fmu_build.fmu_path(args.model, 2)
+    fmu3 = Path(args.fmu3) if args.fmu3 else fmu_build.fmu_path(args.model, 3)
+    traces = interop.run_all(fmu2, fmu3, modelica_model=f"BiobotCells.{args.model}")
+    table, written = interop.report(traces, Path(args.output))
     print(table.to_string(index=False))
     for p in written:
         print(f"wrote {p}")
@@ -90,8 +91,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("interop", help="the cell model through fmpy (FMI 2.0, 3.0), libcosimpy and rumoca")
     p.add_argument("-o", "--output", default="results/interop")
-    p.add_argument("--fmu2", help="FMI 2.0 FMU (default: the built LandCardiomyocyte)")
-    p.add_argument("--fmu3", help="FMI 3.0 FMU (default: the built LandCardiomyocyte)")
+    p.add_argument("--model", default="LandCardiomyocyte", choices=["LandCardiomyocyte", "HillTwitch"],
+                   help="the cell model (its FMUs from fmus/ and its Modelica twin in modelica/)")
+    p.add_argument("--fmu2", help="FMI 2.0 FMU (default: the built one of --model)")
+    p.add_argument("--fmu3", help="FMI 3.0 FMU (default: the built one of --model)")
     p.set_defaults(func=_cmd_interop)
 
     p = sub.add_parser("demo", help="one ventricular joint for 3 s: peak tension and a plot")

@@ -24,7 +24,7 @@ from .errors import FmuError
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 FMU_SOURCES = PROJECT_ROOT / "fmus"
 BUILD_DIR = PROJECT_ROOT / "build" / "fmus"
-MODELS = ("LandCardiomyocyte",)
+MODELS = ("LandCardiomyocyte", "HillTwitch")
 FMI_VERSIONS = (2, 3)
 INTEGER_VR_BASE = 1000
 

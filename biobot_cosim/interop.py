@@ -134,7 +134,8 @@ def max_relative_difference(a: pd.DataFrame, b: pd.DataFrame, column: str = "T_a
     return float(np.max(np.abs(x[ok] - y[ok])) / np.max(np.abs(x[ok])))
 
 
-def run_all(fmu2: Path, fmu3: Path, dt_comm_s: float = 1e-3) -> dict[str, dict[str, pd.DataFrame]]:
+def run_all(fmu2: Path, fmu3: Path, dt_comm_s: float = 1e-3,
+            modelica_model: str = "BiobotCells.LandCardiomyocyte") -> dict[str, dict[str, pd.DataFrame]]:
     """Every protocol through every tool: {protocol: {tool: trace}}."""
     out = {}
     for name, protocol in PROTOCOLS.items():
@@ -142,7 +143,7 @@ def run_all(fmu2: Path, fmu3: Path, dt_comm_s: float = 1e-3) -> dict[str, dict[s
             "fmpy FMI 2.0": run_fmpy(fmu2, protocol, dt_comm_s),
             "fmpy FMI 3.0": run_fmpy(fmu3, protocol, dt_comm_s),
             "libcosimpy FMI 2.0": run_libcosim(fmu2, protocol, dt_comm_s),
-            "rumoca (Modelica)": run_rumoca(protocol, dt_comm_s),
+            "rumoca (Modelica)": run_rumoca(protocol, dt_comm_s, model=modelica_model),
         }
     return out
 
@@ -184,7 +185,7 @@ def report(traces: dict[str, dict[str, pd.DataFrame]], out_dir: Path) -> tuple[p
             ax.plot(tr.t_s, tr.T_active_kPa, style, label=tool)
         ax.set_xlabel("t [s]")
         ax.set_ylabel("T_active [kPa]")
-        ax.set_title(f"LandCardiomyocyte, {protocol} protocol")
+        ax.set_title(f"{protocol} protocol")
         ax.legend()
         fig.tight_layout()
         path = out_dir / f"interop_{protocol}.png"

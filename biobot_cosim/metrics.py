@@ -97,7 +97,9 @@ def compute_metrics(columns: list[str], data: np.ndarray, scenario, robot) -> di
     params = scenario.cell_parameters("L")
     a_film, arm = params.get("A_film", a_film), params.get("moment_arm", arm)
     for side in SIDES:
-        alphas = [col[f"{side}_{j}_alpha"] for j in JOINT_NAMES]
+        # the activation where the cell model reports it, else the torque magnitude
+        alphas = [col[f"{side}_{j}_alpha"] if np.all(np.isfinite(col[f"{side}_{j}_alpha"]))
+                  else np.abs(col[f"{side}_{j}_tau_Nm"]) for j in JOINT_NAMES]
         out[f"phase_lags_{side}_s"] = phase_lags(t, alphas, period, t0)
         for j in JOINT_NAMES:
             tau = np.abs(col[f"{side}_{j}_tau_Nm"][m])

@@ -85,8 +85,10 @@ class CoSimulation:
             for side in SIDES:
                 params = scenario.cell_parameters(side)
                 for i, jname in enumerate(JOINT_NAMES):
-                    inst = CellFmu(scenario.fmu_path, f"{side}_{jname}", inputs=["lambda", "dlambda_dt", "gain"],
-                                   outputs=["tau", "alpha"])
+                    inst = CellFmu(scenario.fmu_path, f"{side}_{jname}", inputs=["lambda", "dlambda_dt", "gain"])
+                    # alpha (the activation) is optional in the interface: recorded when the FMU has it
+                    inst.configure_exchange(inst.input_names, ["tau", "alpha"] if "alpha" in inst.variables
+                                            else ["tau"])
                     self.cells.append(inst)
                     inst.initialize(0.0, {**params, "phase_offset": cell["joint_x_m"][i] / cell["wave_speed_m_s"],
                                           "tau_sign": float(cell["tau_sign"][i])})
@@ -175,7 +177,8 @@ class CoSimulation:
                 c0 = time.perf_counter()
                 for i, cell in enumerate(self.cells):
                     out = cell.exchange(t, self.dt_comm, (lam[i], dlam[i], gains[i]))
-                    tau[i], alpha[i] = out[0], out[1]
+                    tau[i] = out[0]
+                    alpha[i] = out[1] if len(out) > 1 else np.nan
                 c1 = time.perf_counter()
                 if not np.all(np.isfinite(tau)):
                     bad = int(np.flatnonzero(~np.isfinite(tau))[0])

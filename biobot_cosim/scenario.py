@@ -23,6 +23,7 @@ PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
 # phenotype presets of the cell model (SPEC section 3); "atrial" uses Table 4's kinetics
 PRESETS: dict[str, dict[str, float]] = {
+    "none": {},  # for cell models other than LandCardiomyocyte: only cell.parameters apply
     "ventricular": {"T_ref": 9.2, "tau_ttp": 0.080, "tau_decay": 0.200},
     "atrial": {"T_ref": 4.7, "tau_ttp": 0.052, "tau_decay": 0.135},
     "atrial_table7": {"T_ref": 4.7, "tau_ttp": 0.040, "tau_decay": 0.100},
@@ -266,8 +267,23 @@ def load(path: str | Path, overrides: list[str] | None = None, check_fmu: bool =
     if check_fmu and not problems:
         from .cell_interface import check_fmu as check
 
-        for p in check(scenario.fmu_path):
+        fmu_problems = check(scenario.fmu_path)
+        for p in fmu_problems:
             problems.append(f"{path}: cell.fmu ({scenario.fmu_path}): {p}")
+        if not fmu_problems:  # every parameter the scenario sets must exist in the FMU
+            from .cell_fmu import load_model_description
+
+            names = {v.name for v in load_model_description(scenario.fmu_path).modelVariables}
+            for key, where in (("parameters", "both arms"), ("left_parameters", "L"), ("right_parameters", "R")):
+                for name in scenario.data["cell"][key]:
+                    if name not in names:
+                        problems.append(f"{path}: cell.{key}.{name}: the FMU {scenario.fmu_path.name} has no "
+                                        f"variable {name!r} ({where})")
+            preset = scenario.data["cell"]["preset"]
+            for name in PRESETS[preset]:
+                if name not in names:
+                    problems.append(f"{path}: cell.preset: {preset!r} sets {name!r}, which "
+                                    f"{scenario.fmu_path.name} does not have (use preset = \"none\")")
     if problems:
         raise ScenarioError(problems)
     return scenario

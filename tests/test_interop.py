@@ -30,3 +30,11 @@ def test_interop_command_writes_the_report(land_fmus, tmp_path):
     table = (tmp_path / "interop.md").read_text()
     assert "rumoca (Modelica)" in table and "NO" not in table
     assert (tmp_path / "interop_ramp.png").stat().st_size > 10_000
+
+
+def test_second_cell_model_agrees_across_tools(land_fmus, tmp_path):
+    # HillTwitch: the same C framework, its own equations, and its own Modelica twin
+    from biobot_cosim.cli import main
+
+    assert main(["interop", "--model", "HillTwitch", "-o", str(tmp_path)]) == 0
+    assert "NO" not in (tmp_path / "interop.md").read_text()

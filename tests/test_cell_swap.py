@@ -1,0 +1,40 @@
+"""Swapping the cell model: the robot runs any FMU that meets the interface, from a scenario file."""
+
+import numpy as np
+import pytest
+
+from biobot_cosim import fmu_build, scenario
+from biobot_cosim.errors import ScenarioError
+from biobot_cosim.main_paths import PAPER_SCENARIOS, SCENARIOS_DIR
+from biobot_cosim.orchestrator import CoSimulation
+
+
+@pytest.fixture(scope="module")
+def hill_fmu(land_fmus):
+    path = fmu_build.fmu_path("HillTwitch", 2)
+    if not path.exists():
+        fmu_build.build()
+    return path
+
+
+def test_the_robot_crawls_with_the_hill_twitch_model(hill_fmu):
+    sc = scenario.load(SCENARIOS_DIR / "hill_twitch.toml", ["simulation.duration_s=3"])
+    with CoSimulation(sc) as cs:
+        result = cs.run()
+    col = {c: result.data[:, i] for i, c in enumerate(result.columns)}
+    assert result.complete
+    # two twitches of 0.39 uN.m peak: tens of um forward (146 um in 6 s, see its README), straight
+    assert col["rod_x_m"][-1] - col["rod_x_m"][0] > 20e-6
+    assert abs(col["heading_rad"][-1]) < 1e-9
+    # the torque never exceeds T_max A_film d = 8 kPa * 1e-7 m2 * 0.5 mm = 0.4 uN.m (a <= 1, f_l <= 1,
+    # f_v <= 1 while shortening), and the lagging activation reaches most of it
+    assert 0.3e-6 < np.max(np.abs(col["L_J1_tau_Nm"])) <= 0.4e-6
+
+
+def test_a_scenario_that_sets_parameters_the_fmu_lacks_is_refused(hill_fmu):
+    # the paper's base sets gamma_exp and the ventricular preset, which HillTwitch does not have
+    with pytest.raises(ScenarioError) as info:
+        scenario.load(PAPER_SCENARIOS["VS"], [f'cell.fmu="{hill_fmu}"'])
+    text = str(info.value)
+    assert "cell.parameters.gamma_exp: the FMU HillTwitch.fmu has no variable 'gamma_exp'" in text
+    assert "cell.preset: 'ventricular' sets 'T_ref'" in text
