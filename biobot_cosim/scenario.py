@@ -212,15 +212,19 @@ def validate(data: dict, where: str) -> tuple[dict, list[str]]:
     sim = out["simulation"]
     if all(k in sim for k in ("dt_comm_s", "dt_physics_s", "duration_s")):
         ratio = sim["dt_comm_s"] / sim["dt_physics_s"]
-        if sim["dt_comm_s"] < sim["dt_physics_s"] or abs(ratio - round(ratio)) > 1e-9 * ratio:
+        n = sim["duration_s"] / sim["dt_comm_s"]
+        if not math.isfinite(ratio) or ratio > 1e6:
+            problems.append(f"{where}: simulation.dt_physics_s: {sim['dt_physics_s']} is more than 1e6 times "
+                            f"smaller than simulation.dt_comm_s = {sim['dt_comm_s']}")
+        elif sim["dt_comm_s"] < sim["dt_physics_s"] or abs(ratio - round(ratio)) > 1e-9 * ratio:
             problems.append(f"{where}: simulation.dt_comm_s: {sim['dt_comm_s']} is not a whole multiple of "
                             f"simulation.dt_physics_s = {sim['dt_physics_s']}")
-        n = sim["duration_s"] / sim["dt_comm_s"]
-        if abs(n - round(n)) > 1e-9 * max(n, 1):
+        if not math.isfinite(n) or n > 1e8:
+            problems.append(f"{where}: simulation.duration_s: {sim['duration_s']} s is more than 1e8 communication "
+                            f"steps of {sim['dt_comm_s']} s")
+        elif abs(n - round(n)) > 1e-9 * max(n, 1):
             problems.append(f"{where}: simulation.duration_s: {sim['duration_s']} is not a whole number of "
                             f"communication steps of {sim['dt_comm_s']} s")
-        elif n > 1e8:
-            problems.append(f"{where}: simulation.duration_s: {sim['duration_s']} s is more than 1e8 steps")
     cell = out["cell"]
     for key in ("joint_x_m", "tau_sign"):
         if key in cell and len(cell[key]) != 4:
