@@ -98,6 +98,8 @@ def check_fmu(path: str | Path, strict: bool = False) -> list[str]:
             problems.append(f"{role.name}: causality is {var.causality!r}, the interface needs {role.causality!r}")
         if var.type in ("Real", "Float64"):
             unit = _declared_unit(var)
+            if unit is None:  # FMI makes units optional: an FMU that declares none is taken at its word
+                continue
             try:
                 factor = unit_factor(unit, role.unit)
             except FmuError as exc:
@@ -105,7 +107,7 @@ def check_fmu(path: str | Path, strict: bool = False) -> list[str]:
                 continue
             if factor != 1.0 and role.required:
                 problems.append(f"{role.name}: unit {unit!r} differs from {role.unit!r} (factor {factor:g}); "
-                                "map it in the scenario's [cell.mapping]")
+                                "role mapping is not supported yet: export the FMU in the interface's units")
     return problems
 
 
