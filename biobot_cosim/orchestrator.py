@@ -85,7 +85,8 @@ class CoSimulation:
             for side in SIDES:
                 params = scenario.cell_parameters(side)
                 for i, jname in enumerate(JOINT_NAMES):
-                    inst = CellFmu(scenario.fmu_path, f"{side}_{jname}", inputs=["lambda", "dlambda_dt", "gain"])
+                    inst = CellFmu(scenario.fmu_path_for(side), f"{side}_{jname}",
+                                   inputs=["lambda", "dlambda_dt", "gain"])
                     # alpha (the activation) is optional in the interface: recorded when the FMU has it
                     inst.configure_exchange(inst.input_names, ["tau", "alpha"] if "alpha" in inst.variables
                                             else ["tau"])
@@ -228,7 +229,7 @@ class CoSimulation:
         results.write_json_atomic(self.out_dir / "metrics.json", metrics)
         results.write_json_atomic(self.out_dir / "metadata.json", {
             "scenario": sc.name, "scenario_file": str(sc.path), "scenario_hash": sc.hash, "scenario_text": sc.text,
-            "fmu": str(sc.fmu_path), "fmu_guids": sorted({c.guid for c in self.cells}) if self.cells else [],
+            "fmu": {side: str(sc.fmu_path_for(side)) for side in SIDES}, "fmu_guids": sorted({c.guid for c in self.cells}) if self.cells else [],
             "packages": results.package_versions(), "timings_s": result.timings_s,
             "complete": result.complete, "message": result.message,
             "t_end_s": float(result.data[-1, 0]) if len(result.data) else 0.0})

@@ -57,6 +57,10 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     "cell": {
         "fmu": (str, None, "build/fmus/fmi2/LandCardiomyocyte.fmu"),
         "preset": (str, lambda s: s in PRESETS, "ventricular"),
+        "left_fmu": (str, None, ""),  # "" = cell.fmu; set to drive the left arm with another cell model
+        "right_fmu": (str, None, ""),
+        "left_preset": (str, lambda s: s == "" or s in PRESETS, ""),  # "" = cell.preset
+        "right_preset": (str, lambda s: s == "" or s in PRESETS, ""),
         "wave_speed_m_s": (_NUM, _pos, 4e-3),
         "joint_x_m": ((list,), None, [0.0, 1e-3, 2e-3, 3e-3]),
         "tau_sign": ((list,), None, [1.0, 1.0, -1.0, -1.0]),
@@ -104,12 +108,21 @@ class Scenario:
 
     @property
     def fmu_path(self) -> Path:
-        p = Path(self.data["cell"]["fmu"])
+        return self.fmu_path_for("L")
+
+    def fmu_path_for(self, side: str) -> Path:
+        """The FMU of arm ``side`` ("L" or "R"): cell.left_fmu / cell.right_fmu, else cell.fmu."""
+        cell = self.data["cell"]
+        p = Path(cell["left_fmu" if side == "L" else "right_fmu"] or cell["fmu"])
         return p if p.is_absolute() else PROJECT_ROOT / p
+
+    def preset_for(self, side: str) -> str:
+        cell = self.data["cell"]
+        return cell["left_preset" if side == "L" else "right_preset"] or cell["preset"]
 
     def cell_parameters(self, side: str) -> dict[str, float]:
         cell = self.data["cell"]
-        params = dict(PRESETS[cell["preset"]])
+        params = dict(PRESETS[self.preset_for(side)])
         params.update(cell["parameters"])
         params.update(cell["left_parameters" if side == "L" else "right_parameters"])
         return params
@@ -269,25 +282,31 @@ def load(path: str | Path, overrides: list[str] | None = None, check_fmu: bool =
     validated, problems = validate(data, str(path))
     scenario = Scenario(data.get("name", path.stem), path, validated, sources, text)
     if check_fmu and not problems:
+        from .cell_fmu import load_model_description
         from .cell_interface import check_fmu as check
 
-        fmu_problems = check(scenario.fmu_path)
-        for p in fmu_problems:
-            problems.append(f"{path}: cell.fmu ({scenario.fmu_path}): {p}")
-        if not fmu_problems:  # every parameter the scenario sets must exist in the FMU
-            from .cell_fmu import load_model_description
-
-            names = {v.name for v in load_model_description(scenario.fmu_path).modelVariables}
-            for key, where in (("parameters", "both arms"), ("left_parameters", "L"), ("right_parameters", "R")):
+        checked: dict[Path, list[str]] = {}
+        for side, side_key in (("L", "left"), ("R", "right")):
+            fmu = scenario.fmu_path_for(side)
+            where = f"cell.{side_key}_fmu" if scenario.data["cell"][f"{side_key}_fmu"] else "cell.fmu"
+            if fmu not in checked:
+                checked[fmu] = check(fmu)
+                problems += [f"{path}: {where} ({fmu}): {p}" for p in checked[fmu]]
+            if checked[fmu]:
+                continue
+            # every parameter the scenario sets for this arm must exist in its FMU
+            names = {v.name for v in load_model_description(fmu).modelVariables}
+            for key in ("parameters", f"{side_key}_parameters"):
                 for name in scenario.data["cell"][key]:
                     if name not in names:
-                        problems.append(f"{path}: cell.{key}.{name}: the FMU {scenario.fmu_path.name} has no "
-                                        f"variable {name!r} ({where})")
-            preset = scenario.data["cell"]["preset"]
+                        problems.append(f"{path}: cell.{key}.{name}: the FMU {fmu.name} has no variable {name!r} "
+                                        f"(arm {side})")
+            preset = scenario.preset_for(side)
             for name in PRESETS[preset]:
                 if name not in names:
-                    problems.append(f"{path}: cell.preset: {preset!r} sets {name!r}, which "
-                                    f"{scenario.fmu_path.name} does not have (use preset = \"none\")")
+                    problems.append(f"{path}: cell.preset: {preset!r} sets {name!r}, which {fmu.name} "
+                                    f"does not have (use preset = \"none\")")
+        problems = list(dict.fromkeys(problems))  # a shared parameter missing in one FMU: say it once
     if problems:
         raise ScenarioError(problems)
     return scenario

@@ -38,3 +38,18 @@ def test_a_scenario_that_sets_parameters_the_fmu_lacks_is_refused(hill_fmu):
     text = str(info.value)
     assert "cell.parameters.gamma_exp: the FMU HillTwitch.fmu has no variable 'gamma_exp'" in text
     assert "cell.preset: 'ventricular' sets 'T_ref'" in text
+
+
+def test_different_cell_models_per_arm(hill_fmu, land_fmus):
+    # ventricular Land model on the left, HillTwitch on the right: the arms push differently, so the
+    # robot turns; the metadata records both FMUs
+    sets = ["simulation.duration_s=3", f'cell.right_fmu="{hill_fmu}"', 'cell.right_preset="none"',
+            "cell.parameters={}", "cell.left_parameters={gamma_exp = 1.0}"]
+    sc = scenario.load(PAPER_SCENARIOS["VS"], sets)
+    assert sc.fmu_path_for("L").name == "LandCardiomyocyte.fmu" and sc.fmu_path_for("R") == hill_fmu
+    with CoSimulation(sc) as cs:
+        result = cs.run()
+        guids = {c.guid for c in cs.cells}
+    col = {c: result.data[:, i] for i, c in enumerate(result.columns)}
+    assert result.complete and len(guids) == 2
+    assert abs(col["heading_rad"][-1]) > 1e-4  # an asymmetric robot does not go straight
