@@ -229,7 +229,8 @@ class CoSimulation:
         results.write_json_atomic(self.out_dir / "metrics.json", metrics)
         results.write_json_atomic(self.out_dir / "metadata.json", {
             "scenario": sc.name, "scenario_file": str(sc.path), "scenario_hash": sc.hash, "scenario_text": sc.text,
-            "fmu": {side: str(sc.fmu_path_for(side)) for side in SIDES}, "fmu_guids": sorted({c.guid for c in self.cells}) if self.cells else [],
+            "fmu": {side: str(sc.fmu_path_for(side)) for side in SIDES},
+            "fmu_guids": sorted({c.guid for c in self.cells}) if self.cells else [],
             "packages": results.package_versions(), "timings_s": result.timings_s,
             "complete": result.complete, "message": result.message,
             "t_end_s": float(result.data[-1, 0]) if len(result.data) else 0.0})
