@@ -38,26 +38,18 @@ static void outputs(ModelInstance *m)
     P(tau) = P(tau_sign) * (1e3 * t_active) * P(A_film) * P(moment_arm) * P(gain);
 }
 
-#define CHECK(cond, name, why)                                                                          \
-    do {                                                                                                \
-        if (!(cond)) {                                                                                  \
-            fw_log(m, FW_ERROR, "logStatusError", "invalid parameter %s = %g: %s", #name, P(name), why); \
-            problems++;                                                                                 \
-        }                                                                                               \
-    } while (0)
-
 int model_validate(ModelInstance *m)
 {
     int problems = 0;
-    CHECK(P(T_max) >= 0.0, T_max, "must be >= 0");
-    CHECK(P(t_peak) > 0.0, t_peak, "must be > 0");
-    CHECK(P(tau_act) > 0.0, tau_act, "must be > 0");
-    CHECK(P(T_period) > P(t_peak), T_period, "must be > t_peak");
-    CHECK(P(width_fl) > 0.0, width_fl, "must be > 0");
-    CHECK(P(v_max) > 0.0, v_max, "must be > 0");
-    CHECK(P(k_hill) > 0.0, k_hill, "must be > 0");
-    CHECK(P(tau_fv) > 0.0, tau_fv, "must be > 0");
-    CHECK(P(dt_internal_max) > 0.0, dt_internal_max, "must be > 0");
+    FW_CHECK(P(T_max) >= 0.0, T_max, "must be >= 0");
+    FW_CHECK(P(t_peak) > 0.0, t_peak, "must be > 0");
+    FW_CHECK(P(tau_act) > 0.0, tau_act, "must be > 0");
+    FW_CHECK(P(T_period) > P(t_peak), T_period, "must be > t_peak");
+    FW_CHECK(P(width_fl) > 0.0, width_fl, "must be > 0");
+    FW_CHECK(P(v_max) > 0.0, v_max, "must be > 0");
+    FW_CHECK(P(k_hill) > 0.0, k_hill, "must be > 0");
+    FW_CHECK(P(tau_fv) > 0.0, tau_fv, "must be > 0");
+    FW_CHECK(P(dt_internal_max) > 0.0, dt_internal_max, "must be > 0");
     return problems;
 }
 

@@ -107,45 +107,37 @@ static void outputs(ModelInstance *m)
     P(tau) = P(tau_sign) * (1e3 * t_active) * P(A_film) * P(moment_arm) * pow(alpha, P(gamma_exp)) * P(gain);
 }
 
-#define CHECK(cond, name, why)                                                                          \
-    do {                                                                                                \
-        if (!(cond)) {                                                                                  \
-            fw_log(m, FW_ERROR, "logStatusError", "invalid parameter %s = %g: %s", #name, P(name), why); \
-            problems++;                                                                                 \
-        }                                                                                               \
-    } while (0)
-
 int model_validate(ModelInstance *m)
 {
     int problems = 0;
-    CHECK(P(T_ref) >= 0.0, T_ref, "must be >= 0");
-    CHECK(P(tau_ttp) > 0.0, tau_ttp, "must be > 0");
-    CHECK(P(tau_decay) > 0.0, tau_decay, "must be > 0");
-    CHECK(P(T_period) > P(tau_ttp), T_period, "must be > tau_ttp");
-    CHECK(P(Ca_diastolic) >= 0.0, Ca_diastolic, "must be >= 0");
-    CHECK(P(Ca_systolic) >= P(Ca_diastolic), Ca_systolic, "must be >= Ca_diastolic");
-    CHECK(P(A_film) >= 0.0, A_film, "must be >= 0");
-    CHECK(P(moment_arm) >= 0.0, moment_arm, "must be >= 0");
-    CHECK(P(gamma_exp) >= 0.0, gamma_exp, "must be >= 0");
-    CHECK(P(k_TRPN) > 0.0, k_TRPN, "must be > 0");
-    CHECK(P(n_TRPN) > 0.0, n_TRPN, "must be > 0");
-    CHECK(P(Ca50_ref) > 0.0, Ca50_ref, "must be > 0");
-    CHECK(P(TRPN50) > 0.0 && P(TRPN50) < 1.0, TRPN50, "must be in (0, 1)");
-    CHECK(P(k_u) > 0.0, k_u, "must be > 0");
-    CHECK(P(n_Tm) > 0.0, n_Tm, "must be > 0");
-    CHECK(P(k_uw) > 0.0, k_uw, "must be > 0");
-    CHECK(P(k_ws) > 0.0, k_ws, "must be > 0");
-    CHECK(P(r_w) > 0.0 && P(r_w) < 1.0, r_w, "must be in (0, 1)");
-    CHECK(P(r_s) > 0.0 && P(r_s) < 1.0, r_s, "must be in (0, 1)");
-    CHECK(P(gamma_s) >= 0.0, gamma_s, "must be >= 0");
-    CHECK(P(gamma_w) >= 0.0, gamma_w, "must be >= 0");
-    CHECK(P(phi) > 0.0, phi, "must be > 0");
-    CHECK(P(A_eff) > 0.0, A_eff, "must be > 0");
-    CHECK(P(dt_internal_max) > 0.0, dt_internal_max, "must be > 0");
+    FW_CHECK(P(T_ref) >= 0.0, T_ref, "must be >= 0");
+    FW_CHECK(P(tau_ttp) > 0.0, tau_ttp, "must be > 0");
+    FW_CHECK(P(tau_decay) > 0.0, tau_decay, "must be > 0");
+    FW_CHECK(P(T_period) > P(tau_ttp), T_period, "must be > tau_ttp");
+    FW_CHECK(P(Ca_diastolic) >= 0.0, Ca_diastolic, "must be >= 0");
+    FW_CHECK(P(Ca_systolic) >= P(Ca_diastolic), Ca_systolic, "must be >= Ca_diastolic");
+    FW_CHECK(P(A_film) >= 0.0, A_film, "must be >= 0");
+    FW_CHECK(P(moment_arm) >= 0.0, moment_arm, "must be >= 0");
+    FW_CHECK(P(gamma_exp) >= 0.0, gamma_exp, "must be >= 0");
+    FW_CHECK(P(k_TRPN) > 0.0, k_TRPN, "must be > 0");
+    FW_CHECK(P(n_TRPN) > 0.0, n_TRPN, "must be > 0");
+    FW_CHECK(P(Ca50_ref) > 0.0, Ca50_ref, "must be > 0");
+    FW_CHECK(P(TRPN50) > 0.0 && P(TRPN50) < 1.0, TRPN50, "must be in (0, 1)");
+    FW_CHECK(P(k_u) > 0.0, k_u, "must be > 0");
+    FW_CHECK(P(n_Tm) > 0.0, n_Tm, "must be > 0");
+    FW_CHECK(P(k_uw) > 0.0, k_uw, "must be > 0");
+    FW_CHECK(P(k_ws) > 0.0, k_ws, "must be > 0");
+    FW_CHECK(P(r_w) > 0.0 && P(r_w) < 1.0, r_w, "must be in (0, 1)");
+    FW_CHECK(P(r_s) > 0.0 && P(r_s) < 1.0, r_s, "must be in (0, 1)");
+    FW_CHECK(P(gamma_s) >= 0.0, gamma_s, "must be >= 0");
+    FW_CHECK(P(gamma_w) >= 0.0, gamma_w, "must be >= 0");
+    FW_CHECK(P(phi) > 0.0, phi, "must be > 0");
+    FW_CHECK(P(A_eff) > 0.0, A_eff, "must be > 0");
+    FW_CHECK(P(dt_internal_max) > 0.0, dt_internal_max, "must be > 0");
     if (problems == 0) {
         Derived k;
         derived_constants(m, &k);
-        CHECK(k.k_wu > 0.0, k_ws, "gives k_wu = k_uw (1/r_w - 1) - k_ws <= 0");
+        FW_CHECK(k.k_wu > 0.0, k_ws, "gives k_wu = k_uw (1/r_w - 1) - k_ws <= 0");
     }
     if (CA_SOURCE != 0 && CA_SOURCE != 1) {
         fw_log(m, FW_ERROR, "logStatusError", "invalid parameter ca_source = %d: must be 0 or 1", (int)CA_SOURCE);

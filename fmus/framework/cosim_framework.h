@@ -60,6 +60,16 @@ void fw_log(ModelInstance *m, FwStatus status, const char *category, const char 
 #endif
     ;
 
+/* For model_validate: log and count a parameter that breaks its condition. Expects the model's
+ * P(name) accessor and an int `problems` in scope; the message names the variable and value. */
+#define FW_CHECK(cond, name, why)                                                                       \
+    do {                                                                                                \
+        if (!(cond)) {                                                                                  \
+            fw_log(m, FW_ERROR, "logStatusError", "invalid parameter %s = %g: %s", #name, P(name), why); \
+            problems++;                                                                                 \
+        }                                                                                               \
+    } while (0)
+
 /* Start values of all variables into m->d. */
 void fw_set_start_values(ModelInstance *m);
 
