@@ -75,40 +75,74 @@ def _declared_unit(var) -> str | None:
     return var.unit
 
 
-def check_fmu(path: str | Path, strict: bool = False) -> list[str]:
-    """Every way the FMU at ``path`` misses the interface; empty if it conforms.
+@dataclass(frozen=True)
+class CellBinding:
+    """How the orchestrator talks to one cell FMU: which FMU variable plays each role, and the
+    factor from the interface unit to the FMU's unit (value_fmu = factor * value_interface)."""
+
+    roles: dict  # role -> (FMU variable name, factor interface -> FMU)
+    torque_from_tension: bool  # the FMU gives T_active; the orchestrator forms the torque
+
+    def name(self, role: str) -> str | None:
+        return self.roles[role][0] if role in self.roles else None
+
+    def factor(self, role: str) -> float:
+        return self.roles[role][1]
+
+
+TENSION_ROLES = ("tau", "tau_sign", "gain")  # what the orchestrator supplies when it forms the torque
+
+
+def bind(path: str | Path, mapping: dict[str, str] | None = None, torque_from_tension: bool = False,
+         strict: bool = False) -> tuple[CellBinding | None, list[str]]:
+    """Resolve the interface roles in the FMU at ``path``; (binding, every problem found).
 
     Args:
-        path: the .fmu file.
+        mapping: role -> FMU variable name for FMUs that name things differently (default: same name).
+        torque_from_tension: the FMU provides ``T_active`` (any stress unit) and no torque; the
+            orchestrator forms tau = tau_sign * T_active * A_film * moment_arm * gain.
         strict: also require the optional variables (the full LandCardiomyocyte contract).
     """
+    mapping = dict(mapping or {})
     try:
         md = load_model_description(path)
     except FmuError as exc:
-        return [str(exc)]
+        return None, [str(exc)]
     variables = {v.name: v for v in md.modelVariables}
-    problems = []
+    problems = [f"mapping.{role}: {role!r} is not a role of the cell-model interface"
+                for role in mapping if role not in ROLE_BY_NAME]
+    roles = {}
     for role in ROLES:
-        var = variables.get(role.name)
+        required = role.required or strict or (torque_from_tension and role.name == "T_active")
+        if torque_from_tension and role.name in TENSION_ROLES:
+            required = False
+        name = mapping.get(role.name, role.name)
+        var = variables.get(name)
+        label = role.name if name == role.name else f"{role.name} (mapped to {name!r})"
         if var is None:
-            if role.required or strict:
-                problems.append(f"{role.name}: missing ({role.causality}, [{role.unit}], {role.description})")
+            if required:
+                problems.append(f"{label}: missing ({role.causality}, [{role.unit}], {role.description})")
             continue
         if var.causality != role.causality:
-            problems.append(f"{role.name}: causality is {var.causality!r}, the interface needs {role.causality!r}")
+            problems.append(f"{label}: causality is {var.causality!r}, the interface needs {role.causality!r}")
+            continue
+        factor = 1.0
         if var.type in ("Real", "Float64"):
             unit = _declared_unit(var)
-            if unit is None:  # FMI makes units optional: an FMU that declares none is taken at its word
-                continue
-            try:
-                factor = unit_factor(unit, role.unit)
-            except FmuError as exc:
-                problems.append(f"{role.name}: {exc}")
-                continue
-            if factor != 1.0 and role.required:
-                problems.append(f"{role.name}: unit {unit!r} differs from {role.unit!r} (factor {factor:g}); "
-                                "role mapping is not supported yet: export the FMU in the interface's units")
-    return problems
+            if unit is not None:  # FMI makes units optional: an FMU that declares none is taken at its word
+                try:
+                    factor = unit_factor(role.unit, unit)
+                except FmuError as exc:
+                    problems.append(f"{label}: {exc}")
+                    continue
+        roles[role.name] = (name, factor)
+    return (None if problems else CellBinding(roles, torque_from_tension)), problems
+
+
+def check_fmu(path: str | Path, strict: bool = False, mapping: dict[str, str] | None = None,
+              torque_from_tension: bool = False) -> list[str]:
+    """Every way the FMU at ``path`` misses the interface (with ``mapping``); empty if it conforms."""
+    return bind(path, mapping, torque_from_tension, strict)[1]
 
 
 def describe_fmu(path: str | Path) -> list[dict]:

@@ -32,6 +32,7 @@ INTEGER_VR_BASE = 1000
 UNITS: dict[str, tuple[dict[str, int], float]] = {
     "1": ({}, 1.0),
     "s": ({"s": 1}, 1.0),
+    "ms": ({"s": 1}, 1e-3),
     "1/s": ({"s": -1}, 1.0),
     "m": ({"m": 1}, 1.0),
     "mm": ({"m": 1}, 1e-3),

@@ -19,8 +19,9 @@ import numpy as np
 
 from . import results
 from .cell_fmu import CellFmu
+from .cell_interface import CellBinding, bind
 from .controller import arm_gains, o2_at
-from .errors import BiobotError, SimulationError
+from .errors import BiobotError, FmuError, SimulationError
 from .friction import FrictionParameters
 from .mechanics import Mechanics
 from .robot_model import JOINT_NAMES, SIDES, RobotParameters
@@ -44,6 +45,18 @@ def _columns() -> list[str]:
     cols += [f"{j}_alpha" for j in joints]
     cols += [f"leg{i}_Fn_N" for i in range(10)]
     return cols
+
+
+@dataclass
+class _Joint:
+    """One joint's cell-model instance and how its values convert to the interface's."""
+
+    cell: CellFmu
+    in_factors: np.ndarray  # lambda, dlambda_dt[, gain]: interface -> FMU units
+    gain_in_fmu: bool  # else the orchestrator applies the gain to the torque
+    torque_scale: float  # FMU torque (or tension) output -> joint torque [N.m]
+    alpha_scale: float
+    moment_arm_m: float
 
 
 class Stop(Exception):
@@ -81,22 +94,18 @@ class CoSimulation:
         self.cells: list[CellFmu] = []
         cell = scenario.section("cell")
         stretch_per_rad = []  # d / L_seg per joint: the film's strain per radian of joint angle
+        self.joints: list[_Joint] = []
         try:
             for side in SIDES:
                 params = scenario.cell_parameters(side)
+                binding, problems = bind(scenario.fmu_path_for(side), cell["mapping"], cell["torque_from_tension"])
+                if problems:
+                    raise FmuError(f"{scenario.fmu_path_for(side)} does not meet the interface", problems)
                 for i, jname in enumerate(JOINT_NAMES):
-                    inst = CellFmu(scenario.fmu_path_for(side), f"{side}_{jname}",
-                                   inputs=["lambda", "dlambda_dt", "gain"])
-                    # alpha (the activation) is optional in the interface: recorded when the FMU has it
-                    inst.configure_exchange(inst.input_names, ["tau", "alpha"] if "alpha" in inst.variables
-                                            else ["tau"])
-                    self.cells.append(inst)
-                    inst.initialize(0.0, {**params, "phase_offset": cell["joint_x_m"][i] / cell["wave_speed_m_s"],
-                                          "tau_sign": float(cell["tau_sign"][i])})
-                    # the film's moment arm: the FMU's own, else half the arm thickness (the paper's d)
-                    arm = (inst.get(["moment_arm"])["moment_arm"] if "moment_arm" in inst.variables
-                           else 0.5 * robot.arm_thickness_m)
-                    stretch_per_rad.append(arm / robot.segment_length_m)
+                    joint = self._instantiate(scenario, side, i, jname, binding, params)
+                    self.joints.append(joint)
+                    self.cells.append(joint.cell)
+                    stretch_per_rad.append(joint.moment_arm_m / robot.segment_length_m)
         except BaseException:
             self.close()
             raise
@@ -104,6 +113,34 @@ class CoSimulation:
         self.stretch_per_rad = np.array(stretch_per_rad)
         self.anterior_legs = [next(k for k, leg in enumerate(self.mech.layout.legs)
                                    if leg.side == s and leg.corner and leg.anterior) for s in SIDES]
+
+    def _instantiate(self, scenario: Scenario, side: str, i: int, jname: str, binding: CellBinding,
+                     params: dict) -> _Joint:
+        """One joint's FMU instance with its parameters, and the conversions of its binding."""
+        cell = scenario.section("cell")
+        names = ["lambda", "dlambda_dt"] + (["gain"] if binding.name("gain") else [])
+        inst = CellFmu(scenario.fmu_path_for(side), f"{side}_{jname}", inputs=[binding.name(r) for r in names])
+        self.cells.append(inst)  # closed with the others if what follows fails
+        torque_role = "T_active" if binding.torque_from_tension else "tau"
+        outputs = [binding.name(torque_role)] + ([binding.name("alpha")] if binding.name("alpha") else [])
+        inst.configure_exchange(inst.input_names, outputs)
+        values = dict(params)
+        values[binding.name("phase_offset")] = (cell["joint_x_m"][i] / cell["wave_speed_m_s"]
+                                                * binding.factor("phase_offset"))
+        sign = float(cell["tau_sign"][i])
+        if binding.name("tau_sign"):
+            values[binding.name("tau_sign")] = sign * binding.factor("tau_sign")
+        inst.initialize(0.0, values)
+        self.cells.pop()
+        # the film's moment arm: the FMU's own, else the scenario's (the paper's d = half the thickness)
+        arm = (inst.get(["moment_arm"])["moment_arm"] if "moment_arm" in inst.variables
+               else cell["moment_arm_m"])
+        if binding.torque_from_tension:  # tau = tau_sign * T_active [kPa -> Pa] * A_film * d * gain
+            scale = sign * 1e3 * cell["A_film_m2"] * arm / binding.factor("T_active")
+        else:
+            scale = 1.0 / binding.factor("tau")
+        return _Joint(inst, np.array([binding.factor(r) for r in names]), bool(binding.name("gain")), scale,
+                      1.0 / binding.factor("alpha") if binding.name("alpha") else 1.0, arm)
 
     def close(self) -> None:
         for c in self.cells:
@@ -176,10 +213,13 @@ class CoSimulation:
                 if self.master == "jacobi":
                     tau_end = 2 * tau - tau_prev if self.linear_torque else tau.copy()
                 c0 = time.perf_counter()
-                for i, cell in enumerate(self.cells):
-                    out = cell.exchange(t, self.dt_comm, (lam[i], dlam[i], gains[i]))
-                    tau[i] = out[0]
-                    alpha[i] = out[1] if len(out) > 1 else np.nan
+                for i, j in enumerate(self.joints):
+                    f = j.in_factors
+                    inputs = (lam[i] * f[0], dlam[i] * f[1], gains[i] * f[2]) if j.gain_in_fmu else \
+                        (lam[i] * f[0], dlam[i] * f[1])
+                    out = j.cell.exchange(t, self.dt_comm, inputs)
+                    tau[i] = out[0] * j.torque_scale * (1.0 if j.gain_in_fmu else gains[i])
+                    alpha[i] = out[1] * j.alpha_scale if len(out) > 1 else np.nan
                 c1 = time.perf_counter()
                 if not np.all(np.isfinite(tau)):
                     bad = int(np.flatnonzero(~np.isfinite(tau))[0])

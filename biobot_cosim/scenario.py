@@ -65,6 +65,12 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "joint_x_m": ((list,), None, [0.0, 1e-3, 2e-3, 3e-3]),
         "tau_sign": ((list,), None, [1.0, 1.0, -1.0, -1.0]),
         "parameters": (dict, None, {}),
+        # role -> FMU variable, for FMUs that name things differently (docs/cell-model-interface.md)
+        "mapping": (dict, None, {}),
+        # the FMU gives T_active (a stress) and no torque: the orchestrator forms the torque
+        "torque_from_tension": (bool, None, False),
+        "A_film_m2": (_NUM, _pos, 1e-7),
+        "moment_arm_m": (_NUM, _pos, 5e-4),  # used when the FMU has no moment_arm of its own
         "left_parameters": (dict, None, {}),
         "right_parameters": (dict, None, {}),
     },
@@ -290,7 +296,8 @@ def load(path: str | Path, overrides: list[str] | None = None, check_fmu: bool =
             fmu = scenario.fmu_path_for(side)
             where = f"cell.{side_key}_fmu" if scenario.data["cell"][f"{side_key}_fmu"] else "cell.fmu"
             if fmu not in checked:
-                checked[fmu] = check(fmu)
+                checked[fmu] = check(fmu, mapping=scenario.data["cell"]["mapping"],
+                                     torque_from_tension=scenario.data["cell"]["torque_from_tension"])
                 problems += [f"{path}: {where} ({fmu}): {p}" for p in checked[fmu]]
             if checked[fmu]:
                 continue

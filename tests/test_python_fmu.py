@@ -38,3 +38,43 @@ def test_the_robot_crawls_with_a_python_fmu(python_fmu):
     # its twitch peaks at u = 1: T_max * A_film * d = 0.4 uN.m, through FMI 3.0 from Python
     assert np.max(np.abs(col["L_J1_tau_Nm"])) == pytest.approx(0.4e-6, rel=0.01)
     assert col["rod_x_m"][-1] - col["rod_x_m"][0] > 5e-6  # one beat moves it forward
+
+
+TENSION_SOURCE = Path(__file__).parent / "fmu_sources" / "PyTension.py"
+MAPPING = ('cell.mapping={lambda = "stretch_pct", dlambda_dt = "stretch_rate", T_active = "stress", '
+           'phase_offset = "delay"}')
+
+
+@pytest.fixture(scope="module")
+def tension_fmu(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pytension")
+    subprocess.run([sys.executable, "-m", "pythonfmu3", "build", "-f", str(TENSION_SOURCE), "-d", str(out)],
+                   check=True, capture_output=True)
+    return out / "PyTension.fmu"
+
+
+def test_an_fmu_with_other_names_is_listed_then_mapped(tension_fmu):
+    problems = check_fmu(tension_fmu)
+    for role in ("lambda", "dlambda_dt", "gain", "tau", "phase_offset", "tau_sign"):
+        assert any(p.startswith(f"{role}: missing") for p in problems), role
+    mapping = {"lambda": "stretch_pct", "dlambda_dt": "stretch_rate", "T_active": "stress", "phase_offset": "delay"}
+    assert check_fmu(tension_fmu, mapping=mapping, torque_from_tension=True) == []
+
+
+def test_mapped_units_are_converted_in_the_robot(tension_fmu):
+    sc = scenario.load(SCENARIOS_DIR / "hill_twitch.toml",
+                       ["simulation.duration_s=1.5", f'cell.fmu="{tension_fmu}"', "cell.parameters={}",
+                        "cell.torque_from_tension=true", MAPPING])
+    with CoSimulation(sc) as cs:
+        result = cs.run()
+    col = {c: result.data[:, i] for i, c in enumerate(result.columns)}
+    assert result.complete
+    t = col["t_s"]
+    # stress 8000 Pa * u * stretch/100 -> 8 kPa * A_film * d = 0.4 uN.m: the percent and Pa conversions
+    # are right if the peak is 0.4 uN.m within the few-percent stretch of the joint
+    assert np.max(np.abs(col["L_J1_tau_Nm"])) == pytest.approx(0.4e-6, rel=0.05)
+    # the phase goes over in ms: J2 peaks 0.25 s after J1
+    peaks = [t[np.argmax(np.abs(col[f"L_{j}_tau_Nm"]))] for j in ("J1", "J2")]
+    assert peaks[1] - peaks[0] == pytest.approx(0.25, abs=0.005)
+    # the orchestrator signs the torque: J3 and J4 pull the other way
+    assert np.min(col["L_J3_tau_Nm"]) < 0 < np.max(col["L_J1_tau_Nm"])
