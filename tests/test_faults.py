@@ -37,6 +37,32 @@ def faulty_fmu(tmp_path_factory):
     return fmu_build.build(build_dir=root / "build", sources=src)[("LandCardiomyocyte", 2)]
 
 
+@pytest.fixture(scope="module")
+def nan_torque_fmu(tmp_path_factory):
+    """The cell FMU reporting a NaN torque after t = 0.5 s while its status stays OK."""
+    root = tmp_path_factory.mktemp("nan_torque")
+    src = root / "fmus"
+    shutil.copytree(fmu_build.FMU_SOURCES, src)
+    model_c = src / "LandCardiomyocyte" / "model.c"
+    text = model_c.read_text()
+    anchor = "    P(tau) = P(tau_sign)"
+    assert anchor in text
+    end = text.index("\n", text.index(";", text.index(anchor))) + 1
+    injected = "    if (m->d.time > 0.5) { P(tau) = NAN; } /* injected by tests/test_faults.py */\n"
+    model_c.write_text(text[:end] + injected + text[end:])
+    return fmu_build.build(build_dir=root / "build", sources=src)[("LandCardiomyocyte", 2)]
+
+
+def test_a_nan_from_an_fmu_that_says_ok_is_caught(nan_torque_fmu, tmp_path):
+    sc = scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=1", f'cell.fmu="{nan_torque_fmu}"'])
+    with CoSimulation(sc, tmp_path / "run") as cs:
+        result = cs.run()
+    assert not result.complete
+    assert "non-finite torque from the cell model" in result.message and "L_J1" in result.message
+    assert "t = 0.5" in result.message and "tau_Nm = nan" in result.message
+    assert json.loads((tmp_path / "run" / "metadata.json").read_text())["complete"] is False
+
+
 def test_an_fmu_fault_stops_the_run_and_keeps_the_results(faulty_fmu, tmp_path):
     sc = scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=1", f'cell.fmu="{faulty_fmu}"'])
     with CoSimulation(sc, tmp_path / "run") as cs:
