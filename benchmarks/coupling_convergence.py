@@ -1,6 +1,6 @@
 """Coupling study: communication step and master algorithm on the 60 s VS scenario.
 
-For Jacobi and Gauss-Seidel at dt_comm = 0.4, 0.2 and 0.1 ms (physics step 5e-5 s), prints the
+For Jacobi and Gauss-Seidel at dt_comm = 0.8, 0.4 and 0.2 ms (physics step 0.2 ms), prints the
 distance at 60 s, the change on halving dt_comm, and the wall time. Two runs at a time.
 
 Run: .venv/bin/python benchmarks/coupling_convergence.py [duration_s]   (about 3 minutes)
@@ -15,7 +15,7 @@ from biobot_cosim import scenario
 from biobot_cosim.main_paths import PAPER_SCENARIOS
 from biobot_cosim.orchestrator import CoSimulation
 
-DT_COMM = (4e-4, 2e-4, 1e-4)
+DT_COMM = (8e-4, 4e-4, 2e-4)
 MASTERS = ("jacobi", "gauss-seidel")
 
 

@@ -282,10 +282,10 @@ class Mechanics:
                     k = 1
             self.step_count += k
             done += k
-            if self.step_count % self.kinematics_every == 0:
+            if self.step_count % self.kinematics_every == 0:  # also where the state is checked
+                self._check_physical()
                 self._sync()
                 self._kinematics()
-            self._check_physical()
         self.tau_act = end
 
     def _check_physical(self) -> None:

@@ -45,10 +45,10 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     "simulation": {
         "duration_s": (_NUM, _pos, 60.0),
         "dt_comm_s": (_NUM, _pos, 2e-4),
-        "dt_physics_s": (_NUM, _pos, 1e-4),
+        "dt_physics_s": (_NUM, _pos, 2e-4),
         "master": (str, lambda s: s in ("jacobi", "gauss-seidel"), "gauss-seidel"),
         "torque_hold": (str, lambda s: s in ("constant", "linear"), "constant"),
-        "kinematics_every": (int, _pos, 20),
+        "kinematics_every": (int, _pos, 10),
     },
     "robot": {f.name: ((tuple, list) if "tuple" in str(f.type) else
                        (int, float, type(None)) if f.default is None else _NUM,

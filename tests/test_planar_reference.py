@@ -13,14 +13,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 from bench_mechanics import wave_torques  # noqa: E402
 
 
-def _pybullet_distance(duration_s: float, settle_s: float, push_N: float = 0.0) -> float:
-    with Mechanics(dt_s=5e-5, kinematics_every=40) as m:
-        m.advance(int(round(settle_s / 5e-5)))
+def _pybullet_distance(duration_s: float, settle_s: float, push_N: float = 0.0, dt_s: float = 2e-4) -> float:
+    # the scenarios' default physics step, M and J refreshed every 2 ms
+    with Mechanics(dt_s=dt_s, kinematics_every=int(round(2e-3 / dt_s))) as m:
+        m.advance(int(round(settle_s / dt_s)))
         m.set_external_force([push_N, 0.0, 0.0])
         x0 = m.rod_position_m[0]
         for k in range(int(round(duration_s / 1e-3))):
             m.set_joint_torques(wave_torques(k * 1e-3) if push_N == 0.0 else np.zeros(8))
-            m.advance(20)
+            m.advance(int(round(1e-3 / dt_s)))
         return m.rod_position_m[0] - x0
 
 
