@@ -35,9 +35,9 @@ def _drive(m: Mechanics, n: int, dt_s: float, k0: int) -> None:
         m.advance(per)
 
 
-def main(dt_s: float = 1e-4, sim_s: float = 3.0) -> None:
-    # M, J and the bias refreshed every 2 ms, as in the paper scenarios
-    with Mechanics(dt_s=dt_s, kinematics_every=max(1, int(round(2e-3 / dt_s)))) as m:
+def main(dt_s: float = 2e-4, sim_s: float = 3.0) -> None:
+    # M, J and the bias refreshed every 4 ms, as in the paper scenarios
+    with Mechanics(dt_s=dt_s, kinematics_every=max(1, int(round(4e-3 / dt_s)))) as m:
         m.advance(int(0.5 / dt_s))
         n = int(round(sim_s / dt_s))
         walls = []
@@ -61,4 +61,4 @@ def main(dt_s: float = 1e-4, sim_s: float = 3.0) -> None:
 
 
 if __name__ == "__main__":
-    main(float(sys.argv[1]) if len(sys.argv) > 1 else 1e-4)
+    main(float(sys.argv[1]) if len(sys.argv) > 1 else 2e-4)

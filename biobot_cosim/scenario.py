@@ -48,7 +48,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "dt_physics_s": (_NUM, _pos, 2e-4),
         "master": (str, lambda s: s in ("jacobi", "gauss-seidel"), "gauss-seidel"),
         "torque_hold": (str, lambda s: s in ("constant", "linear"), "constant"),
-        "kinematics_every": (int, _pos, 10),
+        "kinematics_every": (int, _pos, 20),
     },
     "robot": {f.name: ((tuple, list) if "tuple" in str(f.type) else
                        (int, float, type(None)) if f.default is None else _NUM,
