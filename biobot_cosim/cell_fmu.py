@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-from fmpy.fmi3 import FMU3Slave
+from fmpy.fmi3 import FMU3Model, FMU3Slave
 
 from .errors import FmuError
 
@@ -71,12 +71,11 @@ def load_model_description(path: str | Path):
         md = read_model_description(str(path), validate=True)
     except Exception as exc:  # fmpy raises plain Exceptions with the parser's message
         raise FmuError(f"{path}: the model description cannot be read: {exc}") from exc
-    if md.coSimulation is None:
-        raise FmuError(f"{path}: the FMU has no co-simulation interface "
-                       "(model-exchange-only FMUs are not supported yet)")
+    if md.coSimulation is None and md.modelExchange is None:
+        raise FmuError(f"{path}: the FMU has neither a co-simulation nor a model-exchange interface")
     with zipfile.ZipFile(path) as z:
         names = z.namelist()
-    ident = md.coSimulation.modelIdentifier
+    ident = (md.coSimulation or md.modelExchange).modelIdentifier
     if not any(n.startswith(d) and Path(n).stem == ident for d in _platform_dirs() for n in names):
         raise FmuError(f"{path}: no binary for this platform ({', '.join(_platform_dirs())}{ident}.*)")
     return md
@@ -96,7 +95,8 @@ class CellFmu:
     """
 
     def __init__(self, path: str | Path, instance_name: str, inputs: Sequence[str] = (),
-                 outputs: Sequence[str] = (), logging_on: bool = False):
+                 outputs: Sequence[str] = (), logging_on: bool = False, interface: str = "auto",
+                 me_max_step_s: float = 1e-4):
         self.path = Path(path)
         self.instance_name = instance_name
         self.md = load_model_description(self.path)
@@ -104,6 +104,15 @@ class CellFmu:
         self.guid = self.md.guid if self.fmi_version.startswith("2") else self.md.instantiationToken
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.messages: list[str] = []
+        if interface not in ("auto", "co-simulation", "model-exchange"):
+            raise FmuError(f"interface must be auto, co-simulation or model-exchange, not {interface!r}")
+        use_cs = self.md.coSimulation is not None and interface != "model-exchange"
+        if not use_cs and (self.md.modelExchange is None or interface == "co-simulation"):
+            raise FmuError(f"{self.path}: the FMU has no {interface} interface")
+        self.interface = "co-simulation" if use_cs else "model-exchange"
+        if not use_cs and self.fmi_version.startswith("2"):
+            raise FmuError(f"{self.path}: FMI 2.0 model exchange is not supported yet (FMI 3.0 is)")
+        self.me_max_step_s = float(me_max_step_s)
         self._unzip_dir = tempfile.mkdtemp(prefix="biobot-fmu-")
         self._fmu = None
         self._state = "closed"
@@ -111,14 +120,14 @@ class CellFmu:
             with zipfile.ZipFile(self.path) as z:
                 z.extractall(self._unzip_dir)
             kwargs = dict(guid=self.guid, unzipDirectory=self._unzip_dir,
-                          modelIdentifier=self.md.coSimulation.modelIdentifier,
+                          modelIdentifier=(self.md.coSimulation if use_cs else self.md.modelExchange).modelIdentifier,
                           instanceName=f"{instance_name}#{next(_instance_counter)}")
             if self.fmi_version.startswith("2"):
                 self._fmu = FMU2Slave(**kwargs)
                 _FMI2_INSTANCES[kwargs["instanceName"]] = self
                 self._fmu.instantiate(callbacks=_fmi2_callbacks(), loggingOn=logging_on)
             else:
-                self._fmu = FMU3Slave(**kwargs)
+                self._fmu = (FMU3Slave if use_cs else FMU3Model)(**kwargs)
                 self._fmu.instantiate(loggingOn=logging_on, logMessage=self._log3)
         except FmuError:
             self._cleanup()
@@ -133,7 +142,7 @@ class CellFmu:
         f = self._fmu._functions
         self._c_set = f[f"{self._prefix}Set{self._real_type}"]
         self._c_get = f[f"{self._prefix}Get{self._real_type}"]
-        self._c_step = f[f"{self._prefix}DoStep"]
+        self._c_step = f[f"{self._prefix}DoStep"] if use_cs else None
         self._component = self._fmu.component
         self.configure_exchange(inputs, outputs)
 
@@ -229,14 +238,62 @@ class CellFmu:
             else:
                 self._fmu.enterInitializationMode(startTime=start_time_s)
                 self._fmu.exitInitializationMode()
+                if self.interface == "model-exchange":
+                    self._start_continuous_time(start_time_s)
         except Exception as exc:
             raise FmuError(f"{self.path.name} instance {self.instance_name!r}: initialisation failed: {exc}"
                            + self._message_tail()) from exc
         self._state = "step"
         self.time_s = start_time_s
 
+    def _start_continuous_time(self, t_s: float) -> None:
+        """Model exchange: settle the discrete states, enter continuous time, read the states."""
+        for _ in range(100):
+            if not self._fmu.updateDiscreteStates()[0]:
+                break
+        self._fmu.enterContinuousTimeMode()
+        self._nx = self.md.numberOfContinuousStates
+        self._x = (ctypes.c_double * self._nx)()
+        self._dx = (ctypes.c_double * self._nx)()
+        self._fmu.getContinuousStates(self._x, self._nx)
+
+    def _derivatives(self, t_s: float, x: np.ndarray) -> np.ndarray:
+        self._x[:] = x
+        self._fmu.setTime(t_s)
+        self._fmu.setContinuousStates(self._x, self._nx)
+        self._fmu.getContinuousStateDerivatives(self._dx, self._nx)
+        return np.array(self._dx[:])
+
+    def _exchange_me(self, t_s: float, dt_s: float) -> np.ndarray:
+        """Model exchange: the inputs are held; the orchestrator integrates the states (classical
+        RK4, steps of at most me_max_step_s). Events are not handled."""
+        n = max(1, int(np.ceil(dt_s / self.me_max_step_s - 1e-9)))
+        h = dt_s / n
+        x = np.array(self._x[:])
+        try:
+            self._fmu.setFloat64(list(self._vr_in), list(self._buf_in))
+            for k in range(n):
+                t = t_s + k * h
+                k1 = self._derivatives(t, x)
+                k2 = self._derivatives(t + 0.5 * h, x + 0.5 * h * k1)
+                k3 = self._derivatives(t + 0.5 * h, x + 0.5 * h * k2)
+                k4 = self._derivatives(t + h, x + h * k3)
+                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            self._derivatives(t_s + dt_s, x)  # leaves the FMU at the end of the step
+            self._buf_out[:] = self._fmu.getFloat64(list(self._vr_out))
+        except Exception as exc:  # fmpy raises FMICallException; the FMU's log says why
+            raise FmuError(f"{self.path.name} instance {self.instance_name!r}: model-exchange step at t = "
+                           f"{t_s:.9g} s failed: {exc}" + self._message_tail()) from exc
+        if not np.all(np.isfinite(x)):
+            raise FmuError(f"{self.path.name} instance {self.instance_name!r}: states became {x} in the step "
+                           f"from t = {t_s:.9g} s")
+        return self._buf_out
+
     def exchange(self, t_s: float, dt_s: float, inputs) -> np.ndarray:
         """Set the inputs, advance from ``t_s`` by ``dt_s`` and return the outputs (a reused array)."""
+        if self._c_step is None:
+            self._buf_in[:] = inputs
+            return self._exchange_me(t_s, dt_s)
         buf = self._buf_in
         buf[:] = inputs
         n_in = len(buf)

@@ -119,7 +119,8 @@ class CoSimulation:
         """One joint's FMU instance with its parameters, and the conversions of its binding."""
         cell = scenario.section("cell")
         names = ["lambda", "dlambda_dt"] + (["gain"] if binding.name("gain") else [])
-        inst = CellFmu(scenario.fmu_path_for(side), f"{side}_{jname}", inputs=[binding.name(r) for r in names])
+        inst = CellFmu(scenario.fmu_path_for(side), f"{side}_{jname}", inputs=[binding.name(r) for r in names],
+                       interface=cell["fmi_interface"])
         self.cells.append(inst)  # closed with the others if what follows fails
         torque_role = "T_active" if binding.torque_from_tension else "tau"
         outputs = [binding.name(torque_role)] + ([binding.name("alpha")] if binding.name("alpha") else [])

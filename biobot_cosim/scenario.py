@@ -69,6 +69,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "mapping": (dict, None, {}),
         # the FMU gives T_active (a stress) and no torque: the orchestrator forms the torque
         "torque_from_tension": (bool, None, False),
+        # which FMI interface to use: co-simulation where the FMU has it, else model exchange (the
+        # orchestrator then integrates the FMU's states)
+        "fmi_interface": (str, lambda s: s in ("auto", "co-simulation", "model-exchange"), "auto"),
         "A_film_m2": (_NUM, _pos, 1e-7),
         "moment_arm_m": (_NUM, _pos, 5e-4),  # used when the FMU has no moment_arm of its own
         "left_parameters": (dict, None, {}),

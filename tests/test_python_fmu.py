@@ -78,3 +78,36 @@ def test_mapped_units_are_converted_in_the_robot(tension_fmu):
     assert peaks[1] - peaks[0] == pytest.approx(0.25, abs=0.005)
     # the orchestrator signs the torque: J3 and J4 pull the other way
     assert np.min(col["L_J3_tau_Nm"]) < 0 < np.max(col["L_J1_tau_Nm"])
+
+
+ME_SOURCE = Path(__file__).parent / "fmu_sources" / "PyTwitchME.py"
+
+
+@pytest.fixture(scope="module")
+def me_fmu(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pyme")
+    subprocess.run([sys.executable, "-m", "pythonfmu3", "build", "-f", str(ME_SOURCE), "-d", str(out)],
+                   check=True, capture_output=True)
+    return out / "PyTwitchME.fmu"
+
+
+def test_a_model_exchange_fmu_is_integrated_by_the_orchestrator(me_fmu):
+    from biobot_cosim.cell_fmu import CellFmu
+
+    # the activation a follows the twitch with a 20 ms lag: integrated here (RK4, 0.1 ms steps), its
+    # peak is 0.975 of the twitch's, i.e. 0.39 of the 0.4 uN.m scale
+    with CellFmu(me_fmu, "alone", inputs=["lambda", "dlambda_dt", "gain"], outputs=["tau"],
+                 interface="model-exchange") as cell:
+        assert cell.interface == "model-exchange"
+        cell.initialize(0.0)
+        alone = max(cell.exchange(k * 2e-4, 2e-4, [1.0, 0.0, 1.0])[0] for k in range(1500))
+    assert alone == pytest.approx(0.39e-6, rel=0.01)
+    sc = scenario.load(SCENARIOS_DIR / "hill_twitch.toml",
+                       ["simulation.duration_s=0.3", f'cell.fmu="{me_fmu}"', "cell.parameters={}",
+                        'cell.fmi_interface="model-exchange"'])
+    with CoSimulation(sc) as cs:
+        result = cs.run()
+    col = {c: result.data[:, i] for i, c in enumerate(result.columns)}
+    assert result.complete
+    # in the robot the same FMU gives the same torque (it ignores the stretch)
+    assert np.max(col["L_J1_tau_Nm"]) == pytest.approx(alone, rel=0.01)
