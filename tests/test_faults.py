@@ -4,6 +4,7 @@ reported clearly, and what was computed is kept."""
 import json
 import shutil
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,34 +24,44 @@ FAULT = """    if (m->d.time > 0.5) { /* injected by tests/test_faults.py */
 """
 
 
-@pytest.fixture(scope="module")
-def faulty_fmu(tmp_path_factory):
-    """The cell FMU with a state that turns NaN after t = 0.5 s, built from a modified copy."""
-    root = tmp_path_factory.mktemp("faulty")
+def _build_with_injection(tmp_path_factory, name: str, anchor: str, code: str, after_statement: bool) -> Path:
+    """The LandCardiomyocyte FMI 2.0 FMU built from a copy of fmus/ with ``code`` inserted before
+    ``anchor`` (or after the statement that starts there)."""
+    root = tmp_path_factory.mktemp(name)
     src = root / "fmus"
     shutil.copytree(fmu_build.FMU_SOURCES, src)
     model_c = src / "LandCardiomyocyte" / "model.c"
     text = model_c.read_text()
-    anchor = "    for (j = 0; j < N_X; j++) {\n        if (!isfinite(x[j])) {"
     assert anchor in text
-    model_c.write_text(text.replace(anchor, FAULT + anchor))
+    at = text.index(anchor)
+    if after_statement:
+        at = text.index("\n", text.index(";", at)) + 1
+    model_c.write_text(text[:at] + code + text[at:])
     return fmu_build.build(build_dir=root / "build", sources=src)[("LandCardiomyocyte", 2)]
+
+
+@pytest.fixture(scope="module")
+def faulty_fmu(tmp_path_factory):
+    """The cell FMU with a state that turns NaN after t = 0.5 s."""
+    return _build_with_injection(
+        tmp_path_factory,
+        "faulty",
+        "    for (j = 0; j < N_X; j++) {\n        if (!isfinite(x[j])) {",
+        FAULT,
+        after_statement=False,
+    )
 
 
 @pytest.fixture(scope="module")
 def nan_torque_fmu(tmp_path_factory):
     """The cell FMU reporting a NaN torque after t = 0.5 s while its status stays OK."""
-    root = tmp_path_factory.mktemp("nan_torque")
-    src = root / "fmus"
-    shutil.copytree(fmu_build.FMU_SOURCES, src)
-    model_c = src / "LandCardiomyocyte" / "model.c"
-    text = model_c.read_text()
-    anchor = "    P(tau) = P(tau_sign)"
-    assert anchor in text
-    end = text.index("\n", text.index(";", text.index(anchor))) + 1
-    injected = "    if (m->d.time > 0.5) { P(tau) = NAN; } /* injected by tests/test_faults.py */\n"
-    model_c.write_text(text[:end] + injected + text[end:])
-    return fmu_build.build(build_dir=root / "build", sources=src)[("LandCardiomyocyte", 2)]
+    return _build_with_injection(
+        tmp_path_factory,
+        "nan_torque",
+        "    P(tau) = P(tau_sign)",
+        "    if (m->d.time > 0.5) { P(tau) = NAN; } /* injected by tests/test_faults.py */\n",
+        after_statement=True,
+    )
 
 
 def test_a_nan_from_an_fmu_that_says_ok_is_caught(nan_torque_fmu, tmp_path):
@@ -103,8 +114,7 @@ def test_a_model_description_that_does_not_parse(land_fmus, tmp_path):
 
 def test_an_fmu_that_fails_to_instantiate(land_fmus, tmp_path):
     # a model description whose GUID does not match the binary: the FMU refuses to instantiate
-    bad = _copy_fmu(land_fmus[2], tmp_path / "WrongGuid.fmu",
-                    replace=lambda d: d.replace(b'guid="{', b'guid="{0'))
+    bad = _copy_fmu(land_fmus[2], tmp_path / "WrongGuid.fmu", replace=lambda d: d.replace(b'guid="{', b'guid="{0'))
     with pytest.raises(FmuError, match="could not be instantiated"):
         CellFmu(bad, "x")
 
@@ -152,8 +162,21 @@ def test_sigterm_stops_a_parallel_batch_and_keeps_each_run(land_fmus, tmp_path):
     import time
 
     out = tmp_path / "batch"
-    cmd = [sys.executable, "-m", "biobot_cosim.cli", "run", str(PAPER_SCENARIOS["VS"]), str(PAPER_SCENARIOS["AS"]),
-           str(PAPER_SCENARIOS["AG"]), "--jobs", "2", "-o", str(out), "--set", "simulation.duration_s=30"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "biobot_cosim.cli",
+        "run",
+        str(PAPER_SCENARIOS["VS"]),
+        str(PAPER_SCENARIOS["AS"]),
+        str(PAPER_SCENARIOS["AG"]),
+        "--jobs",
+        "2",
+        "-o",
+        str(out),
+        "--set",
+        "simulation.duration_s=30",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     # wait until both running scenarios have written some rows
@@ -178,8 +201,17 @@ def test_a_batch_with_one_occupied_output_folder_starts_nothing(land_fmus, tmp_p
 
     (tmp_path / "VS").mkdir()
     (tmp_path / "VS" / "timeseries.csv").write_text("t_s\n")
-    code = main(["run", str(PAPER_SCENARIOS["AS"]), str(PAPER_SCENARIOS["VS"]), "-o", str(tmp_path),
-                 "--set", "simulation.duration_s=0.01"])
+    code = main(
+        [
+            "run",
+            str(PAPER_SCENARIOS["AS"]),
+            str(PAPER_SCENARIOS["VS"]),
+            "-o",
+            str(tmp_path),
+            "--set",
+            "simulation.duration_s=0.01",
+        ]
+    )
     assert code == 2
     assert "VS: output folder already holds results; use --overwrite" in capsys.readouterr().err
     assert not (tmp_path / "AS").exists()  # checked before anything ran

@@ -16,12 +16,17 @@ from biobot_cosim.orchestrator import CoSimulation
 SOURCE = Path(__file__).parent / "fmu_sources" / "PyTwitch.py"
 
 
+def _package(source: Path, tmp_path_factory) -> Path:
+    """Package a Python cell model as an FMU with pythonfmu3; the path of the .fmu."""
+    out = tmp_path_factory.mktemp(source.stem)
+    subprocess.run([sys.executable, "-m", "pythonfmu3", "build", "-f", str(source), "-d", str(out)], check=True,
+                   capture_output=True)
+    return out / f"{source.stem}.fmu"
+
+
 @pytest.fixture(scope="module")
 def python_fmu(tmp_path_factory):
-    out = tmp_path_factory.mktemp("pyfmu")
-    subprocess.run([sys.executable, "-m", "pythonfmu3", "build", "-f", str(SOURCE), "-d", str(out)], check=True,
-                   capture_output=True)
-    return out / "PyTwitch.fmu"
+    return _package(SOURCE, tmp_path_factory)
 
 
 def test_python_fmu_meets_the_interface(python_fmu):
@@ -47,10 +52,7 @@ MAPPING = ('cell.mapping={lambda = "stretch_pct", dlambda_dt = "stretch_rate", T
 
 @pytest.fixture(scope="module")
 def tension_fmu(tmp_path_factory):
-    out = tmp_path_factory.mktemp("pytension")
-    subprocess.run([sys.executable, "-m", "pythonfmu3", "build", "-f", str(TENSION_SOURCE), "-d", str(out)],
-                   check=True, capture_output=True)
-    return out / "PyTension.fmu"
+    return _package(TENSION_SOURCE, tmp_path_factory)
 
 
 def test_an_fmu_with_other_names_is_listed_then_mapped(tension_fmu):
@@ -85,10 +87,7 @@ ME_SOURCE = Path(__file__).parent / "fmu_sources" / "PyTwitchME.py"
 
 @pytest.fixture(scope="module")
 def me_fmu(tmp_path_factory):
-    out = tmp_path_factory.mktemp("pyme")
-    subprocess.run([sys.executable, "-m", "pythonfmu3", "build", "-f", str(ME_SOURCE), "-d", str(out)],
-                   check=True, capture_output=True)
-    return out / "PyTwitchME.fmu"
+    return _package(ME_SOURCE, tmp_path_factory)
 
 
 def test_a_model_exchange_fmu_is_integrated_by_the_orchestrator(me_fmu):
