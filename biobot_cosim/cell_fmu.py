@@ -1,10 +1,12 @@
-"""One running instance of a cell-model FMU (FMI 2.0 or 3.0 co-simulation).
+"""One running instance of a cell-model FMU (FMI 2.0 or 3.0, co-simulation or model exchange).
 
 Owns loading (through fmpy), instantiation, parameter setting, initialisation and a fast
 exchange path for the orchestrator: set inputs, doStep, get outputs in three direct C calls
-with value-reference arrays prepared once. Every FMI call's status is checked; a failure
-raises ``FmuError`` naming the FMU, instance, function, status and the FMU's own log
-messages. It knows nothing of robots or scenarios.
+with value-reference arrays prepared once. A model-exchange FMU is integrated here instead
+(classical RK4 with the inputs held over the communication step, stopping at the FMU's time
+events and at state events located by bisection on its event indicators). Every FMI call's
+status is checked; a failure raises ``FmuError`` naming the FMU, instance, function, status
+and the FMU's own log messages. It knows nothing of robots or scenarios.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import read_model_description
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 
 from .errors import FmuError
@@ -110,8 +112,6 @@ class CellFmu:
         if not use_cs and (self.md.modelExchange is None or interface == "co-simulation"):
             raise FmuError(f"{self.path}: the FMU has no {interface} interface")
         self.interface = "co-simulation" if use_cs else "model-exchange"
-        if not use_cs and self.fmi_version.startswith("2"):
-            raise FmuError(f"{self.path}: FMI 2.0 model exchange is not supported yet (FMI 3.0 is)")
         self.me_max_step_s = float(me_max_step_s)
         self._unzip_dir = tempfile.mkdtemp(prefix="biobot-fmu-")
         self._fmu = None
@@ -123,7 +123,7 @@ class CellFmu:
                           modelIdentifier=(self.md.coSimulation if use_cs else self.md.modelExchange).modelIdentifier,
                           instanceName=f"{instance_name}#{next(_instance_counter)}")
             if self.fmi_version.startswith("2"):
-                self._fmu = FMU2Slave(**kwargs)
+                self._fmu = (FMU2Slave if use_cs else FMU2Model)(**kwargs)
                 _FMI2_INSTANCES[kwargs["instanceName"]] = self
                 self._fmu.instantiate(callbacks=_fmi2_callbacks(), loggingOn=logging_on)
             else:
@@ -238,52 +238,131 @@ class CellFmu:
             else:
                 self._fmu.enterInitializationMode(startTime=start_time_s)
                 self._fmu.exitInitializationMode()
-                if self.interface == "model-exchange":
-                    self._start_continuous_time(start_time_s)
+            if self.interface == "model-exchange":
+                self._start_continuous_time(start_time_s)
         except Exception as exc:
             raise FmuError(f"{self.path.name} instance {self.instance_name!r}: initialisation failed: {exc}"
                            + self._message_tail()) from exc
         self._state = "step"
         self.time_s = start_time_s
 
+    # -- model exchange -----------------------------------------------------------------
     def _start_continuous_time(self, t_s: float) -> None:
-        """Model exchange: settle the discrete states, enter continuous time, read the states."""
-        for _ in range(100):
-            if not self._fmu.updateDiscreteStates()[0]:
-                break
-        self._fmu.enterContinuousTimeMode()
+        """After initialisation (event mode): settle the discrete states, enter continuous time."""
+        fmu, v2 = self._fmu, self._prefix == "fmi2"
         self._nx = self.md.numberOfContinuousStates
-        self._x = (ctypes.c_double * self._nx)()
-        self._dx = (ctypes.c_double * self._nx)()
-        self._fmu.getContinuousStates(self._x, self._nx)
+        self._nz = self.md.numberOfEventIndicators or 0
+        self._x = (ctypes.c_double * max(self._nx, 1))()
+        self._dx = (ctypes.c_double * max(self._nx, 1))()
+        self._z = (ctypes.c_double * max(self._nz, 1))()
+        self._py_set = fmu.setReal if v2 else fmu.setFloat64
+        self._py_get = fmu.getReal if v2 else fmu.getFloat64
+        self._c_derivatives = fmu.getDerivatives if v2 else fmu.getContinuousStateDerivatives
+        self._update_discrete = fmu.newDiscreteStates if v2 else fmu.updateDiscreteStates
+        self.me_events = {"time": 0, "state": 0, "step": 0}
+        self._handle_event(t_s)
+        fmu.enterContinuousTimeMode()
+        fmu.getContinuousStates(self._x, self._nx)
+        self._z_before = self._indicators()
+
+    def _handle_event(self, t_s: float) -> None:
+        """Event mode: iterate the discrete states to a fixed point and note the next time event."""
+        for _ in range(100):
+            need, terminate, _, _, defined, next_time = self._update_discrete()
+            if terminate:
+                raise FmuError(f"{self.path.name} instance {self.instance_name!r}: the FMU asked to terminate the "
+                               f"simulation at t = {t_s:.9g} s" + self._message_tail())
+            if not need:
+                break
+        else:
+            raise FmuError(f"{self.path.name} instance {self.instance_name!r}: the event iteration at t = "
+                           f"{t_s:.9g} s did not settle in 100 rounds" + self._message_tail())
+        self._next_event_s = next_time if defined else np.inf
+
+    def _indicators(self) -> np.ndarray:
+        if self._nz == 0:
+            return np.zeros(0)
+        self._fmu.getEventIndicators(self._z, self._nz)
+        return np.array(self._z[:self._nz])
 
     def _derivatives(self, t_s: float, x: np.ndarray) -> np.ndarray:
-        self._x[:] = x
+        self._set_point(t_s, x)
+        self._c_derivatives(self._dx, self._nx)
+        return np.array(self._dx[:self._nx])
+
+    def _set_point(self, t_s: float, x: np.ndarray) -> None:
+        self._x[:self._nx] = x
         self._fmu.setTime(t_s)
         self._fmu.setContinuousStates(self._x, self._nx)
-        self._fmu.getContinuousStateDerivatives(self._dx, self._nx)
-        return np.array(self._dx[:])
+
+    def _rk4(self, t: float, x: np.ndarray, h: float) -> np.ndarray:
+        k1 = self._derivatives(t, x)
+        k2 = self._derivatives(t + 0.5 * h, x + 0.5 * h * k1)
+        k3 = self._derivatives(t + 0.5 * h, x + 0.5 * h * k2)
+        k4 = self._derivatives(t + h, x + h * k3)
+        return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    def _crossed(self, z: np.ndarray) -> bool:
+        return bool(np.any((self._z_before > 0) != (z > 0)))
+
+    def _locate_state_event(self, t: float, x: np.ndarray, h: float) -> tuple[float, np.ndarray]:
+        """Bisect [t, t + h] for the first sign change of an indicator; return the step just past it."""
+        lo, hi = 0.0, h
+        tol = 1e-12 * max(1.0, abs(t))
+        while hi - lo > tol:
+            mid = 0.5 * (lo + hi)
+            x_mid = self._rk4(t, x, mid)
+            self._set_point(t + mid, x_mid)
+            if self._crossed(self._indicators()):
+                hi = mid
+            else:
+                lo = mid
+        return hi, self._rk4(t, x, hi)
 
     def _exchange_me(self, t_s: float, dt_s: float) -> np.ndarray:
-        """Model exchange: the inputs are held; the orchestrator integrates the states (classical
-        RK4, steps of at most me_max_step_s). Events are not handled."""
-        n = max(1, int(np.ceil(dt_s / self.me_max_step_s - 1e-9)))
-        h = dt_s / n
-        x = np.array(self._x[:])
+        """Model exchange: the inputs are held; the states are integrated here (classical RK4 in
+        steps of at most me_max_step_s, cut at time events and at located state events)."""
+        t_end = t_s + dt_s
+        tol = 1e-12 * max(1.0, abs(t_end))
+        h_nom = dt_s / max(1, int(np.ceil(dt_s / self.me_max_step_s - 1e-9)))
+        t, x = t_s, np.array(self._x[:self._nx])
+        fmu = self._fmu
         try:
-            self._fmu.setFloat64(list(self._vr_in), list(self._buf_in))
-            for k in range(n):
-                t = t_s + k * h
-                k1 = self._derivatives(t, x)
-                k2 = self._derivatives(t + 0.5 * h, x + 0.5 * h * k1)
-                k3 = self._derivatives(t + 0.5 * h, x + 0.5 * h * k2)
-                k4 = self._derivatives(t + h, x + h * k3)
-                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            self._derivatives(t_s + dt_s, x)  # leaves the FMU at the end of the step
-            self._buf_out[:] = self._fmu.getFloat64(list(self._vr_out))
+            self._py_set(list(self._vr_in), list(self._buf_in))
+            while t < t_end - tol:
+                h = min(h_nom, t_end - t)
+                time_event = self._next_event_s <= t + h + tol
+                if time_event:
+                    h = max(self._next_event_s - t, 0.0)
+                x_new = self._rk4(t, x, h) if h > 0 else x
+                state_event = False
+                if self._nz:
+                    self._set_point(t + h, x_new)
+                    z = self._indicators()
+                    if self._crossed(z):
+                        h, x_new = self._locate_state_event(t, x, h)
+                        state_event, time_event = True, False
+                self._set_point(t + h, x_new)
+                step_event, terminate = fmu.completedIntegratorStep()
+                if terminate:
+                    raise FmuError(f"{self.path.name} instance {self.instance_name!r}: the FMU asked to terminate "
+                                   f"the simulation at t = {t + h:.9g} s" + self._message_tail())
+                t, x = (t_end if abs(t + h - t_end) <= tol else t + h), x_new
+                if time_event or state_event or step_event:
+                    self.me_events["time" if time_event else "state" if state_event else "step"] += 1
+                    fmu.enterEventMode()
+                    self._handle_event(t)
+                    fmu.enterContinuousTimeMode()
+                    fmu.getContinuousStates(self._x, self._nx)  # an event may reinitialise states
+                    x = np.array(self._x[:self._nx])
+                self._z_before = self._indicators()
+            self._set_point(t_end, x)  # the FMU sits at the communication point
+            self._buf_out[:] = self._py_get(list(self._vr_out))
+        except FmuError:
+            raise
         except Exception as exc:  # fmpy raises FMICallException; the FMU's log says why
             raise FmuError(f"{self.path.name} instance {self.instance_name!r}: model-exchange step at t = "
-                           f"{t_s:.9g} s failed: {exc}" + self._message_tail()) from exc
+                           f"{t:.9g} s failed: {exc}" + self._message_tail()) from exc
         if not np.all(np.isfinite(x)):
             raise FmuError(f"{self.path.name} instance {self.instance_name!r}: states became {x} in the step "
                            f"from t = {t_s:.9g} s")

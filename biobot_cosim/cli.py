@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -24,7 +25,11 @@ def _cmd_fmu_info(args) -> int:
     from .cell_interface import describe_fmu
 
     md = load_model_description(args.path)
-    print(f"{args.path}: {md.modelName}, FMI {md.fmiVersion}, GUID {md.guid or md.instantiationToken}")
+    interfaces = [name for name, part in (("co-simulation", md.coSimulation), ("model exchange", md.modelExchange))
+                  if part is not None]
+    print(f"{args.path}: {md.modelName}, FMI {md.fmiVersion} ({', '.join(interfaces)}), "
+          f"GUID {md.guid or md.instantiationToken}, {md.numberOfContinuousStates} states, "
+          f"{md.numberOfEventIndicators or 0} event indicators")
     rows = describe_fmu(args.path)
     width = max(len(r["name"]) for r in rows)
     for r in rows:
@@ -119,6 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     except BiobotError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the output went to `head` or similar, which stopped reading
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - Python flushes stdout at exit
+        return 0
 
 
 if __name__ == "__main__":

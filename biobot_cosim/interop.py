@@ -1,9 +1,10 @@
 """Cross-tool validation of a cell model: the same protocol through several tools.
 
 Owns the stretch protocols (isometric, length ramp) and one runner per tool: fmpy (FMI 2.0
-and 3.0, through ``CellFmu``), libcosimpy (FMI 2.0) and rumoca (the Modelica twin in
-``modelica/``). Each runner returns a DataFrame of t_s and T_active_kPa (plus tau_Nm where
-the tool gives it). ``report`` writes the table of maximum differences and overlaid traces.
+and 3.0 co-simulation and model exchange, through ``CellFmu``), fmpy's own model-exchange
+simulation with CVode, libcosimpy (FMI 2.0) and rumoca (the Modelica twin in ``modelica/``).
+Each runner returns a DataFrame of t_s and T_active_kPa (plus tau_Nm where the tool gives it).
+``report`` writes the table of maximum differences and overlaid traces.
 """
 
 from __future__ import annotations
@@ -52,11 +53,13 @@ def _step_inputs(protocol: StretchProtocol, t_s: float, dt_s: float) -> tuple[fl
 
 
 def run_fmpy(fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3,
-             parameters: dict | None = None) -> pd.DataFrame:
-    """The protocol through fmpy (FMI 2.0 or 3.0, whichever the FMU is)."""
+             parameters: dict | None = None, interface: str = "co-simulation") -> pd.DataFrame:
+    """The protocol through fmpy (FMI 2.0 or 3.0, whichever the FMU is); with
+    ``interface="model-exchange"`` the states are integrated by ``CellFmu`` (RK4, time events)."""
     n = int(round(protocol.duration_s / dt_comm_s))
     out = np.zeros((n + 1, 2))
-    with CellFmu(fmu, "interop", inputs=["lambda", "dlambda_dt"], outputs=["T_active", "tau"]) as cell:
+    with CellFmu(fmu, "interop", inputs=["lambda", "dlambda_dt"], outputs=["T_active", "tau"],
+                 interface=interface) as cell:
         lam0, _ = protocol.at(0.0)
         cell.initialize(0.0, {"lambda": lam0, **(parameters or {})})
         out[0] = list(cell.get(["T_active", "tau"]).values())
@@ -64,6 +67,36 @@ def run_fmpy(fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3,
             t = k * dt_comm_s
             out[k + 1] = cell.exchange(t, dt_comm_s, _step_inputs(protocol, t, dt_comm_s))
     return pd.DataFrame({"t_s": np.arange(n + 1) * dt_comm_s, "T_active_kPa": out[:, 0], "tau_Nm": out[:, 1]})
+
+
+def run_cvode(fmu: Path, protocol: StretchProtocol, dt_out_s: float = 1e-3,
+              parameters: dict | None = None) -> pd.DataFrame:
+    """The protocol through fmpy's own model-exchange simulation (SUNDIALS CVode, rtol 1e-9) with
+    the stretch as a continuous input signal: an importer and an integrator that are not ours."""
+    from fmpy import read_model_description, simulate_fmu
+
+    # lambda(t) is piecewise linear: the corners and the rate steps as repeated time points; the
+    # FMU's other inputs keep their start values
+    corners = sorted({0.0, protocol.t_ramp_start_s, protocol.t_ramp_end_s, protocol.duration_s})
+    others = [(v.name, float(v.start)) for v in read_model_description(str(fmu)).modelVariables
+              if v.causality == "input" and v.name not in ("lambda", "dlambda_dt")]
+    rows = []
+    for t in corners:
+        before = protocol.at(t - 1e-12)[1] if t > 0 else protocol.at(t)[1]
+        for rate in (before, protocol.at(t)[1]):
+            rows.append((t, protocol.at(t)[0], rate, *[start for _, start in others]))
+    signal = np.array(rows, dtype=[("time", float), ("lambda", float), ("dlambda_dt", float)]
+                      + [(name, float) for name, _ in others])
+    result = simulate_fmu(str(fmu), fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-9,
+                          stop_time=protocol.duration_s, output_interval=dt_out_s, input=signal,
+                          start_values={"lambda": protocol.lambda0, **(parameters or {})},
+                          output=["T_active", "tau"])
+    t = result["time"]
+    grid = np.arange(int(round(protocol.duration_s / dt_out_s)) + 1) * dt_out_s
+    keep = np.r_[np.diff(t) > 0, True]  # event points repeat a time; keep the value after the event
+    return pd.DataFrame({"t_s": grid,
+                         "T_active_kPa": np.interp(grid, t[keep], result["T_active"][keep]),
+                         "tau_Nm": np.interp(grid, t[keep], result["tau"][keep])})
 
 
 def run_libcosim(fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3,
@@ -142,6 +175,9 @@ def run_all(fmu2: Path, fmu3: Path, dt_comm_s: float = 1e-3,
         out[name] = {
             "fmpy FMI 2.0": run_fmpy(fmu2, protocol, dt_comm_s),
             "fmpy FMI 3.0": run_fmpy(fmu3, protocol, dt_comm_s),
+            "fmpy FMI 2.0 model exchange": run_fmpy(fmu2, protocol, dt_comm_s, interface="model-exchange"),
+            "fmpy FMI 3.0 model exchange": run_fmpy(fmu3, protocol, dt_comm_s, interface="model-exchange"),
+            "fmpy CVode (model exchange)": run_cvode(fmu2, protocol, dt_comm_s),
             "libcosimpy FMI 2.0": run_libcosim(fmu2, protocol, dt_comm_s),
             "rumoca (Modelica)": run_rumoca(protocol, dt_comm_s, model=modelica_model),
         }
@@ -149,7 +185,13 @@ def run_all(fmu2: Path, fmu3: Path, dt_comm_s: float = 1e-3,
 
 
 # the agreement limits of issue 2, relative to the peak of T_active over two beats
-LIMITS = {"fmpy FMI 3.0": 0.0, "libcosimpy FMI 2.0": 1e-6, "rumoca (Modelica)": 5e-3}
+LIMITS = {"fmpy FMI 3.0": 0.0, "libcosimpy FMI 2.0": 1e-6, "rumoca (Modelica)": 5e-3,
+          # the same RK4 steps, here integrated by the importer: rounding only
+          "fmpy FMI 2.0 model exchange": 1e-9, "fmpy FMI 3.0 model exchange": 1e-9,
+          # variable-step CVode sees the stretch as it is; the co-simulation reference holds it at
+          # each 1 ms step's midpoint, 5e-5 behind the ramp at the output time, and h(lambda) turns
+          # that into 3e-4 of peak T_active (the isometric protocol agrees to 2e-8)
+          "fmpy CVode (model exchange)": 1e-3}
 REFERENCE = "fmpy FMI 2.0"
 
 
@@ -181,7 +223,7 @@ def report(traces: dict[str, dict[str, pd.DataFrame]], out_dir: Path) -> tuple[p
     written[1].write_text("\n".join(lines) + "\n")
     for protocol, by_tool in traces.items():
         fig, ax = plt.subplots(figsize=(7, 4))
-        for (tool, tr), style in zip(by_tool.items(), ["-", "--", ":", "-."], strict=False):
+        for (tool, tr), style in zip(by_tool.items(), ["-", "--", ":", "-."] * 2, strict=False):
             ax.plot(tr.t_s, tr.T_active_kPa, style, label=tool)
         ax.set_xlabel("t [s]")
         ax.set_ylabel("T_active [kPa]")

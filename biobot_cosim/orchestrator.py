@@ -120,7 +120,7 @@ class CoSimulation:
         cell = scenario.section("cell")
         names = ["lambda", "dlambda_dt"] + (["gain"] if binding.name("gain") else [])
         inst = CellFmu(scenario.fmu_path_for(side), f"{side}_{jname}", inputs=[binding.name(r) for r in names],
-                       interface=cell["fmi_interface"])
+                       interface=cell["fmi_interface"], me_max_step_s=cell["me_max_step_s"])
         self.cells.append(inst)  # closed with the others if what follows fails
         torque_role = "T_active" if binding.torque_from_tension else "tau"
         outputs = [binding.name(torque_role)] + ([binding.name("alpha")] if binding.name("alpha") else [])

@@ -72,6 +72,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         # which FMI interface to use: co-simulation where the FMU has it, else model exchange (the
         # orchestrator then integrates the FMU's states)
         "fmi_interface": (str, lambda s: s in ("auto", "co-simulation", "model-exchange"), "auto"),
+        # model exchange: the longest RK4 step the orchestrator takes inside a communication step
+        "me_max_step_s": (_NUM, _pos, 1e-4),
         "A_film_m2": (_NUM, _pos, 1e-7),
         "moment_arm_m": (_NUM, _pos, 5e-4),  # used when the FMU has no moment_arm of its own
         "left_parameters": (dict, None, {}),

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 
 from biobot_cosim import fmu_build
@@ -14,3 +18,17 @@ def land_fmus():
     if not all(p.exists() for p in paths.values()):
         fmu_build.build()
     return paths
+
+
+FMU_SOURCES = Path(__file__).parent / "fmu_sources"
+
+
+@pytest.fixture(scope="session")
+def python_fmu_builder(tmp_path_factory):
+    """A function: name of a Python cell model in tests/fmu_sources -> the .fmu pythonfmu3 packs of it."""
+    def build(name: str) -> Path:
+        out = tmp_path_factory.mktemp(name)
+        subprocess.run([sys.executable, "-m", "pythonfmu3", "build", "-f", str(FMU_SOURCES / f"{name}.py"),
+                        "-d", str(out)], check=True, capture_output=True)
+        return out / f"{name}.fmu"
+    return build

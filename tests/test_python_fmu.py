@@ -1,10 +1,6 @@
 """An FMU built outside this repository's C toolchain (Python, packaged by pythonfmu3 during the
 test) drives the robot through the same interface."""
 
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -13,20 +9,10 @@ from biobot_cosim.cell_interface import check_fmu
 from biobot_cosim.main_paths import SCENARIOS_DIR
 from biobot_cosim.orchestrator import CoSimulation
 
-SOURCE = Path(__file__).parent / "fmu_sources" / "PyTwitch.py"
-
-
-def _package(source: Path, tmp_path_factory) -> Path:
-    """Package a Python cell model as an FMU with pythonfmu3; the path of the .fmu."""
-    out = tmp_path_factory.mktemp(source.stem)
-    subprocess.run([sys.executable, "-m", "pythonfmu3", "build", "-f", str(source), "-d", str(out)], check=True,
-                   capture_output=True)
-    return out / f"{source.stem}.fmu"
-
 
 @pytest.fixture(scope="module")
-def python_fmu(tmp_path_factory):
-    return _package(SOURCE, tmp_path_factory)
+def python_fmu(python_fmu_builder):
+    return python_fmu_builder("PyTwitch")
 
 
 def test_python_fmu_meets_the_interface(python_fmu):
@@ -45,14 +31,13 @@ def test_the_robot_crawls_with_a_python_fmu(python_fmu):
     assert col["rod_x_m"][-1] - col["rod_x_m"][0] > 5e-6  # one beat moves it forward
 
 
-TENSION_SOURCE = Path(__file__).parent / "fmu_sources" / "PyTension.py"
 MAPPING = ('cell.mapping={lambda = "stretch_pct", dlambda_dt = "stretch_rate", T_active = "stress", '
            'phase_offset = "delay"}')
 
 
 @pytest.fixture(scope="module")
-def tension_fmu(tmp_path_factory):
-    return _package(TENSION_SOURCE, tmp_path_factory)
+def tension_fmu(python_fmu_builder):
+    return python_fmu_builder("PyTension")
 
 
 def test_an_fmu_with_other_names_is_listed_then_mapped(tension_fmu):
@@ -82,12 +67,11 @@ def test_mapped_units_are_converted_in_the_robot(tension_fmu):
     assert np.min(col["L_J3_tau_Nm"]) < 0 < np.max(col["L_J1_tau_Nm"])
 
 
-ME_SOURCE = Path(__file__).parent / "fmu_sources" / "PyTwitchME.py"
 
 
 @pytest.fixture(scope="module")
-def me_fmu(tmp_path_factory):
-    return _package(ME_SOURCE, tmp_path_factory)
+def me_fmu(python_fmu_builder):
+    return python_fmu_builder("PyTwitchME")
 
 
 def test_a_model_exchange_fmu_is_integrated_by_the_orchestrator(me_fmu):

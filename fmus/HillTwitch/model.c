@@ -29,7 +29,7 @@ static double force_velocity(const ModelInstance *m, double v)
     return 1.0 + 0.5 * (-x) / (1.0 - x);
 }
 
-static void outputs(ModelInstance *m)
+void model_outputs(ModelInstance *m)
 {
     double dl = (P(lambda) - 1.0) / P(width_fl);
     double t_active = P(T_max) * P(a) * exp(-dl * dl) * force_velocity(m, P(v_f));
@@ -61,7 +61,7 @@ void model_initialize(ModelInstance *m)
     if (!m->d.user_set[VR_v_f]) {
         P(v_f) = -P(dlambda_dt);
     }
-    outputs(m);
+    model_outputs(m);
 }
 
 FwStatus model_do_step(ModelInstance *m, double h)
@@ -90,6 +90,22 @@ FwStatus model_do_step(ModelInstance *m, double h)
     }
     P(a) = a;
     m->d.time = t0 + h;
-    outputs(m);
+    model_outputs(m);
     return FW_OK;
+}
+
+/* Model exchange: da/dt and dv_f/dt at d.time with the inputs as set (states a, v_f in table order). */
+void model_derivatives(ModelInstance *m, double dx[])
+{
+    _Static_assert(N_STATES == 2 && VR_v_f == VR_a + 1, "states a, v_f in this order in variables.toml");
+    dx[0] = (twitch(m, m->d.time) - P(a)) / P(tau_act);
+    dx[1] = (-P(dlambda_dt) - P(v_f)) / P(tau_fv);
+}
+
+/* The twitch restarts from zero at each beat start: a time event. */
+double model_next_event_time(const ModelInstance *m)
+{
+    const double t = m->d.time, T = P(T_period), eps = 1e-12 * fmax(1.0, fabs(t));
+    double next = P(phase_offset) + (floor((t - P(phase_offset)) / T) + 1.0) * T;
+    return next > t + eps ? next : next + T;
 }

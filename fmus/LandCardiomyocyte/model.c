@@ -13,6 +13,7 @@
 #define CA_SOURCE (m->d.i[VR_ca_source - INTEGER_VR_BASE])
 
 enum { X_CaTRPN, X_B, X_W, X_S, X_zeta_w, X_zeta_s, N_X };
+_Static_assert(N_X == N_STATES, "the six Land states are the table's continuous states");
 /* model_do_step copies the states as one block: the variable table must list them in this order */
 _Static_assert(VR_B == VR_CaTRPN + 1 && VR_W == VR_CaTRPN + 2 && VR_S == VR_CaTRPN + 3 &&
                    VR_zeta_w == VR_CaTRPN + 4 && VR_zeta_s == VR_CaTRPN + 5,
@@ -94,7 +95,7 @@ static void rhs(const ModelInstance *m, const Derived *k, double ca, const doubl
     dx[X_zeta_s] = k->A * dlambda_dt - k->c_s * x[X_zeta_s];
 }
 
-static void outputs(ModelInstance *m)
+void model_outputs(ModelInstance *m)
 {
     double ca, alpha, t_active;
     calcium(m, m->d.time, &ca, &alpha);
@@ -184,7 +185,7 @@ void model_initialize(ModelInstance *m)
             m->d.r[state_vr[j]] = x[j];
         }
     }
-    outputs(m);
+    model_outputs(m);
 }
 
 FwStatus model_do_step(ModelInstance *m, double h)
@@ -227,6 +228,36 @@ FwStatus model_do_step(ModelInstance *m, double h)
     }
     memcpy(&m->d.r[VR_CaTRPN], x, sizeof(x));
     m->d.time = t0 + h;
-    outputs(m);
+    model_outputs(m);
     return FW_OK;
+}
+
+/* Model exchange: the right-hand side at d.time with the inputs as set. */
+void model_derivatives(ModelInstance *m, double dx[])
+{
+    Derived k;
+    double ca, alpha, x[N_X];
+    derived_constants(m, &k);
+    calcium(m, m->d.time, &ca, &alpha);
+    memcpy(x, &m->d.r[VR_CaTRPN], sizeof(x));
+    rhs(m, &k, ca, x, dx);
+}
+
+/* The prescribed transient has a kink at each peak (t_local = tau_ttp) and a small jump at each beat
+ * start (the decay restarts from exp(-(T - tau_ttp) / tau_decay)); both are time events. */
+double model_next_event_time(const ModelInstance *m)
+{
+    const double t = m->d.time, T = P(T_period), eps = 1e-12 * fmax(1.0, fabs(t));
+    double beat;
+    if (CA_SOURCE == 1) {
+        return INFINITY; /* the external Ca2+ changes only at communication points */
+    }
+    beat = P(phase_offset) + floor((t - P(phase_offset)) / T) * T;
+    if (beat + P(tau_ttp) > t + eps) {
+        return beat + P(tau_ttp);
+    }
+    if (beat + T > t + eps) {
+        return beat + T;
+    }
+    return beat + T + P(tau_ttp);
 }

@@ -5,7 +5,10 @@
  * logging and the value table. It holds no equations and no FMI state machine.
  *
  * Each model provides model_variables.h (generated from its variables.toml by
- * biobot_cosim/fmu_build.py) and implements the four model_* functions below.
+ * biobot_cosim/fmu_build.py) and implements the model_* functions below. Every FMU
+ * offers co-simulation (the model integrates itself, model_do_step) and model
+ * exchange (the importer integrates the states from model_derivatives and handles
+ * the time events of model_next_event_time).
  */
 #ifndef COSIM_FRAMEWORK_H
 #define COSIM_FRAMEWORK_H
@@ -26,7 +29,9 @@ typedef enum {
 typedef enum {
     FW_INSTANTIATED,
     FW_INITIALIZATION_MODE,
-    FW_STEP_MODE,
+    FW_STEP_MODE,            /* co-simulation */
+    FW_EVENT_MODE,           /* model exchange */
+    FW_CONTINUOUS_TIME_MODE, /* model exchange */
     FW_TERMINATED,
     FW_ERROR_STATE
 } FwState;
@@ -45,6 +50,8 @@ typedef void (*FwLogFunction)(ModelInstance *m, FwStatus status, const char *cat
 struct ModelInstance {
     char instance_name[128];
     FwState state;
+    int model_exchange;  /* instantiated for model exchange */
+    int outputs_stale;   /* model exchange: time, states or inputs changed since the outputs were computed */
     int logging_on;
     double start_time;
     ModelData d;
@@ -80,5 +87,11 @@ int model_validate(ModelInstance *m);
 void model_initialize(ModelInstance *m);
 /* Advance from d.time by h seconds; FW_OK, or FW_ERROR/FW_DISCARD with a log message. */
 FwStatus model_do_step(ModelInstance *m, double h);
+/* Outputs from d.time, the states and the inputs. */
+void model_outputs(ModelInstance *m);
+/* Time derivatives of the states (in STATE_VR order) at d.time. */
+void model_derivatives(ModelInstance *m, double dx[]);
+/* The first time event after d.time (a kink or jump of a prescribed input), or INFINITY. */
+double model_next_event_time(const ModelInstance *m);
 
 #endif

@@ -1,4 +1,4 @@
-/* FMI 2.0 co-simulation wrapper shared by the project's cell models.
+/* FMI 2.0 co-simulation and model-exchange wrapper shared by the project's cell models.
  * Owns the FMI 2.0 API surface and the importer's callbacks; the state machine
  * and value table are in value_access.c, the equations in each model.c. */
 #include <stdarg.h>
@@ -11,7 +11,8 @@
 
 #define INST ((ModelInstance *)c)
 #define ANY_STATE (FW_MASK(FW_INSTANTIATED) | FW_MASK(FW_INITIALIZATION_MODE) | FW_MASK(FW_STEP_MODE) | \
-                   FW_MASK(FW_TERMINATED) | FW_MASK(FW_ERROR_STATE))
+                   FW_MASK(FW_EVENT_MODE) | FW_MASK(FW_CONTINUOUS_TIME_MODE) | FW_MASK(FW_TERMINATED) |  \
+                   FW_MASK(FW_ERROR_STATE))
 
 static fmi2Status to_fmi2(FwStatus s)
 {
@@ -36,7 +37,7 @@ static void log_fmi2(ModelInstance *m, FwStatus status, const char *category, co
 static fmi2Status unsupported(fmi2Component c, const char *fn)
 {
     if (c) {
-        fw_log(INST, FW_ERROR, "logStatusError", "%s is not supported by this co-simulation FMU", fn);
+        fw_log(INST, FW_ERROR, "logStatusError", "%s is not supported by this FMU", fn);
     }
     return fmi2Error;
 }
@@ -70,9 +71,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                           "fmi2Instantiate: missing instance name");
         return NULL;
     }
-    if (fmuType != fmi2CoSimulation) {
+    if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) {
         functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
-                          "fmi2Instantiate: %s supports co-simulation only", MODEL_IDENTIFIER);
+                          "fmi2Instantiate: unknown fmuType %d", (int)fmuType);
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, INSTANTIATION_TOKEN) != 0) {
@@ -87,6 +88,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     snprintf(m->instance_name, sizeof(m->instance_name), "%s", instanceName);
     m->logging_on = loggingOn;
+    m->model_exchange = fmuType == fmi2ModelExchange;
     m->log = log_fmi2;
     m->fmi_callbacks = functions;
     m->state = FW_INSTANTIATED;
@@ -126,7 +128,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    if (!fw_allowed(INST, "fmi2Terminate", FW_MASK(FW_STEP_MODE) | FW_MASK(FW_ERROR_STATE))) {
+    if (!fw_allowed(INST, "fmi2Terminate", FW_MASK(FW_STEP_MODE) | FW_MASK(FW_EVENT_MODE) |
+                                               FW_MASK(FW_CONTINUOUS_TIME_MODE) | FW_MASK(FW_ERROR_STATE))) {
         return fmi2Error;
     }
     INST->state = FW_TERMINATED;
@@ -355,54 +358,72 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     return unsupported(c, "fmi2GetStringStatus");
 }
 
-/* Model exchange is not offered; these exist because the FMI 2.0 API exports them. */
-fmi2Status fmi2EnterEventMode(fmi2Component c) { return unsupported(c, "fmi2EnterEventMode"); }
+/* Model exchange: the importer integrates the states (value_access.c holds the rules). */
+fmi2Status fmi2EnterEventMode(fmi2Component c) { return to_fmi2(fw_enter_event_mode(INST, "fmi2EnterEventMode")); }
+
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
 {
-    (void)eventInfo;
-    return unsupported(c, "fmi2NewDiscreteStates");
+    int defined = 0;
+    double next = 0.0;
+    FwStatus s;
+    if (!eventInfo) {
+        return unsupported(c, "fmi2NewDiscreteStates without an eventInfo");
+    }
+    s = fw_update_discrete_states(INST, "fmi2NewDiscreteStates", &defined, &next);
+    eventInfo->newDiscreteStatesNeeded = fmi2False;
+    eventInfo->terminateSimulation = fmi2False;
+    eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
+    eventInfo->valuesOfContinuousStatesChanged = fmi2False;
+    eventInfo->nextEventTimeDefined = defined ? fmi2True : fmi2False;
+    eventInfo->nextEventTime = next;
+    return to_fmi2(s);
 }
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { return unsupported(c, "fmi2EnterContinuousTimeMode"); }
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
+{
+    return to_fmi2(fw_enter_continuous_time_mode(INST, "fmi2EnterContinuousTimeMode"));
+}
+
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation)
 {
+    int enter = 0;
+    FwStatus s;
     (void)noSetFMUStatePriorToCurrentPoint;
-    (void)enterEventMode;
-    (void)terminateSimulation;
-    return unsupported(c, "fmi2CompletedIntegratorStep");
+    s = fw_completed_integrator_step(INST, "fmi2CompletedIntegratorStep", &enter);
+    if (enterEventMode) {
+        *enterEventMode = enter ? fmi2True : fmi2False;
+    }
+    if (terminateSimulation) {
+        *terminateSimulation = fmi2False;
+    }
+    return to_fmi2(s);
 }
-fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
-{
-    (void)time;
-    return unsupported(c, "fmi2SetTime");
-}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) { return to_fmi2(fw_set_time(INST, "fmi2SetTime", time)); }
+
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
 {
-    (void)x;
-    (void)nx;
-    return unsupported(c, "fmi2SetContinuousStates");
+    return to_fmi2(fw_set_states(INST, "fmi2SetContinuousStates", x, nx));
 }
+
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
 {
-    (void)derivatives;
-    (void)nx;
-    return unsupported(c, "fmi2GetDerivatives");
+    return to_fmi2(fw_get_derivatives(INST, "fmi2GetDerivatives", derivatives, nx));
 }
+
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
 {
     (void)eventIndicators;
-    (void)ni;
-    return unsupported(c, "fmi2GetEventIndicators");
+    return to_fmi2(fw_get_event_indicators(INST, "fmi2GetEventIndicators", ni));
 }
+
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
 {
-    (void)x;
-    (void)nx;
-    return unsupported(c, "fmi2GetContinuousStates");
+    return to_fmi2(fw_get_states(INST, "fmi2GetContinuousStates", x, nx));
 }
+
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
 {
-    (void)x_nominal;
-    (void)nx;
-    return unsupported(c, "fmi2GetNominalsOfContinuousStates");
+    return to_fmi2(fw_get_nominals(INST, "fmi2GetNominalsOfContinuousStates", x_nominal, nx));
 }

@@ -1,4 +1,4 @@
-/* FMI 3.0 co-simulation wrapper shared by the project's cell models.
+/* FMI 3.0 co-simulation and model-exchange wrapper shared by the project's cell models.
  * Owns the FMI 3.0 API surface and the importer's callbacks; the state machine
  * and value table are in value_access.c, the equations in each model.c. */
 #include <stdio.h>
@@ -10,7 +10,8 @@
 
 #define INST ((ModelInstance *)instance)
 #define ANY_STATE (FW_MASK(FW_INSTANTIATED) | FW_MASK(FW_INITIALIZATION_MODE) | FW_MASK(FW_STEP_MODE) | \
-                   FW_MASK(FW_TERMINATED) | FW_MASK(FW_ERROR_STATE))
+                   FW_MASK(FW_EVENT_MODE) | FW_MASK(FW_CONTINUOUS_TIME_MODE) | FW_MASK(FW_TERMINATED) |  \
+                   FW_MASK(FW_ERROR_STATE))
 
 static fmi3Status to_fmi3(FwStatus s)
 {
@@ -34,7 +35,7 @@ static void log_fmi3(ModelInstance *m, FwStatus status, const char *category, co
 static fmi3Status unsupported(fmi3Instance instance, const char *fn)
 {
     if (instance) {
-        fw_log(INST, FW_ERROR, "logStatusError", "%s is not supported by this co-simulation FMU", fn);
+        fw_log(INST, FW_ERROR, "logStatusError", "%s is not supported by this FMU", fn);
     }
     return fmi3Error;
 }
@@ -53,6 +54,35 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
     return fmi3OK;
 }
 
+static fmi3Instance instantiate(const char *fn, fmi3String instanceName, fmi3String instantiationToken,
+                                fmi3Boolean loggingOn, int model_exchange, fmi3InstanceEnvironment instanceEnvironment,
+                                fmi3LogMessageCallback logMessage)
+{
+    ModelInstance *m;
+    char message[512];
+    if (!instantiationToken || strcmp(instantiationToken, INSTANTIATION_TOKEN) != 0) {
+        if (logMessage) {
+            snprintf(message, sizeof(message), "%s: instantiationToken %s does not match this binary's %s", fn,
+                     instantiationToken ? instantiationToken : "(null)", INSTANTIATION_TOKEN);
+            logMessage(instanceEnvironment, fmi3Error, "logStatusError", message);
+        }
+        return NULL;
+    }
+    m = (ModelInstance *)calloc(1, sizeof(ModelInstance));
+    if (!m) {
+        return NULL;
+    }
+    snprintf(m->instance_name, sizeof(m->instance_name), "%s", instanceName ? instanceName : "");
+    m->logging_on = loggingOn;
+    m->model_exchange = model_exchange;
+    m->log = log_fmi3;
+    m->fmi_env = instanceEnvironment;
+    m->fmi_callbacks = (const void *)(uintptr_t)logMessage;
+    m->state = FW_INSTANTIATED;
+    fw_set_start_values(m);
+    return m;
+}
+
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                                          fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
@@ -62,8 +92,6 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate)
 {
-    ModelInstance *m;
-    char message[512];
     (void)resourcePath;
     (void)visible;
     (void)earlyReturnAllowed;
@@ -77,27 +105,19 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         }
         return NULL;
     }
-    if (!instantiationToken || strcmp(instantiationToken, INSTANTIATION_TOKEN) != 0) {
-        if (logMessage) {
-            snprintf(message, sizeof(message),
-                     "fmi3InstantiateCoSimulation: instantiationToken %s does not match this binary's %s",
-                     instantiationToken ? instantiationToken : "(null)", INSTANTIATION_TOKEN);
-            logMessage(instanceEnvironment, fmi3Error, "logStatusError", message);
-        }
-        return NULL;
-    }
-    m = (ModelInstance *)calloc(1, sizeof(ModelInstance));
-    if (!m) {
-        return NULL;
-    }
-    snprintf(m->instance_name, sizeof(m->instance_name), "%s", instanceName ? instanceName : "");
-    m->logging_on = loggingOn;
-    m->log = log_fmi3;
-    m->fmi_env = instanceEnvironment;
-    m->fmi_callbacks = (const void *)(uintptr_t)logMessage;
-    m->state = FW_INSTANTIATED;
-    fw_set_start_values(m);
-    return m;
+    return instantiate("fmi3InstantiateCoSimulation", instanceName, instantiationToken, loggingOn, 0,
+                       instanceEnvironment, logMessage);
+}
+
+fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
+                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                          fmi3InstanceEnvironment instanceEnvironment,
+                                          fmi3LogMessageCallback logMessage)
+{
+    (void)resourcePath;
+    (void)visible;
+    return instantiate("fmi3InstantiateModelExchange", instanceName, instantiationToken, loggingOn, 1,
+                       instanceEnvironment, logMessage);
 }
 
 void fmi3FreeInstance(fmi3Instance instance) { free(instance); }
@@ -119,7 +139,8 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 
 fmi3Status fmi3Terminate(fmi3Instance instance)
 {
-    if (!fw_allowed(INST, "fmi3Terminate", FW_MASK(FW_STEP_MODE) | FW_MASK(FW_ERROR_STATE))) {
+    if (!fw_allowed(INST, "fmi3Terminate", FW_MASK(FW_STEP_MODE) | FW_MASK(FW_EVENT_MODE) |
+                                               FW_MASK(FW_CONTINUOUS_TIME_MODE) | FW_MASK(FW_ERROR_STATE))) {
         return fmi3Error;
     }
     INST->state = FW_TERMINATED;
@@ -267,19 +288,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     return status;
 }
 
-/* Everything below is part of the FMI 3.0 API but not offered by this co-simulation FMU. */
-
-fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment, fmi3LogMessageCallback logMessage)
-{
-    (void)instanceName;
-    (void)instantiationToken;
-    (void)resourcePath;
-    (void)visible;
-    (void)loggingOn;
-    (void)instanceEnvironment;
-    (void)logMessage;
-    return NULL;
-}
+/* Everything below but model exchange (at the end) is part of the FMI 3.0 API but not offered. */
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment, fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate, fmi3LockPreemptionCallback lockPreemption, fmi3UnlockPreemptionCallback unlockPreemption)
 {
@@ -296,10 +305,6 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
     return NULL;
 }
 
-fmi3Status fmi3EnterEventMode(fmi3Instance instance)
-{
-    return unsupported(instance, "fmi3EnterEventMode");
-}
 
 fmi3Status fmi3GetFloat32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float32 values[], size_t nValues)
 {
@@ -646,82 +651,16 @@ fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
     return unsupported(instance, "fmi3EvaluateDiscreteStates");
 }
 
-fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean* discreteStatesNeedUpdate, fmi3Boolean* terminateSimulation, fmi3Boolean* nominalsOfContinuousStatesChanged, fmi3Boolean* valuesOfContinuousStatesChanged, fmi3Boolean* nextEventTimeDefined, fmi3Float64* nextEventTime)
-{
-    (void)discreteStatesNeedUpdate;
-    (void)terminateSimulation;
-    (void)nominalsOfContinuousStatesChanged;
-    (void)valuesOfContinuousStatesChanged;
-    (void)nextEventTimeDefined;
-    (void)nextEventTime;
-    return unsupported(instance, "fmi3UpdateDiscreteStates");
-}
 
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
-{
-    return unsupported(instance, "fmi3EnterContinuousTimeMode");
-}
 
-fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean* enterEventMode, fmi3Boolean* terminateSimulation)
-{
-    (void)noSetFMUStatePriorToCurrentPoint;
-    (void)enterEventMode;
-    (void)terminateSimulation;
-    return unsupported(instance, "fmi3CompletedIntegratorStep");
-}
 
-fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
-{
-    (void)time;
-    return unsupported(instance, "fmi3SetTime");
-}
 
-fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[], size_t nContinuousStates)
-{
-    (void)continuousStates;
-    (void)nContinuousStates;
-    return unsupported(instance, "fmi3SetContinuousStates");
-}
 
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[], size_t nContinuousStates)
-{
-    (void)derivatives;
-    (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetContinuousStateDerivatives");
-}
 
-fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators)
-{
-    (void)eventIndicators;
-    (void)nEventIndicators;
-    return unsupported(instance, "fmi3GetEventIndicators");
-}
 
-fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates)
-{
-    (void)continuousStates;
-    (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetContinuousStates");
-}
 
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates)
-{
-    (void)nominals;
-    (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetNominalsOfContinuousStates");
-}
 
-fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t* nEventIndicators)
-{
-    (void)nEventIndicators;
-    return unsupported(instance, "fmi3GetNumberOfEventIndicators");
-}
 
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t* nContinuousStates)
-{
-    (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetNumberOfContinuousStates");
-}
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues)
 {
@@ -738,4 +677,112 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference 
     (void)clockReference;
     (void)activationTime;
     return unsupported(instance, "fmi3ActivateModelPartition");
+}
+
+/* ---- model exchange: the importer integrates the states (value_access.c holds the rules) ---- */
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance)
+{
+    return to_fmi3(fw_enter_event_mode(INST, "fmi3EnterEventMode"));
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime)
+{
+    int defined = 0;
+    double next = 0.0;
+    FwStatus s = fw_update_discrete_states(INST, "fmi3UpdateDiscreteStates", &defined, &next);
+    if (discreteStatesNeedUpdate) {
+        *discreteStatesNeedUpdate = fmi3False;
+    }
+    if (terminateSimulation) {
+        *terminateSimulation = fmi3False;
+    }
+    if (nominalsOfContinuousStatesChanged) {
+        *nominalsOfContinuousStatesChanged = fmi3False;
+    }
+    if (valuesOfContinuousStatesChanged) {
+        *valuesOfContinuousStatesChanged = fmi3False;
+    }
+    if (nextEventTimeDefined) {
+        *nextEventTimeDefined = defined ? fmi3True : fmi3False;
+    }
+    if (nextEventTime) {
+        *nextEventTime = next;
+    }
+    return to_fmi3(s);
+}
+
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
+{
+    return to_fmi3(fw_enter_continuous_time_mode(INST, "fmi3EnterContinuousTimeMode"));
+}
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation)
+{
+    int enter = 0;
+    FwStatus s;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    s = fw_completed_integrator_step(INST, "fmi3CompletedIntegratorStep", &enter);
+    if (enterEventMode) {
+        *enterEventMode = enter ? fmi3True : fmi3False;
+    }
+    if (terminateSimulation) {
+        *terminateSimulation = fmi3False;
+    }
+    return to_fmi3(s);
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
+{
+    return to_fmi3(fw_set_time(INST, "fmi3SetTime", time));
+}
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates)
+{
+    return to_fmi3(fw_set_states(INST, "fmi3SetContinuousStates", continuousStates, nContinuousStates));
+}
+
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
+                                             size_t nContinuousStates)
+{
+    return to_fmi3(fw_get_derivatives(INST, "fmi3GetContinuousStateDerivatives", derivatives, nContinuousStates));
+}
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators)
+{
+    (void)eventIndicators;
+    return to_fmi3(fw_get_event_indicators(INST, "fmi3GetEventIndicators", nEventIndicators));
+}
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates)
+{
+    return to_fmi3(fw_get_states(INST, "fmi3GetContinuousStates", continuousStates, nContinuousStates));
+}
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates)
+{
+    return to_fmi3(fw_get_nominals(INST, "fmi3GetNominalsOfContinuousStates", nominals, nContinuousStates));
+}
+
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
+{
+    if (!instance || !nEventIndicators) {
+        return fmi3Error;
+    }
+    *nEventIndicators = 0;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
+{
+    if (!instance || !nContinuousStates) {
+        return fmi3Error;
+    }
+    *nContinuousStates = N_STATES;
+    return fmi3OK;
 }

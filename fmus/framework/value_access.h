@@ -17,5 +17,17 @@ FwStatus fw_exit_initialization(ModelInstance *m, const char *fn);
 FwStatus fw_do_step(ModelInstance *m, const char *fn, double current_time, double h);
 int fw_allowed(ModelInstance *m, const char *fn, int mask);
 
+/* Model exchange (both FMI versions); nx must be N_STATES. */
+FwStatus fw_set_time(ModelInstance *m, const char *fn, double time);
+FwStatus fw_set_states(ModelInstance *m, const char *fn, const double x[], size_t nx);
+FwStatus fw_get_states(ModelInstance *m, const char *fn, double x[], size_t nx);
+FwStatus fw_get_derivatives(ModelInstance *m, const char *fn, double dx[], size_t nx);
+FwStatus fw_get_nominals(ModelInstance *m, const char *fn, double nominals[], size_t nx);
+FwStatus fw_get_event_indicators(ModelInstance *m, const char *fn, size_t ni);
+FwStatus fw_enter_event_mode(ModelInstance *m, const char *fn);
+FwStatus fw_enter_continuous_time_mode(ModelInstance *m, const char *fn);
+FwStatus fw_update_discrete_states(ModelInstance *m, const char *fn, int *next_event_defined, double *next_event_time);
+FwStatus fw_completed_integrator_step(ModelInstance *m, const char *fn, int *enter_event_mode);
+
 #define FW_MASK(s) (1 << (s))
 #endif

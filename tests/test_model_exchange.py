@@ -1,0 +1,110 @@
+"""Model exchange: the project's C FMUs export it (FMI 2.0 and 3.0) and CellFmu integrates any
+model-exchange FMU, stopping at its time events and at state events located on its indicators."""
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+
+from biobot_cosim import fmu_build, scenario
+from biobot_cosim.cell_fmu import CellFmu
+from biobot_cosim.main_paths import SCENARIOS_DIR
+from biobot_cosim.orchestrator import CoSimulation
+
+SCALE_NM = 8e3 * 1e-7 * 5e-4  # PyLatchME: tau = T_max [Pa] * A_film * moment arm * a
+
+
+def _trace(fmu, interface, n=3000, dt=1e-3, parameters=None, outputs=("T_active",)):
+    """A stretch-and-release protocol; returns the outputs and the instance's event counts."""
+    with CellFmu(fmu, "me", inputs=["lambda", "dlambda_dt"], outputs=list(outputs), interface=interface) as cell:
+        cell.initialize(0.0, parameters or {})
+        y = np.array([cell.exchange(k * dt, dt, [1.0 + 0.02 * np.sin(5 * k * dt), 0.1 * np.cos(5 * k * dt)])
+                      for k in range(n)])
+        return y, getattr(cell, "me_events", None)
+
+
+@pytest.mark.parametrize("model", fmu_build.MODELS)
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_c_fmus_offer_model_exchange_with_their_states(land_fmus, model, version):
+    md = read_model_description(str(fmu_build.fmu_path(model, version)), validate=True)
+    assert md.modelExchange is not None and md.coSimulation is not None
+    states = [u.variable.derivative.name for u in md.derivatives]
+    expected = {"LandCardiomyocyte": ["CaTRPN", "B", "W", "S", "zeta_w", "zeta_s"], "HillTwitch": ["a", "v_f"]}
+    assert states == expected[model]
+
+
+@pytest.mark.parametrize("model", fmu_build.MODELS)
+@pytest.mark.parametrize("version", [2, 3])
+def test_model_exchange_reproduces_co_simulation(land_fmus, model, version):
+    # the importer's RK4 takes the same 0.1 ms steps as the FMU's own, with the same held inputs;
+    # the time events (beat starts, Ca2+ peaks) fall on the 1 ms grid here, so only rounding differs
+    fmu = fmu_build.fmu_path(model, version)
+    cs, _ = _trace(fmu, "co-simulation")
+    me, events = _trace(fmu, "model-exchange")
+    assert np.max(np.abs(me - cs)) / np.max(np.abs(cs)) < 1e-9
+    # 3 s, beats at 0 and 1.5 s: Land has events at each beat start and Ca2+ peak (0.08, 1.5, 1.58 s),
+    # HillTwitch at each beat start (1.5 s), plus the one at t = 3 s that ends the last step
+    assert events["time"] == {"LandCardiomyocyte": 4, "HillTwitch": 2}[model]
+    assert events["state"] == 0
+
+
+def test_time_events_off_the_communication_grid_split_the_step(land_fmus):
+    # a 0.37 ms phase offset puts every event inside a 1 ms step: the importer stops there
+    _, events = _trace(fmu_build.fmu_path("LandCardiomyocyte", 2), "model-exchange",
+                       parameters={"phase_offset": 0.00037})
+    assert events["time"] == 4  # 0.37 ms (the beat start), 80.37 ms, 1500.37 ms, 1580.37 ms
+
+
+@pytest.fixture(scope="module")
+def latch_fmu(python_fmu_builder):
+    return python_fmu_builder("PyLatchME")
+
+
+def _latch_exact(t, tau=0.02, a_release=0.8, period=0.15):
+    """PyLatchME's activation in closed form: contract to a_release, relax until the next beat."""
+    a, t0, contracting = 0.0, 0.0, True
+    while True:
+        beat_end = (np.floor(t0 / period + 1e-9) + 1) * period
+        if contracting:
+            t_release = t0 + tau * np.log((1 - a) / (1 - a_release))
+            if t <= min(t_release, beat_end):
+                return 1 - (1 - a) * np.exp(-(t - t0) / tau)
+            if t_release < beat_end:
+                a, t0, contracting = a_release, t_release, False
+            else:
+                a, t0 = 1 - (1 - a) * np.exp(-(beat_end - t0) / tau), beat_end
+        else:
+            if t <= beat_end:
+                return a * np.exp(-(t - t0) / tau)
+            a, t0, contracting = a * np.exp(-(beat_end - t0) / tau), beat_end, True
+
+
+def test_state_and_time_events_of_a_python_fmu_are_located(latch_fmu):
+    # PyLatchME switches from contraction to relaxation when a reaches 0.8 (a state event, 32.2 ms
+    # into each beat) and back at each beat start (a time event every 150 ms). Stepping over the
+    # switch would cost an error of order (step / tau) = 5e-3; located, RK4 leaves 1e-10.
+    dt = 1e-3
+    with CellFmu(latch_fmu, "latch", inputs=["lambda", "dlambda_dt", "gain"], outputs=["tau"],
+                 interface="model-exchange") as cell:
+        cell.initialize(0.0)
+        a = np.array([cell.exchange(k * dt, dt, [1.0, 0.0, 1.0])[0] for k in range(450)]) / SCALE_NM
+        events = dict(cell.me_events)
+    exact = np.array([_latch_exact((k + 1) * dt) for k in range(450)])
+    assert np.max(np.abs(a - exact)) < 1e-8
+    assert events["state"] == 3  # one release per beat: 32.2, 182.1, 332.1 ms
+    assert events["time"] == 3  # beat starts at 150, 300 and 450 ms
+
+
+def test_the_robot_runs_on_the_fmi2_model_exchange_interface(land_fmus):
+    # the paper's cell model through FMI 2.0 model exchange: the same crawl as co-simulation
+    overrides = ["simulation.duration_s=0.3", "controller.enabled=false"]
+    runs = {}
+    for interface in ("co-simulation", "model-exchange"):
+        sc = scenario.load(SCENARIOS_DIR / "paper" / "VS.toml", overrides + [f'cell.fmi_interface="{interface}"'])
+        with CoSimulation(sc) as cs:
+            result = cs.run()
+        col = {c: result.data[:, i] for i, c in enumerate(result.columns)}
+        runs[interface] = col
+        assert result.complete
+    x_cs, x_me = runs["co-simulation"]["rod_x_m"], runs["model-exchange"]["rod_x_m"]
+    assert np.max(np.abs(runs["co-simulation"]["L_J1_tau_Nm"])) > 1e-8  # the cells do pull
+    assert np.max(np.abs(x_me - x_cs)) <= 1e-9 * max(np.max(np.abs(x_cs)), 1e-6)
