@@ -96,13 +96,17 @@ class CoSimulation:
         stretch_per_rad = []  # d / L_seg per joint: the film's strain per radian of joint angle
         self.joints: list[_Joint] = []
         try:
+            bindings: dict[Path, CellBinding] = {}
             for side in SIDES:
-                params = scenario.cell_parameters(side)
-                binding, problems = bind(scenario.fmu_path_for(side), cell["mapping"], cell["torque_from_tension"])
-                if problems:
-                    raise FmuError(f"{scenario.fmu_path_for(side)} does not meet the interface", problems)
                 for i, jname in enumerate(JOINT_NAMES):
-                    joint = self._instantiate(scenario, side, i, jname, binding, params)
+                    fmu = scenario.fmu_path_for(side, jname)
+                    if fmu not in bindings:
+                        binding, problems = bind(fmu, cell["mapping"], cell["torque_from_tension"])
+                        if problems:
+                            raise FmuError(f"{fmu} does not meet the interface", problems)
+                        bindings[fmu] = binding
+                    joint = self._instantiate(scenario, side, i, jname, bindings[fmu],
+                                              scenario.cell_parameters(side, jname))
                     self.joints.append(joint)
                     self.cells.append(joint.cell)
                     stretch_per_rad.append(joint.moment_arm_m / robot.segment_length_m)
@@ -119,7 +123,7 @@ class CoSimulation:
         """One joint's FMU instance with its parameters, and the conversions of its binding."""
         cell = scenario.section("cell")
         names = ["lambda", "dlambda_dt"] + (["gain"] if binding.name("gain") else [])
-        inst = CellFmu(scenario.fmu_path_for(side), f"{side}_{jname}", inputs=[binding.name(r) for r in names],
+        inst = CellFmu(scenario.fmu_path_for(side, jname), f"{side}_{jname}", inputs=[binding.name(r) for r in names],
                        interface=cell["fmi_interface"], me_max_step_s=cell["me_max_step_s"])
         self.cells.append(inst)  # closed with the others if what follows fails
         torque_role = "T_active" if binding.torque_from_tension else "tau"
@@ -270,7 +274,7 @@ class CoSimulation:
         results.write_json_atomic(self.out_dir / "metrics.json", metrics)
         results.write_json_atomic(self.out_dir / "metadata.json", {
             "scenario": sc.name, "scenario_file": str(sc.path), "scenario_hash": sc.hash, "scenario_text": sc.text,
-            "fmu": {side: str(sc.fmu_path_for(side)) for side in SIDES},
+            "fmu": {f"{side}_{j}": str(sc.fmu_path_for(side, j)) for side in SIDES for j in JOINT_NAMES},
             "fmu_guids": sorted({c.guid for c in self.cells}) if self.cells else [],
             "packages": results.package_versions(), "timings_s": result.timings_s,
             "complete": result.complete, "message": result.message,

@@ -17,7 +17,9 @@ from pathlib import Path
 
 from .errors import ScenarioError
 from .friction import FrictionParameters
-from .robot_model import RobotParameters
+from .robot_model import JOINT_NAMES, SIDES, RobotParameters
+
+JOINT_IDS = tuple(f"{s}_{j}" for s in SIDES for j in JOINT_NAMES)
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
@@ -78,6 +80,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "moment_arm_m": (_NUM, _pos, 5e-4),  # used when the FMU has no moment_arm of its own
         "left_parameters": (dict, None, {}),
         "right_parameters": (dict, None, {}),
+        # per joint, over the arm's and the robot's: [cell.joints.L_J3] fmu / preset / parameters
+        "joints": (dict, None, {}),
     },
     "environment": {
         "O2_ref": (_NUM, None, 1.0),
@@ -121,21 +125,29 @@ class Scenario:
     def fmu_path(self) -> Path:
         return self.fmu_path_for("L")
 
-    def fmu_path_for(self, side: str) -> Path:
-        """The FMU of arm ``side`` ("L" or "R"): cell.left_fmu / cell.right_fmu, else cell.fmu."""
+    def _joint(self, side: str, joint: str | None) -> dict:
+        return self.data["cell"]["joints"].get(f"{side}_{joint}", {}) if joint else {}
+
+    def fmu_path_for(self, side: str, joint: str | None = None) -> Path:
+        """The FMU of arm ``side`` ("L" or "R"), or of one of its joints ("J1".."J4"):
+        cell.joints.<side>_<joint>.fmu, else cell.left_fmu / cell.right_fmu, else cell.fmu."""
         cell = self.data["cell"]
-        p = Path(cell["left_fmu" if side == "L" else "right_fmu"] or cell["fmu"])
+        p = Path(self._joint(side, joint).get("fmu") or cell["left_fmu" if side == "L" else "right_fmu"]
+                 or cell["fmu"])
         return p if p.is_absolute() else PROJECT_ROOT / p
 
-    def preset_for(self, side: str) -> str:
+    def preset_for(self, side: str, joint: str | None = None) -> str:
         cell = self.data["cell"]
-        return cell["left_preset" if side == "L" else "right_preset"] or cell["preset"]
+        return (self._joint(side, joint).get("preset") or cell["left_preset" if side == "L" else "right_preset"]
+                or cell["preset"])
 
-    def cell_parameters(self, side: str) -> dict[str, float]:
+    def cell_parameters(self, side: str, joint: str | None = None) -> dict[str, float]:
+        """Preset, then cell.parameters, the arm's and the joint's parameters, later ones winning."""
         cell = self.data["cell"]
-        params = dict(PRESETS[self.preset_for(side)])
+        params = dict(PRESETS[self.preset_for(side, joint)])
         params.update(cell["parameters"])
         params.update(cell["left_parameters" if side == "L" else "right_parameters"])
+        params.update(self._joint(side, joint).get("parameters", {}))
         return params
 
 
@@ -253,6 +265,21 @@ def validate(data: dict, where: str) -> tuple[dict, list[str]]:
     for key in ("joint_x_m", "tau_sign"):
         if key in cell and len(cell[key]) != 4:
             problems.append(f"{where}: cell.{key}: needs 4 values (J1..J4), got {len(cell[key])}")
+    for name, joint in cell.get("joints", {}).items():
+        if name not in JOINT_IDS:
+            problems.append(f"{where}: cell.joints.{name}: unknown joint (known: {', '.join(JOINT_IDS)})")
+        elif not isinstance(joint, dict):
+            problems.append(f"{where}: cell.joints.{name}: must be a table")
+        else:
+            for key, value in joint.items():
+                kind = {"fmu": str, "preset": str, "parameters": dict}.get(key)
+                if kind is None:
+                    problems.append(f"{where}: cell.joints.{name}.{key}: unknown key (known: fmu, parameters, preset)")
+                elif not isinstance(value, kind):
+                    problems.append(f"{where}: cell.joints.{name}.{key}: expected {kind.__name__}, got {value!r}")
+                elif key == "preset" and value not in PRESETS:
+                    problems.append(f"{where}: cell.joints.{name}.preset: {value!r} is not one of "
+                                    f"{', '.join(PRESETS)}")
     events = data.get("events", [])
     if not isinstance(events, list):
         problems.append(f"{where}: events: must be an array of tables")
@@ -298,26 +325,33 @@ def load(path: str | Path, overrides: list[str] | None = None, check_fmu: bool =
 
         checked: dict[Path, list[str]] = {}
         for side, side_key in (("L", "left"), ("R", "right")):
-            fmu = scenario.fmu_path_for(side)
-            where = f"cell.{side_key}_fmu" if scenario.data["cell"][f"{side_key}_fmu"] else "cell.fmu"
-            if fmu not in checked:
-                checked[fmu] = check(fmu, mapping=scenario.data["cell"]["mapping"],
-                                     torque_from_tension=scenario.data["cell"]["torque_from_tension"])
-                problems += [f"{path}: {where} ({fmu}): {p}" for p in checked[fmu]]
-            if checked[fmu]:
-                continue
-            # every parameter the scenario sets for this arm must exist in its FMU
-            names = {v.name for v in load_model_description(fmu).modelVariables}
-            for key in ("parameters", f"{side_key}_parameters"):
-                for name in scenario.data["cell"][key]:
+            for joint in JOINT_NAMES:
+                jkey = f"{side}_{joint}"
+                own = scenario.data["cell"]["joints"].get(jkey, {})
+                fmu = scenario.fmu_path_for(side, joint)
+                where = (f"cell.joints.{jkey}.fmu" if own.get("fmu") else
+                         f"cell.{side_key}_fmu" if scenario.data["cell"][f"{side_key}_fmu"] else "cell.fmu")
+                if fmu not in checked:
+                    checked[fmu] = check(fmu, mapping=scenario.data["cell"]["mapping"],
+                                         torque_from_tension=scenario.data["cell"]["torque_from_tension"])
+                    problems += [f"{path}: {where} ({fmu}): {p}" for p in checked[fmu]]
+                if checked[fmu]:
+                    continue
+                # every parameter the scenario sets for this joint must exist in its FMU
+                names = {v.name for v in load_model_description(fmu).modelVariables}
+                sources = [("parameters", scenario.data["cell"]["parameters"], f"arm {side}"),
+                           (f"{side_key}_parameters", scenario.data["cell"][f"{side_key}_parameters"], f"arm {side}"),
+                           (f"joints.{jkey}.parameters", own.get("parameters", {}), f"joint {jkey}")]
+                for key, given, whose in sources:
+                    for name in given:
+                        if name not in names:
+                            problems.append(f"{path}: cell.{key}.{name}: the FMU {fmu.name} has no variable "
+                                            f"{name!r} ({whose})")
+                preset = scenario.preset_for(side, joint)
+                for name in PRESETS[preset]:
                     if name not in names:
-                        problems.append(f"{path}: cell.{key}.{name}: the FMU {fmu.name} has no variable {name!r} "
-                                        f"(arm {side})")
-            preset = scenario.preset_for(side)
-            for name in PRESETS[preset]:
-                if name not in names:
-                    problems.append(f"{path}: cell.preset: {preset!r} sets {name!r}, which {fmu.name} "
-                                    f"does not have (use preset = \"none\")")
+                        problems.append(f"{path}: cell.preset: {preset!r} sets {name!r}, which {fmu.name} "
+                                        f"does not have (use preset = \"none\")")
         problems = list(dict.fromkeys(problems))  # a shared parameter missing in one FMU: say it once
     if problems:
         raise ScenarioError(problems)

@@ -53,3 +53,40 @@ def test_different_cell_models_per_arm(hill_fmu, land_fmus):
     col = {c: result.data[:, i] for i, c in enumerate(result.columns)}
     assert result.complete and len(guids) == 2
     assert abs(col["heading_rad"][-1]) > 1e-4  # an asymmetric robot does not go straight
+
+
+def test_one_joint_can_run_its_own_cell_model(hill_fmu, land_fmus):
+    # HillTwitch at the left J3 only, Land elsewhere: that joint's torque is HillTwitch's, the others
+    # keep the Land model's
+    sets = ["simulation.duration_s=1.5", "controller.enabled=false",
+            f'cell.joints.L_J3.fmu="{hill_fmu}"', 'cell.joints.L_J3.preset="none"',
+            "cell.parameters={}", "cell.left_parameters={}", "cell.joints.L_J3.parameters={T_max = 2.0}"]
+    sc = scenario.load(PAPER_SCENARIOS["VS"], sets)
+    assert sc.fmu_path_for("L", "J3") == hill_fmu and sc.fmu_path_for("L", "J2").name == "LandCardiomyocyte.fmu"
+    assert sc.cell_parameters("L", "J3") == {"T_max": 2.0}
+    with CoSimulation(sc) as cs:
+        result = cs.run()
+        guids = {c.guid for c in cs.cells}
+    col = {c: result.data[:, i] for i, c in enumerate(result.columns)}
+    assert result.complete and len(guids) == 2
+    # T_max = 2 kPa: at most 2e3 Pa * 1e-7 m2 * 5e-4 m = 0.1 uN.m at L_J3, where R_J3 (Land) gives more
+    assert np.max(np.abs(col["L_J3_tau_Nm"])) <= 0.1e-6 < np.max(np.abs(col["R_J3_tau_Nm"]))
+    assert np.max(np.abs(col["L_J2_tau_Nm"])) == pytest.approx(np.max(np.abs(col["R_J2_tau_Nm"])), rel=0.05)
+
+
+def test_per_joint_settings_are_validated(land_fmus):
+    with pytest.raises(ScenarioError) as info:
+        scenario.load(PAPER_SCENARIOS["VS"], ['cell.joints.L_J5.preset="atrial"', 'cell.joints.R_J1.colour="red"',
+                                              'cell.joints.R_J2.preset="martian"',
+                                              "cell.joints.L_J1.parameters={no_such = 1.0}"])
+    text = str(info.value)
+    assert "cell.joints.L_J5: unknown joint" in text
+    assert "cell.joints.R_J1.colour: unknown key" in text
+    assert "cell.joints.R_J2.preset: 'martian' is not one of" in text
+
+
+def test_a_joint_parameter_the_fmu_lacks_is_refused(land_fmus):
+    with pytest.raises(ScenarioError) as info:
+        scenario.load(PAPER_SCENARIOS["VS"], ["cell.joints.L_J1.parameters={no_such = 1.0}"])
+    assert ("cell.joints.L_J1.parameters.no_such: the FMU LandCardiomyocyte.fmu has no variable 'no_such' "
+            "(joint L_J1)") in str(info.value)
