@@ -26,8 +26,10 @@ VARIANTS = {
     "supports 5 um up": ["robot.support_clearance_m=5e-6"],
     "joint damping 0.05 k": ["robot.joint_damping_N_m_s_rad=2.29e-7"],
     "atrial Table 7 kinetics": ['cell.preset="atrial_table7"'],
+    "friction v_reg 2e-5 (paper 2e-4)": ["friction.v_reg_m_s=2e-5"],
+    "gamma_exp = 0, supports 5 um": ["cell.parameters.gamma_exp=0", "robot.support_clearance_m=5e-6"],
 }
-GRADIENT_VARIANTS = ("defaults", "gamma_exp = 0")
+GRADIENT_VARIANTS = ("defaults", "gamma_exp = 0", "friction v_reg 2e-5 (paper 2e-4)", "gamma_exp = 0, supports 5 um")
 
 
 def run(condition: str, variant: str, duration_s: float):
@@ -51,7 +53,7 @@ def main(duration_s: float = 20.0) -> None:
           "heading ratio VG/AG 2.91")
     for v in VARIANTS:
         a, vs = res[("AS", v)][0], res[("VS", v)][0]
-        line = f"{v:26s} AS {a:6.2f} um/s  VS {vs:6.2f} um/s  VS/AS {vs / a:5.2f}"
+        line = f"{v:34s} AS {a:6.2f} um/s  VS {vs:6.2f} um/s  VS/AS {vs / a:5.2f}"
         if ("AG", v) in res:
             hg, hv = res[("AG", v)][1], res[("VG", v)][1]
             line += f"  heading AG {hg:5.2f} VG {hv:5.2f} deg, VG/AG {hv / hg:5.2f}"
