@@ -396,6 +396,23 @@ class CellFmu:
             self._raise_if_bad(f"{self._prefix}Get{self._real_type}", status)
         return self._buf_out
 
+    def fast_path(self) -> dict:
+        """What a native caller needs to exchange with this co-simulation instance (batch_exchange)."""
+        if self._c_step is None:
+            raise FmuError(f"{self.path.name} instance {self.instance_name!r}: a model-exchange instance has no "
+                           "fast path")
+        addr = lambda fn: ctypes.cast(fn, ctypes.c_void_p).value  # noqa: E731
+        return {"fmi_version": 2 if self._prefix == "fmi2" else 3, "component": self._component,
+                "set_real": addr(self._c_set), "do_step": addr(self._c_step), "get_real": addr(self._c_get),
+                "vr_in": self._vr_in, "vr_out": self._vr_out}
+
+    def exchange_failure(self, phase: int, status: int, t_s: float, dt_s: float) -> FmuError:
+        """The error ``exchange`` raises when its set (phase 0), step (1) or get (2) call fails."""
+        function = [f"{self._prefix}Set{self._real_type}({', '.join(self.input_names)})",
+                    f"{self._prefix}DoStep(t = {t_s:.9g} s, h = {dt_s:.9g} s)",
+                    f"{self._prefix}Get{self._real_type}"][phase]
+        return self._fail(function, status)
+
     def _step3(self, t_s: float, dt_s: float) -> int:
         return self._c_step(self._component, t_s, dt_s, True, *self._step3_out)
 

@@ -2,7 +2,9 @@
 
 Owns code generation (the value-reference header and the FMI 2.0 / 3.0 model descriptions,
 all from one ``variables.toml`` per model), the CMake build with the machine's compiler, and
-the zipping into ``build/fmus/fmi{2,3}/<Model>.fmu``. It does not load or run FMUs.
+the zipping into ``build/fmus/fmi{2,3}/<Model>.fmu``. The same CMake run compiles the
+importer's batch-exchange helper (``biobot_cosim/native``) into ``build/fmus/native/``.
+It does not load or run FMUs.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from .errors import FmuError
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 FMU_SOURCES = PROJECT_ROOT / "fmus"
 BUILD_DIR = PROJECT_ROOT / "build" / "fmus"
+NATIVE_SOURCES = Path(__file__).resolve().parent / "native"
 MODELS = ("LandCardiomyocyte", "HillTwitch")
 FMI_VERSIONS = (2, 3)
 INTEGER_VR_BASE = 1000
@@ -306,6 +309,11 @@ def _binary_platform(version: int) -> str:
     raise FmuError(f"building FMUs on {sys.platform} is not supported yet")
 
 
+def batch_exchange_library(build_dir: Path = BUILD_DIR) -> Path:
+    """Where ``build`` puts the importer's batch-exchange helper."""
+    return build_dir / "cmake" / "native" / f"batch_exchange{'.dylib' if sys.platform == 'darwin' else '.so'}"
+
+
 def fmu_path(model: str, version: int, build_dir: Path = BUILD_DIR) -> Path:
     """Where ``build`` puts the FMU of ``model`` for FMI ``version``."""
     return build_dir / f"fmi{version}" / f"{model}.fmu"
@@ -361,8 +369,10 @@ def build(models: tuple[str, ...] = MODELS, build_dir: Path = BUILD_DIR,
         _write_if_changed(out / "fmi2" / "modelDescription.xml", render_fmi2(table))
         _write_if_changed(out / "fmi3" / "modelDescription.xml", render_fmi3(table))
     cmake = _cmake()
+    native = str(NATIVE_SOURCES) if Path(sources).resolve() == FMU_SOURCES.resolve() else ""
     _run([cmake, "-S", str(sources), "-B", str(cmake_dir), f"-DMODELS={';'.join(models)}",
-          f"-DGEN_DIR={gen_dir}", f"-DFMI_HEADERS_DIR={fmi_headers_dir()}", "-DCMAKE_BUILD_TYPE=Release"], log)
+          f"-DGEN_DIR={gen_dir}", f"-DFMI_HEADERS_DIR={fmi_headers_dir()}", f"-DIMPORTER_SOURCES={native}",
+          "-DCMAKE_BUILD_TYPE=Release"], log)
     _run([cmake, "--build", str(cmake_dir), "--parallel", "2"], log)
     results = {}
     for model in tables:

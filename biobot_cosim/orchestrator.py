@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from . import results
+from .batch_exchange import BatchExchange
 from .cell_fmu import CellFmu
 from .cell_interface import CellBinding, bind
 from .controller import arm_gains, o2_at
@@ -115,6 +116,7 @@ class CoSimulation:
             raise
         self.tau_sign = np.array([float(cell["tau_sign"][i]) for _ in SIDES for i in range(4)])
         self.stretch_per_rad = np.array(stretch_per_rad)
+        self._prepare_batch()
         self.anterior_legs = [next(k for k, leg in enumerate(self.mech.layout.legs)
                                    if leg.side == s and leg.corner and leg.anterior) for s in SIDES]
 
@@ -146,6 +148,41 @@ class CoSimulation:
             scale = 1.0 / binding.factor("tau")
         return _Joint(inst, np.array([binding.factor(r) for r in names]), bool(binding.name("gain")), scale,
                       1.0 / binding.factor("alpha") if binding.name("alpha") else 1.0, arm)
+
+    def _prepare_batch(self) -> None:
+        """The native batch exchange (all co-simulation instances) and its per-joint constants."""
+        self.batch = BatchExchange.for_cells([j.cell for j in self.joints])
+        if self.batch is None:
+            return
+        n = len(self.joints)
+        self._in_factors = np.zeros((n, 3))
+        for i, j in enumerate(self.joints):
+            self._in_factors[i, :len(j.in_factors)] = j.in_factors
+        self._gain_in_fmu = np.array([j.gain_in_fmu for j in self.joints])
+        self._torque_scale = np.array([j.torque_scale for j in self.joints])
+        self._alpha_scale = np.array([j.alpha_scale if len(j.cell.output_names) > 1 else np.nan
+                                      for j in self.joints])
+
+    def _exchange_cells(self, t: float, lam: np.ndarray, dlam: np.ndarray, gains: np.ndarray,
+                        tau: np.ndarray, alpha: np.ndarray) -> None:
+        """Hand lambda, dlambda/dt (and gain) to every FMU, step them, read torque and alpha."""
+        if self.batch is not None:
+            ins = self.batch.inputs
+            ins[:, 0] = lam * self._in_factors[:, 0]
+            ins[:, 1] = dlam * self._in_factors[:, 1]
+            if ins.shape[1] > 2:
+                ins[:, 2] = gains * self._in_factors[:, 2]
+            out = self.batch.exchange(t, self.dt_comm)
+            tau[:] = out[:, 0] * self._torque_scale * np.where(self._gain_in_fmu, 1.0, gains)
+            alpha[:] = (out[:, 1] if out.shape[1] > 1 else np.nan) * self._alpha_scale
+            return
+        for i, j in enumerate(self.joints):
+            f = j.in_factors
+            inputs = (lam[i] * f[0], dlam[i] * f[1], gains[i] * f[2]) if j.gain_in_fmu else \
+                (lam[i] * f[0], dlam[i] * f[1])
+            out = j.cell.exchange(t, self.dt_comm, inputs)
+            tau[i] = out[0] * j.torque_scale * (1.0 if j.gain_in_fmu else gains[i])
+            alpha[i] = out[1] * j.alpha_scale if len(out) > 1 else np.nan
 
     def close(self) -> None:
         for c in self.cells:
@@ -195,6 +232,7 @@ class CoSimulation:
         tau = np.zeros(8)
         tau_prev = np.zeros(8)  # the torques at the previous communication point
         alpha = np.zeros(8)
+        gains = np.zeros(8)
         old_handlers = self._install_signal_handlers()
         k = 0
         try:
@@ -211,20 +249,14 @@ class CoSimulation:
                     break
                 if self._stop_requested:
                     raise Stop()
-                gains = [g_l] * 4 + [g_r] * 4
+                gains[:4], gains[4:] = g_l, g_r
                 # what the mechanics sees over [t_k, t_k+1]: Jacobi knows tau(t_k) (and tau(t_k-1) to
                 # extrapolate), Gauss-Seidel also tau(t_k+1) (to interpolate)
                 tau_start = tau.copy()
                 if self.master == "jacobi":
                     tau_end = 2 * tau - tau_prev if self.linear_torque else tau.copy()
                 c0 = time.perf_counter()
-                for i, j in enumerate(self.joints):
-                    f = j.in_factors
-                    inputs = (lam[i] * f[0], dlam[i] * f[1], gains[i] * f[2]) if j.gain_in_fmu else \
-                        (lam[i] * f[0], dlam[i] * f[1])
-                    out = j.cell.exchange(t, self.dt_comm, inputs)
-                    tau[i] = out[0] * j.torque_scale * (1.0 if j.gain_in_fmu else gains[i])
-                    alpha[i] = out[1] * j.alpha_scale if len(out) > 1 else np.nan
+                self._exchange_cells(t, lam, dlam, gains, tau, alpha)
                 c1 = time.perf_counter()
                 if not np.all(np.isfinite(tau)):
                     bad = int(np.flatnonzero(~np.isfinite(tau))[0])

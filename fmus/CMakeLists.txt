@@ -34,3 +34,16 @@ foreach(model IN LISTS MODELS)
       LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/fmi${version}/${model})
   endforeach()
 endforeach()
+
+# The importer-side batch exchange (biobot_cosim/native): not an FMU, built here so that one set-up
+# step compiles every native piece. fmu_build.py passes the folder; copies of fmus/ built by the
+# tests leave it out.
+set(IMPORTER_SOURCES "" CACHE PATH "folder holding batch_exchange.c; empty: not built")
+if(IMPORTER_SOURCES)
+  add_library(batch_exchange SHARED ${IMPORTER_SOURCES}/batch_exchange.c)
+  target_compile_options(batch_exchange PRIVATE -Wall -Wextra -Werror -O2)
+  set_target_properties(batch_exchange PROPERTIES
+    PREFIX ""
+    C_STANDARD 11
+    LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/native)
+endif()

@@ -68,3 +68,17 @@ def test_a_stop_request_keeps_what_was_computed(land_fmus, tmp_path):
     meta = json.loads((tmp_path / "stop" / "metadata.json").read_text())
     assert meta["complete"] is False
     assert 0.4 < meta["t_end_s"] < 1.0
+
+
+def test_the_native_batch_exchange_gives_the_same_run_as_instance_by_instance(land_fmus):
+    # the batch makes the same FMI calls in the same order from C: the runs must agree bit for bit
+    data = {}
+    for use_batch in (True, False):
+        sc = scenario.load(PAPER_SCENARIOS["VG"], ["simulation.duration_s=1.5"])
+        with CoSimulation(sc) as cs:
+            assert cs.batch is not None  # the default scenario takes the fast path
+            if not use_batch:
+                cs.batch = None
+            data[use_batch] = cs.run().data
+    assert np.array_equal(data[True], data[False])
+    assert np.max(np.abs(data[True][:, 1])) > 1e-6  # and the robot did move
