@@ -39,15 +39,6 @@ class RunResult:
     timings_s: dict = field(default_factory=dict)
 
 
-def _columns() -> list[str]:
-    cols = ["t_s", "rod_x_m", "rod_y_m", "rod_z_m", "heading_rad", "gain_L", "gain_R", "work_J", "positive_work_J"]
-    joints = [f"{s}_{j}" for s in SIDES for j in JOINT_NAMES]
-    cols += [f"{j}_angle_rad" for j in joints] + [f"{j}_tau_Nm" for j in joints] + [f"{j}_lambda" for j in joints]
-    cols += [f"{j}_alpha" for j in joints]
-    cols += [f"leg{i}_Fn_N" for i in range(10)]
-    return cols
-
-
 @dataclass
 class _Joint:
     """One joint's cell-model instance and how its values convert to the interface's."""
@@ -219,11 +210,12 @@ class CoSimulation:
 
     def run(self, overwrite: bool = False) -> RunResult:
         """Run to the end (or to a failure or a stop request) and write the results."""
-        cols = _columns()
+        cols = results.timeseries_columns()
         writer = None
         if self.out_dir is not None:
             results.prepare_output_dir(self.out_dir, overwrite)
-            writer = results.TimeSeriesWriter(self.out_dir / "timeseries.csv", cols)
+            keep = results.select_signals(cols, self.scenario.section("output")["signals"])
+            writer = results.TimeSeriesWriter(self.out_dir / "timeseries.csv", cols, keep=keep)
         rows: list[np.ndarray] = []
         record = writer.append if writer else rows.append
         t_fmu = t_mech = 0.0

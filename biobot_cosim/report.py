@@ -77,6 +77,27 @@ def write_report(folders: list[Path], out: Path) -> list[Path]:
         plt.close(fig)
         written.append(out / name)
 
+    def lacking(name: str, group: dict, columns: tuple[str, ...]) -> bool:
+        """True (and say so) when a run left out a signal the figure needs (output.signals)."""
+        missing = sorted({c for ts in group.values() for c in columns if c not in ts.columns})
+        if missing:
+            print(f"skipped {name}: the time series lack {', '.join(missing)} (see output.signals)")
+        return bool(missing)
+
+    straight = {n: ts for n, ts in series.items() if not n.endswith("G")} or series
+    gradient = {n: ts for n, ts in series.items() if n.endswith("G")} or series
+    if not lacking("displacement.png", series, ("rod_x_m",)):
+        _displacement(series, save)
+    if not lacking("workloop_J1.png", straight, ("L_J1_angle_rad", "L_J1_tau_Nm")):
+        _workloop(straight, save)
+    if not lacking("heading_trajectory.png", gradient, ("heading_rad", "rod_x_m", "rod_y_m")):
+        _heading(gradient, save)
+    return written
+
+
+def _displacement(series: dict, save) -> None:
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, ts in series.items():
         ax.plot(ts.t_s, (ts.rod_x_m - ts.rod_x_m[0]) * 1e3, label=name)
@@ -85,9 +106,10 @@ def write_report(folders: list[Path], out: Path) -> list[Path]:
     ax.legend()
     save(fig, "displacement.png")
 
-    # SPEC section 5: the work loop for the straight runs, heading and trajectory for the gradient runs
-    straight = {n: ts for n, ts in series.items() if not n.endswith("G")} or series
-    gradient = {n: ts for n, ts in series.items() if n.endswith("G")} or series
+
+def _workloop(straight: dict, save) -> None:
+    """SPEC section 5: the J1 torque-angle loop of the straight runs over one steady cycle."""
+    import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5, 4))
     for name, ts in straight.items():
@@ -99,6 +121,11 @@ def write_report(folders: list[Path], out: Path) -> list[Path]:
     ax.set_title("work loop, t = 30-31.5 s")
     ax.legend()
     save(fig, "workloop_J1.png")
+
+
+def _heading(gradient: dict, save) -> None:
+    """SPEC section 5: heading and normalised trajectory of the gradient runs."""
+    import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for name, ts in gradient.items():
@@ -112,4 +139,3 @@ def write_report(folders: list[Path], out: Path) -> list[Path]:
     axes[1].set_ylabel("lateral deviation / forward distance")
     axes[0].legend()
     save(fig, "heading_trajectory.png")
-    return written

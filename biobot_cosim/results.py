@@ -18,6 +18,24 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ScenarioError
+from .robot_model import JOINT_NAMES, SIDES
+
+
+def timeseries_columns() -> list[str]:
+    """Every signal a run records, with its unit in the name (``output.signals`` picks from these)."""
+    cols = ["t_s", "rod_x_m", "rod_y_m", "rod_z_m", "heading_rad", "gain_L", "gain_R", "work_J", "positive_work_J"]
+    joints = [f"{s}_{j}" for s in SIDES for j in JOINT_NAMES]
+    cols += [f"{j}_angle_rad" for j in joints] + [f"{j}_tau_Nm" for j in joints] + [f"{j}_lambda" for j in joints]
+    cols += [f"{j}_alpha" for j in joints]
+    cols += [f"leg{i}_Fn_N" for i in range(10)]
+    return cols
+
+
+def select_signals(columns: list[str], patterns: list[str]) -> list[int]:
+    """Indices of the columns matching any of the glob ``patterns`` (t_s always), in column order."""
+    from fnmatch import fnmatchcase
+
+    return [i for i, c in enumerate(columns) if c == "t_s" or any(fnmatchcase(c, p) for p in patterns)]
 
 PACKAGES = ("biobot-cosim", "fmpy", "pybullet", "numpy", "scipy", "pandas")
 
@@ -66,16 +84,18 @@ def prepare_output_dir(path: Path, overwrite: bool) -> None:
 
 
 class TimeSeriesWriter:
-    """Appends rows to ``timeseries.csv`` in chunks; keeps all rows in memory for the metrics."""
+    """Appends rows to ``timeseries.csv`` in chunks; keeps all rows in memory for the metrics.
+    ``keep`` (column indices) limits what goes to the file; the metrics still see every column."""
 
-    def __init__(self, path: Path, columns: list[str], chunk_rows: int = 500):
+    def __init__(self, path: Path, columns: list[str], chunk_rows: int = 500, keep: list[int] | None = None):
         self.path = path
         self.columns = columns
+        self.keep = list(range(len(columns))) if keep is None else list(keep)
         self.rows: list[np.ndarray] = []
         self._pending = 0
         self.chunk_rows = chunk_rows
         self._fh = path.open("w")
-        self._fh.write(",".join(columns) + "\n")
+        self._fh.write(",".join(columns[i] for i in self.keep) + "\n")
 
     def append(self, row: np.ndarray) -> None:
         self.rows.append(np.array(row, dtype=float))
@@ -85,7 +105,7 @@ class TimeSeriesWriter:
 
     def flush(self) -> None:
         if self._pending:
-            block = np.array(self.rows[-self._pending:])
+            block = np.array(self.rows[-self._pending:])[:, self.keep]
             np.savetxt(self._fh, block, delimiter=",", fmt="%.9g")
             self._fh.flush()
             self._pending = 0

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from .errors import ScenarioError
 from .friction import FrictionParameters
+from .results import select_signals, timeseries_columns
 from .robot_model import JOINT_NAMES, SIDES, RobotParameters
 
 JOINT_IDS = tuple(f"{s}_{j}" for s in SIDES for j in JOINT_NAMES)
@@ -97,6 +98,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "t_enable_s": (_NUM, _nonneg, 1.0),
     },
     "output": {
+        # glob patterns of the signals written to timeseries.csv (t_s always); the metrics use all
+        "signals": ((list,), None, ["*"]),
         "decimation": (int, _pos, 10),
         "metrics_t_start_s": (_NUM, _nonneg, 5.0),
     },
@@ -265,6 +268,12 @@ def validate(data: dict, where: str) -> tuple[dict, list[str]]:
     for key in ("joint_x_m", "tau_sign"):
         if key in cell and len(cell[key]) != 4:
             problems.append(f"{where}: cell.{key}: needs 4 values (J1..J4), got {len(cell[key])}")
+    for k, pattern in enumerate(out["output"].get("signals", [])):
+        if not isinstance(pattern, str):
+            problems.append(f"{where}: output.signals[{k}]: expected a string, got {pattern!r}")
+        elif len(select_signals(timeseries_columns(), [pattern])) <= 1 and pattern != "t_s":
+            problems.append(f"{where}: output.signals[{k}]: {pattern!r} matches no signal (e.g. rod_x_m, "
+                            f"L_J1_tau_Nm, leg0_Fn_N; patterns like 'L_J*_tau_Nm')")
     for name, joint in cell.get("joints", {}).items():
         if name not in JOINT_IDS:
             problems.append(f"{where}: cell.joints.{name}: unknown joint (known: {', '.join(JOINT_IDS)})")

@@ -82,3 +82,23 @@ def test_the_native_batch_exchange_gives_the_same_run_as_instance_by_instance(la
             data[use_batch] = cs.run().data
     assert np.array_equal(data[True], data[False])
     assert np.max(np.abs(data[True][:, 1])) > 1e-6  # and the robot did move
+
+
+def test_output_signals_limit_the_file_but_not_the_metrics(land_fmus, tmp_path):
+    sets = ["simulation.duration_s=6", "output.signals=['rod_*', 'L_J1_*']"]
+    sc = scenario.load(PAPER_SCENARIOS["VS"], sets)
+    with CoSimulation(sc, tmp_path / "VS") as cs:
+        result = cs.run()
+    header = (tmp_path / "VS" / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert header == ["t_s", "rod_x_m", "rod_y_m", "rod_z_m", "L_J1_angle_rad", "L_J1_tau_Nm", "L_J1_lambda",
+                      "L_J1_alpha"]
+    metrics = json.loads((tmp_path / "VS" / "metrics.json").read_text())
+    # the corner loads are not in the file, but the metrics are computed from every signal
+    assert metrics["mean_corner_Fn_uN"] == pytest.approx(26.5, rel=0.01)
+    assert result.complete
+
+
+def test_a_signal_pattern_that_matches_nothing_is_refused(land_fmus):
+    with pytest.raises(scenario.ScenarioError) as info:
+        scenario.load(PAPER_SCENARIOS["VS"], ["output.signals=['rod_x_m', 'torque*']"])
+    assert "output.signals[1]: 'torque*' matches no signal" in str(info.value)
