@@ -1,7 +1,8 @@
 """Which values of the paper's open (and one given) parameters come near the paper's results?
 
-A grid over the friction regularisation speed v_reg (given by the paper as 2e-4 m/s), gamma_exp
-(not given), the support clearance (not given) and the atrial kinetics (Table 4 or Table 7). Each
+A grid over the corner legs' attachment (not given), the friction regularisation speed v_reg
+(given by the paper as 2e-4 m/s), gamma_exp (not given), the support clearance (not given) and
+the atrial kinetics (Table 4 or Table 7). Each
 point runs AS and VS for DURATION_S and reports their speeds (t > 5 s), the ratio, and the worst
 relative miss against the paper's AS 10.05 um/s, VS 43.73 um/s and VS/AS 4.35. The answer to
 "can the open values alone close the gap" is the best row with v_reg = 2e-4.
@@ -21,7 +22,8 @@ from biobot_cosim.metrics import compute_metrics
 from biobot_cosim.orchestrator import CoSimulation
 
 PAPER_AS_UM_S, PAPER_VS_UM_S = 10.05, 43.73
-V_REG_M_S = (2e-4, 5e-5, 2e-5)
+ATTACHMENT = ("inner", "outer")
+V_REG_M_S = (2e-4, 2e-5)
 GAMMA_EXP = (0.0, 1.0, 2.0)
 SUPPORT_CLEARANCE_M = (5e-6, 20e-6)
 ATRIAL_PRESETS = ("atrial", "atrial_table7")
@@ -35,8 +37,9 @@ def speed(condition: str, sets: tuple[str, ...], duration_s: float) -> float:
 
 
 def main(duration_s: float = 12.0) -> None:
-    common = [(f"friction.v_reg_m_s={v}", f"cell.parameters.gamma_exp={g}", f"robot.support_clearance_m={c}")
-              for v, g, c in itertools.product(V_REG_M_S, GAMMA_EXP, SUPPORT_CLEARANCE_M)]
+    common = [(f'robot.corner_leg_attachment="{a}"', f"friction.v_reg_m_s={v}", f"cell.parameters.gamma_exp={g}",
+               f"robot.support_clearance_m={c}")
+              for a, v, g, c in itertools.product(ATTACHMENT, V_REG_M_S, GAMMA_EXP, SUPPORT_CLEARANCE_M)]
     jobs = [("VS", s) for s in common]
     jobs += [("AS", (*s, f'cell.preset="{p}"')) for s in common for p in ATRIAL_PRESETS]
     with ProcessPoolExecutor(max_workers=2) as pool:
@@ -47,12 +50,13 @@ def main(duration_s: float = 12.0) -> None:
         for p in ATRIAL_PRESETS:
             a = speeds[("AS", (*s, f'cell.preset="{p}"'))]
             miss = max(abs(a / PAPER_AS_UM_S - 1), abs(vs / PAPER_VS_UM_S - 1), abs(vs / a / 4.35 - 1))
-            rows.append((miss, [x.split("=")[1] for x in s], p, a, vs))
+            rows.append((miss, [x.split("=")[1].strip('"') for x in s], p, a, vs))
     print(f"{duration_s:g} s runs, speeds over t > 5 s; paper AS 10.05, VS 43.73 um/s, VS/AS 4.35")
-    print("| v_reg (m/s) | gamma_exp | supports (m) | atrial | AS (um/s) | VS (um/s) | VS/AS | worst miss |")
-    print("|---|---|---|---|---|---|---|---|")
-    for miss, (v, g, c), p, a, vs in sorted(rows, key=lambda r: r[0]):
-        print(f"| {v} | {g} | {c} | {p} | {a:.2f} | {vs:.2f} | {vs / a:.2f} | {100 * miss:.0f} % |", flush=True)
+    print("| legs | v_reg (m/s) | gamma_exp | supports (m) | atrial | AS (um/s) | VS (um/s) | VS/AS | worst miss |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for miss, (at, v, g, c), p, a, vs in sorted(rows, key=lambda r: r[0]):
+        print(f"| {at} | {v} | {g} | {c} | {p} | {a:.2f} | {vs:.2f} | {vs / a:.2f} | {100 * miss:.0f} % |",
+              flush=True)
 
 
 if __name__ == "__main__":

@@ -19,23 +19,26 @@ from biobot_cosim.orchestrator import CoSimulation
 
 VARIANTS = {
     "defaults": [],
-    "gamma_exp = 0": ["cell.parameters.gamma_exp=0"],
-    "gamma_exp = 2": ["cell.parameters.gamma_exp=2"],
+    "gamma_exp = 1": ["cell.parameters.gamma_exp=1"],
+    "gamma_exp = 0.5": ["cell.parameters.gamma_exp=0.5"],
     "stop at 0.03 rad": ["robot.stop_angle_rad=0.03"],
     "no stop": ["robot.stop_angle_rad=3.0"],
-    "supports 5 um up": ["robot.support_clearance_m=5e-6"],
+    "supports 10 um up": ["robot.support_clearance_m=10e-6"],
+    "supports 20 um up (idle)": ["robot.support_clearance_m=20e-6"],
     "joint damping 0.05 k": ["robot.joint_damping_N_m_s_rad=2.29e-7"],
-    "atrial Table 7 kinetics": ['cell.preset="atrial_table7"'],
-    "friction v_reg 2e-5 (paper 2e-4)": ["friction.v_reg_m_s=2e-5"],
-    "gamma_exp = 0, supports 5 um": ["cell.parameters.gamma_exp=0", "robot.support_clearance_m=5e-6"],
+    "atrial Table 4 kinetics": ['cell.preset="atrial"'],
+    "corner legs on the inner segments": ['robot.corner_leg_attachment="inner"'],
+    "the earlier defaults": ["cell.parameters.gamma_exp=1", 'robot.corner_leg_attachment="inner"',
+                             "robot.support_clearance_m=20e-6", 'cell.preset="atrial"'],
 }
-GRADIENT_VARIANTS = ("defaults", "gamma_exp = 0", "friction v_reg 2e-5 (paper 2e-4)", "gamma_exp = 0, supports 5 um")
+GRADIENT_VARIANTS = ("defaults", "gamma_exp = 1", "supports 20 um up (idle)", "corner legs on the inner segments",
+                     "the earlier defaults")
 
 
 def run(condition: str, variant: str, duration_s: float):
     sets = list(VARIANTS[variant])
-    if variant == "atrial Table 7 kinetics" and condition.startswith("V"):
-        sets = []  # a ventricular run has no atrial kinetics to change
+    if condition.startswith("V"):  # a ventricular run has no atrial kinetics to change
+        sets = [x for x in sets if not x.startswith("cell.preset")]
     sc = scenario.load(PAPER_SCENARIOS[condition], [f"simulation.duration_s={duration_s}"] + sets)
     with CoSimulation(sc) as cs:
         r = cs.run()

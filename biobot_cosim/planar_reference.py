@@ -66,9 +66,13 @@ def build_arm(robot: RobotParameters, friction: FrictionParameters) -> PlanarArm
         [(2, 0.0, 0.0)],  # seg2 COM (with half the rod)
         j3 + [(3, h, 0.0)],  # seg3 COM
         j4 + [(4, h, 0.0)],  # seg4 COM
-        j2 + [(1, -L, z_leg)],  # rear corner leg (x = 1 mm), on seg1
-        j3 + [(3, L, z_leg)],  # front corner leg (x = 4 mm), on seg3
-    ] + [[(2, x_m / LENGTH_M - 2.5 * L, z_leg + clear)] for x_m in robot.support_leg_x_m]
+    ] + ([
+        j2 + [(1, -L, z_leg)],  # rear corner leg (x = 1 mm = J1), on seg1
+        j3 + [(3, L, z_leg)],  # front corner leg (x = 4 mm = J4), on seg3
+    ] if robot.corner_leg_attachment == "inner" else [
+        j1 + [(0, 0.0, z_leg)],  # the same places on the tip segments seg0 and seg4
+        j4 + [(4, 0.0, z_leg)],
+    ]) + [[(2, x_m / LENGTH_M - 2.5 * L, z_leg + clear)] for x_m in robot.support_leg_x_m]
     n_terms = max(len(p) for p in points)
     terms = np.full((len(points), n_terms, 3), -1.0)
     for i, p in enumerate(points):

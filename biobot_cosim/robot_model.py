@@ -40,8 +40,13 @@ class RobotParameters:
     arm_spacing_m: float = 3e-3  # between the arm centre lines (from the steering numbers)
     leg_radius_m: float = 150e-6
     corner_leg_x_m: tuple[float, float] = (1e-3, 4e-3)  # from the rear end
+    # a corner leg on a joint (1 and 4 mm are J1 and J4) belongs to the segment on the body's side
+    # ("inner") or on the tip's side ("outer"); docs/modelling-choices.md
+    corner_leg_attachment: str = "outer"
     support_leg_x_m: tuple[float, ...] = (2.0e-3, 2.5e-3, 3.0e-3)
-    support_clearance_m: float = 20e-6  # supports sit this much higher than the corner legs
+    # supports sit this much higher than the corner legs: 5 um < the 13 um static penetration, so
+    # they carry part of the weight, as the paper's mean corner loads say (docs/modelling-choices.md)
+    support_clearance_m: float = 5e-6
     joint_damping_N_m_s_rad: float = 2.29e-10  # the paper's printed value (not 0.05 k)
     joint_stiffness_N_m_rad: float | None = None  # None: E I / L_seg
     stop_angle_rad: float = 0.08  # anterior joints: ventral flexion limit
@@ -113,6 +118,17 @@ def _box_visual(size, xyz, rgba="0.3 0.5 0.9 1") -> str:
             f'{size[1]:.9g} {size[2]:.9g}"/></geometry><material name="m"><color rgba="{rgba}"/></material></visual>')
 
 
+def _segment_of(x_over_L: float, n_segments: int, attachment: str, anterior: bool) -> int:
+    """The segment a leg at x (in segment lengths from the rear end) sits on; on a joint, the one
+    towards the body ("inner") or towards the tip ("outer")."""
+    if abs(x_over_L - round(x_over_L)) < 1e-9:
+        towards_tip = attachment == "outer"
+        k = round(x_over_L) - (1 if towards_tip != anterior else 0)
+    else:
+        k = math.floor(x_over_L)
+    return min(max(k, 0), n_segments - 1)
+
+
 def build_layout(p: RobotParameters) -> RobotLayout:
     """The URDF (scaled units) and the leg table of robot ``p``."""
     mm = 1 / LENGTH_M
@@ -180,13 +196,16 @@ def build_layout(p: RobotParameters) -> RobotLayout:
             joint_order[f"{side}_{jname}"] = True
         # legs: contact points at the bottom of the hemispheres, in their link's frame
         z_leg = -0.5 * t - r_leg
+        # the link frames sit at J1 (seg0), J2 (seg1), the rod (body), J3 (seg3), J4 (seg4)
+        frame_x = {0: L, 1: 2 * L, 2: x_mid, 3: 3 * L, 4: 4 * L}
         for x_m in p.corner_leg_x_m:
             x = x_m * mm
             anterior = x > x_mid
-            if anterior:  # on seg3 (frame at J3, x = 3 L)
-                layout.legs.append(Leg(f"{side}_corner_front", f"{side}_seg3", (x - 3 * L, 0, z_leg), True, True, side))
-            else:  # on seg1 (frame at J2, x = 2 L)
-                layout.legs.append(Leg(f"{side}_corner_rear", f"{side}_seg1", (x - 2 * L, 0, z_leg), True, False, side))
+            k = _segment_of(x / L, p.n_segments, p.corner_leg_attachment, anterior)
+            link = "body" if k == mid else f"{side}_seg{k}"
+            y_link = y if k == mid else 0.0
+            name = f"{side}_corner_front" if anterior else f"{side}_corner_rear"
+            layout.legs.append(Leg(name, link, (x - frame_x[k], y_link, z_leg), True, anterior, side))
         for k, x_m in enumerate(p.support_leg_x_m):
             x = x_m * mm
             clearance = p.support_clearance_m * mm

@@ -54,8 +54,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "kinematics_every": (int, _pos, 20),
     },
     "robot": {f.name: ((tuple, list) if "tuple" in str(f.type) else
-                       (int, float, type(None)) if f.default is None else _NUM,
-                       None, f.default) for f in fields(RobotParameters)},
+                       (int, float, type(None)) if f.default is None else str if isinstance(f.default, str) else _NUM,
+                       (lambda v: v in ("inner", "outer")) if f.name == "corner_leg_attachment" else None,
+                       f.default) for f in fields(RobotParameters)},
     "friction": {f.name: (_NUM, _nonneg, f.default) for f in fields(FrictionParameters)},
     "cell": {
         "fmu": (str, None, "build/fmus/fmi2/LandCardiomyocyte.fmu"),

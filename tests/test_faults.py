@@ -121,13 +121,16 @@ def test_an_fmu_that_fails_to_instantiate(land_fmus, tmp_path):
 
 def test_mechanical_divergence_is_detected():
     # 1000 times the paper's torque on the rear joints: the tips swing past 90 degrees within a few
-    # ms, and the error names the time and the joint
-    with Mechanics(dt_s=1e-4) as m:
+    # ms, and the error names the time and the joint. The corner legs sit on the inner segments here,
+    # so the tip segment swings free (with them on the tip, the leg is driven into the ground and the
+    # implicit step fails first, which is also a SimulationError)
+    with Mechanics(RobotParameters(corner_leg_attachment="inner"), dt_s=1e-4) as m:
         m.set_joint_torques([0.3e-3, 0, 0, 0] * 2)
         with pytest.raises(SimulationError, match="mechanics diverged") as info:
             m.advance(2000)
     assert info.value.t_s < 0.05
-    assert abs(info.value.last_values["L_J1_rad"]) > np.pi / 2
+    j1 = [v for k, v in info.value.last_values.items() if k.endswith("_J1_rad")]
+    assert j1 and abs(j1[0]) > np.pi / 2
 
 
 def test_a_very_soft_contact_sinks_but_starts_above_ground():

@@ -31,11 +31,25 @@ def test_rest_drift_and_static_load(settled):
     assert abs(np.degrees(s1.heading_rad - s0.heading_rad)) < 0.01
     weight = m.robot.total_mass_kg * m.robot.gravity_m_s2
     corner = np.array([leg.corner for leg in m.layout.legs])
-    # supports sit 20 um higher than the 13 um static penetration: the four corners carry the weight
-    assert s1.leg_normal_forces_N[corner] == pytest.approx(weight / 4, rel=0.05)
-    assert np.all(s1.leg_normal_forces_N[~corner] == 0)
-    depth = -s1.leg_positions_m[corner, 2]
-    assert depth == pytest.approx(s1.leg_normal_forces_N[corner] / m.robot.contact_stiffness_N_m, rel=0.10)
+    fn = s1.leg_normal_forces_N
+    # the legs carry the weight; the supports, 5 um above the corner legs, touch (measured 17.5 uN per
+    # corner, 6.0 uN per support) and their penetration is 5 um less than the corners'
+    assert np.sum(fn) == pytest.approx(weight, rel=0.01)
+    assert fn[corner] == pytest.approx(17.5e-6, rel=0.03)
+    depth = -s1.leg_positions_m[:, 2]
+    assert depth == pytest.approx(fn / m.robot.contact_stiffness_N_m, rel=0.10)
+
+
+def test_supports_out_of_reach_leave_the_weight_on_the_corners():
+    # 20 um up, above the 13 um static penetration: the four corners carry weight / 4 each, the
+    # paper's static corner load (26.9 uN)
+    with Mechanics(RobotParameters(support_clearance_m=20e-6), dt_s=1e-3) as m:
+        m.advance(1000)
+        fn = m.state().leg_normal_forces_N
+        corner = np.array([leg.corner for leg in m.layout.legs])
+        weight = m.robot.total_mass_kg * m.robot.gravity_m_s2
+    assert fn[corner] == pytest.approx(weight / 4, rel=0.05)
+    assert np.all(fn[~corner] == 0)
 
 
 def _creep_speed(force_N):
@@ -89,3 +103,24 @@ def test_friction_axes_turn_with_the_robot(settled):
     m.q = q
     m._sync()
     m._kinematics()
+
+
+def test_corner_legs_on_a_joint_belong_to_the_chosen_side():
+    # the corner legs sit on J1 and J4: "inner" puts them on the segments next to the body, "outer" on
+    # the tip segments; either way the leg is at the same place at rest (to within the micrometre by
+    # which the arms sag differently under their own weight) and carries weight / 4
+    loads = {}
+    for attachment, links in (("inner", {"L_seg1", "L_seg3"}), ("outer", {"L_seg0", "L_seg4"})):
+        m = Mechanics(RobotParameters(corner_leg_attachment=attachment, support_clearance_m=20e-6), dt_s=1e-3)
+        try:
+            legs = [leg for leg in m.layout.legs if leg.corner and leg.side == "L"]
+            assert {leg.link for leg in legs} == links
+            m.advance(500)
+            s = m.state()
+            corner = np.array([leg.corner for leg in m.layout.legs])
+            loads[attachment] = (s.leg_positions_m[corner, :2].copy(), s.leg_normal_forces_N[corner].copy())
+        finally:
+            m.close()
+    weight = RobotParameters().total_mass_kg * RobotParameters().gravity_m_s2
+    assert np.allclose(loads["inner"][0], loads["outer"][0], atol=2e-6)
+    assert loads["outer"][1] == pytest.approx(weight / 4, rel=0.05)

@@ -8,14 +8,16 @@ import pytest
 
 from biobot_cosim.mechanics import Mechanics
 from biobot_cosim.planar_reference import simulate
+from biobot_cosim.robot_model import RobotParameters
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 from bench_mechanics import wave_torques  # noqa: E402
 
 
-def _pybullet_distance(duration_s: float, settle_s: float, push_N: float = 0.0, dt_s: float = 2e-4) -> float:
+def _pybullet_distance(duration_s: float, settle_s: float, push_N: float = 0.0, dt_s: float = 2e-4,
+                       robot: RobotParameters | None = None) -> float:
     # the scenarios' default physics step, M and J refreshed every 2 ms
-    with Mechanics(dt_s=dt_s, kinematics_every=int(round(2e-3 / dt_s))) as m:
+    with Mechanics(robot, dt_s=dt_s, kinematics_every=int(round(2e-3 / dt_s))) as m:
         m.advance(int(round(settle_s / dt_s)))
         m.set_external_force([push_N, 0.0, 0.0])
         x0 = m.rod_position_m[0]
@@ -39,6 +41,17 @@ def test_crawling_matches_the_planar_model_over_one_cycle():
     # (measured over 1.5 s: see docs/mechanics.md; issue 3 allows 5 %)
     planar, _ = simulate(lambda t: wave_torques(t)[:4], 1.5, settle_s=0.5)
     assert _pybullet_distance(1.5, 0.5) == pytest.approx(planar, rel=0.05)
+
+
+def test_crawling_with_the_corner_legs_on_the_tip_segments_matches_the_planar_model():
+    # the corner legs on the tip segments (the default) with the supports out of reach (20 um)
+    robot = RobotParameters(corner_leg_attachment="outer", support_clearance_m=20e-6)
+    planar, _ = simulate(lambda t: wave_torques(t)[:4], 1.5, robot=robot, settle_s=0.5)
+    outer = _pybullet_distance(1.5, 0.5, robot=robot)
+    assert outer == pytest.approx(planar, rel=0.05)  # measured: -0.5 %
+    # the legs turn with both joints of their end: a longer stride than "inner" legs
+    inner = _pybullet_distance(1.5, 0.5, robot=RobotParameters(corner_leg_attachment="inner"))
+    assert outer > 1.3 * inner
 
 
 @pytest.mark.slow
