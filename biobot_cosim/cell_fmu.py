@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+import os
 import shutil
+import sys
 import tempfile
 import weakref
 import zipfile
@@ -53,6 +55,24 @@ def _fmi2_callbacks():
         addLoggerProxy(ctypes.byref(callbacks))
         _FMI2_CALLBACKS = callbacks  # kept for the life of the process: the proxy points at it
     return _FMI2_CALLBACKS
+
+
+# FMU binaries that must not be finalised at process exit. pythonfmu3's export library (0.3.x,
+# PySlaveInstance.cpp) resets a static std::shared_ptr from an __attribute__((destructor)) function
+# that runs after the C++ static destructors have destroyed it: a use-after-free that now and then
+# corrupts the heap at exit ("corrupted double-linked list", exit status 134), after all the work is
+# done. Processes that loaded one leave through exit_skipping_finalizers.
+_UNSAFE_AT_EXIT: set[str] = set()
+
+
+def exit_skipping_finalizers(code: int) -> int:
+    """Return ``code``; but if an FMU whose binary crashes at exit was loaded, flush the standard
+    streams and end the process now with ``code``, skipping the library finalisers."""
+    if _UNSAFE_AT_EXIT:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 def _platform_dirs() -> list[str]:
@@ -106,6 +126,8 @@ class CellFmu:
         self.guid = self.md.guid if self.fmi_version.startswith("2") else self.md.instantiationToken
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.messages: list[str] = []
+        if (self.md.generationTool or "").lower().startswith("pythonfmu"):
+            _UNSAFE_AT_EXIT.add(str(self.path))
         if interface not in ("auto", "co-simulation", "model-exchange"):
             raise FmuError(f"interface must be auto, co-simulation or model-exchange, not {interface!r}")
         use_cs = self.md.coSimulation is not None and interface != "model-exchange"

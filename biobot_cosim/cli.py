@@ -129,5 +129,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
 
+def console_main() -> None:
+    """The ``biobot-cosim`` command: ``main``, then exit without running the finalisers of FMU
+    binaries known to crash at exit (cell_fmu.exit_skipping_finalizers)."""
+    from .cell_fmu import exit_skipping_finalizers
+
+    sys.exit(exit_skipping_finalizers(main()))
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

@@ -32,3 +32,16 @@ def python_fmu_builder(tmp_path_factory):
                         "-d", str(out)], check=True, capture_output=True)
         return out / f"{name}.fmu"
     return build
+
+
+def pytest_sessionfinish(session, exitstatus):
+    session.config.biobot_exitstatus = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    # pythonfmu3's binaries corrupt the heap now and then while the process exits (see
+    # biobot_cosim/cell_fmu.py); after the report is out, leave without running their finalisers
+    from biobot_cosim.cell_fmu import exit_skipping_finalizers
+
+    exit_skipping_finalizers(getattr(config, "biobot_exitstatus", 0))

@@ -1,6 +1,9 @@
 """An FMU built outside this repository's C toolchain (Python, packaged by pythonfmu3 during the
 test) drives the robot through the same interface."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -94,3 +97,12 @@ def test_a_model_exchange_fmu_is_integrated_by_the_orchestrator(me_fmu):
     assert result.complete
     # in the robot the same FMU gives the same torque (it ignores the stretch)
     assert np.max(col["L_J1_tau_Nm"]) == pytest.approx(alone, rel=0.01)
+
+
+def test_a_process_that_loaded_a_pythonfmu3_fmu_leaves_without_its_finalisers(python_fmu):
+    # pythonfmu3's binary can corrupt the heap in its exit finaliser (exit status 134 now and then);
+    # exit_skipping_finalizers ends such a process with the given status before the finalisers run
+    code = (f"from biobot_cosim.cell_fmu import CellFmu, exit_skipping_finalizers\n"
+            f"c = CellFmu({str(python_fmu)!r}, 'x')\nc.initialize(0.0)\nc.close()\n"
+            f"exit_skipping_finalizers(7)\nraise SystemExit(0)")
+    assert [subprocess.run([sys.executable, "-c", code]).returncode for _ in range(3)] == [7, 7, 7]
