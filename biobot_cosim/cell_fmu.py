@@ -12,6 +12,7 @@ and the FMU's own log messages. It knows nothing of robots or scenarios.
 from __future__ import annotations
 
 import ctypes
+import functools
 import itertools
 import os
 import shutil
@@ -83,10 +84,21 @@ def _platform_dirs() -> list[str]:
 
 
 def load_model_description(path: str | Path):
-    """Read and sanity-check an FMU file; raise ``FmuError`` naming the file on any problem."""
+    """Read and sanity-check an FMU file; raise ``FmuError`` naming the file on any problem.
+
+    A run reads each FMU's description many times (scenario check, interface binding, one per
+    instance); the parse is done once per file version (path, size, modification time)."""
     path = Path(path)
     if not path.exists():
         raise FmuError(f"FMU not found: {path}")
+    st = path.stat()
+    return _checked_description(str(path), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=64)
+def _checked_description(path_str: str, size: int, mtime_ns: int):
+    """The checks of load_model_description; keyed by the file's version. Errors are not cached."""
+    path = Path(path_str)
     if not zipfile.is_zipfile(path):
         raise FmuError(f"{path} is not an FMU (not a zip archive)")
     try:
@@ -104,7 +116,7 @@ def load_model_description(path: str | Path):
 
 
 class CellFmu:
-    """A co-simulation FMU instance with name-based access and a fast exchange path.
+    """An FMU instance with name-based access and a fast exchange path.
 
     Args:
         path: the .fmu file.
@@ -112,6 +124,8 @@ class CellFmu:
         inputs: names of the variables set at each exchange, in order.
         outputs: names of the variables read after each step, in order.
         logging_on: pass the FMU's debug logging through.
+        interface: "co-simulation", "model-exchange", or "auto" (co-simulation where the FMU has it).
+        me_max_step_s: model exchange: the longest RK4 step taken here.
 
     Use as a context manager, or call ``close()``.
     """
@@ -277,8 +291,6 @@ class CellFmu:
         self._x = (ctypes.c_double * max(self._nx, 1))()
         self._dx = (ctypes.c_double * max(self._nx, 1))()
         self._z = (ctypes.c_double * max(self._nz, 1))()
-        self._py_set = fmu.setReal if v2 else fmu.setFloat64
-        self._py_get = fmu.getReal if v2 else fmu.getFloat64
         self._c_derivatives = fmu.getDerivatives if v2 else fmu.getContinuousStateDerivatives
         self._update_discrete = fmu.newDiscreteStates if v2 else fmu.updateDiscreteStates
         self.me_events = {"time": 0, "state": 0, "step": 0}
@@ -350,21 +362,19 @@ class CellFmu:
         t, x = t_s, np.array(self._x[:self._nx])
         fmu = self._fmu
         try:
-            self._py_set(list(self._vr_in), list(self._buf_in))
+            self._check(0, self._set_inputs(), t_s, dt_s)
             while t < t_end - tol:
                 h = min(h_nom, t_end - t)
                 time_event = self._next_event_s <= t + h + tol
                 if time_event:
                     h = max(self._next_event_s - t, 0.0)
                 x_new = self._rk4(t, x, h) if h > 0 else x
-                state_event = False
-                if self._nz:
-                    self._set_point(t + h, x_new)
-                    z = self._indicators()
-                    if self._crossed(z):
-                        h, x_new = self._locate_state_event(t, x, h)
-                        state_event, time_event = True, False
                 self._set_point(t + h, x_new)
+                state_event = bool(self._nz) and self._crossed(self._indicators())
+                if state_event:
+                    h, x_new = self._locate_state_event(t, x, h)
+                    time_event = False
+                    self._set_point(t + h, x_new)
                 step_event, terminate = fmu.completedIntegratorStep()
                 if terminate:
                     raise FmuError(f"{self.path.name} instance {self.instance_name!r}: the FMU asked to terminate "
@@ -379,7 +389,7 @@ class CellFmu:
                     x = np.array(self._x[:self._nx])
                 self._z_before = self._indicators()
             self._set_point(t_end, x)  # the FMU sits at the communication point
-            self._buf_out[:] = self._py_get(list(self._vr_out))
+            self._check(2, self._get_outputs(), t_s, dt_s)
         except FmuError:
             raise
         except Exception as exc:  # fmpy raises FMICallException; the FMU's log says why
@@ -392,31 +402,36 @@ class CellFmu:
 
     def exchange(self, t_s: float, dt_s: float, inputs) -> np.ndarray:
         """Set the inputs, advance from ``t_s`` by ``dt_s`` and return the outputs (a reused array)."""
+        self._buf_in[:] = inputs
         if self._c_step is None:
-            self._buf_in[:] = inputs
             return self._exchange_me(t_s, dt_s)
-        buf = self._buf_in
-        buf[:] = inputs
-        n_in = len(buf)
-        if self._prefix == "fmi2":
-            status = self._c_set(self._component, self._vr_in, n_in, self._p_in)
-            if status:
-                self._raise_if_bad(f"fmi2SetReal({', '.join(self.input_names)})", status)
-            status = self._c_step(self._component, t_s, dt_s, 1)
-            if status:
-                self._raise_if_bad(f"fmi2DoStep(t = {t_s:.9g} s, h = {dt_s:.9g} s)", status)
-            status = self._c_get(self._component, self._vr_out, len(self._buf_out), self._p_out)
-        else:
-            status = self._c_set(self._component, self._vr_in, n_in, self._p_in, n_in)
-            if status:
-                self._raise_if_bad(f"fmi3SetFloat64({', '.join(self.input_names)})", status)
-            status = self._step3(t_s, dt_s)
-            if status:
-                self._raise_if_bad(f"fmi3DoStep(t = {t_s:.9g} s, h = {dt_s:.9g} s)", status)
-            status = self._c_get(self._component, self._vr_out, len(self._buf_out), self._p_out, len(self._buf_out))
-        if status:
-            self._raise_if_bad(f"{self._prefix}Get{self._real_type}", status)
+        self._check(0, self._set_inputs(), t_s, dt_s)
+        self._check(1, self._do_step(t_s, dt_s), t_s, dt_s)
+        self._check(2, self._get_outputs(), t_s, dt_s)
         return self._buf_out
+
+    # the three raw calls of an exchange; each returns the FMI status
+    def _set_inputs(self) -> int:
+        n = len(self._buf_in)
+        if self._prefix == "fmi2":
+            return self._c_set(self._component, self._vr_in, n, self._p_in)
+        return self._c_set(self._component, self._vr_in, n, self._p_in, n)
+
+    def _do_step(self, t_s: float, dt_s: float) -> int:
+        if self._prefix == "fmi2":
+            return self._c_step(self._component, t_s, dt_s, 1)
+        return self._c_step(self._component, t_s, dt_s, True, *self._step3_out)
+
+    def _get_outputs(self) -> int:
+        n = len(self._buf_out)
+        if self._prefix == "fmi2":
+            return self._c_get(self._component, self._vr_out, n, self._p_out)
+        return self._c_get(self._component, self._vr_out, n, self._p_out, n)
+
+    def _check(self, phase: int, status: int, t_s: float, dt_s: float) -> None:
+        """Raise for an error status; a warning (1) goes on, its message kept in self.messages."""
+        if status > 1:
+            raise self.exchange_failure(phase, status, t_s, dt_s)
 
     def fast_path(self) -> dict:
         """What a native caller needs to exchange with this co-simulation instance (batch_exchange)."""
@@ -434,14 +449,6 @@ class CellFmu:
                     f"{self._prefix}DoStep(t = {t_s:.9g} s, h = {dt_s:.9g} s)",
                     f"{self._prefix}Get{self._real_type}"][phase]
         return self._fail(function, status)
-
-    def _step3(self, t_s: float, dt_s: float) -> int:
-        return self._c_step(self._component, t_s, dt_s, True, *self._step3_out)
-
-    def _raise_if_bad(self, function: str, status: int) -> None:
-        if status == 1:  # warning: keep going, the message is kept in self.messages
-            return
-        raise self._fail(function, status)
 
     def get_state(self):
         """Snapshot of the FMU state (for rollback); free with ``free_state``."""

@@ -52,6 +52,17 @@ def _step_inputs(protocol: StretchProtocol, t_s: float, dt_s: float) -> tuple[fl
     return protocol.at(t_s + 0.5 * dt_s)
 
 
+def _on_grid(t, t_active, tau, duration_s: float, dt_out_s: float) -> pd.DataFrame:
+    """A variable-step solver's trace on the fixed output grid. Event points repeat a time; the
+    value after the event (the last one at that time) is kept."""
+    t = np.asarray(t)
+    grid = np.arange(int(round(duration_s / dt_out_s)) + 1) * dt_out_s
+    keep = np.r_[np.diff(t) > 0, True]
+    return pd.DataFrame({"t_s": grid,
+                         "T_active_kPa": np.interp(grid, t[keep], np.asarray(t_active)[keep]),
+                         "tau_Nm": np.interp(grid, t[keep], np.asarray(tau)[keep])})
+
+
 def run_fmpy(fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3,
              parameters: dict | None = None, interface: str = "co-simulation") -> pd.DataFrame:
     """The protocol through fmpy (FMI 2.0 or 3.0, whichever the FMU is); with
@@ -91,12 +102,7 @@ def run_cvode(fmu: Path, protocol: StretchProtocol, dt_out_s: float = 1e-3,
                           stop_time=protocol.duration_s, output_interval=dt_out_s, input=signal,
                           start_values={"lambda": protocol.lambda0, **(parameters or {})},
                           output=["T_active", "tau"])
-    t = result["time"]
-    grid = np.arange(int(round(protocol.duration_s / dt_out_s)) + 1) * dt_out_s
-    keep = np.r_[np.diff(t) > 0, True]  # event points repeat a time; keep the value after the event
-    return pd.DataFrame({"t_s": grid,
-                         "T_active_kPa": np.interp(grid, t[keep], result["T_active"][keep]),
-                         "tau_Nm": np.interp(grid, t[keep], result["tau"][keep])})
+    return _on_grid(result["time"], result["T_active"], result["tau"], protocol.duration_s, dt_out_s)
 
 
 def run_libcosim(fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3,
@@ -151,13 +157,7 @@ def run_rumoca(protocol: StretchProtocol, dt_out_s: float = 1e-3, parameters: di
     # compile time, so simulate(params=...) alone would leave the ramp switched off
     m = m.with_params(recompile=True, **params)
     r = m.simulate((0.0, protocol.duration_s), dt=dt_out_s, config=rumoca.SimConfig(rtol=1e-9, atol=1e-12))
-    t = np.asarray(r.time)
-    grid = np.arange(int(round(protocol.duration_s / dt_out_s)) + 1) * dt_out_s
-    # rumoca adds event points (duplicate times); keep the last value at each time
-    keep = np.r_[np.diff(t) > 0, True]
-    return pd.DataFrame({"t_s": grid,
-                         "T_active_kPa": np.interp(grid, t[keep], np.asarray(r["T_active"])[keep]),
-                         "tau_Nm": np.interp(grid, t[keep], np.asarray(r["tau"])[keep])})
+    return _on_grid(r.time, r["T_active"], r["tau"], protocol.duration_s, dt_out_s)
 
 
 def max_relative_difference(a: pd.DataFrame, b: pd.DataFrame, column: str = "T_active_kPa") -> float:

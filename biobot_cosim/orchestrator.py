@@ -100,7 +100,6 @@ class CoSimulation:
                     joint = self._instantiate(scenario, side, i, jname, bindings[fmu],
                                               scenario.cell_parameters(side, jname))
                     self.joints.append(joint)
-                    self.cells.append(joint.cell)
                     stretch_per_rad.append(joint.moment_arm_m / robot.segment_length_m)
         except BaseException:
             self.close()
@@ -118,7 +117,7 @@ class CoSimulation:
         names = ["lambda", "dlambda_dt"] + (["gain"] if binding.name("gain") else [])
         inst = CellFmu(scenario.fmu_path_for(side, jname), f"{side}_{jname}", inputs=[binding.name(r) for r in names],
                        interface=cell["fmi_interface"], me_max_step_s=cell["me_max_step_s"])
-        self.cells.append(inst)  # closed with the others if what follows fails
+        self.cells.append(inst)  # from here on closed with the others, also if what follows fails
         torque_role = "T_active" if binding.torque_from_tension else "tau"
         outputs = [binding.name(torque_role)] + ([binding.name("alpha")] if binding.name("alpha") else [])
         inst.configure_exchange(inst.input_names, outputs)
@@ -129,7 +128,6 @@ class CoSimulation:
         if binding.name("tau_sign"):
             values[binding.name("tau_sign")] = sign * binding.factor("tau_sign")
         inst.initialize(0.0, values)
-        self.cells.pop()
         # the film's moment arm: the FMU's own, else the scenario's (the paper's d = half the thickness)
         arm = (inst.get(["moment_arm"])["moment_arm"] if "moment_arm" in inst.variables
                else cell["moment_arm_m"])
