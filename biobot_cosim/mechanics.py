@@ -164,6 +164,7 @@ class Mechanics:
             z0 = settle_height_m / LENGTH_M
         self.q[self.joint_index["base_z"]] = z0
         self.step_count = 0
+        self.kinematics_version = 0
         self.tau_act = np.zeros(len(self._actuated))
         self.f_ext = np.zeros(3)
         self._bias_cache = None
@@ -209,6 +210,7 @@ class Mechanics:
         e_l = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
         self.heading = yaw
         self.leg_pos = pts
+        self.kinematics_version += 1  # leg_pos and heading change only here
         self.J_f = np.einsum("i,lin->ln", e_f, jp)
         self.J_l = np.einsum("i,lin->ln", e_l, jp)
         self.J_z = jp[:, 2, :]

@@ -93,9 +93,9 @@ def compute_metrics(columns: list[str], data: np.ndarray, scenario, robot) -> di
         "lateral_displacement_mm": float(-(y[-1] - y[0]) * 1e3),
         "mean_dt_s": float(np.mean(dt)) if len(dt) else float("nan"),
     }
-    a_film, arm = 1e-7, 5e-4
-    params = scenario.cell_parameters("L")
-    a_film, arm = params.get("A_film", a_film), params.get("moment_arm", arm)
+    # stress = torque / (A d): the FMU's film area and moment arm where it sets them, else the scenario's
+    params, cell = scenario.cell_parameters("L"), scenario.section("cell")
+    a_film, arm = params.get("A_film", cell["A_film_m2"]), params.get("moment_arm", cell["moment_arm_m"])
     for side in SIDES:
         # the activation where the cell model reports it, else the torque magnitude
         alphas = [col[f"{side}_{j}_alpha"] if np.all(np.isfinite(col[f"{side}_{j}_alpha"]))

@@ -77,6 +77,9 @@ class CoSimulation:
         self.env = dict(scenario.section("environment"))
         self.ctrl = dict(scenario.section("controller"))
         self.events = list(scenario.data["events"])
+        self._events_applied = 0
+        self._gains_key = None
+        self._gains_value = (1.0, 1.0)
         self.decimation = scenario.section("output")["decimation"]
         robot = RobotParameters(**scenario.section("robot"))
         self.robot = robot
@@ -196,15 +199,21 @@ class CoSimulation:
         c = self.ctrl
         if not c["enabled"] or t < c["t_enable_s"]:
             return 1.0, 1.0
-        legs = self.mech.leg_pos[self.anterior_legs] * 1e-3
-        o2 = o2_at(legs, self.env["O2_ref"], self.env["dO2_dx_per_m"], self.env["dO2_dy_per_m"])
-        return arm_gains(o2[0], o2[1], c["k_p"], c["deadband"], c["gain_min"], c["gain_max"])
+        # the legs' positions change only at a kinematics refresh, the parameters only at an event
+        key = (self.mech.kinematics_version, self._events_applied)
+        if key != self._gains_key:
+            legs = self.mech.leg_pos[self.anterior_legs] * 1e-3
+            o2 = o2_at(legs, self.env["O2_ref"], self.env["dO2_dx_per_m"], self.env["dO2_dy_per_m"])
+            self._gains_key = key
+            self._gains_value = arm_gains(o2[0], o2[1], c["k_p"], c["deadband"], c["gain_min"], c["gain_max"])
+        return self._gains_value
 
     def _apply_events(self, t: float) -> None:
         while self.events and self.events[0]["t_s"] <= t + 1e-12:
             ev = self.events.pop(0)
             section, key = ev["set"].split(".")
             (self.env if section == "environment" else self.ctrl)[key] = ev["value"]
+            self._events_applied += 1
 
     def run(self, overwrite: bool = False) -> RunResult:
         """Run to the end (or to a failure or a stop request) and write the results."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+from fnmatch import fnmatchcase
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 
@@ -33,8 +34,6 @@ def timeseries_columns() -> list[str]:
 
 def select_signals(columns: list[str], patterns: list[str]) -> list[int]:
     """Indices of the columns matching any of the glob ``patterns`` (t_s always), in column order."""
-    from fnmatch import fnmatchcase
-
     return [i for i, c in enumerate(columns) if c == "t_s" or any(fnmatchcase(c, p) for p in patterns)]
 
 PACKAGES = ("biobot-cosim", "fmpy", "pybullet", "numpy", "scipy", "pandas")

@@ -13,11 +13,12 @@ import hashlib
 import math
 import tomllib
 from dataclasses import dataclass, fields
+from fnmatch import fnmatchcase
 from pathlib import Path
 
 from .errors import ScenarioError
 from .friction import FrictionParameters
-from .results import select_signals, timeseries_columns
+from .results import timeseries_columns
 from .robot_model import JOINT_NAMES, SIDES, RobotParameters
 
 JOINT_IDS = tuple(f"{s}_{j}" for s in SIDES for j in JOINT_NAMES)
@@ -272,7 +273,7 @@ def validate(data: dict, where: str) -> tuple[dict, list[str]]:
     for k, pattern in enumerate(out["output"].get("signals", [])):
         if not isinstance(pattern, str):
             problems.append(f"{where}: output.signals[{k}]: expected a string, got {pattern!r}")
-        elif len(select_signals(timeseries_columns(), [pattern])) <= 1 and pattern != "t_s":
+        elif not any(fnmatchcase(c, pattern) for c in timeseries_columns()):
             problems.append(f"{where}: output.signals[{k}]: {pattern!r} matches no signal (e.g. rod_x_m, "
                             f"L_J1_tau_Nm, leg0_Fn_N; patterns like 'L_J*_tau_Nm')")
     for name, joint in cell.get("joints", {}).items():
