@@ -1,6 +1,7 @@
 """The project's exception hierarchy: every error a user can meet is one of these.
 
 ``BiobotError`` -> ``ScenarioError`` (bad scenario file: names file and key path),
+``OutputError`` (a result folder that cannot be written or is in use: names the folder),
 ``FmuError`` (a missing, broken or non-conforming FMU, or an FMI call that failed: names the
 FMU, instance, function and status), ``SimulationError`` (a failure during a run: names the
 time, participant and the last values).
@@ -19,6 +20,10 @@ class ScenarioError(BiobotError):
     def __init__(self, problems: list[str] | str):
         self.problems = [problems] if isinstance(problems, str) else list(problems)
         super().__init__("\n".join(self.problems))
+
+
+class OutputError(BiobotError):
+    """A result folder cannot be used: it holds other results, is not writable, or is locked."""
 
 
 class FmuError(BiobotError):

@@ -1,4 +1,5 @@
-"""Shared fixtures: the project's FMUs, built once per test session if missing."""
+"""Shared fixtures: the project's FMUs (built once per test session if missing) and FMUs packed
+from Python sources by pythonfmu3 (load those through ``helpers.in_child_process``)."""
 
 from __future__ import annotations
 
@@ -8,14 +9,14 @@ from pathlib import Path
 
 import pytest
 
-from biobot_cosim import fmu_build
+from biobot_cosim.fmi import build as fmu_build
 
 
 @pytest.fixture(scope="session")
 def land_fmus():
     """{2: path, 3: path} of the LandCardiomyocyte FMUs."""
     paths = {v: fmu_build.fmu_path("LandCardiomyocyte", v) for v in fmu_build.FMI_VERSIONS}
-    if not all(p.exists() for p in paths.values()):
+    if not all(p.exists() for p in paths.values()) or not fmu_build.fmu_path("HillTwitch", 2).exists():
         fmu_build.build()
     return paths
 
@@ -32,16 +33,3 @@ def python_fmu_builder(tmp_path_factory):
                         "-d", str(out)], check=True, capture_output=True)
         return out / f"{name}.fmu"
     return build
-
-
-def pytest_sessionfinish(session, exitstatus):
-    session.config.biobot_exitstatus = int(exitstatus)
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_unconfigure(config):
-    # pythonfmu3's binaries corrupt the heap now and then while the process exits (see
-    # biobot_cosim/cell_fmu.py); after the report is out, leave without running their finalisers
-    from biobot_cosim.cell_fmu import exit_skipping_finalizers
-
-    exit_skipping_finalizers(getattr(config, "biobot_exitstatus", 0))

@@ -4,11 +4,11 @@ FMI 2.0 = FMI 3.0, state save/restore, and refusal of bad parameters."""
 import numpy as np
 import pytest
 
-from biobot_cosim.cell_fmu import CellFmu
-from biobot_cosim.demo import simulate_joint
+from biobot_cosim.fmi.instance import FmuInstance
+from biobot_cosim.cells.demo import simulate_joint
 from biobot_cosim.errors import FmuError
-from biobot_cosim.interop import PROTOCOLS, run_fmpy
-from biobot_cosim.land2017 import LandParameters, active_tension, steady_state
+from biobot_cosim.cells.interop import PROTOCOLS, run_fmpy
+from biobot_cosim.cells.land2017 import LandParameters, active_tension, steady_state
 
 EXTERNAL_CA = {"ca_source": 1, "T_ref": 120.0}
 
@@ -16,7 +16,7 @@ EXTERNAL_CA = {"ca_source": 1, "T_ref": 120.0}
 @pytest.mark.parametrize("version", [2, 3])
 def test_initial_state_is_the_closed_form_steady_state(land_fmus, version):
     # land2017.md: T_active = 112.80 kPa at Ca = 1 uM, lambda = 1 (T_ref = 120 kPa)
-    with CellFmu(land_fmus[version], "ss") as cell:
+    with FmuInstance(land_fmus[version], "ss") as cell:
         cell.initialize(0.0, {**EXTERNAL_CA, "Ca_in": 1.0})
         v = cell.get(["T_active", "CaTRPN", "B", "W", "S"])
     assert v["T_active"] == pytest.approx(112.80, abs=0.01)
@@ -28,7 +28,7 @@ def test_odes_converge_to_the_steady_state_from_elsewhere(land_fmus):
     # integrated ODEs must reach the closed form, which checks the RHS and the integrator together
     p = LandParameters()
     x0 = steady_state(0.5, 1.0, p)
-    with CellFmu(land_fmus[2], "conv", inputs=["Ca_in"], outputs=["T_active"]) as cell:
+    with FmuInstance(land_fmus[2], "conv", inputs=["Ca_in"], outputs=["T_active"]) as cell:
         cell.set(dict(zip(["CaTRPN", "B", "W", "S", "zeta_w", "zeta_s"], x0, strict=True)))
         cell.initialize(0.0, {**EXTERNAL_CA, "Ca_in": 1.0})
         for k in range(2000):
@@ -40,7 +40,7 @@ def test_rhs_check_value_through_the_fmu(land_fmus):
     # one short step from the land2017.md RHS state: (x(h) - x0)/h approximates dx/dt to O(h)
     x0 = [0.2609, 0.89, 0.0444, 0.0052, 0.0, 0.0]
     h = 1e-7
-    with CellFmu(land_fmus[3], "rhs", inputs=["Ca_in", "dlambda_dt"], outputs=["CaTRPN", "B", "W", "S"]) as cell:
+    with FmuInstance(land_fmus[3], "rhs", inputs=["Ca_in", "dlambda_dt"], outputs=["CaTRPN", "B", "W", "S"]) as cell:
         cell.set(dict(zip(["CaTRPN", "B", "W", "S", "zeta_w", "zeta_s"], x0, strict=True)))
         cell.initialize(0.0, {**EXTERNAL_CA, "Ca_in": 0.504})
         x1 = cell.exchange(0.0, h, [0.504, 100.0]).copy()
@@ -78,7 +78,7 @@ def test_ventricular_peak_tension(land_fmus):
 
 def test_torque_law(land_fmus):
     # tau = tau_sign * T_active[Pa] * A_film * moment_arm * alpha^gamma_exp * gain, checked on outputs
-    with CellFmu(land_fmus[2], "tau", inputs=["lambda", "dlambda_dt", "gain"],
+    with FmuInstance(land_fmus[2], "tau", inputs=["lambda", "dlambda_dt", "gain"],
                  outputs=["tau", "T_active", "alpha"]) as cell:
         cell.initialize(0.0, {"tau_sign": -1.0, "gamma_exp": 2.0})
         for k in range(150):
@@ -88,7 +88,7 @@ def test_torque_law(land_fmus):
 
 
 def test_get_and_set_fmu_state_rolls_back(land_fmus):
-    with CellFmu(land_fmus[3], "roll", inputs=["lambda", "dlambda_dt", "gain"], outputs=["T_active"]) as cell:
+    with FmuInstance(land_fmus[3], "roll", inputs=["lambda", "dlambda_dt", "gain"], outputs=["T_active"]) as cell:
         cell.initialize(0.0)
         for k in range(100):
             cell.exchange(k * 1e-3, 1e-3, [1, 0, 1])
@@ -105,14 +105,14 @@ def test_get_and_set_fmu_state_rolls_back(land_fmus):
 @pytest.mark.parametrize("name, value", [("T_ref", -1.0), ("tau_ttp", 0.0), ("T_period", 0.05),
                                          ("r_s", 1.5)])
 def test_bad_parameters_are_refused_with_a_message(land_fmus, version, name, value):
-    with CellFmu(land_fmus[version], "bad") as cell:
+    with FmuInstance(land_fmus[version], "bad") as cell:
         with pytest.raises(FmuError) as info:
             cell.initialize(0.0, {name: value})
     assert f"invalid parameter {name} = {value:g}" in str(info.value)
 
 
 def test_wrong_communication_point_is_refused(land_fmus):
-    with CellFmu(land_fmus[2], "t", inputs=["gain"], outputs=["tau"]) as cell:
+    with FmuInstance(land_fmus[2], "t", inputs=["gain"], outputs=["tau"]) as cell:
         cell.initialize(0.0)
         cell.exchange(0.0, 1e-3, [1.0])
         with pytest.raises(FmuError, match="does not match the FMU time"):
@@ -120,7 +120,7 @@ def test_wrong_communication_point_is_refused(land_fmus):
 
 
 def test_setting_an_output_is_refused(land_fmus):
-    with CellFmu(land_fmus[2], "o") as cell:
+    with FmuInstance(land_fmus[2], "o") as cell:
         cell.initialize(0.0)
         with pytest.raises(FmuError, match="tau"):
             cell.set({"tau": 1.0})
@@ -130,7 +130,7 @@ def test_reference_result_is_reproduced(land_fmus):
     # fmus/LandCardiomyocyte/LandCardiomyocyte_ref.csv: a change of the model shows up here
     import pandas as pd
 
-    from biobot_cosim.fmu_build import FMU_SOURCES
+    from biobot_cosim.paths import FMU_SOURCES
 
     ref = pd.read_csv(FMU_SOURCES / "LandCardiomyocyte" / "LandCardiomyocyte_ref.csv")
     df = simulate_joint(land_fmus[3], 3.0, 1e-3).iloc[::10].reset_index(drop=True)

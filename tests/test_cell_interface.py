@@ -4,7 +4,8 @@ import zipfile
 
 from fmpy.validation import validate_fmu
 
-from biobot_cosim.cell_interface import check_fmu, unit_factor
+from biobot_cosim.cells.interface import check_fmu
+from biobot_cosim.fmi.units import unit_factor
 from biobot_cosim.cli import main
 
 

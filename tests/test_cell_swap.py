@@ -3,10 +3,12 @@
 import numpy as np
 import pytest
 
-from biobot_cosim import fmu_build, scenario
+from biobot_cosim.cosim import scenario
+from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.fmi import build as fmu_build
 from biobot_cosim.errors import ScenarioError
-from biobot_cosim.main_paths import PAPER_SCENARIOS, SCENARIOS_DIR
-from biobot_cosim.orchestrator import CoSimulation
+from biobot_cosim.paths import PAPER_SCENARIOS, SCENARIOS_DIR
+from biobot_cosim.cosim.orchestrator import CoSimulation
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +36,7 @@ def test_the_robot_crawls_with_the_hill_twitch_model(hill_fmu):
 def test_a_scenario_that_sets_parameters_the_fmu_lacks_is_refused(hill_fmu):
     # the paper's base sets gamma_exp and the ventricular preset, which HillTwitch does not have
     with pytest.raises(ScenarioError) as info:
-        scenario.load(PAPER_SCENARIOS["VS"], [f'cell.fmu="{hill_fmu}"'])
+        load_checked(PAPER_SCENARIOS["VS"], [f'cell.fmu="{hill_fmu}"'])
     text = str(info.value)
     assert "cell.parameters.gamma_exp: the FMU HillTwitch.fmu has no variable 'gamma_exp'" in text
     assert "cell.preset: 'ventricular' sets 'T_ref'" in text
@@ -49,7 +51,7 @@ def test_different_cell_models_per_arm(hill_fmu, land_fmus):
     assert sc.fmu_path_for("L").name == "LandCardiomyocyte.fmu" and sc.fmu_path_for("R") == hill_fmu
     with CoSimulation(sc) as cs:
         result = cs.run()
-        guids = {c.guid for c in cs.cells}
+        guids = {c.guid for c in cs.instances}
     col = {c: result.data[:, i] for i, c in enumerate(result.columns)}
     assert result.complete and len(guids) == 2
     assert abs(col["heading_rad"][-1]) > 1e-4  # an asymmetric robot does not go straight
@@ -66,7 +68,7 @@ def test_one_joint_can_run_its_own_cell_model(hill_fmu, land_fmus):
     assert sc.cell_parameters("L", "J3") == {"T_max": 2.0}
     with CoSimulation(sc) as cs:
         result = cs.run()
-        guids = {c.guid for c in cs.cells}
+        guids = {c.guid for c in cs.instances}
     col = {c: result.data[:, i] for i, c in enumerate(result.columns)}
     assert result.complete and len(guids) == 2
     # T_max = 2 kPa: at most 2e3 Pa * 1e-7 m2 * 5e-4 m = 0.1 uN.m at L_J3, where R_J3 (Land) gives more
@@ -87,6 +89,6 @@ def test_per_joint_settings_are_validated(land_fmus):
 
 def test_a_joint_parameter_the_fmu_lacks_is_refused(land_fmus):
     with pytest.raises(ScenarioError) as info:
-        scenario.load(PAPER_SCENARIOS["VS"], ["cell.joints.L_J1.parameters={no_such = 1.0}"])
+        load_checked(PAPER_SCENARIOS["VS"], ["cell.joints.L_J1.parameters={no_such = 1.0}"])
     assert ("cell.joints.L_J1.parameters.no_such: the FMU LandCardiomyocyte.fmu has no variable 'no_such' "
             "(joint L_J1)") in str(info.value)

@@ -9,14 +9,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from biobot_cosim import fmu_build, scenario
-from biobot_cosim.cell_fmu import CellFmu, load_model_description
-from biobot_cosim.errors import FmuError, ScenarioError, SimulationError
-from biobot_cosim.main_paths import PAPER_SCENARIOS
-from biobot_cosim.mechanics import Mechanics
-from biobot_cosim.orchestrator import CoSimulation
-from biobot_cosim.results import prepare_output_dir
-from biobot_cosim.robot_model import RobotParameters
+from biobot_cosim.cosim import scenario
+from biobot_cosim.fmi import build as fmu_build
+from biobot_cosim.fmi.description import load_model_description
+from biobot_cosim.fmi.instance import FmuInstance
+from biobot_cosim.errors import FmuError, OutputError, ScenarioError, SimulationError
+from biobot_cosim.paths import FMU_SOURCES, PAPER_SCENARIOS
+from biobot_cosim.mechanics.world import Mechanics
+from biobot_cosim.cosim.orchestrator import CoSimulation
+from biobot_cosim.results.store import prepare_output_dir
+from biobot_cosim.mechanics.robot import RobotParameters
 
 FAULT = """    if (m->d.time > 0.5) { /* injected by tests/test_faults.py */
         x[X_CaTRPN] = NAN;
@@ -29,7 +31,7 @@ def _build_with_injection(tmp_path_factory, name: str, anchor: str, code: str, a
     ``anchor`` (or after the statement that starts there)."""
     root = tmp_path_factory.mktemp(name)
     src = root / "fmus"
-    shutil.copytree(fmu_build.FMU_SOURCES, src)
+    shutil.copytree(FMU_SOURCES, src)
     model_c = src / "LandCardiomyocyte" / "model.c"
     text = model_c.read_text()
     assert anchor in text
@@ -116,7 +118,7 @@ def test_an_fmu_that_fails_to_instantiate(land_fmus, tmp_path):
     # a model description whose GUID does not match the binary: the FMU refuses to instantiate
     bad = _copy_fmu(land_fmus[2], tmp_path / "WrongGuid.fmu", replace=lambda d: d.replace(b'guid="{', b'guid="{0'))
     with pytest.raises(FmuError, match="could not be instantiated"):
-        CellFmu(bad, "x")
+        FmuInstance(bad, "x")
 
 
 def test_mechanical_divergence_is_detected():
@@ -124,7 +126,7 @@ def test_mechanical_divergence_is_detected():
     # ms, and the error names the time and the joint. The corner legs sit on the inner segments here,
     # so the tip segment swings free (with them on the tip, the leg is driven into the ground and the
     # implicit step fails first, which is also a SimulationError)
-    with Mechanics(RobotParameters(corner_leg_attachment="inner"), dt_s=1e-4) as m:
+    with Mechanics(RobotParameters(corner_leg_attachment="inner"), dt_s=1e-4, kinematics_every=5) as m:
         m.set_joint_torques([0.3e-3, 0, 0, 0] * 2)
         with pytest.raises(SimulationError, match="mechanics diverged") as info:
             m.advance(2000)
@@ -134,7 +136,8 @@ def test_mechanical_divergence_is_detected():
 
 
 def test_a_very_soft_contact_sinks_but_starts_above_ground():
-    with Mechanics(RobotParameters(contact_stiffness_N_m=2e-6, contact_damping_N_s_m=0.0), dt_s=1e-4) as m:
+    with Mechanics(RobotParameters(contact_stiffness_N_m=2e-6, contact_damping_N_s_m=0.0), dt_s=1e-4,
+                   kinematics_every=5) as m:
         assert np.max(m.depth) <= 0.15 + 1e-9  # at most a leg radius (mm) at the start
         with pytest.raises(SimulationError, match="mechanics diverged") as info:
             m.advance(50000)  # free fall through a contact a million times too soft
@@ -144,7 +147,7 @@ def test_a_very_soft_contact_sinks_but_starts_above_ground():
 def test_an_output_folder_that_cannot_be_written(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    with pytest.raises(ScenarioError, match="cannot be written"):
+    with pytest.raises(OutputError, match="cannot be written"):
         prepare_output_dir(blocker / "out", overwrite=False)
 
 

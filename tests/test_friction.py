@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from biobot_cosim.friction import (
+from biobot_cosim.mechanics.force_laws import (
     FrictionParameters,
     forward_friction,
     forward_friction_with_slope,

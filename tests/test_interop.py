@@ -3,7 +3,7 @@ through rumoca, on the isometric and length-ramp protocols."""
 
 import pytest
 
-from biobot_cosim.interop import PROTOCOLS, max_relative_difference, run_fmpy, run_libcosim, run_rumoca
+from biobot_cosim.cells.interop import PROTOCOLS, max_relative_difference, run_fmpy, run_libcosim, run_rumoca
 
 
 @pytest.mark.parametrize("protocol", list(PROTOCOLS))

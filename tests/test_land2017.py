@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from biobot_cosim.land2017 import LandParameters, active_tension, h_lambda, rhs, steady_state
+from biobot_cosim.cells.land2017 import LandParameters, active_tension, h_lambda, rhs, steady_state
 
 P = LandParameters()  # whole-organ set, T_ref = 120 kPa
 

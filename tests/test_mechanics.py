@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from biobot_cosim.friction import FrictionParameters, forward_friction
-from biobot_cosim.mechanics import Mechanics
-from biobot_cosim.robot_model import RobotParameters
+from biobot_cosim.mechanics.force_laws import FrictionParameters, forward_friction
+from biobot_cosim.mechanics.world import Mechanics
+from biobot_cosim.mechanics.robot import RobotParameters
 
 
 @pytest.fixture(scope="module")
 def settled():
-    m = Mechanics(dt_s=1e-3)
+    m = Mechanics(dt_s=1e-3, kinematics_every=5)
     m.advance(1000)  # 1 s to settle
     yield m
     m.close()
@@ -43,7 +43,7 @@ def test_rest_drift_and_static_load(settled):
 def test_supports_out_of_reach_leave_the_weight_on_the_corners():
     # 20 um up, above the 13 um static penetration: the four corners carry weight / 4 each, the
     # paper's static corner load (26.9 uN)
-    with Mechanics(RobotParameters(support_clearance_m=20e-6), dt_s=1e-3) as m:
+    with Mechanics(RobotParameters(support_clearance_m=20e-6), dt_s=1e-3, kinematics_every=5) as m:
         m.advance(1000)
         fn = m.state().leg_normal_forces_N
         corner = np.array([leg.corner for leg in m.layout.legs])
@@ -53,7 +53,7 @@ def test_supports_out_of_reach_leave_the_weight_on_the_corners():
 
 
 def _creep_speed(force_N):
-    with Mechanics(dt_s=1e-3) as m:
+    with Mechanics(dt_s=1e-3, kinematics_every=5) as m:
         m.advance(500)
         m.set_external_force([force_N, 0.0, 0.0])
         m.advance(1000)
@@ -79,7 +79,7 @@ def test_creep_under_a_constant_push_matches_the_friction_law():
 
 
 def test_symmetric_torques_go_straight():
-    with Mechanics(dt_s=1e-3) as m:
+    with Mechanics(dt_s=1e-3, kinematics_every=5) as m:
         m.advance(200)
         y0, h0 = m.rod_position_m[1], m.heading
         for k in range(6000):
@@ -91,18 +91,28 @@ def test_symmetric_torques_go_straight():
         assert abs(np.degrees(m.heading - h0)) < 0.05
 
 
-def test_friction_axes_turn_with_the_robot(settled):
-    m = settled
-    yaw = m.joint_index["base_yaw"]
-    q = m.q.copy()
-    m.q[yaw] = np.radians(30)
-    m._sync()
-    m._kinematics()
-    assert m.e_f == pytest.approx([np.cos(np.radians(30)), np.sin(np.radians(30)), 0], abs=1e-12)
-    assert m.e_l == pytest.approx([-np.sin(np.radians(30)), np.cos(np.radians(30)), 0], abs=1e-12)
-    m.q = q
-    m._sync()
-    m._kinematics()
+def _creep_velocity(heading_rad: float, force_N: float) -> np.ndarray:
+    """Rod-midpoint velocity [m/s] under a push along the robot's forward axis, started at heading_rad."""
+    with Mechanics(dt_s=1e-3, kinematics_every=5) as m:
+        m.reset(heading_rad)
+        m.advance(500)
+        forward = np.array([np.cos(heading_rad), np.sin(heading_rad), 0.0])
+        m.set_external_force(force_N * forward)
+        m.advance(1000)
+        p0 = m.rod_position_m.copy()
+        m.advance(500)
+        return (m.rod_position_m - p0) / 0.5
+
+
+def test_friction_axes_turn_with_the_robot():
+    # the ratchet acts along the arms, wherever they point: a robot released at 30 degrees and pushed
+    # along its own forward axis creeps along that axis as fast as the unrotated one. Were the
+    # friction axes fixed in the world, the push would meet a mix of forward (mu 0.1) and lateral
+    # (mu 0.8) friction and the creep would be several times slower and off the axis.
+    v0 = _creep_velocity(0.0, 30e-6)
+    v30 = _creep_velocity(np.radians(30), 30e-6)
+    assert np.linalg.norm(v30[:2]) == pytest.approx(np.linalg.norm(v0[:2]), rel=1e-3)
+    assert np.degrees(np.arctan2(v30[1], v30[0])) == pytest.approx(30.0, abs=0.05)
 
 
 def test_corner_legs_on_a_joint_belong_to_the_chosen_side():
@@ -111,7 +121,8 @@ def test_corner_legs_on_a_joint_belong_to_the_chosen_side():
     # which the arms sag differently under their own weight) and carries weight / 4
     loads = {}
     for attachment, links in (("inner", {"L_seg1", "L_seg3"}), ("outer", {"L_seg0", "L_seg4"})):
-        m = Mechanics(RobotParameters(corner_leg_attachment=attachment, support_clearance_m=20e-6), dt_s=1e-3)
+        m = Mechanics(RobotParameters(corner_leg_attachment=attachment, support_clearance_m=20e-6), dt_s=1e-3,
+                      kinematics_every=5)
         try:
             legs = [leg for leg in m.layout.legs if leg.corner and leg.side == "L"]
             assert {leg.link for leg in legs} == links

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from biobot_cosim.controller import arm_gains, o2_at
-from biobot_cosim.metrics import cov_percent, heading_rate, mean_speed, phase_lags, strides
+from biobot_cosim.cosim.controller import arm_gains, o2_at
+from biobot_cosim.results.metrics import cov_percent, heading_rate, mean_speed, phase_lags, strides
 
 T = np.arange(0, 60.0001, 0.01)
 

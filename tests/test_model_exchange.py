@@ -1,21 +1,23 @@
-"""Model exchange: the project's C FMUs export it (FMI 2.0 and 3.0) and CellFmu integrates any
+"""Model exchange: the project's C FMUs export it (FMI 2.0 and 3.0) and FmuInstance integrates any
 model-exchange FMU, stopping at its time events and at state events located on its indicators."""
 
 import numpy as np
 import pytest
 from fmpy import read_model_description
+from helpers import in_child_process
 
-from biobot_cosim import fmu_build, scenario
-from biobot_cosim.cell_fmu import CellFmu
-from biobot_cosim.main_paths import SCENARIOS_DIR
-from biobot_cosim.orchestrator import CoSimulation
+from biobot_cosim.cosim import scenario
+from biobot_cosim.fmi import build as fmu_build
+from biobot_cosim.fmi.instance import FmuInstance
+from biobot_cosim.paths import SCENARIOS_DIR
+from biobot_cosim.cosim.orchestrator import CoSimulation
 
 SCALE_NM = 8e3 * 1e-7 * 5e-4  # PyLatchME: tau = T_max [Pa] * A_film * moment arm * a
 
 
 def _trace(fmu, interface, n=3000, dt=1e-3, parameters=None, outputs=("T_active",)):
     """A stretch-and-release protocol; returns the outputs and the instance's event counts."""
-    with CellFmu(fmu, "me", inputs=["lambda", "dlambda_dt"], outputs=list(outputs), interface=interface) as cell:
+    with FmuInstance(fmu, "me", inputs=["lambda", "dlambda_dt"], outputs=list(outputs), interface=interface) as cell:
         cell.initialize(0.0, parameters or {})
         y = np.array([cell.exchange(k * dt, dt, [1.0 + 0.02 * np.sin(5 * k * dt), 0.1 * np.cos(5 * k * dt)])
                       for k in range(n)])
@@ -78,16 +80,20 @@ def _latch_exact(t, tau=0.02, a_release=0.8, period=0.15):
             a, t0, contracting = a * np.exp(-(beat_end - t0) / tau), beat_end, True
 
 
+def _latch_trace(fmu, dt, n):
+    with FmuInstance(fmu, "latch", inputs=["lambda", "dlambda_dt", "gain"], outputs=["tau"],
+                     interface="model-exchange") as cell:
+        cell.initialize(0.0)
+        a = np.array([cell.exchange(k * dt, dt, [1.0, 0.0, 1.0])[0] for k in range(n)]) / SCALE_NM
+        return a, dict(cell.me_events)
+
+
 def test_state_and_time_events_of_a_python_fmu_are_located(latch_fmu):
     # PyLatchME switches from contraction to relaxation when a reaches 0.8 (a state event, 32.2 ms
     # into each beat) and back at each beat start (a time event every 150 ms). Stepping over the
     # switch would cost an error of order (step / tau) = 5e-3; located, RK4 leaves 1e-10.
     dt = 1e-3
-    with CellFmu(latch_fmu, "latch", inputs=["lambda", "dlambda_dt", "gain"], outputs=["tau"],
-                 interface="model-exchange") as cell:
-        cell.initialize(0.0)
-        a = np.array([cell.exchange(k * dt, dt, [1.0, 0.0, 1.0])[0] for k in range(450)]) / SCALE_NM
-        events = dict(cell.me_events)
+    a, events = in_child_process(_latch_trace, latch_fmu, dt, 450)  # pythonfmu3: see helpers.py
     exact = np.array([_latch_exact((k + 1) * dt) for k in range(450)])
     assert np.max(np.abs(a - exact)) < 1e-8
     assert events["state"] == 3  # one release per beat: 32.2, 182.1, 332.1 ms

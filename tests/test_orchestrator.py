@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from biobot_cosim import scenario
-from biobot_cosim.main_paths import PAPER_SCENARIOS
-from biobot_cosim.orchestrator import CoSimulation
+from biobot_cosim.cosim import scenario
+from biobot_cosim.paths import PAPER_SCENARIOS
+from biobot_cosim.cosim.orchestrator import CoSimulation
 
 
 @pytest.fixture(scope="module")
@@ -48,11 +48,11 @@ def test_results_are_written_with_metadata(short_vs):
 
 
 def test_existing_results_are_not_overwritten(short_vs):
-    from biobot_cosim.errors import ScenarioError
+    from biobot_cosim.errors import OutputError
 
     _, out = short_vs
     sc = scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.1"])
-    with CoSimulation(sc, out) as cs, pytest.raises(ScenarioError, match="--overwrite"):
+    with CoSimulation(sc, out) as cs, pytest.raises(OutputError, match="--overwrite"):
         cs.run()
 
 
@@ -61,7 +61,7 @@ def test_a_stop_request_keeps_what_was_computed(land_fmus, tmp_path):
     with CoSimulation(sc, tmp_path / "stop") as cs:
         def progress(k, n):
             if k * cs.dt_comm >= 0.5:
-                cs._stop_requested = True  # what the SIGINT/SIGTERM handler does
+                cs.stop_requested = True  # what the SIGINT/SIGTERM handler does
         cs.progress = progress
         result = cs.run()
     assert not result.complete and "stopped" in result.message
@@ -76,9 +76,9 @@ def test_the_native_batch_exchange_gives_the_same_run_as_instance_by_instance(la
     for use_batch in (True, False):
         sc = scenario.load(PAPER_SCENARIOS["VG"], ["simulation.duration_s=1.5"])
         with CoSimulation(sc) as cs:
-            assert cs.batch is not None  # the default scenario takes the fast path
+            assert cs.cells.batch is not None  # the default scenario takes the fast path
             if not use_batch:
-                cs.batch = None
+                cs.cells.batch = None
             data[use_batch] = cs.run().data
     assert np.array_equal(data[True], data[False])
     assert np.max(np.abs(data[True][:, 1])) > 1e-6  # and the robot did move
@@ -95,7 +95,7 @@ def test_output_signals_limit_the_file_but_not_the_metrics(land_fmus, tmp_path):
     metrics = json.loads((tmp_path / "VS" / "metrics.json").read_text())
     # the corner loads are not in the file, but the metrics are computed from every signal: between
     # weight / 8 and weight / 4 (26.5 uN), as the supports carry part of the weight
-    assert "leg0_Fn_N" in result.columns and "leg0_Fn_N" not in header
+    assert "L_corner_rear_Fn_N" in result.columns and "L_corner_rear_Fn_N" not in header
     assert 13.3 < metrics["mean_corner_Fn_uN"] < 26.5
     assert result.complete
 

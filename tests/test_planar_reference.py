@@ -1,17 +1,12 @@
 """The PyBullet mechanics against the independent planar SciPy model of one arm."""
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from biobot_cosim.mechanics import Mechanics
-from biobot_cosim.planar_reference import simulate
-from biobot_cosim.robot_model import RobotParameters
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
-from bench_mechanics import wave_torques  # noqa: E402
+from biobot_cosim.mechanics.world import Mechanics
+from biobot_cosim.mechanics.planar_reference import simulate
+from biobot_cosim.mechanics.prescribed import wave_torques
+from biobot_cosim.mechanics.robot import RobotParameters
 
 
 def _pybullet_distance(duration_s: float, settle_s: float, push_N: float = 0.0, dt_s: float = 2e-4,

@@ -2,17 +2,18 @@
 
 import pytest
 
-from biobot_cosim import scenario
+from biobot_cosim.cosim import scenario
+from biobot_cosim.cosim.coupling import load_checked
 from biobot_cosim.errors import ScenarioError
-from biobot_cosim.main_paths import PAPER_SCENARIOS
+from biobot_cosim.paths import PAPER_SCENARIOS
 
 
 def test_paper_scenarios_are_valid(land_fmus):
     for path in PAPER_SCENARIOS.values():
         sc = scenario.load(path)
-        assert sc.section("simulation")["duration_s"] == 60.0
+        assert sc.simulation.duration_s == 60.0
     vg = scenario.load(PAPER_SCENARIOS["VG"])
-    assert vg.section("environment")["dO2_dx_per_m"] == -50.0
+    assert vg.environment.dO2_dx_per_m == -50.0
     assert scenario.load(PAPER_SCENARIOS["AS"]).cell_parameters("L")["T_ref"] == 4.7
 
 
@@ -33,7 +34,7 @@ def test_missing_fmu_is_reported(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text('[cell]\nfmu = "nowhere/missing.fmu"\n')
     with pytest.raises(ScenarioError, match="FMU not found"):
-        scenario.load(f)
+        load_checked(f)
 
 
 def test_extends_cycle_is_caught(tmp_path):
@@ -52,7 +53,7 @@ def test_toml_syntax_error_names_the_file(tmp_path):
 
 def test_set_overrides_and_types(land_fmus):
     sc = scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=3", "cell.parameters.gamma_exp=2"])
-    assert sc.section("simulation")["duration_s"] == 3
+    assert sc.simulation.duration_s == 3
     assert sc.cell_parameters("R")["gamma_exp"] == 2
     with pytest.raises(ScenarioError, match="expected a number"):
         scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=abc"])

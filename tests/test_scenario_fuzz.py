@@ -6,10 +6,11 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from biobot_cosim import scenario
+from biobot_cosim.cosim import scenario
+from biobot_cosim.cosim.schema import SECTIONS
 from biobot_cosim.errors import ScenarioError
 
-KEYS = [(sec, key) for sec, keys in scenario.SCHEMA.items() for key in keys]
+KEYS = [(sec, key) for sec, model in SECTIONS.items() for key in model.model_fields]
 VALUES = st.one_of(st.none(), st.booleans(), st.integers(-10**12, 10**12),
                    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8),
                    st.lists(st.floats(allow_nan=False), max_size=5))
@@ -41,7 +42,7 @@ def test_wrong_types_and_values_end_in_a_scenario_error(tmp_path, entries):
     f = tmp_path / "fuzz.toml"
     f.write_text(body + '\n[cell]\nfmu = "no/such.fmu"\n' if "cell" not in lines else body)
     try:
-        scenario.load(f, check_fmu=False)
+        scenario.load(f)
     except ScenarioError as exc:
         assert all(str(f) in p for p in exc.problems), exc.problems
 
@@ -52,7 +53,7 @@ def test_arbitrary_text_is_caught(tmp_path, text):
     f = tmp_path / "junk.toml"
     f.write_text(text)
     try:
-        scenario.load(f, check_fmu=False)
+        scenario.load(f)
     except ScenarioError as exc:
         assert str(f) in str(exc)
 
@@ -63,11 +64,11 @@ def test_step_combinations(tmp_path, dt_comm, dt_phys, duration):
     f = tmp_path / "steps.toml"
     f.write_text(f"[simulation]\ndt_comm_s = {dt_comm!r}\ndt_physics_s = {dt_phys!r}\nduration_s = {duration!r}\n")
     try:
-        sc = scenario.load(f, check_fmu=False)
+        sc = scenario.load(f)
     except ScenarioError:
         return
-    sim = sc.section("simulation")
+    sim = sc.simulation
     # whatever is accepted divides evenly and is positive
-    assert sim["dt_comm_s"] >= sim["dt_physics_s"] > 0 and sim["duration_s"] > 0
-    n = sim["dt_comm_s"] / sim["dt_physics_s"]
+    assert sim.dt_comm_s >= sim.dt_physics_s > 0 and sim.duration_s > 0
+    n = sim.dt_comm_s / sim.dt_physics_s
     assert abs(n - round(n)) <= 1e-9 * n

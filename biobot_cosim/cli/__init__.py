@@ -1,0 +1,46 @@
+"""Command line: ``biobot-cosim <command>``. Parses arguments, prints and sets the exit status;
+the work is in the layers below. Each command group has its module here, and each module imports
+what it needs only when its command runs, so that ``--help`` answers at once.
+
+Exit status: 0 done; 1 a run or check that did not succeed (a run stopped early, an FMU that
+misses the interface, tools that disagree); 2 bad input (a scenario, FMU or folder that cannot
+be used), with ``error: ...`` on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from ..errors import BiobotError
+from . import fmu, interop, run
+
+COMMAND_GROUPS = (fmu, run, interop)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="biobot-cosim", description="FMI co-simulation of cardiomyocyte-driven "
+                                     "biohybrid microrobots: cell-model FMUs + PyBullet mechanics.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for group in COMMAND_GROUPS:
+        group.add_commands(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except BiobotError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # the output went to `head` or similar, which stopped reading
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - Python flushes stdout at exit
+        return 0
+
+
+def console_main() -> None:
+    """The ``biobot-cosim`` command."""
+    sys.exit(main())

@@ -1,0 +1,5 @@
+"""``python -m biobot_cosim.cli``: the ``biobot-cosim`` command."""
+
+from . import console_main
+
+console_main()

@@ -1,0 +1,64 @@
+"""``biobot-cosim fmu build|info|check``: the project's FMUs and any FMU's fit to the cell-model
+interface."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def _cmd_build(args) -> int:
+    from ..fmi import build
+
+    results = build.build(build_dir=Path(args.build_dir) if args.build_dir else build.BUILD_DIR)
+    for (model, version), path in sorted(results.items()):
+        print(f"{model} (FMI {version}.0): {path}")
+    return 0
+
+
+def _cmd_info(args) -> int:
+    from ..cells.interface import describe_fmu
+    from ..fmi.description import instantiation_token, load_model_description
+
+    md = load_model_description(args.path)
+    interfaces = [name for name, part in (("co-simulation", md.coSimulation), ("model exchange", md.modelExchange))
+                  if part is not None]
+    print(f"{args.path}: {md.modelName}, FMI {md.fmiVersion} ({', '.join(interfaces)}), "
+          f"GUID {instantiation_token(md)}, {md.numberOfContinuousStates} states, "
+          f"{md.numberOfEventIndicators or 0} event indicators")
+    rows = describe_fmu(args.path)
+    width = max(len(r["name"]) for r in rows)
+    for r in rows:
+        print(f"  {r['name']:<{width}}  {r['causality']:<11} {r['variability']:<10} {r['type']:<8} "
+              f"[{r['unit']}]  start={r['start']}  {r['description']}")
+    return 0
+
+
+def _cmd_check(args) -> int:
+    from ..cells.interface import check_fmu
+
+    status = 0
+    for path in args.paths:
+        problems = check_fmu(path, strict=args.strict)
+        if problems:
+            status = 1
+            print(f"{path}: {len(problems)} problem(s)")
+            for p in problems:
+                print(f"  - {p}")
+        else:
+            print(f"{path}: conforms to the cell-model interface{' (strict)' if args.strict else ''}")
+    return status
+
+
+def add_commands(sub) -> None:
+    fmu = sub.add_parser("fmu", help="build, inspect and check cell-model FMUs")
+    fsub = fmu.add_subparsers(dest="fmu_command", required=True)
+    p = fsub.add_parser("build", help="build the project's FMUs from their sources and print their paths")
+    p.add_argument("--build-dir", help="where to put them (default: build/fmus in a checkout, else the user's cache)")
+    p.set_defaults(func=_cmd_build)
+    p = fsub.add_parser("info", help="list an FMU's variables with causality, units and defaults")
+    p.add_argument("path")
+    p.set_defaults(func=_cmd_info)
+    p = fsub.add_parser("check", help="check FMUs against the cell-model interface (exit 1 on problems)")
+    p.add_argument("paths", nargs="+")
+    p.add_argument("--strict", action="store_true", help="require the full LandCardiomyocyte contract")
+    p.set_defaults(func=_cmd_check)

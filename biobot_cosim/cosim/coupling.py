@@ -1,0 +1,212 @@
+"""The coupling of cells and joints: which FMU drives each joint, how the exchanged values
+convert, and the film stretch a joint angle means.
+
+Owns the check of a scenario's cell models against their FMUs (interface, parameter names,
+presets: every problem listed), the eight FMU instances of a run (``CellBank``: instantiated,
+parameterised, exchanged in one native batch call where it can, closed together), the
+conversions between interface and FMU units, and ``FilmStretch`` (joint angle and rate ->
+lambda and dlambda/dt).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..cells.interface import CellBinding, bind
+from ..cells.presets import PRESETS
+from ..errors import FmuError, ScenarioError
+from ..fmi.batch import BatchExchange
+from ..fmi.description import load_model_description
+from ..fmi.instance import FmuInstance
+from ..mechanics.robot import JOINT_NAMES, SIDES
+from .scenario import Scenario, load
+
+
+ARM_KEYS = {"L": "left", "R": "right"}
+
+
+def _fmu_or_problem(scenario: Scenario, side: str, joint: str) -> tuple[Path | None, str, str | None]:
+    ref, key = scenario.fmu_reference(side, joint)
+    try:
+        path = scenario.fmu_path_for(side, joint)
+    except FmuError as exc:
+        return None, key, str(exc)
+    if not path.exists():
+        hint = ("run `biobot-cosim fmu build` (or `make fmus`) to build the project's FMUs"
+                if ref.startswith("builtin:") else "check the path (relative paths are taken from the scenario file "
+                                                   "that sets them)")
+        return None, key, f"FMU not found: {path}; {hint}"
+    return path, key, None
+
+
+def check_cell_models(scenario: Scenario) -> list[str]:
+    """Every problem of the scenario's cell models: FMUs that are missing or miss the interface,
+    parameters an FMU lacks, presets that set what an FMU lacks. Empty: the cells can run."""
+    where, cell = str(scenario.path), scenario.cell
+    problems: list[str] = []
+    checked: dict[Path, list[str]] = {}
+    for side in SIDES:
+        for joint in JOINT_NAMES:
+            jid = f"{side}_{joint}"
+            fmu, key, missing = _fmu_or_problem(scenario, side, joint)
+            if missing:
+                problems.append(f"{where}: {key}: {missing}")
+                continue
+            if fmu not in checked:
+                checked[fmu] = bind(fmu, cell.mapping, cell.torque_from_tension)[1]
+                problems += [f"{where}: {key} ({fmu}): {p}" for p in checked[fmu]]
+            if checked[fmu]:
+                continue
+            names = {v.name for v in load_model_description(fmu).modelVariables}
+            own = getattr(cell.joints, jid)
+            sources = [("parameters", cell.parameters, f"arm {side}"),
+                       (f"{ARM_KEYS[side]}_parameters", getattr(cell, f"{ARM_KEYS[side]}_parameters"), f"arm {side}"),
+                       (f"joints.{jid}.parameters", own.parameters if own else {}, f"joint {jid}")]
+            for source, given, whose in sources:
+                problems += [f"{where}: cell.{source}.{name}: the FMU {fmu.name} has no variable {name!r} ({whose})"
+                             for name in given if name not in names]
+            preset = scenario.preset_for(side, joint)
+            problems += [f"{where}: cell.preset: {preset!r} sets {name!r}, which {fmu.name} does not have "
+                         f"(use preset = \"none\")" for name in PRESETS[preset] if name not in names]
+    return list(dict.fromkeys(problems))  # a shared parameter missing in one FMU: said once
+
+
+def load_checked(path: str | Path, overrides: list[str] | None = None) -> Scenario:
+    """A scenario that can run: ``scenario.load`` and ``check_cell_models``; ``ScenarioError`` lists
+    every problem of either."""
+    sc = load(path, overrides)
+    problems = check_cell_models(sc)
+    if problems:
+        raise ScenarioError(problems)
+    return sc
+
+
+@dataclass
+class CellJoint:
+    """One joint's FMU instance and how its values convert to and from the interface's."""
+
+    name: str  # L_J1 .. R_J4
+    fmu: FmuInstance
+    in_factors: np.ndarray  # lambda, dlambda_dt[, gain]: interface -> FMU units
+    gain_in_fmu: bool  # else the orchestrator applies the gain to the torque
+    torque_scale: float  # FMU torque (or tension) output -> joint torque [N.m]
+    alpha_scale: float  # FMU alpha -> [1]; NaN: the FMU reports no alpha
+    moment_arm_m: float
+
+
+def _open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding) -> CellJoint:
+    """One joint's FMU instance, parameterised and initialised, with its conversions."""
+    cell = scenario.cell
+    jname = JOINT_NAMES[index]
+    names = ["lambda", "dlambda_dt"] + (["gain"] if binding.name("gain") else [])
+    inst = FmuInstance(scenario.fmu_path_for(side, jname), f"{side}_{jname}", inputs=[binding.name(r) for r in names],
+                       interface=cell.fmi_interface, me_max_step_s=cell.me_max_step_s)
+    try:
+        torque_role = "T_active" if binding.torque_from_tension else "tau"
+        outputs = [binding.name(torque_role)] + ([binding.name("alpha")] if binding.name("alpha") else [])
+        inst.configure_exchange(inst.input_names, outputs)
+        values = dict(scenario.cell_parameters(side, jname))
+        values[binding.name("phase_offset")] = (cell.joint_x_m[index] / cell.wave_speed_m_s
+                                                * binding.factor("phase_offset"))
+        sign = float(cell.tau_sign[index])
+        if binding.name("tau_sign"):
+            values[binding.name("tau_sign")] = sign * binding.factor("tau_sign")
+        inst.initialize(0.0, values)
+        # the film's moment arm: the FMU's own, else the scenario's (the paper's d = half the thickness)
+        arm = inst.get(["moment_arm"])["moment_arm"] if "moment_arm" in inst.variables else cell.moment_arm_m
+        if binding.torque_from_tension:  # tau = tau_sign * T_active [kPa -> Pa] * A_film * d * gain
+            scale = sign * 1e3 * cell.A_film_m2 * arm / binding.factor("T_active")
+        else:
+            scale = 1.0 / binding.factor("tau")
+        alpha_scale = 1.0 / binding.factor("alpha") if binding.name("alpha") else np.nan
+        return CellJoint(f"{side}_{jname}", inst, np.array([binding.factor(r) for r in names]),
+                         bool(binding.name("gain")), scale, alpha_scale, arm)
+    except BaseException:
+        inst.close()
+        raise
+
+
+class CellBank:
+    """The eight cell-model instances of a run, exchanged together.
+
+    Raises:
+        FmuError: an FMU misses the interface, or fails to instantiate or initialise (every
+            instance opened so far is closed again).
+    """
+
+    def __init__(self, scenario: Scenario):
+        self.joints: list[CellJoint] = []
+        try:
+            bindings: dict[Path, CellBinding] = {}
+            for side in SIDES:
+                for i, jname in enumerate(JOINT_NAMES):
+                    fmu = scenario.fmu_path_for(side, jname)
+                    if fmu not in bindings:
+                        binding, problems = bind(fmu, scenario.cell.mapping, scenario.cell.torque_from_tension)
+                        if problems:
+                            raise FmuError(f"{fmu} does not meet the interface", problems)
+                        bindings[fmu] = binding
+                    self.joints.append(_open_joint(scenario, side, i, bindings[fmu]))
+        except BaseException:
+            self.close()
+            raise
+        n = len(self.joints)
+        self.in_factors = np.zeros((n, 3))
+        for i, j in enumerate(self.joints):
+            self.in_factors[i, :len(j.in_factors)] = j.in_factors
+        self.gain_in_fmu = np.array([j.gain_in_fmu for j in self.joints])
+        self.torque_scale = np.array([j.torque_scale for j in self.joints])
+        self.alpha_scale = np.array([j.alpha_scale for j in self.joints])
+        self.moment_arm_m = np.array([j.moment_arm_m for j in self.joints])
+        self.batch = BatchExchange.for_instances([j.fmu for j in self.joints])
+
+    @property
+    def instances(self) -> list[FmuInstance]:
+        return [j.fmu for j in self.joints]
+
+    def exchange(self, t_s: float, dt_s: float, stretch: np.ndarray, rate: np.ndarray, gains: np.ndarray,
+                 tau_Nm: np.ndarray, alpha: np.ndarray) -> None:
+        """Hand lambda, dlambda/dt (and gain) to every FMU, step them all from t_s by dt_s, and write
+        their torques [N.m] and activations into ``tau_Nm`` and ``alpha``."""
+        if self.batch is not None:
+            ins = self.batch.inputs
+            ins[:, 0] = stretch * self.in_factors[:, 0]
+            ins[:, 1] = rate * self.in_factors[:, 1]
+            if ins.shape[1] > 2:
+                ins[:, 2] = gains * self.in_factors[:, 2]
+            out = self.batch.exchange(t_s, dt_s)
+            tau_Nm[:] = out[:, 0] * self.torque_scale * np.where(self.gain_in_fmu, 1.0, gains)
+            alpha[:] = (out[:, 1] if out.shape[1] > 1 else np.nan) * self.alpha_scale
+            return
+        for i, j in enumerate(self.joints):
+            f = j.in_factors
+            inputs = (stretch[i] * f[0], rate[i] * f[1], gains[i] * f[2]) if j.gain_in_fmu else \
+                (stretch[i] * f[0], rate[i] * f[1])
+            out = j.fmu.exchange(t_s, dt_s, inputs)
+            tau_Nm[i] = out[0] * j.torque_scale * (1.0 if j.gain_in_fmu else gains[i])
+            alpha[i] = out[1] * j.alpha_scale if len(out) > 1 else np.nan
+
+    def close(self) -> None:
+        for j in self.joints:
+            j.fmu.close()
+        self.joints = []
+
+
+class FilmStretch:
+    """The film's stretch from the joint angle: lambda = 1 - tau_sign * theta * d / L_seg.
+
+    A film sits at the moment arm d from the joint's neutral axis, so an angle theta strains it by
+    theta d / L_seg; its sign makes every film shorten under its own torque.
+    """
+
+    def __init__(self, tau_sign, moment_arm_m: np.ndarray, segment_length_m: float):
+        self.sign = np.asarray(tau_sign, dtype=float)
+        self.per_rad = np.asarray(moment_arm_m, dtype=float) / segment_length_m
+
+    def __call__(self, angles_rad: np.ndarray, rates_rad_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lambda, dlambda/dt [1/s]) per joint."""
+        f = self.sign * self.per_rad
+        return 1 - f * angles_rad, -f * rates_rad_s

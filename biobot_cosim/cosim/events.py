@@ -1,0 +1,24 @@
+"""Time-triggered changes of the environment and the controller (``[[events]]`` in a scenario):
+at t_s, ``set`` = value. The queue hands each due event to a callback once, in time order."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+from .schema import Event
+
+
+class EventQueue:
+    """The scenario's events, in time order."""
+
+    def __init__(self, events: Sequence[Event]):
+        self._pending = sorted(events, key=lambda e: e.t_s)
+        self.applied = 0
+
+    def apply_due(self, t_s: float, apply: Callable[[str, str, object], None]) -> None:
+        """Call ``apply(section, key, value)`` for every event due at or before t_s."""
+        while self._pending and self._pending[0].t_s <= t_s + 1e-12:
+            ev = self._pending.pop(0)
+            section, key = ev.set.split(".")
+            apply(section, key, ev.value)
+            self.applied += 1

@@ -1,0 +1,240 @@
+"""The co-simulation master: eight cell-FMU instances and the mechanics, stepped together.
+
+Owns the loop: at each communication point t_k = k * dt_comm_s it applies the due events, hands
+every FMU its joint's film stretch and its arm's steering gain, steps the FMUs, and advances the
+mechanics in whole physics substeps with the torques the master algorithm picks (``master``).
+Recording (``recorder``), the result folder (``results.store``) and failure handling live here
+too. It does not import pybullet or ctypes.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import BiobotError, ScenarioError, SimulationError
+from ..mechanics.robot import SIDES
+from ..mechanics.world import Mechanics
+from ..results import store
+from ..results.metrics import MetricsContext, compute_metrics
+from .controller import Steering
+from .coupling import CellBank, FilmStretch, check_cell_models
+from .events import EventQueue
+from .master import MASTERS
+from .recorder import Recorder
+from .scenario import Scenario
+
+
+@dataclass
+class RunResult:
+    out_dir: Path | None
+    columns: list[str]
+    data: np.ndarray
+    complete: bool
+    message: str
+    timings_s: dict = field(default_factory=dict)
+
+
+class Stop(Exception):
+    """Raised at a communication point after a stop request (a signal)."""
+
+
+class CoSimulation:
+    """One run of a scenario.
+
+    Args:
+        scenario: a validated scenario.
+        out_dir: where results go (None: keep in memory only).
+        progress: a callable(k, n) for progress reporting, or None.
+
+    Raises:
+        ScenarioError: the scenario's cell models do not fit their FMUs (every problem listed).
+        FmuError: an FMU fails to instantiate or initialise.
+    """
+
+    def __init__(self, scenario: Scenario, out_dir: Path | None = None, progress=None):
+        problems = check_cell_models(scenario)
+        if problems:
+            raise ScenarioError(problems)
+        self.scenario = scenario
+        self.out_dir = out_dir
+        self.progress = progress
+        sim = scenario.simulation
+        self.dt_comm = sim.dt_comm_s
+        self.n_comm = sim.n_comm
+        self.n_sub = sim.n_sub
+        self.master = MASTERS[sim.master]
+        self.linear_torque = sim.torque_hold == "linear"
+        self.decimation = scenario.output.decimation
+        self.events = EventQueue(scenario.events)
+        self.steering = Steering(scenario.controller, scenario.environment)
+        self.stop_requested = False
+        self.mech = None
+        self.cells = None
+        try:
+            self.mech = Mechanics(scenario.robot, scenario.friction, dt_s=sim.dt_physics_s,
+                                  kinematics_every=sim.kinematics_every)
+            self.cells = CellBank(scenario)
+        except BaseException:
+            self.close()
+            raise
+        # one sign per joint, J1..J4 of each arm
+        self.stretch_of = FilmStretch(tuple(scenario.cell.tau_sign) * len(SIDES), self.cells.moment_arm_m,
+                                      scenario.robot.segment_length_m)
+        legs = self.mech.layout.legs
+        self.anterior_legs = [next(k for k, leg in enumerate(legs) if leg.side == s and leg.corner and leg.anterior)
+                              for s in SIDES]
+        self.recorder = Recorder(self.mech.layout)
+        # the values at the current communication point (what the recorder reads)
+        self.t_s = 0.0
+        self.arm_gains = np.ones(2)
+        self.tau_Nm = np.zeros(8)
+        self.stretch = np.ones(8)
+        self.alpha = np.zeros(8)
+        self._rate = np.zeros(8)
+        self._tau_prev = np.zeros(8)  # the torques at the previous communication point (Jacobi, linear)
+        self._timings = {"fmu_s": 0.0, "mechanics_s": 0.0}
+
+    def close(self) -> None:
+        if self.cells is not None:
+            self.cells.close()
+            self.cells = None
+        if self.mech is not None:
+            self.mech.close()
+            self.mech = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    @property
+    def instances(self):
+        """The FMU instances (for their GUIDs and logs)."""
+        return self.cells.instances if self.cells is not None else []
+
+    def metrics_context(self) -> MetricsContext:
+        sc = self.scenario
+        params, cell = sc.cell_parameters("L"), sc.cell
+        return MetricsContext(t_start_s=sc.output.metrics_t_start_s, period_s=float(params.get("T_period", 1.5)),
+                              A_film_m2=float(params.get("A_film", cell.A_film_m2)),
+                              moment_arm_m=float(params.get("moment_arm", cell.moment_arm_m)),
+                              weight_N=sc.robot.weight_N)
+
+    # -- one communication step -------------------------------------------------------------
+    def _anterior_leg_positions_m(self) -> np.ndarray:
+        return self.mech.leg_positions_m[self.anterior_legs]
+
+    def sample(self, k: int) -> None:
+        """The state at t_k: events due, the film stretch and the arm gains."""
+        self.t_s = k * self.dt_comm
+        self.events.apply_due(self.t_s, self.steering.set)
+        self.stretch, self._rate = self.stretch_of(self.mech.joint_angles_rad, self.mech.joint_rates_rad_s)
+        self.arm_gains[:] = self.steering.gains(self.t_s, self._anterior_leg_positions_m,
+                                                self.mech.kinematics_version)
+
+    def step(self) -> None:
+        """From t_k (after ``sample``) to t_k+1: the cells, then the mechanics."""
+        t = self.t_s
+        gains = np.repeat(self.arm_gains, 4)
+        tau_k = self.tau_Nm.copy()
+        c0 = time.perf_counter()
+        self.cells.exchange(t, self.dt_comm, self.stretch, self._rate, gains, self.tau_Nm, self.alpha)
+        c1 = time.perf_counter()
+        if not np.all(np.isfinite(self.tau_Nm)):
+            bad = int(np.flatnonzero(~np.isfinite(self.tau_Nm))[0])
+            raise SimulationError("non-finite torque from the cell model", t_s=t + self.dt_comm,
+                                  participant=self.cells.joints[bad].name,
+                                  last_values={"tau_Nm": self.tau_Nm[bad], "lambda": self.stretch[bad]})
+        start, end = self.master.mechanics_torques(tau_k, self.tau_Nm, self._tau_prev, self.linear_torque)
+        self.mech.set_joint_torques(start)
+        self.mech.advance(self.n_sub, end if self.linear_torque else None)
+        self._tau_prev = tau_k
+        self._timings["fmu_s"] += c1 - c0
+        self._timings["mechanics_s"] += time.perf_counter() - c1
+
+    # -- the run ----------------------------------------------------------------------------------
+    def run(self, overwrite: bool = False) -> RunResult:
+        """Run to the end (or to a failure or a stop request) and write the results."""
+        cols = self.recorder.columns
+        writer = None
+        if self.out_dir is not None:
+            store.prepare_output_dir(self.out_dir, overwrite)
+            keep = store.select_signals(cols, self.scenario.output.signals)
+            writer = store.TimeSeriesWriter(self.out_dir / "timeseries.csv", cols, keep=keep)
+        rows: list[np.ndarray] = []
+        record = writer.append if writer else rows.append
+        wall0 = time.perf_counter()
+        complete, message = False, ""
+        old_handlers = self._install_signal_handlers()
+        k = 0
+        try:
+            for k in range(self.n_comm + 1):
+                self.sample(k)
+                if k % self.decimation == 0 or k == self.n_comm:  # the end state always
+                    record(self.recorder.row(self))
+                if k == self.n_comm:
+                    break
+                if self.stop_requested:
+                    raise Stop()
+                self.step()
+                if self.progress and k % 500 == 0:
+                    self.progress(k, self.n_comm)
+            complete, message = True, "complete"
+        except Stop:
+            message = f"stopped by signal at t = {k * self.dt_comm:.6g} s"
+        except BiobotError as exc:
+            message = f"failed: {exc}"
+            if not isinstance(exc, SimulationError):
+                message = f"failed at t = {k * self.dt_comm:.6g} s: {exc}"
+        finally:
+            self._restore_signal_handlers(old_handlers)
+            if writer:
+                writer.close()
+        return self.finish(writer.array() if writer else np.array(rows), complete, message,
+                           time.perf_counter() - wall0)
+
+    def finish(self, data: np.ndarray, complete: bool, message: str, wall_s: float) -> RunResult:
+        """The run's result; its metrics and metadata written where there is an output folder."""
+        t = self._timings
+        timings = {"wall_s": wall_s, **t, "orchestration_s": wall_s - t["fmu_s"] - t["mechanics_s"]}
+        result = RunResult(self.out_dir, self.recorder.columns, data, complete, message, timings)
+        if self.out_dir is not None:
+            self._write_metadata(result)
+        return result
+
+    def _write_metadata(self, result: RunResult) -> None:
+        sc = self.scenario
+        context = self.metrics_context()
+        try:
+            metrics = compute_metrics(result.columns, result.data, context)
+        except (ValueError, IndexError) as exc:  # too little data for some metric
+            metrics = {"error": f"metrics not computed: {exc}"}
+        store.write_json_atomic(self.out_dir / "metrics.json", metrics)
+        store.write_json_atomic(self.out_dir / "metadata.json", {
+            "scenario": sc.name, "scenario_file": str(sc.path), "scenario_hash": sc.hash, "scenario_text": sc.text,
+            "fmu": {j.name: str(j.fmu.path) for j in self.cells.joints} if self.cells else {},
+            "fmu_guids": sorted({i.guid for i in self.instances}),
+            "packages": store.package_versions(), "timings_s": result.timings_s,
+            "metrics_context": context.as_dict(),
+            "complete": result.complete, "message": result.message,
+            "t_end_s": float(result.data[-1, 0]) if len(result.data) else 0.0})
+
+    def _install_signal_handlers(self):
+        def handler(signum, frame):
+            self.stop_requested = True
+
+        try:
+            return {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        except ValueError:  # not in the main thread
+            return {}
+
+    @staticmethod
+    def _restore_signal_handlers(old) -> None:
+        for s, h in old.items():
+            signal.signal(s, h)

@@ -1,0 +1,356 @@
+"""Scenario files: TOML, one per run, optionally extending a base file.
+
+Owns reading (UTF-8, with ``extends`` chains resolved against the file that names them),
+merging, ``--set key=value`` overrides, relative FMU paths (against the file that sets them;
+an override's against the working folder), and validation against the schema that lists every
+problem (unknown key, wrong type, out-of-range value, broken cross-key rule) with the file and
+key path, before anything runs. It returns a validated ``Scenario``; it reads no FMU and runs
+nothing (``coupling.check_cell_models`` checks the FMUs).
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import tomllib
+import typing
+from dataclasses import dataclass
+from fnmatch import fnmatchcase
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from ..cells.presets import PRESETS
+from ..errors import ScenarioError
+from ..fmi.build import builtin_fmu, is_builtin
+from ..mechanics.robot import build_layout
+from . import recorder
+from .schema import Event, ScenarioSettings, check_name
+
+# keys whose values are FMU paths: a relative one is taken relative to the file that sets it
+FMU_KEYS = ("fmu", "left_fmu", "right_fmu")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario: its settings, name, source files, text and hash."""
+
+    name: str
+    path: Path
+    settings: ScenarioSettings
+    sources: tuple[Path, ...]
+    text: str
+
+    @property
+    def hash(self) -> str:
+        return hashlib.sha256(self.text.encode()).hexdigest()[:16]
+
+    # the sections, as attributes: scenario.simulation.dt_comm_s
+    @property
+    def simulation(self):
+        return self.settings.simulation
+
+    @property
+    def robot(self):
+        return self.settings.robot
+
+    @property
+    def friction(self):
+        return self.settings.friction
+
+    @property
+    def cell(self):
+        return self.settings.cell
+
+    @property
+    def environment(self):
+        return self.settings.environment
+
+    @property
+    def controller(self):
+        return self.settings.controller
+
+    @property
+    def output(self):
+        return self.settings.output
+
+    @property
+    def events(self) -> list[Event]:
+        return sorted(self.settings.events, key=lambda e: e.t_s)
+
+    def _joint(self, side: str, joint: str | None):
+        return getattr(self.cell.joints, f"{side}_{joint}") if joint else None
+
+    def fmu_reference(self, side: str, joint: str | None = None) -> tuple[str, str]:
+        """(the FMU reference, the key that set it) of arm ``side`` ("L"/"R") or one of its joints."""
+        own = self._joint(side, joint)
+        if own is not None and own.fmu:
+            return own.fmu, f"cell.joints.{side}_{joint}.fmu"
+        arm_key = "left_fmu" if side == "L" else "right_fmu"
+        if getattr(self.cell, arm_key):
+            return getattr(self.cell, arm_key), f"cell.{arm_key}"
+        return self.cell.fmu, "cell.fmu"
+
+    def fmu_path_for(self, side: str, joint: str | None = None) -> Path:
+        """The FMU file of arm ``side`` or of one of its joints ("J1".."J4"): cell.joints.<side>_<joint>.fmu,
+        else cell.left_fmu / cell.right_fmu, else cell.fmu; ``builtin:`` names are the project's built FMUs."""
+        ref, _ = self.fmu_reference(side, joint)
+        return builtin_fmu(ref) if is_builtin(ref) else Path(ref)
+
+    def preset_for(self, side: str, joint: str | None = None) -> str:
+        own = self._joint(side, joint)
+        return ((own.preset if own is not None else None) or (self.cell.left_preset if side == "L"
+                                                               else self.cell.right_preset) or self.cell.preset)
+
+    def cell_parameters(self, side: str, joint: str | None = None) -> dict[str, float]:
+        """Preset, then cell.parameters, the arm's and the joint's parameters, later ones winning."""
+        cell = self.cell
+        params = dict(PRESETS[self.preset_for(side, joint)])
+        params.update(cell.parameters)
+        params.update(cell.left_parameters if side == "L" else cell.right_parameters)
+        own = self._joint(side, joint)
+        params.update(own.parameters if own is not None else {})
+        return params
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _resolve_fmu_paths(data: dict, folder: Path) -> None:
+    """Make the relative FMU paths set in ``data`` absolute, against ``folder``."""
+    cell = data.get("cell")
+    if not isinstance(cell, dict):
+        return
+    tables = [cell] + [j for j in (cell.get("joints") or {}).values() if isinstance(j, dict)] \
+        if isinstance(cell.get("joints"), dict) else [cell]
+    for table in tables:
+        for key in FMU_KEYS:
+            value = table.get(key)
+            if isinstance(value, str) and value and not is_builtin(value) and not Path(value).is_absolute():
+                table[key] = str((folder / value).resolve())
+
+
+def _read(path: Path, chain: tuple[Path, ...]) -> tuple[dict, list[Path], str]:
+    path = path.resolve()
+    if path in chain:
+        cycle = " -> ".join(str(p) for p in (*chain, path))
+        raise ScenarioError(f"{path}: extends: cycle ({cycle})")
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the scenario file: {exc.strerror}") from exc
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not a UTF-8 text file (byte {exc.start}: {raw[exc.start:exc.start + 1]!r})") \
+            from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: TOML syntax error: {exc}") from exc
+    if not data and not chain:
+        raise ScenarioError(f"{path}: the scenario file is empty (a run needs at least a name or an extends)")
+    _resolve_fmu_paths(data, path.parent)
+    sources = [path]
+    if "extends" in data:
+        ext = data.pop("extends")
+        if not isinstance(ext, str):
+            raise ScenarioError(f"{path}: extends: must be a file name (string), got {type(ext).__name__}")
+        base, base_sources, base_text = _read(path.parent / ext, (*chain, path))
+        data = _merge(base, data)
+        sources = base_sources + sources
+        text = base_text + "\n# ---- " + path.name + "\n" + text
+    return data, sources, text
+
+
+def _parse_value(text: str):
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text  # a bare word: a string
+
+
+def apply_overrides(data: dict, overrides: list[str], origin: str = "--set") -> dict:
+    """Apply ``section.key=value`` strings (values in TOML syntax; relative FMU paths against the
+    working folder)."""
+    data = copy.deepcopy(data)
+    problems = []
+    for item in overrides:
+        if "=" not in item:
+            problems.append(f"{origin} {item!r}: expected section.key=value")
+            continue
+        key, value = item.split("=", 1)
+        parts = key.strip().split(".")
+        node = data
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                problems.append(f"{origin} {item!r}: {p} is not a section")
+                break
+        else:
+            node[parts[-1]] = _parse_value(value.strip())
+    if problems:
+        raise ScenarioError(problems)
+    _resolve_fmu_paths(data, Path.cwd())  # absolute paths from the files are left as they are
+    return data
+
+
+# -- validation -----------------------------------------------------------------------------------
+def _loc_text(loc) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (("." if out else "") + str(part))
+    return out
+
+
+def _model_at(loc):
+    """The schema model that holds the key at ``loc`` (None where the path leaves the models)."""
+    model = ScenarioSettings
+    for part in loc:
+        field = model.model_fields.get(part) if isinstance(part, str) else None
+        if field is None:
+            return None
+        ann = field.annotation
+        args = [a for a in typing.get_args(ann) if isinstance(a, type)] or [ann]
+        model = next((a for a in args if isinstance(a, type) and hasattr(a, "model_fields")), None)
+        if model is None:
+            return None
+    return model
+
+
+_KINDS = {"float_type": "a number", "int_type": "a whole number", "bool_type": "true or false",
+          "string_type": "a string", "dict_type": "a table", "list_type": "an array", "tuple_type": "an array",
+          "int_from_float": "a whole number", "float_parsing": "a number", "model_type": "a table",
+          "model_attributes_type": "a table"}
+_BOUNDS = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}
+
+
+def _message(err: dict, where: str, prefix: tuple = ()) -> list[str]:
+    loc = prefix + tuple(err["loc"])
+    key, kind, value = _loc_text(loc), err["type"], err.get("input")
+    if kind == "extra_forbidden":
+        if loc[:2] == ("cell", "joints") and len(loc) == 3:
+            from ..mechanics.robot import JOINT_IDS
+
+            return [f"{where}: {key}: unknown joint (known: {', '.join(JOINT_IDS)})"]
+        parent = _model_at(loc[:-1])
+        known = ", ".join(sorted(parent.model_fields)) if parent is not None else ""
+        what = "unknown section" if len(loc) == 1 else "unknown key"
+        return [f"{where}: {key}: {what}" + (f" (known: {known})" if known else "")]
+    if kind in ("model_type", "model_attributes_type") and len(loc) == 1:
+        return [f"{where}: {key}: must be a table"]
+    if kind in _KINDS:
+        return [f"{where}: {key}: expected {_KINDS[kind]}, got {value!r}"]
+    if kind == "literal_error":
+        return [f"{where}: {key}: {value!r} is not one of {err['ctx']['expected']}"]
+    if kind in _BOUNDS:
+        limit = next(iter(err["ctx"].values()))
+        return [f"{where}: {key}: value {value!r} is out of range (must be {_BOUNDS[kind]} {limit:g})"]
+    if kind == "finite_number":
+        return [f"{where}: {key}: {value!r} is not finite"]
+    if kind in ("too_short", "too_long"):
+        return [f"{where}: {key}: needs {_expected_length(loc)} values, got {err['ctx'].get('actual_length')}"]
+    if kind == "missing":
+        return [f"{where}: {key}: required"]
+    if kind == "value_error":  # a rule of the schema: "key: why[; key: why]"
+        text = str(err["ctx"]["error"]) if "ctx" in err else err["msg"]
+        return [f"{where}: {key + '.' if key else ''}{part}" for part in text.split("; ")]
+    return [f"{where}: {key}: {err['msg']} (got {value!r})"]
+
+
+def _expected_length(loc) -> str:
+    return {"joint_x_m": "4 (J1..J4)", "tau_sign": "4 (J1..J4)", "corner_leg_x_m": "2 (rear, front)"}.get(
+        loc[-1] if loc else "", "more")
+
+
+def _prune(data, loc) -> bool:
+    """Drop the value at ``loc`` (so that a second pass reports the problems it hid); whether it was there.
+    An array element takes its whole array with it."""
+    if any(isinstance(p, int) for p in loc):
+        loc = loc[:next(i for i, p in enumerate(loc) if isinstance(p, int))]
+    node = data
+    for part in loc[:-1]:
+        if not isinstance(node, dict) or not isinstance(node.get(part), dict):
+            return False
+        node = node[part]
+    if isinstance(node, dict) and loc and loc[-1] in node:
+        del node[loc[-1]]
+        return True
+    return False
+
+
+def validate(data: dict, where: str) -> tuple[ScenarioSettings | None, list[str]]:
+    """Check ``data`` against the schema; (settings, []) or (None, every problem found)."""
+    data = copy.deepcopy(data)
+    problems: list[str] = []
+    events = data.get("events", [])
+    if not isinstance(events, list):
+        problems.append(f"{where}: events: must be an array of tables ([[events]])")
+        events = []
+    good_events = []
+    for i, ev in enumerate(events):  # each on its own, so that every message keeps its index
+        try:
+            good_events.append(Event.model_validate(ev).model_dump())
+        except ValidationError as exc:
+            for err in exc.errors():
+                problems += _message(err, where, ("events", i))
+    data["events"] = good_events
+    settings = None
+    for _ in range(20):  # validate; drop what failed; again, until only rules between keys are left
+        try:
+            settings = ScenarioSettings.model_validate(data)
+            break
+        except ValidationError as exc:
+            pruned = False
+            for err in exc.errors():
+                problems += _message(err, where)
+                pruned |= _prune(data, tuple(err["loc"]))
+            if not pruned:
+                break
+    if settings is not None:
+        problems += _signal_problems(settings, where)
+    problems = list(dict.fromkeys(problems))
+    return (settings if not problems else None), problems
+
+
+def _signal_problems(settings: ScenarioSettings, where: str) -> list[str]:
+    names = recorder.signal_names(build_layout(settings.robot))
+    out = []
+    for k, pattern in enumerate(settings.output.signals):
+        if not any(fnmatchcase(c, pattern) for c in names):
+            out.append(f"{where}: output.signals[{k}]: {pattern!r} matches no signal (e.g. rod_x_m, L_J1_tau_Nm, "
+                       f"L_corner_front_Fn_N; patterns like 'L_J*_tau_Nm')")
+    return out
+
+
+def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
+    """Read, merge, override and validate a scenario; ``ScenarioError`` lists every problem."""
+    path = Path(path)
+    data, sources, text = _read(path, ())
+    if overrides:
+        data = apply_overrides(data, overrides)
+        text += "\n# ---- --set\n" + "\n".join(overrides)
+    where = str(path)
+    unknown = [k for k in data if k not in ScenarioSettings.model_fields]
+    problems = [f"{where}: {k}: unknown section (known: {', '.join(sorted(ScenarioSettings.model_fields))})"
+                for k in unknown]
+    for k in unknown:
+        del data[k]
+    settings, more = validate(data, where)
+    problems += more
+    name = data.get("name", path.stem)
+    why = check_name(name) if isinstance(name, str) or "name" not in data else None
+    if why:
+        origin = "name" if "name" in data else f"name (from the file name {path.name!r}; set name = \"...\")"
+        problems.append(f"{where}: {origin}: {why}")
+    if problems:
+        raise ScenarioError(list(dict.fromkeys(problems)))
+    return Scenario(name, path.resolve(), settings, tuple(sources), text)
+

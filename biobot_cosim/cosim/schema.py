@@ -1,0 +1,311 @@
+"""The scenario schema: every section and key a scenario file may hold, with its type, unit
+(in the key's name), range, default and meaning, and the rules that join keys.
+
+The one place where the defaults of a run live. The robot and friction sections are the
+mechanics layer's own parameter models; the other sections are defined here. Validation,
+defaults, the key reference (``docs/scenario-reference.md``, written by ``reference_markdown``)
+and the checks of events all come from these models. Pure data: no files, no FMUs.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, create_model, model_validator
+
+from ..cells.presets import PRESETS
+from ..mechanics.force_laws import FrictionParameters
+from ..mechanics.robot import JOINT_IDS, RobotParameters
+
+CONFIG = ConfigDict(strict=True, allow_inf_nan=False, extra="forbid")
+PRESET_NAMES = tuple(PRESETS)
+MAX_COMMUNICATION_STEPS = 1e8  # more than a day of wall time at any step: surely a typo
+MAX_SUBSTEPS = 1e6
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,99}$")
+
+
+def _as_tuple(value):
+    return tuple(value) if isinstance(value, list) else value
+
+
+FourFloats = Annotated[tuple[float, float, float, float], BeforeValidator(_as_tuple)]
+ParameterValue = float | int | bool
+
+
+class Simulation(BaseModel):
+    """Time: how long, the communication and physics steps, and the coupling."""
+
+    model_config = CONFIG
+
+    duration_s: float = Field(60.0, gt=0, description="simulated time")
+    dt_comm_s: float = Field(2e-4, gt=0, le=1.0,
+                             description="communication step: FMUs and mechanics exchange values every dt_comm_s")
+    dt_physics_s: float = Field(2e-4, gt=0, le=1.0,
+                                description="physics step of the mechanics (dt_comm_s must be a whole multiple)")
+    master: Literal["jacobi", "gauss-seidel"] = Field(
+        "gauss-seidel", description="coupling: jacobi (both sides use the values at t_k) or gauss-seidel (the FMUs "
+                                    "step first; the mechanics uses their torques at t_k+1)")
+    torque_hold: Literal["constant", "linear"] = Field(
+        "constant", description="the FMU torque over the physics substeps: held, or interpolated (extrapolated "
+                                "with jacobi)")
+    kinematics_every: int = Field(20, ge=1, le=100000,
+                                  description="the mass matrix and leg Jacobians are refreshed every this many "
+                                              "physics steps")
+
+    @model_validator(mode="after")
+    def _steps_divide(self):
+        problems = []
+        ratio = self.dt_comm_s / self.dt_physics_s
+        n = self.duration_s / self.dt_comm_s
+        if ratio > MAX_SUBSTEPS:
+            problems.append(f"dt_physics_s: {self.dt_physics_s} is more than {MAX_SUBSTEPS:g} times smaller than "
+                            f"dt_comm_s = {self.dt_comm_s}")
+        elif self.dt_comm_s < self.dt_physics_s or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            problems.append(f"dt_comm_s: {self.dt_comm_s} is not a whole multiple of dt_physics_s = "
+                            f"{self.dt_physics_s}")
+        if n > MAX_COMMUNICATION_STEPS:
+            problems.append(f"duration_s: {self.duration_s} s is more than {MAX_COMMUNICATION_STEPS:g} communication "
+                            f"steps of {self.dt_comm_s} s")
+        elif abs(n - round(n)) > 1e-9 * max(n, 1):
+            problems.append(f"duration_s: {self.duration_s} is not a whole number of communication steps of "
+                            f"{self.dt_comm_s} s")
+        if problems:
+            raise ValueError("; ".join(problems))
+        return self
+
+    @property
+    def n_comm(self) -> int:
+        return int(round(self.duration_s / self.dt_comm_s))
+
+    @property
+    def n_sub(self) -> int:
+        return int(round(self.dt_comm_s / self.dt_physics_s))
+
+
+class JointCell(BaseModel):
+    """One joint's own cell model, over its arm's and the robot's."""
+
+    model_config = CONFIG
+
+    fmu: str | None = Field(None, description="this joint's FMU (a path, or builtin:<Model>)")
+    preset: Literal[PRESET_NAMES] | None = Field(None, description="this joint's phenotype preset")  # type: ignore[valid-type]
+    parameters: dict[str, ParameterValue] = Field(default_factory=dict,
+                                                  description="FMU parameters of this joint, over the arm's")
+
+
+JointCells = create_model("JointCells", __config__=CONFIG,
+                          **{j: (JointCell | None, Field(None, description=f"joint {j}")) for j in JOINT_IDS})
+
+
+class Cell(BaseModel):
+    """The cell model: which FMU drives each joint, its parameters, and how its values convert."""
+
+    model_config = CONFIG
+
+    fmu: str = Field("builtin:LandCardiomyocyte",
+                     description="the FMU of every joint: a .fmu path (relative to the scenario file that sets it) "
+                                 "or builtin:<Model> / builtin:fmi3/<Model> for the project's own FMUs")
+    preset: Literal[PRESET_NAMES] = Field("ventricular", description="phenotype preset (sets T_ref, tau_ttp, "  # type: ignore[valid-type]
+                                                                     "tau_decay; none for other cell models)")
+    left_fmu: str = Field("", description="the left arm's FMU (empty: cell.fmu)")
+    right_fmu: str = Field("", description="the right arm's FMU (empty: cell.fmu)")
+    left_preset: Literal[("",) + PRESET_NAMES] = Field("", description="the left arm's preset (empty: cell.preset)")  # type: ignore[valid-type]
+    right_preset: Literal[("",) + PRESET_NAMES] = Field("", description="the right arm's preset (empty: cell.preset)")  # type: ignore[valid-type]
+    wave_speed_m_s: float = Field(4e-3, gt=0, le=10.0,
+                                  description="speed of the activation wave: joint i starts joint_x_m[i] / "
+                                              "wave_speed_m_s after J1")
+    joint_x_m: FourFloats = Field((0.0, 1e-3, 2e-3, 3e-3), description="positions of J1..J4 along the wave")
+    tau_sign: FourFloats = Field((1.0, 1.0, -1.0, -1.0), description="torque sign of J1..J4 (+1 or -1)")
+    parameters: dict[str, ParameterValue] = Field(default_factory=dict, description="FMU parameters of every joint")
+    left_parameters: dict[str, ParameterValue] = Field(default_factory=dict,
+                                                       description="FMU parameters of the left arm, over cell.parameters")
+    right_parameters: dict[str, ParameterValue] = Field(default_factory=dict,
+                                                        description="FMU parameters of the right arm")
+    joints: JointCells = Field(default_factory=JointCells,  # type: ignore[valid-type]
+                               description="per joint: [cell.joints.L_J3] fmu / preset / parameters")
+    mapping: dict[str, str] = Field(default_factory=dict,
+                                    description="role -> FMU variable, for FMUs that name things differently")
+    torque_from_tension: bool = Field(False, description="the FMU gives T_active (a stress) and no torque: the "
+                                                         "orchestrator forms the torque")
+    fmi_interface: Literal["auto", "co-simulation", "model-exchange"] = Field(
+        "auto", description="the FMI interface: co-simulation where the FMU has it (auto), else model exchange")
+    me_max_step_s: float = Field(1e-4, gt=0, le=1.0,
+                                 description="model exchange: the longest RK4 step the orchestrator takes")
+    A_film_m2: float = Field(1e-7, gt=0, le=1.0, description="film cross-section, for torque_from_tension")
+    moment_arm_m: float = Field(5e-4, gt=0, le=1.0,
+                                description="film moment arm d (used where the FMU has no moment_arm of its own)")
+
+    @model_validator(mode="after")
+    def _signs(self):
+        if any(s not in (1.0, -1.0) for s in self.tau_sign):
+            raise ValueError(f"tau_sign: {list(self.tau_sign)} must be +1 or -1 for each joint")
+        return self
+
+
+class Environment(BaseModel):
+    """The oxygen field O2 = O2_ref + dO2_dx_per_m * x_lat + dO2_dy_per_m * y_fwd (x_lat to the right
+    of the initial heading, y_fwd along it)."""
+
+    model_config = CONFIG
+
+    O2_ref: float = Field(1.0, ge=0, le=1e6, description="O2 at the start point [1, normalised]")
+    dO2_dx_per_m: float = Field(0.0, ge=-1e6, le=1e6, description="lateral gradient (to the right)")
+    dO2_dy_per_m: float = Field(0.0, ge=-1e6, le=1e6, description="gradient along the initial heading")
+
+
+class Controller(BaseModel):
+    """The O2 steering law (paper Eqs 14-15) on the two anterior legs' samples."""
+
+    model_config = CONFIG
+
+    enabled: bool = Field(True, description="steer (else both gains stay 1)")
+    k_p: float = Field(3.0, ge=0, le=1e6, description="proportional gain on delta = O2_R - O2_L")
+    deadband: float = Field(0.005, ge=0, le=1e6, description="|delta| below this counts as 0")
+    gain_min: float = Field(0.3, ge=0, le=10.0, description="lowest arm gain")
+    gain_max: float = Field(1.0, gt=0, le=10.0, description="highest arm gain")
+    t_enable_s: float = Field(1.0, ge=0, description="steering starts at this time")
+
+    @model_validator(mode="after")
+    def _gain_order(self):
+        if self.gain_min > self.gain_max:
+            raise ValueError(f"gain_min: {self.gain_min} is greater than gain_max = {self.gain_max} "
+                             "(steering would do nothing)")
+        return self
+
+
+class Output(BaseModel):
+    """What a run writes."""
+
+    model_config = CONFIG
+
+    signals: list[str] = Field(default_factory=lambda: ["*"],
+                               description="glob patterns of the signals written to timeseries.csv (t_s always); "
+                                           "the metrics use all")
+    decimation: int = Field(10, ge=1, le=10**9, description="write every this many communication steps")
+    metrics_t_start_s: float = Field(5.0, ge=0, description="steady-state metrics over t >= this")
+
+
+EVENT_SECTIONS = {"environment": Environment, "controller": Controller}
+
+
+class Event(BaseModel):
+    """At t_s, set an environment or controller key to value (``[[events]]``)."""
+
+    model_config = CONFIG
+
+    t_s: float = Field(ge=0, description="when")
+    set: str = Field(description="the key, as environment.<key> or controller.<key>")
+    value: Any = Field(description="the new value, of the key's type")
+
+    @model_validator(mode="after")
+    def _names_a_key(self):
+        section, _, key = self.set.partition(".")
+        model = EVENT_SECTIONS.get(section)
+        if model is None or key not in model.model_fields:
+            known = ", ".join(f"{s}.{k}" for s, m in EVENT_SECTIONS.items() for k in m.model_fields)
+            raise ValueError(f"set: {self.set!r} is not an environment.* or controller.* key (known: {known})")
+        try:  # the value must be one the key itself would accept
+            model.model_validate({key: self.value})
+        except Exception as exc:
+            first = exc.errors()[0] if hasattr(exc, "errors") else {"msg": str(exc)}
+            raise ValueError(f"value: {self.value!r} is not a valid {self.set}: {first['msg']}") from None
+        return self
+
+
+class ScenarioSettings(BaseModel):
+    """A whole scenario file, after ``extends`` and ``--set``."""
+
+    model_config = CONFIG
+
+    name: str | None = Field(None, description="the run's name and its result folder (default: the file's stem)")
+    description: str = Field("", description="free text")
+    simulation: Simulation = Field(default_factory=Simulation)
+    robot: RobotParameters = Field(default_factory=RobotParameters)
+    friction: FrictionParameters = Field(default_factory=FrictionParameters)
+    cell: Cell = Field(default_factory=Cell)
+    environment: Environment = Field(default_factory=Environment)
+    controller: Controller = Field(default_factory=Controller)
+    output: Output = Field(default_factory=Output)
+    events: list[Event] = Field(default_factory=list, description="time-triggered changes (see [[events]])")
+
+
+SECTIONS = {name: f.annotation for name, f in ScenarioSettings.model_fields.items()
+            if isinstance(f.annotation, type) and issubclass(f.annotation, BaseModel)}
+
+
+def check_name(name: Any) -> str | None:
+    """Why ``name`` cannot be a run's name (a folder name), or None."""
+    if not isinstance(name, str):
+        return f"expected a string, got {name!r}"
+    if not NAME_PATTERN.match(name) or name in (".", ".."):
+        return (f"{name!r} is not a usable folder name: 1-100 letters, digits and . _ + -, starting with a letter "
+                "or digit")
+    return None
+
+
+def _constraints(field) -> str:
+    parts = []
+    for m in field.metadata:
+        for attr, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+            v = getattr(m, attr, None)
+            if v is not None:
+                parts.append(f"{sym} {v:g}" if isinstance(v, float | int) else f"{sym} {v}")
+    return ", ".join(parts)
+
+
+def _type_name(annotation) -> str:
+    """A reader's name for a field's type (no '|': the reference is a Markdown table)."""
+    import typing
+
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin is typing.Annotated:
+        return _type_name(args[0])
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in args)
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+        names = [_type_name(a) for a in args if a is not type(None)]
+        return " or ".join(names) + (" (or unset)" if type(None) in args else "")
+    if origin is tuple:
+        return "list of numbers" if args[-1:] == (Ellipsis,) else f"{len(args)} numbers"
+    if origin is list:
+        return f"list of {_type_name(args[0])}s"
+    if origin is dict:
+        return "table"
+    return {float: "number", int: "integer", bool: "boolean", str: "string"}.get(annotation,
+                                                                                 getattr(annotation, "__name__", "?"))
+
+
+def _default_text(field) -> str:
+    if field.default_factory is not None:
+        value = field.default_factory()
+        return "" if isinstance(value, BaseModel) else repr(value)
+    if field.is_required():
+        return "required"
+    value = field.default
+    return repr(list(value)) if isinstance(value, tuple) else repr(value)
+
+
+def reference_markdown() -> str:
+    """The key reference: every section and key with type, range, default and meaning."""
+    lines = ["# Scenario key reference", "",
+             "Generated from the schema (`biobot_cosim/cosim/schema.py`) by "
+             "`biobot-cosim scenario-reference -o docs/scenario-reference.md`; a test fails when this file is stale.",
+             "Units are in the key names (`_s`, `_m`, `_N_m`, ...); unitless keys are ratios or counts.", ""]
+    top = [(n, f) for n, f in ScenarioSettings.model_fields.items() if n not in SECTIONS]
+    lines += ["## Top level", "", "| key | type | range | default | meaning |", "|---|---|---|---|---|"]
+    for name, f in top:
+        lines.append(f"| `{name}` | {_type_name(f.annotation)} | | {_default_text(f)} | {f.description or ''} |")
+    lines += ["", "Each `[[events]]` entry: `t_s` (>= 0), `set` (`environment.<key>` or `controller.<key>`) and "
+              "`value` (of that key's type).", ""]
+    for section, model in SECTIONS.items():
+        lines += [f"## [{section}]", "", (model.__doc__ or "").strip().replace("\n    ", " "), "",
+                  "| key | type | range | default | meaning |", "|---|---|---|---|---|"]
+        for name, f in model.model_fields.items():
+            if section == "cell" and name == "joints":
+                lines.append(f"| `joints.<L_J1..R_J4>` | table: fmu, preset, parameters | | | {f.description} |")
+                continue
+            lines.append(f"| `{name}` | {_type_name(f.annotation)} | {_constraints(f)} | {_default_text(f)} | "
+                         f"{f.description or ''} |")
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,185 @@
+"""The force elements of the robot that the mechanics integrates implicitly: the legs' penalty
+normal contact, the regularised anisotropic Armstrong-Helouvry friction of the paper (forward
+and lateral), and the joints' springs, dampers and anterior stop.
+
+Each law is written once, as a scalar function compiled with numba that returns the force and
+its derivatives (the implicit step and the planar reference call these directly); the public
+functions below apply them element-wise to arrays, in any consistent units. ``pack_force_laws``
+is the one place where the parameters become the scaled-unit vector the compiled code reads.
+No PyBullet here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from pydantic import BaseModel, Field
+
+from .robot import PARAMETER_CONFIG, RobotParameters
+from .units import DAMPING_N_S_M, LENGTH_M, STIFFNESS_N_M, TORQUE_NM
+
+
+class FrictionParameters(BaseModel):
+    """Coefficients of the friction law (paper Table 2). Speeds in m/s, sigma in N.s/m."""
+
+    model_config = PARAMETER_CONFIG
+
+    mu_s_fwd: float = Field(0.15, ge=0, le=100, description="static friction coefficient, forward")
+    mu_k_fwd: float = Field(0.10, ge=0, le=100, description="kinetic friction coefficient, forward")
+    mu_s_bwd: float = Field(1.20, ge=0, le=100, description="static friction coefficient, backward")
+    mu_k_bwd: float = Field(1.00, ge=0, le=100, description="kinetic friction coefficient, backward")
+    mu_lat: float = Field(0.8, ge=0, le=100, description="sideways friction coefficient")
+    v_s_m_s: float = Field(1e-4, gt=0, le=1.0, description="Stribeck speed")
+    v_reg_m_s: float = Field(2e-4, gt=0, le=1.0, description="regularising speed of the forward law (tanh)")
+    sigma_visc_N_s_m: float = Field(0.01, ge=0, le=1e3, description="viscous friction coefficient")
+
+
+# layout of the packed parameter vector (scaled units)
+K_C, B_C, W_C = 0, 1, 2  # normal contact: stiffness, damping, transition width
+FWD = 3  # 7 values: mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma
+LAT = 10  # 3 values: mu_lat, v_reg, sigma
+K_J, C_J, K_STOP, STOP_ANGLE = 13, 14, 15, 16  # joint stiffness, damping, stop stiffness and angle
+EXPLICIT_FRICTION = 17  # 1: friction as an explicit force (the fine-step reference)
+N_PARAMS = 18
+
+
+def pack_force_laws(robot: RobotParameters, friction: FrictionParameters, explicit_friction: bool = False) -> np.ndarray:
+    """The force-law parameters in mm-mg-s units, in the layout above."""
+    p = np.zeros(N_PARAMS)
+    p[K_C] = robot.contact_stiffness_N_m / STIFFNESS_N_M
+    p[B_C] = robot.contact_damping_N_s_m / DAMPING_N_S_M
+    p[W_C] = robot.contact_transition_width_m / LENGTH_M
+    f = friction
+    sigma = f.sigma_visc_N_s_m / DAMPING_N_S_M
+    p[FWD:FWD + 7] = (f.mu_s_fwd, f.mu_k_fwd, f.mu_s_bwd, f.mu_k_bwd, f.v_s_m_s / LENGTH_M, f.v_reg_m_s / LENGTH_M,
+                      sigma)
+    p[LAT:LAT + 3] = (f.mu_lat, f.v_reg_m_s / LENGTH_M, sigma)
+    k_j = robot.k_joint_N_m_rad / TORQUE_NM
+    p[K_J], p[C_J] = k_j, robot.joint_damping_N_m_s_rad / TORQUE_NM
+    p[K_STOP], p[STOP_ANGLE] = robot.stop_stiffness_factor * k_j, robot.stop_angle_rad
+    p[EXPLICIT_FRICTION] = 1.0 if explicit_friction else 0.0
+    return p
+
+
+@njit(cache=True)
+def forward_law(v, f_n, mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma):
+    """(F, dF/dv, dF/dF_n) along the arm's forward axis, opposing v.
+
+    F = -tanh(v/v_reg) [mu_k F_n + (mu_s - mu_k) F_n exp(-(v/v_s)^2) + sigma |v|],
+    mu = 0.5 (1 + s) mu_fwd + 0.5 (1 - s) mu_bwd with s = tanh(v/v_reg).
+    """
+    s = math.tanh(v / v_reg)
+    ds = (1.0 - s * s) / v_reg
+    b_s = 0.5 * (mu_s_fwd - mu_s_bwd)
+    b_k = 0.5 * (mu_k_fwd - mu_k_bwd)
+    mu_s = 0.5 * (mu_s_fwd + mu_s_bwd) + b_s * s
+    mu_k = 0.5 * (mu_k_fwd + mu_k_bwd) + b_k * s
+    e = math.exp(-((v / v_s) ** 2))
+    sign = 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
+    g = mu_k * f_n + (mu_s - mu_k) * f_n * e + sigma * abs(v)
+    dg = b_k * ds * f_n + (b_s - b_k) * ds * f_n * e + (mu_s - mu_k) * f_n * (-2.0 * v / v_s**2) * e + sigma * sign
+    return -s * g, -(ds * g + s * dg), -s * (mu_k + (mu_s - mu_k) * e)
+
+
+@njit(cache=True)
+def lateral_law(v, f_n, mu_lat, v_reg, sigma):
+    """(F, dF/dv, dF/dF_n) sideways, regularised like the forward law with one coefficient."""
+    s = math.tanh(v / v_reg)
+    sign = 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
+    g = mu_lat * f_n + sigma * abs(v)
+    return -s * g, -((1.0 - s * s) / v_reg * g + s * sigma * sign), -s * mu_lat
+
+
+@njit(cache=True)
+def normal_law(d, d_dot, k_c, b, w, dt):
+    """(F_n, dF_n/d(d_dot)) of F_n = s(d, w) max(0, k_c d + b d_dot), with d = d0 + dt d_dot.
+
+    s is a smoothstep from 0 at d = 0 to 1 at d = w (paper: Simscape's s(d, w); w = 0: a step).
+    Without it the damping term makes F_n jump by b d_dot at touch-down, which stalls the implicit
+    solve.
+    """
+    g = k_c * d + b * d_dot
+    if d <= 0.0 or g <= 0.0:
+        return 0.0, 0.0
+    if w > 0.0:
+        x = min(d / w, 1.0)
+        s = x * x * (3.0 - 2.0 * x)
+        ds = 6.0 * x * (1.0 - x) / w
+    else:
+        s, ds = 1.0, 0.0
+    return s * g, ds * dt * g + s * (k_c * dt + b)
+
+
+@njit(cache=True)
+def joint_law(theta, omega, anterior, h, p):
+    """(tau, dtau/domega) of a joint's spring, damper and (anterior joints) ventral stop at the
+    angle theta = theta_base + h omega reached at the end of an implicit step of length h."""
+    tau = -p[K_J] * theta - p[C_J] * omega
+    dtau = -p[K_J] * h - p[C_J]
+    if anterior and theta < -p[STOP_ANGLE]:
+        tau += p[K_STOP] * (-p[STOP_ANGLE] - theta)
+        dtau -= p[K_STOP] * h
+    return tau, dtau
+
+
+# -- array versions (for users, tests and the explicit-friction reference) ---------------------
+@njit(cache=True)
+def _forward_array(v, f_n, p):
+    out = np.empty((3, v.size))
+    for i in range(v.size):
+        out[0, i], out[1, i], out[2, i] = forward_law(v[i], f_n[i], p[0], p[1], p[2], p[3], p[4], p[5], p[6])
+    return out
+
+
+@njit(cache=True)
+def _lateral_array(v, f_n, p):
+    out = np.empty((3, v.size))
+    for i in range(v.size):
+        out[0, i], out[1, i], out[2, i] = lateral_law(v[i], f_n[i], p[0], p[1], p[2])
+    return out
+
+
+@njit(cache=True)
+def _normal_array(d, d_dot, p):
+    out = np.empty((2, d.size))
+    for i in range(d.size):
+        out[0, i], out[1, i] = normal_law(d[i], d_dot[i], p[0], p[1], p[2], p[3])
+    return out
+
+
+def _apply(kernel, x, y, params):
+    x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    out = kernel(np.ascontiguousarray(x).ravel(), np.ascontiguousarray(y).ravel(), np.array(params, dtype=float))
+    return tuple(row.reshape(x.shape) for row in out)
+
+
+def forward_friction_with_slope(v, f_n, mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma):
+    """``forward_law`` element-wise: (F, dF/dv, dF/dF_n)."""
+    return _apply(_forward_array, v, f_n, (mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma))
+
+
+def forward_friction(v, f_n, mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma):
+    """Friction force along the arm's forward axis (see ``forward_law``)."""
+    return forward_friction_with_slope(v, f_n, mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma)[0]
+
+
+def lateral_friction_with_slope(v, f_n, mu_lat, v_reg, sigma):
+    """``lateral_law`` element-wise: (F, dF/dv, dF/dF_n)."""
+    return _apply(_lateral_array, v, f_n, (mu_lat, v_reg, sigma))
+
+
+def lateral_friction(v, f_n, mu_lat, v_reg, sigma):
+    """Sideways friction (see ``lateral_law``)."""
+    return lateral_friction_with_slope(v, f_n, mu_lat, v_reg, sigma)[0]
+
+
+def normal_force_with_slope(d, d_dot, k_c, b, w, dt):
+    """``normal_law`` element-wise: (F_n, dF_n/d(d_dot)) with d = d0 + dt d_dot."""
+    return _apply(_normal_array, d, d_dot, (k_c, b, w, dt))
+
+
+def normal_force(d, d_dot, k_c, b, w=0.0):
+    """Penalty contact F_n = s(d, w) max(0, k_c d + b d_dot) (see ``normal_law``)."""
+    return normal_force_with_slope(d, d_dot, k_c, b, w, 0.0)[0]

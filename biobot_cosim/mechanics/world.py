@@ -1,0 +1,349 @@
+"""The H-robot's mechanics: PyBullet multibody dynamics with implicit contact, friction and
+joint elasticity.
+
+Owns one PyBullet client (DIRECT unless a GUI is asked for), the robot built from
+``RobotParameters``, and the time stepping. PyBullet supplies the rigid-body dynamics: the mass
+matrix M(q), the bias forces (Coriolis + gravity, by its inverse dynamics), the contact-point
+Jacobians and the forward kinematics. The stiff force elements (leg normal contact, the
+Armstrong-Helouvry friction, joint springs/dampers and the mechanical stop) are integrated
+implicitly: each step solves
+
+    M (u - qd*) = dt g(u),   qd* = qd + dt M^-1 (tau_act + f_ext - bias),   q' = q + dt u
+
+for the new generalised velocity u by Newton's method, g being the generalised force of those
+elements evaluated at the end of the step. This is the full (not per-leg) implicit scheme: the
+coupling of the legs through the body enters via J M^-1 J^T. See docs/mechanics.md.
+
+Inputs and outputs are SI (N.m, s, m, N); inside everything is in mm-mg-s (``units``).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
+from ..errors import SimulationError
+from . import implicit_step
+from .force_laws import FrictionParameters, pack_force_laws
+from .robot import VIRTUAL_JOINTS, RobotParameters, build_layout
+from .units import FORCE_N, LENGTH_M, TORQUE_NM
+
+N_BASE = len(VIRTUAL_JOINTS)
+FRICTION_SCHEMES = ("implicit", "explicit")
+
+
+@dataclass
+class MechanicsState:
+    """A snapshot in SI units."""
+
+    t_s: float
+    joint_angles_rad: np.ndarray
+    joint_rates_rad_s: np.ndarray
+    rod_position_m: np.ndarray
+    heading_rad: float
+    leg_positions_m: np.ndarray
+    leg_velocities_m_s: np.ndarray
+    leg_normal_forces_N: np.ndarray
+    work_J: float
+    positive_work_J: float
+
+
+class Mechanics:
+    """The robot in its own PyBullet world.
+
+    Args:
+        robot: robot parameters (default: the paper's robot).
+        friction: friction coefficients (default: the paper's).
+        dt_s: physics step [s].
+        kinematics_every: M, the leg Jacobians and the bias forces are refreshed every this many steps.
+        gui: open PyBullet's GUI instead of DIRECT.
+        newton_tol_m_s: Newton stops when the leg velocities change less than this.
+        max_newton: Newton iterations before a step counts as stalled.
+        max_halvings: a stalled step is split in halves, at most this many times.
+        friction_scheme: "implicit", or "explicit" (friction as a force from the start of the step:
+            the fine-step reference of docs/mechanics.md, stable only below about 1e-5 s).
+    """
+
+    def __init__(self, robot: RobotParameters | None = None, friction: FrictionParameters | None = None, *,
+                 dt_s: float, kinematics_every: int, gui: bool = False, newton_tol_m_s: float = 1e-9,
+                 max_newton: int = 30, max_halvings: int = 4, friction_scheme: str = "implicit"):
+        self.robot = robot or RobotParameters()
+        self.friction = friction or FrictionParameters()
+        self.dt_s = float(dt_s)
+        self.newton_tol = newton_tol_m_s / LENGTH_M
+        self.max_newton = max_newton
+        self.kinematics_every = int(kinematics_every)
+        self.max_halvings = int(max_halvings)
+        if friction_scheme not in FRICTION_SCHEMES:
+            raise ValueError(f"friction_scheme must be one of {', '.join(FRICTION_SCHEMES)}, not {friction_scheme!r}")
+        self.halvings = 0  # how often a step had to be split (reported in the run metadata)
+        self.layout = build_layout(self.robot)
+        self._params = pack_force_laws(self.robot, self.friction, explicit_friction=friction_scheme == "explicit")
+        self._client = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        self._urdf_path = None
+        try:
+            self._build_world()
+        except Exception:
+            self.close()
+            raise
+        self.reset()
+
+    # -- set-up ---------------------------------------------------------------------------
+    def _build_world(self) -> None:
+        c = self._client
+        c.resetSimulation()
+        c.setGravity(0, 0, -self.robot.gravity_m_s2 / LENGTH_M)  # scaled units; acts through the bias forces
+        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as fh:
+            fh.write(self.layout.urdf)
+            self._urdf_path = fh.name
+        self.body = c.loadURDF(self._urdf_path, useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        self.joint_index = {c.getJointInfo(self.body, j)[1].decode(): j for j in range(c.getNumJoints(self.body))}
+        self.link_index = {c.getJointInfo(self.body, j)[12].decode(): j for j in range(c.getNumJoints(self.body))}
+        self.n_dof = len(self.joint_index)
+        order = list(VIRTUAL_JOINTS) + self.layout.joint_names
+        if sorted(self.joint_index.values()) != sorted(self.joint_index[n] for n in order):
+            raise RuntimeError("unexpected joint set in the generated URDF")
+        # generalised coordinates in PyBullet's joint order; our views index into them by name
+        self._dof = np.array([self.joint_index[n] for n in order])
+        self._actuated = np.array([self.joint_index[n] for n in self.layout.joint_names])
+        self._base_xyz = np.array([self.joint_index[n] for n in VIRTUAL_JOINTS[:3]])
+        # the angles checked for a physical range: body pitch and roll, and the actuated joints
+        self._angle_names = ["base_pitch", "base_roll", *self.layout.joint_names]
+        self._angles = np.array([self.joint_index[n] for n in self._angle_names])
+        for j in range(-1, self.n_dof):
+            c.changeDynamics(self.body, j, linearDamping=0, angularDamping=0, jointDamping=0)
+        c.setJointMotorControlArray(self.body, list(range(self.n_dof)), pybullet.VELOCITY_CONTROL,
+                                    forces=[0.0] * self.n_dof)
+        legs = self.layout.legs
+        self._leg_links = sorted({self.link_index[leg.link] for leg in legs})
+        self._leg_link_row = np.array([self._leg_links.index(self.link_index[leg.link]) for leg in legs])
+        self._leg_local = np.array([leg.local_point_mm for leg in legs])
+        self._anterior = np.array([n in self.layout.anterior_joints for n in self.layout.joint_names])
+
+    def reset(self, heading_rad: float = 0.0) -> None:
+        """Put the robot at rest at the origin, heading ``heading_rad`` from +x (towards +y), legs at
+        their static penetration."""
+        n = self.n_dof
+        self.q = np.zeros(n)
+        self.qd = np.zeros(n)
+        self.q[self.joint_index["base_yaw"]] = heading_rad
+        # start at the static penetration of the corner legs (at most a leg radius: a very soft
+        # contact then sinks on its own rather than starting far below the ground)
+        sink = min(self.robot.weight_N / 4 / self.robot.contact_stiffness_N_m, self.robot.leg_radius_m) / LENGTH_M
+        self.q[self.joint_index["base_z"]] = self.layout.rest_height_mm - sink
+        self.step_count = 0
+        self.kinematics_version = 0
+        self.tau_act = np.zeros(len(self._actuated))
+        self.f_ext = np.zeros(3)
+        self._bias_cache = None
+        self._forget_history()
+        self._sync()
+        self._kinematics()
+        self.leg_fn = np.zeros(len(self.layout.legs))
+        self._work = np.zeros(2)  # [net, positive] actuator work in J
+
+    def _sync(self) -> None:
+        cid = self._client._client
+        reset = pybullet.resetJointState
+        for j in range(self.n_dof):
+            reset(self.body, j, self.q[j], 0.0, physicsClientId=cid)
+
+    # -- kinematics -----------------------------------------------------------------------
+    def _kinematics(self) -> None:
+        """M, the leg Jacobians (rows: forward, lateral, up per leg) and leg positions at q."""
+        cid = self._client._client
+        q = list(self.q)
+        zeros = [0.0] * self.n_dof
+        self.M = np.array(pybullet.calculateMassMatrix(self.body, q, physicsClientId=cid))
+        self.M_inv = np.linalg.inv(self.M)  # reused by every step until the next refresh
+        states = pybullet.getLinkStates(self.body, self._leg_links, computeForwardKinematics=1, physicsClientId=cid)
+        jac_lin, jac_ang, frame_pos, frame_rot = [], [], [], []
+        for link, st in zip(self._leg_links, states, strict=True):
+            jl, ja = pybullet.calculateJacobian(self.body, link, [0.0, 0.0, 0.0], q, zeros, zeros,
+                                                physicsClientId=cid)
+            jac_lin.append(np.array(jl))
+            jac_ang.append(np.array(ja))
+            frame_pos.append(st[4])
+            frame_rot.append(np.array(pybullet.getMatrixFromQuaternion(st[5])).reshape(3, 3))
+        jl = np.array(jac_lin)[self._leg_link_row]  # (legs, 3, n)
+        ja = np.array(jac_ang)[self._leg_link_row]
+        rot = np.array(frame_rot)[self._leg_link_row]
+        pts = np.array(frame_pos)[self._leg_link_row] + np.einsum("lij,lj->li", rot, self._leg_local)
+        # calculateJacobian's localPosition is relative to the link (joint) frame, not the COM
+        r = pts - np.array(frame_pos)[self._leg_link_row]
+        # point Jacobian: v_p = v_o + w x r  ->  J_p = J_lin - r x J_ang (column by column)
+        jp = jl - np.cross(r[:, :, None], ja, axis=1)
+        yaw = self.q[self.joint_index["base_yaw"]]
+        e_f = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        e_l = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+        self.heading = yaw
+        self.leg_pos = pts
+        self.kinematics_version += 1  # leg_pos and heading change only here
+        self.J_f = np.einsum("i,lin->ln", e_f, jp)
+        self.J_l = np.einsum("i,lin->ln", e_l, jp)
+        self.J_z = jp[:, 2, :]
+        self.J_all = np.vstack([self.J_f, self.J_l, self.J_z])  # (3 legs, n): forward, lateral, up
+        self.e_f, self.e_l = e_f, e_l
+        # penetration below the ground z = 0 (the supports' points already sit `clearance` higher)
+        self.depth = -pts[:, 2]
+
+    def _bias(self) -> np.ndarray:
+        """Coriolis/centrifugal + gravity generalised forces at (q, qd)."""
+        zeros = [0.0] * self.n_dof
+        return np.array(pybullet.calculateInverseDynamics(self.body, list(self.q), list(self.qd), zeros,
+                                                          physicsClientId=self._client._client))
+
+    # -- stepping -------------------------------------------------------------------------
+    def set_joint_torques(self, torques_Nm) -> None:
+        """Actuator torques [N.m] in the order [L_J1..L_J4, R_J1..R_J4], held until changed."""
+        self.tau_act = np.asarray(torques_Nm, dtype=float) / TORQUE_NM
+
+    def set_external_force(self, force_N) -> None:
+        """A constant world-frame force [N] on the rod midpoint (for tests and studies)."""
+        self.f_ext = np.asarray(force_N, dtype=float) / FORCE_N
+
+    def _forget_history(self) -> None:
+        """Drop the previous step (the next step is backward Euler): after a reset or uneven steps."""
+        self._prev_q = np.zeros_like(self.q)
+        self._prev_qd = np.zeros_like(self.q)
+        self._prev_depth = np.zeros(len(self.layout.legs))
+        self._has_prev = np.zeros(1, dtype=np.bool_)
+
+    def step(self) -> None:
+        """Advance one physics step with the current torques."""
+        self.advance(1)
+
+    def advance(self, n_steps: int, torques_end_Nm=None) -> None:
+        """Advance ``n_steps`` physics steps.
+
+        Args:
+            n_steps: whole physics steps.
+            torques_end_Nm: if given, the torques ramp linearly from the current ones to these over
+                the interval (each step takes the value at its midpoint) and are held afterwards;
+                otherwise the current torques are held.
+        """
+        start = self.tau_act.copy()
+        end = start if torques_end_Nm is None else np.asarray(torques_end_Nm, dtype=float) / TORQUE_NM
+        done = 0
+        while done < n_steps:
+            if self.step_count % self.kinematics_every == 0 or self._bias_cache is None:
+                self._bias_cache = self._bias()
+            chunk = min(n_steps - done, self.kinematics_every - self.step_count % self.kinematics_every)
+            tau_fixed = -self._bias_cache
+            tau_fixed[self._base_xyz] += self.f_ext  # force at the body origin, along the prismatic axes
+            k = implicit_step.run_steps(
+                chunk, self.dt_s, self.q, self.qd, self.depth, self._prev_q, self._prev_qd, self._prev_depth,
+                self._has_prev, self.M, self.M_inv, self.J_all, tau_fixed, start, end, float(done), float(n_steps),
+                self._actuated, self._anterior, self._params, self.newton_tol, self.max_newton, TORQUE_NM,
+                self._work, self.leg_fn)
+            if k < chunk:  # that step stalled: take it in halves
+                tau_act = start + (done + k + 0.5) / n_steps * (end - start)
+                self._split_step(self.dt_s, tau_fixed, tau_act, depth=1)
+                k += 1
+            self.step_count += k
+            done += k
+            if self.step_count % self.kinematics_every == 0:  # also where the state is checked
+                self._check_physical()
+                self._sync()
+                self._kinematics()
+        self.tau_act = end
+
+    def _split_step(self, dt: float, tau_fixed: np.ndarray, tau_act: np.ndarray, depth: int) -> None:
+        """A stalled step of dt taken as two of dt/2, each split again where it stalls (``max_halvings``
+        deep). Backward Euler after a split (the step history is no longer uniform)."""
+        self.halvings += 1
+        self._has_prev[0] = False
+        for _ in range(2):
+            ok, norm = implicit_step.step(
+                0.5 * dt, bool(self._has_prev[0]), self.q, self.qd, self.depth, self._prev_q, self._prev_qd,
+                self._prev_depth, self.M, self.M_inv, self.J_all, tau_fixed, tau_act, self._actuated, self._anterior,
+                self._params, self.newton_tol, self.max_newton, TORQUE_NM, self._work, self.leg_fn)
+            if ok:
+                self._has_prev[0] = True
+            elif depth >= self.max_halvings:  # an unconverged step is a wrong step: say so
+                raise SimulationError(f"implicit step did not converge (dt = {0.5 * dt:.3g} s after {depth} "
+                                      "halvings)", t_s=self.t_s, participant="mechanics",
+                                      last_values={"residual": float(norm)})
+            else:
+                self._split_step(0.5 * dt, tau_fixed, tau_act, depth + 1)
+        self._has_prev[0] = False
+
+    def _check_physical(self) -> None:
+        """Stop with a SimulationError once the state leaves any physical range: a leg far into the
+        ground, a joint or the body tilted beyond 90 degrees, or a speed above 1 m/s."""
+        angles = np.abs(self.q[self._angles])
+        speed = float(np.max(np.abs(self.qd[self._base_xyz])))
+        depth = float(np.max(self.depth))
+        if (np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.qd)) and depth < 20 * self.layout.rest_height_mm
+                and np.max(angles) < 0.5 * np.pi and speed < 1.0 / LENGTH_M):
+            return
+        worst = int(np.argmax(angles))
+        raise SimulationError("mechanics diverged", t_s=self.t_s, participant="mechanics",
+                              last_values={"max_leg_depth_m": depth * LENGTH_M,
+                                           f"{self._angle_names[worst]}_rad": float(self.q[self._angles][worst]),
+                                           "max_body_speed_m_s": speed * LENGTH_M})
+
+    # -- outputs (SI) -------------------------------------------------------------------
+    @property
+    def t_s(self) -> float:
+        return self.step_count * self.dt_s
+
+    @property
+    def joint_angles_rad(self) -> np.ndarray:
+        return self.q[self._actuated].copy()
+
+    @property
+    def joint_rates_rad_s(self) -> np.ndarray:
+        return self.qd[self._actuated].copy()
+
+    @property
+    def rod_position_m(self) -> np.ndarray:
+        return self.q[self._base_xyz] * LENGTH_M
+
+    @property
+    def leg_positions_m(self) -> np.ndarray:
+        """Contact points of the legs (at the last kinematics refresh), world frame."""
+        return self.leg_pos * LENGTH_M
+
+    @property
+    def leg_normal_forces_N(self) -> np.ndarray:
+        return self.leg_fn * FORCE_N
+
+    @property
+    def leg_velocities_m_s(self) -> np.ndarray:
+        return np.stack([self.J_f @ self.qd, self.J_l @ self.qd, self.J_z @ self.qd], axis=1) * LENGTH_M
+
+    def state(self) -> MechanicsState:
+        return MechanicsState(self.t_s, self.joint_angles_rad, self.joint_rates_rad_s, self.rod_position_m,
+                              float(self.heading), self.leg_positions_m, self.leg_velocities_m_s,
+                              self.leg_normal_forces_N, self.work, self.positive_work)
+
+    @property
+    def work(self) -> float:
+        """Net actuator work [J] since the reset."""
+        return float(self._work[0])
+
+    @property
+    def positive_work(self) -> float:
+        """Positive actuator work [J] since the reset (the basis of power and cost of transport)."""
+        return float(self._work[1])
+
+    def close(self) -> None:
+        if self._client is not None:
+            try:
+                self._client.disconnect()
+            finally:
+                self._client = None
+        if self._urdf_path and os.path.exists(self._urdf_path):
+            os.unlink(self._urdf_path)
+
+    def __enter__(self) -> Mechanics:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

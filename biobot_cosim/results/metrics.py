@@ -1,0 +1,124 @@
+"""Metrics of a run (paper Section 2.6), computed from the recorded signals only.
+
+Owns each metric as a small function of arrays (so each can be tested on a synthetic signal)
+and ``compute_metrics``, which applies them to a run's time series given the few facts of the
+run they need (``MetricsContext``). Units are in the keys.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+JOINTS = tuple(f"{s}_{j}" for s in ("L", "R") for j in ("J1", "J2", "J3", "J4"))
+
+
+@dataclass(frozen=True)
+class MetricsContext:
+    """What the metrics need besides the signals: the steady-state window, the beat period, the
+    film geometry (stress = torque / (A d)) and the robot's weight (cost of transport)."""
+
+    t_start_s: float
+    period_s: float
+    A_film_m2: float
+    moment_arm_m: float
+    weight_N: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def steady(t: np.ndarray, t_start_s: float) -> np.ndarray:
+    return t >= t_start_s - 1e-12
+
+
+def mean_speed(t, x, y, t_start_s) -> float:
+    """Mean speed [m/s] over t >= t_start: straight-line displacement / time."""
+    m = steady(t, t_start_s)
+    i0, i1 = np.flatnonzero(m)[[0, -1]]
+    return float(np.hypot(x[i1] - x[i0], y[i1] - y[i0]) / (t[i1] - t[i0]))
+
+
+def strides(t, x, y, period_s, t_start_s) -> np.ndarray:
+    """Displacement [m] per actuation cycle, from the position sampled once per period."""
+    marks = np.arange(t_start_s, t[-1] + 1e-9, period_s)
+    px, py = np.interp(marks, t, x), np.interp(marks, t, y)
+    return np.hypot(np.diff(px), np.diff(py))
+
+
+def cov_percent(v) -> float:
+    v = np.asarray(v)
+    return float(100 * np.std(v) / np.mean(v)) if len(v) > 1 and np.mean(v) != 0 else float("nan")
+
+
+def phase_lags(t, signals: list[np.ndarray], period_s: float, t_start_s: float) -> list[float]:
+    """Mean delay [s] between adjacent signals reaching their peak in each cycle."""
+    m = steady(t, t_start_s)
+    tt = t[m]
+    lags = []
+    for a, b in zip(signals[:-1], signals[1:], strict=True):
+        d = []
+        for c0 in np.arange(tt[0], tt[-1] - period_s, period_s):
+            w = (tt >= c0) & (tt < c0 + period_s)
+            ta = tt[w][np.argmax(a[m][w])]
+            tb = tt[w][np.argmax(b[m][w])]
+            d.append((tb - ta) % period_s)
+        lags.append(float(np.median(d)) if d else float("nan"))
+    return lags
+
+
+def heading_rate(t, heading, t_start_s) -> float:
+    """Least-squares slope [rad/s] of the heading over t >= t_start."""
+    m = steady(t, t_start_s)
+    return float(np.polyfit(t[m], heading[m], 1)[0])
+
+
+def compute_metrics(columns: list[str], data: np.ndarray, context: MetricsContext) -> dict:
+    """All metrics of the paper's Section 2.6 from a run's recorded time series."""
+    col = {c: data[:, i] for i, c in enumerate(columns)}
+    t = col["t_s"]
+    t0 = context.t_start_s
+    period = context.period_s
+    if t[-1] < t0 + period:  # a short run: use all of it rather than nothing
+        t0 = 0.0
+    x, y = col["rod_x_m"], col["rod_y_m"]
+    v = mean_speed(t, x, y, t0)
+    st = strides(t, x, y, period, t0)
+    m = steady(t, t0)
+    corner = [c for c in columns if "_corner_" in c and c.endswith("_Fn_N")]
+    fn_corner = np.array([col[c][m].mean() for c in corner])
+    dt = np.diff(t)
+    pw = col["positive_work_J"]
+    power = float((pw[m][-1] - pw[m][0]) / (t[m][-1] - t[m][0]))
+    heading = col["heading_rad"]
+    out = {
+        "t_end_s": float(t[-1]),
+        "metrics_t_start_s": t0,
+        "speed_um_s": v * 1e6,
+        "distance_mm": float(np.hypot(x[-1] - x[0], y[-1] - y[0]) * 1e3),
+        "forward_distance_mm": float((x[-1] - x[0]) * 1e3),
+        "stride_um": float(np.mean(st) * 1e6) if len(st) else float("nan"),
+        "stride_cov_percent": cov_percent(st),
+        "mean_corner_Fn_uN": float(fn_corner.mean() * 1e6),
+        "corner_Fn_uN": {c.removesuffix("_Fn_N"): float(f * 1e6) for c, f in zip(corner, fn_corner, strict=True)},
+        "power_uW": power * 1e6,
+        "cost_of_transport": float(power / (context.weight_N * v)) if v > 0 else float("nan"),
+        "final_heading_deg": float(np.degrees(-heading[-1])),  # positive: turned right (towards low O2)
+        "heading_rate_deg_s": float(np.degrees(-heading_rate(t, heading, t0))),
+        "lateral_displacement_mm": float(-(y[-1] - y[0]) * 1e3),
+        "mean_dt_s": float(np.mean(dt)) if len(dt) else float("nan"),
+    }
+    for side in ("L", "R"):
+        joints = [j for j in JOINTS if j.startswith(side)]
+        # the activation where the cell model reports it, else the torque magnitude
+        alphas = [col[f"{j}_alpha"] if np.all(np.isfinite(col[f"{j}_alpha"])) else np.abs(col[f"{j}_tau_Nm"])
+                  for j in joints]
+        out[f"phase_lags_{side}_s"] = phase_lags(t, alphas, period, t0)
+        for j in joints:
+            tau = np.abs(col[f"{j}_tau_Nm"][m])
+            lam = col[f"{j}_lambda"][m]
+            out[j] = {"peak_torque_uNm": float(tau.max() * 1e6),
+                      "peak_stress_kPa": float(tau.max() / (context.A_film_m2 * context.moment_arm_m) / 1e3),
+                      "peak_strain_percent": float(np.max(np.abs(lam - 1)) * 100)}
+    return out
