@@ -2,29 +2,38 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: paper test test-slow fmus lint bench demo clean
+.PHONY: paper test test-slow fmus lint format docs bench demo clean
 
 paper: fmus ## the main job: the paper's four conditions -> results/, table and figures
-	$(PY) -m biobot_cosim.cli run scenarios/paper/AS.toml scenarios/paper/VS.toml scenarios/paper/AG.toml scenarios/paper/VG.toml -o results/paper --jobs 2 --overwrite
-	$(PY) -m biobot_cosim.cli report results/paper/AS results/paper/VS results/paper/AG results/paper/VG -o results/paper/report
+	$(PY) -m biobot_cosim run scenarios/paper/AS.toml scenarios/paper/VS.toml scenarios/paper/AG.toml scenarios/paper/VG.toml -o results/paper --jobs 2 --overwrite
+	$(PY) -m biobot_cosim report results/paper/AS results/paper/VS results/paper/AG results/paper/VG -o results/paper/report
 
 demo: fmus ## one ventricular joint for 3 s: peak tension and a plot
-	$(PY) -m biobot_cosim.cli demo -o results/demo
+	$(PY) -m biobot_cosim demo -o results/demo
 
-test: fmus ## the default (quick) test suite
+test: fmus lint ## lint, the layer check and the default (quick) test suite
 	$(PY) -m pytest -q
 
 test-slow: fmus ## the long studies too
 	$(PY) -m pytest -q -m slow
 
+lint: $(STAMP) ## ruff (lint and format) and the layer contracts of pyproject.toml
+	.venv/bin/ruff check biobot_cosim tests benchmarks
+	.venv/bin/ruff format --check biobot_cosim tests benchmarks
+	.venv/bin/lint-imports
+
+format: $(STAMP)
+	.venv/bin/ruff check --fix biobot_cosim tests benchmarks
+	.venv/bin/ruff format biobot_cosim tests benchmarks
+
+docs: $(STAMP) ## regenerate the scenario key reference
+	$(PY) -m biobot_cosim scenario-reference -o docs/scenario-reference.md
+
 bench: fmus
 	$(PY) benchmarks/run_all.py
 
-lint: $(STAMP)
-	.venv/bin/ruff check biobot_cosim tests benchmarks
-
 fmus: $(STAMP)
-	$(PY) -m biobot_cosim.cli fmu build
+	$(PY) -m biobot_cosim fmu build
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv

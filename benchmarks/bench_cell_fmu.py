@@ -10,8 +10,8 @@ import time
 
 import numpy as np
 
-from biobot_cosim import fmu_build
-from biobot_cosim.cell_fmu import CellFmu
+from biobot_cosim.fmi import build as fmu_build
+from biobot_cosim.fmi.instance import FmuInstance
 
 
 def bench(version: int, n_steps: int = 20000, repeats: int = 5) -> float:
@@ -19,7 +19,7 @@ def bench(version: int, n_steps: int = 20000, repeats: int = 5) -> float:
     if not path.exists():
         fmu_build.build()
     best = float("inf")
-    with CellFmu(path, "bench", inputs=["lambda", "dlambda_dt", "gain"], outputs=["tau", "T_active"]) as cell:
+    with FmuInstance(path, "bench", inputs=["lambda", "dlambda_dt", "gain"], outputs=["tau", "T_active"]) as cell:
         cell.initialize(0.0)
         inputs = np.array([1.0, 0.0, 1.0])
         k = 0
@@ -35,8 +35,10 @@ def bench(version: int, n_steps: int = 20000, repeats: int = 5) -> float:
 def main() -> None:
     for version in (2, 3):
         us = bench(version)
-        print(f"LandCardiomyocyte FMI {version}.0: {us:.2f} us per exchange (set 3 inputs + doStep 1 ms + "
-              f"get 2 outputs), best of 5 x 20000; target < 10 us: {'met' if us < 10 else 'NOT met'}")
+        print(
+            f"LandCardiomyocyte FMI {version}.0: {us:.2f} us per exchange (set 3 inputs + doStep 1 ms + "
+            f"get 2 outputs), best of 5 x 20000; target < 10 us: {'met' if us < 10 else 'NOT met'}"
+        )
 
 
 if __name__ == "__main__":

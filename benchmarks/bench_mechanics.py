@@ -1,6 +1,6 @@
 """Wall time per simulated second of the mechanics under a prescribed travelling-wave torque
 pattern of paper-like magnitude, split into PyBullet calls and our per-step work.
-Target (issue 3): at most 0.25 s of wall time per simulated second.
+Target: at most 0.25 s of wall time per simulated second.
 
 Run: .venv/bin/python benchmarks/bench_mechanics.py [dt_s]
 """
@@ -12,19 +12,8 @@ import pstats
 import sys
 import time
 
-import numpy as np
-
-from biobot_cosim.mechanics import Mechanics
-
-
-def wave_torques(t: float) -> np.ndarray:
-    """0.36 uN.m peaks, 0.25 s apart, signs +,+,-,- (the VS pattern, roughly)."""
-    out = []
-    for i, sign in enumerate((1, 1, -1, -1)):
-        tl = np.mod(t - 0.25 * i, 1.5)
-        a = 0.5 * (1 - np.cos(np.pi * tl / 0.08)) if tl <= 0.08 else np.exp(-(tl - 0.08) / 0.2)
-        out.append(sign * 0.36e-6 * a)
-    return np.array(out * 2)
+from biobot_cosim.mechanics.prescribed import wave_torques
+from biobot_cosim.mechanics.world import Mechanics
 
 
 def _drive(m: Mechanics, n: int, dt_s: float, k0: int) -> None:
@@ -54,10 +43,12 @@ def main(dt_s: float = 2e-4, sim_s: float = 3.0) -> None:
     stats = pstats.Stats(prof)
     total = sum(v[2] for v in stats.stats.values())
     pyb = sum(v[2] for k, v in stats.stats.items() if "pybullet" in str(k))
-    print(f"dt = {dt_s:g} s: {wall / sim_s:.3f} s wall per simulated second ({wall / n * 1e6:.0f} us per step; "
-          f"three passes {min(walls) / sim_s:.3f}-{max(walls) / sim_s:.3f}); "
-          f"PyBullet calls {100 * pyb / total:.0f} % of the time, our per-step work (Newton on the implicit "
-          f"contact/friction/joint forces) the rest. Target <= 0.25 s.")
+    print(
+        f"dt = {dt_s:g} s: {wall / sim_s:.3f} s wall per simulated second ({wall / n * 1e6:.0f} us per step; "
+        f"three passes {min(walls) / sim_s:.3f}-{max(walls) / sim_s:.3f}); "
+        f"PyBullet calls {100 * pyb / total:.0f} % of the time, our per-step work (Newton on the implicit "
+        f"contact/friction/joint forces) the rest. Target <= 0.25 s."
+    )
 
 
 if __name__ == "__main__":

@@ -16,10 +16,9 @@ import itertools
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
-from biobot_cosim import scenario
-from biobot_cosim.main_paths import PAPER_SCENARIOS
-from biobot_cosim.metrics import compute_metrics
-from biobot_cosim.orchestrator import CoSimulation
+from biobot_cosim.cosim import scenario
+from biobot_cosim.cosim.orchestrator import CoSimulation
+from biobot_cosim.paths import PAPER_SCENARIOS
 
 PAPER_AS_UM_S, PAPER_VS_UM_S = 10.05, 43.73
 ATTACHMENT = ("inner", "outer")
@@ -33,13 +32,19 @@ def speed(condition: str, sets: tuple[str, ...], duration_s: float) -> float:
     sc = scenario.load(PAPER_SCENARIOS[condition], [f"simulation.duration_s={duration_s}", *sets])
     with CoSimulation(sc) as cs:
         r = cs.run()
-        return compute_metrics(r.columns, r.data, sc, cs.robot)["speed_um_s"]
+        return r.metrics["speed_um_s"]
 
 
 def main(duration_s: float = 12.0) -> None:
-    common = [(f'robot.corner_leg_attachment="{a}"', f"friction.v_reg_m_s={v}", f"cell.parameters.gamma_exp={g}",
-               f"robot.support_clearance_m={c}")
-              for a, v, g, c in itertools.product(ATTACHMENT, V_REG_M_S, GAMMA_EXP, SUPPORT_CLEARANCE_M)]
+    common = [
+        (
+            f'robot.corner_leg_attachment="{a}"',
+            f"friction.v_reg_m_s={v}",
+            f"cell.parameters.gamma_exp={g}",
+            f"robot.support_clearance_m={c}",
+        )
+        for a, v, g, c in itertools.product(ATTACHMENT, V_REG_M_S, GAMMA_EXP, SUPPORT_CLEARANCE_M)
+    ]
     jobs = [("VS", s) for s in common]
     jobs += [("AS", (*s, f'cell.preset="{p}"')) for s in common for p in ATRIAL_PRESETS]
     with ProcessPoolExecutor(max_workers=2) as pool:
@@ -55,8 +60,7 @@ def main(duration_s: float = 12.0) -> None:
     print("| legs | v_reg (m/s) | gamma_exp | supports (m) | atrial | AS (um/s) | VS (um/s) | VS/AS | worst miss |")
     print("|---|---|---|---|---|---|---|---|---|")
     for miss, (at, v, g, c), p, a, vs in sorted(rows, key=lambda r: r[0]):
-        print(f"| {at} | {v} | {g} | {c} | {p} | {a:.2f} | {vs:.2f} | {vs / a:.2f} | {100 * miss:.0f} % |",
-              flush=True)
+        print(f"| {at} | {v} | {g} | {c} | {p} | {a:.2f} | {vs:.2f} | {vs / a:.2f} | {100 * miss:.0f} % |", flush=True)
 
 
 if __name__ == "__main__":

@@ -11,17 +11,19 @@ from __future__ import annotations
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
-from biobot_cosim import scenario
-from biobot_cosim.main_paths import PAPER_SCENARIOS
-from biobot_cosim.orchestrator import CoSimulation
+from biobot_cosim.cosim import scenario
+from biobot_cosim.cosim.orchestrator import CoSimulation
+from biobot_cosim.paths import PAPER_SCENARIOS
 
 DT_COMM = (8e-4, 4e-4, 2e-4)
 MASTERS = ("jacobi", "gauss-seidel")
 
 
 def run(master: str, dt_comm_s: float, duration_s: float) -> tuple[str, float, float, float, str]:
-    sc = scenario.load(PAPER_SCENARIOS["VS"], [f"simulation.duration_s={duration_s}", f'simulation.master="{master}"',
-                                               f"simulation.dt_comm_s={dt_comm_s}"])
+    sc = scenario.load(
+        PAPER_SCENARIOS["VS"],
+        [f"simulation.duration_s={duration_s}", f'simulation.master="{master}"', f"simulation.dt_comm_s={dt_comm_s}"],
+    )
     with CoSimulation(sc) as cs:
         r = cs.run()
     col = {c: r.data[:, i] for i, c in enumerate(r.columns)}
@@ -36,8 +38,10 @@ def main(duration_s: float = 60.0) -> None:
     for m in MASTERS:
         for i, dt in enumerate(DT_COMM):
             d, w, msg = by[(m, dt)]
-            line = (f"{m:12s} dt_comm = {dt * 1e3:.1f} ms: distance {d * 1e3:.4f} mm at {duration_s:g} s "
-                    f"({msg}, wall {w:.0f} s)")
+            line = (
+                f"{m:12s} dt_comm = {dt * 1e3:.1f} ms: distance {d * 1e3:.4f} mm at {duration_s:g} s "
+                f"({msg}, wall {w:.0f} s)"
+            )
             if i:
                 d0 = by[(m, DT_COMM[i - 1])][0]
                 line += f"; change on halving: {100 * (d - d0) / d:+.2f} %"

@@ -1,6 +1,6 @@
 """Time-step convergence of the mechanics and agreement with the fine-step explicit reference.
 
-Under the prescribed travelling-wave torques of bench_mechanics.py (VS-like, 0.36 uN.m peaks), the
+Under the prescribed travelling-wave torques of biobot_cosim/mechanics/prescribed.py (VS-like, 0.36 uN.m peaks), the
 rod-midpoint distance after 6 s of actuation (after 0.5 s of settling) is computed with the
 implicit scheme at several physics steps, and with friction as an explicit force at a fine step.
 Prints each distance, the change on halving the step, and the difference to the reference.
@@ -13,35 +13,20 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parent))
-from bench_mechanics import wave_torques  # noqa: E402
-
-from biobot_cosim.mechanics import Mechanics  # noqa: E402
+from biobot_cosim.mechanics.prescribed import crawl_distance
 
 SETTLE_S = 0.5
 ACTUATE_S = 6.0
 
 
-def distance_after(dt_s: float, friction_scheme: str = "implicit", dt_torque_s: float = 1e-3) -> tuple[float, float]:
-    """Distance [m] after ACTUATE_S of wave torques, and the wall time [s].
-
-    The torques are sampled every dt_torque_s (as a co-simulation would hand them over) and held.
-    """
-    # M, J and the bias refreshed every 2 ms (the paper scenarios' default at dt = 1e-4 s)
-    every = max(1, int(round(2e-3 / dt_s)))
-    with Mechanics(dt_s=dt_s, friction_scheme=friction_scheme, kinematics_every=every) as m:
-        m.advance(int(round(SETTLE_S / dt_s)))
-        x0 = m.rod_position_m[0]
-        per = int(round(dt_torque_s / dt_s))
-        t0 = time.perf_counter()
-        for k in range(int(round(ACTUATE_S / dt_torque_s))):
-            m.set_joint_torques(wave_torques(k * dt_torque_s))
-            m.advance(per)
-        return m.rod_position_m[0] - x0, time.perf_counter() - t0
+def distance_after(dt_s: float, friction_scheme: str = "implicit") -> tuple[float, float]:
+    """Distance [m] after ACTUATE_S of wave torques, and the wall time [s]."""
+    t0 = time.perf_counter()
+    d = crawl_distance(dt_s, ACTUATE_S, SETTLE_S, friction_scheme)
+    return d, time.perf_counter() - t0
 
 
 def main(quick: bool = False) -> None:

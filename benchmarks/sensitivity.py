@@ -12,10 +12,9 @@ from __future__ import annotations
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
-from biobot_cosim import scenario
-from biobot_cosim.main_paths import PAPER_SCENARIOS
-from biobot_cosim.metrics import compute_metrics
-from biobot_cosim.orchestrator import CoSimulation
+from biobot_cosim.cosim import scenario
+from biobot_cosim.cosim.orchestrator import CoSimulation
+from biobot_cosim.paths import PAPER_SCENARIOS
 
 VARIANTS = {
     "defaults": [],
@@ -28,11 +27,20 @@ VARIANTS = {
     "joint damping 0.05 k": ["robot.joint_damping_N_m_s_rad=2.29e-7"],
     "atrial Table 4 kinetics": ['cell.preset="atrial"'],
     "corner legs on the inner segments": ['robot.corner_leg_attachment="inner"'],
-    "the earlier defaults": ["cell.parameters.gamma_exp=1", 'robot.corner_leg_attachment="inner"',
-                             "robot.support_clearance_m=20e-6", 'cell.preset="atrial"'],
+    "the earlier defaults": [
+        "cell.parameters.gamma_exp=1",
+        'robot.corner_leg_attachment="inner"',
+        "robot.support_clearance_m=20e-6",
+        'cell.preset="atrial"',
+    ],
 }
-GRADIENT_VARIANTS = ("defaults", "gamma_exp = 1", "supports 20 um up (idle)", "corner legs on the inner segments",
-                     "the earlier defaults")
+GRADIENT_VARIANTS = (
+    "defaults",
+    "gamma_exp = 1",
+    "supports 20 um up (idle)",
+    "corner legs on the inner segments",
+    "the earlier defaults",
+)
 
 
 def run(condition: str, variant: str, duration_s: float):
@@ -42,7 +50,7 @@ def run(condition: str, variant: str, duration_s: float):
     sc = scenario.load(PAPER_SCENARIOS[condition], [f"simulation.duration_s={duration_s}"] + sets)
     with CoSimulation(sc) as cs:
         r = cs.run()
-        m = compute_metrics(r.columns, r.data, sc, cs.robot)
+        m = r.metrics
     return condition, variant, m["speed_um_s"], m["final_heading_deg"], r.message
 
 
@@ -52,8 +60,10 @@ def main(duration_s: float = 20.0) -> None:
     with ProcessPoolExecutor(max_workers=2) as pool:
         out = list(pool.map(run, *zip(*jobs, strict=True), [duration_s] * len(jobs)))
     res = {(c, v): (s, h, msg) for c, v, s, h, msg in out}
-    print(f"{duration_s:g} s runs; speed over t > 5 s; paper: AS 10.05, VS 43.73 um/s, ratio 4.35; "
-          "heading ratio VG/AG 2.91")
+    print(
+        f"{duration_s:g} s runs; speed over t > 5 s; paper: AS 10.05, VS 43.73 um/s, ratio 4.35; "
+        "heading ratio VG/AG 2.91"
+    )
     for v in VARIANTS:
         a, vs = res[("AS", v)][0], res[("VS", v)][0]
         line = f"{v:34s} AS {a:6.2f} um/s  VS {vs:6.2f} um/s  VS/AS {vs / a:5.2f}"

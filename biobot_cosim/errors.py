@@ -38,8 +38,9 @@ class FmuError(BiobotError):
 class SimulationError(BiobotError):
     """A run failed at time ``t_s`` in ``participant``; ``last_values`` holds what was known."""
 
-    def __init__(self, message: str, t_s: float | None = None, participant: str | None = None,
-                 last_values: dict | None = None):
+    def __init__(
+        self, message: str, t_s: float | None = None, participant: str | None = None, last_values: dict | None = None
+    ):
         self.t_s = t_s
         self.participant = participant
         self.last_values = dict(last_values or {})
@@ -50,6 +51,7 @@ class SimulationError(BiobotError):
             where.append(participant)
         text = f"{message} ({', '.join(where)})" if where else message
         if self.last_values:
-            text += "; last values: " + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
-                                                   for k, v in self.last_values.items())
+            text += "; last values: " + ", ".join(
+                f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in self.last_values.items()
+            )
         super().__init__(text)

@@ -39,8 +39,10 @@ def running_from_checkout() -> bool:
 
 # Built FMUs and the importer's native helper: the checkout's build/ folder, or (installed) the user's
 # cache; BIOBOT_COSIM_BUILD_DIR overrides both.
-BUILD_DIR = Path(os.environ.get("BIOBOT_COSIM_BUILD_DIR")
-                 or (CHECKOUT_DIR / "build" if running_from_checkout() else _user_cache_dir() / "build"))
+BUILD_DIR = Path(
+    os.environ.get("BIOBOT_COSIM_BUILD_DIR")
+    or (CHECKOUT_DIR / "build" if running_from_checkout() else _user_cache_dir() / "build")
+)
 FMU_BUILD_DIR = BUILD_DIR / "fmus"
 
 

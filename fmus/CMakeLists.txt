@@ -1,5 +1,5 @@
 # Builds the shared libraries of the project's cell-model FMUs, one per model and
-# FMI version. Driven by biobot_cosim/fmu_build.py (`biobot-cosim fmu build`), which
+# FMI version. Driven by biobot_cosim/fmi/build.py (`biobot-cosim fmu build`), which
 # generates each model's model_variables.h and model descriptions into GEN_DIR and
 # zips the results into .fmu files.
 cmake_minimum_required(VERSION 3.16)
@@ -35,8 +35,8 @@ foreach(model IN LISTS MODELS)
   endforeach()
 endforeach()
 
-# The importer-side batch exchange (biobot_cosim/native): not an FMU, built here so that one set-up
-# step compiles every native piece. fmu_build.py passes the folder; copies of fmus/ built by the
+# The importer-side batch exchange (biobot_cosim/fmi/native): not an FMU, built here so that one set-up
+# step compiles every native piece. biobot_cosim/fmi/build.py passes the folder; copies of fmus/ built by the
 # tests leave it out.
 set(IMPORTER_SOURCES "" CACHE PATH "folder holding batch_exchange.c; empty: not built")
 if(IMPORTER_SOURCES)

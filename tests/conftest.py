@@ -27,9 +27,14 @@ FMU_SOURCES = Path(__file__).parent / "fmu_sources"
 @pytest.fixture(scope="session")
 def python_fmu_builder(tmp_path_factory):
     """A function: name of a Python cell model in tests/fmu_sources -> the .fmu pythonfmu3 packs of it."""
+
     def build(name: str) -> Path:
         out = tmp_path_factory.mktemp(name)
-        subprocess.run([sys.executable, "-m", "pythonfmu3", "build", "-f", str(FMU_SOURCES / f"{name}.py"),
-                        "-d", str(out)], check=True, capture_output=True)
+        subprocess.run(
+            [sys.executable, "-m", "pythonfmu3", "build", "-f", str(FMU_SOURCES / f"{name}.py"), "-d", str(out)],
+            check=True,
+            capture_output=True,
+        )
         return out / f"{name}.fmu"
+
     return build

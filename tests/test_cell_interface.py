@@ -5,8 +5,8 @@ import zipfile
 from fmpy.validation import validate_fmu
 
 from biobot_cosim.cells.interface import check_fmu
-from biobot_cosim.fmi.units import unit_factor
 from biobot_cosim.cli import main
+from biobot_cosim.fmi.units import unit_factor
 
 
 def test_built_fmus_pass_fmpy_validate(land_fmus):

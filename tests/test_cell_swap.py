@@ -5,10 +5,10 @@ import pytest
 
 from biobot_cosim.cosim import scenario
 from biobot_cosim.cosim.coupling import load_checked
-from biobot_cosim.fmi import build as fmu_build
-from biobot_cosim.errors import ScenarioError
-from biobot_cosim.paths import PAPER_SCENARIOS, SCENARIOS_DIR
 from biobot_cosim.cosim.orchestrator import CoSimulation
+from biobot_cosim.errors import ScenarioError
+from biobot_cosim.fmi import build as fmu_build
+from biobot_cosim.paths import PAPER_SCENARIOS, SCENARIOS_DIR
 
 
 @pytest.fixture(scope="module")
@@ -45,8 +45,13 @@ def test_a_scenario_that_sets_parameters_the_fmu_lacks_is_refused(hill_fmu):
 def test_different_cell_models_per_arm(hill_fmu, land_fmus):
     # ventricular Land model on the left, HillTwitch on the right: the arms push differently, so the
     # robot turns; the metadata records both FMUs
-    sets = ["simulation.duration_s=3", f'cell.right_fmu="{hill_fmu}"', 'cell.right_preset="none"',
-            "cell.parameters={}", "cell.left_parameters={gamma_exp = 1.0}"]
+    sets = [
+        "simulation.duration_s=3",
+        f'cell.right_fmu="{hill_fmu}"',
+        'cell.right_preset="none"',
+        "cell.parameters={}",
+        "cell.left_parameters={gamma_exp = 1.0}",
+    ]
     sc = scenario.load(PAPER_SCENARIOS["VS"], sets)
     assert sc.fmu_path_for("L").name == "LandCardiomyocyte.fmu" and sc.fmu_path_for("R") == hill_fmu
     with CoSimulation(sc) as cs:
@@ -60,9 +65,15 @@ def test_different_cell_models_per_arm(hill_fmu, land_fmus):
 def test_one_joint_can_run_its_own_cell_model(hill_fmu, land_fmus):
     # HillTwitch at the left J3 only, Land elsewhere: that joint's torque is HillTwitch's, the others
     # keep the Land model's
-    sets = ["simulation.duration_s=1.5", "controller.enabled=false",
-            f'cell.joints.L_J3.fmu="{hill_fmu}"', 'cell.joints.L_J3.preset="none"',
-            "cell.parameters={}", "cell.left_parameters={}", "cell.joints.L_J3.parameters={T_max = 2.0}"]
+    sets = [
+        "simulation.duration_s=1.5",
+        "controller.enabled=false",
+        f'cell.joints.L_J3.fmu="{hill_fmu}"',
+        'cell.joints.L_J3.preset="none"',
+        "cell.parameters={}",
+        "cell.left_parameters={}",
+        "cell.joints.L_J3.parameters={T_max = 2.0}",
+    ]
     sc = scenario.load(PAPER_SCENARIOS["VS"], sets)
     assert sc.fmu_path_for("L", "J3") == hill_fmu and sc.fmu_path_for("L", "J2").name == "LandCardiomyocyte.fmu"
     assert sc.cell_parameters("L", "J3") == {"T_max": 2.0}
@@ -78,9 +89,15 @@ def test_one_joint_can_run_its_own_cell_model(hill_fmu, land_fmus):
 
 def test_per_joint_settings_are_validated(land_fmus):
     with pytest.raises(ScenarioError) as info:
-        scenario.load(PAPER_SCENARIOS["VS"], ['cell.joints.L_J5.preset="atrial"', 'cell.joints.R_J1.colour="red"',
-                                              'cell.joints.R_J2.preset="martian"',
-                                              "cell.joints.L_J1.parameters={no_such = 1.0}"])
+        scenario.load(
+            PAPER_SCENARIOS["VS"],
+            [
+                'cell.joints.L_J5.preset="atrial"',
+                'cell.joints.R_J1.colour="red"',
+                'cell.joints.R_J2.preset="martian"',
+                "cell.joints.L_J1.parameters={no_such = 1.0}",
+            ],
+        )
     text = str(info.value)
     assert "cell.joints.L_J5: unknown joint" in text
     assert "cell.joints.R_J1.colour: unknown key" in text
@@ -90,5 +107,6 @@ def test_per_joint_settings_are_validated(land_fmus):
 def test_a_joint_parameter_the_fmu_lacks_is_refused(land_fmus):
     with pytest.raises(ScenarioError) as info:
         load_checked(PAPER_SCENARIOS["VS"], ["cell.joints.L_J1.parameters={no_such = 1.0}"])
-    assert ("cell.joints.L_J1.parameters.no_such: the FMU LandCardiomyocyte.fmu has no variable 'no_such' "
-            "(joint L_J1)") in str(info.value)
+    assert (
+        "cell.joints.L_J1.parameters.no_such: the FMU LandCardiomyocyte.fmu has no variable 'no_such' (joint L_J1)"
+    ) in str(info.value)

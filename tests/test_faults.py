@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 
 from biobot_cosim.cosim import scenario
+from biobot_cosim.cosim.orchestrator import CoSimulation
+from biobot_cosim.errors import FmuError, OutputError, SimulationError
 from biobot_cosim.fmi import build as fmu_build
 from biobot_cosim.fmi.description import load_model_description
 from biobot_cosim.fmi.instance import FmuInstance
-from biobot_cosim.errors import FmuError, OutputError, ScenarioError, SimulationError
-from biobot_cosim.paths import FMU_SOURCES, PAPER_SCENARIOS
-from biobot_cosim.mechanics.world import Mechanics
-from biobot_cosim.cosim.orchestrator import CoSimulation
-from biobot_cosim.results.store import prepare_output_dir
 from biobot_cosim.mechanics.robot import RobotParameters
+from biobot_cosim.mechanics.world import Mechanics
+from biobot_cosim.paths import FMU_SOURCES, PAPER_SCENARIOS
+from biobot_cosim.results.store import prepare_output_dir
 
 FAULT = """    if (m->d.time > 0.5) { /* injected by tests/test_faults.py */
         x[X_CaTRPN] = NAN;
@@ -136,8 +136,9 @@ def test_mechanical_divergence_is_detected():
 
 
 def test_a_very_soft_contact_sinks_but_starts_above_ground():
-    with Mechanics(RobotParameters(contact_stiffness_N_m=2e-6, contact_damping_N_s_m=0.0), dt_s=1e-4,
-                   kinematics_every=5) as m:
+    with Mechanics(
+        RobotParameters(contact_stiffness_N_m=2e-6, contact_damping_N_s_m=0.0), dt_s=1e-4, kinematics_every=5
+    ) as m:
         assert np.max(m.depth) <= 0.15 + 1e-9  # at most a leg radius (mm) at the start
         with pytest.raises(SimulationError, match="mechanics diverged") as info:
             m.advance(50000)  # free fall through a contact a million times too soft

@@ -14,8 +14,15 @@ from biobot_cosim.mechanics.force_laws import (
 )
 
 P = FrictionParameters()
-FWD = dict(mu_s_fwd=P.mu_s_fwd, mu_k_fwd=P.mu_k_fwd, mu_s_bwd=P.mu_s_bwd, mu_k_bwd=P.mu_k_bwd, v_s=P.v_s_m_s,
-           v_reg=P.v_reg_m_s, sigma=P.sigma_visc_N_s_m)
+FWD = dict(
+    mu_s_fwd=P.mu_s_fwd,
+    mu_k_fwd=P.mu_k_fwd,
+    mu_s_bwd=P.mu_s_bwd,
+    mu_k_bwd=P.mu_k_bwd,
+    v_s=P.v_s_m_s,
+    v_reg=P.v_reg_m_s,
+    sigma=P.sigma_visc_N_s_m,
+)
 FN = 26.9e-6  # N, the paper's static corner-leg load
 
 
@@ -48,13 +55,16 @@ def test_slopes_match_finite_differences():
     fd = (forward_friction(v + h, FN, **FWD) - forward_friction(v - h, FN, **FWD)) / (2 * h)
     assert d == pytest.approx(fd, rel=1e-5, abs=1e-9)
     _, dl, _ = lateral_friction_with_slope(v, FN, P.mu_lat, P.v_reg_m_s, P.sigma_visc_N_s_m)
-    fdl = (lateral_friction(v + h, FN, P.mu_lat, P.v_reg_m_s, P.sigma_visc_N_s_m)
-           - lateral_friction(v - h, FN, P.mu_lat, P.v_reg_m_s, P.sigma_visc_N_s_m)) / (2 * h)
+    fdl = (
+        lateral_friction(v + h, FN, P.mu_lat, P.v_reg_m_s, P.sigma_visc_N_s_m)
+        - lateral_friction(v - h, FN, P.mu_lat, P.v_reg_m_s, P.sigma_visc_N_s_m)
+    ) / (2 * h)
     assert dl == pytest.approx(fdl, rel=1e-5, abs=1e-9)
 
 
 def test_stiff_damper_slope_at_zero():
-    # SPEC: dF/dv at v = 0 is about 0.09 N.s/m per corner leg
+    # dF/dv at v = 0 is about 0.09 N.s/m per corner leg: (mu_s,fwd + mu_s,bwd)/2 F_n / v_reg
+    # (docs/mechanics.md: the stiff damper that makes explicit friction unstable)
     _, d, _ = forward_friction_with_slope(0.0, FN, **FWD)
     assert -d == pytest.approx(0.09, rel=0.05)
 
@@ -79,7 +89,8 @@ def test_normal_force_slope_in_the_implicit_step():
     _, slope = normal_force_with_slope(d0 + dt * v, v, 2.0, 0.5, w, dt)
     h = 1e-9
     fd = (normal_force(d0 + dt * (v + h), v + h, 2.0, 0.5, w) - normal_force(d0 + dt * (v - h), v - h, 2.0, 0.5, w)) / (
-        2 * h)
+        2 * h
+    )
     assert slope == pytest.approx(fd, rel=1e-5, abs=1e-9)
 
 

@@ -8,7 +8,7 @@ from biobot_cosim.cells.interop import PROTOCOLS, max_relative_difference, run_f
 
 @pytest.mark.parametrize("protocol", list(PROTOCOLS))
 def test_libcosim_matches_fmpy(land_fmus, protocol):
-    # same binary, same step, same held inputs: differences are only rounding (issue 2: < 1e-6)
+    # same binary, same step, same held inputs: differences are only rounding (limit 1e-6)
     a = run_fmpy(land_fmus[2], PROTOCOLS[protocol])
     b = run_libcosim(land_fmus[2], PROTOCOLS[protocol])
     assert max_relative_difference(a, b) < 1e-6
@@ -17,7 +17,7 @@ def test_libcosim_matches_fmpy(land_fmus, protocol):
 @pytest.mark.parametrize("protocol", list(PROTOCOLS))
 def test_modelica_twin_matches_the_c_fmu(land_fmus, protocol):
     # rumoca integrates the Modelica twin with a variable-step solver; the C FMU uses RK4 at 0.1 ms
-    # with inputs held over 1 ms steps: issue 2 allows 0.5 % of peak T_active over two beats
+    # with inputs held over 1 ms steps: the limit is 0.5 % of peak T_active over two beats
     a = run_fmpy(land_fmus[2], PROTOCOLS[protocol])
     b = run_rumoca(PROTOCOLS[protocol])
     assert max_relative_difference(a, b) < 5e-3

@@ -1,4 +1,4 @@
-"""The NumPy Land 2017 reference against the check values of land2017.md."""
+"""The NumPy Land 2017 reference against the check values of docs/land2017.md."""
 
 import numpy as np
 import pytest
@@ -8,10 +8,11 @@ from biobot_cosim.cells.land2017 import LandParameters, active_tension, h_lambda
 P = LandParameters()  # whole-organ set, T_ref = 120 kPa
 
 
-@pytest.mark.parametrize("lam, h", [(0.7176, 0.0), (0.87, 0.701), (0.9, 0.77), (1.0, 1.0), (1.1, 1.23), (1.2, 1.46),
-                                    (1.3, 1.46)])
+@pytest.mark.parametrize(
+    "lam, h", [(0.7176, 0.0), (0.87, 0.701), (0.9, 0.77), (1.0, 1.0), (1.1, 1.23), (1.2, 1.46), (1.3, 1.46)]
+)
 def test_h_lambda_check_values(lam, h):
-    # land2017.md lists these to 3 digits
+    # docs/land2017.md lists these to 3 digits
     assert h_lambda(lam, P) == pytest.approx(h, abs=1e-3)
 
 

@@ -5,8 +5,9 @@ import pytest
 from scipy.optimize import brentq
 
 from biobot_cosim.mechanics.force_laws import FrictionParameters, forward_friction
-from biobot_cosim.mechanics.world import Mechanics
+from biobot_cosim.mechanics.planar_reference import static_leg_forces
 from biobot_cosim.mechanics.robot import RobotParameters
+from biobot_cosim.mechanics.world import Mechanics
 
 
 @pytest.fixture(scope="module")
@@ -32,10 +33,13 @@ def test_rest_drift_and_static_load(settled):
     weight = m.robot.total_mass_kg * m.robot.gravity_m_s2
     corner = np.array([leg.corner for leg in m.layout.legs])
     fn = s1.leg_normal_forces_N
-    # the legs carry the weight; the supports, 5 um above the corner legs, touch (measured 17.5 uN per
-    # corner, 6.0 uN per support) and their penetration is 5 um less than the corners'
+    # the legs carry the weight; the supports, 5 um above the corner legs, touch, and each leg carries
+    # what the independent planar model's statics give (there: 17.5 uN per corner, 6.0 uN per support);
+    # their penetration is 5 um less than the corners'
+    planar = static_leg_forces()  # rear corner, front corner, supports of one arm
     assert np.sum(fn) == pytest.approx(weight, rel=0.01)
-    assert fn[corner] == pytest.approx(17.5e-6, rel=0.03)
+    assert fn[corner] == pytest.approx(planar[0], rel=0.03)
+    assert fn[~corner] == pytest.approx(planar[2], rel=0.05)
     depth = -s1.leg_positions_m[:, 2]
     assert depth == pytest.approx(fn / m.robot.contact_stiffness_N_m, rel=0.10)
 
@@ -62,8 +66,15 @@ def _creep_speed(force_N):
         v = (m.rod_position_m[0] - x0) / 0.5
         fn = m.state().leg_normal_forces_N
     p = FrictionParameters()
-    law = dict(mu_s_fwd=p.mu_s_fwd, mu_k_fwd=p.mu_k_fwd, mu_s_bwd=p.mu_s_bwd, mu_k_bwd=p.mu_k_bwd, v_s=p.v_s_m_s,
-               v_reg=p.v_reg_m_s, sigma=p.sigma_visc_N_s_m)
+    law = dict(
+        mu_s_fwd=p.mu_s_fwd,
+        mu_k_fwd=p.mu_k_fwd,
+        mu_s_bwd=p.mu_s_bwd,
+        mu_k_bwd=p.mu_k_bwd,
+        v_s=p.v_s_m_s,
+        v_reg=p.v_reg_m_s,
+        sigma=p.sigma_visc_N_s_m,
+    )
     predicted = brentq(lambda u: np.sum(forward_friction(u, fn, **law)) + force_N, -1e-2, 1e-2, xtol=1e-12)
     return v, predicted
 
@@ -121,8 +132,9 @@ def test_corner_legs_on_a_joint_belong_to_the_chosen_side():
     # which the arms sag differently under their own weight) and carries weight / 4
     loads = {}
     for attachment, links in (("inner", {"L_seg1", "L_seg3"}), ("outer", {"L_seg0", "L_seg4"})):
-        m = Mechanics(RobotParameters(corner_leg_attachment=attachment, support_clearance_m=20e-6), dt_s=1e-3,
-                      kinematics_every=5)
+        m = Mechanics(
+            RobotParameters(corner_leg_attachment=attachment, support_clearance_m=20e-6), dt_s=1e-3, kinematics_every=5
+        )
         try:
             legs = [leg for leg in m.layout.legs if leg.corner and leg.side == "L"]
             assert {leg.link for leg in legs} == links

@@ -25,7 +25,8 @@ def test_default_step_matches_the_explicit_reference_over_one_stroke():
 
 @pytest.mark.slow
 def test_six_seconds_against_the_explicit_reference_and_halving():
-    # issue 3: distance after 6 s within 2 % of the explicit reference; halving the step changes it < 1 %
+    # the limits of docs/mechanics.md: distance after 6 s within 2 % of the explicit reference;
+    # halving the step changes it < 1 %
     ref = crawl_distance(1e-5, 6.0, friction_scheme="explicit")
     d = crawl_distance(DEFAULT_DT_S, 6.0)
     d_half = crawl_distance(DEFAULT_DT_S / 2, 6.0)

@@ -34,7 +34,7 @@ def test_heading_rate():
 
 
 def test_steering_gains_at_the_start_of_a_gradient_run():
-    # SPEC section 4: Dx = -50 /m, legs 3 mm apart, k_p = 3 -> g_L = 1 (saturated), g_R = 0.55
+    # the paper's gradient runs: Dx = -50 /m, legs 3 mm apart, k_p = 3 -> g_L = 1 (saturated), g_R = 0.55
     legs = np.array([[4e-3, 1.5e-3, 0.0], [4e-3, -1.5e-3, 0.0]])  # left, right anterior legs
     o2 = o2_at(legs, 1.0, -50.0, 0.0)
     g_l, g_r = arm_gains(o2[0], o2[1], 3.0, 0.005, 0.3, 1.0)

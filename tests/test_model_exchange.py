@@ -7,10 +7,10 @@ from fmpy import read_model_description
 from helpers import in_child_process
 
 from biobot_cosim.cosim import scenario
+from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.fmi import build as fmu_build
 from biobot_cosim.fmi.instance import FmuInstance
 from biobot_cosim.paths import SCENARIOS_DIR
-from biobot_cosim.cosim.orchestrator import CoSimulation
 
 SCALE_NM = 8e3 * 1e-7 * 5e-4  # PyLatchME: tau = T_max [Pa] * A_film * moment arm * a
 
@@ -19,8 +19,9 @@ def _trace(fmu, interface, n=3000, dt=1e-3, parameters=None, outputs=("T_active"
     """A stretch-and-release protocol; returns the outputs and the instance's event counts."""
     with FmuInstance(fmu, "me", inputs=["lambda", "dlambda_dt"], outputs=list(outputs), interface=interface) as cell:
         cell.initialize(0.0, parameters or {})
-        y = np.array([cell.exchange(k * dt, dt, [1.0 + 0.02 * np.sin(5 * k * dt), 0.1 * np.cos(5 * k * dt)])
-                      for k in range(n)])
+        y = np.array(
+            [cell.exchange(k * dt, dt, [1.0 + 0.02 * np.sin(5 * k * dt), 0.1 * np.cos(5 * k * dt)]) for k in range(n)]
+        )
         return y, getattr(cell, "me_events", None)
 
 
@@ -51,8 +52,9 @@ def test_model_exchange_reproduces_co_simulation(land_fmus, model, version):
 
 def test_time_events_off_the_communication_grid_split_the_step(land_fmus):
     # a 0.37 ms phase offset puts every event inside a 1 ms step: the importer stops there
-    _, events = _trace(fmu_build.fmu_path("LandCardiomyocyte", 2), "model-exchange",
-                       parameters={"phase_offset": 0.00037})
+    _, events = _trace(
+        fmu_build.fmu_path("LandCardiomyocyte", 2), "model-exchange", parameters={"phase_offset": 0.00037}
+    )
     assert events["time"] == 4  # 0.37 ms (the beat start), 80.37 ms, 1500.37 ms, 1580.37 ms
 
 
@@ -81,8 +83,9 @@ def _latch_exact(t, tau=0.02, a_release=0.8, period=0.15):
 
 
 def _latch_trace(fmu, dt, n):
-    with FmuInstance(fmu, "latch", inputs=["lambda", "dlambda_dt", "gain"], outputs=["tau"],
-                     interface="model-exchange") as cell:
+    with FmuInstance(
+        fmu, "latch", inputs=["lambda", "dlambda_dt", "gain"], outputs=["tau"], interface="model-exchange"
+    ) as cell:
         cell.initialize(0.0)
         a = np.array([cell.exchange(k * dt, dt, [1.0, 0.0, 1.0])[0] for k in range(n)]) / SCALE_NM
         return a, dict(cell.me_events)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from biobot_cosim.cosim import scenario
-from biobot_cosim.paths import PAPER_SCENARIOS
 from biobot_cosim.cosim.orchestrator import CoSimulation
+from biobot_cosim.paths import PAPER_SCENARIOS
 
 
 @pytest.fixture(scope="module")
@@ -59,9 +59,11 @@ def test_existing_results_are_not_overwritten(short_vs):
 def test_a_stop_request_keeps_what_was_computed(land_fmus, tmp_path):
     sc = scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=2"])
     with CoSimulation(sc, tmp_path / "stop") as cs:
+
         def progress(k, n):
             if k * cs.dt_comm >= 0.5:
                 cs.stop_requested = True  # what the SIGINT/SIGTERM handler does
+
         cs.progress = progress
         result = cs.run()
     assert not result.complete and "stopped" in result.message
@@ -90,8 +92,16 @@ def test_output_signals_limit_the_file_but_not_the_metrics(land_fmus, tmp_path):
     with CoSimulation(sc, tmp_path / "VS") as cs:
         result = cs.run()
     header = (tmp_path / "VS" / "timeseries.csv").read_text().splitlines()[0].split(",")
-    assert header == ["t_s", "rod_x_m", "rod_y_m", "rod_z_m", "L_J1_angle_rad", "L_J1_tau_Nm", "L_J1_lambda",
-                      "L_J1_alpha"]
+    assert header == [
+        "t_s",
+        "rod_x_m",
+        "rod_y_m",
+        "rod_z_m",
+        "L_J1_angle_rad",
+        "L_J1_tau_Nm",
+        "L_J1_lambda",
+        "L_J1_alpha",
+    ]
     metrics = json.loads((tmp_path / "VS" / "metrics.json").read_text())
     # the corner loads are not in the file, but the metrics are computed from every signal: between
     # weight / 8 and weight / 4 (26.5 uN), as the supports carry part of the weight

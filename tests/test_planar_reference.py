@@ -3,14 +3,15 @@
 import numpy as np
 import pytest
 
-from biobot_cosim.mechanics.world import Mechanics
 from biobot_cosim.mechanics.planar_reference import simulate
 from biobot_cosim.mechanics.prescribed import wave_torques
 from biobot_cosim.mechanics.robot import RobotParameters
+from biobot_cosim.mechanics.world import Mechanics
 
 
-def _pybullet_distance(duration_s: float, settle_s: float, push_N: float = 0.0, dt_s: float = 2e-4,
-                       robot: RobotParameters | None = None) -> float:
+def _pybullet_distance(
+    duration_s: float, settle_s: float, push_N: float = 0.0, dt_s: float = 2e-4, robot: RobotParameters | None = None
+) -> float:
     # the scenarios' default physics step, M and J refreshed every 2 ms
     with Mechanics(robot, dt_s=dt_s, kinematics_every=int(round(2e-3 / dt_s))) as m:
         m.advance(int(round(settle_s / dt_s)))
@@ -33,7 +34,7 @@ def test_creep_matches_the_planar_model():
 
 def test_crawling_matches_the_planar_model_over_one_cycle():
     # symmetric torques: the H-robot moves straight, like one arm with half the rod and load
-    # (measured over 1.5 s: see docs/mechanics.md; issue 3 allows 5 %)
+    # (measured over 1.5 s: see docs/mechanics.md; the limit is 5 %)
     planar, _ = simulate(lambda t: wave_torques(t)[:4], 1.5, settle_s=0.5)
     assert _pybullet_distance(1.5, 0.5) == pytest.approx(planar, rel=0.05)
 

@@ -31,17 +31,20 @@ def test_python_fmu_meets_the_interface(python_fmu):
 
 
 def test_the_robot_crawls_with_a_python_fmu(python_fmu):
-    complete, col = in_child_process(_run_columns, SCENARIOS_DIR / "hill_twitch.toml",
-                                     ["simulation.duration_s=1.5", f'cell.fmu="{python_fmu}"',
-                                      "cell.parameters={T_max = 8.0}"])
+    complete, col = in_child_process(
+        _run_columns,
+        SCENARIOS_DIR / "hill_twitch.toml",
+        ["simulation.duration_s=1.5", f'cell.fmu="{python_fmu}"', "cell.parameters={T_max = 8.0}"],
+    )
     assert complete
     # its twitch peaks at u = 1: T_max * A_film * d = 0.4 uN.m, through FMI 3.0 from Python
     assert np.max(np.abs(col["L_J1_tau_Nm"])) == pytest.approx(0.4e-6, rel=0.01)
     assert col["rod_x_m"][-1] - col["rod_x_m"][0] > 5e-6  # one beat moves it forward
 
 
-MAPPING = ('cell.mapping={lambda = "stretch_pct", dlambda_dt = "stretch_rate", T_active = "stress", '
-           'phase_offset = "delay"}')
+MAPPING = (
+    'cell.mapping={lambda = "stretch_pct", dlambda_dt = "stretch_rate", T_active = "stress", phase_offset = "delay"}'
+)
 
 
 @pytest.fixture(scope="module")
@@ -58,9 +61,17 @@ def test_an_fmu_with_other_names_is_listed_then_mapped(tension_fmu):
 
 
 def test_mapped_units_are_converted_in_the_robot(tension_fmu):
-    complete, col = in_child_process(_run_columns, SCENARIOS_DIR / "hill_twitch.toml",
-                                     ["simulation.duration_s=1.5", f'cell.fmu="{tension_fmu}"', "cell.parameters={}",
-                                      "cell.torque_from_tension=true", MAPPING])
+    complete, col = in_child_process(
+        _run_columns,
+        SCENARIOS_DIR / "hill_twitch.toml",
+        [
+            "simulation.duration_s=1.5",
+            f'cell.fmu="{tension_fmu}"',
+            "cell.parameters={}",
+            "cell.torque_from_tension=true",
+            MAPPING,
+        ],
+    )
     assert complete
     t = col["t_s"]
     # stress 8000 Pa * u * stretch/100 -> 8 kPa * A_film * d = 0.4 uN.m: the percent and Pa conversions
@@ -79,8 +90,9 @@ def me_fmu(python_fmu_builder):
 
 
 def _alone(fmu):
-    with FmuInstance(fmu, "alone", inputs=["lambda", "dlambda_dt", "gain"], outputs=["tau"],
-                     interface="model-exchange") as cell:
+    with FmuInstance(
+        fmu, "alone", inputs=["lambda", "dlambda_dt", "gain"], outputs=["tau"], interface="model-exchange"
+    ) as cell:
         cell.initialize(0.0)
         return cell.interface, max(cell.exchange(k * 2e-4, 2e-4, [1.0, 0.0, 1.0])[0] for k in range(1500))
 
@@ -91,9 +103,16 @@ def test_a_model_exchange_fmu_is_integrated_by_the_orchestrator(me_fmu):
     interface, alone = in_child_process(_alone, me_fmu)
     assert interface == "model-exchange"
     assert alone == pytest.approx(0.39e-6, rel=0.01)
-    complete, col = in_child_process(_run_columns, SCENARIOS_DIR / "hill_twitch.toml",
-                                     ["simulation.duration_s=0.3", f'cell.fmu="{me_fmu}"', "cell.parameters={}",
-                                      'cell.fmi_interface="model-exchange"'])
+    complete, col = in_child_process(
+        _run_columns,
+        SCENARIOS_DIR / "hill_twitch.toml",
+        [
+            "simulation.duration_s=0.3",
+            f'cell.fmu="{me_fmu}"',
+            "cell.parameters={}",
+            'cell.fmi_interface="model-exchange"',
+        ],
+    )
     assert complete
     # in the robot the same FMU gives the same torque (it ignores the stretch)
     assert np.max(col["L_J1_tau_Nm"]) == pytest.approx(alone, rel=0.01)

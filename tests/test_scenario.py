@@ -19,8 +19,10 @@ def test_paper_scenarios_are_valid(land_fmus):
 
 def test_every_problem_is_listed_with_file_and_key(tmp_path, land_fmus):
     f = tmp_path / "bad.toml"
-    f.write_text('[simulation]\ndt_comm_s = 3e-4\ndt_physics_s = 1e-3\nmaster = "newton"\n'
-                 '[robot]\nbogus = 1\n[cell]\nfmu = "missing.fmu"\n')
+    f.write_text(
+        '[simulation]\ndt_comm_s = 3e-4\ndt_physics_s = 1e-3\nmaster = "newton"\n'
+        '[robot]\nbogus = 1\n[cell]\nfmu = "missing.fmu"\n'
+    )
     with pytest.raises(ScenarioError) as info:
         scenario.load(f)
     text = str(info.value)

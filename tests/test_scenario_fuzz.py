@@ -11,9 +11,14 @@ from biobot_cosim.cosim.schema import SECTIONS
 from biobot_cosim.errors import ScenarioError
 
 KEYS = [(sec, key) for sec, model in SECTIONS.items() for key in model.model_fields]
-VALUES = st.one_of(st.none(), st.booleans(), st.integers(-10**12, 10**12),
-                   st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8),
-                   st.lists(st.floats(allow_nan=False), max_size=5))
+VALUES = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**12), 10**12),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=8),
+    st.lists(st.floats(allow_nan=False), max_size=5),
+)
 
 
 def _toml_value(v):

@@ -15,20 +15,29 @@ from ..fmi.build import fmu_path
 from ..fmi.instance import FmuInstance
 
 
-def simulate_joint(fmu: Path, duration_s: float = 3.0, dt_comm_s: float = 1e-3,
-                   parameters: dict | None = None) -> pd.DataFrame:
+def simulate_joint(
+    fmu: Path, duration_s: float = 3.0, dt_comm_s: float = 1e-3, parameters: dict | None = None
+) -> pd.DataFrame:
     """Run one instance at fixed lambda = 1 and return t_s, Ca_uM, alpha, T_active_kPa, tau_Nm."""
     n = int(round(duration_s / dt_comm_s))
     out = np.zeros((n + 1, 4))
-    with FmuInstance(fmu, "joint", inputs=["lambda", "dlambda_dt", "gain"],
-                 outputs=["Ca", "alpha", "T_active", "tau"]) as cell:
+    with FmuInstance(
+        fmu, "joint", inputs=["lambda", "dlambda_dt", "gain"], outputs=["Ca", "alpha", "T_active", "tau"]
+    ) as cell:
         cell.initialize(0.0, parameters)
         out[0] = list(cell.get(["Ca", "alpha", "T_active", "tau"]).values())
         inputs = np.array([1.0, 0.0, 1.0])
         for k in range(n):
             out[k + 1] = cell.exchange(k * dt_comm_s, dt_comm_s, inputs)
-    return pd.DataFrame({"t_s": np.arange(n + 1) * dt_comm_s, "Ca_uM": out[:, 0], "alpha": out[:, 1],
-                         "T_active_kPa": out[:, 2], "tau_Nm": out[:, 3]})
+    return pd.DataFrame(
+        {
+            "t_s": np.arange(n + 1) * dt_comm_s,
+            "Ca_uM": out[:, 0],
+            "alpha": out[:, 1],
+            "T_active_kPa": out[:, 2],
+            "tau_Nm": out[:, 3],
+        }
+    )
 
 
 def run_demo(out_dir: Path) -> dict:
@@ -54,6 +63,10 @@ def run_demo(out_dir: Path) -> dict:
     fig.savefig(out_dir / "demo.png", dpi=120)
     plt.close(fig)
     i = int(df.T_active_kPa.idxmax())
-    return {"peak_T_active_kPa": float(df.T_active_kPa[i]), "t_peak_s": float(df.t_s[i]),
-            "peak_tau_uNm": float(df.tau_Nm.max() * 1e6), "csv": str(out_dir / "demo.csv"),
-            "plot": str(out_dir / "demo.png")}
+    return {
+        "peak_T_active_kPa": float(df.T_active_kPa[i]),
+        "t_peak_s": float(df.t_s[i]),
+        "peak_tau_uNm": float(df.tau_Nm.max() * 1e6),
+        "csv": str(out_dir / "demo.csv"),
+        "plot": str(out_dir / "demo.png"),
+    }

@@ -28,32 +28,51 @@ class Role:
 # What the orchestrator needs from every cell model (required) and what the full
 # LandCardiomyocyte contract adds (optional for other models).
 ROLES: tuple[Role, ...] = (
-    Role("lambda", "input", "1", True, "film stretch ratio"),
-    Role("dlambda_dt", "input", "1/s", True, "film stretch rate"),
-    Role("gain", "input", "1", True, "steering gain of the arm"),
-    Role("tau", "output", "N.m", True, "joint torque"),
-    Role("phase_offset", "parameter", "s", True, "phase of this joint's activation"),
-    Role("tau_sign", "parameter", "1", True, "torque sign of this joint"),
-    Role("Ca_in", "input", "uM", False, "external Ca2+"),
-    Role("T_active", "output", "kPa", False, "active tension"),
-    Role("Ca", "output", "uM", False, "Ca2+ concentration"),
-    Role("alpha", "output", "1", False, "normalised activation"),
-    Role("ca_source", "parameter", "1", False, "0 = prescribed transient, 1 = Ca_in"),
-    Role("T_ref", "parameter", "kPa", False, "reference tension"),
-    Role("tau_ttp", "parameter", "s", False, "time to peak"),
-    Role("tau_decay", "parameter", "s", False, "decay constant"),
-    Role("T_period", "parameter", "s", False, "beating period"),
-    Role("A_film", "parameter", "m2", False, "film area"),
-    Role("moment_arm", "parameter", "m", False, "film moment arm"),
-    Role("gamma_exp", "parameter", "1", False, "alpha exponent in the torque"),
-    Role("Ca_diastolic", "parameter", "uM", False, "diastolic Ca2+"),
-    Role("Ca_systolic", "parameter", "uM", False, "systolic Ca2+"),
-) + tuple(
-    Role(n, "parameter", u, False, "Land 2017 parameter")
-    for n, u in [("k_TRPN", "1/s"), ("n_TRPN", "1"), ("Ca50_ref", "uM"), ("TRPN50", "1"), ("k_u", "1/s"),
-                 ("n_Tm", "1"), ("k_uw", "1/s"), ("k_ws", "1/s"), ("r_w", "1"), ("r_s", "1"), ("gamma_s", "1/s"),
-                 ("gamma_w", "1/s"), ("phi", "1"), ("A_eff", "1"), ("beta0", "1"), ("beta1", "uM")]
-) + tuple(Role(n, "local", "1", False, "Land 2017 state") for n in ("CaTRPN", "B", "W", "S", "zeta_w", "zeta_s"))
+    (
+        Role("lambda", "input", "1", True, "film stretch ratio"),
+        Role("dlambda_dt", "input", "1/s", True, "film stretch rate"),
+        Role("gain", "input", "1", True, "steering gain of the arm"),
+        Role("tau", "output", "N.m", True, "joint torque"),
+        Role("phase_offset", "parameter", "s", True, "phase of this joint's activation"),
+        Role("tau_sign", "parameter", "1", True, "torque sign of this joint"),
+        Role("Ca_in", "input", "uM", False, "external Ca2+"),
+        Role("T_active", "output", "kPa", False, "active tension"),
+        Role("Ca", "output", "uM", False, "Ca2+ concentration"),
+        Role("alpha", "output", "1", False, "normalised activation"),
+        Role("ca_source", "parameter", "1", False, "0 = prescribed transient, 1 = Ca_in"),
+        Role("T_ref", "parameter", "kPa", False, "reference tension"),
+        Role("tau_ttp", "parameter", "s", False, "time to peak"),
+        Role("tau_decay", "parameter", "s", False, "decay constant"),
+        Role("T_period", "parameter", "s", False, "beating period"),
+        Role("A_film", "parameter", "m2", False, "film area"),
+        Role("moment_arm", "parameter", "m", False, "film moment arm"),
+        Role("gamma_exp", "parameter", "1", False, "alpha exponent in the torque"),
+        Role("Ca_diastolic", "parameter", "uM", False, "diastolic Ca2+"),
+        Role("Ca_systolic", "parameter", "uM", False, "systolic Ca2+"),
+    )
+    + tuple(
+        Role(n, "parameter", u, False, "Land 2017 parameter")
+        for n, u in [
+            ("k_TRPN", "1/s"),
+            ("n_TRPN", "1"),
+            ("Ca50_ref", "uM"),
+            ("TRPN50", "1"),
+            ("k_u", "1/s"),
+            ("n_Tm", "1"),
+            ("k_uw", "1/s"),
+            ("k_ws", "1/s"),
+            ("r_w", "1"),
+            ("r_s", "1"),
+            ("gamma_s", "1/s"),
+            ("gamma_w", "1/s"),
+            ("phi", "1"),
+            ("A_eff", "1"),
+            ("beta0", "1"),
+            ("beta1", "uM"),
+        ]
+    )
+    + tuple(Role(n, "local", "1", False, "Land 2017 state") for n in ("CaTRPN", "B", "W", "S", "zeta_w", "zeta_s"))
+)
 
 ROLE_BY_NAME = {r.name: r for r in ROLES}
 
@@ -76,8 +95,9 @@ class CellBinding:
 TENSION_ROLES = ("tau", "tau_sign", "gain")  # what the orchestrator supplies when it forms the torque
 
 
-def bind(path: str | Path, mapping: dict[str, str] | None = None, torque_from_tension: bool = False,
-         strict: bool = False) -> tuple[CellBinding | None, list[str]]:
+def bind(
+    path: str | Path, mapping: dict[str, str] | None = None, torque_from_tension: bool = False, strict: bool = False
+) -> tuple[CellBinding | None, list[str]]:
     """Resolve the interface roles in the FMU at ``path``; (binding, every problem found).
 
     Args:
@@ -92,8 +112,11 @@ def bind(path: str | Path, mapping: dict[str, str] | None = None, torque_from_te
     except FmuError as exc:
         return None, [str(exc)]
     variables = {v.name: v for v in md.modelVariables}
-    problems = [f"mapping.{role}: {role!r} is not a role of the cell-model interface"
-                for role in mapping if role not in ROLE_BY_NAME]
+    problems = [
+        f"mapping.{role}: {role!r} is not a role of the cell-model interface"
+        for role in mapping
+        if role not in ROLE_BY_NAME
+    ]
     roles = {}
     for role in ROLES:
         required = role.required or strict or (torque_from_tension and role.name == "T_active")
@@ -122,8 +145,9 @@ def bind(path: str | Path, mapping: dict[str, str] | None = None, torque_from_te
     return (None if problems else CellBinding(roles, torque_from_tension)), problems
 
 
-def check_fmu(path: str | Path, strict: bool = False, mapping: dict[str, str] | None = None,
-              torque_from_tension: bool = False) -> list[str]:
+def check_fmu(
+    path: str | Path, strict: bool = False, mapping: dict[str, str] | None = None, torque_from_tension: bool = False
+) -> list[str]:
     """Every way the FMU at ``path`` misses the interface (with ``mapping``); empty if it conforms."""
     return bind(path, mapping, torque_from_tension, strict)[1]
 
@@ -133,7 +157,15 @@ def describe_fmu(path: str | Path) -> list[dict]:
     md = load_model_description(path)
     rows = []
     for v in md.modelVariables:
-        rows.append({"name": v.name, "causality": v.causality, "variability": v.variability, "type": v.type,
-                     "unit": declared_unit(v) or "", "start": v.start if v.start is not None else "",
-                     "description": v.description or ""})
+        rows.append(
+            {
+                "name": v.name,
+                "causality": v.causality,
+                "variability": v.variability,
+                "type": v.type,
+                "unit": declared_unit(v) or "",
+                "start": v.start if v.start is not None else "",
+                "description": v.description or "",
+            }
+        )
     return rows

@@ -57,19 +57,29 @@ def _on_grid(t, t_active, tau, duration_s: float, dt_out_s: float) -> pd.DataFra
     t = np.asarray(t)
     grid = np.arange(int(round(duration_s / dt_out_s)) + 1) * dt_out_s
     keep = np.r_[np.diff(t) > 0, True]
-    return pd.DataFrame({"t_s": grid,
-                         "T_active_kPa": np.interp(grid, t[keep], np.asarray(t_active)[keep]),
-                         "tau_Nm": np.interp(grid, t[keep], np.asarray(tau)[keep])})
+    return pd.DataFrame(
+        {
+            "t_s": grid,
+            "T_active_kPa": np.interp(grid, t[keep], np.asarray(t_active)[keep]),
+            "tau_Nm": np.interp(grid, t[keep], np.asarray(tau)[keep]),
+        }
+    )
 
 
-def run_fmpy(fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3,
-             parameters: dict | None = None, interface: str = "co-simulation") -> pd.DataFrame:
+def run_fmpy(
+    fmu: Path,
+    protocol: StretchProtocol,
+    dt_comm_s: float = 1e-3,
+    parameters: dict | None = None,
+    interface: str = "co-simulation",
+) -> pd.DataFrame:
     """The protocol through fmpy (FMI 2.0 or 3.0, whichever the FMU is); with
     ``interface="model-exchange"`` the states are integrated by ``FmuInstance`` (RK4, time events)."""
     n = int(round(protocol.duration_s / dt_comm_s))
     out = np.zeros((n + 1, 2))
-    with FmuInstance(fmu, "interop", inputs=["lambda", "dlambda_dt"], outputs=["T_active", "tau"],
-                 interface=interface) as cell:
+    with FmuInstance(
+        fmu, "interop", inputs=["lambda", "dlambda_dt"], outputs=["T_active", "tau"], interface=interface
+    ) as cell:
         lam0, _ = protocol.at(0.0)
         cell.initialize(0.0, {"lambda": lam0, **(parameters or {})})
         out[0] = list(cell.get(["T_active", "tau"]).values())
@@ -79,8 +89,9 @@ def run_fmpy(fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3,
     return pd.DataFrame({"t_s": np.arange(n + 1) * dt_comm_s, "T_active_kPa": out[:, 0], "tau_Nm": out[:, 1]})
 
 
-def run_cvode(fmu: Path, protocol: StretchProtocol, dt_out_s: float = 1e-3,
-              parameters: dict | None = None) -> pd.DataFrame:
+def run_cvode(
+    fmu: Path, protocol: StretchProtocol, dt_out_s: float = 1e-3, parameters: dict | None = None
+) -> pd.DataFrame:
     """The protocol through fmpy's own model-exchange simulation (SUNDIALS CVode, rtol 1e-9) with
     the stretch as a continuous input signal: an importer and an integrator that are not ours."""
     from fmpy import read_model_description, simulate_fmu
@@ -88,24 +99,36 @@ def run_cvode(fmu: Path, protocol: StretchProtocol, dt_out_s: float = 1e-3,
     # lambda(t) is piecewise linear: the corners and the rate steps as repeated time points; the
     # FMU's other inputs keep their start values
     corners = sorted({0.0, protocol.t_ramp_start_s, protocol.t_ramp_end_s, protocol.duration_s})
-    others = [(v.name, float(v.start)) for v in read_model_description(str(fmu)).modelVariables
-              if v.causality == "input" and v.name not in ("lambda", "dlambda_dt")]
+    others = [
+        (v.name, float(v.start))
+        for v in read_model_description(str(fmu)).modelVariables
+        if v.causality == "input" and v.name not in ("lambda", "dlambda_dt")
+    ]
     rows = []
     for t in corners:
         before = protocol.at(t - 1e-12)[1] if t > 0 else protocol.at(t)[1]
         for rate in (before, protocol.at(t)[1]):
             rows.append((t, protocol.at(t)[0], rate, *[start for _, start in others]))
-    signal = np.array(rows, dtype=[("time", float), ("lambda", float), ("dlambda_dt", float)]
-                      + [(name, float) for name, _ in others])
-    result = simulate_fmu(str(fmu), fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-9,
-                          stop_time=protocol.duration_s, output_interval=dt_out_s, input=signal,
-                          start_values={"lambda": protocol.lambda0, **(parameters or {})},
-                          output=["T_active", "tau"])
+    signal = np.array(
+        rows, dtype=[("time", float), ("lambda", float), ("dlambda_dt", float)] + [(name, float) for name, _ in others]
+    )
+    result = simulate_fmu(
+        str(fmu),
+        fmi_type="ModelExchange",
+        solver="CVode",
+        relative_tolerance=1e-9,
+        stop_time=protocol.duration_s,
+        output_interval=dt_out_s,
+        input=signal,
+        start_values={"lambda": protocol.lambda0, **(parameters or {})},
+        output=["T_active", "tau"],
+    )
     return _on_grid(result["time"], result["T_active"], result["tau"], protocol.duration_s, dt_out_s)
 
 
-def run_libcosim(fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3,
-                 parameters: dict | None = None) -> pd.DataFrame:
+def run_libcosim(
+    fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3, parameters: dict | None = None
+) -> pd.DataFrame:
     """The protocol through libcosimpy (FMI 2.0 only)."""
     from fmpy import read_model_description
     from libcosimpy.CosimExecution import CosimExecution
@@ -134,8 +157,9 @@ def run_libcosim(fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3,
     outs = [vr["T_active"], vr["tau"]]
     for k in range(n):
         t = k * dt_comm_s
-        manipulator.slave_real_values(index, [vr["lambda"], vr["dlambda_dt"]],
-                                      list(_step_inputs(protocol, t, dt_comm_s)))
+        manipulator.slave_real_values(
+            index, [vr["lambda"], vr["dlambda_dt"]], list(_step_inputs(protocol, t, dt_comm_s))
+        )
         if not execution.step():
             raise BiobotError(f"libcosim: step {k} (t = {t:.6g} s) failed")
         out[k + 1] = observer.last_real_values(index, outs)
@@ -143,15 +167,24 @@ def run_libcosim(fmu: Path, protocol: StretchProtocol, dt_comm_s: float = 1e-3,
     return pd.DataFrame({"t_s": np.arange(n + 1) * dt_comm_s, "T_active_kPa": out[:, 0], "tau_Nm": out[:, 1]})
 
 
-def run_rumoca(protocol: StretchProtocol, dt_out_s: float = 1e-3, parameters: dict | None = None,
-               model: str = "BiobotCells.LandCardiomyocyte") -> pd.DataFrame:
+def run_rumoca(
+    protocol: StretchProtocol,
+    dt_out_s: float = 1e-3,
+    parameters: dict | None = None,
+    model: str = "BiobotCells.LandCardiomyocyte",
+) -> pd.DataFrame:
     """The protocol through rumoca on the Modelica twin, resampled on the output grid."""
     import rumoca
 
     session = rumoca.Session(roots=[str(MODELICA_DIR)])
     m = session.load(str(MODELICA_DIR / "BiobotCells" / "package.mo"), model=model)
-    params = {"lambda0": protocol.lambda0, "ramp_rate": protocol.ramp_rate_per_s,
-              "t_ramp_start": protocol.t_ramp_start_s, "t_ramp_end": protocol.t_ramp_end_s, **(parameters or {})}
+    params = {
+        "lambda0": protocol.lambda0,
+        "ramp_rate": protocol.ramp_rate_per_s,
+        "t_ramp_start": protocol.t_ramp_start_s,
+        "t_ramp_end": protocol.t_ramp_end_s,
+        **(parameters or {}),
+    }
     # recompile: rumoca 0.10 folds parameters that appear in if-conditions (the ramp times) at
     # compile time, so simulate(params=...) alone would leave the ramp switched off
     m = m.with_params(recompile=True, **params)
@@ -166,8 +199,9 @@ def max_relative_difference(a: pd.DataFrame, b: pd.DataFrame, column: str = "T_a
     return float(np.max(np.abs(x[ok] - y[ok])) / np.max(np.abs(x[ok])))
 
 
-def run_all(fmu2: Path, fmu3: Path, dt_comm_s: float = 1e-3,
-            modelica_model: str = "BiobotCells.LandCardiomyocyte") -> dict[str, dict[str, pd.DataFrame]]:
+def run_all(
+    fmu2: Path, fmu3: Path, dt_comm_s: float = 1e-3, modelica_model: str = "BiobotCells.LandCardiomyocyte"
+) -> dict[str, dict[str, pd.DataFrame]]:
     """Every protocol through every tool: {protocol: {tool: trace}}."""
     out = {}
     for name, protocol in PROTOCOLS.items():
@@ -183,14 +217,19 @@ def run_all(fmu2: Path, fmu3: Path, dt_comm_s: float = 1e-3,
     return out
 
 
-# the agreement limits of issue 2, relative to the peak of T_active over two beats
-LIMITS = {"fmpy FMI 3.0": 0.0, "libcosimpy FMI 2.0": 1e-6, "rumoca (Modelica)": 5e-3,
-          # the same RK4 steps, here integrated by the importer: rounding only
-          "fmpy FMI 2.0 model exchange": 1e-9, "fmpy FMI 3.0 model exchange": 1e-9,
-          # variable-step CVode sees the stretch as it is; the co-simulation reference holds it at
-          # each 1 ms step's midpoint, 5e-5 behind the ramp at the output time, and h(lambda) turns
-          # that into 3e-4 of peak T_active (the isometric protocol agrees to 2e-8)
-          "fmpy CVode (model exchange)": 1e-3}
+# the agreement limits (docs/numerical-checks.md), relative to the peak of T_active over two beats
+LIMITS = {
+    "fmpy FMI 3.0": 0.0,
+    "libcosimpy FMI 2.0": 1e-6,
+    "rumoca (Modelica)": 5e-3,
+    # the same RK4 steps, here integrated by the importer: rounding only
+    "fmpy FMI 2.0 model exchange": 1e-9,
+    "fmpy FMI 3.0 model exchange": 1e-9,
+    # variable-step CVode sees the stretch as it is; the co-simulation reference holds it at
+    # each 1 ms step's midpoint, 5e-5 behind the ramp at the output time, and h(lambda) turns
+    # that into 3e-4 of peak T_active (the isometric protocol agrees to 2e-8)
+    "fmpy CVode (model exchange)": 1e-3,
+}
 REFERENCE = "fmpy FMI 2.0"
 
 
@@ -209,13 +248,22 @@ def report(traces: dict[str, dict[str, pd.DataFrame]], out_dir: Path) -> tuple[p
             if tool == REFERENCE:
                 continue
             diff = max_relative_difference(ref, tr)
-            rows.append({"protocol": protocol, "tool": tool, "max_rel_difference": diff, "limit": LIMITS[tool],
-                         "within_limit": diff <= LIMITS[tool]})
+            rows.append(
+                {
+                    "protocol": protocol,
+                    "tool": tool,
+                    "max_rel_difference": diff,
+                    "limit": LIMITS[tool],
+                    "within_limit": diff <= LIMITS[tool],
+                }
+            )
     table = pd.DataFrame(rows)
     written = [out_dir / "interop.csv", out_dir / "interop.md"]
     table.to_csv(written[0], index=False)
-    lines = [f"| protocol | tool | max difference to {REFERENCE} (of peak T_active) | limit | ok |",
-             "|---|---|---|---|---|"]
+    lines = [
+        f"| protocol | tool | max difference to {REFERENCE} (of peak T_active) | limit | ok |",
+        "|---|---|---|---|---|",
+    ]
     for r in table.itertuples():
         ok = "yes" if r.within_limit else "NO"
         lines.append(f"| {r.protocol} | {r.tool} | {r.max_rel_difference:.3g} | {r.limit:g} | {ok} |")

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+
 @dataclass(frozen=True)
 class LandParameters:
     """Land 2017 parameters, Table 5 ("whole organ") values, rates in 1/s."""
@@ -98,3 +99,66 @@ def active_tension(x, lam: float, p: LandParameters) -> float:
     """T_active [kPa] of state x at stretch lam."""
     _, _, w, s, zw, zs = x
     return h_lambda(lam, p) * (p.T_ref / p.r_s) * ((zs + 1) * s + zw * w)
+
+
+def prescribed_calcium(
+    t_s,
+    tau_ttp_s: float,
+    tau_decay_s: float,
+    period_s: float = 1.5,
+    ca_diastolic_uM: float = 0.1,
+    ca_systolic_uM: float = 1.0,
+    phase_offset_s: float = 0.0,
+):
+    """The paper's prescribed transient: (Ca [uM], alpha [1]) at t_s (Eqs 4-5): a raised-cosine rise to
+    the peak at tau_ttp, then an exponential decay with tau_decay, every period."""
+    t_local = np.mod(np.asarray(t_s, dtype=float) - phase_offset_s, period_s)
+    alpha = np.where(
+        t_local <= tau_ttp_s,
+        0.5 * (1 - np.cos(np.pi * t_local / tau_ttp_s)),
+        np.exp(-(t_local - tau_ttp_s) / tau_decay_s),
+    )
+    return ca_diastolic_uM + (ca_systolic_uM - ca_diastolic_uM) * alpha, alpha
+
+
+def isometric_twitches(
+    duration_s: float,
+    p: LandParameters,
+    tau_ttp_s: float,
+    tau_decay_s: float,
+    period_s: float = 1.5,
+    lam: float = 1.0,
+    dt_out_s: float = 1e-3,
+    rtol: float = 1e-10,
+):
+    """T_active [kPa] on a grid of dt_out_s over ``duration_s`` of prescribed twitches at fixed stretch,
+    integrated by SciPy (Radau, tolerance ``rtol``) from the diastolic steady state, piece by piece
+    between the transient's kinks (each beat start and peak). Returns (t_s, T_active_kPa)."""
+    from scipy.integrate import solve_ivp
+
+    def f(t, x):
+        ca, _ = prescribed_calcium(t, tau_ttp_s, tau_decay_s, period_s)
+        return rhs(x, float(ca), lam, 0.0, p)
+
+    kinks = sorted(
+        {0.0, duration_s}
+        | {
+            k * period_s + d
+            for k in range(int(duration_s / period_s) + 1)
+            for d in (0.0, tau_ttp_s)
+            if 0 < k * period_s + d < duration_s
+        }
+    )
+    grid = np.arange(int(round(duration_s / dt_out_s)) + 1) * dt_out_s
+    x = steady_state(0.1, lam, p)
+    out = np.empty(len(grid))
+    out[0] = active_tension(x, lam, p)
+    for a, b in zip(kinks[:-1], kinks[1:], strict=True):
+        inside = grid[(grid > a + 1e-12) & (grid < b - 1e-12)]
+        sol = solve_ivp(f, (a, b), x, method="Radau", rtol=rtol, atol=1e-12, t_eval=np.append(inside, b))
+        for t, xs in zip(sol.t, sol.y.T, strict=True):
+            k = int(round(t / dt_out_s))
+            if abs(k * dt_out_s - t) < 1e-9:
+                out[k] = active_tension(xs, lam, p)
+        x = sol.y[:, -1]
+    return grid, out

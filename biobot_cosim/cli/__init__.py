@@ -20,8 +20,11 @@ COMMAND_GROUPS = (fmu, run, interop)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="biobot-cosim", description="FMI co-simulation of cardiomyocyte-driven "
-                                     "biohybrid microrobots: cell-model FMUs + PyBullet mechanics.")
+    parser = argparse.ArgumentParser(
+        prog="biobot-cosim",
+        description="FMI co-simulation of cardiomyocyte-driven "
+        "biohybrid microrobots: cell-model FMUs + PyBullet mechanics.",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     for group in COMMAND_GROUPS:
         group.add_commands(sub)

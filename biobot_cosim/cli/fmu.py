@@ -20,16 +20,23 @@ def _cmd_info(args) -> int:
     from ..fmi.description import instantiation_token, load_model_description
 
     md = load_model_description(args.path)
-    interfaces = [name for name, part in (("co-simulation", md.coSimulation), ("model exchange", md.modelExchange))
-                  if part is not None]
-    print(f"{args.path}: {md.modelName}, FMI {md.fmiVersion} ({', '.join(interfaces)}), "
-          f"GUID {instantiation_token(md)}, {md.numberOfContinuousStates} states, "
-          f"{md.numberOfEventIndicators or 0} event indicators")
+    interfaces = [
+        name
+        for name, part in (("co-simulation", md.coSimulation), ("model exchange", md.modelExchange))
+        if part is not None
+    ]
+    print(
+        f"{args.path}: {md.modelName}, FMI {md.fmiVersion} ({', '.join(interfaces)}), "
+        f"GUID {instantiation_token(md)}, {md.numberOfContinuousStates} states, "
+        f"{md.numberOfEventIndicators or 0} event indicators"
+    )
     rows = describe_fmu(args.path)
     width = max(len(r["name"]) for r in rows)
     for r in rows:
-        print(f"  {r['name']:<{width}}  {r['causality']:<11} {r['variability']:<10} {r['type']:<8} "
-              f"[{r['unit']}]  start={r['start']}  {r['description']}")
+        print(
+            f"  {r['name']:<{width}}  {r['causality']:<11} {r['variability']:<10} {r['type']:<8} "
+            f"[{r['unit']}]  start={r['start']}  {r['description']}"
+        )
     return 0
 
 

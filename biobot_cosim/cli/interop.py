@@ -25,8 +25,10 @@ def _cmd_demo(args) -> int:
     from ..cells.demo import run_demo
 
     r = run_demo(Path(args.output))
-    print(f"peak T_active = {r['peak_T_active_kPa']:.3f} kPa at t = {r['t_peak_s']:.3f} s; "
-          f"peak torque = {r['peak_tau_uNm']:.4f} uN.m")
+    print(
+        f"peak T_active = {r['peak_T_active_kPa']:.3f} kPa at t = {r['t_peak_s']:.3f} s; "
+        f"peak torque = {r['peak_tau_uNm']:.4f} uN.m"
+    )
     print(f"wrote {r['csv']} and {r['plot']}")
     return 0
 
@@ -34,8 +36,12 @@ def _cmd_demo(args) -> int:
 def add_commands(sub) -> None:
     p = sub.add_parser("interop", help="the cell model through fmpy (FMI 2.0, 3.0), libcosimpy and rumoca")
     p.add_argument("-o", "--output", default="results/interop")
-    p.add_argument("--model", default="LandCardiomyocyte", choices=MODELS,
-                   help="the cell model (its FMUs from fmus/ and its Modelica twin in modelica/)")
+    p.add_argument(
+        "--model",
+        default="LandCardiomyocyte",
+        choices=MODELS,
+        help="the cell model (its FMUs from fmus/ and its Modelica twin in modelica/)",
+    )
     p.add_argument("--fmu2", help="FMI 2.0 FMU (default: the built one of --model)")
     p.add_argument("--fmu3", help="FMI 3.0 FMU (default: the built one of --model)")
     p.set_defaults(func=_cmd_interop)

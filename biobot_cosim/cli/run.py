@@ -35,8 +35,14 @@ def _run_one(path: str, out_root: str, overrides: list[str], overwrite: bool, po
     if _STOP_EVENT is not None and _STOP_EVENT.is_set():  # queued before the interrupt: do not start
         return sc.name, "not started (batch interrupted)", False
     out_dir = Path(out_root) / sc.name
-    bar = tqdm(total=int(round(sc.simulation.duration_s)), desc=sc.name, unit="sim s", position=position,
-               leave=True, file=sys.stderr)
+    bar = tqdm(
+        total=int(round(sc.simulation.duration_s)),
+        desc=sc.name,
+        unit="sim s",
+        position=position,
+        leave=True,
+        file=sys.stderr,
+    )
 
     def progress(k, n):
         bar.n = int(k * sc.simulation.dt_comm_s)
@@ -87,8 +93,9 @@ def _run_batch(args, jobs: int) -> dict:
         return outcomes
     event = multiprocessing.get_context().Event()
     with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(event,)) as pool:
-        futures = {pool.submit(_run_one, p, args.output, args.set, args.overwrite, i): p
-                   for i, p in enumerate(args.scenarios)}
+        futures = {
+            pool.submit(_run_one, p, args.output, args.set, args.overwrite, i): p for i, p in enumerate(args.scenarios)
+        }
 
         def forward(signum, frame):  # each worker stops its own run when it gets SIGTERM
             stop["requested"] = True
@@ -154,8 +161,13 @@ def add_commands(sub) -> None:
     p.add_argument("scenarios", nargs="+")
     p.add_argument("-o", "--output", default="results")
     p.add_argument("--jobs", type=int, default=1, help="scenarios run in parallel processes")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key, e.g. --set simulation.duration_s=6")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. --set simulation.duration_s=6",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace results already in the output folders")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("check", help="validate scenario files (and their FMUs) without running them")

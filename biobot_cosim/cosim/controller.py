@@ -19,8 +19,9 @@ def o2_at(pos_world_m: np.ndarray, O2_ref: float, dO2_dx_per_m: float, dO2_dy_pe
     return O2_ref + dO2_dx_per_m * (-pos[:, 1]) + dO2_dy_per_m * pos[:, 0]
 
 
-def arm_gains(o2_left: float, o2_right: float, k_p: float, deadband: float, gain_min: float,
-              gain_max: float) -> tuple[float, float]:
+def arm_gains(
+    o2_left: float, o2_right: float, k_p: float, deadband: float, gain_min: float, gain_max: float
+) -> tuple[float, float]:
     """(g_L, g_R): delta = O2_R - O2_L (0 inside the deadband), g = clip(1 -/+ k_p delta)."""
     delta = o2_right - o2_left
     if abs(delta) < deadband:

@@ -24,7 +24,6 @@ from ..fmi.instance import FmuInstance
 from ..mechanics.robot import JOINT_NAMES, SIDES
 from .scenario import Scenario, load
 
-
 ARM_KEYS = {"L": "left", "R": "right"}
 
 
@@ -35,9 +34,11 @@ def _fmu_or_problem(scenario: Scenario, side: str, joint: str) -> tuple[Path | N
     except FmuError as exc:
         return None, key, str(exc)
     if not path.exists():
-        hint = ("run `biobot-cosim fmu build` (or `make fmus`) to build the project's FMUs"
-                if ref.startswith("builtin:") else "check the path (relative paths are taken from the scenario file "
-                                                   "that sets them)")
+        hint = (
+            "run `biobot-cosim fmu build` (or `make fmus`) to build the project's FMUs"
+            if ref.startswith("builtin:")
+            else "check the path (relative paths are taken from the scenario file that sets them)"
+        )
         return None, key, f"FMU not found: {path}; {hint}"
     return path, key, None
 
@@ -62,15 +63,23 @@ def check_cell_models(scenario: Scenario) -> list[str]:
                 continue
             names = {v.name for v in load_model_description(fmu).modelVariables}
             own = getattr(cell.joints, jid)
-            sources = [("parameters", cell.parameters, f"arm {side}"),
-                       (f"{ARM_KEYS[side]}_parameters", getattr(cell, f"{ARM_KEYS[side]}_parameters"), f"arm {side}"),
-                       (f"joints.{jid}.parameters", own.parameters if own else {}, f"joint {jid}")]
+            sources = [
+                ("parameters", cell.parameters, f"arm {side}"),
+                (f"{ARM_KEYS[side]}_parameters", getattr(cell, f"{ARM_KEYS[side]}_parameters"), f"arm {side}"),
+                (f"joints.{jid}.parameters", own.parameters if own else {}, f"joint {jid}"),
+            ]
             for source, given, whose in sources:
-                problems += [f"{where}: cell.{source}.{name}: the FMU {fmu.name} has no variable {name!r} ({whose})"
-                             for name in given if name not in names]
+                problems += [
+                    f"{where}: cell.{source}.{name}: the FMU {fmu.name} has no variable {name!r} ({whose})"
+                    for name in given
+                    if name not in names
+                ]
             preset = scenario.preset_for(side, joint)
-            problems += [f"{where}: cell.preset: {preset!r} sets {name!r}, which {fmu.name} does not have "
-                         f"(use preset = \"none\")" for name in PRESETS[preset] if name not in names]
+            problems += [
+                f'{where}: cell.preset: {preset!r} sets {name!r}, which {fmu.name} does not have (use preset = "none")'
+                for name in PRESETS[preset]
+                if name not in names
+            ]
     return list(dict.fromkeys(problems))  # a shared parameter missing in one FMU: said once
 
 
@@ -102,15 +111,21 @@ def _open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding)
     cell = scenario.cell
     jname = JOINT_NAMES[index]
     names = ["lambda", "dlambda_dt"] + (["gain"] if binding.name("gain") else [])
-    inst = FmuInstance(scenario.fmu_path_for(side, jname), f"{side}_{jname}", inputs=[binding.name(r) for r in names],
-                       interface=cell.fmi_interface, me_max_step_s=cell.me_max_step_s)
+    inst = FmuInstance(
+        scenario.fmu_path_for(side, jname),
+        f"{side}_{jname}",
+        inputs=[binding.name(r) for r in names],
+        interface=cell.fmi_interface,
+        me_max_step_s=cell.me_max_step_s,
+    )
     try:
         torque_role = "T_active" if binding.torque_from_tension else "tau"
         outputs = [binding.name(torque_role)] + ([binding.name("alpha")] if binding.name("alpha") else [])
         inst.configure_exchange(inst.input_names, outputs)
         values = dict(scenario.cell_parameters(side, jname))
-        values[binding.name("phase_offset")] = (cell.joint_x_m[index] / cell.wave_speed_m_s
-                                                * binding.factor("phase_offset"))
+        values[binding.name("phase_offset")] = (
+            cell.joint_x_m[index] / cell.wave_speed_m_s * binding.factor("phase_offset")
+        )
         sign = float(cell.tau_sign[index])
         if binding.name("tau_sign"):
             values[binding.name("tau_sign")] = sign * binding.factor("tau_sign")
@@ -122,8 +137,15 @@ def _open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding)
         else:
             scale = 1.0 / binding.factor("tau")
         alpha_scale = 1.0 / binding.factor("alpha") if binding.name("alpha") else np.nan
-        return CellJoint(f"{side}_{jname}", inst, np.array([binding.factor(r) for r in names]),
-                         bool(binding.name("gain")), scale, alpha_scale, arm)
+        return CellJoint(
+            f"{side}_{jname}",
+            inst,
+            np.array([binding.factor(r) for r in names]),
+            bool(binding.name("gain")),
+            scale,
+            alpha_scale,
+            arm,
+        )
     except BaseException:
         inst.close()
         raise
@@ -156,7 +178,7 @@ class CellBank:
         n = len(self.joints)
         self.in_factors = np.zeros((n, 3))
         for i, j in enumerate(self.joints):
-            self.in_factors[i, :len(j.in_factors)] = j.in_factors
+            self.in_factors[i, : len(j.in_factors)] = j.in_factors
         self.gain_in_fmu = np.array([j.gain_in_fmu for j in self.joints])
         self.torque_scale = np.array([j.torque_scale for j in self.joints])
         self.alpha_scale = np.array([j.alpha_scale for j in self.joints])
@@ -167,8 +189,16 @@ class CellBank:
     def instances(self) -> list[FmuInstance]:
         return [j.fmu for j in self.joints]
 
-    def exchange(self, t_s: float, dt_s: float, stretch: np.ndarray, rate: np.ndarray, gains: np.ndarray,
-                 tau_Nm: np.ndarray, alpha: np.ndarray) -> None:
+    def exchange(
+        self,
+        t_s: float,
+        dt_s: float,
+        stretch: np.ndarray,
+        rate: np.ndarray,
+        gains: np.ndarray,
+        tau_Nm: np.ndarray,
+        alpha: np.ndarray,
+    ) -> None:
         """Hand lambda, dlambda/dt (and gain) to every FMU, step them all from t_s by dt_s, and write
         their torques [N.m] and activations into ``tau_Nm`` and ``alpha``."""
         if self.batch is not None:
@@ -183,8 +213,11 @@ class CellBank:
             return
         for i, j in enumerate(self.joints):
             f = j.in_factors
-            inputs = (stretch[i] * f[0], rate[i] * f[1], gains[i] * f[2]) if j.gain_in_fmu else \
-                (stretch[i] * f[0], rate[i] * f[1])
+            inputs = (
+                (stretch[i] * f[0], rate[i] * f[1], gains[i] * f[2])
+                if j.gain_in_fmu
+                else (stretch[i] * f[0], rate[i] * f[1])
+            )
             out = j.fmu.exchange(t_s, dt_s, inputs)
             tau_Nm[i] = out[0] * j.torque_scale * (1.0 if j.gain_in_fmu else gains[i])
             alpha[i] = out[1] * j.alpha_scale if len(out) > 1 else np.nan

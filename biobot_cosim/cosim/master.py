@@ -16,8 +16,9 @@ class Jacobi:
 
     name = "jacobi"
 
-    def mechanics_torques(self, tau_k: np.ndarray, tau_k1: np.ndarray, tau_prev: np.ndarray,
-                          linear: bool) -> tuple[np.ndarray, np.ndarray]:
+    def mechanics_torques(
+        self, tau_k: np.ndarray, tau_k1: np.ndarray, tau_prev: np.ndarray, linear: bool
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(torque at the start of the step, at its end) for the mechanics."""
         return (tau_k, 2 * tau_k - tau_prev) if linear else (tau_k, tau_k)
 
@@ -27,8 +28,9 @@ class GaussSeidel:
 
     name = "gauss-seidel"
 
-    def mechanics_torques(self, tau_k: np.ndarray, tau_k1: np.ndarray, tau_prev: np.ndarray,
-                          linear: bool) -> tuple[np.ndarray, np.ndarray]:
+    def mechanics_torques(
+        self, tau_k: np.ndarray, tau_k1: np.ndarray, tau_prev: np.ndarray, linear: bool
+    ) -> tuple[np.ndarray, np.ndarray]:
         return (tau_k, tau_k1) if linear else (tau_k1, tau_k1)
 
 

@@ -37,6 +37,7 @@ class RunResult:
     complete: bool
     message: str
     timings_s: dict = field(default_factory=dict)
+    metrics: dict = field(default_factory=dict)  # results.metrics.compute_metrics, or {"error": why not}
 
 
 class Stop(Exception):
@@ -76,18 +77,21 @@ class CoSimulation:
         self.mech = None
         self.cells = None
         try:
-            self.mech = Mechanics(scenario.robot, scenario.friction, dt_s=sim.dt_physics_s,
-                                  kinematics_every=sim.kinematics_every)
+            self.mech = Mechanics(
+                scenario.robot, scenario.friction, dt_s=sim.dt_physics_s, kinematics_every=sim.kinematics_every
+            )
             self.cells = CellBank(scenario)
         except BaseException:
             self.close()
             raise
         # one sign per joint, J1..J4 of each arm
-        self.stretch_of = FilmStretch(tuple(scenario.cell.tau_sign) * len(SIDES), self.cells.moment_arm_m,
-                                      scenario.robot.segment_length_m)
+        self.stretch_of = FilmStretch(
+            tuple(scenario.cell.tau_sign) * len(SIDES), self.cells.moment_arm_m, scenario.robot.segment_length_m
+        )
         legs = self.mech.layout.legs
-        self.anterior_legs = [next(k for k, leg in enumerate(legs) if leg.side == s and leg.corner and leg.anterior)
-                              for s in SIDES]
+        self.anterior_legs = [
+            next(k for k, leg in enumerate(legs) if leg.side == s and leg.corner and leg.anterior) for s in SIDES
+        ]
         self.recorder = Recorder(self.mech.layout)
         # the values at the current communication point (what the recorder reads)
         self.t_s = 0.0
@@ -121,10 +125,13 @@ class CoSimulation:
     def metrics_context(self) -> MetricsContext:
         sc = self.scenario
         params, cell = sc.cell_parameters("L"), sc.cell
-        return MetricsContext(t_start_s=sc.output.metrics_t_start_s, period_s=float(params.get("T_period", 1.5)),
-                              A_film_m2=float(params.get("A_film", cell.A_film_m2)),
-                              moment_arm_m=float(params.get("moment_arm", cell.moment_arm_m)),
-                              weight_N=sc.robot.weight_N)
+        return MetricsContext(
+            t_start_s=sc.output.metrics_t_start_s,
+            period_s=float(params.get("T_period", 1.5)),
+            A_film_m2=float(params.get("A_film", cell.A_film_m2)),
+            moment_arm_m=float(params.get("moment_arm", cell.moment_arm_m)),
+            weight_N=sc.robot.weight_N,
+        )
 
     # -- one communication step -------------------------------------------------------------
     def _anterior_leg_positions_m(self) -> np.ndarray:
@@ -135,8 +142,7 @@ class CoSimulation:
         self.t_s = k * self.dt_comm
         self.events.apply_due(self.t_s, self.steering.set)
         self.stretch, self._rate = self.stretch_of(self.mech.joint_angles_rad, self.mech.joint_rates_rad_s)
-        self.arm_gains[:] = self.steering.gains(self.t_s, self._anterior_leg_positions_m,
-                                                self.mech.kinematics_version)
+        self.arm_gains[:] = self.steering.gains(self.t_s, self._anterior_leg_positions_m, self.mech.kinematics_version)
 
     def step(self) -> None:
         """From t_k (after ``sample``) to t_k+1: the cells, then the mechanics."""
@@ -148,9 +154,12 @@ class CoSimulation:
         c1 = time.perf_counter()
         if not np.all(np.isfinite(self.tau_Nm)):
             bad = int(np.flatnonzero(~np.isfinite(self.tau_Nm))[0])
-            raise SimulationError("non-finite torque from the cell model", t_s=t + self.dt_comm,
-                                  participant=self.cells.joints[bad].name,
-                                  last_values={"tau_Nm": self.tau_Nm[bad], "lambda": self.stretch[bad]})
+            raise SimulationError(
+                "non-finite torque from the cell model",
+                t_s=t + self.dt_comm,
+                participant=self.cells.joints[bad].name,
+                last_values={"tau_Nm": self.tau_Nm[bad], "lambda": self.stretch[bad]},
+            )
         start, end = self.master.mechanics_torques(tau_k, self.tau_Nm, self._tau_prev, self.linear_torque)
         self.mech.set_joint_torques(start)
         self.mech.advance(self.n_sub, end if self.linear_torque else None)
@@ -196,34 +205,41 @@ class CoSimulation:
             self._restore_signal_handlers(old_handlers)
             if writer:
                 writer.close()
-        return self.finish(writer.array() if writer else np.array(rows), complete, message,
-                           time.perf_counter() - wall0)
+        return self.finish(writer.array() if writer else np.array(rows), complete, message, time.perf_counter() - wall0)
 
     def finish(self, data: np.ndarray, complete: bool, message: str, wall_s: float) -> RunResult:
         """The run's result; its metrics and metadata written where there is an output folder."""
         t = self._timings
         timings = {"wall_s": wall_s, **t, "orchestration_s": wall_s - t["fmu_s"] - t["mechanics_s"]}
-        result = RunResult(self.out_dir, self.recorder.columns, data, complete, message, timings)
+        try:
+            metrics = compute_metrics(self.recorder.columns, data, self.metrics_context())
+        except (ValueError, IndexError) as exc:  # too little data for some metric
+            metrics = {"error": f"metrics not computed: {exc}"}
+        result = RunResult(self.out_dir, self.recorder.columns, data, complete, message, timings, metrics)
         if self.out_dir is not None:
             self._write_metadata(result)
         return result
 
     def _write_metadata(self, result: RunResult) -> None:
         sc = self.scenario
-        context = self.metrics_context()
-        try:
-            metrics = compute_metrics(result.columns, result.data, context)
-        except (ValueError, IndexError) as exc:  # too little data for some metric
-            metrics = {"error": f"metrics not computed: {exc}"}
-        store.write_json_atomic(self.out_dir / "metrics.json", metrics)
-        store.write_json_atomic(self.out_dir / "metadata.json", {
-            "scenario": sc.name, "scenario_file": str(sc.path), "scenario_hash": sc.hash, "scenario_text": sc.text,
-            "fmu": {j.name: str(j.fmu.path) for j in self.cells.joints} if self.cells else {},
-            "fmu_guids": sorted({i.guid for i in self.instances}),
-            "packages": store.package_versions(), "timings_s": result.timings_s,
-            "metrics_context": context.as_dict(),
-            "complete": result.complete, "message": result.message,
-            "t_end_s": float(result.data[-1, 0]) if len(result.data) else 0.0})
+        store.write_json_atomic(self.out_dir / "metrics.json", result.metrics)
+        store.write_json_atomic(
+            self.out_dir / "metadata.json",
+            {
+                "scenario": sc.name,
+                "scenario_file": str(sc.path),
+                "scenario_hash": sc.hash,
+                "scenario_text": sc.text,
+                "fmu": {j.name: str(j.fmu.path) for j in self.cells.joints} if self.cells else {},
+                "fmu_guids": sorted({i.guid for i in self.instances}),
+                "packages": store.package_versions(),
+                "timings_s": result.timings_s,
+                "metrics_context": self.metrics_context().as_dict(),
+                "complete": result.complete,
+                "message": result.message,
+                "t_end_s": float(result.data[-1, 0]) if len(result.data) else 0.0,
+            },
+        )
 
     def _install_signal_handlers(self):
         def handler(signum, frame):

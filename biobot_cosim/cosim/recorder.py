@@ -49,19 +49,33 @@ def _leg_names(layout: RobotLayout) -> list[str]:
 
 SIGNALS: tuple[SignalGroup, ...] = (
     SignalGroup("t_s", "s", "time", None, lambda r: r.t_s),
-    SignalGroup("rod_{}_m", "m", "rod-midpoint position (x: the initial heading, y: to its left, z: up)",
-                ("x", "y", "z"), lambda r: r.mech.rod_position_m),
+    SignalGroup(
+        "rod_{}_m",
+        "m",
+        "rod-midpoint position (x: the initial heading, y: to its left, z: up)",
+        ("x", "y", "z"),
+        lambda r: r.mech.rod_position_m,
+    ),
     SignalGroup("heading_rad", "rad", "yaw of the body (positive: turned left)", None, lambda r: r.mech.heading),
     SignalGroup("gain_{}", "1", "steering gain of the left and right arm", ("L", "R"), lambda r: r.arm_gains),
-    SignalGroup("work_J", "J", "net actuator work since the start (sum over joints of tau * omega dt)", None,
-                lambda r: r.mech.work),
-    SignalGroup("positive_work_J", "J", "positive actuator work since the start", None,
-                lambda r: r.mech.positive_work),
+    SignalGroup(
+        "work_J",
+        "J",
+        "net actuator work since the start (sum over joints of tau * omega dt)",
+        None,
+        lambda r: r.mech.work,
+    ),
+    SignalGroup("positive_work_J", "J", "positive actuator work since the start", None, lambda r: r.mech.positive_work),
     SignalGroup("{}_angle_rad", "rad", "joint angle", JOINT_IDS, lambda r: r.mech.joint_angles_rad),
     SignalGroup("{}_tau_Nm", "N.m", "joint torque from the cell model", JOINT_IDS, lambda r: r.tau_Nm),
     SignalGroup("{}_lambda", "1", "film stretch handed to the cell model", JOINT_IDS, lambda r: r.stretch),
-    SignalGroup("{}_alpha", "1", "normalised Ca2+ activation (NaN where the cell model reports none)", JOINT_IDS,
-                lambda r: r.alpha),
+    SignalGroup(
+        "{}_alpha",
+        "1",
+        "normalised Ca2+ activation (NaN where the cell model reports none)",
+        JOINT_IDS,
+        lambda r: r.alpha,
+    ),
     SignalGroup("{}_Fn_N", "N", "normal force of the leg", _leg_names, lambda r: r.mech.leg_normal_forces_N),
 )
 
@@ -76,8 +90,9 @@ def signal_table(layout: RobotLayout) -> list[tuple[str, str, str]]:
     rows = []
     for g in SIGNALS:
         names = g.names(layout)
-        rows.append((names[0] if len(names) == 1 else f"{g.pattern.replace('{}', '<' + _what(g) + '>')}",
-                     g.unit, g.description))
+        rows.append(
+            (names[0] if len(names) == 1 else f"{g.pattern.replace('{}', '<' + _what(g) + '>')}", g.unit, g.description)
+        )
     return rows
 
 
@@ -98,6 +113,6 @@ class Recorder:
         out = np.empty(len(self.columns))
         i = 0
         for group, width in zip(self.groups, self._widths, strict=True):
-            out[i:i + width] = group.getter(state)
+            out[i : i + width] = group.getter(state)
             i += width
         return out

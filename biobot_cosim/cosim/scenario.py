@@ -99,8 +99,11 @@ class Scenario:
 
     def preset_for(self, side: str, joint: str | None = None) -> str:
         own = self._joint(side, joint)
-        return ((own.preset if own is not None else None) or (self.cell.left_preset if side == "L"
-                                                               else self.cell.right_preset) or self.cell.preset)
+        return (
+            (own.preset if own is not None else None)
+            or (self.cell.left_preset if side == "L" else self.cell.right_preset)
+            or self.cell.preset
+        )
 
     def cell_parameters(self, side: str, joint: str | None = None) -> dict[str, float]:
         """Preset, then cell.parameters, the arm's and the joint's parameters, later ones winning."""
@@ -128,8 +131,11 @@ def _resolve_fmu_paths(data: dict, folder: Path) -> None:
     cell = data.get("cell")
     if not isinstance(cell, dict):
         return
-    tables = [cell] + [j for j in (cell.get("joints") or {}).values() if isinstance(j, dict)] \
-        if isinstance(cell.get("joints"), dict) else [cell]
+    tables = (
+        [cell] + [j for j in (cell.get("joints") or {}).values() if isinstance(j, dict)]
+        if isinstance(cell.get("joints"), dict)
+        else [cell]
+    )
     for table in tables:
         for key in FMU_KEYS:
             value = table.get(key)
@@ -149,8 +155,9 @@ def _read(path: Path, chain: tuple[Path, ...]) -> tuple[dict, list[Path], str]:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not a UTF-8 text file (byte {exc.start}: {raw[exc.start:exc.start + 1]!r})") \
-            from exc
+        raise ScenarioError(
+            f"{path}: not a UTF-8 text file (byte {exc.start}: {raw[exc.start : exc.start + 1]!r})"
+        ) from exc
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -225,10 +232,19 @@ def _model_at(loc):
     return model
 
 
-_KINDS = {"float_type": "a number", "int_type": "a whole number", "bool_type": "true or false",
-          "string_type": "a string", "dict_type": "a table", "list_type": "an array", "tuple_type": "an array",
-          "int_from_float": "a whole number", "float_parsing": "a number", "model_type": "a table",
-          "model_attributes_type": "a table"}
+_KINDS = {
+    "float_type": "a number",
+    "int_type": "a whole number",
+    "bool_type": "true or false",
+    "string_type": "a string",
+    "dict_type": "a table",
+    "list_type": "an array",
+    "tuple_type": "an array",
+    "int_from_float": "a whole number",
+    "float_parsing": "a number",
+    "model_type": "a table",
+    "model_attributes_type": "a table",
+}
 _BOUNDS = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}
 
 
@@ -267,14 +283,15 @@ def _message(err: dict, where: str, prefix: tuple = ()) -> list[str]:
 
 def _expected_length(loc) -> str:
     return {"joint_x_m": "4 (J1..J4)", "tau_sign": "4 (J1..J4)", "corner_leg_x_m": "2 (rear, front)"}.get(
-        loc[-1] if loc else "", "more")
+        loc[-1] if loc else "", "more"
+    )
 
 
 def _prune(data, loc) -> bool:
     """Drop the value at ``loc`` (so that a second pass reports the problems it hid); whether it was there.
     An array element takes its whole array with it."""
     if any(isinstance(p, int) for p in loc):
-        loc = loc[:next(i for i, p in enumerate(loc) if isinstance(p, int))]
+        loc = loc[: next(i for i, p in enumerate(loc) if isinstance(p, int))]
     node = data
     for part in loc[:-1]:
         if not isinstance(node, dict) or not isinstance(node.get(part), dict):
@@ -325,8 +342,10 @@ def _signal_problems(settings: ScenarioSettings, where: str) -> list[str]:
     out = []
     for k, pattern in enumerate(settings.output.signals):
         if not any(fnmatchcase(c, pattern) for c in names):
-            out.append(f"{where}: output.signals[{k}]: {pattern!r} matches no signal (e.g. rod_x_m, L_J1_tau_Nm, "
-                       f"L_corner_front_Fn_N; patterns like 'L_J*_tau_Nm')")
+            out.append(
+                f"{where}: output.signals[{k}]: {pattern!r} matches no signal (e.g. rod_x_m, L_J1_tau_Nm, "
+                f"L_corner_front_Fn_N; patterns like 'L_J*_tau_Nm')"
+            )
     return out
 
 
@@ -339,8 +358,9 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
         text += "\n# ---- --set\n" + "\n".join(overrides)
     where = str(path)
     unknown = [k for k in data if k not in ScenarioSettings.model_fields]
-    problems = [f"{where}: {k}: unknown section (known: {', '.join(sorted(ScenarioSettings.model_fields))})"
-                for k in unknown]
+    problems = [
+        f"{where}: {k}: unknown section (known: {', '.join(sorted(ScenarioSettings.model_fields))})" for k in unknown
+    ]
     for k in unknown:
         del data[k]
     settings, more = validate(data, where)
@@ -348,9 +368,8 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     name = data.get("name", path.stem)
     why = check_name(name) if isinstance(name, str) or "name" not in data else None
     if why:
-        origin = "name" if "name" in data else f"name (from the file name {path.name!r}; set name = \"...\")"
+        origin = "name" if "name" in data else f'name (from the file name {path.name!r}; set name = "...")'
         problems.append(f"{where}: {origin}: {why}")
     if problems:
         raise ScenarioError(list(dict.fromkeys(problems)))
     return Scenario(name, path.resolve(), settings, tuple(sources), text)
-

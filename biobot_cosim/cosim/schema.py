@@ -39,19 +39,24 @@ class Simulation(BaseModel):
     model_config = CONFIG
 
     duration_s: float = Field(60.0, gt=0, description="simulated time")
-    dt_comm_s: float = Field(2e-4, gt=0, le=1.0,
-                             description="communication step: FMUs and mechanics exchange values every dt_comm_s")
-    dt_physics_s: float = Field(2e-4, gt=0, le=1.0,
-                                description="physics step of the mechanics (dt_comm_s must be a whole multiple)")
+    dt_comm_s: float = Field(
+        2e-4, gt=0, le=1.0, description="communication step: FMUs and mechanics exchange values every dt_comm_s"
+    )
+    dt_physics_s: float = Field(
+        2e-4, gt=0, le=1.0, description="physics step of the mechanics (dt_comm_s must be a whole multiple)"
+    )
     master: Literal["jacobi", "gauss-seidel"] = Field(
-        "gauss-seidel", description="coupling: jacobi (both sides use the values at t_k) or gauss-seidel (the FMUs "
-                                    "step first; the mechanics uses their torques at t_k+1)")
+        "gauss-seidel",
+        description="coupling: jacobi (both sides use the values at t_k) or gauss-seidel (the FMUs "
+        "step first; the mechanics uses their torques at t_k+1)",
+    )
     torque_hold: Literal["constant", "linear"] = Field(
-        "constant", description="the FMU torque over the physics substeps: held, or interpolated (extrapolated "
-                                "with jacobi)")
-    kinematics_every: int = Field(20, ge=1, le=100000,
-                                  description="the mass matrix and leg Jacobians are refreshed every this many "
-                                              "physics steps")
+        "constant",
+        description="the FMU torque over the physics substeps: held, or interpolated (extrapolated with jacobi)",
+    )
+    kinematics_every: int = Field(
+        20, ge=1, le=100000, description="the mass matrix and leg Jacobians are refreshed every this many physics steps"
+    )
 
     @model_validator(mode="after")
     def _steps_divide(self):
@@ -59,17 +64,23 @@ class Simulation(BaseModel):
         ratio = self.dt_comm_s / self.dt_physics_s
         n = self.duration_s / self.dt_comm_s
         if ratio > MAX_SUBSTEPS:
-            problems.append(f"dt_physics_s: {self.dt_physics_s} is more than {MAX_SUBSTEPS:g} times smaller than "
-                            f"dt_comm_s = {self.dt_comm_s}")
+            problems.append(
+                f"dt_physics_s: {self.dt_physics_s} is more than {MAX_SUBSTEPS:g} times smaller than "
+                f"dt_comm_s = {self.dt_comm_s}"
+            )
         elif self.dt_comm_s < self.dt_physics_s or abs(ratio - round(ratio)) > 1e-9 * ratio:
-            problems.append(f"dt_comm_s: {self.dt_comm_s} is not a whole multiple of dt_physics_s = "
-                            f"{self.dt_physics_s}")
+            problems.append(
+                f"dt_comm_s: {self.dt_comm_s} is not a whole multiple of dt_physics_s = {self.dt_physics_s}"
+            )
         if n > MAX_COMMUNICATION_STEPS:
-            problems.append(f"duration_s: {self.duration_s} s is more than {MAX_COMMUNICATION_STEPS:g} communication "
-                            f"steps of {self.dt_comm_s} s")
+            problems.append(
+                f"duration_s: {self.duration_s} s is more than {MAX_COMMUNICATION_STEPS:g} communication "
+                f"steps of {self.dt_comm_s} s"
+            )
         elif abs(n - round(n)) > 1e-9 * max(n, 1):
-            problems.append(f"duration_s: {self.duration_s} is not a whole number of communication steps of "
-                            f"{self.dt_comm_s} s")
+            problems.append(
+                f"duration_s: {self.duration_s} is not a whole number of communication steps of {self.dt_comm_s} s"
+            )
         if problems:
             raise ValueError("; ".join(problems))
         return self
@@ -90,12 +101,14 @@ class JointCell(BaseModel):
 
     fmu: str | None = Field(None, description="this joint's FMU (a path, or builtin:<Model>)")
     preset: Literal[PRESET_NAMES] | None = Field(None, description="this joint's phenotype preset")  # type: ignore[valid-type]
-    parameters: dict[str, ParameterValue] = Field(default_factory=dict,
-                                                  description="FMU parameters of this joint, over the arm's")
+    parameters: dict[str, ParameterValue] = Field(
+        default_factory=dict, description="FMU parameters of this joint, over the arm's"
+    )
 
 
-JointCells = create_model("JointCells", __config__=CONFIG,
-                          **{j: (JointCell | None, Field(None, description=f"joint {j}")) for j in JOINT_IDS})
+JointCells = create_model(
+    "JointCells", __config__=CONFIG, **{j: (JointCell | None, Field(None, description=f"joint {j}")) for j in JOINT_IDS}
+)
 
 
 class Cell(BaseModel):
@@ -103,38 +116,55 @@ class Cell(BaseModel):
 
     model_config = CONFIG
 
-    fmu: str = Field("builtin:LandCardiomyocyte",
-                     description="the FMU of every joint: a .fmu path (relative to the scenario file that sets it) "
-                                 "or builtin:<Model> / builtin:fmi3/<Model> for the project's own FMUs")
-    preset: Literal[PRESET_NAMES] = Field("ventricular", description="phenotype preset (sets T_ref, tau_ttp, "  # type: ignore[valid-type]
-                                                                     "tau_decay; none for other cell models)")
+    fmu: str = Field(
+        "builtin:LandCardiomyocyte",
+        description="the FMU of every joint: a .fmu path (relative to the scenario file that sets it) "
+        "or builtin:<Model> / builtin:fmi3/<Model> for the project's own FMUs",
+    )
+    preset: Literal[PRESET_NAMES] = Field(
+        "ventricular",
+        description="phenotype preset (sets T_ref, tau_ttp, "  # type: ignore[valid-type]
+        "tau_decay; none for other cell models)",
+    )
     left_fmu: str = Field("", description="the left arm's FMU (empty: cell.fmu)")
     right_fmu: str = Field("", description="the right arm's FMU (empty: cell.fmu)")
     left_preset: Literal[("",) + PRESET_NAMES] = Field("", description="the left arm's preset (empty: cell.preset)")  # type: ignore[valid-type]
     right_preset: Literal[("",) + PRESET_NAMES] = Field("", description="the right arm's preset (empty: cell.preset)")  # type: ignore[valid-type]
-    wave_speed_m_s: float = Field(4e-3, gt=0, le=10.0,
-                                  description="speed of the activation wave: joint i starts joint_x_m[i] / "
-                                              "wave_speed_m_s after J1")
+    wave_speed_m_s: float = Field(
+        4e-3,
+        gt=0,
+        le=10.0,
+        description="speed of the activation wave: joint i starts joint_x_m[i] / wave_speed_m_s after J1",
+    )
     joint_x_m: FourFloats = Field((0.0, 1e-3, 2e-3, 3e-3), description="positions of J1..J4 along the wave")
     tau_sign: FourFloats = Field((1.0, 1.0, -1.0, -1.0), description="torque sign of J1..J4 (+1 or -1)")
     parameters: dict[str, ParameterValue] = Field(default_factory=dict, description="FMU parameters of every joint")
-    left_parameters: dict[str, ParameterValue] = Field(default_factory=dict,
-                                                       description="FMU parameters of the left arm, over cell.parameters")
-    right_parameters: dict[str, ParameterValue] = Field(default_factory=dict,
-                                                        description="FMU parameters of the right arm")
-    joints: JointCells = Field(default_factory=JointCells,  # type: ignore[valid-type]
-                               description="per joint: [cell.joints.L_J3] fmu / preset / parameters")
-    mapping: dict[str, str] = Field(default_factory=dict,
-                                    description="role -> FMU variable, for FMUs that name things differently")
-    torque_from_tension: bool = Field(False, description="the FMU gives T_active (a stress) and no torque: the "
-                                                         "orchestrator forms the torque")
+    left_parameters: dict[str, ParameterValue] = Field(
+        default_factory=dict, description="FMU parameters of the left arm, over cell.parameters"
+    )
+    right_parameters: dict[str, ParameterValue] = Field(
+        default_factory=dict, description="FMU parameters of the right arm"
+    )
+    joints: JointCells = Field(
+        default_factory=JointCells,  # type: ignore[valid-type]
+        description="per joint: [cell.joints.L_J3] fmu / preset / parameters",
+    )
+    mapping: dict[str, str] = Field(
+        default_factory=dict, description="role -> FMU variable, for FMUs that name things differently"
+    )
+    torque_from_tension: bool = Field(
+        False, description="the FMU gives T_active (a stress) and no torque: the orchestrator forms the torque"
+    )
     fmi_interface: Literal["auto", "co-simulation", "model-exchange"] = Field(
-        "auto", description="the FMI interface: co-simulation where the FMU has it (auto), else model exchange")
-    me_max_step_s: float = Field(1e-4, gt=0, le=1.0,
-                                 description="model exchange: the longest RK4 step the orchestrator takes")
+        "auto", description="the FMI interface: co-simulation where the FMU has it (auto), else model exchange"
+    )
+    me_max_step_s: float = Field(
+        1e-4, gt=0, le=1.0, description="model exchange: the longest RK4 step the orchestrator takes"
+    )
     A_film_m2: float = Field(1e-7, gt=0, le=1.0, description="film cross-section, for torque_from_tension")
-    moment_arm_m: float = Field(5e-4, gt=0, le=1.0,
-                                description="film moment arm d (used where the FMU has no moment_arm of its own)")
+    moment_arm_m: float = Field(
+        5e-4, gt=0, le=1.0, description="film moment arm d (used where the FMU has no moment_arm of its own)"
+    )
 
     @model_validator(mode="after")
     def _signs(self):
@@ -169,8 +199,9 @@ class Controller(BaseModel):
     @model_validator(mode="after")
     def _gain_order(self):
         if self.gain_min > self.gain_max:
-            raise ValueError(f"gain_min: {self.gain_min} is greater than gain_max = {self.gain_max} "
-                             "(steering would do nothing)")
+            raise ValueError(
+                f"gain_min: {self.gain_min} is greater than gain_max = {self.gain_max} (steering would do nothing)"
+            )
         return self
 
 
@@ -179,9 +210,10 @@ class Output(BaseModel):
 
     model_config = CONFIG
 
-    signals: list[str] = Field(default_factory=lambda: ["*"],
-                               description="glob patterns of the signals written to timeseries.csv (t_s always); "
-                                           "the metrics use all")
+    signals: list[str] = Field(
+        default_factory=lambda: ["*"],
+        description="glob patterns of the signals written to timeseries.csv (t_s always); the metrics use all",
+    )
     decimation: int = Field(10, ge=1, le=10**9, description="write every this many communication steps")
     metrics_t_start_s: float = Field(5.0, ge=0, description="steady-state metrics over t >= this")
 
@@ -230,8 +262,11 @@ class ScenarioSettings(BaseModel):
     events: list[Event] = Field(default_factory=list, description="time-triggered changes (see [[events]])")
 
 
-SECTIONS = {name: f.annotation for name, f in ScenarioSettings.model_fields.items()
-            if isinstance(f.annotation, type) and issubclass(f.annotation, BaseModel)}
+SECTIONS = {
+    name: f.annotation
+    for name, f in ScenarioSettings.model_fields.items()
+    if isinstance(f.annotation, type) and issubclass(f.annotation, BaseModel)
+}
 
 
 def check_name(name: Any) -> str | None:
@@ -239,8 +274,9 @@ def check_name(name: Any) -> str | None:
     if not isinstance(name, str):
         return f"expected a string, got {name!r}"
     if not NAME_PATTERN.match(name) or name in (".", ".."):
-        return (f"{name!r} is not a usable folder name: 1-100 letters, digits and . _ + -, starting with a letter "
-                "or digit")
+        return (
+            f"{name!r} is not a usable folder name: 1-100 letters, digits and . _ + -, starting with a letter or digit"
+        )
     return None
 
 
@@ -272,8 +308,9 @@ def _type_name(annotation) -> str:
         return f"list of {_type_name(args[0])}s"
     if origin is dict:
         return "table"
-    return {float: "number", int: "integer", bool: "boolean", str: "string"}.get(annotation,
-                                                                                 getattr(annotation, "__name__", "?"))
+    return {float: "number", int: "integer", bool: "boolean", str: "string"}.get(
+        annotation, getattr(annotation, "__name__", "?")
+    )
 
 
 def _default_text(field) -> str:
@@ -288,24 +325,40 @@ def _default_text(field) -> str:
 
 def reference_markdown() -> str:
     """The key reference: every section and key with type, range, default and meaning."""
-    lines = ["# Scenario key reference", "",
-             "Generated from the schema (`biobot_cosim/cosim/schema.py`) by "
-             "`biobot-cosim scenario-reference -o docs/scenario-reference.md`; a test fails when this file is stale.",
-             "Units are in the key names (`_s`, `_m`, `_N_m`, ...); unitless keys are ratios or counts.", ""]
+    lines = [
+        "# Scenario key reference",
+        "",
+        "Generated from the schema (`biobot_cosim/cosim/schema.py`) by "
+        "`biobot-cosim scenario-reference -o docs/scenario-reference.md`; a test fails when this file is stale.",
+        "Units are in the key names (`_s`, `_m`, `_N_m`, ...); unitless keys are ratios or counts.",
+        "",
+    ]
     top = [(n, f) for n, f in ScenarioSettings.model_fields.items() if n not in SECTIONS]
     lines += ["## Top level", "", "| key | type | range | default | meaning |", "|---|---|---|---|---|"]
     for name, f in top:
         lines.append(f"| `{name}` | {_type_name(f.annotation)} | | {_default_text(f)} | {f.description or ''} |")
-    lines += ["", "Each `[[events]]` entry: `t_s` (>= 0), `set` (`environment.<key>` or `controller.<key>`) and "
-              "`value` (of that key's type).", ""]
+    lines += [
+        "",
+        "Each `[[events]]` entry: `t_s` (>= 0), `set` (`environment.<key>` or `controller.<key>`) and "
+        "`value` (of that key's type).",
+        "",
+    ]
     for section, model in SECTIONS.items():
-        lines += [f"## [{section}]", "", (model.__doc__ or "").strip().replace("\n    ", " "), "",
-                  "| key | type | range | default | meaning |", "|---|---|---|---|---|"]
+        lines += [
+            f"## [{section}]",
+            "",
+            (model.__doc__ or "").strip().replace("\n    ", " "),
+            "",
+            "| key | type | range | default | meaning |",
+            "|---|---|---|---|---|",
+        ]
         for name, f in model.model_fields.items():
             if section == "cell" and name == "joints":
                 lines.append(f"| `joints.<L_J1..R_J4>` | table: fmu, preset, parameters | | | {f.description} |")
                 continue
-            lines.append(f"| `{name}` | {_type_name(f.annotation)} | {_constraints(f)} | {_default_text(f)} | "
-                         f"{f.description or ''} |")
+            lines.append(
+                f"| `{name}` | {_type_name(f.annotation)} | {_constraints(f)} | {_default_text(f)} | "
+                f"{f.description or ''} |"
+            )
         lines.append("")
     return "\n".join(lines)

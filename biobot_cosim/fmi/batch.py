@@ -20,10 +20,17 @@ from .instance import FmuInstance
 
 
 class _Slot(ctypes.Structure):
-    _fields_ = [("fmi_version", ctypes.c_int), ("component", ctypes.c_void_p), ("set_real", ctypes.c_void_p),
-                ("do_step", ctypes.c_void_p), ("get_real", ctypes.c_void_p),
-                ("vr_in", ctypes.POINTER(ctypes.c_uint32)), ("n_in", ctypes.c_size_t),
-                ("vr_out", ctypes.POINTER(ctypes.c_uint32)), ("n_out", ctypes.c_size_t)]
+    _fields_ = [
+        ("fmi_version", ctypes.c_int),
+        ("component", ctypes.c_void_p),
+        ("set_real", ctypes.c_void_p),
+        ("do_step", ctypes.c_void_p),
+        ("get_real", ctypes.c_void_p),
+        ("vr_in", ctypes.POINTER(ctypes.c_uint32)),
+        ("n_in", ctypes.c_size_t),
+        ("vr_out", ctypes.POINTER(ctypes.c_uint32)),
+        ("n_out", ctypes.c_size_t),
+    ]
 
 
 _LIBRARIES: dict[Path, ctypes.CDLL] = {}
@@ -35,9 +42,17 @@ def _library(path: Path) -> ctypes.CDLL | None:
             return None
         lib = ctypes.CDLL(str(path))
         lib.batch_exchange.restype = ctypes.c_int
-        lib.batch_exchange.argtypes = [ctypes.POINTER(_Slot), ctypes.c_int, ctypes.c_double, ctypes.c_double,
-                                       ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, ctypes.c_int,
-                                       ctypes.POINTER(ctypes.c_int)]
+        lib.batch_exchange.argtypes = [
+            ctypes.POINTER(_Slot),
+            ctypes.c_int,
+            ctypes.c_double,
+            ctypes.c_double,
+            ctypes.c_void_p,
+            ctypes.c_int,
+            ctypes.c_void_p,
+            ctypes.c_int,
+            ctypes.POINTER(ctypes.c_int),
+        ]
         _LIBRARIES[path] = lib
     return _LIBRARIES[path]
 

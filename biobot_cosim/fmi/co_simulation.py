@@ -15,8 +15,12 @@ class CoSimulationStep:
         self.component = component
         # fmi3DoStep's four output arguments (the flags are not used: no event mode)
         self._flag, self._last_time = ctypes.c_bool(), ctypes.c_double()
-        self._out3 = (ctypes.byref(self._flag), ctypes.byref(self._flag), ctypes.byref(self._flag),
-                      ctypes.byref(self._last_time))
+        self._out3 = (
+            ctypes.byref(self._flag),
+            ctypes.byref(self._flag),
+            ctypes.byref(self._flag),
+            ctypes.byref(self._last_time),
+        )
 
     def __call__(self, t_s: float, dt_s: float) -> int:
         """Advance from t_s by dt_s; the FMI status."""

@@ -72,9 +72,16 @@ class FmuInstance:
     Use as a context manager, or call ``close()``.
     """
 
-    def __init__(self, path: str | Path, instance_name: str, inputs: Sequence[str] = (),
-                 outputs: Sequence[str] = (), logging_on: bool = False, interface: str = "auto",
-                 me_max_step_s: float = 1e-4):
+    def __init__(
+        self,
+        path: str | Path,
+        instance_name: str,
+        inputs: Sequence[str] = (),
+        outputs: Sequence[str] = (),
+        logging_on: bool = False,
+        interface: str = "auto",
+        me_max_step_s: float = 1e-4,
+    ):
         self.path = Path(path)
         self.instance_name = instance_name
         self.md = load_model_description(self.path)
@@ -95,9 +102,12 @@ class FmuInstance:
         try:
             with zipfile.ZipFile(self.path) as z:
                 z.extractall(self._unzip_dir)
-            kwargs = dict(guid=self.guid, unzipDirectory=self._unzip_dir,
-                          modelIdentifier=(self.md.coSimulation if use_cs else self.md.modelExchange).modelIdentifier,
-                          instanceName=f"{instance_name}#{next(_instance_counter)}")
+            kwargs = dict(
+                guid=self.guid,
+                unzipDirectory=self._unzip_dir,
+                modelIdentifier=(self.md.coSimulation if use_cs else self.md.modelExchange).modelIdentifier,
+                instanceName=f"{instance_name}#{next(_instance_counter)}",
+            )
             if self.fmi2:
                 self.fmpy_instance = (FMU2Slave if use_cs else FMU2Model)(**kwargs)
                 _FMI2_INSTANCES[kwargs["instanceName"]] = self
@@ -110,8 +120,9 @@ class FmuInstance:
             raise
         except Exception as exc:
             self._cleanup()
-            raise FmuError(f"{self.path}: instance {instance_name!r} could not be instantiated: {exc}"
-                           + self._message_tail()) from exc
+            raise FmuError(
+                f"{self.path}: instance {instance_name!r} could not be instantiated: {exc}" + self._message_tail()
+            ) from exc
         self._state = "instantiated"
         functions, component = self.fmpy_instance._functions, self.fmpy_instance.component
         self.component = component
@@ -128,8 +139,9 @@ class FmuInstance:
 
     def error(self, message: str, with_log: bool = True) -> FmuError:
         """An FmuError naming this FMU and instance, with the FMU's last log messages."""
-        return FmuError(f"{self.path.name} instance {self.instance_name!r}: {message}"
-                        + (self._message_tail() if with_log else ""))
+        return FmuError(
+            f"{self.path.name} instance {self.instance_name!r}: {message}" + (self._message_tail() if with_log else "")
+        )
 
     def check(self, phase: int, status: int, t_s: float, dt_s: float) -> None:
         """Raise for an error status of an exchange's set (phase 0), step (1) or get (2) call; a
@@ -140,9 +152,11 @@ class FmuInstance:
     def exchange_failure(self, phase: int, status: int, t_s: float, dt_s: float) -> FmuError:
         """The error ``exchange`` raises when its set (phase 0), step (1) or get (2) call fails."""
         prefix, real = ("fmi2", "Real") if self.fmi2 else ("fmi3", "Float64")
-        function = [f"{prefix}Set{real}({', '.join(self.input_names)})",
-                    f"{prefix}DoStep(t = {t_s:.9g} s, h = {dt_s:.9g} s)",
-                    f"{prefix}Get{real}"][phase]
+        function = [
+            f"{prefix}Set{real}({', '.join(self.input_names)})",
+            f"{prefix}DoStep(t = {t_s:.9g} s, h = {dt_s:.9g} s)",
+            f"{prefix}Get{real}",
+        ][phase]
         return self.error(f"{function} returned {status_name(status)}")
 
     # -- variables by name --------------------------------------------------------------------
@@ -182,8 +196,13 @@ class FmuInstance:
         """Prepare the value-reference arrays and buffers of ``exchange``."""
         self.input_names = tuple(inputs)
         self.output_names = tuple(outputs)
-        self.reals = RealExchange(self.fmpy_instance._functions, self.fmi2, self.component,
-                                  [self.vr(n) for n in self.input_names], [self.vr(n) for n in self.output_names])
+        self.reals = RealExchange(
+            self.fmpy_instance._functions,
+            self.fmi2,
+            self.component,
+            [self.vr(n) for n in self.input_names],
+            [self.vr(n) for n in self.output_names],
+        )
 
     # -- life cycle -----------------------------------------------------------------------------
     def initialize(self, start_time_s: float = 0.0, parameters: dict[str, float] | None = None) -> None:

@@ -64,17 +64,17 @@ class ModelExchangeIntegrator:
         if self._nz == 0:
             return np.zeros(0)
         self.fmu.getEventIndicators(self._z, self._nz)
-        return np.array(self._z[:self._nz])
+        return np.array(self._z[: self._nz])
 
     def _set_point(self, t_s: float, x: np.ndarray) -> None:
-        self._x[:self._nx] = x
+        self._x[: self._nx] = x
         self.fmu.setTime(t_s)
         self.fmu.setContinuousStates(self._x, self._nx)
 
     def _derivatives(self, t_s: float, x: np.ndarray) -> np.ndarray:
         self._set_point(t_s, x)
         self._c_derivatives(self._dx, self._nx)
-        return np.array(self._dx[:self._nx])
+        return np.array(self._dx[: self._nx])
 
     def _rk4(self, t: float, x: np.ndarray, h: float) -> np.ndarray:
         k1 = self._derivatives(t, x)
@@ -105,7 +105,7 @@ class ModelExchangeIntegrator:
         t_end = t_s + dt_s
         tol = 1e-12 * max(1.0, abs(t_end))
         h_nom = dt_s / max(1, int(np.ceil(dt_s / self.max_step_s - 1e-9)))
-        t, x = t_s, np.array(self._x[:self._nx])
+        t, x = t_s, np.array(self._x[: self._nx])
         try:
             owner.check(0, owner.reals.set_inputs(), t_s, dt_s)
             while t < t_end - tol:
@@ -130,7 +130,7 @@ class ModelExchangeIntegrator:
                     self._handle_event(t)
                     fmu.enterContinuousTimeMode()
                     fmu.getContinuousStates(self._x, self._nx)  # an event may reinitialise states
-                    x = np.array(self._x[:self._nx])
+                    x = np.array(self._x[: self._nx])
                 self._z_before = self._indicators()
             self._set_point(t_end, x)  # the FMU sits at the communication point
             owner.check(2, owner.reals.get_outputs(), t_s, dt_s)

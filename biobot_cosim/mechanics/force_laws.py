@@ -45,7 +45,9 @@ EXPLICIT_FRICTION = 17  # 1: friction as an explicit force (the fine-step refere
 N_PARAMS = 18
 
 
-def pack_force_laws(robot: RobotParameters, friction: FrictionParameters, explicit_friction: bool = False) -> np.ndarray:
+def pack_force_laws(
+    robot: RobotParameters, friction: FrictionParameters, explicit_friction: bool = False
+) -> np.ndarray:
     """The force-law parameters in mm-mg-s units, in the layout above."""
     p = np.zeros(N_PARAMS)
     p[K_C] = robot.contact_stiffness_N_m / STIFFNESS_N_M
@@ -53,9 +55,16 @@ def pack_force_laws(robot: RobotParameters, friction: FrictionParameters, explic
     p[W_C] = robot.contact_transition_width_m / LENGTH_M
     f = friction
     sigma = f.sigma_visc_N_s_m / DAMPING_N_S_M
-    p[FWD:FWD + 7] = (f.mu_s_fwd, f.mu_k_fwd, f.mu_s_bwd, f.mu_k_bwd, f.v_s_m_s / LENGTH_M, f.v_reg_m_s / LENGTH_M,
-                      sigma)
-    p[LAT:LAT + 3] = (f.mu_lat, f.v_reg_m_s / LENGTH_M, sigma)
+    p[FWD : FWD + 7] = (
+        f.mu_s_fwd,
+        f.mu_k_fwd,
+        f.mu_s_bwd,
+        f.mu_k_bwd,
+        f.v_s_m_s / LENGTH_M,
+        f.v_reg_m_s / LENGTH_M,
+        sigma,
+    )
+    p[LAT : LAT + 3] = (f.mu_lat, f.v_reg_m_s / LENGTH_M, sigma)
     k_j = robot.k_joint_N_m_rad / TORQUE_NM
     p[K_J], p[C_J] = k_j, robot.joint_damping_N_m_s_rad / TORQUE_NM
     p[K_STOP], p[STOP_ANGLE] = robot.stop_stiffness_factor * k_j, robot.stop_angle_rad

@@ -45,8 +45,9 @@ def residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p):
         forces[2 * n_leg + i] = fn
         A[2 * n_leg + i] = dfn * J[2 * n_leg + i]
         if not explicit:
-            ff, dff, dff_dfn = forward_law(vf, fn, p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4],
-                                           p[FWD + 5], p[FWD + 6])
+            ff, dff, dff_dfn = forward_law(
+                vf, fn, p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6]
+            )
             fl, dfl, dfl_dfn = lateral_law(vl, fn, p[LAT], p[LAT + 1], p[LAT + 2])
             forces[i] = ff
             forces[n_leg + i] = fl
@@ -96,8 +97,29 @@ def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, m
 
 
 @njit(cache=True)
-def step(dt, bdf2, q, qd, depth, prev_q, prev_qd, prev_depth, M, M_inv, J, tau_fixed, tau_act, act, anterior, p,
-         tol, max_newton, torque_to_si, work, leg_fn):
+def step(
+    dt,
+    bdf2,
+    q,
+    qd,
+    depth,
+    prev_q,
+    prev_qd,
+    prev_depth,
+    M,
+    M_inv,
+    J,
+    tau_fixed,
+    tau_act,
+    act,
+    anterior,
+    p,
+    tol,
+    max_newton,
+    torque_to_si,
+    work,
+    leg_fn,
+):
     """One step of dt, updating the state arrays in place: (converged, residual norm).
 
     BDF2 (second order, L-stable) when ``bdf2`` (the previous step had the same length), else
@@ -121,8 +143,9 @@ def step(dt, bdf2, q, qd, depth, prev_q, prev_qd, prev_depth, M, M_inv, J, tau_f
     if p[EXPLICIT_FRICTION] > 0.5:
         v = J @ qd
         for i in range(n_leg):
-            ff = forward_law(v[i], leg_fn[i], p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5],
-                             p[FWD + 6])[0]
+            ff = forward_law(
+                v[i], leg_fn[i], p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6]
+            )[0]
             fl = lateral_law(v[n_leg + i], leg_fn[i], p[LAT], p[LAT + 1], p[LAT + 2])[0]
             tau += ff * J[i] + fl * J[n_leg + i]
     qd_star = qd_base + h * (M_inv @ tau)
@@ -145,22 +168,68 @@ def step(dt, bdf2, q, qd, depth, prev_q, prev_qd, prev_depth, M, M_inv, J, tau_f
     prev_depth[:] = depth
     qd[:] = u
     q[:] = q_base + h * u
-    depth[:] = depth_base - h * (J[2 * n_leg:] @ u)  # M and J are refreshed every few steps, depths every step
+    depth[:] = depth_base - h * (J[2 * n_leg :] @ u)  # M and J are refreshed every few steps, depths every step
     leg_fn[:] = fn
     return True, norm
 
 
 @njit(cache=True)
-def run_steps(n, dt, q, qd, depth, prev_q, prev_qd, prev_depth, has_prev, M, M_inv, J, tau_fixed, tau_start,
-              tau_end, ramp_offset, ramp_len, act, anterior, p, tol, max_newton, torque_to_si, work, leg_fn):
+def run_steps(
+    n,
+    dt,
+    q,
+    qd,
+    depth,
+    prev_q,
+    prev_qd,
+    prev_depth,
+    has_prev,
+    M,
+    M_inv,
+    J,
+    tau_fixed,
+    tau_start,
+    tau_end,
+    ramp_offset,
+    ramp_len,
+    act,
+    anterior,
+    p,
+    tol,
+    max_newton,
+    torque_to_si,
+    work,
+    leg_fn,
+):
     """Up to ``n`` steps of dt with M, J and the bias held. The actuator torque of step j is
     tau_start + (ramp_offset + j + 0.5) / ramp_len (tau_end - tau_start). Returns the number of
     steps done; fewer than n means the next step did not converge (the caller splits it).
     """
     for j in range(n):
         tau_act = tau_start + (ramp_offset + j + 0.5) / ramp_len * (tau_end - tau_start)
-        ok, _ = step(dt, has_prev[0], q, qd, depth, prev_q, prev_qd, prev_depth, M, M_inv, J, tau_fixed, tau_act,
-                     act, anterior, p, tol, max_newton, torque_to_si, work, leg_fn)
+        ok, _ = step(
+            dt,
+            has_prev[0],
+            q,
+            qd,
+            depth,
+            prev_q,
+            prev_qd,
+            prev_depth,
+            M,
+            M_inv,
+            J,
+            tau_fixed,
+            tau_act,
+            act,
+            anterior,
+            p,
+            tol,
+            max_newton,
+            torque_to_si,
+            work,
+            leg_fn,
+        )
         if not ok:
             return j
         has_prev[0] = True

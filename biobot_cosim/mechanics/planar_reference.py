@@ -62,19 +62,27 @@ def build_arm(robot: RobotParameters, friction: FrictionParameters) -> PlanarArm
     j1 = j2 + [(1, -L, 0.0)]
     j3 = [(2, h, 0.0)]
     j4 = j3 + [(3, L, 0.0)]
-    points = [
-        j1 + [(0, -h, 0.0)],  # seg0 COM
-        j2 + [(1, -h, 0.0)],  # seg1 COM
-        [(2, 0.0, 0.0)],  # seg2 COM (with half the rod)
-        j3 + [(3, h, 0.0)],  # seg3 COM
-        j4 + [(4, h, 0.0)],  # seg4 COM
-    ] + ([
-        j2 + [(1, -L, z_leg)],  # rear corner leg (x = 1 mm = J1), on seg1
-        j3 + [(3, L, z_leg)],  # front corner leg (x = 4 mm = J4), on seg3
-    ] if robot.corner_leg_attachment == "inner" else [
-        j1 + [(0, 0.0, z_leg)],  # the same places on the tip segments seg0 and seg4
-        j4 + [(4, 0.0, z_leg)],
-    ]) + [[(2, x_m / LENGTH_M - 2.5 * L, z_leg + clear)] for x_m in robot.support_leg_x_m]
+    points = (
+        [
+            j1 + [(0, -h, 0.0)],  # seg0 COM
+            j2 + [(1, -h, 0.0)],  # seg1 COM
+            [(2, 0.0, 0.0)],  # seg2 COM (with half the rod)
+            j3 + [(3, h, 0.0)],  # seg3 COM
+            j4 + [(4, h, 0.0)],  # seg4 COM
+        ]
+        + (
+            [
+                j2 + [(1, -L, z_leg)],  # rear corner leg (x = 1 mm = J1), on seg1
+                j3 + [(3, L, z_leg)],  # front corner leg (x = 4 mm = J4), on seg3
+            ]
+            if robot.corner_leg_attachment == "inner"
+            else [
+                j1 + [(0, 0.0, z_leg)],  # the same places on the tip segments seg0 and seg4
+                j4 + [(4, 0.0, z_leg)],
+            ]
+        )
+        + [[(2, x_m / LENGTH_M - 2.5 * L, z_leg + clear)] for x_m in robot.support_leg_x_m]
+    )
     n_terms = max(len(p) for p in points)
     terms = np.full((len(points), n_terms, 3), -1.0)
     for i, p in enumerate(points):
@@ -82,8 +90,15 @@ def build_arm(robot: RobotParameters, friction: FrictionParameters) -> PlanarArm
             terms[i, k] = term
     masses = np.array([m_seg, m_seg, m_seg + m_rod_half, m_seg, m_seg])
     inertias = np.full(5, m_seg * (L * L + t * t) / 12)
-    return PlanarArm(terms, masses, inertias, np.arange(5), np.arange(5, len(points)),
-                     pack_force_laws(robot, friction), robot.gravity_m_s2 / LENGTH_M)
+    return PlanarArm(
+        terms,
+        masses,
+        inertias,
+        np.arange(5),
+        np.arange(5, len(points)),
+        pack_force_laws(robot, friction),
+        robot.gravity_m_s2 / LENGTH_M,
+    )
 
 
 @njit(cache=True)
@@ -137,8 +152,7 @@ def _rhs(t, y, terms, A, masses, inertias, legs, p, g, q_force):
         i = legs[li]
         v = jac[i] @ qd
         fn, _ = normal_law(-pos[i, 1], -v[1], p[K_C], p[B_C], p[W_C], 0.0)
-        ff, _, _ = forward_law(v[0], fn, p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5],
-                               p[FWD + 6])
+        ff, _, _ = forward_law(v[0], fn, p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6])
         rhs += jac[i, 0] * ff + jac[i, 1] * fn
     for j in range(4):  # J3 and J4 (j = 2, 3) are the anterior joints with the stop
         rhs[3 + j] += joint_law(q[3 + j], qd[3 + j], j >= 2, 0.0, p)[0]
@@ -148,10 +162,31 @@ def _rhs(t, y, terms, A, masses, inertias, legs, p, g, q_force):
     return out
 
 
-def simulate(torques_Nm, duration_s: float, robot: RobotParameters | None = None,
-             push_N: float = 0.0,
-             friction: FrictionParameters | None = None, settle_s: float = 0.5, rtol: float = 1e-6,
-             max_step_s: float = 1e-3, atol_mm: float = 1e-9, method: str = "LSODA"):
+def static_leg_forces(robot: RobotParameters | None = None, settle_s: float = 1.0) -> np.ndarray:
+    """Normal forces [N] of the arm's legs at rest (rear corner, front corner, then the supports), after
+    ``settle_s`` of settling from the rest height: the static load of each leg by this model alone."""
+    robot = robot or RobotParameters()
+    arm = build_arm(robot, FrictionParameters())
+    _, run = simulate(lambda t: np.zeros(4), 1e-3, robot=robot, settle_s=settle_s)
+    q, qd = run.y[:N_Q, -1], run.y[N_Q:, -1]
+    pos, jac, _ = _point_kinematics(arm.terms, q, qd, _A)
+    p = arm.params
+    forces = [normal_law(-pos[i, 1], -(jac[i] @ qd)[1], p[K_C], p[B_C], p[W_C], 0.0)[0] for i in arm.leg_point]
+    return np.array(forces) * FORCE_N
+
+
+def simulate(
+    torques_Nm,
+    duration_s: float,
+    robot: RobotParameters | None = None,
+    push_N: float = 0.0,
+    friction: FrictionParameters | None = None,
+    settle_s: float = 0.5,
+    rtol: float = 1e-6,
+    max_step_s: float = 1e-3,
+    atol_mm: float = 1e-9,
+    method: str = "LSODA",
+):
     """Rod-midpoint x [m] at the end, after ``settle_s`` at rest and ``duration_s`` of actuation.
 
     Args:
@@ -179,8 +214,7 @@ def simulate(torques_Nm, duration_s: float, robot: RobotParameters | None = None
         force[3:] = np.asarray(torques_Nm(t), dtype=float) / TORQUE_NM
         return _rhs(t, y, arm.terms, _A, arm.masses, arm.inertias, arm.leg_point, arm.params, arm.gravity_mm_s2, force)
 
-    run = solve_ivp(f, (0.0, duration_s), settle.y[:, -1], method=method, rtol=rtol, atol=atol_mm,
-                    max_step=max_step_s)
+    run = solve_ivp(f, (0.0, duration_s), settle.y[:, -1], method=method, rtol=rtol, atol=atol_mm, max_step=max_step_s)
     if not run.success:
         raise RuntimeError(f"planar reference: {run.message}")
     return (run.y[0, -1] - run.y[0, 0]) * LENGTH_M, run

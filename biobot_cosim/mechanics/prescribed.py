@@ -23,9 +23,16 @@ def wave_torques(t_s: float) -> np.ndarray:
     return np.array(out * 2)
 
 
-def crawl_distance(dt_s: float, actuate_s: float, settle_s: float = 0.5, friction_scheme: str = "implicit",
-                   dt_torque_s: float = 1e-3, kinematics_every_s: float = 2e-3,
-                   robot: RobotParameters | None = None, friction: FrictionParameters | None = None) -> float:
+def crawl_distance(
+    dt_s: float,
+    actuate_s: float,
+    settle_s: float = 0.5,
+    friction_scheme: str = "implicit",
+    dt_torque_s: float = 1e-3,
+    kinematics_every_s: float = 2e-3,
+    robot: RobotParameters | None = None,
+    friction: FrictionParameters | None = None,
+) -> float:
     """Rod-midpoint forward distance [m] after ``actuate_s`` of wave torques, after ``settle_s`` at rest.
 
     The torques are sampled every ``dt_torque_s`` (as a co-simulation hands them over) and held; M and

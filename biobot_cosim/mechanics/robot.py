@@ -49,31 +49,43 @@ class RobotParameters(BaseModel):
     rod_length_m: float = Field(3e-3, gt=0, le=0.1, description="length of the gold crossbar")
     rod_radius_m: float = Field(25e-6, gt=0, le=0.01, description="radius of the crossbar")
     rod_density_kg_m3: float = Field(19300.0, gt=0, le=1e5, description="crossbar density (gold)")
-    arm_spacing_m: float = Field(3e-3, gt=0, le=0.1,
-                                 description="distance between the arm centre lines (from the steering numbers)")
+    arm_spacing_m: float = Field(
+        3e-3, gt=0, le=0.1, description="distance between the arm centre lines (from the steering numbers)"
+    )
     leg_radius_m: float = Field(150e-6, gt=0, le=0.01, description="radius of the hemispherical legs")
-    corner_leg_x_m: FloatPair = Field((1e-3, 4e-3),
-                                      description="rear and front corner legs, from the rear end of the arm")
+    corner_leg_x_m: FloatPair = Field(
+        (1e-3, 4e-3), description="rear and front corner legs, from the rear end of the arm"
+    )
     corner_leg_attachment: Literal["inner", "outer"] = Field(
-        "outer", description="a corner leg on a joint (1 and 4 mm are J1 and J4) belongs to the segment on "
-                             "the body's side (inner) or on the tip's side (outer)")
-    support_leg_x_m: FloatTuple = Field((2.0e-3, 2.5e-3, 3.0e-3),
-                                        description="support legs on the middle segment, from the rear end")
-    support_clearance_m: float = Field(5e-6, ge=0, le=0.01,
-                                       description="how much higher the supports sit than the corner legs "
-                                                   "(5 um < the 13 um static penetration: they carry load)")
-    joint_damping_N_m_s_rad: float = Field(2.29e-10, ge=0, le=1.0,
-                                           description="joint damping (the paper's printed value, not 0.05 k)")
-    joint_stiffness_N_m_rad: float | None = Field(None, gt=0, le=1.0,
-                                                  description="joint stiffness; unset: E I / L_seg")
-    stop_angle_rad: float = Field(0.08, gt=0, lt=math.pi / 2,
-                                  description="anterior joints: ventral flexion limit of the mechanical stop")
-    stop_stiffness_factor: float = Field(10.0, ge=0, le=1e6,
-                                         description="stop stiffness as a multiple of the joint stiffness")
+        "outer",
+        description="a corner leg on a joint (1 and 4 mm are J1 and J4) belongs to the segment on "
+        "the body's side (inner) or on the tip's side (outer)",
+    )
+    support_leg_x_m: FloatTuple = Field(
+        (2.0e-3, 2.5e-3, 3.0e-3), description="support legs on the middle segment, from the rear end"
+    )
+    support_clearance_m: float = Field(
+        5e-6,
+        ge=0,
+        le=0.01,
+        description="how much higher the supports sit than the corner legs "
+        "(5 um < the 13 um static penetration: they carry load)",
+    )
+    joint_damping_N_m_s_rad: float = Field(
+        2.29e-10, ge=0, le=1.0, description="joint damping (the paper's printed value, not 0.05 k)"
+    )
+    joint_stiffness_N_m_rad: float | None = Field(None, gt=0, le=1.0, description="joint stiffness; unset: E I / L_seg")
+    stop_angle_rad: float = Field(
+        0.08, gt=0, lt=math.pi / 2, description="anterior joints: ventral flexion limit of the mechanical stop"
+    )
+    stop_stiffness_factor: float = Field(
+        10.0, ge=0, le=1e6, description="stop stiffness as a multiple of the joint stiffness"
+    )
     contact_stiffness_N_m: float = Field(2.0, gt=0, le=1e6, description="leg contact penalty stiffness k_c")
     contact_damping_N_s_m: float = Field(0.5, ge=0, le=1e6, description="leg contact damping b")
-    contact_transition_width_m: float = Field(1e-6, ge=0, le=1e-3,
-                                              description="s(d, w): the penalty force ramps in over this depth")
+    contact_transition_width_m: float = Field(
+        1e-6, ge=0, le=1e-3, description="s(d, w): the penalty force ramps in over this depth"
+    )
     gravity_m_s2: float = Field(9.81, ge=0, le=100.0, description="gravitational acceleration")
 
     @model_validator(mode="after")
@@ -82,18 +94,26 @@ class RobotParameters(BaseModel):
         rear, front = self.corner_leg_x_m
         mid = 0.5 * self.arm_length_m
         if not 0 <= rear < mid < front <= self.arm_length_m:
-            problems.append(f"corner_leg_x_m: {list(self.corner_leg_x_m)} must be one rear leg and one front leg "
-                            f"on the arm: 0 <= rear < {mid:g} (the middle) < front <= {self.arm_length_m:g}")
+            problems.append(
+                f"corner_leg_x_m: {list(self.corner_leg_x_m)} must be one rear leg and one front leg "
+                f"on the arm: 0 <= rear < {mid:g} (the middle) < front <= {self.arm_length_m:g}"
+            )
         lo, hi = 2 * self.segment_length_m, 3 * self.segment_length_m
         if not self.support_leg_x_m or not all(lo - 1e-12 <= x <= hi + 1e-12 for x in self.support_leg_x_m):
-            problems.append(f"support_leg_x_m: {list(self.support_leg_x_m)} must be one or more positions on the "
-                            f"middle segment, between {lo:g} and {hi:g} m")
+            problems.append(
+                f"support_leg_x_m: {list(self.support_leg_x_m)} must be one or more positions on the "
+                f"middle segment, between {lo:g} and {hi:g} m"
+            )
         if self.arm_spacing_m <= self.arm_width_m:
-            problems.append(f"arm_spacing_m: {self.arm_spacing_m:g} must exceed arm_width_m = {self.arm_width_m:g} "
-                            "(the arms would overlap)")
+            problems.append(
+                f"arm_spacing_m: {self.arm_spacing_m:g} must exceed arm_width_m = {self.arm_width_m:g} "
+                "(the arms would overlap)"
+            )
         if self.leg_radius_m >= 0.5 * self.segment_length_m:
-            problems.append(f"leg_radius_m: {self.leg_radius_m:g} must be less than half a segment "
-                            f"({0.5 * self.segment_length_m:g} m)")
+            problems.append(
+                f"leg_radius_m: {self.leg_radius_m:g} must be less than half a segment "
+                f"({0.5 * self.segment_length_m:g} m)"
+            )
         if problems:
             raise ValueError("; ".join(problems))
         return self
@@ -152,13 +172,17 @@ class RobotLayout:
 
 
 def _inertial(mass: float, xyz, ixx: float, iyy: float, izz: float) -> str:
-    return (f'<inertial><origin xyz="{xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g}"/><mass value="{mass:.9g}"/>'
-            f'<inertia ixx="{ixx:.9g}" iyy="{iyy:.9g}" izz="{izz:.9g}" ixy="0" ixz="0" iyz="0"/></inertial>')
+    return (
+        f'<inertial><origin xyz="{xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g}"/><mass value="{mass:.9g}"/>'
+        f'<inertia ixx="{ixx:.9g}" iyy="{iyy:.9g}" izz="{izz:.9g}" ixy="0" ixz="0" iyz="0"/></inertial>'
+    )
 
 
 def _box_visual(size, xyz, rgba="0.3 0.5 0.9 1") -> str:
-    return (f'<visual><origin xyz="{xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g}"/><geometry><box size="{size[0]:.9g} '
-            f'{size[1]:.9g} {size[2]:.9g}"/></geometry><material name="m"><color rgba="{rgba}"/></material></visual>')
+    return (
+        f'<visual><origin xyz="{xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g}"/><geometry><box size="{size[0]:.9g} '
+        f'{size[1]:.9g} {size[2]:.9g}"/></geometry><material name="m"><color rgba="{rgba}"/></material></visual>'
+    )
 
 
 def _segment_of(x_over_L: float, n_segments: int, attachment: str, anterior: bool) -> int:
@@ -197,9 +221,11 @@ def build_layout(p: RobotParameters) -> RobotLayout:
         child = "body" if k == len(VIRTUAL_JOINTS) - 1 else f"v_{name}"
         kind = "prismatic" if k < 3 else "revolute"
         axis = ["1 0 0", "0 1 0", "0 0 1", "0 0 1", "0 1 0", "1 0 0"][k]
-        joints.append(f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
-                      f'<axis xyz="{axis}"/><limit lower="-1e9" upper="1e9" effort="1e30" velocity="1e30"/>'
-                      '<dynamics damping="0" friction="0"/></joint>')
+        joints.append(
+            f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<axis xyz="{axis}"/><limit lower="-1e9" upper="1e9" effort="1e30" velocity="1e30"/>'
+            '<dynamics damping="0" friction="0"/></joint>'
+        )
         if child != "body":
             links.append(f'<link name="{child}">{_inertial(tiny, (0, 0, 0), tiny, tiny, tiny)}</link>')
         parent = child
@@ -210,8 +236,10 @@ def build_layout(p: RobotParameters) -> RobotLayout:
     iyy = 2 * i_seg[1] + m_rod * r_rod**2 / 2
     izz = 2 * (i_seg[2] + m_seg * half_gap**2) + m_rod * l_rod**2 / 12
     visuals = "".join(_box_visual((L, w, t), (0, s * half_gap, 0)) for s in (1, -1))
-    visuals += (f'<visual><origin rpy="1.5707963 0 0"/><geometry><cylinder radius="{r_rod:.9g}" '
-                f'length="{l_rod:.9g}"/></geometry><material name="gold"><color rgba="1 0.8 0 1"/></material></visual>')
+    visuals += (
+        f'<visual><origin rpy="1.5707963 0 0"/><geometry><cylinder radius="{r_rod:.9g}" '
+        f'length="{l_rod:.9g}"/></geometry><material name="gold"><color rgba="1 0.8 0 1"/></material></visual>'
+    )
     links.append(f'<link name="body">{_inertial(m_body, (0, 0, 0), ixx, iyy, izz)}{visuals}</link>')
 
     layout = RobotLayout(urdf="")
@@ -223,17 +251,21 @@ def build_layout(p: RobotParameters) -> RobotLayout:
         # positive angle lowers the rear tip at J1, J2 and lifts the front tip at J3, J4. With the
         # paper's tau_sign (+, +, -, -) both tips are pushed down: the arch, with the anterior joints
         # acting downward (docs/modelling-choices.md).
-        chain = [("J2", "body", f"{side}_seg1", (-0.5 * L, y, 0), "0 -1 0", -1),
-                 ("J1", f"{side}_seg1", f"{side}_seg0", (-L, 0, 0), "0 -1 0", -1),
-                 ("J3", "body", f"{side}_seg3", (0.5 * L, y, 0), "0 -1 0", +1),
-                 ("J4", f"{side}_seg3", f"{side}_seg4", (L, 0, 0), "0 -1 0", +1)]
+        chain = [
+            ("J2", "body", f"{side}_seg1", (-0.5 * L, y, 0), "0 -1 0", -1),
+            ("J1", f"{side}_seg1", f"{side}_seg0", (-L, 0, 0), "0 -1 0", -1),
+            ("J3", "body", f"{side}_seg3", (0.5 * L, y, 0), "0 -1 0", +1),
+            ("J4", f"{side}_seg3", f"{side}_seg4", (L, 0, 0), "0 -1 0", +1),
+        ]
         for jname, par, child, xyz, axis, direction in chain:
             com = (direction * 0.5 * L, 0, 0)
             links.append(f'<link name="{child}">{_inertial(m_seg, com, *i_seg)}{_box_visual((L, w, t), com)}</link>')
-            joints.append(f'<joint name="{side}_{jname}" type="revolute"><parent link="{par}"/><child link="{child}"/>'
-                          f'<origin xyz="{xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g}"/><axis xyz="{axis}"/>'
-                          '<limit lower="-3" upper="3" effort="1e30" velocity="1e30"/>'
-                          '<dynamics damping="0" friction="0"/></joint>')
+            joints.append(
+                f'<joint name="{side}_{jname}" type="revolute"><parent link="{par}"/><child link="{child}"/>'
+                f'<origin xyz="{xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g}"/><axis xyz="{axis}"/>'
+                '<limit lower="-3" upper="3" effort="1e30" velocity="1e30"/>'
+                '<dynamics damping="0" friction="0"/></joint>'
+            )
             joint_order[f"{side}_{jname}"] = True
         # legs: contact points at the bottom of the hemispheres, in their link's frame
         z_leg = -0.5 * t - r_leg
@@ -250,8 +282,9 @@ def build_layout(p: RobotParameters) -> RobotLayout:
         for k, x_m in enumerate(p.support_leg_x_m):
             x = x_m * mm
             clearance = p.support_clearance_m * mm
-            layout.legs.append(Leg(f"{side}_support{k}", "body", (x - x_mid, y, z_leg + clearance), False,
-                                   x > x_mid, side, clearance))
+            layout.legs.append(
+                Leg(f"{side}_support{k}", "body", (x - x_mid, y, z_leg + clearance), False, x > x_mid, side, clearance)
+            )
     layout.joint_names = [f"{s}_{j}" for s in SIDES for j in JOINT_NAMES]
     layout.anterior_joints = [f"{s}_{j}" for s in SIDES for j in ("J3", "J4")]
     layout.urdf = '<?xml version="1.0"?>\n<robot name="hrobot">\n' + "\n".join(links + joints) + "\n</robot>\n"

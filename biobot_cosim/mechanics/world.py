@@ -69,9 +69,19 @@ class Mechanics:
             the fine-step reference of docs/mechanics.md, stable only below about 1e-5 s).
     """
 
-    def __init__(self, robot: RobotParameters | None = None, friction: FrictionParameters | None = None, *,
-                 dt_s: float, kinematics_every: int, gui: bool = False, newton_tol_m_s: float = 1e-9,
-                 max_newton: int = 30, max_halvings: int = 4, friction_scheme: str = "implicit"):
+    def __init__(
+        self,
+        robot: RobotParameters | None = None,
+        friction: FrictionParameters | None = None,
+        *,
+        dt_s: float,
+        kinematics_every: int,
+        gui: bool = False,
+        newton_tol_m_s: float = 1e-9,
+        max_newton: int = 30,
+        max_halvings: int = 4,
+        friction_scheme: str = "implicit",
+    ):
         self.robot = robot or RobotParameters()
         self.friction = friction or FrictionParameters()
         self.dt_s = float(dt_s)
@@ -117,8 +127,9 @@ class Mechanics:
         self._angles = np.array([self.joint_index[n] for n in self._angle_names])
         for j in range(-1, self.n_dof):
             c.changeDynamics(self.body, j, linearDamping=0, angularDamping=0, jointDamping=0)
-        c.setJointMotorControlArray(self.body, list(range(self.n_dof)), pybullet.VELOCITY_CONTROL,
-                                    forces=[0.0] * self.n_dof)
+        c.setJointMotorControlArray(
+            self.body, list(range(self.n_dof)), pybullet.VELOCITY_CONTROL, forces=[0.0] * self.n_dof
+        )
         legs = self.layout.legs
         self._leg_links = sorted({self.link_index[leg.link] for leg in legs})
         self._leg_link_row = np.array([self._leg_links.index(self.link_index[leg.link]) for leg in legs])
@@ -164,8 +175,7 @@ class Mechanics:
         states = pybullet.getLinkStates(self.body, self._leg_links, computeForwardKinematics=1, physicsClientId=cid)
         jac_lin, jac_ang, frame_pos, frame_rot = [], [], [], []
         for link, st in zip(self._leg_links, states, strict=True):
-            jl, ja = pybullet.calculateJacobian(self.body, link, [0.0, 0.0, 0.0], q, zeros, zeros,
-                                                physicsClientId=cid)
+            jl, ja = pybullet.calculateJacobian(self.body, link, [0.0, 0.0, 0.0], q, zeros, zeros, physicsClientId=cid)
             jac_lin.append(np.array(jl))
             jac_ang.append(np.array(ja))
             frame_pos.append(st[4])
@@ -195,8 +205,11 @@ class Mechanics:
     def _bias(self) -> np.ndarray:
         """Coriolis/centrifugal + gravity generalised forces at (q, qd)."""
         zeros = [0.0] * self.n_dof
-        return np.array(pybullet.calculateInverseDynamics(self.body, list(self.q), list(self.qd), zeros,
-                                                          physicsClientId=self._client._client))
+        return np.array(
+            pybullet.calculateInverseDynamics(
+                self.body, list(self.q), list(self.qd), zeros, physicsClientId=self._client._client
+            )
+        )
 
     # -- stepping -------------------------------------------------------------------------
     def set_joint_torques(self, torques_Nm) -> None:
@@ -237,10 +250,32 @@ class Mechanics:
             tau_fixed = -self._bias_cache
             tau_fixed[self._base_xyz] += self.f_ext  # force at the body origin, along the prismatic axes
             k = implicit_step.run_steps(
-                chunk, self.dt_s, self.q, self.qd, self.depth, self._prev_q, self._prev_qd, self._prev_depth,
-                self._has_prev, self.M, self.M_inv, self.J_all, tau_fixed, start, end, float(done), float(n_steps),
-                self._actuated, self._anterior, self._params, self.newton_tol, self.max_newton, TORQUE_NM,
-                self._work, self.leg_fn)
+                chunk,
+                self.dt_s,
+                self.q,
+                self.qd,
+                self.depth,
+                self._prev_q,
+                self._prev_qd,
+                self._prev_depth,
+                self._has_prev,
+                self.M,
+                self.M_inv,
+                self.J_all,
+                tau_fixed,
+                start,
+                end,
+                float(done),
+                float(n_steps),
+                self._actuated,
+                self._anterior,
+                self._params,
+                self.newton_tol,
+                self.max_newton,
+                TORQUE_NM,
+                self._work,
+                self.leg_fn,
+            )
             if k < chunk:  # that step stalled: take it in halves
                 tau_act = start + (done + k + 0.5) / n_steps * (end - start)
                 self._split_step(self.dt_s, tau_fixed, tau_act, depth=1)
@@ -260,15 +295,37 @@ class Mechanics:
         self._has_prev[0] = False
         for _ in range(2):
             ok, norm = implicit_step.step(
-                0.5 * dt, bool(self._has_prev[0]), self.q, self.qd, self.depth, self._prev_q, self._prev_qd,
-                self._prev_depth, self.M, self.M_inv, self.J_all, tau_fixed, tau_act, self._actuated, self._anterior,
-                self._params, self.newton_tol, self.max_newton, TORQUE_NM, self._work, self.leg_fn)
+                0.5 * dt,
+                bool(self._has_prev[0]),
+                self.q,
+                self.qd,
+                self.depth,
+                self._prev_q,
+                self._prev_qd,
+                self._prev_depth,
+                self.M,
+                self.M_inv,
+                self.J_all,
+                tau_fixed,
+                tau_act,
+                self._actuated,
+                self._anterior,
+                self._params,
+                self.newton_tol,
+                self.max_newton,
+                TORQUE_NM,
+                self._work,
+                self.leg_fn,
+            )
             if ok:
                 self._has_prev[0] = True
             elif depth >= self.max_halvings:  # an unconverged step is a wrong step: say so
-                raise SimulationError(f"implicit step did not converge (dt = {0.5 * dt:.3g} s after {depth} "
-                                      "halvings)", t_s=self.t_s, participant="mechanics",
-                                      last_values={"residual": float(norm)})
+                raise SimulationError(
+                    f"implicit step did not converge (dt = {0.5 * dt:.3g} s after {depth} halvings)",
+                    t_s=self.t_s,
+                    participant="mechanics",
+                    last_values={"residual": float(norm)},
+                )
             else:
                 self._split_step(0.5 * dt, tau_fixed, tau_act, depth + 1)
         self._has_prev[0] = False
@@ -279,14 +336,25 @@ class Mechanics:
         angles = np.abs(self.q[self._angles])
         speed = float(np.max(np.abs(self.qd[self._base_xyz])))
         depth = float(np.max(self.depth))
-        if (np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.qd)) and depth < 20 * self.layout.rest_height_mm
-                and np.max(angles) < 0.5 * np.pi and speed < 1.0 / LENGTH_M):
+        if (
+            np.all(np.isfinite(self.q))
+            and np.all(np.isfinite(self.qd))
+            and depth < 20 * self.layout.rest_height_mm
+            and np.max(angles) < 0.5 * np.pi
+            and speed < 1.0 / LENGTH_M
+        ):
             return
         worst = int(np.argmax(angles))
-        raise SimulationError("mechanics diverged", t_s=self.t_s, participant="mechanics",
-                              last_values={"max_leg_depth_m": depth * LENGTH_M,
-                                           f"{self._angle_names[worst]}_rad": float(self.q[self._angles][worst]),
-                                           "max_body_speed_m_s": speed * LENGTH_M})
+        raise SimulationError(
+            "mechanics diverged",
+            t_s=self.t_s,
+            participant="mechanics",
+            last_values={
+                "max_leg_depth_m": depth * LENGTH_M,
+                f"{self._angle_names[worst]}_rad": float(self.q[self._angles][worst]),
+                "max_body_speed_m_s": speed * LENGTH_M,
+            },
+        )
 
     # -- outputs (SI) -------------------------------------------------------------------
     @property
@@ -319,9 +387,18 @@ class Mechanics:
         return np.stack([self.J_f @ self.qd, self.J_l @ self.qd, self.J_z @ self.qd], axis=1) * LENGTH_M
 
     def state(self) -> MechanicsState:
-        return MechanicsState(self.t_s, self.joint_angles_rad, self.joint_rates_rad_s, self.rod_position_m,
-                              float(self.heading), self.leg_positions_m, self.leg_velocities_m_s,
-                              self.leg_normal_forces_N, self.work, self.positive_work)
+        return MechanicsState(
+            self.t_s,
+            self.joint_angles_rad,
+            self.joint_rates_rad_s,
+            self.rod_position_m,
+            float(self.heading),
+            self.leg_positions_m,
+            self.leg_velocities_m_s,
+            self.leg_normal_forces_N,
+            self.work,
+            self.positive_work,
+        )
 
     @property
     def work(self) -> float:

@@ -147,7 +147,7 @@ int model_validate(ModelInstance *m)
     return problems;
 }
 
-/* Closed-form steady state at constant Ca and lambda (land2017.md). */
+/* Closed-form steady state at constant Ca and lambda (docs/land2017.md). */
 static void steady_state(const ModelInstance *m, double ca, double x[N_X])
 {
     Derived k;

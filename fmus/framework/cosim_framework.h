@@ -5,7 +5,7 @@
  * logging and the value table. It holds no equations and no FMI state machine.
  *
  * Each model provides model_variables.h (generated from its variables.toml by
- * biobot_cosim/fmu_build.py) and implements the model_* functions below. Every FMU
+ * biobot_cosim/fmi/build.py) and implements the model_* functions below. Every FMU
  * offers co-simulation (the model integrates itself, model_do_step) and model
  * exchange (the importer integrates the states from model_derivatives and handles
  * the time events of model_next_event_time).

@@ -18,7 +18,7 @@ package BiobotCells "Cardiomyocyte actuation models of biobot-cosim (Modelica tw
     Ca = Ca_diastolic + (Ca_systolic - Ca_diastolic) * alpha;
   end CalciumTransient;
 
-  model Land2017 "Land et al. 2017 crossbridge model, rates in 1/s (land2017.md)"
+  model Land2017 "Land et al. 2017 crossbridge model, rates in 1/s (docs/land2017.md)"
     parameter Real T_ref(unit = "kPa") = 9.2 "Reference tension";
     parameter Real k_TRPN(unit = "1/s") = 100;
     parameter Real n_TRPN(unit = "1") = 2;

@@ -32,23 +32,58 @@ class PyLatchME(Fmi3Slave, ModelExchange):
         self.next_beat = self.T_period
         c, v = Fmi3Causality, Fmi3Variability
         self.register_variable(Float64("time", causality=c.independent, variability=v.continuous))
-        self.register_variable(Float64("lambda", causality=c.input, start=1.0, getter=lambda: self.lambda_,
-                                       setter=lambda x: setattr(self, "lambda_", x)))
+        self.register_variable(
+            Float64(
+                "lambda",
+                causality=c.input,
+                start=1.0,
+                getter=lambda: self.lambda_,
+                setter=lambda x: setattr(self, "lambda_", x),
+            )
+        )
         self.register_variable(Float64("dlambda_dt", causality=c.input, start=0.0))
         self.register_variable(Float64("gain", causality=c.input, start=1.0))
-        for name, start in (("tau_sign", 1.0), ("T_max", 8.0), ("tau_act", 0.02), ("a_release", 0.8),
-                            ("T_period", 0.15)):
+        for name, start in (
+            ("tau_sign", 1.0),
+            ("T_max", 8.0),
+            ("tau_act", 0.02),
+            ("a_release", 0.8),
+            ("T_period", 0.15),
+        ):
             self.register_variable(Float64(name, causality=c.parameter, variability=v.fixed, start=start))
         a_vr = len(self.vars)
-        self.register_variable(Float64("a", causality=c.local, variability=v.continuous, start=0.0,
-                                       initial=Fmi3Initial.exact))
-        self.register_variable(Float64("der(a)", causality=c.local, variability=v.continuous, derivative=a_vr,
-                                       getter=self._rate, setter=lambda x: None))
-        self.register_variable(Float64("release_indicator", causality=c.local, variability=v.continuous,
-                                       getter=self._indicator, setter=lambda x: None), has_event_indicator=True)
-        self.register_variable(Float64("tau", causality=c.output, variability=v.continuous,
-                                       getter=lambda: self.tau_sign * self.T_max * 1e3 * self.a * 1e-7 * 5e-4
-                                       * self.gain, setter=lambda x: None))
+        self.register_variable(
+            Float64("a", causality=c.local, variability=v.continuous, start=0.0, initial=Fmi3Initial.exact)
+        )
+        self.register_variable(
+            Float64(
+                "der(a)",
+                causality=c.local,
+                variability=v.continuous,
+                derivative=a_vr,
+                getter=self._rate,
+                setter=lambda x: None,
+            )
+        )
+        self.register_variable(
+            Float64(
+                "release_indicator",
+                causality=c.local,
+                variability=v.continuous,
+                getter=self._indicator,
+                setter=lambda x: None,
+            ),
+            has_event_indicator=True,
+        )
+        self.register_variable(
+            Float64(
+                "tau",
+                causality=c.output,
+                variability=v.continuous,
+                getter=lambda: self.tau_sign * self.T_max * 1e3 * self.a * 1e-7 * 5e-4 * self.gain,
+                setter=lambda x: None,
+            )
+        )
 
     def _rate(self):
         return ((1.0 if self.contracting else 0.0) - self.a) / self.tau_act
