@@ -10,6 +10,8 @@ dominates.
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit
 
@@ -25,6 +27,14 @@ from .force_laws import (
     lateral_law,
     normal_law,
 )
+
+# What a step changes, in place: generalised positions and velocities, leg depths, the same one step
+# back (BDF2), whether that step exists, the actuator work [net, positive] in J and the leg forces
+StepState = namedtuple("StepState", "q qd depth prev_q prev_qd prev_depth has_prev work leg_fn")
+# What a step reads: M and its inverse, the stacked leg Jacobian (forward, lateral, up rows), the
+# actuated coordinates, which of them are anterior joints, the force-law parameters, the Newton
+# tolerance and iteration limit, and the torque unit in N.m
+StepModel = namedtuple("StepModel", "M M_inv J act anterior p tol max_newton torque_to_si")
 
 
 @njit(cache=True)
@@ -97,30 +107,8 @@ def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, m
 
 
 @njit(cache=True)
-def step(
-    dt,
-    bdf2,
-    q,
-    qd,
-    depth,
-    prev_q,
-    prev_qd,
-    prev_depth,
-    M,
-    M_inv,
-    J,
-    tau_fixed,
-    tau_act,
-    act,
-    anterior,
-    p,
-    tol,
-    max_newton,
-    torque_to_si,
-    work,
-    leg_fn,
-):
-    """One step of dt, updating the state arrays in place: (converged, residual norm).
+def step(dt, bdf2, state, model, tau_fixed, tau_act):
+    """One step of dt, updating ``state`` (a StepState) in place: (converged, residual norm).
 
     BDF2 (second order, L-stable) when ``bdf2`` (the previous step had the same length), else
     backward Euler: the end-of-step state is  x' = x_base + h u  (x = q, qd, leg depths) with
@@ -129,108 +117,62 @@ def step(
     flag, friction is a force from the velocities and normal forces at the start of the step.
     Unconverged, nothing is changed.
     """
+    s, m = state, model
+    J, p, act = m.J, m.p, m.act
     n_leg = J.shape[0] // 3
     if bdf2:
-        q_base = (4.0 * q - prev_q) / 3.0
-        qd_base = (4.0 * qd - prev_qd) / 3.0
-        depth_base = (4.0 * depth - prev_depth) / 3.0
+        q_base = (4.0 * s.q - s.prev_q) / 3.0
+        qd_base = (4.0 * s.qd - s.prev_qd) / 3.0
+        depth_base = (4.0 * s.depth - s.prev_depth) / 3.0
         h = 2.0 * dt / 3.0
     else:
-        q_base, qd_base, depth_base, h = q.copy(), qd.copy(), depth.copy(), dt
+        q_base, qd_base, depth_base, h = s.q.copy(), s.qd.copy(), s.depth.copy(), dt
     tau = tau_fixed.copy()
     for a in range(act.size):
         tau[act[a]] += tau_act[a]
     if p[EXPLICIT_FRICTION] > 0.5:
-        v = J @ qd
+        v = J @ s.qd
         for i in range(n_leg):
             ff = forward_law(
-                v[i], leg_fn[i], p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6]
+                v[i], s.leg_fn[i], p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6]
             )[0]
-            fl = lateral_law(v[n_leg + i], leg_fn[i], p[LAT], p[LAT + 1], p[LAT + 2])[0]
+            fl = lateral_law(v[n_leg + i], s.leg_fn[i], p[LAT], p[LAT + 1], p[LAT + 2])[0]
             tau += ff * J[i] + fl * J[n_leg + i]
-    qd_star = qd_base + h * (M_inv @ tau)
+    qd_star = qd_base + h * (m.M_inv @ tau)
     q_act_base = np.empty(act.size)
     for a in range(act.size):
         q_act_base[a] = q_base[act[a]]
     # start Newton from the last velocity, not qd*: qd* carries the full gravity kick (about 10 mm/s
     # per ms) that the contacts cancel, and from there Newton crawls through the saturated tanh
-    ok, u, fn, norm = solve(qd, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, max_newton)
+    ok, u, fn, norm = solve(s.qd, qd_star, h, m.M, J, depth_base, q_act_base, act, m.anterior, p, m.tol, m.max_newton)
     if not ok:
         return False, norm
     power = 0.0
     for a in range(act.size):
         power += tau_act[a] * u[act[a]]
-    power *= torque_to_si
-    work[0] += power * dt
-    work[1] += max(power, 0.0) * dt
-    prev_q[:] = q
-    prev_qd[:] = qd
-    prev_depth[:] = depth
-    qd[:] = u
-    q[:] = q_base + h * u
-    depth[:] = depth_base - h * (J[2 * n_leg :] @ u)  # M and J are refreshed every few steps, depths every step
-    leg_fn[:] = fn
+    power *= m.torque_to_si
+    s.work[0] += power * dt
+    s.work[1] += max(power, 0.0) * dt
+    s.prev_q[:] = s.q
+    s.prev_qd[:] = s.qd
+    s.prev_depth[:] = s.depth
+    s.qd[:] = u
+    s.q[:] = q_base + h * u
+    s.depth[:] = depth_base - h * (J[2 * n_leg :] @ u)  # M and J are refreshed every few steps, depths every step
+    s.leg_fn[:] = fn
     return True, norm
 
 
 @njit(cache=True)
-def run_steps(
-    n,
-    dt,
-    q,
-    qd,
-    depth,
-    prev_q,
-    prev_qd,
-    prev_depth,
-    has_prev,
-    M,
-    M_inv,
-    J,
-    tau_fixed,
-    tau_start,
-    tau_end,
-    ramp_offset,
-    ramp_len,
-    act,
-    anterior,
-    p,
-    tol,
-    max_newton,
-    torque_to_si,
-    work,
-    leg_fn,
-):
-    """Up to ``n`` steps of dt with M, J and the bias held. The actuator torque of step j is
+def run_steps(n, dt, state, model, tau_fixed, tau_start, tau_end, ramp_offset, ramp_len):
+    """Up to ``n`` steps of dt with the model (M, J, the bias) held. The actuator torque of step j is
     tau_start + (ramp_offset + j + 0.5) / ramp_len (tau_end - tau_start). Returns the number of
     steps done; fewer than n means the next step did not converge (the caller splits it).
     """
     for j in range(n):
         tau_act = tau_start + (ramp_offset + j + 0.5) / ramp_len * (tau_end - tau_start)
-        ok, _ = step(
-            dt,
-            has_prev[0],
-            q,
-            qd,
-            depth,
-            prev_q,
-            prev_qd,
-            prev_depth,
-            M,
-            M_inv,
-            J,
-            tau_fixed,
-            tau_act,
-            act,
-            anterior,
-            p,
-            tol,
-            max_newton,
-            torque_to_si,
-            work,
-            leg_fn,
-        )
+        ok, _ = step(dt, state.has_prev[0], state, model, tau_fixed, tau_act)
         if not ok:
             return j
-        has_prev[0] = True
+        state.has_prev[0] = True
     return n

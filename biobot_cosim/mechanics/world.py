@@ -201,6 +201,17 @@ class Mechanics:
         self.e_f, self.e_l = e_f, e_l
         # penetration below the ground z = 0 (the supports' points already sit `clearance` higher)
         self.depth = -pts[:, 2]
+        self._step_model = implicit_step.StepModel(
+            self.M,
+            self.M_inv,
+            self.J_all,
+            self._actuated,
+            self._anterior,
+            self._params,
+            self.newton_tol,
+            self.max_newton,
+            TORQUE_NM,
+        )
 
     def _bias(self) -> np.ndarray:
         """Coriolis/centrifugal + gravity generalised forces at (q, qd)."""
@@ -249,36 +260,13 @@ class Mechanics:
             chunk = min(n_steps - done, self.kinematics_every - self.step_count % self.kinematics_every)
             tau_fixed = -self._bias_cache
             tau_fixed[self._base_xyz] += self.f_ext  # force at the body origin, along the prismatic axes
+            state, model = self._step_state(), self._step_model
             k = implicit_step.run_steps(
-                chunk,
-                self.dt_s,
-                self.q,
-                self.qd,
-                self.depth,
-                self._prev_q,
-                self._prev_qd,
-                self._prev_depth,
-                self._has_prev,
-                self.M,
-                self.M_inv,
-                self.J_all,
-                tau_fixed,
-                start,
-                end,
-                float(done),
-                float(n_steps),
-                self._actuated,
-                self._anterior,
-                self._params,
-                self.newton_tol,
-                self.max_newton,
-                TORQUE_NM,
-                self._work,
-                self.leg_fn,
+                chunk, self.dt_s, state, model, tau_fixed, start, end, float(done), float(n_steps)
             )
             if k < chunk:  # that step stalled: take it in halves
                 tau_act = start + (done + k + 0.5) / n_steps * (end - start)
-                self._split_step(self.dt_s, tau_fixed, tau_act, depth=1)
+                self._split_step(self.dt_s, state, tau_fixed, tau_act, depth=1)
                 k += 1
             self.step_count += k
             done += k
@@ -288,34 +276,27 @@ class Mechanics:
                 self._kinematics()
         self.tau_act = end
 
-    def _split_step(self, dt: float, tau_fixed: np.ndarray, tau_act: np.ndarray, depth: int) -> None:
+    def _step_state(self) -> implicit_step.StepState:
+        return implicit_step.StepState(
+            self.q,
+            self.qd,
+            self.depth,
+            self._prev_q,
+            self._prev_qd,
+            self._prev_depth,
+            self._has_prev,
+            self._work,
+            self.leg_fn,
+        )
+
+    def _split_step(self, dt: float, state, tau_fixed: np.ndarray, tau_act: np.ndarray, depth: int) -> None:
         """A stalled step of dt taken as two of dt/2, each split again where it stalls (``max_halvings``
         deep). Backward Euler after a split (the step history is no longer uniform)."""
         self.halvings += 1
         self._has_prev[0] = False
         for _ in range(2):
             ok, norm = implicit_step.step(
-                0.5 * dt,
-                bool(self._has_prev[0]),
-                self.q,
-                self.qd,
-                self.depth,
-                self._prev_q,
-                self._prev_qd,
-                self._prev_depth,
-                self.M,
-                self.M_inv,
-                self.J_all,
-                tau_fixed,
-                tau_act,
-                self._actuated,
-                self._anterior,
-                self._params,
-                self.newton_tol,
-                self.max_newton,
-                TORQUE_NM,
-                self._work,
-                self.leg_fn,
+                0.5 * dt, bool(self._has_prev[0]), state, self._step_model, tau_fixed, tau_act
             )
             if ok:
                 self._has_prev[0] = True
@@ -327,7 +308,7 @@ class Mechanics:
                     last_values={"residual": float(norm)},
                 )
             else:
-                self._split_step(0.5 * dt, tau_fixed, tau_act, depth + 1)
+                self._split_step(0.5 * dt, state, tau_fixed, tau_act, depth + 1)
         self._has_prev[0] = False
 
     def _check_physical(self) -> None:
