@@ -41,8 +41,9 @@ def test_model_exchange_reproduces_co_simulation(land_fmus, model, version):
     # the importer's RK4 takes the same 0.1 ms steps as the FMU's own, with the same held inputs;
     # the time events (beat starts, Ca2+ peaks) fall on the 1 ms grid here, so only rounding differs
     fmu = fmu_build.fmu_path(model, version)
-    cs, _ = _trace(fmu, "co-simulation")
-    me, events = _trace(fmu, "model-exchange")
+    same_steps = {"dt_internal_max": 1e-4}  # the importer's default me_max_step_s
+    cs, _ = _trace(fmu, "co-simulation", parameters=same_steps)
+    me, events = _trace(fmu, "model-exchange", parameters=same_steps)
     assert np.max(np.abs(me - cs)) / np.max(np.abs(cs)) < 1e-9
     # 3 s, beats at 0 and 1.5 s: Land has events at each beat start and Ca2+ peak (0.08, 1.5, 1.58 s),
     # HillTwitch at each beat start (1.5 s), plus the one at t = 3 s that ends the last step
@@ -105,7 +106,13 @@ def test_state_and_time_events_of_a_python_fmu_are_located(latch_fmu):
 
 def test_the_robot_runs_on_the_fmi2_model_exchange_interface(land_fmus):
     # the paper's cell model through FMI 2.0 model exchange: the same crawl as co-simulation
-    overrides = ["simulation.duration_s=0.3", "controller.enabled=false"]
+    # both integrate with RK4 in 0.1 ms steps: the FMU inside its doStep, the importer between them
+    overrides = [
+        "simulation.duration_s=0.3",
+        "controller.enabled=false",
+        "cell.parameters.dt_internal_max=1e-4",
+        "cell.me_max_step_s=1e-4",
+    ]
     runs = {}
     for interface in ("co-simulation", "model-exchange"):
         sc = scenario.load(SCENARIOS_DIR / "paper" / "VS.toml", overrides + [f'cell.fmi_interface="{interface}"'])

@@ -74,11 +74,18 @@ def run_fmpy(
     interface: str = "co-simulation",
 ) -> pd.DataFrame:
     """The protocol through fmpy (FMI 2.0 or 3.0, whichever the FMU is); with
-    ``interface="model-exchange"`` the states are integrated by ``FmuInstance`` (RK4, time events)."""
+    ``interface="model-exchange"`` the states are integrated by ``FmuInstance`` (RK4, time events) in
+    the steps the FMU's own co-simulation takes (its ``dt_internal_max``, at most the communication step)."""
     n = int(round(protocol.duration_s / dt_comm_s))
     out = np.zeros((n + 1, 2))
+    internal = _internal_step_s(fmu, parameters)
     with FmuInstance(
-        fmu, "interop", inputs=["lambda", "dlambda_dt"], outputs=["T_active", "tau"], interface=interface
+        fmu,
+        "interop",
+        inputs=["lambda", "dlambda_dt"],
+        outputs=["T_active", "tau"],
+        interface=interface,
+        me_max_step_s=min(internal, dt_comm_s) if internal else 1e-4,
     ) as cell:
         lam0, _ = protocol.at(0.0)
         cell.initialize(0.0, {"lambda": lam0, **(parameters or {})})
@@ -87,6 +94,16 @@ def run_fmpy(
             t = k * dt_comm_s
             out[k + 1] = cell.exchange(t, dt_comm_s, _step_inputs(protocol, t, dt_comm_s))
     return pd.DataFrame({"t_s": np.arange(n + 1) * dt_comm_s, "T_active_kPa": out[:, 0], "tau_Nm": out[:, 1]})
+
+
+def _internal_step_s(fmu: Path, parameters: dict | None) -> float | None:
+    """The largest internal step of the FMU's co-simulation (its dt_internal_max), if it has one."""
+    if parameters and "dt_internal_max" in parameters:
+        return float(parameters["dt_internal_max"])
+    from ..fmi.description import load_model_description
+
+    var = next((v for v in load_model_description(fmu).modelVariables if v.name == "dt_internal_max"), None)
+    return float(var.start) if var is not None and var.start is not None else None
 
 
 def run_cvode(

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from ..cells.interface import CellBinding, bind
 from ..cells.presets import PRESETS
@@ -184,48 +185,80 @@ class CellBank:
         self.alpha_scale = np.array([j.alpha_scale for j in self.joints])
         self.moment_arm_m = np.array([j.moment_arm_m for j in self.joints])
         self.batch = BatchExchange.for_instances([j.fmu for j in self.joints])
+        # the values of one exchange: inputs (in FMU units), outputs, and in interface units the stretch,
+        # its rate, the torques and activations
+        width_in = 3 if np.any(self.gain_in_fmu) else 2
+        width_out = max(len(j.fmu.output_names) for j in self.joints)
+        self._inputs = self.batch.inputs if self.batch is not None else np.zeros((n, width_in))
+        self._outputs = np.zeros((n, width_out))
+        self.stretch, self.rate = np.ones(n), np.zeros(n)
+        self.tau_Nm, self.alpha = np.zeros(n), np.zeros(n)
+        self._gains = np.ones(n)
+        self._torque_scale = self.torque_scale * np.where(self.gain_in_fmu, 1.0, self._gains)
 
     @property
     def instances(self) -> list[FmuInstance]:
         return [j.fmu for j in self.joints]
 
-    def exchange(
-        self,
-        t_s: float,
-        dt_s: float,
-        stretch: np.ndarray,
-        rate: np.ndarray,
-        gains: np.ndarray,
-        tau_Nm: np.ndarray,
-        alpha: np.ndarray,
-    ) -> None:
-        """Hand lambda, dlambda/dt (and gain) to every FMU, step them all from t_s by dt_s, and write
-        their torques [N.m] and activations into ``tau_Nm`` and ``alpha``."""
+    def prepare(self, stretch: FilmStretch, angles_rad: np.ndarray, rates_rad_s: np.ndarray, arm_gains) -> None:
+        """The inputs of the next exchange: ``self.stretch`` and ``self.rate`` (lambda, dlambda/dt [1/s]
+        per joint, from the joint angles and rates) and the arms' gains, in FMU units."""
+        if arm_gains[0] != self._gains[0] or arm_gains[1] != self._gains[-1]:
+            self._gains[:4], self._gains[4:] = arm_gains[0], arm_gains[1]
+            # the orchestrator applies the gain where the FMU takes none
+            self._torque_scale = self.torque_scale * np.where(self.gain_in_fmu, 1.0, self._gains)
+        _cell_inputs(
+            angles_rad,
+            rates_rad_s,
+            stretch.per_rad_signed,
+            self.in_factors,
+            self._gains,
+            self._inputs,
+            self.stretch,
+            self.rate,
+        )
+
+    def exchange(self, t_s: float, dt_s: float) -> int:
+        """Step every FMU from t_s by dt_s with the prepared inputs; their torques [N.m] and activations
+        go to ``tau_Nm`` and ``alpha``. Returns -1, or the index of the first joint whose torque is not
+        finite (an FMU that said OK)."""
         if self.batch is not None:
-            ins = self.batch.inputs
-            ins[:, 0] = stretch * self.in_factors[:, 0]
-            ins[:, 1] = rate * self.in_factors[:, 1]
-            if ins.shape[1] > 2:
-                ins[:, 2] = gains * self.in_factors[:, 2]
             out = self.batch.exchange(t_s, dt_s)
-            tau_Nm[:] = out[:, 0] * self.torque_scale * np.where(self.gain_in_fmu, 1.0, gains)
-            alpha[:] = (out[:, 1] if out.shape[1] > 1 else np.nan) * self.alpha_scale
-            return
-        for i, j in enumerate(self.joints):
-            f = j.in_factors
-            inputs = (
-                (stretch[i] * f[0], rate[i] * f[1], gains[i] * f[2])
-                if j.gain_in_fmu
-                else (stretch[i] * f[0], rate[i] * f[1])
-            )
-            out = j.fmu.exchange(t_s, dt_s, inputs)
-            tau_Nm[i] = out[0] * j.torque_scale * (1.0 if j.gain_in_fmu else gains[i])
-            alpha[i] = out[1] * j.alpha_scale if len(out) > 1 else np.nan
+        else:
+            out = self._outputs
+            for i, j in enumerate(self.joints):
+                got = j.fmu.exchange(t_s, dt_s, self._inputs[i, : len(j.in_factors)])
+                out[i, : len(got)] = got
+        return _cell_outputs(out, self._torque_scale, self.alpha_scale, self.tau_Nm, self.alpha)
 
     def close(self) -> None:
         for j in self.joints:
             j.fmu.close()
         self.joints = []
+
+
+@njit(cache=True)
+def _cell_inputs(angles, rates, per_rad_signed, in_factors, gains, inputs, stretch, rate):
+    """lambda = 1 - s theta d / L and its rate per joint, and the FMU inputs (in FMU units)."""
+    for i in range(angles.size):
+        stretch[i] = 1.0 - per_rad_signed[i] * angles[i]
+        rate[i] = -per_rad_signed[i] * rates[i]
+        inputs[i, 0] = stretch[i] * in_factors[i, 0]
+        inputs[i, 1] = rate[i] * in_factors[i, 1]
+        if inputs.shape[1] > 2:
+            inputs[i, 2] = gains[i] * in_factors[i, 2]
+
+
+@njit(cache=True)
+def _cell_outputs(outputs, torque_scale, alpha_scale, tau, alpha):
+    """Torques [N.m] and activations from the FMU outputs; the first joint with a non-finite torque, or -1."""
+    bad = -1
+    for i in range(tau.size):
+        tau[i] = outputs[i, 0] * torque_scale[i]
+        alpha[i] = outputs[i, 1] * alpha_scale[i] if outputs.shape[1] > 1 else np.nan
+        if bad < 0 and not np.isfinite(tau[i]):
+            bad = i
+    return bad
 
 
 class FilmStretch:
@@ -238,8 +271,8 @@ class FilmStretch:
     def __init__(self, tau_sign, moment_arm_m: np.ndarray, segment_length_m: float):
         self.sign = np.asarray(tau_sign, dtype=float)
         self.per_rad = np.asarray(moment_arm_m, dtype=float) / segment_length_m
+        self.per_rad_signed = self.sign * self.per_rad
 
     def __call__(self, angles_rad: np.ndarray, rates_rad_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lambda, dlambda/dt [1/s]) per joint."""
-        f = self.sign * self.per_rad
-        return 1 - f * angles_rad, -f * rates_rad_s
+        return 1 - self.per_rad_signed * angles_rad, -self.per_rad_signed * rates_rad_s

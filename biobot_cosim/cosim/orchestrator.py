@@ -70,7 +70,7 @@ class CoSimulation:
         self.n_sub = sim.n_sub
         self.master = MASTERS[sim.master]
         self.linear_torque = sim.torque_hold == "linear"
-        self.decimation = scenario.output.decimation
+        self.decimation = max(1, int(round(scenario.output.interval_s / self.dt_comm)))
         self.events = EventQueue(scenario.events)
         self.steering = Steering(scenario.controller, scenario.environment)
         self.stop_requested = False
@@ -96,10 +96,6 @@ class CoSimulation:
         # the values at the current communication point (what the recorder reads)
         self.t_s = 0.0
         self.arm_gains = np.ones(2)
-        self.tau_Nm = np.zeros(8)
-        self.stretch = np.ones(8)
-        self.alpha = np.zeros(8)
-        self._rate = np.zeros(8)
         self._tau_prev = np.zeros(8)  # the torques at the previous communication point (Jacobi, linear)
         self._timings = {"fmu_s": 0.0, "mechanics_s": 0.0}
 
@@ -138,29 +134,40 @@ class CoSimulation:
         return self.mech.leg_positions_m[self.anterior_legs]
 
     def sample(self, k: int) -> None:
-        """The state at t_k: events due, the film stretch and the arm gains."""
+        """The state at t_k: events due, the arm gains, the film stretch (and the cells' next inputs)."""
         self.t_s = k * self.dt_comm
         self.events.apply_due(self.t_s, self.steering.set)
-        self.stretch, self._rate = self.stretch_of(self.mech.joint_angles_rad, self.mech.joint_rates_rad_s)
-        self.arm_gains[:] = self.steering.gains(self.t_s, self._anterior_leg_positions_m, self.mech.kinematics_version)
+        mech = self.mech
+        self.arm_gains[:] = self.steering.gains(self.t_s, self._anterior_leg_positions_m, mech.kinematics_version)
+        self.cells.prepare(self.stretch_of, mech.joint_angles_rad, mech.joint_rates_rad_s, self.arm_gains)
+
+    @property
+    def stretch(self) -> np.ndarray:
+        return self.cells.stretch
+
+    @property
+    def tau_Nm(self) -> np.ndarray:
+        return self.cells.tau_Nm
+
+    @property
+    def alpha(self) -> np.ndarray:
+        return self.cells.alpha
 
     def step(self) -> None:
         """From t_k (after ``sample``) to t_k+1: the cells, then the mechanics."""
         t = self.t_s
-        gains = np.repeat(self.arm_gains, 4)
-        tau_k = self.tau_Nm.copy()
+        tau_k = self.cells.tau_Nm.copy()
         c0 = time.perf_counter()
-        self.cells.exchange(t, self.dt_comm, self.stretch, self._rate, gains, self.tau_Nm, self.alpha)
+        bad = self.cells.exchange(t, self.dt_comm)
         c1 = time.perf_counter()
-        if not np.all(np.isfinite(self.tau_Nm)):
-            bad = int(np.flatnonzero(~np.isfinite(self.tau_Nm))[0])
+        if bad >= 0:
             raise SimulationError(
                 "non-finite torque from the cell model",
                 t_s=t + self.dt_comm,
                 participant=self.cells.joints[bad].name,
-                last_values={"tau_Nm": self.tau_Nm[bad], "lambda": self.stretch[bad]},
+                last_values={"tau_Nm": self.cells.tau_Nm[bad], "lambda": self.cells.stretch[bad]},
             )
-        start, end = self.master.mechanics_torques(tau_k, self.tau_Nm, self._tau_prev, self.linear_torque)
+        start, end = self.master.mechanics_torques(tau_k, self.cells.tau_Nm, self._tau_prev, self.linear_torque)
         self.mech.set_joint_torques(start)
         self.mech.advance(self.n_sub, end if self.linear_torque else None)
         self._tau_prev = tau_k

@@ -33,10 +33,39 @@ FourFloats = Annotated[tuple[float, float, float, float], BeforeValidator(_as_tu
 ParameterValue = float | int | bool
 
 
+# Named step settings. "reference": the finest steps we can afford, for convergence work and the
+# error budget of the defaults (docs/numerical-checks.md); it sets the keys below and may not be
+# combined with them.
+ACCURACY_PRESETS = {"default": {}, "reference": {"dt_comm_s": 5e-5, "dt_physics_s": 5e-5, "kinematics_every": 1}}
+
+
 class Simulation(BaseModel):
     """Time: how long, the communication and physics steps, and the coupling."""
 
     model_config = CONFIG
+
+    accuracy: Literal[tuple(ACCURACY_PRESETS)] = Field(  # type: ignore[valid-type]
+        "default",
+        description="step settings: default (the fastest inside the error budget) or reference (the "
+        "finest: 0.05 ms steps, M and J refreshed every step); reference sets dt_comm_s, "
+        "dt_physics_s and kinematics_every",
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _apply_accuracy(cls, data):
+        if not isinstance(data, dict) or not isinstance(data.get("accuracy"), str):
+            return data
+        preset = ACCURACY_PRESETS.get(data["accuracy"])
+        if not preset:
+            return data
+        clash = sorted(k for k in preset if k in data)
+        if clash:
+            raise ValueError(
+                f"accuracy: {data['accuracy']!r} sets {', '.join(clash)}; leave "
+                f"{'it' if len(clash) == 1 else 'them'} out or drop the preset"
+            )
+        return {**data, **preset}
 
     duration_s: float = Field(60.0, gt=0, description="simulated time")
     dt_comm_s: float = Field(
@@ -214,7 +243,12 @@ class Output(BaseModel):
         default_factory=lambda: ["*"],
         description="glob patterns of the signals written to timeseries.csv (t_s always); the metrics use all",
     )
-    decimation: int = Field(10, ge=1, le=10**9, description="write every this many communication steps")
+    interval_s: float = Field(
+        0.01,
+        gt=0,
+        description="a row of the time series every interval_s (a whole number "
+        "of communication steps; the metrics see the same rows)",
+    )
     metrics_t_start_s: float = Field(5.0, ge=0, description="steady-state metrics over t >= this")
 
 
@@ -260,6 +294,16 @@ class ScenarioSettings(BaseModel):
     controller: Controller = Field(default_factory=Controller)
     output: Output = Field(default_factory=Output)
     events: list[Event] = Field(default_factory=list, description="time-triggered changes (see [[events]])")
+
+    @model_validator(mode="after")
+    def _output_on_the_communication_grid(self):
+        ratio = self.output.interval_s / self.simulation.dt_comm_s
+        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ValueError(
+                f"output.interval_s: {self.output.interval_s} is not a whole number of communication "
+                f"steps of simulation.dt_comm_s = {self.simulation.dt_comm_s}"
+            )
+        return self
 
 
 SECTIONS = {

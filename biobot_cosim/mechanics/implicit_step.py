@@ -10,8 +10,6 @@ dominates.
 
 from __future__ import annotations
 
-from collections import namedtuple
-
 import numpy as np
 from numba import njit
 
@@ -21,6 +19,7 @@ from .force_laws import (
     FWD,
     K_C,
     LAT,
+    N_PARAMS,
     W_C,
     forward_law,
     joint_law,
@@ -28,13 +27,29 @@ from .force_laws import (
     normal_law,
 )
 
-# What a step changes, in place: generalised positions and velocities, leg depths, the same one step
-# back (BDF2), whether that step exists, the actuator work [net, positive] in J and the leg forces
-StepState = namedtuple("StepState", "q qd depth prev_q prev_qd prev_depth has_prev work leg_fn")
-# What a step reads: M and its inverse, the stacked leg Jacobian (forward, lateral, up rows), the
-# actuated coordinates, which of them are anterior joints, the force-law parameters, the Newton
-# tolerance and iteration limit, and the torque unit in N.m
-StepModel = namedtuple("StepModel", "M M_inv J act anterior p tol max_newton torque_to_si")
+# The arrays a step reads and changes are packed into a few, because each array handed from Python to
+# compiled code costs its own type check (about 0.3 us): the Python-side names are views into them.
+#
+# The state x (float), in this order: q (n), qd (n), depth (L), the same three one step back (BDF2),
+# has_prev (1: a previous step of this length exists), the actuator work [net, positive] in J (2) and
+# the leg normal forces (L); n generalised coordinates, L legs.
+# The model K (float, n columns): M (n rows), M^-1 (n rows), the stacked leg Jacobian (3 L rows:
+# forward, lateral, up per leg).
+# The joints ix (int): the actuated coordinates (a), then 1 for each that is an anterior joint (a).
+# The parameters p: the force laws (force_laws.pack_force_laws), then the solver settings below.
+TOL, MAX_NEWTON, TORQUE_TO_SI = N_PARAMS, N_PARAMS + 1, N_PARAMS + 2
+N_STEP_PARAMS = N_PARAMS + 3
+
+
+def state_size(n: int, n_leg: int) -> int:
+    return 4 * n + 3 * n_leg + 3
+
+
+def state_views(x: np.ndarray, n: int, n_leg: int) -> dict[str, np.ndarray]:
+    """Named views into a state vector (for the Python side)."""
+    o = np.cumsum([0, n, n, n_leg, n, n, n_leg, 1, 2, n_leg])
+    names = ("q", "qd", "depth", "prev_q", "prev_qd", "prev_depth", "has_prev", "work", "leg_fn")
+    return {name: x[o[i] : o[i + 1]] for i, name in enumerate(names)}
 
 
 @njit(cache=True)
@@ -107,8 +122,8 @@ def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, m
 
 
 @njit(cache=True)
-def step(dt, bdf2, state, model, tau_fixed, tau_act):
-    """One step of dt, updating ``state`` (a StepState) in place: (converged, residual norm).
+def step(dt, bdf2, x, K, ix, p, tau_fixed, tau_act):
+    """One step of dt, updating the state ``x`` in place: (converged, residual norm).
 
     BDF2 (second order, L-stable) when ``bdf2`` (the previous step had the same length), else
     backward Euler: the end-of-step state is  x' = x_base + h u  (x = q, qd, leg depths) with
@@ -117,62 +132,72 @@ def step(dt, bdf2, state, model, tau_fixed, tau_act):
     flag, friction is a force from the velocities and normal forces at the start of the step.
     Unconverged, nothing is changed.
     """
-    s, m = state, model
-    J, p, act = m.J, m.p, m.act
-    n_leg = J.shape[0] // 3
+    n = K.shape[1]
+    n_leg = (K.shape[0] - 2 * n) // 3
+    n_act = ix.size // 2
+    act, anterior = ix[:n_act], ix[n_act:] > 0
+    M, M_inv, J = K[:n], K[n : 2 * n], K[2 * n :]
+    q, qd, depth = x[:n], x[n : 2 * n], x[2 * n : 2 * n + n_leg]
+    o = 2 * n + n_leg
+    prev_q, prev_qd, prev_depth = x[o : o + n], x[o + n : o + 2 * n], x[o + 2 * n : o + 2 * n + n_leg]
+    o += 2 * n + n_leg + 1  # past has_prev
+    work, leg_fn = x[o : o + 2], x[o + 2 : o + 2 + n_leg]
     if bdf2:
-        q_base = (4.0 * s.q - s.prev_q) / 3.0
-        qd_base = (4.0 * s.qd - s.prev_qd) / 3.0
-        depth_base = (4.0 * s.depth - s.prev_depth) / 3.0
+        q_base = (4.0 * q - prev_q) / 3.0
+        qd_base = (4.0 * qd - prev_qd) / 3.0
+        depth_base = (4.0 * depth - prev_depth) / 3.0
         h = 2.0 * dt / 3.0
     else:
-        q_base, qd_base, depth_base, h = s.q.copy(), s.qd.copy(), s.depth.copy(), dt
+        q_base, qd_base, depth_base, h = q.copy(), qd.copy(), depth.copy(), dt
     tau = tau_fixed.copy()
-    for a in range(act.size):
+    for a in range(n_act):
         tau[act[a]] += tau_act[a]
     if p[EXPLICIT_FRICTION] > 0.5:
-        v = J @ s.qd
+        v = J @ qd
         for i in range(n_leg):
             ff = forward_law(
-                v[i], s.leg_fn[i], p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6]
+                v[i], leg_fn[i], p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6]
             )[0]
-            fl = lateral_law(v[n_leg + i], s.leg_fn[i], p[LAT], p[LAT + 1], p[LAT + 2])[0]
+            fl = lateral_law(v[n_leg + i], leg_fn[i], p[LAT], p[LAT + 1], p[LAT + 2])[0]
             tau += ff * J[i] + fl * J[n_leg + i]
-    qd_star = qd_base + h * (m.M_inv @ tau)
-    q_act_base = np.empty(act.size)
-    for a in range(act.size):
+    qd_star = qd_base + h * (M_inv @ tau)
+    q_act_base = np.empty(n_act)
+    for a in range(n_act):
         q_act_base[a] = q_base[act[a]]
     # start Newton from the last velocity, not qd*: qd* carries the full gravity kick (about 10 mm/s
     # per ms) that the contacts cancel, and from there Newton crawls through the saturated tanh
-    ok, u, fn, norm = solve(s.qd, qd_star, h, m.M, J, depth_base, q_act_base, act, m.anterior, p, m.tol, m.max_newton)
+    ok, u, fn, norm = solve(qd, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, p[TOL], int(p[MAX_NEWTON]))
     if not ok:
         return False, norm
     power = 0.0
-    for a in range(act.size):
+    for a in range(n_act):
         power += tau_act[a] * u[act[a]]
-    power *= m.torque_to_si
-    s.work[0] += power * dt
-    s.work[1] += max(power, 0.0) * dt
-    s.prev_q[:] = s.q
-    s.prev_qd[:] = s.qd
-    s.prev_depth[:] = s.depth
-    s.qd[:] = u
-    s.q[:] = q_base + h * u
-    s.depth[:] = depth_base - h * (J[2 * n_leg :] @ u)  # M and J are refreshed every few steps, depths every step
-    s.leg_fn[:] = fn
+    power *= p[TORQUE_TO_SI]
+    work[0] += power * dt
+    work[1] += max(power, 0.0) * dt
+    prev_q[:] = q
+    prev_qd[:] = qd
+    prev_depth[:] = depth
+    qd[:] = u
+    q[:] = q_base + h * u
+    depth[:] = depth_base - h * (J[2 * n_leg :] @ u)  # M and J are refreshed every few steps, depths every step
+    leg_fn[:] = fn
     return True, norm
 
 
 @njit(cache=True)
-def run_steps(n, dt, state, model, tau_fixed, tau_start, tau_end, ramp_offset, ramp_len):
-    """Up to ``n`` steps of dt with the model (M, J, the bias) held. The actuator torque of step j is
-    tau_start + (ramp_offset + j + 0.5) / ramp_len (tau_end - tau_start). Returns the number of
-    steps done; fewer than n means the next step did not converge (the caller splits it).
+def run_steps(n_steps, dt, x, K, ix, p, tau_fixed, ramp, ramp_offset, ramp_len):
+    """Up to ``n_steps`` steps of dt with the model K (M, J) and the bias held. The actuator torque of
+    step j is ramp[0] + (ramp_offset + j + 0.5) / ramp_len (ramp[1] - ramp[0]). Returns the number of
+    steps done; fewer than n_steps means the next step did not converge (the caller splits it).
     """
-    for j in range(n):
-        tau_act = tau_start + (ramp_offset + j + 0.5) / ramp_len * (tau_end - tau_start)
-        ok, _ = step(dt, state.has_prev[0], state, model, tau_fixed, tau_act)
+    n = K.shape[1]
+    n_leg = (K.shape[0] - 2 * n) // 3
+    i_has_prev = 4 * n + 2 * n_leg
+    for j in range(n_steps):
+        tau_act = ramp[0] + (ramp_offset + j + 0.5) / ramp_len * (ramp[1] - ramp[0])
+        ok, _ = step(dt, x[i_has_prev] > 0.5, x, K, ix, p, tau_fixed, tau_act)
         if not ok:
             return j
-        state.has_prev[0] = True
-    return n
+        x[i_has_prev] = 1.0
+    return n_steps

@@ -30,6 +30,7 @@ from pybullet_utils.bullet_client import BulletClient
 from ..errors import SimulationError
 from . import implicit_step
 from .force_laws import FrictionParameters, pack_force_laws
+from .leg_kinematics import leg_points_and_jacobian
 from .robot import VIRTUAL_JOINTS, RobotParameters, build_layout
 from .units import FORCE_N, LENGTH_M, TORQUE_NM
 
@@ -135,13 +136,19 @@ class Mechanics:
         self._leg_link_row = np.array([self._leg_links.index(self.link_index[leg.link]) for leg in legs])
         self._leg_local = np.array([leg.local_point_mm for leg in legs])
         self._anterior = np.array([n in self.layout.anterior_joints for n in self.layout.joint_names])
+        self._joints_ix = np.concatenate([self._actuated, self._anterior.astype(np.int64)])
+        self._params = np.concatenate([self._params, [self.newton_tol, self.max_newton, TORQUE_NM]])
+        # the state the compiled step changes in place; q, qd, ... are views into it
+        self._x = np.zeros(implicit_step.state_size(self.n_dof, len(legs)))
+        for name, view in implicit_step.state_views(self._x, self.n_dof, len(legs)).items():
+            setattr(self, name if name in ("q", "qd", "depth", "leg_fn") else f"_{name}", view)
+        self._all_joints = list(range(self.n_dof))
+        self._ramp = np.zeros((2, len(self._actuated)))  # the actuator torques at the start and end of advance
 
     def reset(self, heading_rad: float = 0.0) -> None:
         """Put the robot at rest at the origin, heading ``heading_rad`` from +x (towards +y), legs at
         their static penetration."""
-        n = self.n_dof
-        self.q = np.zeros(n)
-        self.qd = np.zeros(n)
+        self._x[:] = 0.0
         self.q[self.joint_index["base_yaw"]] = heading_rad
         # start at the static penetration of the corner legs (at most a leg radius: a very soft
         # contact then sinks on its own rather than starting far below the ground)
@@ -152,17 +159,14 @@ class Mechanics:
         self.tau_act = np.zeros(len(self._actuated))
         self.f_ext = np.zeros(3)
         self._bias_cache = None
-        self._forget_history()
         self._sync()
         self._kinematics()
-        self.leg_fn = np.zeros(len(self.layout.legs))
-        self._work = np.zeros(2)  # [net, positive] actuator work in J
 
     def _sync(self) -> None:
-        cid = self._client._client
-        reset = pybullet.resetJointState
-        for j in range(self.n_dof):
-            reset(self.body, j, self.q[j], 0.0, physicsClientId=cid)
+        """PyBullet's joint positions to q (the link frames of getLinkStates follow them)."""
+        pybullet.resetJointStatesMultiDof(
+            self.body, self._all_joints, [[v] for v in self.q], physicsClientId=self._client._client
+        )
 
     # -- kinematics -----------------------------------------------------------------------
     def _kinematics(self) -> None:
@@ -173,45 +177,31 @@ class Mechanics:
         self.M = np.array(pybullet.calculateMassMatrix(self.body, q, physicsClientId=cid))
         self.M_inv = np.linalg.inv(self.M)  # reused by every step until the next refresh
         states = pybullet.getLinkStates(self.body, self._leg_links, computeForwardKinematics=1, physicsClientId=cid)
-        jac_lin, jac_ang, frame_pos, frame_rot = [], [], [], []
-        for link, st in zip(self._leg_links, states, strict=True):
-            jl, ja = pybullet.calculateJacobian(self.body, link, [0.0, 0.0, 0.0], q, zeros, zeros, physicsClientId=cid)
-            jac_lin.append(np.array(jl))
-            jac_ang.append(np.array(ja))
-            frame_pos.append(st[4])
-            frame_rot.append(np.array(pybullet.getMatrixFromQuaternion(st[5])).reshape(3, 3))
-        jl = np.array(jac_lin)[self._leg_link_row]  # (legs, 3, n)
-        ja = np.array(jac_ang)[self._leg_link_row]
-        rot = np.array(frame_rot)[self._leg_link_row]
-        pts = np.array(frame_pos)[self._leg_link_row] + np.einsum("lij,lj->li", rot, self._leg_local)
-        # calculateJacobian's localPosition is relative to the link (joint) frame, not the COM
-        r = pts - np.array(frame_pos)[self._leg_link_row]
-        # point Jacobian: v_p = v_o + w x r  ->  J_p = J_lin - r x J_ang (column by column)
-        jp = jl - np.cross(r[:, :, None], ja, axis=1)
+        jacobians = [
+            pybullet.calculateJacobian(self.body, link, [0.0, 0.0, 0.0], q, zeros, zeros, physicsClientId=cid)
+            for link in self._leg_links
+        ]
         yaw = self.q[self.joint_index["base_yaw"]]
-        e_f = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-        e_l = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+        jac = np.array(jacobians)  # (links, linear/angular, 3, n)
+        pts, self.J_all = leg_points_and_jacobian(
+            jac[:, 0],
+            jac[:, 1],
+            np.array([st[4] for st in states]),
+            np.array([st[5] for st in states]),
+            self._leg_link_row,
+            self._leg_local,
+            yaw,
+        )
+        n_leg = len(self.layout.legs)
+        self.J_f, self.J_l, self.J_z = self.J_all[:n_leg], self.J_all[n_leg : 2 * n_leg], self.J_all[2 * n_leg :]
+        self.e_f = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        self.e_l = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
         self.heading = yaw
         self.leg_pos = pts
         self.kinematics_version += 1  # leg_pos and heading change only here
-        self.J_f = np.einsum("i,lin->ln", e_f, jp)
-        self.J_l = np.einsum("i,lin->ln", e_l, jp)
-        self.J_z = jp[:, 2, :]
-        self.J_all = np.vstack([self.J_f, self.J_l, self.J_z])  # (3 legs, n): forward, lateral, up
-        self.e_f, self.e_l = e_f, e_l
         # penetration below the ground z = 0 (the supports' points already sit `clearance` higher)
-        self.depth = -pts[:, 2]
-        self._step_model = implicit_step.StepModel(
-            self.M,
-            self.M_inv,
-            self.J_all,
-            self._actuated,
-            self._anterior,
-            self._params,
-            self.newton_tol,
-            self.max_newton,
-            TORQUE_NM,
-        )
+        self.depth[:] = -pts[:, 2]
+        self._K = np.vstack([self.M, self.M_inv, self.J_all])
 
     def _bias(self) -> np.ndarray:
         """Coriolis/centrifugal + gravity generalised forces at (q, qd)."""
@@ -230,13 +220,7 @@ class Mechanics:
     def set_external_force(self, force_N) -> None:
         """A constant world-frame force [N] on the rod midpoint (for tests and studies)."""
         self.f_ext = np.asarray(force_N, dtype=float) / FORCE_N
-
-    def _forget_history(self) -> None:
-        """Drop the previous step (the next step is backward Euler): after a reset or uneven steps."""
-        self._prev_q = np.zeros_like(self.q)
-        self._prev_qd = np.zeros_like(self.q)
-        self._prev_depth = np.zeros(len(self.layout.legs))
-        self._has_prev = np.zeros(1, dtype=np.bool_)
+        self._bias_cache = None  # the fixed forces are formed again at the next step
 
     def step(self) -> None:
         """Advance one physics step with the current torques."""
@@ -251,55 +235,60 @@ class Mechanics:
                 the interval (each step takes the value at its midpoint) and are held afterwards;
                 otherwise the current torques are held.
         """
-        start = self.tau_act.copy()
+        start = self.tau_act
         end = start if torques_end_Nm is None else np.asarray(torques_end_Nm, dtype=float) / TORQUE_NM
+        ramp = self._ramp
+        ramp[0], ramp[1] = start, end
         done = 0
+        every = self.kinematics_every
         while done < n_steps:
-            if self.step_count % self.kinematics_every == 0 or self._bias_cache is None:
+            if self._bias_cache is None or self.step_count % every == 0:
                 self._bias_cache = self._bias()
-            chunk = min(n_steps - done, self.kinematics_every - self.step_count % self.kinematics_every)
-            tau_fixed = -self._bias_cache
-            tau_fixed[self._base_xyz] += self.f_ext  # force at the body origin, along the prismatic axes
-            state, model = self._step_state(), self._step_model
+                self._tau_fixed = -self._bias_cache
+                self._tau_fixed[self._base_xyz] += self.f_ext  # at the body origin, along the prismatic axes
+            chunk = min(n_steps - done, every - self.step_count % every)
             k = implicit_step.run_steps(
-                chunk, self.dt_s, state, model, tau_fixed, start, end, float(done), float(n_steps)
+                chunk,
+                self.dt_s,
+                self._x,
+                self._K,
+                self._joints_ix,
+                self._params,
+                self._tau_fixed,
+                ramp,
+                float(done),
+                float(n_steps),
             )
             if k < chunk:  # that step stalled: take it in halves
                 tau_act = start + (done + k + 0.5) / n_steps * (end - start)
-                self._split_step(self.dt_s, state, tau_fixed, tau_act, depth=1)
+                self._split_step(self.dt_s, tau_act, depth=1)
                 k += 1
             self.step_count += k
             done += k
-            if self.step_count % self.kinematics_every == 0:  # also where the state is checked
+            if self.step_count % every == 0:  # also where the state is checked
                 self._check_physical()
                 self._sync()
                 self._kinematics()
         self.tau_act = end
 
-    def _step_state(self) -> implicit_step.StepState:
-        return implicit_step.StepState(
-            self.q,
-            self.qd,
-            self.depth,
-            self._prev_q,
-            self._prev_qd,
-            self._prev_depth,
-            self._has_prev,
-            self._work,
-            self.leg_fn,
-        )
-
-    def _split_step(self, dt: float, state, tau_fixed: np.ndarray, tau_act: np.ndarray, depth: int) -> None:
+    def _split_step(self, dt: float, tau_act: np.ndarray, depth: int) -> None:
         """A stalled step of dt taken as two of dt/2, each split again where it stalls (``max_halvings``
         deep). Backward Euler after a split (the step history is no longer uniform)."""
         self.halvings += 1
-        self._has_prev[0] = False
+        self._has_prev[0] = 0.0
         for _ in range(2):
             ok, norm = implicit_step.step(
-                0.5 * dt, bool(self._has_prev[0]), state, self._step_model, tau_fixed, tau_act
+                0.5 * dt,
+                self._has_prev[0] > 0.5,
+                self._x,
+                self._K,
+                self._joints_ix,
+                self._params,
+                self._tau_fixed,
+                tau_act,
             )
             if ok:
-                self._has_prev[0] = True
+                self._has_prev[0] = 1.0
             elif depth >= self.max_halvings:  # an unconverged step is a wrong step: say so
                 raise SimulationError(
                     f"implicit step did not converge (dt = {0.5 * dt:.3g} s after {depth} halvings)",
@@ -308,8 +297,8 @@ class Mechanics:
                     last_values={"residual": float(norm)},
                 )
             else:
-                self._split_step(0.5 * dt, state, tau_fixed, tau_act, depth + 1)
-        self._has_prev[0] = False
+                self._split_step(0.5 * dt, tau_act, depth + 1)
+        self._has_prev[0] = 0.0
 
     def _check_physical(self) -> None:
         """Stop with a SimulationError once the state leaves any physical range: a leg far into the
@@ -344,11 +333,11 @@ class Mechanics:
 
     @property
     def joint_angles_rad(self) -> np.ndarray:
-        return self.q[self._actuated].copy()
+        return self.q[self._actuated]  # indexing by an array makes a copy
 
     @property
     def joint_rates_rad_s(self) -> np.ndarray:
-        return self.qd[self._actuated].copy()
+        return self.qd[self._actuated]
 
     @property
     def rod_position_m(self) -> np.ndarray:

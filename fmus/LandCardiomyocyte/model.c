@@ -188,20 +188,54 @@ void model_initialize(ModelInstance *m)
     model_outputs(m);
 }
 
+/* An upper bound of the fastest decay rate [1/s] of the six states at x: each state's own decay
+ * coefficient (the equations are linear in each state), with U's dependence on B and W counted
+ * where it feeds back. RK4 is stable for rate * h < 2.78; the step keeps rate * h <= RK4_RATE_STEP. */
+#define RK4_RATE_STEP 1.5
+static double fastest_rate(const ModelInstance *m, const Derived *k, double ca, const double x[N_X])
+{
+    const double ratio = pow(ca / ca50(m, P(lambda)), P(n_TRPN));
+    const double ctn = x[X_CaTRPN] > 0.0 ? pow(x[X_CaTRPN], 0.5 * P(n_Tm)) : 0.0;
+    const double block = ctn > 0.01 ? 1.0 / ctn : 100.0;
+    const double zs = x[X_zeta_s];
+    const double rates[N_X] = {
+        P(k_TRPN) * (ratio + 1.0),
+        k->k_b * block + P(k_u) * ctn,
+        P(k_uw) + k->k_wu + P(k_ws) + P(gamma_w) * fabs(x[X_zeta_w]),
+        k->k_su + P(gamma_s) * (zs > 0.0 ? zs : (zs < -1.0 ? -zs - 1.0 : 0.0)),
+        k->c_w,
+        k->c_s,
+    };
+    double r = 0.0;
+    int j;
+    for (j = 0; j < N_X; j++) {
+        r = rates[j] > r ? rates[j] : r;
+    }
+    return r;
+}
+
 FwStatus model_do_step(ModelInstance *m, double h)
 {
     Derived k;
     double x[N_X], k1[N_X], k2[N_X], k3[N_X], k4[N_X], xt[N_X];
-    double ca, alpha, t0 = m->d.time;
-    int n = (int)ceil(h / P(dt_internal_max) - 1e-9), step, j;
+    double ca, alpha, t0 = m->d.time, h_max = P(dt_internal_max), rate;
+    int n, step, j;
     double dt;
 
+    derived_constants(m, &k);
+    memcpy(x, &m->d.r[VR_CaTRPN], sizeof(x)); /* states are contiguous in the table */
+    /* the fastest rate over the step: at its start, with the Ca2+ of the transient's peak (the rates
+     * grow with Ca); the internal step stays inside RK4's accurate range */
+    calcium(m, t0, &ca, &alpha);
+    rate = fastest_rate(m, &k, ca > P(Ca_systolic) ? ca : P(Ca_systolic), x);
+    if (rate * h_max > RK4_RATE_STEP) {
+        h_max = RK4_RATE_STEP / rate;
+    }
+    n = (int)ceil(h / h_max - 1e-9);
     if (n < 1) {
         n = 1;
     }
     dt = h / n;
-    derived_constants(m, &k);
-    memcpy(x, &m->d.r[VR_CaTRPN], sizeof(x)); /* states are contiguous in the table */
 
     /* classical RK4; inputs are held over the communication step */
     for (step = 0; step < n; step++) {
