@@ -8,9 +8,10 @@ eight joints), and for the gradient conditions the final heading. Prints one tab
 and the wall time of each run; the reference runs are kept in results/accuracy/reference/ and
 reused while their scenario hash is the same.
 
-Run: .venv/bin/python benchmarks/accuracy_budget.py [--duration 60] [--candidates 2e-3:20,5e-3:8]
-(each candidate is dt_comm_s = dt_physics_s : kinematics_every). The reference takes about 8 min per
-condition, two at a time; each candidate well under a minute.
+Run: .venv/bin/python benchmarks/accuracy_budget.py [--duration 60] [--candidates 2e-3:5:20,5e-3:1:4] [--default]
+(each candidate is dt_comm_s = dt_physics_s : kinematics_every : mass_matrix_every; --default adds the
+scenarios' own defaults). The reference takes about 7 min per condition, two at a time; each candidate
+a few seconds.
 """
 
 from __future__ import annotations
@@ -67,19 +68,24 @@ def run(condition: str, sets: list[str], duration_s: float, cache: Path | None) 
     return r.metrics, wall
 
 
-def _candidate_sets(dt_s: float, every: int) -> list[str]:
-    return [f"simulation.dt_comm_s={dt_s}", f"simulation.dt_physics_s={dt_s}", f"simulation.kinematics_every={every}"]
+def _candidate_sets(dt_s: float, every: int, mass_every: int) -> list[str]:
+    return [
+        f"simulation.dt_comm_s={dt_s}",
+        f"simulation.dt_physics_s={dt_s}",
+        f"simulation.kinematics_every={every}",
+        f"simulation.mass_matrix_every={mass_every}",
+    ]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--duration", type=float, default=60.0)
-    parser.add_argument("--candidates", default="2e-4:20,1e-3:20,2e-3:20,2e-3:10,5e-3:8,5e-3:4")
+    parser.add_argument("--candidates", default="2e-3:5:20,2e-3:10:20")
     parser.add_argument("--default", action="store_true", help="also the scenarios' own defaults")
     args = parser.parse_args()
     candidates = {
-        f"dt {float(dt) * 1e3:g} ms, M/J every {every}": _candidate_sets(float(dt), int(every))
-        for dt, every in (c.split(":") for c in args.candidates.split(",") if c)
+        f"dt {float(dt) * 1e3:g} ms, J every {every}, M every {mass}": _candidate_sets(float(dt), int(every), int(mass))
+        for dt, every, mass in (c.split(":") for c in args.candidates.split(",") if c)
     }
     if args.default:
         candidates = {"the defaults": [], **candidates}

@@ -147,3 +147,41 @@ def test_corner_legs_on_a_joint_belong_to_the_chosen_side():
     weight = RobotParameters().total_mass_kg * RobotParameters().gravity_m_s2
     assert np.allclose(loads["inner"][0], loads["outer"][0], atol=2e-6)
     assert loads["outer"][1] == pytest.approx(weight / 4, rel=0.05)
+
+
+def test_the_legs_jacobian_is_pybullets(settled):
+    # the legs' Jacobians are formed from the link frames and joint axes (leg_kinematics); at a bent,
+    # turned and tilted pose they must be PyBullet's own point Jacobians (calculateJacobian at each
+    # link's frame, moved to the contact point: J_p = J_lin - r x J_ang). PyBullet's link frames carry
+    # single-precision rounding (measured: 1.5e-7 between the two, on entries of order 1 mm), hence 1e-6
+    import pybullet
+
+    m = settled
+    q0 = m.q.copy()
+    rng = np.random.default_rng(3)
+    m.q[:] = q0 + rng.normal(0.0, 0.2, q0.size)
+    try:
+        m._sync()
+        m._kinematics()
+        cid, zeros, q = m._client._client, [0.0] * m.n_dof, list(m.q)
+        yaw = m.q[m.joint_index["base_yaw"]]
+        e_f, e_l = np.array([np.cos(yaw), np.sin(yaw), 0.0]), np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+        n_leg = len(m.layout.legs)
+        for i, leg in enumerate(m.layout.legs):
+            link = m.link_index[leg.link]
+            st = pybullet.getLinkState(m.body, link, computeForwardKinematics=1, physicsClientId=cid)
+            rot = np.array(pybullet.getMatrixFromQuaternion(st[5])).reshape(3, 3)
+            r = rot @ np.array(leg.local_point_mm)
+            assert m.leg_pos[i] == pytest.approx(np.array(st[4]) + r, abs=1e-12)
+            jl, ja = (
+                np.array(a)
+                for a in pybullet.calculateJacobian(m.body, link, [0.0, 0.0, 0.0], q, zeros, zeros, physicsClientId=cid)
+            )
+            jp = jl - np.cross(r[:, None], ja, axis=0)
+            assert m.J_all[i] == pytest.approx(e_f @ jp, abs=1e-6)
+            assert m.J_all[n_leg + i] == pytest.approx(e_l @ jp, abs=1e-6)
+            assert m.J_all[2 * n_leg + i] == pytest.approx(jp[2], abs=1e-6)
+    finally:
+        m.q[:] = q0
+        m._sync()
+        m._kinematics()

@@ -71,6 +71,7 @@ class CoSimulation:
         self.master = MASTERS[sim.master]
         self.linear_torque = sim.torque_hold == "linear"
         self.decimation = max(1, int(round(scenario.output.interval_s / self.dt_comm)))
+        self._progress_every = max(1, int(round(0.1 / self.dt_comm)))  # progress: every 0.1 s of simulated time
         self.events = EventQueue(scenario.events)
         self.steering = Steering(scenario.controller, scenario.environment)
         self.stop_requested = False
@@ -78,7 +79,11 @@ class CoSimulation:
         self.cells = None
         try:
             self.mech = Mechanics(
-                scenario.robot, scenario.friction, dt_s=sim.dt_physics_s, kinematics_every=sim.kinematics_every
+                scenario.robot,
+                scenario.friction,
+                dt_s=sim.dt_physics_s,
+                kinematics_every=sim.kinematics_every,
+                mass_matrix_every=sim.mass_matrix_every,
             )
             self.cells = CellBank(scenario)
         except BaseException:
@@ -199,7 +204,7 @@ class CoSimulation:
                 if self.stop_requested:
                     raise Stop()
                 self.step()
-                if self.progress and k % 500 == 0:
+                if self.progress and k % self._progress_every == 0:
                     self.progress(k, self.n_comm)
             complete, message = True, "complete"
         except Stop:

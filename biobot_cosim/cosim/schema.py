@@ -33,10 +33,14 @@ FourFloats = Annotated[tuple[float, float, float, float], BeforeValidator(_as_tu
 ParameterValue = float | int | bool
 
 
-# Named step settings. "reference": the finest steps we can afford, for convergence work and the
-# error budget of the defaults (docs/numerical-checks.md); it sets the keys below and may not be
-# combined with them.
-ACCURACY_PRESETS = {"default": {}, "reference": {"dt_comm_s": 5e-5, "dt_physics_s": 5e-5, "kinematics_every": 1}}
+# Named step settings. The defaults (2 ms steps, the legs' Jacobians every 10 ms, M every 80 ms) are the
+# fastest that keep every headline metric of the four paper conditions within 0.5 % of "reference":
+# the finest steps we can afford (benchmarks/accuracy_budget.py, docs/numerical-checks.md). The
+# preset sets the keys below and may not be combined with them.
+ACCURACY_PRESETS = {
+    "default": {},
+    "reference": {"dt_comm_s": 5e-5, "dt_physics_s": 5e-5, "kinematics_every": 1, "mass_matrix_every": 1},
+}
 
 
 class Simulation(BaseModel):
@@ -69,10 +73,10 @@ class Simulation(BaseModel):
 
     duration_s: float = Field(60.0, gt=0, description="simulated time")
     dt_comm_s: float = Field(
-        2e-4, gt=0, le=1.0, description="communication step: FMUs and mechanics exchange values every dt_comm_s"
+        2e-3, gt=0, le=1.0, description="communication step: FMUs and mechanics exchange values every dt_comm_s"
     )
     dt_physics_s: float = Field(
-        2e-4, gt=0, le=1.0, description="physics step of the mechanics (dt_comm_s must be a whole multiple)"
+        2e-3, gt=0, le=1.0, description="physics step of the mechanics (dt_comm_s must be a whole multiple)"
     )
     master: Literal["jacobi", "gauss-seidel"] = Field(
         "gauss-seidel",
@@ -84,7 +88,14 @@ class Simulation(BaseModel):
         description="the FMU torque over the physics substeps: held, or interpolated (extrapolated with jacobi)",
     )
     kinematics_every: int = Field(
-        20, ge=1, le=100000, description="the mass matrix and leg Jacobians are refreshed every this many physics steps"
+        5, ge=1, le=100000, description="the legs' positions and Jacobians are refreshed every this many physics steps"
+    )
+    mass_matrix_every: int = Field(
+        40,
+        ge=1,
+        le=100000,
+        description="the mass matrix and the bias forces are refreshed every this many physics "
+        "steps (a whole multiple of kinematics_every)",
     )
 
     @model_validator(mode="after")
@@ -109,6 +120,11 @@ class Simulation(BaseModel):
         elif abs(n - round(n)) > 1e-9 * max(n, 1):
             problems.append(
                 f"duration_s: {self.duration_s} is not a whole number of communication steps of {self.dt_comm_s} s"
+            )
+        if self.mass_matrix_every % self.kinematics_every:
+            problems.append(
+                f"mass_matrix_every: {self.mass_matrix_every} is not a whole multiple of "
+                f"kinematics_every = {self.kinematics_every}"
             )
         if problems:
             raise ValueError("; ".join(problems))

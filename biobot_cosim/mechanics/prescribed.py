@@ -28,21 +28,22 @@ def crawl_distance(
     actuate_s: float,
     settle_s: float = 0.5,
     friction_scheme: str = "implicit",
-    dt_torque_s: float = 1e-3,
+    dt_torque_s: float | None = None,
     kinematics_every_s: float = 2e-3,
     robot: RobotParameters | None = None,
     friction: FrictionParameters | None = None,
 ) -> float:
     """Rod-midpoint forward distance [m] after ``actuate_s`` of wave torques, after ``settle_s`` at rest.
 
-    The torques are sampled every ``dt_torque_s`` (as a co-simulation hands them over) and held; M and
-    J are refreshed every ``kinematics_every_s`` (at least every step).
+    The torques are sampled every ``dt_torque_s`` (default: every step, as a co-simulation with equal
+    steps hands them over) and held; M and J are refreshed every ``kinematics_every_s`` (at least
+    every step).
     """
     every = max(1, int(round(kinematics_every_s / dt_s)))
     with Mechanics(robot, friction, dt_s=dt_s, kinematics_every=every, friction_scheme=friction_scheme) as m:
         m.advance(int(round(settle_s / dt_s)))
         x0 = m.rod_position_m[0]
-        per = max(1, int(round(dt_torque_s / dt_s)))
+        per = max(1, int(round((dt_torque_s or dt_s) / dt_s)))
         for k in range(int(round(actuate_s / (per * dt_s)))):
             m.set_joint_torques(wave_torques(k * per * dt_s))
             m.advance(per)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import os
 import tempfile
 from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 import pybullet
@@ -30,7 +31,7 @@ from pybullet_utils.bullet_client import BulletClient
 from ..errors import SimulationError
 from . import implicit_step
 from .force_laws import FrictionParameters, pack_force_laws
-from .leg_kinematics import leg_points_and_jacobian
+from .leg_kinematics import leg_points_and_jacobian, state_in_range
 from .robot import VIRTUAL_JOINTS, RobotParameters, build_layout
 from .units import FORCE_N, LENGTH_M, TORQUE_NM
 
@@ -61,7 +62,9 @@ class Mechanics:
         robot: robot parameters (default: the paper's robot).
         friction: friction coefficients (default: the paper's).
         dt_s: physics step [s].
-        kinematics_every: M, the leg Jacobians and the bias forces are refreshed every this many steps.
+        kinematics_every: the legs' positions and Jacobians are refreshed every this many steps.
+        mass_matrix_every: M, its inverse and the bias forces every this many (a whole multiple of
+            kinematics_every; they change far more slowly than the contact geometry: docs/numerical-checks.md).
         gui: open PyBullet's GUI instead of DIRECT.
         newton_tol_m_s: Newton stops when the leg velocities change less than this.
         max_newton: Newton iterations before a step counts as stalled.
@@ -77,6 +80,7 @@ class Mechanics:
         *,
         dt_s: float,
         kinematics_every: int,
+        mass_matrix_every: int | None = None,
         gui: bool = False,
         newton_tol_m_s: float = 1e-9,
         max_newton: int = 30,
@@ -89,6 +93,12 @@ class Mechanics:
         self.newton_tol = newton_tol_m_s / LENGTH_M
         self.max_newton = max_newton
         self.kinematics_every = int(kinematics_every)
+        self.mass_matrix_every = int(mass_matrix_every or kinematics_every)
+        if self.mass_matrix_every % self.kinematics_every:
+            raise ValueError(
+                f"mass_matrix_every ({self.mass_matrix_every}) must be a whole multiple of "
+                f"kinematics_every ({self.kinematics_every})"
+            )
         self.max_halvings = int(max_halvings)
         if friction_scheme not in FRICTION_SCHEMES:
             raise ValueError(f"friction_scheme must be one of {', '.join(FRICTION_SCHEMES)}, not {friction_scheme!r}")
@@ -132,9 +142,13 @@ class Mechanics:
             self.body, list(range(self.n_dof)), pybullet.VELOCITY_CONTROL, forces=[0.0] * self.n_dof
         )
         legs = self.layout.legs
-        self._leg_links = sorted({self.link_index[leg.link] for leg in legs})
-        self._leg_link_row = np.array([self._leg_links.index(self.link_index[leg.link]) for leg in legs])
+        self._leg_link = np.array([self.link_index[leg.link] for leg in legs])
         self._leg_local = np.array([leg.local_point_mm for leg in legs])
+        # the kinematic tree, for the legs' Jacobians (leg_kinematics): parent, axis and type of each joint
+        infos = [c.getJointInfo(self.body, j) for j in range(self.n_dof)]
+        self._parent = np.array([info[16] for info in infos])
+        self._axis_local = np.array([info[13] for info in infos], dtype=float)
+        self._revolute = np.array([info[2] == pybullet.JOINT_REVOLUTE for info in infos])
         self._anterior = np.array([n in self.layout.anterior_joints for n in self.layout.joint_names])
         self._joints_ix = np.concatenate([self._actuated, self._anterior.astype(np.int64)])
         self._params = np.concatenate([self._params, [self.newton_tol, self.max_newton, TORQUE_NM]])
@@ -158,8 +172,8 @@ class Mechanics:
         self.kinematics_version = 0
         self.tau_act = np.zeros(len(self._actuated))
         self.f_ext = np.zeros(3)
-        self._bias_cache = None
         self._sync()
+        self._mass_matrix()
         self._kinematics()
 
     def _sync(self) -> None:
@@ -169,26 +183,31 @@ class Mechanics:
         )
 
     # -- kinematics -----------------------------------------------------------------------
-    def _kinematics(self) -> None:
-        """M, the leg Jacobians (rows: forward, lateral, up per leg) and leg positions at q."""
+    def _mass_matrix(self) -> None:
+        """M and its inverse at q, and the bias forces at (q, qd) with the external force: what every step
+        until the next refresh reuses."""
         cid = self._client._client
-        q = list(self.q)
-        zeros = [0.0] * self.n_dof
-        self.M = np.array(pybullet.calculateMassMatrix(self.body, q, physicsClientId=cid))
-        self.M_inv = np.linalg.inv(self.M)  # reused by every step until the next refresh
-        states = pybullet.getLinkStates(self.body, self._leg_links, computeForwardKinematics=1, physicsClientId=cid)
-        jacobians = [
-            pybullet.calculateJacobian(self.body, link, [0.0, 0.0, 0.0], q, zeros, zeros, physicsClientId=cid)
-            for link in self._leg_links
-        ]
+        self.M = np.array(pybullet.calculateMassMatrix(self.body, list(self.q), physicsClientId=cid))
+        self.M_inv = np.linalg.inv(self.M)
+        self._bias_cache = self._bias()
+        self._tau_fixed = -self._bias_cache
+        self._tau_fixed[self._base_xyz] += self.f_ext  # at the body origin, along the prismatic axes
+
+    def _kinematics(self) -> None:
+        """The leg positions and Jacobians (rows: forward, lateral, up per leg) at q."""
+        cid = self._client._client
+        states = pybullet.getLinkStates(self.body, self._all_joints, computeForwardKinematics=1, physicsClientId=cid)
+        # fromiter is the quickest way from PyBullet's nested tuples to arrays
+        frame_pos = np.fromiter(chain.from_iterable(st[4] for st in states), float, count=3 * self.n_dof)
+        frame_quat = np.fromiter(chain.from_iterable(st[5] for st in states), float, count=4 * self.n_dof)
         yaw = self.q[self.joint_index["base_yaw"]]
-        jac = np.array(jacobians)  # (links, linear/angular, 3, n)
         pts, self.J_all = leg_points_and_jacobian(
-            jac[:, 0],
-            jac[:, 1],
-            np.array([st[4] for st in states]),
-            np.array([st[5] for st in states]),
-            self._leg_link_row,
+            frame_pos.reshape(-1, 3),
+            frame_quat.reshape(-1, 4),
+            self._parent,
+            self._axis_local,
+            self._revolute,
+            self._leg_link,
             self._leg_local,
             yaw,
         )
@@ -220,7 +239,8 @@ class Mechanics:
     def set_external_force(self, force_N) -> None:
         """A constant world-frame force [N] on the rod midpoint (for tests and studies)."""
         self.f_ext = np.asarray(force_N, dtype=float) / FORCE_N
-        self._bias_cache = None  # the fixed forces are formed again at the next step
+        self._tau_fixed = -self._bias_cache
+        self._tau_fixed[self._base_xyz] += self.f_ext
 
     def step(self) -> None:
         """Advance one physics step with the current torques."""
@@ -242,10 +262,6 @@ class Mechanics:
         done = 0
         every = self.kinematics_every
         while done < n_steps:
-            if self._bias_cache is None or self.step_count % every == 0:
-                self._bias_cache = self._bias()
-                self._tau_fixed = -self._bias_cache
-                self._tau_fixed[self._base_xyz] += self.f_ext  # at the body origin, along the prismatic axes
             chunk = min(n_steps - done, every - self.step_count % every)
             k = implicit_step.run_steps(
                 chunk,
@@ -268,6 +284,8 @@ class Mechanics:
             if self.step_count % every == 0:  # also where the state is checked
                 self._check_physical()
                 self._sync()
+                if self.step_count % self.mass_matrix_every == 0:
+                    self._mass_matrix()
                 self._kinematics()
         self.tau_act = end
 
@@ -303,17 +321,20 @@ class Mechanics:
     def _check_physical(self) -> None:
         """Stop with a SimulationError once the state leaves any physical range: a leg far into the
         ground, a joint or the body tilted beyond 90 degrees, or a speed above 1 m/s."""
+        if state_in_range(
+            self.q,
+            self.qd,
+            self.depth,
+            self._angles,
+            self._base_xyz,
+            20 * self.layout.rest_height_mm,
+            0.5 * np.pi,
+            1.0 / LENGTH_M,
+        ):
+            return
         angles = np.abs(self.q[self._angles])
         speed = float(np.max(np.abs(self.qd[self._base_xyz])))
         depth = float(np.max(self.depth))
-        if (
-            np.all(np.isfinite(self.q))
-            and np.all(np.isfinite(self.qd))
-            and depth < 20 * self.layout.rest_height_mm
-            and np.max(angles) < 0.5 * np.pi
-            and speed < 1.0 / LENGTH_M
-        ):
-            return
         worst = int(np.argmax(angles))
         raise SimulationError(
             "mechanics diverged",

@@ -61,6 +61,19 @@ static void calcium(const ModelInstance *m, double t, double *ca, double *alpha)
     }
 }
 
+/* x^n, with the exponents of the Land parameters (n_TRPN = 2, n_Tm / 2 = 2.5) done without pow(),
+ * which is most of the cost of a right-hand side. */
+static double power(double x, double n)
+{
+    if (n == 2.0) {
+        return x * x;
+    }
+    if (n == 2.5) {
+        return x * x * sqrt(x);
+    }
+    return pow(x, n);
+}
+
 static double lambda_capped(double lambda) { return lambda < 1.2 ? lambda : 1.2; }
 
 static double ca50(const ModelInstance *m, double lambda)
@@ -79,9 +92,9 @@ static void rhs(const ModelInstance *m, const Derived *k, double ca, const doubl
 {
     const double lambda = P(lambda), dlambda_dt = P(dlambda_dt);
     const double U = 1.0 - x[X_B] - x[X_S] - x[X_W];
-    const double ratio = pow(ca / ca50(m, lambda), P(n_TRPN));
+    const double ratio = power(ca / ca50(m, lambda), P(n_TRPN));
     /* CaTRPN^(n_Tm/2); CaTRPN can touch 0 from rounding, the cap below keeps B finite */
-    const double ctn = x[X_CaTRPN] > 0.0 ? pow(x[X_CaTRPN], 0.5 * P(n_Tm)) : 0.0;
+    const double ctn = x[X_CaTRPN] > 0.0 ? power(x[X_CaTRPN], 0.5 * P(n_Tm)) : 0.0;
     const double block = ctn > 0.01 ? 1.0 / ctn : 100.0; /* min(100, CaTRPN^(-n_Tm/2)) */
     const double zs = x[X_zeta_s];
     const double gamma_wu = P(gamma_w) * fabs(x[X_zeta_w]);
@@ -194,8 +207,8 @@ void model_initialize(ModelInstance *m)
 #define RK4_RATE_STEP 1.5
 static double fastest_rate(const ModelInstance *m, const Derived *k, double ca, const double x[N_X])
 {
-    const double ratio = pow(ca / ca50(m, P(lambda)), P(n_TRPN));
-    const double ctn = x[X_CaTRPN] > 0.0 ? pow(x[X_CaTRPN], 0.5 * P(n_Tm)) : 0.0;
+    const double ratio = power(ca / ca50(m, P(lambda)), P(n_TRPN));
+    const double ctn = x[X_CaTRPN] > 0.0 ? power(x[X_CaTRPN], 0.5 * P(n_Tm)) : 0.0;
     const double block = ctn > 0.01 ? 1.0 / ctn : 100.0;
     const double zs = x[X_zeta_s];
     const double rates[N_X] = {
