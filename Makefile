@@ -32,8 +32,9 @@ docs: $(STAMP) ## regenerate the scenario key reference
 bench: fmus
 	$(PY) benchmarks/run_all.py
 
-fmus: $(STAMP)
+fmus: $(STAMP) ## the FMUs and the importer's native helper; the compiled kernels into the user's cache
 	$(PY) -m biobot_cosim fmu build
+	$(PY) -m biobot_cosim compile
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv

@@ -45,6 +45,11 @@ BUILD_DIR = Path(
 )
 FMU_BUILD_DIR = BUILD_DIR / "fmus"
 
+# Machine code of the compiled (numba) functions: one folder per user, shared by every checkout and
+# install of the same sources (biobot_cosim/compiled.py); BIOBOT_COSIM_CACHE_DIR overrides.
+CACHE_DIR = Path(os.environ.get("BIOBOT_COSIM_CACHE_DIR") or _user_cache_dir())
+COMPILED_CACHE_DIR = CACHE_DIR / "compiled"
+
 
 def native_library(name: str, build_dir: Path | None = None) -> Path:
     """Where the FMU build puts the importer's native helper ``name`` (a shared library)."""

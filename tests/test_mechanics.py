@@ -150,8 +150,8 @@ def test_corner_legs_on_a_joint_belong_to_the_chosen_side():
 
 
 def test_the_legs_jacobian_is_pybullets(settled):
-    # the legs' Jacobians are formed from the link frames and joint axes (leg_kinematics); at a bent,
-    # turned and tilted pose they must be PyBullet's own point Jacobians (calculateJacobian at each
+    # the legs' positions and Jacobians come from our forward kinematics (leg_kinematics); at a bent,
+    # turned and tilted pose they must be PyBullet's link frames and its own point Jacobians (calculateJacobian at each
     # link's frame, moved to the contact point: J_p = J_lin - r x J_ang). PyBullet's link frames carry
     # single-precision rounding (measured: 1.5e-7 between the two, on entries of order 1 mm), hence 1e-6
     import pybullet
@@ -172,7 +172,7 @@ def test_the_legs_jacobian_is_pybullets(settled):
             st = pybullet.getLinkState(m.body, link, computeForwardKinematics=1, physicsClientId=cid)
             rot = np.array(pybullet.getMatrixFromQuaternion(st[5])).reshape(3, 3)
             r = rot @ np.array(leg.local_point_mm)
-            assert m.leg_pos[i] == pytest.approx(np.array(st[4]) + r, abs=1e-12)
+            assert m.leg_pos[i] == pytest.approx(np.array(st[4]) + r, abs=1e-6)
             jl, ja = (
                 np.array(a)
                 for a in pybullet.calculateJacobian(m.body, link, [0.0, 0.0, 0.0], q, zeros, zeros, physicsClientId=cid)

@@ -156,6 +156,22 @@ def cmd_reference(args) -> int:
     return 0
 
 
+def cmd_compile(args) -> int:
+    """Run a 10 ms simulation: numba compiles the mechanics and the coupling kernels into the user's
+    cache (biobot_cosim/compiled.py), or finds them there."""
+    import time
+
+    from ..cosim.coupling import load_checked
+    from ..cosim.orchestrator import CoSimulation
+    from ..paths import COMPILED_CACHE_DIR, PAPER_SCENARIOS
+
+    t0 = time.perf_counter()
+    with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.01"])) as cs:
+        result = cs.run()
+    print(f"compiled code ready in {COMPILED_CACHE_DIR} ({time.perf_counter() - t0:.1f} s)")
+    return 0 if result.complete else 1
+
+
 def add_commands(sub) -> None:
     p = sub.add_parser("run", help="run scenario files")
     p.add_argument("scenarios", nargs="+")
@@ -178,6 +194,8 @@ def add_commands(sub) -> None:
     p.add_argument("results", nargs="+")
     p.add_argument("-o", "--output", default="results/report")
     p.set_defaults(func=cmd_report)
+    p = sub.add_parser("compile", help="compile the numba kernels into the user's cache (the first run would)")
+    p.set_defaults(func=cmd_compile)
     p = sub.add_parser("scenario-reference", help="the key reference of scenario files (Markdown)")
     p.add_argument("-o", "--output", help="write it to this file (default: print it)")
     p.set_defaults(func=cmd_reference)

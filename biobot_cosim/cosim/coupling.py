@@ -14,10 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
 from ..cells.interface import CellBinding, bind
 from ..cells.presets import PRESETS
+from ..compiled import njit
 from ..errors import FmuError, ScenarioError
 from ..fmi.batch import BatchExchange
 from ..fmi.description import load_model_description
@@ -237,7 +237,7 @@ class CellBank:
         self.joints = []
 
 
-@njit(cache=True)
+@njit
 def _cell_inputs(angles, rates, per_rad_signed, in_factors, gains, inputs, stretch, rate):
     """lambda = 1 - s theta d / L and its rate per joint, and the FMU inputs (in FMU units)."""
     for i in range(angles.size):
@@ -249,7 +249,7 @@ def _cell_inputs(angles, rates, per_rad_signed, in_factors, gains, inputs, stret
             inputs[i, 2] = gains[i] * in_factors[i, 2]
 
 
-@njit(cache=True)
+@njit
 def _cell_outputs(outputs, torque_scale, alpha_scale, tau, alpha):
     """Torques [N.m] and activations from the FMU outputs; the first joint with a non-finite torque, or -1."""
     bad = -1

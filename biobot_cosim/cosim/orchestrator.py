@@ -222,7 +222,12 @@ class CoSimulation:
     def finish(self, data: np.ndarray, complete: bool, message: str, wall_s: float) -> RunResult:
         """The run's result; its metrics and metadata written where there is an output folder."""
         t = self._timings
-        timings = {"wall_s": wall_s, **t, "orchestration_s": wall_s - t["fmu_s"] - t["mechanics_s"]}
+        timings = {
+            "wall_s": wall_s,
+            **t,
+            "orchestration_s": wall_s - t["fmu_s"] - t["mechanics_s"],
+            **({f"mechanics_{k}": v for k, v in self.mech.timings_s.items()} if self.mech else {}),
+        }
         try:
             metrics = compute_metrics(self.recorder.columns, data, self.metrics_context())
         except (ValueError, IndexError) as exc:  # too little data for some metric

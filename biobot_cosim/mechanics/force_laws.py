@@ -14,9 +14,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 from pydantic import BaseModel, Field
 
+from ..compiled import njit
 from .robot import PARAMETER_CONFIG, RobotParameters
 from .units import DAMPING_N_S_M, LENGTH_M, STIFFNESS_N_M, TORQUE_NM
 
@@ -72,7 +72,7 @@ def pack_force_laws(
     return p
 
 
-@njit(cache=True)
+@njit
 def forward_law(v, f_n, mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma):
     """(F, dF/dv, dF/dF_n) along the arm's forward axis, opposing v.
 
@@ -92,7 +92,7 @@ def forward_law(v, f_n, mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigm
     return -s * g, -(ds * g + s * dg), -s * (mu_k + (mu_s - mu_k) * e)
 
 
-@njit(cache=True)
+@njit
 def lateral_law(v, f_n, mu_lat, v_reg, sigma):
     """(F, dF/dv, dF/dF_n) sideways, regularised like the forward law with one coefficient."""
     s = math.tanh(v / v_reg)
@@ -101,7 +101,7 @@ def lateral_law(v, f_n, mu_lat, v_reg, sigma):
     return -s * g, -((1.0 - s * s) / v_reg * g + s * sigma * sign), -s * mu_lat
 
 
-@njit(cache=True)
+@njit
 def normal_law(d, d_dot, k_c, b, w, dt):
     """(F_n, dF_n/d(d_dot)) of F_n = s(d, w) max(0, k_c d + b d_dot), with d = d0 + dt d_dot.
 
@@ -121,7 +121,7 @@ def normal_law(d, d_dot, k_c, b, w, dt):
     return s * g, ds * dt * g + s * (k_c * dt + b)
 
 
-@njit(cache=True)
+@njit
 def joint_law(theta, omega, anterior, h, p):
     """(tau, dtau/domega) of a joint's spring, damper and (anterior joints) ventral stop at the
     angle theta = theta_base + h omega reached at the end of an implicit step of length h."""
@@ -134,7 +134,7 @@ def joint_law(theta, omega, anterior, h, p):
 
 
 # -- array versions (for users, tests and the explicit-friction reference) ---------------------
-@njit(cache=True)
+@njit
 def _forward_array(v, f_n, p):
     out = np.empty((3, v.size))
     for i in range(v.size):
@@ -142,7 +142,7 @@ def _forward_array(v, f_n, p):
     return out
 
 
-@njit(cache=True)
+@njit
 def _lateral_array(v, f_n, p):
     out = np.empty((3, v.size))
     for i in range(v.size):
@@ -150,7 +150,7 @@ def _lateral_array(v, f_n, p):
     return out
 
 
-@njit(cache=True)
+@njit
 def _normal_array(d, d_dot, p):
     out = np.empty((2, d.size))
     for i in range(d.size):

@@ -11,8 +11,8 @@ dominates.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from ..compiled import njit
 from .force_laws import (
     B_C,
     EXPLICIT_FRICTION,
@@ -52,7 +52,7 @@ def state_views(x: np.ndarray, n: int, n_leg: int) -> dict[str, np.ndarray]:
     return {name: x[o[i] : o[i + 1]] for i, name in enumerate(names)}
 
 
-@njit(cache=True)
+@njit
 def residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p):
     """(residual, F_n per leg, Newton matrix) of the implicit step of length h at u."""
     n_leg = J.shape[0] // 3
@@ -89,7 +89,7 @@ def residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p):
     return M @ (u - qd_star) - h * g, fn_out, M - h * dg
 
 
-@njit(cache=True)
+@njit
 def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, max_newton):
     """Newton with backtracking from u0: (converged, u, F_n, residual norm).
 
@@ -121,7 +121,7 @@ def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, m
     return False, u, fn, norm
 
 
-@njit(cache=True)
+@njit
 def step(dt, bdf2, x, K, ix, p, tau_fixed, tau_act):
     """One step of dt, updating the state ``x`` in place: (converged, residual norm).
 
@@ -188,7 +188,7 @@ def step(dt, bdf2, x, K, ix, p, tau_fixed, tau_act):
     return True, norm
 
 
-@njit(cache=True)
+@njit
 def run_steps(n_steps, dt, x, K, ix, p, tau_fixed, ramp, ramp_offset, ramp_len):
     """Up to ``n_steps`` steps of dt with the model K (M, J) and the bias held. The actuator torque of
     step j is ramp[0] + (ramp_offset + j + 0.5) / ramp_len (ramp[1] - ramp[0]). Returns the number of

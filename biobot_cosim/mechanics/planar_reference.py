@@ -17,9 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from scipy.integrate import solve_ivp
 
+from ..compiled import njit
 from .force_laws import B_C, FWD, K_C, W_C, FrictionParameters, forward_law, joint_law, normal_law, pack_force_laws
 from .robot import RobotParameters
 from .units import FORCE_N, LENGTH_M, MASS_KG, TORQUE_NM
@@ -101,7 +101,7 @@ def build_arm(robot: RobotParameters, friction: FrictionParameters) -> PlanarArm
     )
 
 
-@njit(cache=True)
+@njit
 def _point_kinematics(terms, q, qd, A):
     """Position, Jacobian (2 x 7) and velocity-product acceleration of every point."""
     n = terms.shape[0]
@@ -132,7 +132,7 @@ def _point_kinematics(terms, q, qd, A):
     return pos, jac, acc
 
 
-@njit(cache=True)
+@njit
 def _rhs(t, y, terms, A, masses, inertias, legs, p, g, q_force):
     """dy/dt with the generalised external force q_force (x, z, phi, th1..th4) in nN, nN.mm."""
     out = np.empty(2 * N_Q)

@@ -169,6 +169,8 @@ class RobotLayout:
     joint_names: list[str] = field(default_factory=list)  # actuated, in [L_J1..L_J4, R_J1..R_J4] order
     anterior_joints: list[str] = field(default_factory=list)
     rest_height_mm: float = 0.0
+    # each joint's origin in its parent link's frame [mm], as the URDF gives it to PyBullet (all rpy 0)
+    joint_origins_mm: dict[str, tuple[float, float, float]] = field(default_factory=dict)
 
 
 def _inertial(mass: float, xyz, ixx: float, iyy: float, izz: float) -> str:
@@ -243,7 +245,7 @@ def build_layout(p: RobotParameters) -> RobotLayout:
     links.append(f'<link name="body">{_inertial(m_body, (0, 0, 0), ixx, iyy, izz)}{visuals}</link>')
 
     layout = RobotLayout(urdf="")
-    joint_order = {}
+    layout.joint_origins_mm = {name: (0.0, 0.0, 0.0) for name in VIRTUAL_JOINTS}
     for side, sgn in (("L", 1.0), ("R", -1.0)):
         y = sgn * half_gap
         # rear chain: body -J2-> seg1 -J1-> seg0 ; front chain: body -J3-> seg3 -J4-> seg4.
@@ -266,7 +268,7 @@ def build_layout(p: RobotParameters) -> RobotLayout:
                 '<limit lower="-3" upper="3" effort="1e30" velocity="1e30"/>'
                 '<dynamics damping="0" friction="0"/></joint>'
             )
-            joint_order[f"{side}_{jname}"] = True
+            layout.joint_origins_mm[f"{side}_{jname}"] = tuple(float(f"{v:.9g}") for v in xyz)
         # legs: contact points at the bottom of the hemispheres, in their link's frame
         z_leg = -0.5 * t - r_leg
         # the link frames sit at J1 (seg0), J2 (seg1), the rod (body), J3 (seg3), J4 (seg4)

@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import os
 import tempfile
+import time
 from dataclasses import dataclass
-from itertools import chain
 
 import numpy as np
 import pybullet
@@ -31,7 +31,7 @@ from pybullet_utils.bullet_client import BulletClient
 from ..errors import SimulationError
 from . import implicit_step
 from .force_laws import FrictionParameters, pack_force_laws
-from .leg_kinematics import leg_points_and_jacobian, state_in_range
+from .leg_kinematics import forward_kinematics, leg_points_and_jacobian, state_in_range
 from .robot import VIRTUAL_JOINTS, RobotParameters, build_layout
 from .units import FORCE_N, LENGTH_M, TORQUE_NM
 
@@ -103,6 +103,7 @@ class Mechanics:
         if friction_scheme not in FRICTION_SCHEMES:
             raise ValueError(f"friction_scheme must be one of {', '.join(FRICTION_SCHEMES)}, not {friction_scheme!r}")
         self.halvings = 0  # how often a step had to be split (reported in the run metadata)
+        self.timings_s = {"kinematics_s": 0.0, "mass_matrix_s": 0.0}  # wall time of the refreshes
         self.layout = build_layout(self.robot)
         self._params = pack_force_laws(self.robot, self.friction, explicit_friction=friction_scheme == "explicit")
         self._client = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
@@ -149,6 +150,7 @@ class Mechanics:
         self._parent = np.array([info[16] for info in infos])
         self._axis_local = np.array([info[13] for info in infos], dtype=float)
         self._revolute = np.array([info[2] == pybullet.JOINT_REVOLUTE for info in infos])
+        self._origin = np.array([self.layout.joint_origins_mm[info[1].decode()] for info in infos])
         self._anterior = np.array([n in self.layout.anterior_joints for n in self.layout.joint_names])
         self._joints_ix = np.concatenate([self._actuated, self._anterior.astype(np.int64)])
         self._params = np.concatenate([self._params, [self.newton_tol, self.max_newton, TORQUE_NM]])
@@ -158,6 +160,8 @@ class Mechanics:
             setattr(self, name if name in ("q", "qd", "depth", "leg_fn") else f"_{name}", view)
         self._all_joints = list(range(self.n_dof))
         self._ramp = np.zeros((2, len(self._actuated)))  # the actuator torques at the start and end of advance
+        # what a step reads of the model: M, M^-1 and the stacked leg Jacobian (implicit_step.run_steps)
+        self._K = np.zeros((2 * self.n_dof + 3 * len(legs), self.n_dof))
 
     def reset(self, heading_rad: float = 0.0) -> None:
         """Put the robot at rest at the origin, heading ``heading_rad`` from +x (towards +y), legs at
@@ -187,40 +191,30 @@ class Mechanics:
         """M and its inverse at q, and the bias forces at (q, qd) with the external force: what every step
         until the next refresh reuses."""
         cid = self._client._client
+        n = self.n_dof
         self.M = np.array(pybullet.calculateMassMatrix(self.body, list(self.q), physicsClientId=cid))
         self.M_inv = np.linalg.inv(self.M)
+        self._K[:n], self._K[n : 2 * n] = self.M, self.M_inv
         self._bias_cache = self._bias()
         self._tau_fixed = -self._bias_cache
         self._tau_fixed[self._base_xyz] += self.f_ext  # at the body origin, along the prismatic axes
 
     def _kinematics(self) -> None:
-        """The leg positions and Jacobians (rows: forward, lateral, up per leg) at q."""
-        cid = self._client._client
-        states = pybullet.getLinkStates(self.body, self._all_joints, computeForwardKinematics=1, physicsClientId=cid)
-        # fromiter is the quickest way from PyBullet's nested tuples to arrays
-        frame_pos = np.fromiter(chain.from_iterable(st[4] for st in states), float, count=3 * self.n_dof)
-        frame_quat = np.fromiter(chain.from_iterable(st[5] for st in states), float, count=4 * self.n_dof)
+        """The leg positions and Jacobians (rows: forward, lateral, up per leg) at q, from the joint
+        table (leg_kinematics); M and M^-1 come from the last mass-matrix refresh."""
+        n, n_leg = self.n_dof, len(self.layout.legs)
+        K = self._K
+        frame_pos, frame_rot = forward_kinematics(self.q, self._parent, self._origin, self._axis_local, self._revolute)
         yaw = self.q[self.joint_index["base_yaw"]]
-        pts, self.J_all = leg_points_and_jacobian(
-            frame_pos.reshape(-1, 3),
-            frame_quat.reshape(-1, 4),
-            self._parent,
-            self._axis_local,
-            self._revolute,
-            self._leg_link,
-            self._leg_local,
-            yaw,
-        )
-        n_leg = len(self.layout.legs)
+        pts = leg_points_and_jacobian(frame_pos, frame_rot, self._parent, self._axis_local, self._revolute,
+                                      self._leg_link, self._leg_local, yaw, K[2 * n:])
+        self.J_all = K[2 * n:]
         self.J_f, self.J_l, self.J_z = self.J_all[:n_leg], self.J_all[n_leg : 2 * n_leg], self.J_all[2 * n_leg :]
-        self.e_f = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-        self.e_l = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
         self.heading = yaw
         self.leg_pos = pts
         self.kinematics_version += 1  # leg_pos and heading change only here
         # penetration below the ground z = 0 (the supports' points already sit `clearance` higher)
         self.depth[:] = -pts[:, 2]
-        self._K = np.vstack([self.M, self.M_inv, self.J_all])
 
     def _bias(self) -> np.ndarray:
         """Coriolis/centrifugal + gravity generalised forces at (q, qd)."""
@@ -282,11 +276,16 @@ class Mechanics:
             self.step_count += k
             done += k
             if self.step_count % every == 0:  # also where the state is checked
+                t0 = time.perf_counter()
                 self._check_physical()
-                self._sync()
                 if self.step_count % self.mass_matrix_every == 0:
+                    self._sync()  # PyBullet's own state follows (for its GUI); its calculations take q
                     self._mass_matrix()
+                    t1 = time.perf_counter()
+                    self.timings_s["mass_matrix_s"] += t1 - t0
+                    t0 = t1
                 self._kinematics()
+                self.timings_s["kinematics_s"] += time.perf_counter() - t0
         self.tau_act = end
 
     def _split_step(self, dt: float, tau_act: np.ndarray, depth: int) -> None:
