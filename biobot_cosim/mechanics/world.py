@@ -206,9 +206,18 @@ class Mechanics:
         K = self._K
         frame_pos, frame_rot = forward_kinematics(self.q, self._parent, self._origin, self._axis_local, self._revolute)
         yaw = self.q[self.joint_index["base_yaw"]]
-        pts = leg_points_and_jacobian(frame_pos, frame_rot, self._parent, self._axis_local, self._revolute,
-                                      self._leg_link, self._leg_local, yaw, K[2 * n:])
-        self.J_all = K[2 * n:]
+        pts = leg_points_and_jacobian(
+            frame_pos,
+            frame_rot,
+            self._parent,
+            self._axis_local,
+            self._revolute,
+            self._leg_link,
+            self._leg_local,
+            yaw,
+            K[2 * n :],
+        )
+        self.J_all = K[2 * n :]
         self.J_f, self.J_l, self.J_z = self.J_all[:n_leg], self.J_all[n_leg : 2 * n_leg], self.J_all[2 * n_leg :]
         self.heading = yaw
         self.leg_pos = pts
