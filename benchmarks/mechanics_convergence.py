@@ -22,15 +22,19 @@ SETTLE_S = 0.5
 ACTUATE_S = 6.0
 
 
+KINEMATICS_EVERY_S = 1e-2  # the default refresh of the legs' Jacobians (2 ms x 5)
+
+
 def distance_after(dt_s: float, friction_scheme: str = "implicit") -> tuple[float, float]:
-    """Distance [m] after ACTUATE_S of wave torques, and the wall time [s]."""
+    """Distance [m] after ACTUATE_S of wave torques (sampled at every step), and the wall time [s]."""
     t0 = time.perf_counter()
-    d = crawl_distance(dt_s, ACTUATE_S, SETTLE_S, friction_scheme)
+    every = KINEMATICS_EVERY_S if friction_scheme == "implicit" else 2e-3
+    d = crawl_distance(dt_s, ACTUATE_S, SETTLE_S, friction_scheme, kinematics_every_s=every)
     return d, time.perf_counter() - t0
 
 
 def main(quick: bool = False) -> None:
-    steps = [1e-3, 5e-4, 2e-4, 1e-4, 5e-5] + ([] if quick else [2.5e-5])
+    steps = [4e-3, 2e-3, 1e-3, 5e-4, 2e-4] + ([] if quick else [1e-4])
     results = {}
     for dt in steps:
         d, wall = distance_after(dt)
