@@ -14,9 +14,9 @@ import os
 import sys
 
 from ..errors import BiobotError
-from . import fmu, interop, run
+from . import fmu, interop, run, study
 
-COMMAND_GROUPS = (fmu, run, interop)
+COMMAND_GROUPS = (fmu, run, study, interop)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -217,9 +217,9 @@ def _loc_text(loc) -> str:
     return out
 
 
-def _model_at(loc):
+def _model_at(loc, root=ScenarioSettings):
     """The schema model that holds the key at ``loc`` (None where the path leaves the models)."""
-    model = ScenarioSettings
+    model = root
     for part in loc:
         field = model.model_fields.get(part) if isinstance(part, str) else None
         if field is None:
@@ -248,7 +248,8 @@ _KINDS = {
 _BOUNDS = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}
 
 
-def _message(err: dict, where: str, prefix: tuple = ()) -> list[str]:
+def describe_problem(err: dict, where: str, prefix: tuple = (), root=ScenarioSettings) -> list[str]:
+    """One pydantic error as this project's messages: ``file: section.key: what is wrong``."""
     loc = prefix + tuple(err["loc"])
     key, kind, value = _loc_text(loc), err["type"], err.get("input")
     if kind == "extra_forbidden":
@@ -256,9 +257,9 @@ def _message(err: dict, where: str, prefix: tuple = ()) -> list[str]:
             from ..mechanics.robot import JOINT_IDS
 
             return [f"{where}: {key}: unknown joint (known: {', '.join(JOINT_IDS)})"]
-        parent = _model_at(loc[:-1])
+        parent = _model_at(loc[:-1], root)
         known = ", ".join(sorted(parent.model_fields)) if parent is not None else ""
-        what = "unknown section" if len(loc) == 1 else "unknown key"
+        what = "unknown section" if len(loc) == 1 and root is ScenarioSettings else "unknown key"
         return [f"{where}: {key}: {what}" + (f" (known: {known})" if known else "")]
     if kind in ("model_type", "model_attributes_type") and len(loc) == 1:
         return [f"{where}: {key}: must be a table"]
@@ -317,7 +318,7 @@ def validate(data: dict, where: str) -> tuple[ScenarioSettings | None, list[str]
             good_events.append(Event.model_validate(ev).model_dump())
         except ValidationError as exc:
             for err in exc.errors():
-                problems += _message(err, where, ("events", i))
+                problems += describe_problem(err, where, ("events", i))
     data["events"] = good_events
     settings = None
     for _ in range(20):  # validate; drop what failed; again, until only rules between keys are left
@@ -327,7 +328,7 @@ def validate(data: dict, where: str) -> tuple[ScenarioSettings | None, list[str]
         except ValidationError as exc:
             pruned = False
             for err in exc.errors():
-                problems += _message(err, where)
+                problems += describe_problem(err, where)
                 pruned |= _prune(data, tuple(err["loc"]))
             if not pruned:
                 break

@@ -112,13 +112,16 @@ def compute_metrics(columns: list[str], data: np.ndarray, context: MetricsContex
     for side in ("L", "R"):
         joints = [j for j in JOINTS if j.startswith(side)]
         # the activation where the cell model reports it, else the torque magnitude
-        alphas = [col[f"{j}_alpha"] if np.all(np.isfinite(col[f"{j}_alpha"])) else np.abs(col[f"{j}_tau_Nm"])
-                  for j in joints]
+        alphas = [
+            col[f"{j}_alpha"] if np.all(np.isfinite(col[f"{j}_alpha"])) else np.abs(col[f"{j}_tau_Nm"]) for j in joints
+        ]
         out[f"phase_lags_{side}_s"] = phase_lags(t, alphas, period, t0)
         for j in joints:
             tau = np.abs(col[f"{j}_tau_Nm"][m])
             lam = col[f"{j}_lambda"][m]
-            out[j] = {"peak_torque_uNm": float(tau.max() * 1e6),
-                      "peak_stress_kPa": float(tau.max() / (context.A_film_m2 * context.moment_arm_m) / 1e3),
-                      "peak_strain_percent": float(np.max(np.abs(lam - 1)) * 100)}
+            out[j] = {
+                "peak_torque_uNm": float(tau.max() * 1e6),
+                "peak_stress_kPa": float(tau.max() / (context.A_film_m2 * context.moment_arm_m) / 1e3),
+                "peak_strain_percent": float(np.max(np.abs(lam - 1)) * 100),
+            }
     return out

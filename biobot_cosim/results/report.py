@@ -12,6 +12,7 @@ import pandas as pd
 
 from .targets import load_targets
 
+
 def _load(folder: Path) -> tuple[str, dict, dict]:
     meta = json.loads((folder / "metadata.json").read_text())
     metrics = json.loads((folder / "metrics.json").read_text())
@@ -35,14 +36,20 @@ def write_report(folders: list[Path], out: Path) -> list[Path]:
         for name, (_, m, meta) in runs.items():
             ours = m.get(metric)
             ref = paper.get(name)
-            rows.append({"metric": metric, "condition": name, "ours": ours, "paper": ref,
-                         "ratio": (ours / ref) if (ours is not None and ref) else None,
-                         "complete": meta["complete"]})
+            rows.append(
+                {
+                    "metric": metric,
+                    "condition": name,
+                    "ours": ours,
+                    "paper": ref,
+                    "ratio": (ours / ref) if (ours is not None and ref) else None,
+                    "complete": meta["complete"],
+                }
+            )
     table = pd.DataFrame(rows)
     table.to_csv(out / "comparison.csv", index=False)
     wide = table.pivot(index="metric", columns="condition", values=["ours", "paper"])
-    lines = ["| metric | " + " | ".join(f"{c} ours | {c} paper" for c in runs) + " |",
-             "|---|" + "---|---|" * len(runs)]
+    lines = ["| metric | " + " | ".join(f"{c} ours | {c} paper" for c in runs) + " |", "|---|" + "---|---|" * len(runs)]
     for metric in targets.metrics:
         cells = []
         for c in runs:

@@ -94,7 +94,7 @@ class TimeSeriesWriter:
 
     def flush(self) -> None:
         if self._pending:
-            block = np.array(self.rows[-self._pending:])[:, self.keep]
+            block = np.array(self.rows[-self._pending :])[:, self.keep]
             np.savetxt(self._fh, block, delimiter=",", fmt="%.9g")
             self._fh.flush()
             self._pending = 0

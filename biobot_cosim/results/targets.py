@@ -35,5 +35,9 @@ class Targets:
 def load_targets(path: Path = TARGETS_FILE) -> Targets:
     """The targets in ``path`` (default: the paper's)."""
     data = tomllib.loads(Path(path).read_text())
-    return Targets(data["metrics"], data.get("phase_lags_s", {}), data.get("joints", {}),
-                   tuple(Ratio(**r) for r in data.get("ratios", [])))
+    return Targets(
+        data["metrics"],
+        data.get("phase_lags_s", {}),
+        data.get("joints", {}),
+        tuple(Ratio(**r) for r in data.get("ratios", [])),
+    )

@@ -1,0 +1,203 @@
+"""Study files: TOML naming the base scenarios, the duration, the metrics to keep and the design
+over scenario keys (``docs/studies.md`` documents every key).
+
+Owns the schema (pydantic), reading with every problem listed (file and key), and the expansion of
+a design variable into scenario overrides: a variable sets one key, or several keys each to a
+factor times its value (e.g. the friction anisotropy sets mu_s,bwd and mu_k,bwd). It does not run
+anything.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from ..cosim.scenario import describe_problem
+from ..errors import ScenarioError
+from ..paths import PAPER_SCENARIOS, SCENARIOS_DIR
+
+CONFIG = ConfigDict(strict=True, allow_inf_nan=False, extra="forbid")
+DESIGNS = ("grid", "list", "lhs", "sobol", "calibrate")
+Value = float | int | bool | str
+
+
+class Variable(BaseModel):
+    """One design variable: the scenario key(s) it sets and the values it takes."""
+
+    model_config = CONFIG
+
+    name: str = Field(description="the variable's name (a column of the results table)")
+    key: str | None = Field(None, description="the scenario key it sets, e.g. cell.parameters.T_ref")
+    keys: dict[str, float] | None = Field(
+        None, description="several keys, each set to factor * value, e.g. {'friction.mu_k_bwd' = 0.10}"
+    )
+    values: list[Value] | None = Field(None, description="grid: the values it takes")
+    range: tuple[float, float] | None = Field(None, description="lhs, sobol, calibrate: [low, high]")
+    log: bool = Field(False, description="sample the range uniformly in log (lhs, sobol, calibrate)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _tuple_range(cls, data):
+        if isinstance(data, dict) and isinstance(data.get("range"), list):
+            data = {**data, "range": tuple(data["range"])}
+        return data
+
+    @model_validator(mode="after")
+    def _one_target(self):
+        if (self.key is None) == (self.keys is None):
+            raise ValueError(f"{self.name}: give either key or keys")
+        if self.range is not None:
+            low, high = self.range
+            if not low < high:
+                raise ValueError(f"{self.name}.range: {list(self.range)} must be [low, high] with low < high")
+            if self.log and low <= 0:
+                raise ValueError(f"{self.name}.range: a log range needs low > 0")
+        return self
+
+    def overrides(self, value) -> list[str]:
+        """The ``section.key=value`` overrides that set this variable to ``value``."""
+        if self.key is not None:
+            return [f"{self.key}={toml_literal(value)}"]
+        return [f"{k}={toml_literal(factor * float(value))}" for k, factor in self.keys.items()]
+
+
+class Target(BaseModel):
+    """One term of a calibration's objective: a metric of one base scenario (or a ratio) and its weight."""
+
+    model_config = CONFIG
+
+    metric: str = Field(description="a metric key (speed_um_s, L_J3.peak_torque_uNm, ...) or ratio:<name>")
+    scenario: str | None = Field(None, description="the base scenario (its name); None for a ratio")
+    weight: float = Field(1.0, ge=0)
+    value: float | None = Field(None, description="the target; default: the paper's (results/paper_targets.toml)")
+
+
+class Design(BaseModel):
+    model_config = CONFIG
+
+    kind: Literal[DESIGNS] = Field(description="grid, list, lhs, sobol or calibrate")  # type: ignore[valid-type]
+    variables: list[Variable] = Field(min_length=1)
+    points: list[dict[str, Value]] = Field(default_factory=list, description="list: one table per point")
+    samples: int = Field(16, ge=1, le=100000, description="lhs: number of points")
+    seed: int = Field(1, description="lhs, sobol, calibrate: the random seed")
+    base_samples: int = Field(32, ge=2, le=100000, description="sobol: N (SALib); the points are N (2 D + 2)")
+    targets: list[Target] = Field(default_factory=list, description="calibrate: the objective's terms")
+    population: int = Field(8, ge=4, le=1000, description="calibrate: candidates per generation")
+    generations: int = Field(10, ge=1, le=10000, description="calibrate: the most generations")
+    tolerance: float = Field(1e-3, gt=0, description="calibrate: stop when the population's spread falls below")
+
+    @model_validator(mode="after")
+    def _fits_the_kind(self):
+        problems = []
+        names = [v.name for v in self.variables]
+        if len(set(names)) != len(names):
+            problems.append(f"variables: names repeat ({', '.join(names)})")
+        for v in self.variables:
+            if self.kind == "grid" and not v.values:
+                problems.append(f"variables.{v.name}: a grid needs values")
+            if self.kind in ("lhs", "sobol", "calibrate") and v.range is None:
+                problems.append(f"variables.{v.name}: a {self.kind} design needs a range")
+        if self.kind == "list":
+            if not self.points:
+                problems.append("points: a list design needs [[design.points]]")
+            for i, p in enumerate(self.points):
+                if set(p) != set(names):
+                    problems.append(f"points[{i}]: names {sorted(p)} are not the variables {sorted(names)}")
+        if self.kind == "calibrate" and not self.targets:
+            problems.append("targets: a calibration needs [[design.targets]]")
+        if problems:
+            raise ValueError("; ".join(problems))
+        return self
+
+
+class StudySettings(BaseModel):
+    model_config = CONFIG
+
+    name: str = Field(description="the study's name (its default output folder)")
+    description: str = ""
+    scenarios: list[str] = Field(min_length=1, description="base scenarios: paper:VS or paths (from this file)")
+    duration_s: float | None = Field(None, gt=0, description="simulated time of every run (default: the scenario's)")
+    set: list[str] = Field(default_factory=list, description="overrides applied to every run, section.key=value")
+    metrics: list[str] = Field(default_factory=lambda: ["*"], description="glob patterns of the metrics kept")
+    timeseries: list[str] = Field(default_factory=list, description="signals kept per point (none by default)")
+    plots: list[str] = Field(default_factory=lambda: ["speed_um_s"], description="metrics the report draws")
+    design: Design
+
+
+def toml_literal(value) -> str:
+    """A value in TOML syntax, for an override."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, int):
+        return str(value)
+    return json.dumps(value)
+
+
+def scenario_path(reference: str, study_dir: Path) -> Path:
+    """``paper:VS`` is the packaged paper condition; ``packaged:<path>`` a packaged scenario; anything else
+    a path from the study file's folder."""
+    if reference.startswith("paper:"):
+        name = reference.split(":", 1)[1]
+        if name not in PAPER_SCENARIOS:
+            raise ScenarioError(f"{reference!r}: the paper conditions are {', '.join(PAPER_SCENARIOS)}")
+        return PAPER_SCENARIOS[name]
+    if reference.startswith("packaged:"):
+        return SCENARIOS_DIR / reference.split(":", 1)[1]
+    path = Path(reference)
+    return path if path.is_absolute() else (study_dir / path).resolve()
+
+
+class Study:
+    """A read and validated study file."""
+
+    def __init__(self, path: Path, settings: StudySettings, text: str):
+        self.path = path
+        self.settings = settings
+        self.text = text
+
+    @property
+    def name(self) -> str:
+        return self.settings.name
+
+    @property
+    def design(self) -> Design:
+        return self.settings.design
+
+    @property
+    def hash(self) -> str:
+        return hashlib.sha256(self.text.encode()).hexdigest()[:16]
+
+    def base_paths(self) -> list[Path]:
+        return [scenario_path(r, self.path.parent) for r in self.settings.scenarios]
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file; ``ScenarioError`` lists every problem with the file and key."""
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the study file: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not a UTF-8 text file") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: TOML syntax error: {exc}") from exc
+    try:
+        settings = StudySettings.model_validate(data)
+    except ValidationError as exc:
+        problems = [p for err in exc.errors() for p in describe_problem(err, str(path), root=StudySettings)]
+        raise ScenarioError(list(dict.fromkeys(problems))) from None
+    study = Study(path.resolve(), settings, text)
+    missing = [f"{path}: scenarios: {p} not found" for p in study.base_paths() if not p.exists()]
+    if missing:
+        raise ScenarioError(missing)
+    return study
