@@ -89,22 +89,30 @@ def flatten(metrics: dict, prefix: str = "") -> dict[str, float]:
     return out
 
 
-def run_on_worker(scenario: Scenario, signals: list[str]) -> dict:
-    """One co-simulation, in memory: its flattened metrics, status and timing (and the kept signals).
-
-    Runs on a Dask worker (or in-process). A failure of the run is a row with status ``failed`` and the
-    message; nothing is raised, so one bad point never stops a study.
-    """
-    from ..cosim.orchestrator import CoSimulation
-
+def _this_worker() -> str | None:
+    """This Dask worker's name (None outside a worker), its statistical profiler stopped: it samples every
+    thread's stack every 10 ms, which costs the co-simulation's loop about 20 %."""
     try:
         from distributed import get_worker
 
-        worker = get_worker().name
+        w = get_worker()
     except (ImportError, ValueError):
-        worker = f"local-{os.getpid()}"
+        return None
+    for name in ("profile", "profile-cycle"):
+        callback = w.periodic_callbacks.get(name)
+        if callback is not None and callback.is_running():
+            w.loop.add_callback(callback.stop)  # the worker's event loop owns it
+    return str(w.name)
+
+
+def run_point(scenario: Scenario, signals: list[str]) -> dict:
+    """One co-simulation, in memory, in this process: its flattened metrics, status and timing (and the
+    kept signals). A failure of the run is a row with status ``failed`` and the message; nothing is
+    raised, so one bad point never stops a study."""
+    from ..cosim.orchestrator import CoSimulation
+
     t0 = time.perf_counter()
-    row = {"worker": str(worker)}
+    row = {}
     try:
         with CoSimulation(scenario) as cs:
             result = cs.run()
@@ -125,11 +133,27 @@ def run_on_worker(scenario: Scenario, signals: list[str]) -> dict:
     return row
 
 
+def run_on_worker(scenario: Scenario, signals: list[str]) -> dict:
+    """The task of one point: on a Dask worker, in the worker's point process (point_process); anywhere
+    else in this process. The row says which worker ran it."""
+    worker = _this_worker()
+    if worker is None:
+        return {"worker": f"local-{os.getpid()}", **run_point(scenario, signals)}
+    from .point_process import run_in_point_process
+
+    try:
+        row = run_in_point_process(scenario, signals)
+    except EOFError as exc:
+        row = {"status": "lost", "message": f"the point process of worker {worker} died: {exc}", "wall_s": None}
+    return {"worker": worker, **row}
+
+
 @contextlib.contextmanager
 def dask_client(scheduler: str | None = None, workers: int | None = None, quiet: bool = False):
     """A Dask client: of a running scheduler (``tcp://host:8786``), or of an embedded LocalCluster on
     this machine (process workers, one per core unless ``workers``, listening on 127.0.0.1), shut down
     at the end."""
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler:
@@ -145,6 +169,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, quiet:
         dashboard = "127.0.0.1:0"
     except ImportError:
         dashboard = None
+    dask.config.set({"distributed.worker.profile.enabled": False, "distributed.nanny.pre-spawn-environ": {}})
     cluster = LocalCluster(
         n_workers=workers or os.cpu_count() or 1,
         threads_per_worker=1,
