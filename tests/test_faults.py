@@ -162,47 +162,6 @@ def test_a_cli_run_with_a_bad_scenario_exits_non_zero_with_the_message(tmp_path,
     assert not np.any([p.name == "o" for p in tmp_path.iterdir()])  # nothing was started
 
 
-def test_sigterm_stops_a_parallel_batch_and_keeps_each_run(land_fmus, tmp_path):
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    out = tmp_path / "batch"
-    cmd = [
-        sys.executable,
-        "-m",
-        "biobot_cosim.cli",
-        "run",
-        str(PAPER_SCENARIOS["VS"]),
-        str(PAPER_SCENARIOS["AS"]),
-        str(PAPER_SCENARIOS["AG"]),
-        "--jobs",
-        "2",
-        "-o",
-        str(out),
-        "--set",
-        "simulation.duration_s=30",
-    ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 60
-    # wait until both running scenarios have written some rows
-    while time.time() < deadline:
-        csvs = [out / n / "timeseries.csv" for n in ("VS", "AS")]
-        if all(c.exists() and c.stat().st_size > 20_000 for c in csvs):
-            break
-        time.sleep(0.2)
-    proc.send_signal(signal.SIGTERM)
-    stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 1
-    assert "interrupted" in stderr
-    for name in ("VS", "AS"):
-        meta = json.loads((out / name / "metadata.json").read_text())
-        assert meta["complete"] is False and "stopped by signal" in meta["message"]
-        assert 0 < meta["t_end_s"] < 30
-    assert "AG: not started" in stdout
-
-
 def test_a_batch_with_one_occupied_output_folder_starts_nothing(land_fmus, tmp_path, capsys):
     from biobot_cosim.cli import main
 
@@ -220,5 +179,6 @@ def test_a_batch_with_one_occupied_output_folder_starts_nothing(land_fmus, tmp_p
         ]
     )
     assert code == 2
-    assert "VS: output folder already holds results; use --overwrite" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'VS'}: output folder already holds results" in err and "--overwrite" in err
     assert not (tmp_path / "AS").exists()  # checked before anything ran

@@ -101,6 +101,8 @@ def test_output_signals_limit_the_file_but_not_the_metrics(land_fmus, tmp_path):
         "L_J1_tau_Nm",
         "L_J1_lambda",
         "L_J1_alpha",
+        "L_J1_Ca_uM",
+        "L_J1_T_active_kPa",
     ]
     metrics = json.loads((tmp_path / "VS" / "metrics.json").read_text())
     # the corner loads are not in the file, but the metrics are computed from every signal: between

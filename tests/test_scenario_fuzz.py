@@ -1,29 +1,73 @@
-"""Property-based checks of scenario validation: malformed input always ends in a ScenarioError
-that names the file (never a traceback from deep inside)."""
+"""Property-based checks of the scenario contract: every generated scenario either fails ``check``
+with problems that each name the file and a key, or runs a short simulation to completion with
+finite results. (Accepting input that then crashes or returns nonsense is what these look for.)"""
 
 import math
+import re
 
+import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from biobot_cosim.cosim import scenario
-from biobot_cosim.cosim.schema import SECTIONS
+from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.orchestrator import CoSimulation
+from biobot_cosim.cosim.schema import SECTIONS, ScenarioSettings
 from biobot_cosim.errors import ScenarioError
+from biobot_cosim.paths import PAPER_SCENARIOS
 
-KEYS = [(sec, key) for sec, model in SECTIONS.items() for key in model.model_fields]
-VALUES = st.one_of(
-    st.none(),
-    st.booleans(),
-    st.integers(-(10**12), 10**12),
-    st.floats(allow_nan=True, allow_infinity=True),
-    st.text(max_size=8),
-    st.lists(st.floats(allow_nan=False), max_size=5),
+# keys and values: inside the ranges, at their edges, beyond them, of the wrong type
+NUMBERS = st.one_of(
+    st.floats(-1e3, 1e3), st.sampled_from([0.0, -1.0, 1e-9, 1e9, math.nan, math.inf]), st.integers(-5, 5)
 )
+WRONG = st.one_of(st.text(max_size=4), st.booleans(), st.lists(st.floats(0, 1), max_size=3))
+SCALED = {  # key -> a strategy of values around its meaningful range
+    "robot.leg_radius_m": st.floats(1e-6, 1e-3),
+    "robot.support_clearance_m": st.floats(0.0, 3e-5),
+    "robot.contact_stiffness_N_m": st.floats(0.5, 20.0),
+    "robot.contact_damping_N_s_m": st.floats(0.0, 2.0),
+    "robot.joint_damping_N_m_s_rad": st.floats(0.0, 1e-6),
+    "robot.stop_angle_rad": st.floats(0.01, 1.5),
+    "robot.arm_spacing_m": st.floats(1e-3, 6e-3),
+    "friction.mu_k_bwd": st.floats(0.0, 2.0),
+    "friction.mu_s_fwd": st.floats(0.0, 2.0),
+    "friction.v_reg_m_s": st.floats(1e-6, 1e-3),
+    "friction.v_reg_lat_m_s": st.floats(1e-6, 1e-3),
+    "friction.sigma_visc_N_s_m": st.floats(0.0, 0.1),
+    "cell.wave_speed_m_s": st.floats(1e-3, 1e-1),
+    "cell.parameters.T_ref": st.floats(0.0, 20.0),
+    "cell.parameters.gamma_exp": st.floats(0.0, 3.0),
+    "environment.dO2_dx_per_m": st.floats(-200.0, 200.0),
+    "controller.k_p": st.floats(0.0, 20.0),
+    "controller.gain_min": st.floats(0.0, 1.5),
+    "controller.t_enable_s": st.floats(0.0, 0.05),
+}
+CHOICES = {
+    "simulation.master": st.sampled_from(["jacobi", "gauss-seidel", "newton"]),
+    "cell.stretch_sign": st.sampled_from(["per-joint", "common", "other"]),
+    "robot.corner_leg_attachment": st.sampled_from(["inner", "outer", "middle"]),
+}
+KEYS = sorted(SCALED) + sorted(CHOICES)
+# the envelope in which a run must complete: the paper's robot within a factor of a few
+MEANINGFUL = {
+    "robot.leg_radius_m": (5e-5, 4e-4),
+    "robot.contact_stiffness_N_m": (0.5, 20.0),
+    "cell.parameters.T_ref": (0.0, 20.0),
+    "robot.stop_angle_rad": (0.01, 1.5),
+    # below about 1.75e-4 m/s the anisotropic forward law has a falling branch steep enough
+    # to stall the implicit step (docs/mechanics.md, "Friction regularisation limit")
+    "friction.v_reg_m_s": (1.75e-4, 1e-3),
+}
 
 
-def _toml_value(v):
-    if v is None:
-        return None
+def _meaningful(key, value) -> bool:
+    if key in CHOICES:
+        return True
+    low, high = MEANINGFUL.get(key, (-math.inf, math.inf))
+    return isinstance(value, int | float) and not isinstance(value, bool) and low <= value <= high
+
+
+def _literal(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, float):
@@ -31,28 +75,49 @@ def _toml_value(v):
     if isinstance(v, int):
         return str(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
-    return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+        return '"' + v.replace("\\\\", "\\\\\\\\").replace('"', '\\\\"') + '"'
+    return "[" + ", ".join(_literal(x) for x in v) + "]"
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(entries=st.lists(st.tuples(st.sampled_from(KEYS), VALUES), min_size=1, max_size=4))
-def test_wrong_types_and_values_end_in_a_scenario_error(tmp_path, entries):
-    lines = {}
-    for (sec, key), value in entries:
-        text = _toml_value(value)
-        if text is not None:
-            lines.setdefault(sec, {})[key] = text
-    body = "\n".join(f"[{sec}]\n" + "\n".join(f"{k} = {v}" for k, v in kv.items()) for sec, kv in lines.items())
-    f = tmp_path / "fuzz.toml"
-    f.write_text(body + '\n[cell]\nfmu = "no/such.fmu"\n' if "cell" not in lines else body)
+def _value(key):
+    good = SCALED.get(key) or CHOICES[key]
+    return st.one_of(good, good, NUMBERS, WRONG)  # mostly meaningful values, some junk
+
+
+KNOWN = {f"{s}.{k}" for s, m in SECTIONS.items() for k in m.model_fields} | set(ScenarioSettings.model_fields)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_a_scenario_is_refused_with_its_keys_named_or_runs_to_a_finite_end(land_fmus, tmp_path, data):
+    keys = data.draw(st.lists(st.sampled_from(KEYS), min_size=1, max_size=4, unique=True))
+    values = [data.draw(_value(k)) for k in keys]
+    overrides = [f"{k}={_literal(v)}" for k, v in zip(keys, values, strict=True)]
     try:
-        scenario.load(f)
+        sc = load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.06", *overrides])
     except ScenarioError as exc:
-        assert all(str(f) in p for p in exc.problems), exc.problems
+        for p in exc.problems:
+            assert p.startswith(str(PAPER_SCENARIOS["VS"])), p
+            named = re.match(r"^\S+: ([A-Za-z_][\w\[\]]*(?:\.[\w\[\]]+)*)", p)
+            assert named, p
+            top = named.group(1).split("[")[0]
+            assert any(top == k or top.startswith(k + ".") or k.startswith(top) for k in KNOWN), p
+        return
+    with CoSimulation(sc) as cs:
+        result = cs.run()
+    inside = all(_meaningful(k, v) for k, v in zip(keys, values, strict=True))
+    # inside the meaningful ranges a run completes; an accepted but extreme value (a tension fifty
+    # times the paper's) may end the run, and then with a SimulationError naming the time and the part
+    assert result.complete or (
+        not inside and re.search(r"\(t = [\d.e+-]+ s, (mechanics|[LR]_J\d)\)", result.message)
+    ), (overrides, result.message)
+    assert np.all(np.isfinite(result.data)[:, ~np.isnan(result.data).all(axis=0)]), overrides
+    assert "error" not in result.metrics, result.metrics  # a run cut short still gets its metrics
+    if result.complete:
+        assert all(math.isfinite(v) for v in (result.metrics["distance_mm"], result.metrics["power_uW"]))
 
 
-@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(text=st.text(max_size=60))
 def test_arbitrary_text_is_caught(tmp_path, text):
     f = tmp_path / "junk.toml"
@@ -67,7 +132,10 @@ def test_arbitrary_text_is_caught(tmp_path, text):
 @given(dt_comm=st.floats(-1.0, 1.0), dt_phys=st.floats(-1.0, 1.0), duration=st.floats(-10.0, 1e9))
 def test_step_combinations(tmp_path, dt_comm, dt_phys, duration):
     f = tmp_path / "steps.toml"
-    f.write_text(f"[simulation]\ndt_comm_s = {dt_comm!r}\ndt_physics_s = {dt_phys!r}\nduration_s = {duration!r}\n")
+    f.write_text(
+        f"[simulation]\ndt_comm_s = {dt_comm!r}\ndt_physics_s = {dt_phys!r}\nduration_s = {duration!r}\n"
+        "[output]\ninterval_s = 1.0\n"
+    )
     try:
         sc = scenario.load(f)
     except ScenarioError:

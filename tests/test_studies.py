@@ -70,13 +70,20 @@ def test_a_grid_study_records_a_row_per_point_and_a_rerun_runs_nothing(land_fmus
 
 
 def test_a_failing_point_is_recorded_and_the_others_finish(land_fmus, tmp_path, client):
-    # T_ref = -1 passes the scenario schema (a number) and is refused by the FMU at initialisation
-    f = _study(tmp_path, "failing", "[-1.0, 9.2]")
+    # T_ref = 3000 kPa is a valid parameter, but 300 times the paper's tension flips the robot at once
+    f = _study(tmp_path, "failing", "[3000.0, 9.2]")
     summary = run_study(f, tmp_path / "out", client=client)
     table = pd.read_parquet(tmp_path / "out" / "results.parquet").set_index("var.T_ref_kPa")
     assert summary.failed == 1 and summary.complete == 1
-    assert table.loc[-1.0, "status"] == "failed" and "invalid parameter T_ref = -1" in table.loc[-1.0, "message"]
+    assert table.loc[3000.0, "status"] == "failed" and "mechanics" in table.loc[3000.0, "message"]
     assert table.loc[9.2, "status"] == "complete"
+
+
+def test_a_point_its_fmu_refuses_is_reported_before_anything_runs(land_fmus, tmp_path):
+    # T_ref = -1 passes the scenario schema (a number); the FMU's own check refuses it, at planning
+    with pytest.raises(ScenarioError, match=r"point 0 \{'T_ref_kPa': -1.0\}: .*cell.parameters.T_ref: T_ref = -1"):
+        run_study(_study(tmp_path, "refused", "[-1.0, 9.2]"), tmp_path / "out")
+    assert not (tmp_path / "out").exists()
 
 
 def test_an_invalid_point_is_reported_before_anything_runs(tmp_path):

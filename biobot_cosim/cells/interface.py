@@ -146,10 +146,24 @@ def bind(
 
 
 def check_fmu(
-    path: str | Path, strict: bool = False, mapping: dict[str, str] | None = None, torque_from_tension: bool = False
+    path: str | Path,
+    strict: bool = False,
+    mapping: dict[str, str] | None = None,
+    torque_from_tension: bool = False,
+    load_binary: bool = False,
 ) -> list[str]:
-    """Every way the FMU at ``path`` misses the interface (with ``mapping``); empty if it conforms."""
-    return bind(path, mapping, torque_from_tension, strict)[1]
+    """Every way the FMU at ``path`` misses the interface (with ``mapping``); empty if it conforms.
+    ``load_binary``: also load its binary and instantiate it (a description can be fine and the
+    binary broken)."""
+    problems = bind(path, mapping, torque_from_tension, strict)[1]
+    if load_binary and not any("not an FMU" in p or "not found" in p for p in problems):
+        from ..fmi.instance import FmuInstance
+
+        try:
+            FmuInstance(path, "check").close()
+        except FmuError as exc:
+            problems.append(f"the binary cannot be loaded and instantiated: {exc}")
+    return problems
 
 
 def describe_fmu(path: str | Path) -> list[dict]:

@@ -66,6 +66,21 @@ def _on_grid(t, t_active, tau, duration_s: float, dt_out_s: float) -> pd.DataFra
     )
 
 
+def check_model(fmu: Path, model: str, fmi_version: int) -> None:
+    """``FmuError`` unless ``fmu`` is an FMI ``fmi_version`` FMU of ``model`` (the Modelica twin compared
+    with it is ``model``'s: another FMU would make every tool 'disagree')."""
+    from ..fmi.description import load_model_description
+
+    md = load_model_description(fmu)
+    if md.modelName != model:
+        raise FmuError(
+            f"{fmu}: wrong model: this FMU is {md.modelName!r}, the comparison is of {model!r} "
+            f"(use --model {md.modelName} or another FMU)"
+        )
+    if not md.fmiVersion.startswith(str(fmi_version)):
+        raise FmuError(f"{fmu}: wrong FMI version: {md.fmiVersion}, this slot is for FMI {fmi_version}.0")
+
+
 def run_fmpy(
     fmu: Path,
     protocol: StretchProtocol,

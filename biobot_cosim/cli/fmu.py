@@ -45,7 +45,7 @@ def _cmd_check(args) -> int:
 
     status = 0
     for path in args.paths:
-        problems = check_fmu(path, strict=args.strict)
+        problems = check_fmu(path, strict=args.strict, load_binary=True)
         if problems:
             status = 1
             print(f"{path}: {len(problems)} problem(s)")

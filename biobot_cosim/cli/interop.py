@@ -13,6 +13,8 @@ def _cmd_interop(args) -> int:
 
     fmu2 = Path(args.fmu2) if args.fmu2 else build.fmu_path(args.model, 2)
     fmu3 = Path(args.fmu3) if args.fmu3 else build.fmu_path(args.model, 3)
+    interop.check_model(fmu2, args.model, 2)
+    interop.check_model(fmu3, args.model, 3)
     traces = interop.run_all(fmu2, fmu3, modelica_model=f"BiobotCells.{args.model}")
     table, written = interop.report(traces, Path(args.output))
     print(table.to_string(index=False))

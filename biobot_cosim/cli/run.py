@@ -1,5 +1,11 @@
-"""``biobot-cosim run``, ``check``, ``report`` and ``scenario-reference``: scenario files in,
-result folders out. Argument handling, progress and the batch's process pool."""
+"""``biobot-cosim run``, ``check``, ``report``, ``compile`` and ``scenario-reference``: scenario files
+in, result folders out. Argument handling, progress and the batch's process pool.
+
+A batch (``--jobs N``) stops cleanly on SIGINT (Ctrl-C) or SIGTERM, to the command or to its whole
+process group: every running scenario stops at its next communication point and writes its
+metadata (incomplete), queued ones do not start, one message says so, and the exit status is 130.
+A second interrupt abandons the running scenarios at once.
+"""
 
 from __future__ import annotations
 
@@ -7,17 +13,32 @@ import multiprocessing
 import os
 import signal
 import sys
+import time
 from concurrent.futures import CancelledError, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from ..errors import BiobotError, ScenarioError
 
-_STOP_EVENT = None  # set in each worker of a parallel batch: the batch was interrupted
+INTERRUPTED = 130  # the shell's status of a command ended by SIGINT
+_STOP = {"event": None, "signalled": False}  # in each worker of a batch: the batch is being interrupted
+
+
+def _worker_signal(signum, frame) -> None:
+    _STOP["signalled"] = True  # outside a run (between runs): just do not start another
 
 
 def _init_worker(event) -> None:
-    global _STOP_EVENT
-    _STOP_EVENT = event
+    """A batch worker: a signal between runs must not raise inside the pool's machinery (the run itself
+    installs its own handlers, which stop it at the next communication point)."""
+    _STOP["event"] = event
+    signal.signal(signal.SIGINT, _worker_signal)
+    signal.signal(signal.SIGTERM, _worker_signal)
+
+
+def _stopping() -> bool:
+    event = _STOP["event"]
+    return _STOP["signalled"] or (event is not None and event.is_set())
 
 
 def _load_checked(path: str, overrides: list[str]):
@@ -26,109 +47,162 @@ def _load_checked(path: str, overrides: list[str]):
     return load_checked(path, overrides)
 
 
-def _run_one(path: str, out_root: str, overrides: list[str], overwrite: bool, position: int) -> tuple[str, str, bool]:
-    from tqdm import tqdm
+class RunProgress:
+    """A run's progress on stderr: a bar on a terminal; else a line every 10 simulated seconds at most."""
 
+    def __init__(self, name: str, duration_s: float, position: int):
+        self.name, self.duration = name, duration_s
+        self.tty = sys.stderr.isatty()
+        self._last = -1
+        self.bar = None
+        if self.tty:
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=int(round(duration_s)), desc=name, unit="sim s", position=position, leave=True, file=sys.stderr
+            )
+
+    def __call__(self, t_s: float) -> None:
+        seconds = int(t_s)
+        if self.bar is not None:
+            if seconds != self.bar.n:  # a refresh per simulated second at most
+                self.bar.n = seconds
+                self.bar.refresh()
+        elif seconds // 10 != self._last // 10 and seconds > 0:
+            self._last = seconds
+            print(f"{self.name}: {seconds}/{self.duration:g} s simulated", file=sys.stderr, flush=True)
+
+    def close(self, complete: bool) -> None:
+        if self.bar is not None:
+            if complete:
+                self.bar.n = self.bar.total
+            self.bar.close()
+
+
+def _run_one(path: str, out_root: str, overrides: list[str], overwrite: bool, position: int) -> tuple[str, str, bool]:
     from ..cosim.orchestrator import CoSimulation
 
     sc = _load_checked(path, overrides)
-    if _STOP_EVENT is not None and _STOP_EVENT.is_set():  # queued before the interrupt: do not start
+    if _stopping():  # queued before the interrupt: do not start
         return sc.name, "not started (batch interrupted)", False
     out_dir = Path(out_root) / sc.name
-    bar = tqdm(
-        total=int(round(sc.simulation.duration_s)),
-        desc=sc.name,
-        unit="sim s",
-        position=position,
-        leave=True,
-        file=sys.stderr,
-    )
-
-    def progress(k, n):
-        bar.n = int(k * sc.simulation.dt_comm_s)
-        bar.refresh()
-
-    with CoSimulation(sc, out_dir, progress) as cs:
-        result = cs.run(overwrite=overwrite)
-    bar.n = bar.total if result.complete else bar.n
-    bar.close()
+    progress = RunProgress(sc.name, sc.simulation.duration_s, position)
+    try:
+        with CoSimulation(sc, out_dir, lambda k, n: progress(k * sc.simulation.dt_comm_s)) as cs:
+            result = cs.run(overwrite=overwrite, holder="biobot-cosim run " + " ".join(sys.argv[2:])[:200])
+    except BiobotError as exc:
+        progress.close(False)
+        return sc.name, f"failed: {exc}", False
+    progress.close(result.complete)
     return sc.name, result.message + f" (wall {result.timings_s['wall_s']:.1f} s) -> {out_dir}", result.complete
 
 
 def cmd_run(args) -> int:
     from ..results.store import output_dir_problem
 
-    problems = []
+    problems, folders = [], {}
     for path in args.scenarios:  # validate everything, output folders included, before running anything
         try:
             sc = _load_checked(path, args.set)
         except ScenarioError as exc:
             problems += exc.problems
             continue
-        problem = output_dir_problem(Path(args.output) / sc.name, args.overwrite)
+        out = Path(args.output) / sc.name
+        if out in folders:
+            problems.append(
+                f"{path}: its results would go to {out}, as those of {folders[out]} (the same name "
+                f"{sc.name!r}): give one of them another name"
+            )
+            continue
+        folders[out] = path
+        problem = output_dir_problem(out, args.overwrite)
         if problem:
             problems.append(problem)
     if problems:
         raise ScenarioError(problems)
-    jobs = max(1, args.jobs)
-    outcomes = _run_batch(args, jobs)
+    outcomes, interrupted = _run_batch(args, max(1, args.jobs))
     status = 0
     for path in args.scenarios:
         name, message, complete = outcomes.get(path, (Path(path).stem, "not started (batch interrupted)", False))
         print(f"{name}: {message}")
         status |= 0 if complete else 1
+    if interrupted:
+        print(
+            "interrupted: the running scenarios were stopped and saved (incomplete), the rest not started",
+            file=sys.stderr,
+        )
+        return INTERRUPTED
     return status
 
 
-def _run_batch(args, jobs: int) -> dict:
-    """Run the scenarios, ``jobs`` at a time. SIGINT/SIGTERM stop every running scenario at its next
-    communication point (each keeps its results) and start no new one."""
+def _run_batch(args, jobs: int) -> tuple[dict, bool]:
+    """Run the scenarios, ``jobs`` at a time: (outcome by path, whether an interrupt came)."""
     outcomes: dict = {}
-    stop = {"requested": False}
     if jobs == 1:
-        for path in args.scenarios:
-            outcomes[path] = _run_one(path, args.output, args.set, args.overwrite, 0)
-            if "stopped by signal" in outcomes[path][1]:
-                break  # the orchestrator caught the signal: do not start the next run
-        return outcomes
-    event = multiprocessing.get_context().Event()
-    with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(event,)) as pool:
-        futures = {
-            pool.submit(_run_one, p, args.output, args.set, args.overwrite, i): p for i, p in enumerate(args.scenarios)
-        }
-
-        def forward(signum, frame):  # each worker stops its own run when it gets SIGTERM
-            stop["requested"] = True
-            event.set()
-            for f in futures:
-                f.cancel()
-            for proc in list(getattr(pool, "_processes", {}).values()):
-                if proc.is_alive():
-                    os.kill(proc.pid, signal.SIGTERM)
-
-        old = {sig: signal.signal(sig, forward) for sig in (signal.SIGINT, signal.SIGTERM)}
         try:
-            for f, path in futures.items():
+            for path in args.scenarios:
+                outcomes[path] = _run_one(path, args.output, args.set, args.overwrite, 0)
+                if "stopped by signal" in outcomes[path][1]:
+                    return outcomes, True  # the run caught the signal: do not start the next
+        except KeyboardInterrupt:  # between two runs
+            return outcomes, True
+        return outcomes, False
+    event = multiprocessing.get_context().Event()
+    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(event,))
+    futures = {
+        pool.submit(_run_one, p, args.output, args.set, args.overwrite, i): p for i, p in enumerate(args.scenarios)
+    }
+    state = {"interrupts": 0}
+
+    def on_signal(signum, frame):
+        state["interrupts"] += 1
+        event.set()
+        for f in futures:
+            f.cancel()
+        workers = [p for p in list(getattr(pool, "_processes", {}).values()) if p.is_alive()]
+        if state["interrupts"] == 1:  # stop the runs (also when only this process got the signal)
+            print(
+                "interrupting: the running scenarios stop at their next step and save; interrupt again to abandon them",
+                file=sys.stderr,
+                flush=True,
+            )
+            for proc in workers:
+                os.kill(proc.pid, signal.SIGTERM)
+        else:
+            for proc in workers:
+                os.kill(proc.pid, signal.SIGKILL)
+
+    old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        for f, path in futures.items():
+            while True:
                 try:
-                    outcomes[path] = f.result()
+                    outcomes[path] = f.result(timeout=0.2)  # short waits: the handler runs between them
+                    break
+                except TimeoutError:
+                    continue
                 except CancelledError:
-                    pass
-        finally:
-            for sig, handler in old.items():
-                signal.signal(sig, handler)
-    if stop["requested"]:
-        print("interrupted: running scenarios were stopped and saved, the rest not started", file=sys.stderr)
-    return outcomes
+                    break
+                except BrokenProcessPool:
+                    outcomes[path] = (Path(path).stem, "abandoned: its worker process was killed", False)
+                    break
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        pool.shutdown(wait=state["interrupts"] < 2, cancel_futures=True)
+        time.sleep(0)  # let the pool's threads finish their last words before the status is printed
+    return outcomes, state["interrupts"] > 0
 
 
 def cmd_check(args) -> int:
+    """Every problem of every file; exit 2 (bad input) if there is any."""
     status = 0
     for path in args.scenarios:
         try:
             sc = _load_checked(path, args.set)
             print(f"{path}: OK ({sc.name}, hash {sc.hash})")
         except BiobotError as exc:
-            status = 1
+            status = 2
             print(f"{path}: {len(getattr(exc, 'problems', [])) or 1} problem(s)")
             for p in getattr(exc, "problems", [str(exc)]):
                 print(f"  - {p}")
@@ -136,11 +210,14 @@ def cmd_check(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from ..results.report import write_report
+    from ..results.report import update_docs, write_report
 
     out = write_report([Path(p) for p in args.results], Path(args.output))
     for p in out:
         print(f"wrote {p}")
+    if args.docs:
+        update_docs(Path(args.docs), out[0], "biobot-cosim report " + " ".join(sys.argv[2:]))
+        print(f"updated the comparison in {args.docs}")
     return 0
 
 
@@ -193,6 +270,7 @@ def add_commands(sub) -> None:
     p = sub.add_parser("report", help="comparison table and figures from result folders")
     p.add_argument("results", nargs="+")
     p.add_argument("-o", "--output", default="results/report")
+    p.add_argument("--docs", help="also put the comparison into this Markdown file (between its markers)")
     p.set_defaults(func=cmd_report)
     p = sub.add_parser("compile", help="compile the numba kernels into the user's cache (the first run would)")
     p.set_defaults(func=cmd_compile)

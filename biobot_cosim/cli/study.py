@@ -26,7 +26,9 @@ def _cmd_study(args) -> int:
 
     old = signal.signal(signal.SIGTERM, terminate)
     try:
-        summary = run_study(args.study, args.output, args.scheduler, args.workers, on_client=on_client)
+        summary = run_study(
+            args.study, args.output, args.scheduler, args.workers, on_client=on_client, overrides=args.set
+        )
     except (StudyInterrupted, KeyboardInterrupt) as exc:
         print(str(exc) or "interrupted", file=sys.stderr)
         return 130
@@ -61,6 +63,13 @@ def add_commands(sub) -> None:
     p.add_argument("--scheduler", help="a running Dask scheduler, e.g. tcp://host:8786 (default: a LocalCluster)")
     p.add_argument("--workers", type=int, help="LocalCluster: process workers (default: one per core)")
     p.add_argument("--report", action="store_true", help="write the report when done")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a scenario override for every run, e.g. --set robot.corner_leg_attachment='\"inner\"'",
+    )
     p.set_defaults(func=_cmd_study)
     p = sub.add_parser("study-report", help="figures and summary of a study folder")
     p.add_argument("folder")

@@ -10,6 +10,7 @@ lambda and dlambda/dt).
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +27,7 @@ from ..mechanics.robot import JOINT_NAMES, SIDES
 from .scenario import Scenario, load
 
 ARM_KEYS = {"L": "left", "R": "right"}
+EXTRA_OUTPUTS = ("alpha", "Ca", "T_active")  # recorded where the FMU has them (interface units 1, uM, kPa)
 
 
 def _fmu_or_problem(scenario: Scenario, side: str, joint: str) -> tuple[Path | None, str, str | None]:
@@ -81,7 +83,52 @@ def check_cell_models(scenario: Scenario) -> list[str]:
                 for name in PRESETS[preset]
                 if name not in names
             ]
-    return list(dict.fromkeys(problems))  # a shared parameter missing in one FMU: said once
+    problems = list(dict.fromkeys(problems))  # a shared parameter missing in one FMU: said once
+    return problems or _initialisation_problems(scenario)
+
+
+def _key_setting(scenario: Scenario, side: str, joint: str, name: str) -> str:
+    """The scenario key that gives joint ``side_joint`` its parameter ``name``."""
+    cell, jid = scenario.cell, f"{side}_{joint}"
+    own = getattr(cell.joints, jid)
+    if own is not None and name in own.parameters:
+        return f"cell.joints.{jid}.parameters.{name}"
+    arm = f"{ARM_KEYS[side]}_parameters"
+    if name in getattr(cell, arm):
+        return f"cell.{arm}.{name}"
+    if name in cell.parameters:
+        return f"cell.parameters.{name}"
+    if name in PRESETS[scenario.preset_for(side, joint)]:
+        return f"cell.preset ({scenario.preset_for(side, joint)!r} sets {name})"
+    return f"cell (the FMU's {name})"
+
+
+def _initialisation_problems(scenario: Scenario) -> list[str]:
+    """Every joint's FMU instantiated and initialised with its parameters, as a run would: what the FMU
+    itself refuses (its parameter checks), named by the scenario key that set the value."""
+    where, problems = str(scenario.path), []
+    seen: set = set()
+    for side in SIDES:
+        for i, joint in enumerate(JOINT_NAMES):
+            fmu = scenario.fmu_path_for(side, joint)
+            key = (fmu, tuple(sorted(scenario.cell_parameters(side, joint).items())))
+            if key in seen:  # the same FMU with the same parameters: the same answer
+                continue
+            seen.add(key)
+            binding, _ = bind(fmu, scenario.cell.mapping, scenario.cell.torque_from_tension)
+            try:
+                _open_joint(scenario, side, i, binding).fmu.close()
+            except FmuError as exc:
+                bad = re.findall(r"invalid parameter (\w+) = ([^:]+): ([^\n]+)", str(exc))
+                if bad:
+                    problems += [
+                        f"{where}: {_key_setting(scenario, side, joint, n)}: {n} = {v} is refused by "
+                        f"{fmu.name}: {why.strip()}"
+                        for n, v, why in bad
+                    ]
+                else:
+                    problems.append(f"{where}: cell: {side}_{joint}'s FMU {fmu.name} does not initialise: {exc}")
+    return list(dict.fromkeys(problems))
 
 
 def load_checked(path: str | Path, overrides: list[str] | None = None) -> Scenario:
@@ -103,7 +150,8 @@ class CellJoint:
     in_factors: np.ndarray  # lambda, dlambda_dt[, gain]: interface -> FMU units
     gain_in_fmu: bool  # else the orchestrator applies the gain to the torque
     torque_scale: float  # FMU torque (or tension) output -> joint torque [N.m]
-    alpha_scale: float  # FMU alpha -> [1]; NaN: the FMU reports no alpha
+    extra_columns: np.ndarray  # output column of alpha, Ca, T_active (-1: the FMU has none)
+    extra_scales: np.ndarray  # FMU units -> [1], [uM], [kPa]
     moment_arm_m: float
 
 
@@ -121,7 +169,17 @@ def _open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding)
     )
     try:
         torque_role = "T_active" if binding.torque_from_tension else "tau"
-        outputs = [binding.name(torque_role)] + ([binding.name("alpha")] if binding.name("alpha") else [])
+        outputs = [binding.name(torque_role)]
+        columns, scales = [], []
+        for role in EXTRA_OUTPUTS:  # read where the FMU has them, for the record
+            if role == torque_role:
+                columns.append(0)
+            elif binding.name(role):
+                columns.append(len(outputs))
+                outputs.append(binding.name(role))
+            else:
+                columns.append(-1)
+            scales.append(1.0 / binding.factor(role) if binding.name(role) else np.nan)
         inst.configure_exchange(inst.input_names, outputs)
         values = dict(scenario.cell_parameters(side, jname))
         values[binding.name("phase_offset")] = (
@@ -137,14 +195,14 @@ def _open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding)
             scale = sign * 1e3 * cell.A_film_m2 * arm / binding.factor("T_active")
         else:
             scale = 1.0 / binding.factor("tau")
-        alpha_scale = 1.0 / binding.factor("alpha") if binding.name("alpha") else np.nan
         return CellJoint(
             f"{side}_{jname}",
             inst,
             np.array([binding.factor(r) for r in names]),
             bool(binding.name("gain")),
             scale,
-            alpha_scale,
+            np.array(columns),
+            np.array(scales),
             arm,
         )
     except BaseException:
@@ -182,7 +240,8 @@ class CellBank:
             self.in_factors[i, : len(j.in_factors)] = j.in_factors
         self.gain_in_fmu = np.array([j.gain_in_fmu for j in self.joints])
         self.torque_scale = np.array([j.torque_scale for j in self.joints])
-        self.alpha_scale = np.array([j.alpha_scale for j in self.joints])
+        self.extra_columns = np.array([j.extra_columns for j in self.joints])
+        self.extra_scales = np.array([j.extra_scales for j in self.joints])
         self.moment_arm_m = np.array([j.moment_arm_m for j in self.joints])
         self.batch = BatchExchange.for_instances([j.fmu for j in self.joints])
         # the values of one exchange: inputs (in FMU units), outputs, and in interface units the stretch,
@@ -192,9 +251,17 @@ class CellBank:
         self._inputs = self.batch.inputs if self.batch is not None else np.zeros((n, width_in))
         self._outputs = np.zeros((n, width_out))
         self.stretch, self.rate = np.ones(n), np.zeros(n)
-        self.tau_Nm, self.alpha = np.zeros(n), np.zeros(n)
+        self.tau_Nm = np.zeros(n)
+        self.extras = np.full((n, len(EXTRA_OUTPUTS)), np.nan)  # alpha [1], Ca [uM], T_active [kPa] per joint
         self._gains = np.ones(n)
         self._torque_scale = self.torque_scale * np.where(self.gain_in_fmu, 1.0, self._gains)
+        # the values at the start, as the FMUs give them after initialisation (what t = 0 records)
+        for i, j in enumerate(self.joints):
+            j.fmu.check(2, j.fmu.reals.get_outputs(), 0.0, 0.0)
+            self._outputs[i, : len(j.fmu.reals.outputs)] = j.fmu.reals.outputs
+        _cell_outputs(
+            self._outputs, self._torque_scale, self.extra_columns, self.extra_scales, self.tau_Nm, self.extras
+        )
 
     @property
     def instances(self) -> list[FmuInstance]:
@@ -229,7 +296,11 @@ class CellBank:
             for i, j in enumerate(self.joints):
                 got = j.fmu.exchange(t_s, dt_s, self._inputs[i, : len(j.in_factors)])
                 out[i, : len(got)] = got
-        return _cell_outputs(out, self._torque_scale, self.alpha_scale, self.tau_Nm, self.alpha)
+        return _cell_outputs(out, self._torque_scale, self.extra_columns, self.extra_scales, self.tau_Nm, self.extras)
+
+    @property
+    def alpha(self) -> np.ndarray:
+        return self.extras[:, 0]
 
     def close(self) -> None:
         for j in self.joints:
@@ -250,22 +321,27 @@ def _cell_inputs(angles, rates, per_rad_signed, in_factors, gains, inputs, stret
 
 
 @njit
-def _cell_outputs(outputs, torque_scale, alpha_scale, tau, alpha):
-    """Torques [N.m] and activations from the FMU outputs; the first joint with a non-finite torque, or -1."""
+def _cell_outputs(outputs, torque_scale, extra_columns, extra_scales, tau, extras):
+    """Torques [N.m] and the recorded extras (alpha, Ca, T_active) from the FMU outputs; the first joint
+    with a non-finite torque, or -1."""
     bad = -1
     for i in range(tau.size):
         tau[i] = outputs[i, 0] * torque_scale[i]
-        alpha[i] = outputs[i, 1] * alpha_scale[i] if outputs.shape[1] > 1 else np.nan
+        for k in range(extras.shape[1]):
+            c = extra_columns[i, k]
+            extras[i, k] = outputs[i, c] * extra_scales[i, k] if c >= 0 else np.nan
         if bad < 0 and not np.isfinite(tau[i]):
             bad = i
     return bad
 
 
 class FilmStretch:
-    """The film's stretch from the joint angle: lambda = 1 - tau_sign * theta * d / L_seg.
+    """The film's stretch from the joint angle: lambda = 1 - s * theta * d / L_seg, s = +1 or -1 per joint.
 
     A film sits at the moment arm d from the joint's neutral axis, so an angle theta strains it by
-    theta d / L_seg; its sign makes every film shorten under its own torque.
+    theta d / L_seg. With s = tau_sign every film shortens under its own torque; with s = 1 for every
+    joint the films all lie on the same side (the anterior ones are lengthened as they push their
+    tips down): ``cell.stretch_sign``.
     """
 
     def __init__(self, tau_sign, moment_arm_m: np.ndarray, segment_length_m: float):

@@ -9,6 +9,7 @@ too. It does not import pybullet or ctypes.
 
 from __future__ import annotations
 
+import os
 import signal
 import time
 from dataclasses import dataclass, field
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import BiobotError, ScenarioError, SimulationError
+from ..errors import BiobotError, OutputError, ScenarioError, SimulationError
 from ..mechanics.robot import SIDES
 from ..mechanics.world import Mechanics
 from ..results import store
@@ -90,9 +91,8 @@ class CoSimulation:
             self.close()
             raise
         # one sign per joint, J1..J4 of each arm
-        self.stretch_of = FilmStretch(
-            tuple(scenario.cell.tau_sign) * len(SIDES), self.cells.moment_arm_m, scenario.robot.segment_length_m
-        )
+        signs = tuple(scenario.cell.tau_sign) if scenario.cell.stretch_sign == "per-joint" else (1.0,) * 4
+        self.stretch_of = FilmStretch(signs * len(SIDES), self.cells.moment_arm_m, scenario.robot.segment_length_m)
         legs = self.mech.layout.legs
         self.anterior_legs = [
             next(k for k, leg in enumerate(legs) if leg.side == s and leg.corner and leg.anterior) for s in SIDES
@@ -156,7 +156,15 @@ class CoSimulation:
 
     @property
     def alpha(self) -> np.ndarray:
-        return self.cells.alpha
+        return self.cells.extras[:, 0]
+
+    @property
+    def calcium_uM(self) -> np.ndarray:
+        return self.cells.extras[:, 1]
+
+    @property
+    def active_tension_kPa(self) -> np.ndarray:
+        return self.cells.extras[:, 2]
 
     def step(self) -> None:
         """From t_k (after ``sample``) to t_k+1: the cells, then the mechanics."""
@@ -180,14 +188,27 @@ class CoSimulation:
         self._timings["mechanics_s"] += time.perf_counter() - c1
 
     # -- the run ----------------------------------------------------------------------------------
-    def run(self, overwrite: bool = False) -> RunResult:
-        """Run to the end (or to a failure or a stop request) and write the results."""
+    def run(self, overwrite: bool = False, holder: str = "") -> RunResult:
+        """Run to the end (or to a failure or a stop request) and write the results.
+
+        With an output folder, the folder is locked for the run (``holder`` names the run to a second
+        writer), and ``metadata.json`` says "running" from the start: a folder whose run was killed
+        says so. A failure to write (a full disk) ends the run like any failure: with its message.
+
+        Raises:
+            OutputError: the folder holds results and not ``overwrite``, or another run holds it.
+        """
         cols = self.recorder.columns
-        writer = None
+        writer = folder = None
         if self.out_dir is not None:
-            store.prepare_output_dir(self.out_dir, overwrite)
-            keep = store.select_signals(cols, self.scenario.output.signals)
-            writer = store.TimeSeriesWriter(self.out_dir / "timeseries.csv", cols, keep=keep)
+            folder = store.RunFolder(self.out_dir, overwrite, holder)
+            try:
+                self._write_metadata(None)
+                keep = store.select_signals(cols, self.scenario.output.signals)
+                writer = store.TimeSeriesWriter(self.out_dir / "timeseries.csv", cols, keep=keep)
+            except OSError as exc:
+                folder.close()
+                raise OutputError(f"{self.out_dir}: cannot write the results: {exc.strerror or exc}") from exc
         rows: list[np.ndarray] = []
         record = writer.append if writer else rows.append
         wall0 = time.perf_counter()
@@ -213,14 +234,27 @@ class CoSimulation:
             message = f"failed: {exc}"
             if not isinstance(exc, SimulationError):
                 message = f"failed at t = {k * self.dt_comm:.6g} s: {exc}"
+        except OSError as exc:  # the time series could not be written: a full disk, a vanished folder
+            message = f"failed at t = {k * self.dt_comm:.6g} s: cannot write {self.out_dir}: {exc.strerror or exc}"
         finally:
             self._restore_signal_handlers(old_handlers)
             if writer:
-                writer.close()
-        return self.finish(writer.array() if writer else np.array(rows), complete, message, time.perf_counter() - wall0)
+                try:
+                    writer.close()
+                except OSError as exc:
+                    if complete:
+                        complete, message = False, f"failed at the end: cannot write {self.out_dir}: {exc.strerror}"
+        try:
+            return self.finish(
+                writer.array() if writer else np.array(rows), complete, message, time.perf_counter() - wall0
+            )
+        finally:
+            if folder is not None:
+                folder.close()
 
     def finish(self, data: np.ndarray, complete: bool, message: str, wall_s: float) -> RunResult:
-        """The run's result; its metrics and metadata written where there is an output folder."""
+        """The run's result; its metrics and metadata written where there is an output folder (a failure
+        to write them is added to the message: what was computed is still returned)."""
         t = self._timings
         timings = {
             "wall_s": wall_s,
@@ -229,34 +263,51 @@ class CoSimulation:
             **({f"mechanics_{k}": v for k, v in self.mech.timings_s.items()} if self.mech else {}),
         }
         try:
-            metrics = compute_metrics(self.recorder.columns, data, self.metrics_context())
-        except (ValueError, IndexError) as exc:  # too little data for some metric
+            with np.errstate(invalid="ignore", divide="ignore"):  # a short run: NaN, its reason noted
+                metrics = compute_metrics(self.recorder.columns, data, self.metrics_context())
+        except (ValueError, IndexError, KeyError, np.linalg.LinAlgError) as exc:  # too little data for some metric
             metrics = {"error": f"metrics not computed: {exc}"}
         result = RunResult(self.out_dir, self.recorder.columns, data, complete, message, timings, metrics)
         if self.out_dir is not None:
-            self._write_metadata(result)
+            try:
+                store.write_json_atomic(self.out_dir / "metrics.json", result.metrics)
+                self._write_metadata(result)
+            except OSError as exc:
+                result.complete = False
+                result.message += f"; metrics and metadata not written: {exc.strerror or exc}"
         return result
 
-    def _write_metadata(self, result: RunResult) -> None:
+    def _write_metadata(self, result: RunResult | None) -> None:
+        """metadata.json of a finished run, or (result None) of one that starts: status "running"."""
         sc = self.scenario
-        store.write_json_atomic(self.out_dir / "metrics.json", result.metrics)
-        store.write_json_atomic(
-            self.out_dir / "metadata.json",
-            {
-                "scenario": sc.name,
-                "scenario_file": str(sc.path),
-                "scenario_hash": sc.hash,
-                "scenario_text": sc.text,
-                "fmu": {j.name: str(j.fmu.path) for j in self.cells.joints} if self.cells else {},
-                "fmu_guids": sorted({i.guid for i in self.instances}),
-                "packages": store.package_versions(),
-                "timings_s": result.timings_s,
-                "metrics_context": self.metrics_context().as_dict(),
-                "complete": result.complete,
-                "message": result.message,
-                "t_end_s": float(result.data[-1, 0]) if len(result.data) else 0.0,
-            },
-        )
+        meta = {
+            "scenario": sc.name,
+            "scenario_file": str(sc.path),
+            "scenario_hash": sc.hash,
+            "scenario_text": sc.text,
+            "fmu": {j.name: str(j.fmu.path) for j in self.cells.joints} if self.cells else {},
+            "fmu_guids": sorted({i.guid for i in self.instances}),
+            "packages": store.package_versions(),
+            "metrics_context": self.metrics_context().as_dict(),
+            "duration_s": self.scenario.simulation.duration_s,
+        }
+        if result is None:
+            meta.update(
+                status="running",
+                complete=False,
+                pid=os.getpid(),
+                message="started; a run that ends leaves its own message here (none: it was killed)",
+                started=time.strftime("%Y-%m-%dT%H:%M:%S"),
+            )
+        else:
+            meta.update(
+                status="complete" if result.complete else "incomplete",
+                complete=result.complete,
+                message=result.message,
+                timings_s=result.timings_s,
+                t_end_s=float(result.data[-1, 0]) if len(result.data) else 0.0,
+            )
+        store.write_json_atomic(self.out_dir / "metadata.json", meta)
 
     def _install_signal_handlers(self):
         def handler(signum, frame):

@@ -26,6 +26,8 @@ class RunState(Protocol):
     tau_Nm: np.ndarray  # (8,) joint torques, [L_J1..L_J4, R_J1..R_J4]
     stretch: np.ndarray  # (8,) film stretch lambda
     alpha: np.ndarray  # (8,) activation (NaN where the cell model has none)
+    calcium_uM: np.ndarray  # (8,) Ca2+ (NaN where the cell model has none)
+    active_tension_kPa: np.ndarray  # (8,) T_active (NaN where the cell model has none)
 
 
 @dataclass(frozen=True)
@@ -65,7 +67,20 @@ SIGNALS: tuple[SignalGroup, ...] = (
         None,
         lambda r: r.mech.work,
     ),
-    SignalGroup("positive_work_J", "J", "positive actuator work since the start", None, lambda r: r.mech.positive_work),
+    SignalGroup(
+        "positive_work_J",
+        "J",
+        "positive actuator work since the start (of the summed joint power)",
+        None,
+        lambda r: r.mech.positive_work,
+    ),
+    SignalGroup(
+        "absolute_work_J",
+        "J",
+        "absolute actuator work since the start (sum over joints of |tau * omega| dt)",
+        None,
+        lambda r: r.mech.absolute_work,
+    ),
     SignalGroup("{}_angle_rad", "rad", "joint angle", JOINT_IDS, lambda r: r.mech.joint_angles_rad),
     SignalGroup("{}_tau_Nm", "N.m", "joint torque from the cell model", JOINT_IDS, lambda r: r.tau_Nm),
     SignalGroup("{}_lambda", "1", "film stretch handed to the cell model", JOINT_IDS, lambda r: r.stretch),
@@ -75,6 +90,16 @@ SIGNALS: tuple[SignalGroup, ...] = (
         "normalised Ca2+ activation (NaN where the cell model reports none)",
         JOINT_IDS,
         lambda r: r.alpha,
+    ),
+    SignalGroup(
+        "{}_Ca_uM", "uM", "Ca2+ of the cell model (NaN where it reports none)", JOINT_IDS, lambda r: r.calcium_uM
+    ),
+    SignalGroup(
+        "{}_T_active_kPa",
+        "kPa",
+        "active tension of the cell model (NaN where it reports none)",
+        JOINT_IDS,
+        lambda r: r.active_tension_kPa,
     ),
     SignalGroup("{}_Fn_N", "N", "normal force of the leg", _leg_names, lambda r: r.mech.leg_normal_forces_N),
 )

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import re
 import tomllib
 import typing
 from dataclasses import dataclass
@@ -274,11 +275,21 @@ def describe_problem(err: dict, where: str, prefix: tuple = (), root=ScenarioSet
         return [f"{where}: {key}: {value!r} is not finite"]
     if kind in ("too_short", "too_long"):
         return [f"{where}: {key}: needs {_expected_length(loc)} values, got {err['ctx'].get('actual_length')}"]
+    if kind == "missing" and loc and isinstance(loc[-1], int):  # an array too short
+        parent = _loc_text(loc[:-1])
+        got = len(value) if isinstance(value, list | tuple) else "?"
+        return [f"{where}: {parent}: needs {_expected_length(loc[:-1])} values, got {got}"]
     if kind == "missing":
         return [f"{where}: {key}: required"]
-    if kind == "value_error":  # a rule of the schema: "key: why[; key: why]"
+    if kind == "value_error":  # a rule of the schema: "key: why[; key: why]" (a model's) or "why" (a key's)
         text = str(err["ctx"]["error"]) if "ctx" in err else err["msg"]
-        return [f"{where}: {key + '.' if key else ''}{part}" for part in text.split("; ")]
+        out = []
+        for part in text.split("; "):
+            if key and re.match(r"^[A-Za-z_][\w.\[\]]*: ", part):
+                out.append(f"{where}: {key}.{part}")
+            else:
+                out.append(f"{where}: {key + ': ' if key else ''}{part}")
+        return out
     return [f"{where}: {key}: {err['msg']} (got {value!r})"]
 
 

@@ -9,6 +9,7 @@ and the checks of events all come from these models. Pure data: no files, no FMU
 
 from __future__ import annotations
 
+import math
 import re
 from typing import Annotated, Any, Literal
 
@@ -30,7 +31,16 @@ def _as_tuple(value):
 
 
 FourFloats = Annotated[tuple[float, float, float, float], BeforeValidator(_as_tuple)]
-ParameterValue = float | int | bool
+
+
+def _parameter_value(value):
+    """An FMU parameter: a finite number, or true/false for a Boolean one."""
+    if isinstance(value, bool) or (isinstance(value, int | float) and math.isfinite(value)):
+        return value
+    raise ValueError(f"expected a number, got {value!r}")
+
+
+ParameterValue = Annotated[Any, BeforeValidator(_parameter_value)]
 
 
 # Named step settings. The defaults (2 ms steps, the legs' Jacobians every 10 ms, M every 80 ms) are the
@@ -183,6 +193,12 @@ class Cell(BaseModel):
     )
     joint_x_m: FourFloats = Field((0.0, 1e-3, 2e-3, 3e-3), description="positions of J1..J4 along the wave")
     tau_sign: FourFloats = Field((1.0, 1.0, -1.0, -1.0), description="torque sign of J1..J4 (+1 or -1)")
+    stretch_sign: Literal["per-joint", "common"] = Field(
+        "per-joint",
+        description="film stretch: per-joint, lambda = 1 - tau_sign theta d / L (every film shortens "
+        "under its own torque), or common, lambda = 1 - theta d / L for every joint (the "
+        "anterior films, pushing their tips down, are lengthened)",
+    )
     parameters: dict[str, ParameterValue] = Field(default_factory=dict, description="FMU parameters of every joint")
     left_parameters: dict[str, ParameterValue] = Field(
         default_factory=dict, description="FMU parameters of the left arm, over cell.parameters"

@@ -32,8 +32,19 @@ class FrictionParameters(BaseModel):
     mu_k_bwd: float = Field(1.00, ge=0, le=100, description="kinetic friction coefficient, backward")
     mu_lat: float = Field(0.8, ge=0, le=100, description="sideways friction coefficient")
     v_s_m_s: float = Field(1e-4, gt=0, le=1.0, description="Stribeck speed")
-    v_reg_m_s: float = Field(2e-4, gt=0, le=1.0, description="regularising speed of the forward law (tanh)")
+    v_reg_m_s: float = Field(
+        2e-4,
+        gt=0,
+        le=1.0,
+        description=(
+            "regularising speed of the forward law (tanh); below about 1.75e-4 the implicit step can "
+            "stall (docs/mechanics.md)"
+        ),
+    )
     sigma_visc_N_s_m: float = Field(0.01, ge=0, le=1e3, description="viscous friction coefficient")
+    v_reg_lat_m_s: float | None = Field(
+        None, gt=0, le=1.0, description="regularising speed of the lateral law (the paper gives none); unset: v_reg_m_s"
+    )
 
 
 # layout of the packed parameter vector (scaled units)
@@ -64,7 +75,7 @@ def pack_force_laws(
         f.v_reg_m_s / LENGTH_M,
         sigma,
     )
-    p[LAT : LAT + 3] = (f.mu_lat, f.v_reg_m_s / LENGTH_M, sigma)
+    p[LAT : LAT + 3] = (f.mu_lat, (f.v_reg_lat_m_s or f.v_reg_m_s) / LENGTH_M, sigma)
     k_j = robot.k_joint_N_m_rad / TORQUE_NM
     p[K_J], p[C_J] = k_j, robot.joint_damping_N_m_s_rad / TORQUE_NM
     p[K_STOP], p[STOP_ANGLE] = robot.stop_stiffness_factor * k_j, robot.stop_angle_rad

@@ -31,7 +31,7 @@ from .force_laws import (
 # compiled code costs its own type check (about 0.3 us): the Python-side names are views into them.
 #
 # The state x (float), in this order: q (n), qd (n), depth (L), the same three one step back (BDF2),
-# has_prev (1: a previous step of this length exists), the actuator work [net, positive] in J (2) and
+# has_prev (1: a previous step of this length exists), the actuator work [net, positive, absolute] in J (3) and
 # the leg normal forces (L); n generalised coordinates, L legs.
 # The model K (float, n columns): M (n rows), M^-1 (n rows), the stacked leg Jacobian (3 L rows:
 # forward, lateral, up per leg).
@@ -42,12 +42,12 @@ N_STEP_PARAMS = N_PARAMS + 3
 
 
 def state_size(n: int, n_leg: int) -> int:
-    return 4 * n + 3 * n_leg + 3
+    return 4 * n + 3 * n_leg + 4
 
 
 def state_views(x: np.ndarray, n: int, n_leg: int) -> dict[str, np.ndarray]:
     """Named views into a state vector (for the Python side)."""
-    o = np.cumsum([0, n, n, n_leg, n, n, n_leg, 1, 2, n_leg])
+    o = np.cumsum([0, n, n, n_leg, n, n, n_leg, 1, 3, n_leg])
     names = ("q", "qd", "depth", "prev_q", "prev_qd", "prev_depth", "has_prev", "work", "leg_fn")
     return {name: x[o[i] : o[i + 1]] for i, name in enumerate(names)}
 
@@ -141,7 +141,7 @@ def step(dt, bdf2, x, K, ix, p, tau_fixed, tau_act):
     o = 2 * n + n_leg
     prev_q, prev_qd, prev_depth = x[o : o + n], x[o + n : o + 2 * n], x[o + 2 * n : o + 2 * n + n_leg]
     o += 2 * n + n_leg + 1  # past has_prev
-    work, leg_fn = x[o : o + 2], x[o + 2 : o + 2 + n_leg]
+    work, leg_fn = x[o : o + 3], x[o + 3 : o + 3 + n_leg]
     if bdf2:
         q_base = (4.0 * q - prev_q) / 3.0
         qd_base = (4.0 * qd - prev_qd) / 3.0
@@ -173,11 +173,14 @@ def step(dt, bdf2, x, K, ix, p, tau_fixed, tau_act):
     if not ok:
         return False, norm
     power = 0.0
+    absolute = 0.0  # the paper's "absolute output power": sum over the joints of |tau omega|
     for a in range(n_act):
-        power += tau_act[a] * u[act[a]]
-    power *= p[TORQUE_TO_SI]
-    work[0] += power * dt
-    work[1] += max(power, 0.0) * dt
+        joint_power = tau_act[a] * u[act[a]]
+        power += joint_power
+        absolute += abs(joint_power)
+    work[0] += power * p[TORQUE_TO_SI] * dt
+    work[1] += max(power, 0.0) * p[TORQUE_TO_SI] * dt
+    work[2] += absolute * p[TORQUE_TO_SI] * dt
     prev_q[:] = q
     prev_qd[:] = qd
     prev_depth[:] = depth

@@ -25,11 +25,10 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
 
 from ..errors import SimulationError
 from . import implicit_step
+from .bullet import connect, pybullet
 from .force_laws import FrictionParameters, pack_force_laws
 from .leg_kinematics import forward_kinematics, leg_points_and_jacobian, state_in_range
 from .robot import VIRTUAL_JOINTS, RobotParameters, build_layout
@@ -106,7 +105,7 @@ class Mechanics:
         self.timings_s = {"kinematics_s": 0.0, "mass_matrix_s": 0.0}  # wall time of the refreshes
         self.layout = build_layout(self.robot)
         self._params = pack_force_laws(self.robot, self.friction, explicit_friction=friction_scheme == "explicit")
-        self._client = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        self._client = connect(gui)
         self._urdf_path = None
         try:
             self._build_world()
@@ -406,8 +405,14 @@ class Mechanics:
 
     @property
     def positive_work(self) -> float:
-        """Positive actuator work [J] since the reset (the basis of power and cost of transport)."""
+        """Positive actuator work [J] since the reset: the positive part of the summed joint power."""
         return float(self._work[1])
+
+    @property
+    def absolute_work(self) -> float:
+        """Absolute actuator work [J] since the reset: each joint's |tau omega|, summed (the paper's
+        power and cost of transport)."""
+        return float(self._work[2])
 
     def close(self) -> None:
         if self._client is not None:

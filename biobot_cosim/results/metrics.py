@@ -36,6 +36,8 @@ def steady(t: np.ndarray, t_start_s: float) -> np.ndarray:
 def mean_speed(t, x, y, t_start_s) -> float:
     """Mean speed [m/s] over t >= t_start: straight-line displacement / time."""
     m = steady(t, t_start_s)
+    if m.sum() < 2:
+        return float("nan")
     i0, i1 = np.flatnonzero(m)[[0, -1]]
     return float(np.hypot(x[i1] - x[i0], y[i1] - y[i0]) / (t[i1] - t[i0]))
 
@@ -71,11 +73,34 @@ def phase_lags(t, signals: list[np.ndarray], period_s: float, t_start_s: float) 
 def heading_rate(t, heading, t_start_s) -> float:
     """Least-squares slope [rad/s] of the heading over t >= t_start."""
     m = steady(t, t_start_s)
+    if m.sum() < 2:
+        return float("nan")
     return float(np.polyfit(t[m], heading[m], 1)[0])
 
 
+def mean_power(t, work, t_start_s) -> float:
+    """Mean power [W] over t >= t_start, from a work signal [J] integrated inside the steps."""
+    m = steady(t, t_start_s)
+    if m.sum() < 2:
+        return float("nan")
+    return float((work[m][-1] - work[m][0]) / (t[m][-1] - t[m][0]))
+
+
 def compute_metrics(columns: list[str], data: np.ndarray, context: MetricsContext) -> dict:
-    """All metrics of the paper's Section 2.6 from a run's recorded time series."""
+    """All metrics of the paper's Section 2.6 from a run's recorded time series, by the paper's own
+    definitions where its numbers show them (docs/modelling-choices.md), with the other readings
+    beside them under their own names.
+
+    - speed_um_s: distance / time at the end (the paper: speed x 60 s = distance in all four
+      conditions); windowed_speed_um_s: straight-line displacement / time over t >= t_start.
+    - power_uW: mean over t >= t_start of the sum over joints of |tau omega| (the paper's "absolute
+      output power"); positive_power_uW and net_power_uW: of the summed joint power, its positive
+      part and itself. cost_of_transport = power / (weight x speed).
+    - heading_rate_deg_s: final heading / time (the paper: 0.107 deg/s = 6.4 deg / 60 s);
+      fitted_heading_rate_deg_s: the least-squares slope over t >= t_start.
+    - lateral_displacement_mm: sin(final heading) x distance (the paper: 0.184 mm = sin 6.4 deg x
+      1.653 mm); lateral_deviation_mm: the measured displacement to the right.
+    """
     col = {c: data[:, i] for i, c in enumerate(columns)}
     t = col["t_s"]
     t0 = context.t_start_s
@@ -83,30 +108,37 @@ def compute_metrics(columns: list[str], data: np.ndarray, context: MetricsContex
     if t[-1] < t0 + period:  # a short run: use all of it rather than nothing
         t0 = 0.0
     x, y = col["rod_x_m"], col["rod_y_m"]
-    v = mean_speed(t, x, y, t0)
+    duration = float(t[-1] - t[0])
+    distance = float(np.hypot(x[-1] - x[0], y[-1] - y[0]))
+    speed = distance / duration if duration > 0 else float("nan")
     st = strides(t, x, y, period, t0)
     m = steady(t, t0)
     corner = [c for c in columns if "_corner_" in c and c.endswith("_Fn_N")]
     fn_corner = np.array([col[c][m].mean() for c in corner])
     dt = np.diff(t)
-    pw = col["positive_work_J"]
-    power = float((pw[m][-1] - pw[m][0]) / (t[m][-1] - t[m][0]))
+    power = mean_power(t, col["absolute_work_J"], t0)
     heading = col["heading_rad"]
+    final_heading = float(np.degrees(-heading[-1]))  # positive: turned right (towards low O2)
     out = {
         "t_end_s": float(t[-1]),
         "metrics_t_start_s": t0,
-        "speed_um_s": v * 1e6,
-        "distance_mm": float(np.hypot(x[-1] - x[0], y[-1] - y[0]) * 1e3),
+        "speed_um_s": speed * 1e6,
+        "windowed_speed_um_s": mean_speed(t, x, y, t0) * 1e6,
+        "distance_mm": distance * 1e3,
         "forward_distance_mm": float((x[-1] - x[0]) * 1e3),
         "stride_um": float(np.mean(st) * 1e6) if len(st) else float("nan"),
         "stride_cov_percent": cov_percent(st),
         "mean_corner_Fn_uN": float(fn_corner.mean() * 1e6),
         "corner_Fn_uN": {c.removesuffix("_Fn_N"): float(f * 1e6) for c, f in zip(corner, fn_corner, strict=True)},
         "power_uW": power * 1e6,
-        "cost_of_transport": float(power / (context.weight_N * v)) if v > 0 else float("nan"),
-        "final_heading_deg": float(np.degrees(-heading[-1])),  # positive: turned right (towards low O2)
-        "heading_rate_deg_s": float(np.degrees(-heading_rate(t, heading, t0))),
-        "lateral_displacement_mm": float(-(y[-1] - y[0]) * 1e3),
+        "positive_power_uW": mean_power(t, col["positive_work_J"], t0) * 1e6,
+        "net_power_uW": mean_power(t, col["work_J"], t0) * 1e6,
+        "cost_of_transport": float(power / (context.weight_N * speed)) if speed > 0 else float("nan"),
+        "final_heading_deg": final_heading,
+        "heading_rate_deg_s": final_heading / duration if duration > 0 else float("nan"),
+        "fitted_heading_rate_deg_s": float(np.degrees(-heading_rate(t, heading, t0))),
+        "lateral_displacement_mm": float(np.sin(np.radians(final_heading)) * distance * 1e3),
+        "lateral_deviation_mm": float(-(y[-1] - y[0]) * 1e3),
         "mean_dt_s": float(np.mean(dt)) if len(dt) else float("nan"),
     }
     for side in ("L", "R"):
@@ -124,4 +156,29 @@ def compute_metrics(columns: list[str], data: np.ndarray, context: MetricsContex
                 "peak_stress_kPa": float(tau.max() / (context.A_film_m2 * context.moment_arm_m) / 1e3),
                 "peak_strain_percent": float(np.max(np.abs(lam - 1)) * 100),
             }
+    # the paper's per-joint tables: the anterior joints (J3, J4) carry 1.55x (VS) the posterior ones' torque
+    peak = {j: out[j]["peak_torque_uNm"] for j in JOINTS}
+    posterior = np.mean([peak["L_J1"], peak["L_J2"]])
+    out["anterior_posterior_torque_ratio"] = (
+        float(np.mean([peak["L_J3"], peak["L_J4"]]) / posterior) if posterior > 0 else float("nan")
+    )
+    out["null_because"] = _reasons(out, len(st))
+    return out
+
+
+def _reasons(metrics: dict, n_strides: int) -> dict[str, str]:
+    """Why each metric that is not a number is not (metrics.json then holds null for it)."""
+    known = {
+        "stride_um": "no whole actuation cycle after metrics_t_start_s",
+        "stride_cov_percent": "fewer than two strides after metrics_t_start_s",
+        "cost_of_transport": "the robot did not move",
+        "anterior_posterior_torque_ratio": "no torque at the posterior joints",
+    }
+    out = {}
+    for key, value in metrics.items():
+        values = value if isinstance(value, list) else [value]
+        if any(isinstance(v, float) and not np.isfinite(v) for v in values):
+            out[key] = known.get(
+                key, "less than one whole actuation cycle" if key.startswith("phase_lags") else "not a finite number"
+            )
     return out

@@ -1,139 +1,321 @@
-"""The four-way comparison report: our metrics beside the paper's (Markdown and CSV), the
-per-joint table, and the paper's figures (displacement, work loop, heading) as PNG. Reads result
-folders and the paper's targets (``targets``) only."""
+"""The comparison report: our metrics beside the paper's (Markdown and CSV) with each deviation,
+the paper's ratios and per-joint tables, and the paper's figures as PNG: displacement, the J1 work
+loop, heading and trajectory, the Ca2+ transient and active tension per joint over one beat,
+torque and angle per joint, and stride per beat.
+
+Reads result folders (and the paper's targets, ``targets``) only. A folder without metadata, an
+incomplete run or a short one is reported as such, never dropped and never a traceback; two runs
+of the same name are both kept, under their folders' names.
+"""
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from .store import folder_state
 from .targets import load_targets
 
+JOINTS = tuple(f"L_{j}" for j in ("J1", "J2", "J3", "J4"))
 
-def _load(folder: Path) -> tuple[str, dict, dict]:
-    meta = json.loads((folder / "metadata.json").read_text())
-    metrics = json.loads((folder / "metrics.json").read_text())
-    return meta["scenario"], metrics, meta
+
+@dataclass
+class RunRecord:
+    """What a result folder holds, as far as it can be read."""
+
+    folder: Path
+    name: str  # the scenario's name (the folder's if there is no metadata)
+    label: str  # unique in the report
+    state: str  # store.folder_state
+    metadata: dict
+    metrics: dict
+    series: pd.DataFrame | None
+    note: str  # what the reader must know: incomplete, killed, short, no metadata
+
+    @property
+    def usable(self) -> bool:
+        return bool(self.metrics) and "error" not in self.metrics
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+
+
+def load_run(folder: Path) -> RunRecord:
+    """The record of one result folder (whatever it holds)."""
+    folder = Path(folder)
+    state = folder_state(folder) if folder.is_dir() else "missing"
+    meta = _read_json(folder / "metadata.json")
+    metrics = _read_json(folder / "metrics.json")
+    try:
+        series = pd.read_csv(folder / "timeseries.csv")
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError):
+        series = None
+    name = meta.get("scenario") or folder.name
+    notes = {
+        "missing": "no such folder",
+        "empty": "no results",
+        "running": "still running",
+        "killed": "killed before it finished (no metrics)",
+        "no metadata": "no metadata (a crashed run?)",
+        "incomplete": f"incomplete: {meta.get('message', '?')}",
+    }
+    note = notes.get(state, "")
+    duration, t_end = meta.get("duration_s"), metrics.get("t_end_s")
+    if state == "complete" and duration and t_end is not None and abs(t_end - 60.0) > 1e-6:
+        note = f"{t_end:g} s run (the paper's are 60 s)"
+    if metrics.get("error"):
+        note = (note + "; " if note else "") + metrics["error"]
+    return RunRecord(folder, name, name, state, meta, metrics if "error" not in metrics else {}, series, note)
+
+
+def load_runs(folders: list[Path]) -> list[RunRecord]:
+    runs = [load_run(f) for f in folders]
+    names = [r.name for r in runs]
+    for r in runs:
+        if names.count(r.name) > 1:  # two runs of one name: both kept, told apart by their folders
+            r.label = f"{r.name} ({r.folder.parent.name}/{r.folder.name})"
+    return runs
+
+
+def _fmt(value) -> str:
+    return "-" if value is None or (isinstance(value, float) and not np.isfinite(value)) else f"{value:.4g}"
+
+
+def _deviation(ours, paper) -> str:
+    if ours is None or paper in (None, 0) or not np.isfinite(ours):
+        return ""
+    return f"{100 * (ours / paper - 1):+.0f} %"
+
+
+def comparison_tables(runs: list[RunRecord]) -> tuple[pd.DataFrame, list[str]]:
+    """(long table: metric, run, ours, paper, ratio; the Markdown lines of the comparison)."""
+    targets = load_targets()
+    rows = []
+    for metric, paper in targets.metrics.items():
+        for r in runs:
+            ours = r.metrics.get(metric) if r.usable else None
+            ref = paper.get(r.name)
+            rows.append(
+                {
+                    "metric": metric,
+                    "run": r.label,
+                    "condition": r.name,
+                    "ours": ours,
+                    "paper": ref,
+                    "ratio": (ours / ref) if (ours is not None and ref) else None,
+                    "state": r.state,
+                    "note": r.note,
+                }
+            )
+    table = pd.DataFrame(rows)
+    lines = ["| metric | " + " | ".join(r.label for r in runs) + " |", "|---|" + "---|" * len(runs)]
+    for metric in targets.metrics:
+        cells = []
+        for r in runs:
+            ours = r.metrics.get(metric) if r.usable else None
+            ref = targets.metrics[metric].get(r.name)
+            cell = f"{_fmt(ours)} / {_fmt(ref)}" if ref is not None else _fmt(ours)
+            dev = _deviation(ours, ref) if ref is not None else ""
+            cells.append(f"{cell} ({dev})" if dev else cell)
+        lines.append(f"| {metric} | " + " | ".join(cells) + " |")
+    by_name = {r.name: r for r in runs if r.usable}
+    ratio_lines = []
+    for ratio in targets.ratios:
+        num, den = by_name.get(ratio.numerator), by_name.get(ratio.denominator)
+        if num and den and den.metrics.get(ratio.metric):
+            ours = num.metrics[ratio.metric] / den.metrics[ratio.metric]
+            ratio_lines.append(f"| {ratio.name} | {ours:.3g} | {ratio.value:.3g} | {_deviation(ours, ratio.value)} |")
+    if ratio_lines:
+        lines += ["", "| ratio | ours | paper | deviation |", "|---|---|---|---|", *ratio_lines]
+    notes = [f"- {r.label}: {r.note}" for r in runs if r.note]
+    if notes:
+        lines += ["", "Notes on the runs:", *notes]
+    window = sorted({(r.metrics.get("metrics_t_start_s"), r.metrics.get("t_end_s")) for r in runs if r.usable})
+    if window:
+        lines += [
+            "",
+            "Compared over "
+            + "; ".join(f"t = {a:g}-{b:g} s" for a, b in window if a is not None)
+            + " (the paper: t > 5 s of 60 s runs). Each cell: ours / the paper's (deviation).",
+        ]
+    return table, lines
+
+
+def joint_tables(runs: list[RunRecord]) -> tuple[pd.DataFrame, list[str]]:
+    """The per-joint peaks of every run (CSV) and, for the runs the paper tabulates, ours beside its."""
+    targets = load_targets()
+    rows = [
+        {"run": r.label, "joint": j, **r.metrics.get(j, {})}
+        for r in runs
+        if r.usable
+        for j in [f"{s}_{k}" for s in ("L", "R") for k in ("J1", "J2", "J3", "J4")]
+    ]
+    lines = []
+    for r in runs:
+        paper = targets.joints.get(r.name)
+        if not paper or not r.usable:
+            continue
+        lines += [
+            f"Per joint, {r.label} (left arm; ours / the paper's):",
+            "",
+            "| joint | peak torque (uN.m) | peak stress (kPa) | peak strain (%) |",
+            "|---|---|---|---|",
+        ]
+        for i, j in enumerate(JOINTS):
+            m = r.metrics.get(j, {})
+            cells = [
+                f"{_fmt(m.get(k))} / {_fmt(paper[k][i])} ({_deviation(m.get(k), paper[k][i])})"
+                for k in ("peak_torque_uNm", "peak_stress_kPa", "peak_strain_percent")
+            ]
+            lines.append(f"| {j[2:]} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return pd.DataFrame(rows), lines
 
 
 def write_report(folders: list[Path], out: Path) -> list[Path]:
+    """comparison.md / .csv, joints.csv and the figures of the runs in ``folders``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = load_runs(folders)
+    table, lines = comparison_tables(runs)
+    joints, joint_lines = joint_tables(runs)
+    table.to_csv(out / "comparison.csv", index=False)
+    joints.to_csv(out / "joints.csv", index=False)
+    (out / "comparison.md").write_text("\n".join(lines + [""] + joint_lines) + "\n")
+    written = [out / "comparison.md", out / "comparison.csv", out / "joints.csv"]
+    written += write_figures([r for r in runs if r.series is not None and len(r.series) > 1], out)
+    return written
+
+
+BEGIN, END = "<!-- comparison: begin (written by biobot-cosim report --docs) -->", "<!-- comparison: end -->"
+
+
+def update_docs(doc: Path, comparison: Path, command: str) -> None:
+    """Put ``comparison.md`` between the markers of ``doc`` (added at its end the first time)."""
+    doc = Path(doc)
+    text = doc.read_text() if doc.exists() else ""
+    block = (
+        f"{BEGIN}\nGenerated by `{command}` on {pd.Timestamp.now():%Y-%m-%d}; do not edit by hand.\n\n"
+        f"{comparison.read_text().rstrip()}\n{END}"
+    )
+    if BEGIN in text and END in text:
+        text = text[: text.index(BEGIN)] + block + text[text.index(END) + len(END) :]
+    else:
+        text = text.rstrip() + "\n\n" + block + "\n"
+    doc.write_text(text)
+
+
+# -- figures --------------------------------------------------------------------------------------
+def _plt():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out.mkdir(parents=True, exist_ok=True)
-    runs = {}
-    for f in folders:
-        name, metrics, meta = _load(f)
-        runs[name] = (f, metrics, meta)
-    targets = load_targets()
-    rows = []
-    for metric, paper in targets.metrics.items():
-        for name, (_, m, meta) in runs.items():
-            ours = m.get(metric)
-            ref = paper.get(name)
-            rows.append(
-                {
-                    "metric": metric,
-                    "condition": name,
-                    "ours": ours,
-                    "paper": ref,
-                    "ratio": (ours / ref) if (ours is not None and ref) else None,
-                    "complete": meta["complete"],
-                }
-            )
-    table = pd.DataFrame(rows)
-    table.to_csv(out / "comparison.csv", index=False)
-    wide = table.pivot(index="metric", columns="condition", values=["ours", "paper"])
-    lines = ["| metric | " + " | ".join(f"{c} ours | {c} paper" for c in runs) + " |", "|---|" + "---|---|" * len(runs)]
-    for metric in targets.metrics:
-        cells = []
-        for c in runs:
-            o = wide.loc[metric, ("ours", c)] if ("ours", c) in wide.columns else np.nan
-            p = wide.loc[metric, ("paper", c)] if ("paper", c) in wide.columns else np.nan
-            cells.append(f"{o:.4g} | {p:.4g}" if pd.notna(p) else f"{o:.4g} | -")
-        lines.append(f"| {metric} | " + " | ".join(cells) + " |")
-    joint_rows = []
-    for name, (_, m, _) in runs.items():
-        for side in ("L", "R"):
-            for j in ("J1", "J2", "J3", "J4"):
-                d = m.get(f"{side}_{j}", {})
-                joint_rows.append({"condition": name, "joint": f"{side}_{j}", **d})
-    pd.DataFrame(joint_rows).to_csv(out / "joints.csv", index=False)
-    (out / "comparison.md").write_text("\n".join(lines) + "\n")
-    written = [out / "comparison.md", out / "comparison.csv", out / "joints.csv"]
+    return plt
 
-    series = {name: pd.read_csv(f / "timeseries.csv") for name, (f, _, _) in runs.items()}
+
+def _has(runs: list[RunRecord], columns: tuple[str, ...], figure: str) -> list[RunRecord]:
+    """The runs whose time series have ``columns`` (say which are skipped: output.signals)."""
+    keep = [r for r in runs if all(c in r.series.columns for c in columns)]
+    for r in runs:
+        if r not in keep:
+            print(f"{figure}: {r.label} left out (its time series lack {', '.join(columns)}; see output.signals)")
+    return keep
+
+
+def write_figures(runs: list[RunRecord], out: Path) -> list[Path]:
+    plt = _plt()
+    written: list[Path] = []
 
     def save(fig, name: str) -> None:
         fig.tight_layout()
-        fig.savefig(out / name, dpi=120)
+        fig.savefig(out / name, dpi=110)
         plt.close(fig)
         written.append(out / name)
 
-    def lacking(name: str, group: dict, columns: tuple[str, ...]) -> bool:
-        """True (and say so) when a run left out a signal the figure needs (output.signals)."""
-        missing = sorted({c for ts in group.values() for c in columns if c not in ts.columns})
-        if missing:
-            print(f"skipped {name}: the time series lack {', '.join(missing)} (see output.signals)")
-        return bool(missing)
-
-    straight = {n: ts for n, ts in series.items() if not n.endswith("G")} or series
-    gradient = {n: ts for n, ts in series.items() if n.endswith("G")} or series
-    if not lacking("displacement.png", series, ("rod_x_m",)):
-        _displacement(series, save)
-    if not lacking("workloop_J1.png", straight, ("L_J1_angle_rad", "L_J1_tau_Nm")):
-        _workloop(straight, save)
-    if not lacking("heading_trajectory.png", gradient, ("heading_rad", "rod_x_m", "rod_y_m")):
-        _heading(gradient, save)
+    straight = [r for r in runs if not r.name.endswith("G")] or runs
+    gradient = [r for r in runs if r.name.endswith("G")] or runs
+    if rs := _has(runs, ("rod_x_m", "rod_y_m"), "displacement.png"):
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for r in rs:
+            ts = r.series
+            ax.plot(ts.t_s, np.hypot(ts.rod_x_m - ts.rod_x_m[0], ts.rod_y_m - ts.rod_y_m[0]) * 1e3, label=r.label)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("rod-midpoint displacement [mm]")
+        ax.legend()
+        save(fig, "displacement.png")
+    if rs := _has(straight, ("L_J1_angle_rad", "L_J1_tau_Nm"), "workloop_J1.png"):
+        fig, ax = plt.subplots(figsize=(5, 4))
+        for r in rs:
+            w = (r.series.t_s >= 30) & (r.series.t_s <= 31.5)
+            if w.any():
+                ax.plot(r.series.L_J1_angle_rad[w], r.series.L_J1_tau_Nm[w] * 1e6, label=r.label)
+        ax.set_xlabel("J1 angle [rad]")
+        ax.set_ylabel("J1 torque [uN.m]")
+        ax.set_title("work loop, t = 30-31.5 s")
+        ax.legend()
+        save(fig, "workloop_J1.png")
+    if rs := _has(gradient, ("heading_rad", "rod_x_m", "rod_y_m"), "heading_trajectory.png"):
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+        for r in rs:
+            ts = r.series
+            axes[0].plot(ts.t_s, np.degrees(-ts.heading_rad), label=r.label)
+            axes[1].plot((ts.rod_x_m - ts.rod_x_m[0]) * 1e3, -(ts.rod_y_m - ts.rod_y_m[0]) * 1e3, label=r.label)
+        axes[0].set_xlabel("t [s]")
+        axes[0].set_ylabel("heading towards low O2 [deg]")
+        axes[1].set_xlabel("forward (initial heading) [mm]")
+        axes[1].set_ylabel("lateral, towards low O2 [mm]")
+        axes[1].set_aspect("equal", adjustable="datalim")
+        for ax in axes:
+            ax.legend()
+        save(fig, "heading_trajectory.png")
+    columns = tuple(f"{j}_{s}" for j in JOINTS for s in ("Ca_uM", "T_active_kPa"))
+    if rs := _has(straight, columns, "beat.png"):
+        fig, axes = plt.subplots(2, len(rs), figsize=(4.5 * len(rs), 6), squeeze=False, sharex=True)
+        for c, r in enumerate(rs):
+            w = (r.series.t_s >= 30) & (r.series.t_s <= 31.5)
+            for j in JOINTS:
+                axes[0][c].plot(r.series.t_s[w] - 30, r.series[f"{j}_Ca_uM"][w], label=j[2:])
+                axes[1][c].plot(r.series.t_s[w] - 30, r.series[f"{j}_T_active_kPa"][w], label=j[2:])
+            axes[0][c].set_title(f"{r.label}: one beat (t = 30-31.5 s)")
+            axes[0][c].set_ylabel("Ca2+ [uM]")
+            axes[1][c].set_ylabel("T_active [kPa]")
+            axes[1][c].set_xlabel("t - 30 s [s]")
+            axes[0][c].legend()
+        save(fig, "beat.png")
+    columns = tuple(f"{j}_{s}" for j in JOINTS for s in ("tau_Nm", "angle_rad"))
+    if rs := _has(straight, columns, "joints.png"):
+        fig, axes = plt.subplots(2, len(rs), figsize=(4.5 * len(rs), 6), squeeze=False, sharex=True)
+        for c, r in enumerate(rs):
+            w = (r.series.t_s >= 30) & (r.series.t_s <= 33)
+            for j in JOINTS:
+                axes[0][c].plot(r.series.t_s[w], r.series[f"{j}_tau_Nm"][w] * 1e6, label=j[2:])
+                axes[1][c].plot(r.series.t_s[w], np.degrees(r.series[f"{j}_angle_rad"][w]), label=j[2:])
+            axes[0][c].set_title(r.label)
+            axes[0][c].set_ylabel("torque [uN.m]")
+            axes[1][c].set_ylabel("joint angle [deg]")
+            axes[1][c].set_xlabel("t [s]")
+            axes[0][c].legend()
+        save(fig, "joints.png")
+    if rs := _has(runs, ("rod_x_m", "rod_y_m"), "strides.png"):
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for r in rs:
+            period = r.metadata.get("metrics_context", {}).get("period_s", 1.5)
+            ts = r.series
+            marks = np.arange(0.0, ts.t_s.iloc[-1] + 1e-9, period)
+            px, py = np.interp(marks, ts.t_s, ts.rod_x_m), np.interp(marks, ts.t_s, ts.rod_y_m)
+            ax.plot(np.arange(1, len(marks)), np.hypot(np.diff(px), np.diff(py)) * 1e6, "o-", ms=3, label=r.label)
+        ax.set_xlabel("beat")
+        ax.set_ylabel("stride [um]")
+        ax.legend()
+        save(fig, "strides.png")
     return written
-
-
-def _displacement(series: dict, save) -> None:
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for name, ts in series.items():
-        ax.plot(ts.t_s, (ts.rod_x_m - ts.rod_x_m[0]) * 1e3, label=name)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("rod-midpoint forward displacement [mm]")
-    ax.legend()
-    save(fig, "displacement.png")
-
-
-def _workloop(straight: dict, save) -> None:
-    """The paper's work-loop figure: the J1 torque-angle loop of the straight runs over one steady cycle."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 4))
-    for name, ts in straight.items():
-        w = (ts.t_s >= 30) & (ts.t_s <= 31.5)
-        if w.any():
-            ax.plot(ts.L_J1_angle_rad[w], ts.L_J1_tau_Nm[w] * 1e6, label=name)
-    ax.set_xlabel("J1 angle [rad]")
-    ax.set_ylabel("J1 torque [uN.m]")
-    ax.set_title("work loop, t = 30-31.5 s")
-    ax.legend()
-    save(fig, "workloop_J1.png")
-
-
-def _heading(gradient: dict, save) -> None:
-    """The paper's heading figure: heading and normalised trajectory of the gradient runs."""
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for name, ts in gradient.items():
-        axes[0].plot(ts.t_s, np.degrees(-ts.heading_rad), label=name)
-        fwd = (ts.rod_x_m - ts.rod_x_m[0]).to_numpy()
-        lat = -(ts.rod_y_m - ts.rod_y_m[0]).to_numpy()
-        axes[1].plot(fwd * 1e3, lat / max(np.max(np.abs(fwd)), 1e-12), label=name)
-    axes[0].set_xlabel("t [s]")
-    axes[0].set_ylabel("heading towards low O2 [deg]")
-    axes[1].set_xlabel("forward distance [mm]")
-    axes[1].set_ylabel("lateral deviation / forward distance")
-    axes[0].legend()
-    save(fig, "heading_trajectory.png")

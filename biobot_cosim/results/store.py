@@ -9,7 +9,9 @@ renamed, so a crash never leaves a half-written file that looks complete.
 
 from __future__ import annotations
 
+import fcntl
 import json
+import math
 import os
 import platform
 from fnmatch import fnmatchcase
@@ -39,37 +41,142 @@ def package_versions() -> dict[str, str]:
     return out
 
 
+def strict_json(value):
+    """``value`` with every non-finite float turned into None: JSON without NaN or Infinity."""
+    if isinstance(value, dict):
+        return {k: strict_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [strict_json(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def write_json_atomic(path: Path, data: dict) -> None:
+    """Strict JSON (no NaN: null) to a temporary name, then renamed: never half a file."""
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=float))
+    tmp.write_text(json.dumps(strict_json(data), indent=2, allow_nan=False))
     os.replace(tmp, path)
+
+
+RESULT_FILES = ("timeseries.csv", "metrics.json", "metadata.json")
+LOCK = ".lock"
+
+
+def lock_holder(path: Path) -> str | None:
+    """Who holds the lock of result folder ``path`` (a running run), or None."""
+    lock = path / LOCK
+    if not lock.exists():
+        return None
+    try:
+        with lock.open("r") as fh:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return fh.read().strip() or "another process"
+            fcntl.flock(fh, fcntl.LOCK_UN)
+    except OSError:
+        return None
+    return None
+
+
+def folder_state(path: Path) -> str:
+    """What a result folder holds: empty, complete, incomplete (stopped or failed: metadata says why),
+    killed (a run started and never finished: no process holds it), running, or no metadata."""
+    if not path.exists() or not any(p.name in RESULT_FILES for p in path.iterdir()):
+        return "empty"
+    if lock_holder(path):
+        return "running"
+    meta = path / "metadata.json"
+    if not meta.exists():
+        return "no metadata"
+    try:
+        data = json.loads(meta.read_text())
+    except (OSError, json.JSONDecodeError):
+        return "no metadata"
+    if data.get("status") == "running":
+        return "killed"
+    return "complete" if data.get("complete") else "incomplete"
 
 
 def output_dir_problem(path: Path, overwrite: bool) -> str | None:
     """Why results cannot go to ``path`` (without creating anything), or None."""
     if path.exists() and not path.is_dir():
         return f"{path}: output folder cannot be written: a file of that name exists"
-    if path.exists() and any(path.iterdir()) and not overwrite:
-        return f"{path}: output folder already holds results; use --overwrite to replace them"
+    holder = lock_holder(path) if path.is_dir() else None
+    if holder:
+        return f"{path}: output folder is in use by a running run ({holder}); wait for it or use another -o"
+    state = folder_state(path) if path.is_dir() else "empty"
+    if state != "empty" and not overwrite:
+        what = {
+            "complete": "results",
+            "incomplete": "the results of an incomplete run",
+            "killed": "the results of a run that was killed before it finished",
+            "no metadata": "results without metadata (a crashed run?)",
+        }[state]
+        return f"{path}: output folder already holds {what}; use --overwrite to replace them"
     parent = next((p for p in [path, *path.parents] if p.exists()), None)
     if parent is None or not parent.is_dir() or not os.access(parent, os.W_OK):
         return f"{path}: output folder cannot be written (no writable folder above it)"
     return None
 
 
+class RunFolder:
+    """The result folder of one run, locked while the run writes it.
+
+    Args:
+        path: the folder (created).
+        overwrite: replace results already there (never while another run holds the folder).
+        holder: who locks it (shown to a second writer), e.g. the command line.
+
+    Raises:
+        OutputError: the folder holds results and not ``overwrite``, is locked, or cannot be written.
+    """
+
+    def __init__(self, path: Path, overwrite: bool, holder: str = ""):
+        self.path = Path(path)
+        problem = output_dir_problem(self.path, overwrite)
+        if problem:
+            raise OutputError(problem)
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            self._lock = (self.path / LOCK).open("a+")
+        except OSError as exc:
+            raise OutputError(f"{self.path}: output folder cannot be written: {exc.strerror}") from exc
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock.seek(0)
+            who = self._lock.read().strip()
+            self._lock.close()
+            raise OutputError(
+                f"{self.path}: output folder is in use by a running run ({who}); wait for it or use another -o"
+            ) from None
+        self._lock.seek(0)
+        self._lock.truncate()
+        self._lock.write(f"pid {os.getpid()} on {platform.node()}: {holder or 'biobot-cosim'}\n")
+        self._lock.flush()
+        for name in RESULT_FILES:
+            (self.path / name).unlink(missing_ok=True)
+
+    def close(self) -> None:
+        if not self._lock.closed:
+            fcntl.flock(self._lock, fcntl.LOCK_UN)
+            self._lock.close()
+            (self.path / LOCK).unlink(missing_ok=True)
+
+    def __enter__(self) -> RunFolder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def prepare_output_dir(path: Path, overwrite: bool) -> None:
-    """Create ``path``; refuse one that already holds results unless ``overwrite``."""
-    if path.exists() and any(path.iterdir()) and not overwrite:
-        raise OutputError(f"{path}: output folder already holds results; use --overwrite to replace them")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise OutputError(f"{path}: output folder cannot be written: {exc.strerror}") from exc
-    for name in ("timeseries.csv", "metrics.json", "metadata.json"):
-        (path / name).unlink(missing_ok=True)
+    """Check that results can go to ``path`` and create it (without locking it: ``RunFolder`` does)."""
+    RunFolder(path, overwrite).close()
 
 
 class TimeSeriesWriter:

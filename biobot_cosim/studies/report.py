@@ -8,6 +8,7 @@ how each term of the objective moves with each variable. Reads the folder only.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -74,7 +75,8 @@ def write_study_report(folder: Path, out: Path | None = None) -> list[Path]:
     folder = Path(folder)
     out = Path(out) if out else folder / "report"
     out.mkdir(parents=True, exist_ok=True)
-    study = load_study(folder / "study.toml")
+    extra = folder / "study-set.json"
+    study = load_study(folder / "study.toml", json.loads(extra.read_text()) if extra.exists() else None)
     frame = pd.read_parquet(folder / "results.parquet")
     design = study.design
     names = [v.name for v in design.variables]

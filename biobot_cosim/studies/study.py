@@ -9,6 +9,7 @@ for a calibration, and ``report/``.
 from __future__ import annotations
 
 import contextlib
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,7 +43,8 @@ def prepare_folder(study: Study, folder: Path) -> None:
     copy = folder / "study.toml"
     if copy.exists():
         try:
-            other = load_study(copy)
+            extra = folder / "study-set.json"
+            other = load_study(copy, json.loads(extra.read_text()) if extra.exists() else None)
         except Exception as exc:  # noqa: BLE001 - any unreadable copy means: not ours to continue
             raise OutputError(f"{folder}: holds a study.toml that cannot be read ({exc}); use another -o") from None
         if other.name != study.name:
@@ -50,6 +52,7 @@ def prepare_folder(study: Study, folder: Path) -> None:
                 f"{folder}: holds the results of study {other.name!r}, not {study.name!r}; use another -o"
             )
     copy.write_text(study.text)
+    (folder / "study-set.json").write_text(json.dumps(study.overrides, indent=1))
 
 
 def run_study(
@@ -60,17 +63,19 @@ def run_study(
     quiet: bool = False,
     on_client=None,
     client=None,
+    overrides: list[str] | None = None,
 ) -> StudySummary:
     """Run the study at ``path`` into ``out_dir`` (default results/studies/<name>) and return what ran.
 
     Every point's scenario is validated before anything is submitted (``ScenarioError`` lists every
     problem). ``on_client(client)`` is called once the Dask client is up (e.g. to print the dashboard).
-    ``client``: an existing Dask client to use instead of making one.
+    ``client``: an existing Dask client to use instead of making one. ``overrides``: scenario overrides
+    for every run, after the study's own ``set``.
 
     Raises:
         StudyInterrupted: Ctrl-C; what finished is in the folder and a rerun resumes.
     """
-    study = load_study(path)
+    study = load_study(path, overrides)
     folder = Path(out_dir) if out_dir else Path("results") / "studies" / study.name
     points = None if study.design.kind == "calibrate" else design_points(study.design)
     runs = plan_runs(study, points) if points is not None else []

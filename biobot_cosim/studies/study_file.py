@@ -157,10 +157,11 @@ def scenario_path(reference: str, study_dir: Path) -> Path:
 class Study:
     """A read and validated study file."""
 
-    def __init__(self, path: Path, settings: StudySettings, text: str):
+    def __init__(self, path: Path, settings: StudySettings, text: str, overrides: list[str] | None = None):
         self.path = path
         self.settings = settings
         self.text = text
+        self.overrides = list(overrides or [])  # from the command line, already in settings.set
 
     @property
     def name(self) -> str:
@@ -178,8 +179,9 @@ class Study:
         return [scenario_path(r, self.path.parent) for r in self.settings.scenarios]
 
 
-def load_study(path: str | Path) -> Study:
-    """Read and validate a study file; ``ScenarioError`` lists every problem with the file and key."""
+def load_study(path: str | Path, overrides: list[str] | None = None) -> Study:
+    """Read and validate a study file; ``ScenarioError`` lists every problem with the file and key.
+    ``overrides`` (``section.key=value``) are added to the study's ``set``: applied to every run."""
     path = Path(path)
     try:
         text = path.read_bytes().decode("utf-8")
@@ -196,7 +198,9 @@ def load_study(path: str | Path) -> Study:
     except ValidationError as exc:
         problems = [p for err in exc.errors() for p in describe_problem(err, str(path), root=StudySettings)]
         raise ScenarioError(list(dict.fromkeys(problems))) from None
-    study = Study(path.resolve(), settings, text)
+    if overrides:
+        settings = settings.model_copy(update={"set": [*settings.set, *overrides]})
+    study = Study(path.resolve(), settings, text, overrides)
     missing = [f"{path}: scenarios: {p} not found" for p in study.base_paths() if not p.exists()]
     if missing:
         raise ScenarioError(missing)
