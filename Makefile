@@ -6,7 +6,7 @@ STAMP := .venv/.installed
 
 paper: fmus ## the main job: the paper's four conditions -> results/, table and figures
 	$(PY) -m biobot_cosim run scenarios/paper/AS.toml scenarios/paper/VS.toml scenarios/paper/AG.toml scenarios/paper/VG.toml -o results/paper --jobs 2 --overwrite
-	$(PY) -m biobot_cosim report results/paper/AS results/paper/VS results/paper/AG results/paper/VG -o results/paper/report --docs docs/results.md
+	$(PY) -m biobot_cosim report results/paper/AS results/paper/VS results/paper/AG results/paper/VG -o results/paper/report --docs docs/results.md --films
 
 demo: fmus ## one ventricular joint for 3 s: peak tension and a plot
 	$(PY) -m biobot_cosim demo -o results/demo

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from biobot_cosim.cosim.controller import arm_gains, o2_at
+from biobot_cosim.cosim.controller import arm_gains
+from biobot_cosim.environment.oxygen import LinearField
 from biobot_cosim.results.metrics import cov_percent, heading_rate, mean_speed, phase_lags, strides
 
 T = np.arange(0, 60.0001, 0.01)
@@ -36,7 +37,7 @@ def test_heading_rate():
 def test_steering_gains_at_the_start_of_a_gradient_run():
     # the paper's gradient runs: Dx = -50 /m, legs 3 mm apart, k_p = 3 -> g_L = 1 (saturated), g_R = 0.55
     legs = np.array([[4e-3, 1.5e-3, 0.0], [4e-3, -1.5e-3, 0.0]])  # left, right anterior legs
-    o2 = o2_at(legs, 1.0, -50.0, 0.0)
+    o2 = LinearField(1.0, -50.0, 0.0).value(legs[:, :2])
     g_l, g_r = arm_gains(o2[0], o2[1], 3.0, 0.005, 0.3, 1.0)
     assert g_l == 1.0
     assert g_r == pytest.approx(0.55, abs=1e-12)

@@ -103,6 +103,9 @@ def test_output_signals_limit_the_file_but_not_the_metrics(land_fmus, tmp_path):
         "L_J1_alpha",
         "L_J1_Ca_uM",
         "L_J1_T_active_kPa",
+        "L_J1_x_m",  # the joint's position, for films
+        "L_J1_y_m",
+        "L_J1_z_m",
     ]
     metrics = json.loads((tmp_path / "VS" / "metrics.json").read_text())
     # the corner loads are not in the file, but the metrics are computed from every signal: between

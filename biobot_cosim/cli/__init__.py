@@ -14,9 +14,9 @@ import os
 import sys
 
 from ..errors import BiobotError
-from . import fmu, interop, run, study
+from . import film, fmu, interop, run, study
 
-COMMAND_GROUPS = (fmu, run, study, interop)
+COMMAND_GROUPS = (fmu, run, film, study, interop)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -79,7 +79,9 @@ class RunProgress:
             self.bar.close()
 
 
-def _run_one(path: str, out_root: str, overrides: list[str], overwrite: bool, position: int) -> tuple[str, str, bool]:
+def _run_one(
+    path: str, out_root: str, overrides: list[str], overwrite: bool, position: int, gui: bool = False
+) -> tuple[str, str, bool]:
     from ..cosim.orchestrator import CoSimulation
 
     sc = _load_checked(path, overrides)
@@ -88,7 +90,7 @@ def _run_one(path: str, out_root: str, overrides: list[str], overwrite: bool, po
     out_dir = Path(out_root) / sc.name
     progress = RunProgress(sc.name, sc.simulation.duration_s, position)
     try:
-        with CoSimulation(sc, out_dir, lambda k, n: progress(k * sc.simulation.dt_comm_s)) as cs:
+        with CoSimulation(sc, out_dir, lambda k, n: progress(k * sc.simulation.dt_comm_s), gui=gui) as cs:
             result = cs.run(overwrite=overwrite, holder="biobot-cosim run " + " ".join(sys.argv[2:])[:200])
     except BiobotError as exc:
         progress.close(False)
@@ -100,6 +102,14 @@ def _run_one(path: str, out_root: str, overrides: list[str], overwrite: bool, po
 def cmd_run(args) -> int:
     from ..results.store import output_dir_problem
 
+    if args.gui:
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise BiobotError(
+                "run --gui: no display here (DISPLAY is not set); run without --gui and watch the film: "
+                "biobot-cosim animate <result folder>"
+            )
+        if args.jobs > 1:
+            raise BiobotError("run --gui shows one run at a time: drop --jobs")
     problems, folders = [], {}
     for path in args.scenarios:  # validate everything, output folders included, before running anything
         try:
@@ -141,7 +151,7 @@ def _run_batch(args, jobs: int) -> tuple[dict, bool]:
     if jobs == 1:
         try:
             for path in args.scenarios:
-                outcomes[path] = _run_one(path, args.output, args.set, args.overwrite, 0)
+                outcomes[path] = _run_one(path, args.output, args.set, args.overwrite, 0, args.gui)
                 if "stopped by signal" in outcomes[path][1]:
                     return outcomes, True  # the run caught the signal: do not start the next
         except KeyboardInterrupt:  # between two runs
@@ -212,7 +222,7 @@ def cmd_check(args) -> int:
 def cmd_report(args) -> int:
     from ..results.report import update_docs, write_report
 
-    out = write_report([Path(p) for p in args.results], Path(args.output))
+    out = write_report([Path(p) for p in args.results], Path(args.output), films=args.films)
     for p in out:
         print(f"wrote {p}")
     if args.docs:
@@ -262,6 +272,7 @@ def add_commands(sub) -> None:
         help="override a scenario key, e.g. --set simulation.duration_s=6",
     )
     p.add_argument("--overwrite", action="store_true", help="replace results already in the output folders")
+    p.add_argument("--gui", action="store_true", help="watch the run live in PyBullet's window (needs a display)")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("check", help="validate scenario files (and their FMUs) without running them")
     p.add_argument("scenarios", nargs="+")
@@ -271,6 +282,7 @@ def add_commands(sub) -> None:
     p.add_argument("results", nargs="+")
     p.add_argument("-o", "--output", default="results/report")
     p.add_argument("--docs", help="also put the comparison into this Markdown file (between its markers)")
+    p.add_argument("--films", action="store_true", help="also a short film of each run (films/<run>.mp4)")
     p.set_defaults(func=cmd_report)
     p = sub.add_parser("compile", help="compile the numba kernels into the user's cache (the first run would)")
     p.set_defaults(func=cmd_compile)

@@ -1,22 +1,19 @@
-"""The oxygen steering controller (paper Eqs 14-15) and the linear O2 field.
+"""The oxygen steering controller (paper Eqs 14-15) during a run.
 
-Owns the field O2 = O2_ref + Dx * x_lat + Dy * y_fwd (x_lat: metres to the right of the initial
-heading, y_fwd: metres along it), the proportional law on the two anterior legs' samples, and
-``Steering``, which applies them during a run and recomputes the gains only when the legs have
-moved (a kinematics refresh) or a parameter has changed (an event).
+The law on the two anterior legs' O2 samples (``arm_gains``), the alternative where each arm's
+cells weaken with the O2 at their own anterior leg (``local_gains``), and ``Steering``, which
+applies them and recomputes the gains only when the legs have moved (a kinematics refresh) or a
+parameter has changed (an event). The field itself is ``environment.oxygen``.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from pydantic import ValidationError
 
-from .schema import Controller, Environment
-
-
-def o2_at(pos_world_m: np.ndarray, O2_ref: float, dO2_dx_per_m: float, dO2_dy_per_m: float) -> np.ndarray:
-    """O2 [1] at world positions (x forward initially, y to the left): x_lat = -y_world."""
-    pos = np.atleast_2d(pos_world_m)
-    return O2_ref + dO2_dx_per_m * (-pos[:, 1]) + dO2_dy_per_m * pos[:, 0]
+from ..environment.oxygen import OutsideFieldError, OxygenSettings, field_from
+from ..errors import SimulationError
+from .schema import Controller
 
 
 def arm_gains(
@@ -31,27 +28,46 @@ def arm_gains(
     return g_l, g_r
 
 
+def local_gains(
+    o2_left: float, o2_right: float, O2_ref: float, gain_min: float, gain_max: float
+) -> tuple[float, float]:
+    """(g_L, g_R) with each arm's force following the O2 at its own anterior leg: g = clip(O2 / O2_ref)."""
+    scale = 1.0 / O2_ref if O2_ref > 0 else 0.0
+    return tuple(min(max(o2 * scale, gain_min), gain_max) for o2 in (o2_left, o2_right))
+
+
 class Steering:
     """The controller during a run: the arm gains from the anterior legs' positions.
 
     Args:
         controller: the law's parameters.
-        environment: the O2 field.
+        environment: the O2 field (its file, for a grid, already checked by the scenario).
     """
 
-    def __init__(self, controller: Controller, environment: Environment):
+    def __init__(self, controller: Controller, environment: OxygenSettings):
         self.controller = controller
         self.environment = environment
+        self.field = field_from(environment)
         self._key = None
         self._value = (1.0, 1.0)
         self._version = 0  # bumped whenever a parameter changes
 
-    def set(self, section: str, key: str, value) -> None:
-        """Change a controller or environment key (an event)."""
+    def set(self, section: str, key: str, value, t_s: float | None = None) -> None:
+        """Change a controller or environment key (an event); a field that cannot be built (a grid
+        file that does not load) ends the run, naming the event's time and key."""
+        model = self.controller if section == "controller" else self.environment
+        try:
+            new = type(model).model_validate({**model.model_dump(), key: value})
+            field = field_from(new) if section == "environment" else self.field
+        except ValidationError as exc:
+            why = "; ".join(e["msg"].removeprefix("Value error, ") for e in exc.errors())
+            raise SimulationError(f"event {section}.{key} = {value!r}: {why}", t_s=t_s, participant="events") from None
+        except ValueError as exc:  # a grid file that does not load
+            raise SimulationError(f"event {section}.{key} = {value!r}: {exc}", t_s=t_s, participant="events") from None
         if section == "controller":
-            self.controller = self.controller.model_copy(update={key: value})
+            self.controller = new
         else:
-            self.environment = self.environment.model_copy(update={key: value})
+            self.environment, self.field = new, field
         self._version += 1
 
     def gains(self, t_s: float, anterior_legs_m, legs_version: int) -> tuple[float, float]:
@@ -62,8 +78,14 @@ class Steering:
             return 1.0, 1.0
         key = (legs_version, self._version)
         if key != self._key:
-            e = self.environment
-            o2 = o2_at(anterior_legs_m(), e.O2_ref, e.dO2_dx_per_m, e.dO2_dy_per_m)
+            legs = anterior_legs_m()
+            try:
+                o2 = self.field.value(np.asarray(legs)[:, :2])
+            except OutsideFieldError as exc:
+                raise SimulationError(f"O2 field: {exc}", t_s=t_s, participant="environment") from None
             self._key = key
-            self._value = arm_gains(o2[0], o2[1], c.k_p, c.deadband, c.gain_min, c.gain_max)
+            if c.gain_source == "local":
+                self._value = local_gains(o2[0], o2[1], self.environment.O2_ref, c.gain_min, c.gain_max)
+            else:
+                self._value = arm_gains(o2[0], o2[1], c.k_p, c.deadband, c.gain_min, c.gain_max)
         return self._value

@@ -9,6 +9,7 @@ too. It does not import pybullet or ctypes.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import time
@@ -58,7 +59,7 @@ class CoSimulation:
         FmuError: an FMU fails to instantiate or initialise.
     """
 
-    def __init__(self, scenario: Scenario, out_dir: Path | None = None, progress=None):
+    def __init__(self, scenario: Scenario, out_dir: Path | None = None, progress=None, gui: bool = False):
         problems = check_cell_models(scenario)
         if problems:
             raise ScenarioError(problems)
@@ -76,6 +77,7 @@ class CoSimulation:
         self.events = EventQueue(scenario.events)
         self.steering = Steering(scenario.controller, scenario.environment)
         self.stop_requested = False
+        self.gui = gui  # show each recorded state in PyBullet's window, in real time
         self.mech = None
         self.cells = None
         try:
@@ -85,7 +87,10 @@ class CoSimulation:
                 dt_s=sim.dt_physics_s,
                 kinematics_every=sim.kinematics_every,
                 mass_matrix_every=sim.mass_matrix_every,
+                gui=gui,
             )
+            if sim.start_heading_deg:
+                self.mech.reset(math.radians(sim.start_heading_deg))
             self.cells = CellBank(scenario)
         except BaseException:
             self.close()
@@ -132,6 +137,8 @@ class CoSimulation:
             A_film_m2=float(params.get("A_film", cell.A_film_m2)),
             moment_arm_m=float(params.get("moment_arm", cell.moment_arm_m)),
             weight_N=sc.robot.weight_N,
+            target_m=sc.environment.target_m,
+            target_radius_m=sc.environment.target_radius_m,
         )
 
     # -- one communication step -------------------------------------------------------------
@@ -141,7 +148,7 @@ class CoSimulation:
     def sample(self, k: int) -> None:
         """The state at t_k: events due, the arm gains, the film stretch (and the cells' next inputs)."""
         self.t_s = k * self.dt_comm
-        self.events.apply_due(self.t_s, self.steering.set)
+        self.events.apply_due(self.t_s, lambda section, key, value: self.steering.set(section, key, value, self.t_s))
         mech = self.mech
         self.arm_gains[:] = self.steering.gains(self.t_s, self._anterior_leg_positions_m, mech.kinematics_version)
         self.cells.prepare(self.stretch_of, mech.joint_angles_rad, mech.joint_rates_rad_s, self.arm_gains)
@@ -220,6 +227,9 @@ class CoSimulation:
                 self.sample(k)
                 if k % self.decimation == 0 or k == self.n_comm:  # the end state always
                     record(self.recorder.row(self))
+                    if self.gui:
+                        self.mech.show()
+                        time.sleep(max(0.0, self.t_s - (time.perf_counter() - wall0)))
                 if k == self.n_comm:
                     break
                 if self.stop_requested:
@@ -289,6 +299,7 @@ class CoSimulation:
             "fmu_guids": sorted({i.guid for i in self.instances}),
             "packages": store.package_versions(),
             "metrics_context": self.metrics_context().as_dict(),
+            "settings": sc.settings.model_dump(mode="json"),  # the scenario as it ran (films read it)
             "duration_s": self.scenario.simulation.duration_s,
         }
         if result is None:

@@ -14,7 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ..mechanics.robot import JOINT_IDS, RobotLayout
+from ..mechanics.robot import JOINT_IDS, SIDES, RobotLayout
 
 
 class RunState(Protocol):
@@ -47,6 +47,10 @@ class SignalGroup:
 
 def _leg_names(layout: RobotLayout) -> list[str]:
     return [leg.name for leg in layout.legs]
+
+
+ARM_POINTS = ("rear_tip", "J1", "J2", "J3", "J4", "front_tip")  # along each arm, rear to front
+ARM_POINT_KEYS = tuple(f"{s}_{p}_{ax}" for s in SIDES for p in ARM_POINTS for ax in "xyz")
 
 
 SIGNALS: tuple[SignalGroup, ...] = (
@@ -102,6 +106,27 @@ SIGNALS: tuple[SignalGroup, ...] = (
         lambda r: r.active_tension_kPa,
     ),
     SignalGroup("{}_Fn_N", "N", "normal force of the leg", _leg_names, lambda r: r.mech.leg_normal_forces_N),
+    SignalGroup(
+        "{}_v_fwd_m_s",
+        "m/s",
+        "forward slip velocity of the leg (along the body; at the last kinematics refresh)",
+        _leg_names,
+        lambda r: r.mech.leg_velocities_m_s[:, 0],
+    ),
+    SignalGroup(
+        "{}_m",
+        "m",
+        "contact point of the leg, world x, y, z (for films)",
+        lambda layout: [f"{leg.name}_{ax}" for leg in layout.legs for ax in "xyz"],
+        lambda r: r.mech.leg_positions_m.ravel(),
+    ),
+    SignalGroup(
+        "{}_m",
+        "m",
+        "arm outline: rear tip, J1..J4 and front tip of each arm, world x, y, z (for films)",
+        ARM_POINT_KEYS,
+        lambda r: r.mech.arm_points_m.ravel(),
+    ),
 )
 
 
@@ -122,6 +147,10 @@ def signal_table(layout: RobotLayout) -> list[tuple[str, str, str]]:
 
 
 def _what(group: SignalGroup) -> str:
+    if group.keys is ARM_POINT_KEYS:
+        return "arm point>_<axis"
+    if callable(group.keys) and group.keys is not _leg_names:
+        return "leg>_<axis"
     return "leg" if group.keys is _leg_names else "joint" if group.keys is JOINT_IDS else "axis"
 
 

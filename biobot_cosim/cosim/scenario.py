@@ -22,6 +22,7 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from ..cells.presets import PRESETS
+from ..environment import oxygen
 from ..errors import ScenarioError
 from ..fmi.build import builtin_fmu, is_builtin
 from ..mechanics.robot import build_layout
@@ -128,7 +129,14 @@ def _merge(base: dict, over: dict) -> dict:
 
 
 def _resolve_fmu_paths(data: dict, folder: Path) -> None:
-    """Make the relative FMU paths set in ``data`` absolute, against ``folder``."""
+    """Make the relative FMU and grid-file paths set in ``data`` absolute, against ``folder``."""
+    env = data.get("environment")
+    if isinstance(env, dict) and isinstance(env.get("grid_file"), str) and env["grid_file"]:
+        env["grid_file"] = str((folder / env["grid_file"]).resolve())
+    for event in data.get("events") or []:
+        is_grid = isinstance(event, dict) and event.get("set") == "environment.grid_file"
+        if is_grid and isinstance(event.get("value"), str):
+            event["value"] = str((folder / event["value"]).resolve())
     cell = data.get("cell")
     if not isinstance(cell, dict):
         return
@@ -345,8 +353,21 @@ def validate(data: dict, where: str) -> tuple[ScenarioSettings | None, list[str]
                 break
     if settings is not None:
         problems += _signal_problems(settings, where)
+        problems += _field_problems(settings, where)
     problems = list(dict.fromkeys(problems))
     return (settings if not problems else None), problems
+
+
+def _field_problems(settings: ScenarioSettings, where: str) -> list[str]:
+    """A grid field's file must load (before anything runs)."""
+    env = settings.environment
+    if env.kind != "grid":
+        return []
+    try:
+        oxygen.field_from(env)
+    except ValueError as exc:
+        return [f"{where}: environment.grid_file: {exc}"]
+    return []
 
 
 def _signal_problems(settings: ScenarioSettings, where: str) -> list[str]:

@@ -16,6 +16,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, create_model, model_validator
 
 from ..cells.presets import PRESETS
+from ..environment.oxygen import OxygenSettings
 from ..mechanics.force_laws import FrictionParameters
 from ..mechanics.robot import JOINT_IDS, RobotParameters
 
@@ -82,6 +83,9 @@ class Simulation(BaseModel):
         return {**data, **preset}
 
     duration_s: float = Field(60.0, gt=0, description="simulated time")
+    start_heading_deg: float = Field(
+        0.0, ge=-360, le=360, description="the robot's heading at t = 0, from world +x towards +y (left)"
+    )
     dt_comm_s: float = Field(
         2e-3, gt=0, le=1.0, description="communication step: FMUs and mechanics exchange values every dt_comm_s"
     )
@@ -234,15 +238,7 @@ class Cell(BaseModel):
         return self
 
 
-class Environment(BaseModel):
-    """The oxygen field O2 = O2_ref + dO2_dx_per_m * x_lat + dO2_dy_per_m * y_fwd (x_lat to the right
-    of the initial heading, y_fwd along it)."""
-
-    model_config = CONFIG
-
-    O2_ref: float = Field(1.0, ge=0, le=1e6, description="O2 at the start point [1, normalised]")
-    dO2_dx_per_m: float = Field(0.0, ge=-1e6, le=1e6, description="lateral gradient (to the right)")
-    dO2_dy_per_m: float = Field(0.0, ge=-1e6, le=1e6, description="gradient along the initial heading")
+Environment = OxygenSettings  # the [environment] section: the O2 field and the target
 
 
 class Controller(BaseModel):
@@ -256,6 +252,13 @@ class Controller(BaseModel):
     gain_min: float = Field(0.3, ge=0, le=10.0, description="lowest arm gain")
     gain_max: float = Field(1.0, gt=0, le=10.0, description="highest arm gain")
     t_enable_s: float = Field(1.0, ge=0, description="steering starts at this time")
+    gain_source: Literal["difference", "local"] = Field(
+        "difference",
+        description=(
+            "difference: the paper's law on O2_R - O2_L; local: each arm's gain is its anterior leg's "
+            "O2 / O2_ref (cells weakened by their own hypoxia), clipped to [gain_min, gain_max]"
+        ),
+    )
 
     @model_validator(mode="after")
     def _gain_order(self):

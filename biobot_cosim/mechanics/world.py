@@ -19,6 +19,7 @@ Inputs and outputs are SI (N.m, s, m, N); inside everything is in mm-mg-s (``uni
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 import time
@@ -31,7 +32,7 @@ from . import implicit_step
 from .bullet import connect, pybullet
 from .force_laws import FrictionParameters, pack_force_laws
 from .leg_kinematics import forward_kinematics, leg_points_and_jacobian, state_in_range
-from .robot import VIRTUAL_JOINTS, RobotParameters, build_layout
+from .robot import SIDES, VIRTUAL_JOINTS, RobotParameters, build_layout
 from .units import FORCE_N, LENGTH_M, TORQUE_NM
 
 N_BASE = len(VIRTUAL_JOINTS)
@@ -220,6 +221,7 @@ class Mechanics:
         self.J_f, self.J_l, self.J_z = self.J_all[:n_leg], self.J_all[n_leg : 2 * n_leg], self.J_all[2 * n_leg :]
         self.heading = yaw
         self.leg_pos = pts
+        self._frames = (frame_pos, frame_rot)
         self.kinematics_version += 1  # leg_pos and heading change only here
         # penetration below the ground z = 0 (the supports' points already sit `clearance` higher)
         self.depth[:] = -pts[:, 2]
@@ -354,6 +356,17 @@ class Mechanics:
             },
         )
 
+    def show(self) -> None:
+        """Move the bodies of a GUI connection to the current state and the camera onto the rod."""
+        self._sync()
+        x, y, z = self.q[self._base_xyz]
+        self._client.resetDebugVisualizerCamera(
+            cameraDistance=12.0,
+            cameraYaw=math.degrees(self.heading) - 90.0,
+            cameraPitch=-35.0,
+            cameraTargetPosition=[x, y, z],
+        )
+
     # -- outputs (SI) -------------------------------------------------------------------
     @property
     def t_s(self) -> float:
@@ -375,6 +388,20 @@ class Mechanics:
     def leg_positions_m(self) -> np.ndarray:
         """Contact points of the legs (at the last kinematics refresh), world frame."""
         return self.leg_pos * LENGTH_M
+
+    @property
+    def arm_points_m(self) -> np.ndarray:
+        """(2, 6, 3): per arm (left, right), world points from the rear tip through J1..J4 to the front
+        tip (at the last kinematics refresh): what a drawing of the arms needs."""
+        pos, rot = self._frames
+        L = self.robot.segment_length_m / LENGTH_M
+        out = np.empty((2, 6, 3))
+        for a, side in enumerate(SIDES):
+            j1, j2, j3, j4 = (self.joint_index[f"{side}_J{k}"] for k in range(1, 5))
+            out[a, 0] = pos[j1] + rot[j1] @ np.array([-L, 0.0, 0.0])
+            out[a, 1:5] = pos[[j1, j2, j3, j4]]
+            out[a, 5] = pos[j4] + rot[j4] @ np.array([L, 0.0, 0.0])
+        return out * LENGTH_M
 
     @property
     def leg_normal_forces_N(self) -> np.ndarray:

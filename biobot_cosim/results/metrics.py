@@ -17,13 +17,16 @@ JOINTS = tuple(f"{s}_{j}" for s in ("L", "R") for j in ("J1", "J2", "J3", "J4"))
 @dataclass(frozen=True)
 class MetricsContext:
     """What the metrics need besides the signals: the steady-state window, the beat period, the
-    film geometry (stress = torque / (A d)) and the robot's weight (cost of transport)."""
+    film geometry (stress = torque / (A d)), the robot's weight (cost of transport) and the
+    navigation target, if any."""
 
     t_start_s: float
     period_s: float
     A_film_m2: float
     moment_arm_m: float
     weight_N: float
+    target_m: tuple[float, float] | None = None  # the navigation target, world x, y
+    target_radius_m: float = 5e-4
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -118,14 +121,16 @@ def compute_metrics(columns: list[str], data: np.ndarray, context: MetricsContex
     dt = np.diff(t)
     power = mean_power(t, col["absolute_work_J"], t0)
     heading = col["heading_rad"]
-    final_heading = float(np.degrees(-heading[-1]))  # positive: turned right (towards low O2)
+    h0 = float(heading[0])  # the start heading: forward, lateral and turn are relative to it
+    final_heading = float(np.degrees(-(heading[-1] - h0)))  # positive: turned right (towards low O2)
+    dx, dy = float(x[-1] - x[0]), float(y[-1] - y[0])
     out = {
         "t_end_s": float(t[-1]),
         "metrics_t_start_s": t0,
         "speed_um_s": speed * 1e6,
         "windowed_speed_um_s": mean_speed(t, x, y, t0) * 1e6,
         "distance_mm": distance * 1e3,
-        "forward_distance_mm": float((x[-1] - x[0]) * 1e3),
+        "forward_distance_mm": (dx * np.cos(h0) + dy * np.sin(h0)) * 1e3,
         "stride_um": float(np.mean(st) * 1e6) if len(st) else float("nan"),
         "stride_cov_percent": cov_percent(st),
         "mean_corner_Fn_uN": float(fn_corner.mean() * 1e6),
@@ -138,7 +143,7 @@ def compute_metrics(columns: list[str], data: np.ndarray, context: MetricsContex
         "heading_rate_deg_s": final_heading / duration if duration > 0 else float("nan"),
         "fitted_heading_rate_deg_s": float(np.degrees(-heading_rate(t, heading, t0))),
         "lateral_displacement_mm": float(np.sin(np.radians(final_heading)) * distance * 1e3),
-        "lateral_deviation_mm": float(-(y[-1] - y[0]) * 1e3),
+        "lateral_deviation_mm": (dx * np.sin(h0) - dy * np.cos(h0)) * 1e3,
         "mean_dt_s": float(np.mean(dt)) if len(dt) else float("nan"),
     }
     for side in ("L", "R"):
@@ -162,8 +167,45 @@ def compute_metrics(columns: list[str], data: np.ndarray, context: MetricsContex
     out["anterior_posterior_torque_ratio"] = (
         float(np.mean([peak["L_J3"], peak["L_J4"]]) / posterior) if posterior > 0 else float("nan")
     )
+    if context.target_m is not None:
+        out.update(navigation(t, x, y, heading, context.target_m, context.target_radius_m, period))
     out["null_because"] = _reasons(out, len(st))
     return out
+
+
+def navigation(t, x, y, heading, target_m, radius_m, period_s) -> dict:
+    """The navigation metrics of a run towards ``target_m`` (world x, y):
+
+    - time_to_target_s: when the rod midpoint first comes within ``radius_m`` of the target;
+    - closest_approach_mm and its time; start_distance_mm: the distance at t = 0;
+    - path_ratio: path length over the straight line between the path's ends, the path ending at
+      arrival (else at the end of the run), from the position once per beat (the stepping within a
+      beat, a few um back and forth, is not progress);
+    - heading errors: the angle from the body's heading to the target's direction (positive: the
+      target to the left), its mean magnitude until arrival (else over the whole run) and its value
+      at the end (behind the robot, +-180, once it has passed the target).
+    """
+    d = np.hypot(x - target_m[0], y - target_m[1])
+    inside = np.flatnonzero(d <= radius_m)
+    arrival = float(t[inside[0]]) if len(inside) else float("nan")
+    i_close = int(np.argmin(d))
+    t_end = arrival if len(inside) else float(t[-1])
+    marks = np.append(np.arange(t[0], t_end, period_s), t_end)
+    px, py = np.interp(marks, t, x), np.interp(marks, t, y)
+    path = float(np.sum(np.hypot(np.diff(px), np.diff(py))))
+    chord = float(np.hypot(px[-1] - px[0], py[-1] - py[0]))
+    bearing = np.arctan2(target_m[1] - y, target_m[0] - x)
+    error = (bearing - heading + np.pi) % (2 * np.pi) - np.pi
+    m = t <= t_end + 1e-12
+    return {
+        "time_to_target_s": arrival,
+        "start_distance_mm": float(d[0] * 1e3),
+        "closest_approach_mm": float(d[i_close] * 1e3),
+        "closest_approach_t_s": float(t[i_close]),
+        "path_ratio": path / chord if chord > 0 else float("nan"),
+        "mean_abs_heading_error_deg": float(np.degrees(np.mean(np.abs(error[m])))) if m.any() else float("nan"),
+        "final_heading_error_deg": float(np.degrees(error[-1])),
+    }
 
 
 def _reasons(metrics: dict, n_strides: int) -> dict[str, str]:
@@ -173,6 +215,8 @@ def _reasons(metrics: dict, n_strides: int) -> dict[str, str]:
         "stride_cov_percent": "fewer than two strides after metrics_t_start_s",
         "cost_of_transport": "the robot did not move",
         "anterior_posterior_torque_ratio": "no torque at the posterior joints",
+        "time_to_target_s": "the target was not reached",
+        "path_ratio": "the robot did not move",
     }
     out = {}
     for key, value in metrics.items():

@@ -11,12 +11,15 @@ of the same name are both kept, under their folders' names.
 from __future__ import annotations
 
 import json
+import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from ..errors import OutputError
 from .store import folder_state
 from .targets import load_targets
 
@@ -180,8 +183,9 @@ def joint_tables(runs: list[RunRecord]) -> tuple[pd.DataFrame, list[str]]:
     return pd.DataFrame(rows), lines
 
 
-def write_report(folders: list[Path], out: Path) -> list[Path]:
-    """comparison.md / .csv, joints.csv and the figures of the runs in ``folders``."""
+def write_report(folders: list[Path], out: Path, films: bool = False) -> list[Path]:
+    """comparison.md / .csv, joints.csv and the figures of the runs in ``folders``; with ``films``, a
+    short film of each run too (films/<run>.mp4: 30 s of simulated time per second)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     runs = load_runs(folders)
@@ -192,7 +196,23 @@ def write_report(folders: list[Path], out: Path) -> list[Path]:
     (out / "comparison.md").write_text("\n".join(lines + [""] + joint_lines) + "\n")
     written = [out / "comparison.md", out / "comparison.csv", out / "joints.csv"]
     written += write_figures([r for r in runs if r.series is not None and len(r.series) > 1], out)
+    if films:
+        written += write_films([r for r in runs if r.series is not None and len(r.series) > 1], out / "films")
     return written
+
+
+def write_films(runs: list[RunRecord], out: Path, speed: float = 30.0, fps: float = 15.0) -> list[Path]:
+    """A film per run; a run whose recording cannot make one is skipped with a warning."""
+    from . import film
+
+    made = []
+    for r in runs:
+        safe = re.sub(r"[^\w.-]+", "_", r.label)
+        try:
+            made.append(film.render(r.folder, out / f"{safe}.mp4", speed=speed, fps=fps).path)
+        except OutputError as exc:
+            warnings.warn(f"no film of {r.label}: {exc}", stacklevel=2)
+    return made
 
 
 BEGIN, END = "<!-- comparison: begin (written by biobot-cosim report --docs) -->", "<!-- comparison: end -->"

@@ -1,0 +1,206 @@
+"""The oxygen field the robot crawls through, and the target it may be sent to.
+
+Three kinds, in world coordinates (x: the robot's heading at heading 0, y: to its left, metres;
+the rod midpoint starts at the origin), O2 normalised (1 = the reference level):
+
+- ``linear`` (the paper's): O2 = O2_ref + dO2_dx_per_m * x_lat + dO2_dy_per_m * y_fwd with x_lat = -y
+  (to the right) and y_fwd = x, the paper's lateral gradient Dx and one along the heading.
+- ``radial``: a hypoxic core, as around a tumour: O2 rises linearly from O2_min at the centre to
+  O2_ref at ``radius_m`` and stays at O2_ref beyond it; its gradient is (O2_ref - O2_min) / radius
+  pointing away from the centre inside the radius, zero outside.
+- ``grid``: values on a regular grid read from a CSV or NPY file (rows along y from y_min,
+  columns along x from x_min) spanning ``grid_x_m`` x ``grid_y_m``, bilinear between the nodes;
+  a point outside the extent is an error that names the point and the extent.
+
+``OxygenSettings`` are the ``[environment]`` keys; ``field_from`` builds the field they describe.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+CONFIG = ConfigDict(strict=True, allow_inf_nan=False, extra="forbid")
+KINDS = ("linear", "radial", "grid")
+
+
+class OutsideFieldError(ValueError):
+    """A point lies outside the extent of a grid field."""
+
+
+class OxygenSettings(BaseModel):
+    """The O2 field and the navigation target (``[environment]``)."""
+
+    model_config = CONFIG
+
+    kind: Literal["linear", "radial", "grid"] = Field("linear", description="the field's kind: linear, radial, grid")
+    O2_ref: float = Field(
+        1.0, ge=0, le=1e6, description="linear: O2 at the origin; radial: O2 at and beyond radius_m [1, normalised]"
+    )
+    dO2_dx_per_m: float = Field(0.0, ge=-1e6, le=1e6, description="linear: lateral gradient (to the right)")
+    dO2_dy_per_m: float = Field(0.0, ge=-1e6, le=1e6, description="linear: gradient along the initial heading")
+    centre_x_m: float = Field(0.0, ge=-10.0, le=10.0, description="radial: the core's centre, world x")
+    centre_y_m: float = Field(0.0, ge=-10.0, le=10.0, description="radial: the core's centre, world y (left)")
+    radius_m: float = Field(3e-3, gt=0, le=10.0, description="radial: O2 rises from O2_min to O2_ref over this")
+    O2_min: float = Field(0.0, ge=0, le=1e6, description="radial: O2 at the centre [1]")
+    grid_file: str | None = Field(
+        None, description="grid: a CSV or NPY file of O2 values, rows along y, columns along x (relative: to the file)"
+    )
+    grid_x_m: tuple[float, float] | None = Field(None, description="grid: [x_min, x_max] of the first/last column")
+    grid_y_m: tuple[float, float] | None = Field(None, description="grid: [y_min, y_max] of the first/last row")
+    target_x_m: float | None = Field(None, ge=-10.0, le=10.0, description="navigation target, world x (unset: none)")
+    target_y_m: float | None = Field(None, ge=-10.0, le=10.0, description="navigation target, world y")
+    target_radius_m: float = Field(
+        5e-4, gt=0, le=10.0, description="the target counts as reached when the rod midpoint comes this close"
+    )
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.kind == "radial" and self.O2_min > self.O2_ref:
+            raise ValueError(f"O2_min: {self.O2_min} is above O2_ref = {self.O2_ref} (a core must be hypoxic)")
+        if self.kind == "grid":
+            for key in ("grid_file", "grid_x_m", "grid_y_m"):
+                if getattr(self, key) is None:
+                    raise ValueError(f"{key}: required with kind = 'grid'")
+        for key in ("grid_x_m", "grid_y_m"):
+            span = getattr(self, key)
+            if span is not None and not span[0] < span[1]:
+                raise ValueError(f"{key}: {list(span)} must be [min, max] with min < max")
+        if (self.target_x_m is None) != (self.target_y_m is None):
+            raise ValueError("target_x_m: set target_x_m and target_y_m together")
+        return self
+
+    @property
+    def target_m(self) -> tuple[float, float] | None:
+        return None if self.target_x_m is None else (self.target_x_m, self.target_y_m)
+
+
+@dataclass(frozen=True)
+class LinearField:
+    O2_ref: float
+    dO2_dx_per_m: float
+    dO2_dy_per_m: float
+
+    def value(self, xy_m) -> np.ndarray:
+        xy = np.atleast_2d(xy_m)
+        return self.O2_ref + self.dO2_dx_per_m * (-xy[:, 1]) + self.dO2_dy_per_m * xy[:, 0]
+
+    def gradient(self, xy_m) -> np.ndarray:
+        """dO2/dx, dO2/dy [1/m] (world axes) at each point."""
+        xy = np.atleast_2d(xy_m)
+        return np.tile([self.dO2_dy_per_m, -self.dO2_dx_per_m], (len(xy), 1))
+
+
+@dataclass(frozen=True)
+class RadialField:
+    O2_ref: float
+    O2_min: float
+    centre_m: tuple[float, float]
+    radius_m: float
+
+    def value(self, xy_m) -> np.ndarray:
+        r = np.hypot(*(np.atleast_2d(xy_m) - self.centre_m).T)
+        return self.O2_min + (self.O2_ref - self.O2_min) * np.minimum(r / self.radius_m, 1.0)
+
+    def gradient(self, xy_m) -> np.ndarray:
+        d = np.atleast_2d(xy_m) - self.centre_m
+        r = np.hypot(*d.T)
+        slope = np.where(r < self.radius_m, (self.O2_ref - self.O2_min) / self.radius_m, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            unit = np.where(r[:, None] > 0, d / r[:, None], 0.0)
+        return slope[:, None] * unit
+
+
+@dataclass(frozen=True)
+class GridField:
+    values: np.ndarray  # (ny, nx)
+    x_m: tuple[float, float]
+    y_m: tuple[float, float]
+    source: str = "grid"
+
+    def _cells(self, xy_m):
+        xy = np.atleast_2d(xy_m)
+        ny, nx = self.values.shape
+        fx = (xy[:, 0] - self.x_m[0]) / (self.x_m[1] - self.x_m[0]) * (nx - 1)
+        fy = (xy[:, 1] - self.y_m[0]) / (self.y_m[1] - self.y_m[0]) * (ny - 1)
+        eps = 1e-9
+        outside = (fx < -eps) | (fx > nx - 1 + eps) | (fy < -eps) | (fy > ny - 1 + eps) | ~np.isfinite(fx + fy)
+        if outside.any():
+            p = xy[np.flatnonzero(outside)[0]]
+            raise OutsideFieldError(
+                f"{self.source}: the point ({p[0] * 1e3:.4g}, {p[1] * 1e3:.4g}) mm lies outside the grid's extent "
+                f"x {self.x_m[0] * 1e3:g}..{self.x_m[1] * 1e3:g} mm, y {self.y_m[0] * 1e3:g}..{self.y_m[1] * 1e3:g} mm"
+            )
+        i = np.clip(np.floor(fx).astype(int), 0, nx - 2)
+        j = np.clip(np.floor(fy).astype(int), 0, ny - 2)
+        return i, j, fx - i, fy - j
+
+    def value(self, xy_m) -> np.ndarray:
+        i, j, u, w = self._cells(xy_m)
+        v = self.values
+        lower = (1 - u) * v[j, i] + u * v[j, i + 1]
+        upper = (1 - u) * v[j + 1, i] + u * v[j + 1, i + 1]
+        return (1 - w) * lower + w * upper
+
+    def gradient(self, xy_m) -> np.ndarray:
+        i, j, u, w = self._cells(xy_m)
+        v = self.values
+        ny, nx = v.shape
+        hx = (self.x_m[1] - self.x_m[0]) / (nx - 1)
+        hy = (self.y_m[1] - self.y_m[0]) / (ny - 1)
+        gx = ((1 - w) * (v[j, i + 1] - v[j, i]) + w * (v[j + 1, i + 1] - v[j + 1, i])) / hx
+        gy = ((1 - u) * (v[j + 1, i] - v[j, i]) + u * (v[j + 1, i + 1] - v[j, i + 1])) / hy
+        return np.stack([gx, gy], axis=1)
+
+
+def load_grid(path: str | Path) -> np.ndarray:
+    """The O2 values of a grid file (CSV: comma-separated numbers; NPY), checked.
+
+    Raises:
+        ValueError: unreadable, not a 2-D array of at least 2 x 2, or with negative or non-finite values;
+            the message names the file.
+    """
+    path = Path(path)
+    try:
+        if path.suffix.lower() == ".npy":
+            values = np.load(path, allow_pickle=False)
+        elif path.suffix.lower() in (".csv", ".txt"):
+            values = np.loadtxt(path, delimiter=",", ndmin=2)
+        else:
+            raise ValueError(f"{path}: a grid file must be .csv or .npy")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the grid file: {exc.strerror or exc}") from None
+    except ValueError as exc:
+        if str(exc).startswith(str(path)):
+            raise
+        raise ValueError(f"{path}: not a table of numbers: {exc}") from None
+    values = np.asarray(values, dtype=float)
+    if values.ndim != 2 or min(values.shape) < 2:
+        raise ValueError(f"{path}: a grid needs a 2-D table of at least 2 x 2 values, got shape {values.shape}")
+    if not np.all(np.isfinite(values)) or values.min() < 0:
+        raise ValueError(f"{path}: grid values must be finite and >= 0")
+    return values
+
+
+def field_from(settings: OxygenSettings):
+    """The field ``settings`` describe (a grid's file is read here)."""
+    if settings.kind == "linear":
+        return LinearField(settings.O2_ref, settings.dO2_dx_per_m, settings.dO2_dy_per_m)
+    if settings.kind == "radial":
+        centre = (settings.centre_x_m, settings.centre_y_m)
+        return RadialField(settings.O2_ref, settings.O2_min, centre, settings.radius_m)
+    values = load_grid(settings.grid_file)
+    return GridField(values, tuple(settings.grid_x_m), tuple(settings.grid_y_m), source=str(settings.grid_file))
+
+
+def heading_error_rad(heading_rad, rod_xy_m, target_m) -> np.ndarray:
+    """The angle from the body's heading to the direction of the target, wrapped to (-pi, pi]
+    (positive: the target lies to the left)."""
+    xy = np.atleast_2d(rod_xy_m)
+    bearing = np.arctan2(target_m[1] - xy[:, 1], target_m[0] - xy[:, 0])
+    return (bearing - np.asarray(heading_rad) + math.pi) % (2 * math.pi) - math.pi

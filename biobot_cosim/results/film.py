@@ -1,0 +1,359 @@
+"""Films of a run, rendered from its recorded signals (no rerun).
+
+A frame shows a top view (the arms' outlines through their joints, the rod, the ten legs coloured
+by normal force or by stick/slip, the trail of the rod midpoint, the O2 field behind and the
+target if any) and a side view of the left arm bending (heights exaggerated), with the time and
+the speed over the last beat. ``render`` writes MP4 (imageio-ffmpeg) or GIF (Pillow).
+
+The recorder keeps what a frame needs at the output decimation: ``<arm>_<point>_<axis>_m`` for
+the arms, ``<leg>_<axis>_m``, ``<leg>_Fn_N`` and ``<leg>_v_fwd_m_s`` for the legs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..environment.oxygen import OutsideFieldError, OxygenSettings, field_from
+from ..errors import OutputError
+
+ARM_POINTS = ("rear_tip", "J1", "J2", "J3", "J4", "front_tip")
+SIDES = ("L", "R")
+ROD_COLOUR = (1.0, 0.0, 1.0)  # magenta, drawn without antialiasing: the rod midpoint's pixels
+SIZE_PX = (960, 544)  # divisible by 16, as H.264 wants
+FORMATS = (".mp4", ".gif")
+
+
+@dataclass(frozen=True)
+class Film:
+    """A rendered film: where, how many frames, their size and the simulated time of each."""
+
+    path: Path
+    n_frames: int
+    size_px: tuple[int, int]  # width, height
+    frame_times_s: np.ndarray
+
+
+@dataclass
+class FilmData:
+    """The recorded series a film draws, one row per sample."""
+
+    t_s: np.ndarray
+    rod_xy_m: np.ndarray  # (n, 2)
+    heading_rad: np.ndarray
+    arms_m: np.ndarray  # (n, 2, 6, 3)
+    legs_m: np.ndarray  # (n, n_leg, 3)
+    leg_fn_N: np.ndarray  # (n, n_leg)
+    leg_v_m_s: np.ndarray  # (n, n_leg)
+    leg_names: list[str]
+    settings: dict  # the scenario as it ran (metadata.json), may be empty
+    name: str
+
+
+def load(folder: str | Path) -> FilmData:
+    """The series of the run in ``folder`` that a film needs.
+
+    Raises:
+        OutputError: no time series, or it lacks the film's columns (named, with the pattern to
+            record them).
+    """
+    folder = Path(folder)
+    csv = folder / "timeseries.csv"
+    if not csv.is_file():
+        raise OutputError(f"{folder}: no timeseries.csv (not a run's result folder?)")
+    try:
+        df = pd.read_csv(csv)
+    except (OSError, ValueError, pd.errors.ParserError) as exc:
+        raise OutputError(f"{csv}: cannot read the time series: {exc}") from None
+    meta = {}
+    try:
+        meta = json.loads((folder / "metadata.json").read_text())
+    except (OSError, ValueError):
+        pass
+    legs = [c.removesuffix("_Fn_N") for c in df.columns if c.endswith("_Fn_N")]
+    arm_cols = [f"{s}_{p}_{ax}_m" for s in SIDES for p in ARM_POINTS for ax in "xyz"]
+    leg_cols = [f"{leg}_{ax}_m" for leg in legs for ax in "xyz"]
+    need = ["t_s", "rod_x_m", "rod_y_m", "heading_rad", *arm_cols, *leg_cols, *(f"{leg}_v_fwd_m_s" for leg in legs)]
+    missing = [c for c in need if c not in df.columns]
+    if missing or not legs:
+        shown = ", ".join(missing[:4]) + (f" and {len(missing) - 4} more" if len(missing) > 4 else "")
+        raise OutputError(
+            f"{csv}: lacks the columns a film needs ({shown or 'the legs'}); record them "
+            "(output.signals unset, or with 'rod_*', 'heading_rad', 'L_*_m', 'R_*_m', '*_Fn_N', '*_v_fwd_m_s')"
+        )
+    if len(df) < 2:
+        raise OutputError(f"{csv}: fewer than two samples, nothing to animate")
+    n = len(df)
+    return FilmData(
+        t_s=df["t_s"].to_numpy(),
+        rod_xy_m=df[["rod_x_m", "rod_y_m"]].to_numpy(),
+        heading_rad=df["heading_rad"].to_numpy(),
+        arms_m=df[arm_cols].to_numpy().reshape(n, 2, len(ARM_POINTS), 3),
+        legs_m=df[leg_cols].to_numpy().reshape(n, len(legs), 3),
+        leg_fn_N=df[[f"{leg}_Fn_N" for leg in legs]].to_numpy(),
+        leg_v_m_s=df[[f"{leg}_v_fwd_m_s" for leg in legs]].to_numpy(),
+        leg_names=legs,
+        settings=meta.get("settings") or {},
+        name=meta.get("scenario") or folder.name,
+    )
+
+
+def frame_times(t_s: np.ndarray, speed: float, fps: float) -> np.ndarray:
+    """The simulated time of each frame: every speed / fps seconds from the first sample, to the last."""
+    step = speed / fps
+    n = int(math.floor((t_s[-1] - t_s[0]) / step + 1e-9)) + 1
+    return t_s[0] + step * np.arange(n)
+
+
+class FrameDrawer:
+    """The figure of a film, its artists updated frame by frame (matplotlib, Agg)."""
+
+    def __init__(self, data: FilmData, colour_by: str = "force", size_px=SIZE_PX):
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        self.data = data
+        self.colour_by = colour_by
+        dpi = 100
+        self.fig = Figure(figsize=(size_px[0] / dpi, size_px[1] / dpi), dpi=dpi)
+        self.canvas = FigureCanvasAgg(self.fig)
+        self.top = self.fig.add_axes([0.06, 0.09, 0.50, 0.84])
+        self.colour_bar_axes = self.fig.add_axes([0.575, 0.09, 0.012, 0.84])
+        self.colour_bar_axes.set_visible(False)  # until there is a field to show
+        self.side = self.fig.add_axes([0.71, 0.52, 0.27, 0.36])
+        self.text = self.fig.add_axes([0.68, 0.06, 0.30, 0.36])
+        self.text.axis("off")
+        self._setup_top()
+        self._setup_side()
+        self.label = self.text.text(0.0, 0.9, "", va="top", family="monospace", fontsize=10)
+
+    # -- layout ----------------------------------------------------------------------------
+    def _extent_mm(self):
+        d = self.data
+        pts = np.concatenate([d.arms_m[..., :2].reshape(-1, 2), d.legs_m[..., :2].reshape(-1, 2)]) * 1e3
+        target = self._target_mm()
+        if target is not None:
+            pts = np.vstack([pts, target])
+        lo, hi = pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0
+        return lo, hi
+
+    def _target_mm(self):
+        env = self.data.settings.get("environment") or {}
+        if env.get("target_x_m") is None or env.get("target_y_m") is None:
+            return None
+        return np.array([env["target_x_m"], env["target_y_m"]]) * 1e3
+
+    def _setup_top(self):
+        ax, d = self.top, self.data
+        lo, hi = self._extent_mm()
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)")
+        ax.set_title(f"{d.name}: top view", fontsize=10)
+        self._draw_field(lo, hi)
+        target = self._target_mm()
+        if target is not None:
+            env = d.settings["environment"]
+            r = env.get("target_radius_m", 5e-4) * 1e3
+            from matplotlib.patches import Circle
+
+            ax.add_patch(Circle(target, r, fill=False, color="k", lw=1.2, ls="--"))
+            ax.plot(*target, "k+", ms=10)
+        (self.trail,) = ax.plot([], [], color="0.2", lw=1.0)
+        self.arms = [ax.plot([], [], "-o", color="0.35", lw=3, ms=3)[0] for _ in SIDES]
+        (self.rod,) = ax.plot([], [], color="goldenrod", lw=2.5)
+        self.legs = ax.scatter(np.zeros(len(d.leg_names)), np.zeros(len(d.leg_names)), s=28, zorder=4)
+        fn_max = float(np.nanpercentile(d.leg_fn_N, 99))  # the colour scale's top (a brief spike saturates)
+        fn_max = fn_max if np.isfinite(fn_max) else 1.0
+        self.fn_max = fn_max if fn_max > 0 else 1.0
+        (self.rod_marker,) = ax.plot([], [], "s", ms=5, color=ROD_COLOUR, mec=ROD_COLOUR, antialiased=False, zorder=6)
+
+    def _draw_field(self, lo, hi):
+        env = self.data.settings.get("environment")
+        if not env:
+            return
+        try:
+            field = field_from(OxygenSettings.model_validate(_jsonable(env)))
+        except ValueError:  # a grid file that moved: the film goes without its background
+            return
+        xs, ys = np.linspace(lo[0], hi[0], 160) * 1e-3, np.linspace(lo[1], hi[1], 160) * 1e-3
+        gx, gy = np.meshgrid(xs, ys)
+        pts = np.column_stack([gx.ravel(), gy.ravel()])
+        try:
+            values = field.value(pts)
+        except OutsideFieldError:
+            values = np.array([_value_or_nan(field, p) for p in pts])
+        values = values.reshape(gx.shape)
+        if np.nanmax(values) - np.nanmin(values) < 1e-12:
+            return  # a uniform field: nothing to show
+        im = self.top.imshow(
+            values, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), cmap="RdYlBu", alpha=0.55, aspect="auto"
+        )
+        self.colour_bar_axes.set_visible(True)
+        self.fig.colorbar(im, cax=self.colour_bar_axes, label="O$_2$ (normalised)")
+
+    def _setup_side(self):
+        ax, d = self.side, self.data
+        ax.set_title("left arm, side view (heights stretched)", fontsize=9)
+        ax.set_xlabel("along the heading (mm)", fontsize=8)
+        ax.set_ylabel("z (mm)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        z = d.arms_m[:, 0, :, 2] * 1e3
+        zmin, zmax = min(0.0, float(np.nanmin(z))), float(np.nanmax(z))
+        pad = 0.15 * (zmax - zmin) + 0.02
+        ax.set_ylim(zmin - pad, zmax + pad)
+        ax.set_xlim(-3.2, 3.2)
+        ax.axhline(0.0, color="0.5", lw=1)
+        (self.side_arm,) = ax.plot([], [], "-o", color="0.35", lw=2, ms=3)
+        (self.side_legs,) = ax.plot([], [], "o", color="tab:blue", ms=4)
+
+    # -- a frame ---------------------------------------------------------------------------------
+    def _leg_colours(self, i: int):
+        import matplotlib
+
+        d = self.data
+        if self.colour_by == "slip":
+            v_reg = float((self.data.settings.get("friction") or {}).get("v_reg_m_s", 2e-4))
+            v = d.leg_v_m_s[i]
+            cols = np.where(v > v_reg, 0, np.where(v < -v_reg, 1, 2))
+            palette = np.array([[0.1, 0.6, 0.1, 1.0], [0.85, 0.1, 0.1, 1.0], [0.3, 0.3, 0.3, 1.0]])
+            return palette[cols]
+        return matplotlib.colormaps["viridis"](np.clip(d.leg_fn_N[i] / self.fn_max, 0, 1))
+
+    def draw(self, i: int) -> np.ndarray:
+        """The RGB pixels (height, width, 3) of the frame at sample i."""
+        d = self.data
+        mm = 1e3
+        self.trail.set_data(d.rod_xy_m[: i + 1, 0] * mm, d.rod_xy_m[: i + 1, 1] * mm)
+        for line, arm in zip(self.arms, d.arms_m[i], strict=True):
+            line.set_data(arm[:, 0] * mm, arm[:, 1] * mm)
+        mids = 0.5 * (d.arms_m[i, :, 2, :2] + d.arms_m[i, :, 3, :2]) * mm
+        self.rod.set_data(mids[:, 0], mids[:, 1])
+        self.legs.set_offsets(d.legs_m[i, :, :2] * mm)
+        self.legs.set_facecolors(self._leg_colours(i))
+        self.rod_marker.set_data([d.rod_xy_m[i, 0] * mm], [d.rod_xy_m[i, 1] * mm])
+        h = d.heading_rad[i]
+        along = np.array([math.cos(h), math.sin(h)])
+        rel = (d.arms_m[i, 0, :, :2] - d.rod_xy_m[i]) @ along * mm
+        self.side_arm.set_data(rel, d.arms_m[i, 0, :, 2] * mm)
+        left = [k for k, n in enumerate(d.leg_names) if n.startswith("L_")]
+        rel_legs = (d.legs_m[i, left, :2] - d.rod_xy_m[i]) @ along * mm
+        self.side_legs.set_data(rel_legs, d.legs_m[i, left, 2] * mm)
+        self.label.set_text(
+            f"t = {d.t_s[i]:6.2f} s\nspeed {self._speed_um_s(i):6.1f} um/s (last beat)\n"
+            f"heading {-math.degrees(h - d.heading_rad[0]):+6.2f} deg (+: right)\n"
+            + (
+                "legs: green slips forward, red back, grey sticks"
+                if self.colour_by == "slip"
+                else f"legs: normal force, purple 0 to yellow {self.fn_max * 1e6:.0f} uN"
+            )
+        )
+        self.canvas.draw()
+        return np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
+
+    def _speed_um_s(self, i: int, period_s: float = 1.5) -> float:
+        d = self.data
+        j = int(np.searchsorted(d.t_s, d.t_s[i] - period_s))
+        dt = d.t_s[i] - d.t_s[j]
+        return float(np.hypot(*(d.rod_xy_m[i] - d.rod_xy_m[j])) / dt * 1e6) if dt > 0 else 0.0
+
+    def to_pixel(self, xy_mm) -> np.ndarray:
+        """Pixel (column, row from the top) of a top-view point [mm] in a drawn frame."""
+        x, y = self.top.transData.transform(np.atleast_2d(xy_mm)).T
+        height = self.canvas.get_width_height()[1]
+        return np.column_stack([x, height - y])
+
+
+def _jsonable(env: dict) -> dict:
+    out = dict(env)
+    for key in ("grid_x_m", "grid_y_m"):
+        if isinstance(out.get(key), list):
+            out[key] = tuple(out[key])
+    return out
+
+
+def _value_or_nan(field, p) -> float:
+    try:
+        return float(field.value(p)[0])
+    except OutsideFieldError:
+        return float("nan")
+
+
+def render(
+    folder: str | Path,
+    out_file: str | Path | None = None,
+    *,
+    speed: float = 10.0,
+    fps: float = 20.0,
+    colour_by: str = "force",
+    progress: Callable[[int, int], None] | None = None,
+) -> Film:
+    """Render the run in ``folder`` to ``out_file`` (default: ``<folder>/film.mp4``).
+
+    ``speed``: simulated seconds per second of film; ``fps``: frames per second of film. One frame
+    shows the sample nearest its time. ``progress(done, total)`` is called after each frame.
+
+    Raises:
+        OutputError: the folder has no film data, a bad format or speed, or the file cannot be written.
+    """
+    folder = Path(folder)
+    out = Path(out_file) if out_file is not None else folder / "film.mp4"
+    if out.suffix.lower() not in FORMATS:
+        raise OutputError(f"{out}: a film is .mp4 or .gif")
+    if not (speed > 0 and fps > 0 and math.isfinite(speed) and math.isfinite(fps)):
+        raise OutputError(f"--speed {speed} and --fps {fps} must be positive numbers")
+    if colour_by not in ("force", "slip"):
+        raise OutputError(f"colour_by: {colour_by!r} is not 'force' or 'slip'")
+    data = load(folder)
+    times = frame_times(data.t_s, speed, fps)
+    rows = np.clip(np.searchsorted(data.t_s, times - 1e-9), 0, len(data.t_s) - 1)
+    drawer = FrameDrawer(data, colour_by)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if out.suffix.lower() == ".mp4":
+            _write_mp4(out, drawer, rows, fps, progress)
+        else:
+            _write_gif(out, drawer, rows, fps, progress)
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot write the film: {exc.strerror or exc}") from None
+    w, h = drawer.canvas.get_width_height()
+    return Film(out, len(rows), (w, h), data.t_s[rows])
+
+
+def _write_mp4(out: Path, drawer: FrameDrawer, rows, fps, progress) -> None:
+    import imageio.v2 as imageio
+
+    tmp = out.with_name(out.name + ".partial.mp4")
+    writer = imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=16, ffmpeg_log_level="error")
+    try:
+        for k, i in enumerate(rows):
+            writer.append_data(drawer.draw(int(i)))
+            if progress:
+                progress(k + 1, len(rows))
+    finally:
+        writer.close()
+    tmp.replace(out)
+
+
+def _write_gif(out: Path, drawer: FrameDrawer, rows, fps, progress) -> None:
+    from PIL import Image
+
+    frames = []
+    for k, i in enumerate(rows):
+        frames.append(Image.fromarray(drawer.draw(int(i))).quantize(colors=128, method=Image.Quantize.MEDIANCUT))
+        if progress:
+            progress(k + 1, len(rows))
+    tmp = out.with_name(out.name + ".partial.gif")
+    frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=int(round(1000 / fps)), loop=0)
+    tmp.replace(out)

@@ -1,0 +1,107 @@
+"""Films from recorded runs: the file has the frames and size asked for, and a frame's pixels show
+the robot where the recorded signals put it."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+
+from biobot_cosim.cli import main
+from biobot_cosim.paths import PAPER_SCENARIOS
+from biobot_cosim.results import film
+
+
+@pytest.fixture(scope="module")
+def short_run(land_fmus, tmp_path_factory):
+    out = tmp_path_factory.mktemp("film")
+    code = main(
+        [
+            "run",
+            str(PAPER_SCENARIOS["VG"]),
+            "-o",
+            str(out),
+            "--set",
+            "simulation.duration_s=1.5",
+            "--set",
+            "output.interval_s=0.05",
+        ]
+    )
+    assert code == 0
+    return out / "VG"
+
+
+def test_a_gif_and_an_mp4_have_the_frames_and_size_asked_for(short_run, tmp_path, capsys):
+    # 1.5 s at speed 1 and 10 frames per second: a frame every 0.1 s, t = 0 .. 1.5: 16 frames
+    assert main(["animate", str(short_run), "-o", str(tmp_path / "f.gif"), "--speed", "1", "--fps", "10", "-q"]) == 0
+    assert "16 frames, 960 x 544 px" in capsys.readouterr().out
+    with Image.open(tmp_path / "f.gif") as gif:
+        assert gif.n_frames == 16 and gif.size == (960, 544)
+    made = film.render(short_run, tmp_path / "f.mp4", speed=0.5, fps=4)  # a frame every 0.125 s: 13
+    import imageio.v2 as imageio
+
+    with imageio.get_reader(made.path) as reader:
+        assert reader.count_frames() == 13 == made.n_frames
+        assert reader.get_data(0).shape == (544, 960, 3)
+    assert made.frame_times_s == pytest.approx(np.arange(13) * 0.125, abs=0.026)  # the nearest 0.05 s sample
+
+
+def _moved_copy(run, tmp_path, speed_m_s):
+    """The run's recording with everything carried along x at ``speed_m_s`` (a motion a pixel test can see)."""
+    df = pd.read_csv(run / "timeseries.csv")
+    for c in df.columns:
+        if c.endswith("_x_m"):
+            df[c] = df[c] + speed_m_s * df["t_s"]
+    folder = tmp_path / "moved"
+    folder.mkdir()
+    df.to_csv(folder / "timeseries.csv", index=False)
+    (folder / "metadata.json").write_text((run / "metadata.json").read_text())
+    return folder
+
+
+def _rod_pixel(frame):
+    r, g, b = (frame[..., k].astype(int) for k in range(3))
+    rows, cols = np.nonzero((r == 255) & (g == 0) & (b == 255))  # the rod marker's own colour
+    assert len(rows) > 4
+    return np.array([cols.mean(), rows.mean()])
+
+
+def test_the_rod_midpoint_pixel_moves_as_the_recorded_position_does(short_run, tmp_path):
+    data = film.load(_moved_copy(short_run, tmp_path, 2e-3))  # 2 mm/s: 3 mm over the run
+    drawer = film.FrameDrawer(data)
+    i, j = 0, len(data.t_s) - 1
+    p_i, p_j = _rod_pixel(drawer.draw(i)), _rod_pixel(drawer.draw(j))
+    want_i, want_j = drawer.to_pixel(data.rod_xy_m[[i, j]] * 1e3)
+    assert p_i == pytest.approx(want_i, abs=1.5) and p_j == pytest.approx(want_j, abs=1.5)
+    # the displacement in pixels is the recorded one (3 mm and a little) times the axes' scale
+    scale = (want_j - want_i)[0] / ((data.rod_xy_m[j, 0] - data.rod_xy_m[i, 0]) * 1e3)
+    assert (p_j - p_i)[0] == pytest.approx(scale * (data.rod_xy_m[j, 0] - data.rod_xy_m[i, 0]) * 1e3, abs=2.0)
+    assert (p_j - p_i)[0] > 50  # it did move across the picture
+
+
+def test_a_recording_without_the_film_columns_is_refused_naming_them(land_fmus, tmp_path, capsys):
+    out = tmp_path / "o"
+    sets = ["simulation.duration_s=0.2", "output.signals=['rod_*', 'heading_rad']"]
+    assert main(["run", str(PAPER_SCENARIOS["VS"]), "-o", str(out), *sum((["--set", s] for s in sets), [])]) == 0
+    capsys.readouterr()
+    assert main(["animate", str(out / "VS"), "-o", str(tmp_path / "x.gif"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert str(out / "VS" / "timeseries.csv") in err and "L_rear_tip_x_m" in err
+    assert not (tmp_path / "x.gif").exists()
+    assert main(["animate", str(out / "VS"), "-o", str(tmp_path / "x.avi")]) == 2
+    assert "a film is .mp4 or .gif" in capsys.readouterr().err
+
+
+def test_the_film_draws_the_target_of_a_navigation_run(short_run, tmp_path):
+    folder = _moved_copy(short_run, tmp_path, 0.0)
+    meta = json.loads((folder / "metadata.json").read_text())
+    meta["settings"]["environment"].update(kind="radial", O2_min=0.5, target_x_m=4e-3, target_y_m=0.0)
+    (folder / "metadata.json").write_text(json.dumps(meta))
+    drawer = film.FrameDrawer(film.load(folder))
+    assert drawer.top.get_xlim()[1] >= 5.0  # the view reaches past the target (4 mm, +1 mm margin)
+    frame = drawer.draw(0)
+    col, row = drawer.to_pixel([[4.0, 0.0]])[0].round().astype(int)
+    # the target's cross is drawn in black on the field
+    patch = frame[row - 3 : row + 4, col - 3 : col + 4].astype(int)
+    assert patch.sum(axis=2).min() < 100
