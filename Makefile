@@ -2,11 +2,16 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: paper test test-slow fmus lint format docs bench demo clean
+.PHONY: paper navigate test test-slow fmus lint format docs bench demo clean
 
 paper: fmus ## the main job: the paper's four conditions -> results/, table and figures
 	$(PY) -m biobot_cosim run scenarios/paper/AS.toml scenarios/paper/VS.toml scenarios/paper/AG.toml scenarios/paper/VG.toml -o results/paper --jobs 2 --overwrite
 	$(PY) -m biobot_cosim report results/paper/AS results/paper/VS results/paper/AG results/paper/VG -o results/paper/report --docs docs/results.md --films
+
+navigate: fmus ## the navigation cases -> results/navigate/, trajectories and table (docs/navigation.md)
+	$(PY) -m biobot_cosim run scenarios/navigate/[AV]_*.toml -o results/navigate --jobs 2 --overwrite
+	$(PY) -m biobot_cosim report results/navigate/nav_* -o results/navigate/report
+	mkdir -p docs/figures && cp results/navigate/report/navigation.png docs/figures/navigation.png
 
 demo: fmus ## one ventricular joint for 3 s: peak tension and a plot
 	$(PY) -m biobot_cosim demo -o results/demo

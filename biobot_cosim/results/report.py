@@ -89,7 +89,9 @@ def load_runs(folders: list[Path]) -> list[RunRecord]:
 
 
 def _fmt(value) -> str:
-    return "-" if value is None or (isinstance(value, float) and not np.isfinite(value)) else f"{value:.4g}"
+    if value is None or (isinstance(value, float) and not np.isfinite(value)):
+        return "-"
+    return "0" if abs(value) < 1e-9 else f"{value:.4g}"  # rounding noise of a value that is zero
 
 
 def _deviation(ours, paper) -> str:
@@ -138,6 +140,7 @@ def comparison_tables(runs: list[RunRecord]) -> tuple[pd.DataFrame, list[str]]:
             ratio_lines.append(f"| {ratio.name} | {ours:.3g} | {ratio.value:.3g} | {_deviation(ours, ratio.value)} |")
     if ratio_lines:
         lines += ["", "| ratio | ours | paper | deviation |", "|---|---|---|---|", *ratio_lines]
+    lines += navigation_lines(runs)
     notes = [f"- {r.label}: {r.note}" for r in runs if r.note]
     if notes:
         lines += ["", "Notes on the runs:", *notes]
@@ -150,6 +153,37 @@ def comparison_tables(runs: list[RunRecord]) -> tuple[pd.DataFrame, list[str]]:
             + " (the paper: t > 5 s of 60 s runs). Each cell: ours / the paper's (deviation).",
         ]
     return table, lines
+
+
+NAVIGATION_COLUMNS = (
+    ("start heading (deg)", None),
+    ("start distance (mm)", "start_distance_mm"),
+    ("time to target (s)", "time_to_target_s"),
+    ("closest approach (mm)", "closest_approach_mm"),
+    ("at t (s)", "closest_approach_t_s"),
+    ("path ratio", "path_ratio"),
+    ("mean abs heading error (deg)", "mean_abs_heading_error_deg"),
+    ("turned (deg, +: right)", "final_heading_deg"),
+    ("speed (um/s)", "speed_um_s"),
+)
+
+
+def _target_runs(runs: list[RunRecord]) -> list[RunRecord]:
+    return [r for r in runs if r.usable and "closest_approach_mm" in r.metrics]
+
+
+def navigation_lines(runs: list[RunRecord]) -> list[str]:
+    """The navigation table of the runs that had a target ("-" in time to target: not reached)."""
+    rs = _target_runs(runs)
+    if not rs:
+        return []
+    lines = ["", "Navigation (runs with a target):", "", "| run | " + " | ".join(c for c, _ in NAVIGATION_COLUMNS) + " |"]
+    lines.append("|---|" + "---|" * len(NAVIGATION_COLUMNS))
+    for r in rs:
+        start = (r.metadata.get("settings") or {}).get("simulation", {}).get("start_heading_deg")
+        cells = [_fmt(start) if key is None else _fmt(r.metrics.get(key)) for _, key in NAVIGATION_COLUMNS]
+        lines.append(f"| {r.label} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def joint_tables(runs: list[RunRecord]) -> tuple[pd.DataFrame, list[str]]:
@@ -284,6 +318,8 @@ def write_figures(runs: list[RunRecord], out: Path) -> list[Path]:
         ax.set_title("work loop, t = 30-31.5 s")
         ax.legend()
         save(fig, "workloop_J1.png")
+    if rs := _has(_target_runs(runs), ("rod_x_m", "rod_y_m"), "navigation.png"):
+        save(_navigation_figure(plt, rs), "navigation.png")
     if rs := _has(gradient, ("heading_rad", "rod_x_m", "rod_y_m"), "heading_trajectory.png"):
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
         for r in rs:
@@ -339,3 +375,42 @@ def write_figures(runs: list[RunRecord], out: Path) -> list[Path]:
         ax.legend()
         save(fig, "strides.png")
     return written
+
+
+def _navigation_figure(plt, runs: list[RunRecord]):
+    """The runs' trajectories over the first one's O2 field, with its target."""
+    from matplotlib.patches import Circle
+
+    from ..environment.oxygen import OxygenSettings, field_from
+
+    fig, ax = plt.subplots(figsize=(7, 6))
+    xy = np.concatenate([np.column_stack([r.series.rod_x_m, r.series.rod_y_m]) for r in runs]) * 1e3
+    env = dict((runs[0].metadata.get("settings") or {}).get("environment") or {})
+    target = np.array([env["target_x_m"], env["target_y_m"]]) * 1e3
+    pts = np.vstack([xy, target])
+    lo, hi = pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0
+    try:
+        for key in ("grid_x_m", "grid_y_m"):
+            if isinstance(env.get(key), list):
+                env[key] = tuple(env[key])
+        field = field_from(OxygenSettings.model_validate(env))
+        gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 200), np.linspace(lo[1], hi[1], 200))
+        values = field.value(np.column_stack([gx.ravel(), gy.ravel()]) * 1e-3).reshape(gx.shape)
+        im = ax.imshow(values, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), cmap="RdYlBu", alpha=0.6)
+        fig.colorbar(im, ax=ax, label="O$_2$ (normalised)", shrink=0.8)
+    except (ValueError, KeyError):  # a grid file that moved: trajectories without the field
+        pass
+    ax.add_patch(Circle(target, env.get("target_radius_m", 5e-4) * 1e3, fill=False, color="k", ls="--"))
+    ax.plot(*target, "k+", ms=12)
+    for r in runs:
+        ts = r.series
+        (line,) = ax.plot(ts.rod_x_m * 1e3, ts.rod_y_m * 1e3, label=r.label)
+        ax.plot(ts.rod_x_m.iloc[0] * 1e3, ts.rod_y_m.iloc[0] * 1e3, "o", color=line.get_color())
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm, left)")
+    ax.set_title("rod-midpoint trajectories (dot: start), target dashed")
+    ax.legend(fontsize=8)
+    return fig
