@@ -87,6 +87,7 @@ def test_a_point_outside_the_grid_is_an_error_naming_it_and_the_extent(tmp_path)
         ("1,2,3\n", ".csv", "at least 2 x 2"),
         ("1,2\n-3,4\n", ".csv", "finite and >= 0"),
         ("", ".png", "must be .csv or .npy"),
+        ("\x93NUMPY junk", ".npy", "not a table of numbers"),
     ],
 )
 def test_bad_grid_files_are_refused_naming_the_file(tmp_path, content, suffix, message):
@@ -95,7 +96,7 @@ def test_bad_grid_files_are_refused_naming_the_file(tmp_path, content, suffix, m
     with pytest.raises(ValueError, match=message) as info:
         load_grid(path)
     assert str(path) in str(info.value)
-    with pytest.raises(ValueError, match="cannot read"):
+    with pytest.raises(ValueError, match="no such grid file"):
         load_grid(tmp_path / "missing.csv")
 
 
@@ -144,3 +145,24 @@ def test_heading_error_is_the_signed_angle_to_the_target():
     err = heading_error_rad([0.0, 0.0, math.pi / 2], [[0, 0], [0, 0], [0, 0]], (1e-3, 1e-3))
     assert np.degrees(err) == pytest.approx([45.0, 45.0, -45.0])
     assert LinearField(1.0, 0.0, 0.0).value([[0, 0]])[0] == 1.0
+
+
+def test_a_grid_scenario_reads_its_file_relative_to_itself_and_names_the_key_when_it_cannot(tmp_path):
+    from biobot_cosim.cosim import scenario
+    from biobot_cosim.errors import ScenarioError
+    from biobot_cosim.paths import PAPER_SCENARIOS
+
+    (tmp_path / "fields").mkdir()
+    np.savetxt(tmp_path / "fields" / "o2.csv", np.full((3, 3), 0.8), delimiter=",")
+    f = tmp_path / "grid.toml"
+    f.write_text(
+        f'extends = "{PAPER_SCENARIOS["VG"]}"\n[environment]\nkind = "grid"\ngrid_file = "fields/o2.csv"\n'
+        "grid_x_m = [-0.01, 0.01]\ngrid_y_m = [-0.01, 0.01]\n"
+    )
+    sc = scenario.load(f)
+    assert sc.settings.environment.grid_file == str(tmp_path / "fields" / "o2.csv")
+    assert field_from(sc.settings.environment).value([[0.0, 0.0]])[0] == pytest.approx(0.8)
+    f.write_text(f.read_text().replace("fields/o2.csv", "fields/none.csv"))
+    with pytest.raises(ScenarioError) as info:
+        scenario.load(f)
+    assert info.value.problems == [f"{f}: environment.grid_file: {tmp_path / 'fields' / 'none.csv'}: no such grid file"]

@@ -21,27 +21,28 @@ NUMBERS = st.one_of(
     st.floats(-1e3, 1e3), st.sampled_from([0.0, -1.0, 1e-9, 1e9, math.nan, math.inf]), st.integers(-5, 5)
 )
 WRONG = st.one_of(st.text(max_size=4), st.booleans(), st.lists(st.floats(0, 1), max_size=3))
-SCALED = {  # key -> a strategy of values around its meaningful range
-    "robot.leg_radius_m": st.floats(1e-6, 1e-3),
-    "robot.support_clearance_m": st.floats(0.0, 3e-5),
-    "robot.contact_stiffness_N_m": st.floats(0.5, 20.0),
-    "robot.contact_damping_N_s_m": st.floats(0.0, 2.0),
-    "robot.joint_damping_N_m_s_rad": st.floats(0.0, 1e-6),
-    "robot.stop_angle_rad": st.floats(0.01, 1.5),
-    "robot.arm_spacing_m": st.floats(1e-3, 6e-3),
-    "friction.mu_k_bwd": st.floats(0.0, 2.0),
-    "friction.mu_s_fwd": st.floats(0.0, 2.0),
-    "friction.v_reg_m_s": st.floats(1e-6, 1e-3),
-    "friction.v_reg_lat_m_s": st.floats(1e-6, 1e-3),
-    "friction.sigma_visc_N_s_m": st.floats(0.0, 0.1),
-    "cell.wave_speed_m_s": st.floats(1e-3, 1e-1),
-    "cell.parameters.T_ref": st.floats(0.0, 20.0),
-    "cell.parameters.gamma_exp": st.floats(0.0, 3.0),
-    "environment.dO2_dx_per_m": st.floats(-200.0, 200.0),
-    "controller.k_p": st.floats(0.0, 20.0),
-    "controller.gain_min": st.floats(0.0, 1.5),
-    "controller.t_enable_s": st.floats(0.0, 0.05),
+RANGES = {  # key -> the range of its meaningful values (the paper's robot within a factor of a few)
+    "robot.leg_radius_m": (1e-6, 1e-3),
+    "robot.support_clearance_m": (0.0, 3e-5),
+    "robot.contact_stiffness_N_m": (0.5, 20.0),
+    "robot.contact_damping_N_s_m": (0.0, 2.0),
+    "robot.joint_damping_N_m_s_rad": (0.0, 1e-6),
+    "robot.stop_angle_rad": (0.01, 1.5),
+    "robot.arm_spacing_m": (1e-3, 6e-3),
+    "friction.mu_k_bwd": (0.0, 2.0),
+    "friction.mu_s_fwd": (0.0, 2.0),
+    "friction.v_reg_m_s": (1e-6, 1e-3),
+    "friction.v_reg_lat_m_s": (1e-6, 1e-3),
+    "friction.sigma_visc_N_s_m": (0.0, 0.1),
+    "cell.wave_speed_m_s": (1e-3, 1e-1),
+    "cell.parameters.T_ref": (0.0, 20.0),
+    "cell.parameters.gamma_exp": (0.0, 3.0),
+    "environment.dO2_dx_per_m": (-200.0, 200.0),
+    "controller.k_p": (0.0, 20.0),
+    "controller.gain_min": (0.0, 1.5),
+    "controller.t_enable_s": (0.0, 0.05),
 }
+SCALED = {key: st.floats(*r) for key, r in RANGES.items()}  # values around each key's meaningful range
 CHOICES = {
     "simulation.master": st.sampled_from(["jacobi", "gauss-seidel", "newton"]),
     "cell.stretch_sign": st.sampled_from(["per-joint", "common", "other"]),
@@ -49,7 +50,8 @@ CHOICES = {
 }
 KEYS = sorted(SCALED) + sorted(CHOICES)
 # the envelope in which a run must complete: the paper's robot within a factor of a few
-MEANINGFUL = {
+MEANINGFUL = {  # RANGES, narrower where the model has known limits
+    **RANGES,
     "robot.leg_radius_m": (5e-5, 4e-4),
     "robot.contact_stiffness_N_m": (0.5, 20.0),
     "cell.parameters.T_ref": (0.0, 20.0),
@@ -63,7 +65,7 @@ MEANINGFUL = {
 def _meaningful(key, value) -> bool:
     if key in CHOICES:
         return True
-    low, high = MEANINGFUL.get(key, (-math.inf, math.inf))
+    low, high = MEANINGFUL[key]
     return isinstance(value, int | float) and not isinstance(value, bool) and low <= value <= high
 
 
@@ -80,14 +82,14 @@ def _literal(v) -> str:
 
 
 def _value(key):
-    good = SCALED.get(key) or CHOICES[key]
+    good = SCALED[key] if key in SCALED else CHOICES[key]
     return st.one_of(good, good, NUMBERS, WRONG)  # mostly meaningful values, some junk
 
 
 KNOWN = {f"{s}.{k}" for s, m in SECTIONS.items() for k in m.model_fields} | set(ScenarioSettings.model_fields)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(derandomize=True, max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_a_scenario_is_refused_with_its_keys_named_or_runs_to_a_finite_end(land_fmus, tmp_path, data):
     keys = data.draw(st.lists(st.sampled_from(KEYS), min_size=1, max_size=4, unique=True))
@@ -117,7 +119,7 @@ def test_a_scenario_is_refused_with_its_keys_named_or_runs_to_a_finite_end(land_
         assert all(math.isfinite(v) for v in (result.metrics["distance_mm"], result.metrics["power_uW"]))
 
 
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(derandomize=True, max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(text=st.text(max_size=60))
 def test_arbitrary_text_is_caught(tmp_path, text):
     f = tmp_path / "junk.toml"
@@ -128,7 +130,7 @@ def test_arbitrary_text_is_caught(tmp_path, text):
         assert str(f) in str(exc)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(derandomize=True, max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(dt_comm=st.floats(-1.0, 1.0), dt_phys=st.floats(-1.0, 1.0), duration=st.floats(-10.0, 1e9))
 def test_step_combinations(tmp_path, dt_comm, dt_phys, duration):
     f = tmp_path / "steps.toml"

@@ -87,10 +87,10 @@ class Simulation(BaseModel):
         0.0, ge=-360, le=360, description="the robot's heading at t = 0, from world +x towards +y (left)"
     )
     dt_comm_s: float = Field(
-        2e-3, gt=0, le=1.0, description="communication step: FMUs and mechanics exchange values every dt_comm_s"
+        2e-3, ge=1e-7, le=1.0, description="communication step: FMUs and mechanics exchange values every dt_comm_s"
     )
     dt_physics_s: float = Field(
-        2e-3, gt=0, le=1.0, description="physics step of the mechanics (dt_comm_s must be a whole multiple)"
+        2e-3, ge=1e-7, le=1.0, description="physics step of the mechanics (dt_comm_s must be a whole multiple)"
     )
     master: Literal["jacobi", "gauss-seidel"] = Field(
         "gauss-seidel",

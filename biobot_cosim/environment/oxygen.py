@@ -20,13 +20,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
 CONFIG = ConfigDict(strict=True, allow_inf_nan=False, extra="forbid")
 KINDS = ("linear", "radial", "grid")
+# [min, max] from a TOML array (strict mode takes tuples only)
+Span = Annotated[tuple[float, float], BeforeValidator(lambda v: tuple(v) if isinstance(v, list) else v)]
 
 
 class OutsideFieldError(ValueError):
@@ -51,8 +53,8 @@ class OxygenSettings(BaseModel):
     grid_file: str | None = Field(
         None, description="grid: a CSV or NPY file of O2 values, rows along y, columns along x (relative: to the file)"
     )
-    grid_x_m: tuple[float, float] | None = Field(None, description="grid: [x_min, x_max] of the first/last column")
-    grid_y_m: tuple[float, float] | None = Field(None, description="grid: [y_min, y_max] of the first/last row")
+    grid_x_m: Span | None = Field(None, description="grid: [x_min, x_max] of the first/last column")
+    grid_y_m: Span | None = Field(None, description="grid: [y_min, y_max] of the first/last row")
     target_x_m: float | None = Field(None, ge=-10.0, le=10.0, description="navigation target, world x (unset: none)")
     target_y_m: float | None = Field(None, ge=-10.0, le=10.0, description="navigation target, world y")
     target_radius_m: float = Field(
@@ -166,6 +168,8 @@ def load_grid(path: str | Path) -> np.ndarray:
             the message names the file.
     """
     path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such grid file")
     try:
         if path.suffix.lower() == ".npy":
             values = np.load(path, allow_pickle=False)

@@ -177,7 +177,8 @@ def navigation_lines(runs: list[RunRecord]) -> list[str]:
     rs = _target_runs(runs)
     if not rs:
         return []
-    lines = ["", "Navigation (runs with a target):", "", "| run | " + " | ".join(c for c, _ in NAVIGATION_COLUMNS) + " |"]
+    header = "| run | " + " | ".join(c for c, _ in NAVIGATION_COLUMNS) + " |"
+    lines = ["", "Navigation (runs with a target):", "", header]
     lines.append("|---|" + "---|" * len(NAVIGATION_COLUMNS))
     for r in rs:
         start = (r.metadata.get("settings") or {}).get("simulation", {}).get("start_heading_deg")

@@ -85,7 +85,9 @@ class Design(BaseModel):
     points: list[dict[str, Value]] = Field(default_factory=list, description="list: one table per point")
     samples: int = Field(16, ge=1, le=100000, description="lhs: number of points")
     seed: int = Field(1, description="lhs, sobol, calibrate: the random seed")
-    base_samples: int = Field(32, ge=2, le=100000, description="sobol: N (SALib); the points are N (D + 2) (first-order and total indices)")
+    base_samples: int = Field(
+        32, ge=2, le=100000, description="sobol: N (SALib); the points are N (D + 2) (first-order and total indices)"
+    )
     targets: list[Target] = Field(default_factory=list, description="calibrate: the objective's terms")
     population: int = Field(8, ge=4, le=1000, description="calibrate: candidates per generation")
     generations: int = Field(10, ge=1, le=10000, description="calibrate: the most generations")
