@@ -111,7 +111,7 @@ SIGNALS: tuple[SignalGroup, ...] = (
         "m/s",
         "forward slip velocity of the leg (along the body; at the last kinematics refresh)",
         _leg_names,
-        lambda r: r.mech.leg_velocities_m_s[:, 0],
+        lambda r: r.mech.leg_forward_velocities_m_s,
     ),
     SignalGroup(
         "{}_m",

@@ -202,6 +202,31 @@ def field_from(settings: OxygenSettings):
     return GridField(values, tuple(settings.grid_x_m), tuple(settings.grid_y_m), source=str(settings.grid_file))
 
 
+def field_image(settings: dict | OxygenSettings, x_mm, y_mm, n: int = 160) -> np.ndarray | None:
+    """O2 on an n x n grid over x_mm x y_mm (rows along y), NaN outside a grid field; None when the
+    settings describe no field that can be built (a grid file that moved) or a uniform one."""
+    try:
+        env = settings if isinstance(settings, OxygenSettings) else OxygenSettings.model_validate(settings)
+        field = field_from(env)
+    except ValueError:
+        return None
+    gx, gy = np.meshgrid(np.linspace(*x_mm, n), np.linspace(*y_mm, n))
+    pts = np.column_stack([gx.ravel(), gy.ravel()]) * 1e-3
+    try:
+        values = field.value(pts)
+    except OutsideFieldError:
+        values = np.array([_value_or_nan(field, p) for p in pts])
+    values = values.reshape(gx.shape)
+    return None if np.nanmax(values) - np.nanmin(values) < 1e-12 else values
+
+
+def _value_or_nan(field, p) -> float:
+    try:
+        return float(field.value(p)[0])
+    except OutsideFieldError:
+        return float("nan")
+
+
 def heading_error_rad(heading_rad, rod_xy_m, target_m) -> np.ndarray:
     """The angle from the body's heading to the direction of the target, wrapped to (-pi, pi]
     (positive: the target lies to the left)."""

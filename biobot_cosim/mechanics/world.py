@@ -152,6 +152,7 @@ class Mechanics:
         self._revolute = np.array([info[2] == pybullet.JOINT_REVOLUTE for info in infos])
         self._origin = np.array([self.layout.joint_origins_mm[info[1].decode()] for info in infos])
         self._anterior = np.array([n in self.layout.anterior_joints for n in self.layout.joint_names])
+        self._arm_joints = np.array([[self.joint_index[f"{s}_J{k}"] for k in range(1, 5)] for s in SIDES])
         self._joints_ix = np.concatenate([self._actuated, self._anterior.astype(np.int64)])
         self._params = np.concatenate([self._params, [self.newton_tol, self.max_newton, TORQUE_NM]])
         # the state the compiled step changes in place; q, qd, ... are views into it
@@ -394,18 +395,22 @@ class Mechanics:
         """(2, 6, 3): per arm (left, right), world points from the rear tip through J1..J4 to the front
         tip (at the last kinematics refresh): what a drawing of the arms needs."""
         pos, rot = self._frames
+        ix = self._arm_joints  # (2, 4): J1..J4 of each arm
         L = self.robot.segment_length_m / LENGTH_M
         out = np.empty((2, 6, 3))
-        for a, side in enumerate(SIDES):
-            j1, j2, j3, j4 = (self.joint_index[f"{side}_J{k}"] for k in range(1, 5))
-            out[a, 0] = pos[j1] + rot[j1] @ np.array([-L, 0.0, 0.0])
-            out[a, 1:5] = pos[[j1, j2, j3, j4]]
-            out[a, 5] = pos[j4] + rot[j4] @ np.array([L, 0.0, 0.0])
+        out[:, 1:5] = pos[ix]
+        out[:, 0] = pos[ix[:, 0]] - L * rot[ix[:, 0], :, 0]  # the segment's own x axis, towards the rear tip
+        out[:, 5] = pos[ix[:, 3]] + L * rot[ix[:, 3], :, 0]
         return out * LENGTH_M
 
     @property
     def leg_normal_forces_N(self) -> np.ndarray:
         return self.leg_fn * FORCE_N
+
+    @property
+    def leg_forward_velocities_m_s(self) -> np.ndarray:
+        """Slip velocity of each leg along the body's forward axis."""
+        return (self.J_f @ self.qd) * LENGTH_M
 
     @property
     def leg_velocities_m_s(self) -> np.ndarray:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..environment.oxygen import OutsideFieldError, OxygenSettings, field_from
+from ..environment.oxygen import field_image
 from ..errors import OutputError
 
 ARM_POINTS = ("rear_tip", "J1", "J2", "J3", "J4", "front_tip")
@@ -181,22 +181,9 @@ class FrameDrawer:
 
     def _draw_field(self, lo, hi):
         env = self.data.settings.get("environment")
-        if not env:
-            return
-        try:
-            field = field_from(OxygenSettings.model_validate(_jsonable(env)))
-        except ValueError:  # a grid file that moved: the film goes without its background
-            return
-        xs, ys = np.linspace(lo[0], hi[0], 160) * 1e-3, np.linspace(lo[1], hi[1], 160) * 1e-3
-        gx, gy = np.meshgrid(xs, ys)
-        pts = np.column_stack([gx.ravel(), gy.ravel()])
-        try:
-            values = field.value(pts)
-        except OutsideFieldError:
-            values = np.array([_value_or_nan(field, p) for p in pts])
-        values = values.reshape(gx.shape)
-        if np.nanmax(values) - np.nanmin(values) < 1e-12:
-            return  # a uniform field: nothing to show
+        values = field_image(env, (lo[0], hi[0]), (lo[1], hi[1])) if env else None
+        if values is None:
+            return  # no field, a uniform one, or a grid file that moved: the film goes without
         im = self.top.imshow(
             values, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), cmap="RdYlBu", alpha=0.55, aspect="auto"
         )
@@ -273,21 +260,6 @@ class FrameDrawer:
         x, y = self.top.transData.transform(np.atleast_2d(xy_mm)).T
         height = self.canvas.get_width_height()[1]
         return np.column_stack([x, height - y])
-
-
-def _jsonable(env: dict) -> dict:
-    out = dict(env)
-    for key in ("grid_x_m", "grid_y_m"):
-        if isinstance(out.get(key), list):
-            out[key] = tuple(out[key])
-    return out
-
-
-def _value_or_nan(field, p) -> float:
-    try:
-        return float(field.value(p)[0])
-    except OutsideFieldError:
-        return float("nan")
 
 
 def render(

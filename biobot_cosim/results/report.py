@@ -337,32 +337,12 @@ def write_figures(runs: list[RunRecord], out: Path) -> list[Path]:
         save(fig, "heading_trajectory.png")
     columns = tuple(f"{j}_{s}" for j in JOINTS for s in ("Ca_uM", "T_active_kPa"))
     if rs := _has(straight, columns, "beat.png"):
-        fig, axes = plt.subplots(2, len(rs), figsize=(4.5 * len(rs), 6), squeeze=False, sharex=True)
-        for c, r in enumerate(rs):
-            w = (r.series.t_s >= 30) & (r.series.t_s <= 31.5)
-            for j in JOINTS:
-                axes[0][c].plot(r.series.t_s[w] - 30, r.series[f"{j}_Ca_uM"][w], label=j[2:])
-                axes[1][c].plot(r.series.t_s[w] - 30, r.series[f"{j}_T_active_kPa"][w], label=j[2:])
-            axes[0][c].set_title(f"{r.label}: one beat (t = 30-31.5 s)")
-            axes[0][c].set_ylabel("Ca2+ [uM]")
-            axes[1][c].set_ylabel("T_active [kPa]")
-            axes[1][c].set_xlabel("t - 30 s [s]")
-            axes[0][c].legend()
-        save(fig, "beat.png")
+        rows = (("Ca_uM", 1.0, "Ca2+ [uM]"), ("T_active_kPa", 1.0, "T_active [kPa]"))
+        save(_joint_panels(plt, rs, (30.0, 31.5), rows, "one beat (t = 30-31.5 s)", shift_s=30.0), "beat.png")
     columns = tuple(f"{j}_{s}" for j in JOINTS for s in ("tau_Nm", "angle_rad"))
     if rs := _has(straight, columns, "joints.png"):
-        fig, axes = plt.subplots(2, len(rs), figsize=(4.5 * len(rs), 6), squeeze=False, sharex=True)
-        for c, r in enumerate(rs):
-            w = (r.series.t_s >= 30) & (r.series.t_s <= 33)
-            for j in JOINTS:
-                axes[0][c].plot(r.series.t_s[w], r.series[f"{j}_tau_Nm"][w] * 1e6, label=j[2:])
-                axes[1][c].plot(r.series.t_s[w], np.degrees(r.series[f"{j}_angle_rad"][w]), label=j[2:])
-            axes[0][c].set_title(r.label)
-            axes[0][c].set_ylabel("torque [uN.m]")
-            axes[1][c].set_ylabel("joint angle [deg]")
-            axes[1][c].set_xlabel("t [s]")
-            axes[0][c].legend()
-        save(fig, "joints.png")
+        rows = (("tau_Nm", 1e6, "torque [uN.m]"), ("angle_rad", 180 / np.pi, "joint angle [deg]"))
+        save(_joint_panels(plt, rs, (30.0, 33.0), rows, "t = 30-33 s"), "joints.png")
     if rs := _has(runs, ("rod_x_m", "rod_y_m"), "strides.png"):
         fig, ax = plt.subplots(figsize=(7, 4))
         for r in rs:
@@ -378,11 +358,27 @@ def write_figures(runs: list[RunRecord], out: Path) -> list[Path]:
     return written
 
 
+def _joint_panels(plt, runs: list[RunRecord], window_s, rows, title: str, shift_s: float = 0.0):
+    """A column of panels per run, a row per (column suffix, scale, label), one line per joint."""
+    fig, axes = plt.subplots(len(rows), len(runs), figsize=(4.5 * len(runs), 6), squeeze=False, sharex=True)
+    for c, r in enumerate(runs):
+        ts = r.series
+        w = (ts.t_s >= window_s[0]) & (ts.t_s <= window_s[1])
+        for k, (suffix, scale, label) in enumerate(rows):
+            for j in JOINTS:
+                axes[k][c].plot(ts.t_s[w] - shift_s, ts[f"{j}_{suffix}"][w] * scale, label=j[2:])
+            axes[k][c].set_ylabel(label)
+        axes[0][c].set_title(f"{r.label}: {title}")
+        axes[-1][c].set_xlabel(f"t - {shift_s:g} s [s]" if shift_s else "t [s]")
+        axes[0][c].legend()
+    return fig
+
+
 def _navigation_figure(plt, runs: list[RunRecord]):
     """The runs' trajectories over the first one's O2 field, with its target."""
     from matplotlib.patches import Circle
 
-    from ..environment.oxygen import OxygenSettings, field_from
+    from ..environment.oxygen import field_image
 
     fig, ax = plt.subplots(figsize=(7, 6))
     xy = np.concatenate([np.column_stack([r.series.rod_x_m, r.series.rod_y_m]) for r in runs]) * 1e3
@@ -390,17 +386,10 @@ def _navigation_figure(plt, runs: list[RunRecord]):
     target = np.array([env["target_x_m"], env["target_y_m"]]) * 1e3
     pts = np.vstack([xy, target])
     lo, hi = pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0
-    try:
-        for key in ("grid_x_m", "grid_y_m"):
-            if isinstance(env.get(key), list):
-                env[key] = tuple(env[key])
-        field = field_from(OxygenSettings.model_validate(env))
-        gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 200), np.linspace(lo[1], hi[1], 200))
-        values = field.value(np.column_stack([gx.ravel(), gy.ravel()]) * 1e-3).reshape(gx.shape)
+    values = field_image(env, (lo[0], hi[0]), (lo[1], hi[1]), n=200)
+    if values is not None:  # else no field to show (a grid file that moved, or a uniform field)
         im = ax.imshow(values, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), cmap="RdYlBu", alpha=0.6)
         fig.colorbar(im, ax=ax, label="O$_2$ (normalised)", shrink=0.8)
-    except (ValueError, KeyError):  # a grid file that moved: trajectories without the field
-        pass
     ax.add_patch(Circle(target, env.get("target_radius_m", 5e-4) * 1e3, fill=False, color="k", ls="--"))
     ax.plot(*target, "k+", ms=12)
     for r in runs:
