@@ -10,7 +10,7 @@ paper: fmus ## the main job: the paper's four conditions -> results/, table and 
 
 navigate: fmus ## the navigation cases -> results/navigate/, trajectories and table (docs/navigation.md)
 	$(PY) -m biobot_cosim run scenarios/navigate/[AV]_*.toml -o results/navigate --jobs 2 --overwrite
-	$(PY) -m biobot_cosim report results/navigate/nav_* -o results/navigate/report
+	$(PY) -m biobot_cosim report results/navigate/nav_* -o results/navigate/report --docs docs/navigation.md --docs-table navigation
 	mkdir -p docs/figures && cp results/navigate/report/navigation.png docs/figures/navigation.png
 
 demo: fmus ## one ventricular joint for 3 s: peak tension and a plot

@@ -42,3 +42,73 @@ def test_steering_gains_at_the_start_of_a_gradient_run():
     assert g_l == 1.0
     assert g_r == pytest.approx(0.55, abs=1e-12)
     assert arm_gains(1.0, 1.004, 3.0, 0.005, 0.3, 1.0) == (1.0, 1.0)  # deadband
+
+
+def _synthetic_run(v_m_s=20e-6, turn_rad_s=-2e-3, p_abs_W=1e-7, p_pos_W=6e-8, p_net_W=2e-8):
+    """Every recorded column of the default robot, zero except a straight crawl that turns right
+    and work signals growing at the given powers."""
+    from biobot_cosim.cosim.recorder import signal_names
+    from biobot_cosim.mechanics.robot import RobotParameters, build_layout
+
+    columns = signal_names(build_layout(RobotParameters()))
+    data = np.zeros((len(T), len(columns)))
+    col = {c: i for i, c in enumerate(columns)}
+    heading = turn_rad_s * T
+    # the path of a robot turning at a constant rate: x, y from the integrated heading
+    data[:, col["t_s"]] = T
+    data[:, col["heading_rad"]] = heading
+    data[:, col["rod_x_m"]] = np.concatenate([[0], np.cumsum(v_m_s * np.cos(heading[:-1]) * np.diff(T))])
+    data[:, col["rod_y_m"]] = np.concatenate([[0], np.cumsum(v_m_s * np.sin(heading[:-1]) * np.diff(T))])
+    data[:, col["absolute_work_J"]] = p_abs_W * T
+    data[:, col["positive_work_J"]] = p_pos_W * T
+    data[:, col["work_J"]] = p_net_W * T
+    data[:, [i for c, i in col.items() if c.endswith("_alpha")]] = 1.0
+    return columns, data
+
+
+def test_the_papers_definitions_of_speed_power_heading_rate_and_lateral_displacement():
+    from biobot_cosim.results.metrics import MetricsContext, compute_metrics
+
+    columns, data = _synthetic_run()
+    ctx = MetricsContext(t_start_s=5.0, period_s=1.5, A_film_m2=1e-7, moment_arm_m=5e-4, weight_N=1.06e-4)
+    m = compute_metrics(columns, data, ctx)
+    x, y = data[-1, columns.index("rod_x_m")], data[-1, columns.index("rod_y_m")]
+    distance = np.hypot(x, y)
+    assert m["speed_um_s"] == pytest.approx(distance / 60.0 * 1e6, rel=1e-12)  # distance / time
+    assert m["power_uW"] == pytest.approx(0.1, rel=1e-9)  # the absolute work's rate, t >= 5 s
+    assert m["positive_power_uW"] == pytest.approx(0.06, rel=1e-9)
+    assert m["net_power_uW"] == pytest.approx(0.02, rel=1e-9)
+    final = np.degrees(2e-3 * 60.0)  # turned right: positive
+    assert m["final_heading_deg"] == pytest.approx(final, rel=1e-9)
+    assert m["heading_rate_deg_s"] == pytest.approx(final / 60.0, rel=1e-9)  # final / time, not the fit
+    assert m["lateral_displacement_mm"] == pytest.approx(np.sin(np.radians(final)) * distance * 1e3, rel=1e-9)
+    assert m["lateral_deviation_mm"] == pytest.approx(-y * 1e3, rel=1e-9)  # measured, to the right
+    assert m["cost_of_transport"] == pytest.approx(1e-7 / (1.06e-4 * distance / 60.0), rel=1e-9)
+
+
+def test_absolute_work_is_integrated_per_joint_inside_the_steps(land_fmus):
+    # sum_j |tau_j omega_j| >= |sum_j tau_j omega_j|, so absolute >= 2 positive - net, with equality
+    # only if all joints always work with one sign; the travelling wave makes them differ
+    from biobot_cosim.cosim.coupling import load_checked
+    from biobot_cosim.cosim.orchestrator import CoSimulation
+    from biobot_cosim.paths import PAPER_SCENARIOS
+
+    with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=3"])) as cs:
+        r = cs.run()
+    end = dict(zip(r.columns, r.data[-1], strict=True))
+    absolute, positive, net = end["absolute_work_J"], end["positive_work_J"], end["work_J"]
+    assert absolute > 1.01 * (2 * positive - net) > 0  # measured: 1.05x
+    assert positive >= net
+
+
+def test_the_stretch_signs():
+    from biobot_cosim.cosim.coupling import FilmStretch
+
+    theta = np.array([0.08, 0.08, 0.08, 0.08])  # all joints flexed the same way
+    per_joint = FilmStretch((1.0, 1.0, -1.0, -1.0), np.full(4, 5e-4), 1e-3)
+    common = FilmStretch((1.0,) * 4, np.full(4, 5e-4), 1e-3)
+    # strain theta d / L = 0.08 x 0.5 = 4 %: per joint, the anterior films (tau_sign -1) lengthen
+    # under a positive angle; with the common sign every film shortens by the same angle
+    assert per_joint(theta, theta)[0] == pytest.approx([0.96, 0.96, 1.04, 1.04])
+    assert common(theta, theta)[0] == pytest.approx([0.96] * 4)
+    assert common(theta, theta)[1] == pytest.approx([-0.04] * 4)

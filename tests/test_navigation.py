@@ -62,3 +62,14 @@ def test_the_navigation_scenarios_load():
     for f in sorted((SCENARIOS_DIR / "navigate").glob("[AV]_*.toml")):
         sc = load_checked(f)
         assert sc.environment.kind == "radial" and sc.environment.target_m == (5e-3, 0.0)
+
+
+def test_the_papers_gradient_turns_with_the_start_heading(land_fmus):
+    # the linear field is defined against the start heading: a gradient run started at 90 deg
+    # steers exactly as one started at 0 (the paper's g_R = 0.55 side included)
+    a = _run(PAPER_SCENARIOS["VG"], ["simulation.duration_s=3"])
+    b = _run(PAPER_SCENARIOS["VG"], ["simulation.duration_s=3", "simulation.start_heading_deg=90"])
+    g = [a.columns.index("gain_L"), a.columns.index("gain_R")]
+    assert a.data[-1, g] == pytest.approx([1.0, 0.55], abs=0.02)
+    assert b.data[-1, g] == pytest.approx(a.data[-1, g], abs=1e-6)
+    assert b.metrics["final_heading_deg"] == pytest.approx(a.metrics["final_heading_deg"], rel=1e-3)

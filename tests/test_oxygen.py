@@ -166,3 +166,37 @@ def test_a_grid_scenario_reads_its_file_relative_to_itself_and_names_the_key_whe
     with pytest.raises(ScenarioError) as info:
         scenario.load(f)
     assert info.value.problems == [f"{f}: environment.grid_file: {tmp_path / 'fields' / 'none.csv'}: no such grid file"]
+
+
+def test_events_are_checked_against_the_scenarios_own_sections(tmp_path):
+    from biobot_cosim.cosim import scenario
+    from biobot_cosim.errors import ScenarioError
+    from biobot_cosim.paths import PAPER_SCENARIOS
+
+    np.savetxt(tmp_path / "o2.csv", np.full((3, 3), 0.8), delimiter=",")
+    base = (
+        f'extends = "{PAPER_SCENARIOS["VG"]}"\n[environment]\ngrid_file = "o2.csv"\n'
+        "grid_x_m = [-0.02, 0.02]\ngrid_y_m = [-0.02, 0.02]\ntarget_x_m = 0.004\ntarget_y_m = 0.0\n"
+    )
+
+    def load(events: str):
+        f = tmp_path / "ev.toml"
+        f.write_text(base + events)
+        return scenario.load(f)
+
+    # a switch to the grid the scenario describes, and a target moved, are accepted
+    sc = load(
+        '[[events]]\nt_s = 2.0\nset = "environment.kind"\nvalue = "grid"\n'
+        '[[events]]\nt_s = 3.0\nset = "environment.target_x_m"\nvalue = 0.006\n'
+    )
+    assert [e.set for e in sc.events] == ["environment.kind", "environment.target_x_m"]
+    with pytest.raises(
+        ScenarioError,
+        match=r"events\[0\]: at t = 2.0 s, controller.gain_min = 1.5: gain_min: 1.5 is "
+        r"greater than gain_max",
+    ):
+        load('[[events]]\nt_s = 2.0\nset = "controller.gain_min"\nvalue = 1.5\n')
+    with pytest.raises(ScenarioError, match=r"events\[0\].t_s: 100.0 is after the end of the run"):
+        load('[[events]]\nt_s = 100.0\nset = "controller.k_p"\nvalue = 1.0\n')
+    with pytest.raises(ScenarioError, match=r"events\[0\].value: 'x' is not a valid controller.k_p: Input should be"):
+        load('[[events]]\nt_s = 1.0\nset = "controller.k_p"\nvalue = "x"\n')

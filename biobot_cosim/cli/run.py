@@ -103,13 +103,15 @@ def cmd_run(args) -> int:
     from ..results.store import output_dir_problem
 
     if args.gui:
-        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-            raise BiobotError(
-                "run --gui: no display here (DISPLAY is not set); run without --gui and watch the film: "
-                "biobot-cosim animate <result folder>"
-            )
         if args.jobs > 1:
             raise BiobotError("run --gui shows one run at a time: drop --jobs")
+        from ..mechanics.bullet import gui_problem
+
+        why = gui_problem()
+        if why:
+            raise BiobotError(
+                f"run --gui: {why}; run without --gui and watch the film: biobot-cosim animate <result folder>"
+            )
     problems, folders = [], {}
     for path in args.scenarios:  # validate everything, output folders included, before running anything
         try:
@@ -220,14 +222,28 @@ def cmd_check(args) -> int:
 
 
 def cmd_report(args) -> int:
+    from ..errors import OutputError
     from ..results.report import update_docs, write_report
+    from ..results.store import folder_state
+
+    unusable = []
+    for p in map(Path, args.results):
+        if not p.is_dir():
+            unusable.append(f"{p}: no such folder")
+        elif folder_state(p) == "empty":
+            unusable.append(f"{p}: not a run's result folder (no timeseries.csv, metadata.json or metrics.json)")
+    if unusable:
+        raise OutputError("; ".join(unusable))
 
     out = write_report([Path(p) for p in args.results], Path(args.output), films=args.films)
     for p in out:
         print(f"wrote {p}")
     if args.docs:
-        update_docs(Path(args.docs), out[0], "biobot-cosim report " + " ".join(sys.argv[2:]))
-        print(f"updated the comparison in {args.docs}")
+        table = Path(args.output) / f"{args.docs_table}.md"
+        if not table.exists():
+            raise OutputError(f"--docs-table {args.docs_table}: these runs have no {args.docs_table} table")
+        update_docs(Path(args.docs), table, "biobot-cosim report " + " ".join(sys.argv[2:]))
+        print(f"updated the {args.docs_table} table in {args.docs}")
     return 0
 
 
@@ -283,6 +299,12 @@ def add_commands(sub) -> None:
     p.add_argument("-o", "--output", default="results/report")
     p.add_argument("--docs", help="also put the comparison into this Markdown file (between its markers)")
     p.add_argument("--films", action="store_true", help="also a short film of each run (films/<run>.mp4)")
+    p.add_argument(
+        "--docs-table",
+        choices=("comparison", "navigation"),
+        default="comparison",
+        help="which table --docs writes (navigation: runs with a target)",
+    )
     p.set_defaults(func=cmd_report)
     p = sub.add_parser("compile", help="compile the numba kernels into the user's cache (the first run would)")
     p.set_defaults(func=cmd_compile)

@@ -42,12 +42,14 @@ class Steering:
     Args:
         controller: the law's parameters.
         environment: the O2 field (its file, for a grid, already checked by the scenario).
+        start_heading_rad: the robot's heading at t = 0 (the frame of a linear field).
     """
 
-    def __init__(self, controller: Controller, environment: OxygenSettings):
+    def __init__(self, controller: Controller, environment: OxygenSettings, start_heading_rad: float = 0.0):
         self.controller = controller
         self.environment = environment
-        self.field = field_from(environment)
+        self.start_heading_rad = start_heading_rad  # a linear field's axes follow it
+        self.field = field_from(environment, start_heading_rad)
         self._key = None
         self._value = (1.0, 1.0)
         self._version = 0  # bumped whenever a parameter changes
@@ -58,7 +60,7 @@ class Steering:
         model = self.controller if section == "controller" else self.environment
         try:
             new = type(model).model_validate({**model.model_dump(), key: value})
-            field = field_from(new) if section == "environment" else self.field
+            field = field_from(new, self.start_heading_rad) if section == "environment" else self.field
         except ValidationError as exc:
             why = "; ".join(e["msg"].removeprefix("Value error, ") for e in exc.errors())
             raise SimulationError(f"event {section}.{key} = {value!r}: {why}", t_s=t_s, participant="events") from None

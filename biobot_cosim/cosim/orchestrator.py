@@ -75,7 +75,9 @@ class CoSimulation:
         self.decimation = max(1, int(round(scenario.output.interval_s / self.dt_comm)))
         self._progress_every = max(1, int(round(0.1 / self.dt_comm)))  # progress: every 0.1 s of simulated time
         self.events = EventQueue(scenario.events)
-        self.steering = Steering(scenario.controller, scenario.environment)
+        self.steering = Steering(
+            scenario.controller, scenario.environment, math.radians(scenario.simulation.start_heading_deg)
+        )
         self.stop_requested = False
         self.gui = gui  # show each recorded state in PyBullet's window, in real time
         self.mech = None

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import math
 import re
 import tomllib
 import typing
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 from fnmatch import fnmatchcase
 from pathlib import Path
 
+import numpy as np
 from pydantic import ValidationError
 
 from ..cells.presets import PRESETS
@@ -340,6 +342,7 @@ def validate(data: dict, where: str) -> tuple[ScenarioSettings | None, list[str]
                 problems += describe_problem(err, where, ("events", i))
     data["events"] = good_events
     settings = None
+    reported: set[str] = set()
     for _ in range(20):  # validate; drop what failed; again, until only rules between keys are left
         try:
             settings = ScenarioSettings.model_validate(data)
@@ -347,7 +350,10 @@ def validate(data: dict, where: str) -> tuple[ScenarioSettings | None, list[str]
         except ValidationError as exc:
             pruned = False
             for err in exc.errors():
-                problems += describe_problem(err, where)
+                found = describe_problem(err, where)
+                # a rule between keys that names a key already reported (and dropped) says nothing new
+                problems += [p for p in found if _key_of(p, where) not in reported]
+                reported.update(_key_of(p, where) for p in found)
                 pruned |= _prune(data, tuple(err["loc"]))
             if not pruned:
                 break
@@ -358,15 +364,29 @@ def validate(data: dict, where: str) -> tuple[ScenarioSettings | None, list[str]
     return (settings if not problems else None), problems
 
 
+def _key_of(problem: str, where: str) -> str:
+    """The key path a problem names ("section.key" of "<file>: section.key[0]: ...")."""
+    return problem.removeprefix(f"{where}: ").split(": ", 1)[0].split("[", 1)[0]
+
+
 def _field_problems(settings: ScenarioSettings, where: str) -> list[str]:
     """A grid field's file must load (before anything runs)."""
     env = settings.environment
     if env.kind != "grid":
         return []
     try:
-        oxygen.field_from(env)
+        field = oxygen.field_from(env)
     except ValueError as exc:
         return [f"{where}: environment.grid_file: {exc}"]
+    # the grid must cover the robot where it starts (the corners of its outline, rod midpoint at 0)
+    h = math.radians(settings.simulation.start_heading_deg)
+    half_l, half_w = 0.5 * settings.robot.arm_length_m, 0.5 * settings.robot.arm_spacing_m
+    forward, left = np.array([math.cos(h), math.sin(h)]), np.array([-math.sin(h), math.cos(h)])
+    corners = [a * half_l * forward + b * half_w * left for a in (-1, 1) for b in (-1, 1)]
+    try:
+        field.value(np.array(corners))
+    except oxygen.OutsideFieldError as exc:
+        return [f"{where}: environment.grid_x_m: the grid does not cover the robot's start: {exc}"]
     return []
 
 

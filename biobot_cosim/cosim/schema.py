@@ -13,7 +13,16 @@ import math
 import re
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, create_model, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    ValidationError,
+    create_model,
+    model_validator,
+)
 
 from ..cells.presets import PRESETS
 from ..environment.oxygen import OxygenSettings
@@ -44,7 +53,7 @@ def _parameter_value(value):
 ParameterValue = Annotated[Any, BeforeValidator(_parameter_value)]
 
 
-# Named step settings. The defaults (2 ms steps, the legs' Jacobians every 10 ms, M every 80 ms) are the
+# Named step settings. The defaults (2 ms steps, the legs' Jacobians every 6 ms, M every 84 ms) are the
 # fastest that keep every headline metric of the four paper conditions within 0.5 % of "reference":
 # the finest steps we can afford (benchmarks/accuracy_budget.py, docs/numerical-checks.md). The
 # preset sets the keys below and may not be combined with them.
@@ -102,10 +111,10 @@ class Simulation(BaseModel):
         description="the FMU torque over the physics substeps: held, or interpolated (extrapolated with jacobi)",
     )
     kinematics_every: int = Field(
-        5, ge=1, le=100000, description="the legs' positions and Jacobians are refreshed every this many physics steps"
+        3, ge=1, le=100000, description="the legs' positions and Jacobians are refreshed every this many physics steps"
     )
     mass_matrix_every: int = Field(
-        40,
+        42,
         ge=1,
         le=100000,
         description="the mass matrix and the bias forces are refreshed every this many physics "
@@ -306,11 +315,12 @@ class Event(BaseModel):
         if model is None or key not in model.model_fields:
             known = ", ".join(f"{s}.{k}" for s, m in EVENT_SECTIONS.items() for k in m.model_fields)
             raise ValueError(f"set: {self.set!r} is not an environment.* or controller.* key (known: {known})")
-        try:  # the value must be one the key itself would accept
-            model.model_validate({key: self.value})
-        except Exception as exc:
-            first = exc.errors()[0] if hasattr(exc, "errors") else {"msg": str(exc)}
-            raise ValueError(f"value: {self.value!r} is not a valid {self.set}: {first['msg']}") from None
+        try:  # the value must be of the key's type and in its range (the rules between keys: below)
+            field = model.model_fields[key]
+            TypeAdapter(Annotated[field.annotation, field]).validate_python(self.value, strict=True)
+        except ValidationError as exc:
+            why = exc.errors()[0]["msg"].removeprefix("Value error, ")
+            raise ValueError(f"value: {self.value!r} is not a valid {self.set}: {why}") from None
         return self
 
 
@@ -329,6 +339,35 @@ class ScenarioSettings(BaseModel):
     controller: Controller = Field(default_factory=Controller)
     output: Output = Field(default_factory=Output)
     events: list[Event] = Field(default_factory=list, description="time-triggered changes (see [[events]])")
+
+    @model_validator(mode="after")
+    def _events_keep_the_rules(self):
+        """Each event, applied in time order to the scenario's own sections, must leave them valid
+        (a switch to a grid needs its file and extent, gain_min <= gain_max, ...) and fall in the run."""
+        sections = {"environment": self.environment, "controller": self.controller}
+        for k, ev in sorted(enumerate(self.events), key=lambda item: item[1].t_s):
+            if ev.t_s > self.simulation.duration_s:
+                raise ValueError(
+                    f"events[{k}].t_s: {ev.t_s} is after the end of the run (simulation.duration_s = "
+                    f"{self.simulation.duration_s}): the event would never apply"
+                )
+            section, _, key = ev.set.partition(".")
+            model = sections[section]
+            try:
+                sections[section] = type(model).model_validate({**model.model_dump(), key: ev.value})
+            except ValidationError as exc:
+                why = "; ".join(e["msg"].removeprefix("Value error, ") for e in exc.errors())
+                raise ValueError(f"events[{k}]: at t = {ev.t_s} s, {ev.set} = {ev.value!r}: {why}") from None
+        return self
+
+    @model_validator(mode="after")
+    def _local_gains_need_a_reference(self):
+        if self.controller.gain_source == "local" and self.environment.O2_ref <= 0:
+            raise ValueError(
+                "controller.gain_source: 'local' divides the legs' O2 by environment.O2_ref, which is 0 "
+                "(both arms would sit at gain_min)"
+            )
+        return self
 
     @model_validator(mode="after")
     def _output_on_the_communication_grid(self):
@@ -402,20 +441,67 @@ def _default_text(field) -> str:
     return repr(list(value)) if isinstance(value, tuple) else repr(value)
 
 
+UNIT_SUFFIXES = {  # the unit a key name ends with, longest first
+    "_N_m_s_rad": "N.m.s/rad",
+    "_N_m_rad": "N.m/rad",
+    "_N_s_m": "N.s/m",
+    "_kg_m3": "kg/m^3",
+    "_per_m": "1/m",
+    "_m_s2": "m/s^2",
+    "_N_m": "N/m",
+    "_m_s": "m/s",
+    "_m2": "m^2",
+    "_kPa": "kPa",
+    "_Pa": "Pa",
+    "_deg": "deg",
+    "_rad": "rad",
+    "_kg": "kg",
+    "_uM": "uM",
+    "_s": "s",
+    "_m": "m",
+    "_N": "N",
+}
+UNITS = {  # keys whose name carries no unit
+    "T_ref": "kPa",
+    "O2_ref": "1 (normalised O2)",
+    "O2_min": "1 (normalised O2)",
+    "k_p": "1 (per unit of O2)",
+    "deadband": "1 (normalised O2)",
+    "grid_file": "path",
+    "fmu": "path",
+    "left_fmu": "path",
+    "right_fmu": "path",
+}
+
+
+def unit_of(name: str, annotation=None) -> str:
+    """The unit of a key, from its name's suffix (``_m_s`` -> m/s), else from ``UNITS``; "1" for a
+    number without one, "" for text and choices."""
+    if name in UNITS:
+        return UNITS[name]
+    for suffix, unit in UNITS_BY_SUFFIX:
+        if name.endswith(suffix):
+            return unit
+    return "1" if _type_name(annotation).split(" ")[0] in ("number", "integer", "list", "4", "2") else ""
+
+
+UNITS_BY_SUFFIX = sorted(UNIT_SUFFIXES.items(), key=lambda kv: -len(kv[0]))
+
+
 def reference_markdown() -> str:
-    """The key reference: every section and key with type, range, default and meaning."""
+    """The key reference: every section and key with type, unit, range, default and meaning."""
     lines = [
         "# Scenario key reference",
         "",
         "Generated from the schema (`biobot_cosim/cosim/schema.py`) by "
         "`biobot-cosim scenario-reference -o docs/scenario-reference.md`; a test fails when this file is stale.",
-        "Units are in the key names (`_s`, `_m`, `_N_m`, ...); unitless keys are ratios or counts.",
+        'Units are in the key names (`_s`, `_m`, `_N_m`, ...) and in the unit column; "1" marks a ratio or count.',
         "",
     ]
     top = [(n, f) for n, f in ScenarioSettings.model_fields.items() if n not in SECTIONS]
-    lines += ["## Top level", "", "| key | type | range | default | meaning |", "|---|---|---|---|---|"]
+    lines += ["## Top level", "", "| key | type | unit | range | default | meaning |", "|---|---|---|---|---|---|"]
     for name, f in top:
-        lines.append(f"| `{name}` | {_type_name(f.annotation)} | | {_default_text(f)} | {f.description or ''} |")
+        lines.append(f"| `{name}` | {_type_name(f.annotation)} | | | {_default_text(f)} | {f.description or ''} |")
     lines += [
         "",
         "Each `[[events]]` entry: `t_s` (>= 0), `set` (`environment.<key>` or `controller.<key>`) and "
@@ -426,18 +512,18 @@ def reference_markdown() -> str:
         lines += [
             f"## [{section}]",
             "",
-            (model.__doc__ or "").strip().replace("\n    ", " "),
+            (model.__doc__ or "").strip().replace("\n    ", " ").replace("``", "`"),
             "",
-            "| key | type | range | default | meaning |",
-            "|---|---|---|---|---|",
+            "| key | type | unit | range | default | meaning |",
+            "|---|---|---|---|---|---|",
         ]
         for name, f in model.model_fields.items():
             if section == "cell" and name == "joints":
-                lines.append(f"| `joints.<L_J1..R_J4>` | table: fmu, preset, parameters | | | {f.description} |")
+                lines.append(f"| `joints.<L_J1..R_J4>` | table: fmu, preset, parameters | | | | {f.description} |")
                 continue
             lines.append(
-                f"| `{name}` | {_type_name(f.annotation)} | {_constraints(f)} | {_default_text(f)} | "
-                f"{f.description or ''} |"
+                f"| `{name}` | {_type_name(f.annotation)} | {unit_of(name, f.annotation)} | {_constraints(f)} | "
+                f"{_default_text(f)} | {f.description or ''} |"
             )
         lines.append("")
     return "\n".join(lines)

@@ -18,6 +18,7 @@ the rod midpoint starts at the origin), O2 normalised (1 = the reference level):
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal
@@ -84,18 +85,24 @@ class OxygenSettings(BaseModel):
 
 @dataclass(frozen=True)
 class LinearField:
+    """The paper's field in the frame of the start heading: x_lat to its right, y_fwd along it."""
+
     O2_ref: float
     dO2_dx_per_m: float
     dO2_dy_per_m: float
+    start_heading_rad: float = 0.0
+
+    def _world_gradient(self) -> np.ndarray:
+        c, s = math.cos(self.start_heading_rad), math.sin(self.start_heading_rad)
+        forward, right = np.array([c, s]), np.array([s, -c])
+        return self.dO2_dx_per_m * right + self.dO2_dy_per_m * forward
 
     def value(self, xy_m) -> np.ndarray:
-        xy = np.atleast_2d(xy_m)
-        return self.O2_ref + self.dO2_dx_per_m * (-xy[:, 1]) + self.dO2_dy_per_m * xy[:, 0]
+        return self.O2_ref + np.atleast_2d(xy_m) @ self._world_gradient()
 
     def gradient(self, xy_m) -> np.ndarray:
         """dO2/dx, dO2/dy [1/m] (world axes) at each point."""
-        xy = np.atleast_2d(xy_m)
-        return np.tile([self.dO2_dy_per_m, -self.dO2_dx_per_m], (len(xy), 1))
+        return np.tile(self._world_gradient(), (len(np.atleast_2d(xy_m)), 1))
 
 
 @dataclass(frozen=True)
@@ -170,18 +177,18 @@ def load_grid(path: str | Path) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such grid file")
+    suffix = path.suffix.lower()
+    if suffix not in (".npy", ".csv", ".txt"):
+        raise ValueError(f"{path}: a grid file must be .csv or .npy")
     try:
-        if path.suffix.lower() == ".npy":
-            values = np.load(path, allow_pickle=False)
-        elif path.suffix.lower() in (".csv", ".txt"):
-            values = np.loadtxt(path, delimiter=",", ndmin=2)
-        else:
-            raise ValueError(f"{path}: a grid file must be .csv or .npy")
+        with warnings.catch_warnings():  # numpy warns of an empty file; the size check below says it
+            warnings.simplefilter("ignore")
+            values = np.load(path, allow_pickle=False) if suffix == ".npy" else np.loadtxt(path, delimiter=",", ndmin=2)
     except OSError as exc:
         raise ValueError(f"{path}: cannot read the grid file: {exc.strerror or exc}") from None
     except ValueError as exc:
-        if str(exc).startswith(str(path)):
-            raise
+        if suffix == ".npy":  # numpy's own message suggests unpickling, which is not the problem
+            raise ValueError(f"{path}: not a table of numbers (not a .npy array file of numbers)") from None
         raise ValueError(f"{path}: not a table of numbers: {exc}") from None
     values = np.asarray(values, dtype=float)
     if values.ndim != 2 or min(values.shape) < 2:
@@ -191,10 +198,11 @@ def load_grid(path: str | Path) -> np.ndarray:
     return values
 
 
-def field_from(settings: OxygenSettings):
-    """The field ``settings`` describe (a grid's file is read here)."""
+def field_from(settings: OxygenSettings, start_heading_rad: float = 0.0):
+    """The field ``settings`` describe (a grid's file is read here); a linear field's axes follow the
+    robot's start heading, the others are fixed in the world."""
     if settings.kind == "linear":
-        return LinearField(settings.O2_ref, settings.dO2_dx_per_m, settings.dO2_dy_per_m)
+        return LinearField(settings.O2_ref, settings.dO2_dx_per_m, settings.dO2_dy_per_m, start_heading_rad)
     if settings.kind == "radial":
         centre = (settings.centre_x_m, settings.centre_y_m)
         return RadialField(settings.O2_ref, settings.O2_min, centre, settings.radius_m)
@@ -202,12 +210,14 @@ def field_from(settings: OxygenSettings):
     return GridField(values, tuple(settings.grid_x_m), tuple(settings.grid_y_m), source=str(settings.grid_file))
 
 
-def field_image(settings: dict | OxygenSettings, x_mm, y_mm, n: int = 160) -> np.ndarray | None:
+def field_image(
+    settings: dict | OxygenSettings, x_mm, y_mm, n: int = 160, start_heading_rad: float = 0.0
+) -> np.ndarray | None:
     """O2 on an n x n grid over x_mm x y_mm (rows along y), NaN outside a grid field; None when the
     settings describe no field that can be built (a grid file that moved) or a uniform one."""
     try:
         env = settings if isinstance(settings, OxygenSettings) else OxygenSettings.model_validate(settings)
-        field = field_from(env)
+        field = field_from(env, start_heading_rad)
     except ValueError:
         return None
     gx, gy = np.meshgrid(np.linspace(*x_mm, n), np.linspace(*y_mm, n))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import subprocess
 import sys
 
 
@@ -37,10 +38,28 @@ with native_stdout_silenced():
     from pybullet_utils.bullet_client import BulletClient
 
 
+def gui_problem(timeout_s: float = 30.0) -> str | None:
+    """Why PyBullet's GUI cannot open here (None: it can). Tried in a child process, because
+    PyBullet ends the whole process when it cannot reach the display."""
+    display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    if not display:
+        return "no display here (DISPLAY is not set)"
+    probe = "import pybullet as p\nc = p.connect(p.GUI)\nif c < 0: raise SystemExit(3)\np.disconnect(c)\n"
+    try:
+        done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        return f"PyBullet's window did not open on DISPLAY={display} within {timeout_s:g} s"
+    if done.returncode != 0:
+        words = ("cannot", "error", "fail", "unable")
+        said = [ln for ln in (done.stderr + done.stdout).splitlines() if any(w in ln.lower() for w in words)]
+        return f"PyBullet cannot open its window on DISPLAY={display}" + (f" ({said[-1].strip()})" if said else "")
+    return None
+
+
 def connect(gui: bool = False) -> BulletClient:
     """A new physics client of its own: DIRECT, or PyBullet's GUI window."""
     with native_stdout_silenced():
         return BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
 
 
-__all__ = ["pybullet", "BulletClient", "connect", "native_stdout_silenced"]
+__all__ = ["pybullet", "BulletClient", "connect", "gui_problem", "native_stdout_silenced"]

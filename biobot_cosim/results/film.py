@@ -13,21 +13,23 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from ..environment.oxygen import field_image
 from ..errors import OutputError
+from .store import read_timeseries
 
 ARM_POINTS = ("rear_tip", "J1", "J2", "J3", "J4", "front_tip")
 SIDES = ("L", "R")
 ROD_COLOUR = (1.0, 0.0, 1.0)  # magenta, drawn without antialiasing: the rod midpoint's pixels
 SIZE_PX = (960, 544)  # divisible by 16, as H.264 wants
 FORMATS = (".mp4", ".gif")
+MAX_FRAMES = 20000  # about 17 minutes of film at 20 frames per second
 
 
 @dataclass(frozen=True)
@@ -68,9 +70,11 @@ def load(folder: str | Path) -> FilmData:
     if not csv.is_file():
         raise OutputError(f"{folder}: no timeseries.csv (not a run's result folder?)")
     try:
-        df = pd.read_csv(csv)
-    except (OSError, ValueError, pd.errors.ParserError) as exc:
+        df, dropped = read_timeseries(csv)
+    except (OSError, ValueError) as exc:
         raise OutputError(f"{csv}: cannot read the time series: {exc}") from None
+    if dropped:
+        warnings.warn(f"{csv}: {dropped} damaged row(s) left out of the film", stacklevel=2)
     meta = {}
     try:
         meta = json.loads((folder / "metadata.json").read_text())
@@ -157,7 +161,7 @@ class FrameDrawer:
         lo, hi = self._extent_mm()
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel("x (mm)")
         ax.set_ylabel("y (mm)")
         ax.set_title(f"{d.name}: top view", fontsize=10)
@@ -181,7 +185,8 @@ class FrameDrawer:
 
     def _draw_field(self, lo, hi):
         env = self.data.settings.get("environment")
-        values = field_image(env, (lo[0], hi[0]), (lo[1], hi[1])) if env else None
+        h0 = math.radians((self.data.settings.get("simulation") or {}).get("start_heading_deg", 0.0))
+        values = field_image(env, (lo[0], hi[0]), (lo[1], hi[1]), start_heading_rad=h0) if env else None
         if values is None:
             return  # no field, a uniform one, or a grid file that moved: the film goes without
         im = self.top.imshow(
@@ -289,6 +294,20 @@ def render(
         raise OutputError(f"colour_by: {colour_by!r} is not 'force' or 'slip'")
     data = load(folder)
     times = frame_times(data.t_s, speed, fps)
+    span = data.t_s[-1] - data.t_s[0]
+    if len(times) > MAX_FRAMES:
+        raise OutputError(
+            f"--speed {speed:g} and --fps {fps:g} ask for {len(times)} frames of this {span:g} s run; "
+            f"at most {MAX_FRAMES}: raise --speed or lower --fps"
+        )
+    if len(times) < 2:
+        raise OutputError(f"--speed {speed:g} and --fps {fps:g} give one frame of this {span:g} s run: lower --speed")
+    if len(times) > 2 * len(data.t_s):
+        warnings.warn(
+            f"{len(times)} frames from {len(data.t_s)} recorded samples: each sample shows in about "
+            f"{len(times) / len(data.t_s):.0f} frames (record more often with output.interval_s, or raise --speed)",
+            stacklevel=2,
+        )
     rows = np.clip(np.searchsorted(data.t_s, times - 1e-9), 0, len(data.t_s) - 1)
     drawer = FrameDrawer(data, colour_by)
     try:

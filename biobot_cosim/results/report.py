@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import OutputError
-from .store import folder_state
+from .store import folder_state, read_timeseries
 from .targets import load_targets
 
 JOINTS = tuple(f"L_{j}" for j in ("J1", "J2", "J3", "J4"))
@@ -58,9 +58,9 @@ def load_run(folder: Path) -> RunRecord:
     meta = _read_json(folder / "metadata.json")
     metrics = _read_json(folder / "metrics.json")
     try:
-        series = pd.read_csv(folder / "timeseries.csv")
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError):
-        series = None
+        series, dropped = read_timeseries(folder / "timeseries.csv")
+    except (OSError, ValueError):
+        series, dropped = None, 0
     name = meta.get("scenario") or folder.name
     notes = {
         "missing": "no such folder",
@@ -76,6 +76,8 @@ def load_run(folder: Path) -> RunRecord:
         note = f"{t_end:g} s run (the paper's are 60 s)"
     if metrics.get("error"):
         note = (note + "; " if note else "") + metrics["error"]
+    if dropped:
+        note = (note + "; " if note else "") + f"{dropped} damaged row(s) of timeseries.csv left out"
     return RunRecord(folder, name, name, state, meta, metrics if "error" not in metrics else {}, series, note)
 
 
@@ -230,6 +232,10 @@ def write_report(folders: list[Path], out: Path, films: bool = False) -> list[Pa
     joints.to_csv(out / "joints.csv", index=False)
     (out / "comparison.md").write_text("\n".join(lines + [""] + joint_lines) + "\n")
     written = [out / "comparison.md", out / "comparison.csv", out / "joints.csv"]
+    navigation = navigation_lines(runs)
+    if navigation:  # the navigation table alone, for a page about navigation (report --docs-table)
+        (out / "navigation.md").write_text("\n".join(navigation[2:]) + "\n")
+        written.append(out / "navigation.md")
     written += write_figures([r for r in runs if r.series is not None and len(r.series) > 1], out)
     if films:
         written += write_films([r for r in runs if r.series is not None and len(r.series) > 1], out / "films")
@@ -317,7 +323,10 @@ def write_figures(runs: list[RunRecord], out: Path) -> list[Path]:
         ax.set_xlabel("J1 angle [rad]")
         ax.set_ylabel("J1 torque [uN.m]")
         ax.set_title("work loop, t = 30-31.5 s")
-        ax.legend()
+        if ax.lines:
+            ax.legend()
+        else:
+            ax.text(0.5, 0.5, "no run reaches t = 31.5 s", transform=ax.transAxes, ha="center")
         save(fig, "workloop_J1.png")
     if rs := _has(_target_runs(runs), ("rod_x_m", "rod_y_m"), "navigation.png"):
         save(_navigation_figure(plt, rs), "navigation.png")
@@ -375,18 +384,20 @@ def _joint_panels(plt, runs: list[RunRecord], window_s, rows, title: str, shift_
 
 
 def _navigation_figure(plt, runs: list[RunRecord]):
-    """The runs' trajectories over the first one's O2 field, with its target."""
+    """The runs' trajectories over the first one's O2 field, with its target; beside them the heading
+    error (the angle from the heading to the target's direction) over time."""
     from matplotlib.patches import Circle
 
-    from ..environment.oxygen import field_image
+    from ..environment.oxygen import field_image, heading_error_rad
 
-    fig, ax = plt.subplots(figsize=(7, 6))
+    fig, (ax, ax_err) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1.2, 1]})
     xy = np.concatenate([np.column_stack([r.series.rod_x_m, r.series.rod_y_m]) for r in runs]) * 1e3
     env = dict((runs[0].metadata.get("settings") or {}).get("environment") or {})
     target = np.array([env["target_x_m"], env["target_y_m"]]) * 1e3
     pts = np.vstack([xy, target])
     lo, hi = pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0
-    values = field_image(env, (lo[0], hi[0]), (lo[1], hi[1]), n=200)
+    h0 = np.radians((runs[0].metadata.get("settings") or {}).get("simulation", {}).get("start_heading_deg", 0.0))
+    values = field_image(env, (lo[0], hi[0]), (lo[1], hi[1]), n=200, start_heading_rad=h0)
     if values is not None:  # else no field to show (a grid file that moved, or a uniform field)
         im = ax.imshow(values, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), cmap="RdYlBu", alpha=0.6)
         fig.colorbar(im, ax=ax, label="O$_2$ (normalised)", shrink=0.8)
@@ -396,6 +407,14 @@ def _navigation_figure(plt, runs: list[RunRecord]):
         ts = r.series
         (line,) = ax.plot(ts.rod_x_m * 1e3, ts.rod_y_m * 1e3, label=r.label)
         ax.plot(ts.rod_x_m.iloc[0] * 1e3, ts.rod_y_m.iloc[0] * 1e3, "o", color=line.get_color())
+        own = (r.metadata.get("settings") or {}).get("environment") or env
+        aim = (own.get("target_x_m", env["target_x_m"]), own.get("target_y_m", env["target_y_m"]))
+        err = heading_error_rad(ts.heading_rad.to_numpy(), np.column_stack([ts.rod_x_m, ts.rod_y_m]), aim)
+        ax_err.plot(ts.t_s, np.degrees(err), color=line.get_color(), label=r.label)
+    ax_err.axhline(0.0, color="0.5", lw=0.8)
+    ax_err.set_xlabel("t [s]")
+    ax_err.set_ylabel("heading error [deg] (+: target to the left)")
+    ax_err.set_title("heading error over time")
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal")

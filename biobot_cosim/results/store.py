@@ -23,6 +23,28 @@ import numpy as np
 from ..errors import OutputError
 
 
+def read_timeseries(path: Path):
+    """A run's ``timeseries.csv`` as a DataFrame of numbers, and how many damaged rows were dropped
+    (a line cut off by a killed run, a cell that is not a number). A column that is NaN throughout (a
+    cell model without that output) is kept; a row with any other NaN is dropped.
+
+    Raises:
+        OSError, ValueError: the file cannot be read as a table at all.
+    """
+    import pandas as pd
+
+    try:
+        df = pd.read_csv(path, dtype=str, keep_default_na=False, on_bad_lines="skip")
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not a table: {exc}") from None
+    raw = len(df)
+    df = df.apply(lambda column: pd.to_numeric(column.replace({"": "nan"}), errors="coerce"))
+    empty_columns = df.columns[df.isna().all()]
+    bad = df.drop(columns=empty_columns).isna().any(axis=1)
+    df = df[~bad].reset_index(drop=True)
+    return df, raw - len(df)
+
+
 def select_signals(columns: list[str], patterns: list[str]) -> list[int]:
     """Indices of the columns matching any of the glob ``patterns`` (t_s always), in column order."""
     return [i for i, c in enumerate(columns) if c == "t_s" or any(fnmatchcase(c, p) for p in patterns)]
