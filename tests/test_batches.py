@@ -229,3 +229,26 @@ def test_check_and_run_exit_codes(land_fmus, tmp_path):
     )
     assert json.loads((tmp_path / "o" / "VS" / "metadata.json").read_text())["complete"] is False
     assert np.isfinite(1.0)
+
+
+def test_run_gui_says_why_it_cannot_open_a_window(land_fmus, tmp_path, monkeypatch, capsys):
+    from biobot_cosim.cli import main
+
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    assert main(["run", str(PAPER_SCENARIOS["VS"]), "-o", str(tmp_path), "--gui"]) == 2
+    assert "run --gui: no display here (DISPLAY is not set)" in capsys.readouterr().err
+    monkeypatch.setenv("DISPLAY", ":97")  # set, but no X server behind it
+    assert main(["run", str(PAPER_SCENARIOS["VS"]), "-o", str(tmp_path), "--gui"]) == 2
+    assert "PyBullet cannot open its window on DISPLAY=:97" in capsys.readouterr().err
+    assert not (tmp_path / "VS").exists()
+
+
+def test_report_refuses_folders_that_are_not_runs(tmp_path, capsys):
+    from biobot_cosim.cli import main
+
+    (tmp_path / "scenarios").mkdir()
+    (tmp_path / "scenarios" / "a.toml").write_text("name = 'a'\n")
+    assert main(["report", str(tmp_path / "nothere"), str(tmp_path / "scenarios"), "-o", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'nothere'}: no such folder" in err and "not a run's result folder" in err

@@ -105,3 +105,23 @@ def test_the_film_draws_the_target_of_a_navigation_run(short_run, tmp_path):
     # the target's cross is drawn in black on the field
     patch = frame[row - 3 : row + 4, col - 3 : col + 4].astype(int)
     assert patch.sum(axis=2).min() < 100
+
+
+def test_frame_counts_out_of_reason_are_refused_before_rendering(short_run, tmp_path, capsys):
+    # 1.5 s at speed 0.001 and 10 000 fps would be 15 million frames; at speed 1000 a single one
+    assert main(["animate", str(short_run), "-o", str(tmp_path / "a.gif"), "--speed", "0.001", "--fps", "10000"]) == 2
+    assert "ask for 15000001 frames" in capsys.readouterr().err
+    assert main(["animate", str(short_run), "-o", str(tmp_path / "b.gif"), "--speed", "1000"]) == 2
+    assert "give one frame" in capsys.readouterr().err
+    assert not list(tmp_path.glob("*.gif"))
+
+
+def test_a_cut_off_recording_still_makes_a_film_and_says_what_it_left_out(short_run, tmp_path):
+    folder = tmp_path / "cut"
+    folder.mkdir()
+    text = (short_run / "timeseries.csv").read_text()
+    (folder / "timeseries.csv").write_text(text[: len(text) - 200])  # a killed run's last line, half written
+    (folder / "metadata.json").write_text((short_run / "metadata.json").read_text())
+    with pytest.warns(UserWarning, match="1 damaged row"):
+        made = film.render(folder, tmp_path / "cut.gif", speed=1, fps=4)
+    assert made.n_frames == 6  # t = 0 .. 1.25 s: the last sample (1.5 s) was the one cut off

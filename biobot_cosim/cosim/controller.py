@@ -78,7 +78,8 @@ class Steering:
         c = self.controller
         if not c.enabled or t_s < c.t_enable_s:
             return 1.0, 1.0
-        key = (legs_version, self._version)
+        # a uniform field gives the same gains wherever the legs are: computed once per parameter change
+        key = (0 if getattr(self.field, "uniform", False) else legs_version, self._version)
         if key != self._key:
             legs = anterior_legs_m()
             try:

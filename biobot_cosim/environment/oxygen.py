@@ -92,17 +92,21 @@ class LinearField:
     dO2_dy_per_m: float
     start_heading_rad: float = 0.0
 
-    def _world_gradient(self) -> np.ndarray:
+    def __post_init__(self):
         c, s = math.cos(self.start_heading_rad), math.sin(self.start_heading_rad)
         forward, right = np.array([c, s]), np.array([s, -c])
-        return self.dO2_dx_per_m * right + self.dO2_dy_per_m * forward
+        object.__setattr__(self, "_g", self.dO2_dx_per_m * right + self.dO2_dy_per_m * forward)
+
+    @property
+    def uniform(self) -> bool:
+        return not (self.dO2_dx_per_m or self.dO2_dy_per_m)
 
     def value(self, xy_m) -> np.ndarray:
-        return self.O2_ref + np.atleast_2d(xy_m) @ self._world_gradient()
+        return self.O2_ref + np.atleast_2d(xy_m) @ self._g
 
     def gradient(self, xy_m) -> np.ndarray:
         """dO2/dx, dO2/dy [1/m] (world axes) at each point."""
-        return np.tile(self._world_gradient(), (len(np.atleast_2d(xy_m)), 1))
+        return np.tile(self._g, (len(np.atleast_2d(xy_m)), 1))
 
 
 @dataclass(frozen=True)
