@@ -14,15 +14,7 @@ from biobot_cosim.mechanics.force_laws import (
 )
 
 P = FrictionParameters()
-FWD = dict(
-    mu_s_fwd=P.mu_s_fwd,
-    mu_k_fwd=P.mu_k_fwd,
-    mu_s_bwd=P.mu_s_bwd,
-    mu_k_bwd=P.mu_k_bwd,
-    v_s=P.v_s_m_s,
-    v_reg=P.v_reg_m_s,
-    sigma=P.sigma_visc_N_s_m,
-)
+FWD = P.forward_law_si()
 FN = 26.9e-6  # N, the paper's static corner-leg load
 
 

@@ -65,16 +65,7 @@ def _creep_speed(force_N):
         m.advance(500)
         v = (m.rod_position_m[0] - x0) / 0.5
         fn = m.state().leg_normal_forces_N
-    p = FrictionParameters()
-    law = dict(
-        mu_s_fwd=p.mu_s_fwd,
-        mu_k_fwd=p.mu_k_fwd,
-        mu_s_bwd=p.mu_s_bwd,
-        mu_k_bwd=p.mu_k_bwd,
-        v_s=p.v_s_m_s,
-        v_reg=p.v_reg_m_s,
-        sigma=p.sigma_visc_N_s_m,
-    )
+    law = FrictionParameters().forward_law_si()
     predicted = brentq(lambda u: np.sum(forward_friction(u, fn, **law)) + force_N, -1e-2, 1e-2, xtol=1e-12)
     return v, predicted
 

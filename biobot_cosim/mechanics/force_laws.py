@@ -46,6 +46,18 @@ class FrictionParameters(BaseModel):
         None, gt=0, le=1.0, description="regularising speed of the lateral law (the paper gives none); unset: v_reg_m_s"
     )
 
+    def forward_law_si(self) -> dict[str, float]:
+        """The keyword arguments of ``forward_friction`` (SI units) for these coefficients."""
+        return dict(
+            mu_s_fwd=self.mu_s_fwd,
+            mu_k_fwd=self.mu_k_fwd,
+            mu_s_bwd=self.mu_s_bwd,
+            mu_k_bwd=self.mu_k_bwd,
+            v_s=self.v_s_m_s,
+            v_reg=self.v_reg_m_s,
+            sigma=self.sigma_visc_N_s_m,
+        )
+
 
 # layout of the packed parameter vector (scaled units)
 K_C, B_C, W_C = 0, 1, 2  # normal contact: stiffness, damping, transition width
