@@ -1,15 +1,19 @@
 """Where things are: the package's data (scenarios, FMU and Modelica sources), the folder the
-FMUs are built into, and the cache of compiled code.
+FMUs are built into, and the cache of compiled code; and whether a folder or file the user names
+for output can be written (``writable_dir_problem``, ``ensure_writable_dir``, ``make_output_dir``
+and their file variants: every command asks them before its work starts).
 
 The one module that knows the two layouts: an installed wheel carries ``scenarios/``, ``fmus/``
 and ``modelica/`` inside the package; a checkout (an editable install) has them beside it.
-Everything else asks here. It imports nothing of the package.
+Everything else asks here. It imports nothing of the package but ``errors``.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+
+from .errors import OutputError
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 CHECKOUT_DIR = PACKAGE_DIR.parent
@@ -57,3 +61,92 @@ def native_library(name: str, build_dir: Path | None = None) -> Path:
 
     suffix = ".dylib" if sys.platform == "darwin" else ".so"
     return (build_dir or FMU_BUILD_DIR) / "native" / f"{name}{suffix}"
+
+
+# -- can the user's output go there? -------------------------------------------------------------
+def writable_dir_problem(path: str | Path) -> str | None:
+    """Why a folder at ``path`` could not be created (with its parents) and written, without creating
+    anything, or None: a file of that name or above it, no permission, a read-only file system."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        return "a file of that name exists"
+    existing = next((p for p in [path, *path.parents] if p.exists() or p.is_symlink()), Path("."))
+    if not existing.is_dir():
+        return f"{existing} is a file, not a folder" if existing.exists() else f"{existing} is a broken link"
+    try:
+        if os.statvfs(existing).f_flag & os.ST_RDONLY:
+            return f"{existing} is on a read-only file system"
+    except OSError:
+        pass
+    if not os.access(existing, os.W_OK | os.X_OK):
+        return f"no permission to write in {existing}"
+    return None
+
+
+def writable_file_problem(path: str | Path) -> str | None:
+    """Why file ``path`` could not be written (its missing folders created), without creating
+    anything, or None."""
+    path = Path(path)
+    if path.is_dir():
+        return "a folder of that name exists"
+    if path.exists() and not os.access(path, os.W_OK):
+        return "no permission to write it"
+    if path.parent.exists() and not path.parent.is_dir():
+        return f"{path.parent} is a file, not a folder"
+    return writable_dir_problem(path.parent)
+
+
+def ensure_writable_dir(path: str | Path, what: str = "output folder") -> Path:
+    """``path`` as a Path if a folder can be created and written there (nothing is created).
+
+    Raises:
+        OutputError: ``<path>: <what> cannot be written: <why>``.
+    """
+    why = writable_dir_problem(path)
+    if why:
+        raise OutputError(f"{path}: {what} cannot be written: {why}")
+    return Path(path)
+
+
+def ensure_writable_file(path: str | Path, what: str = "output file") -> Path:
+    """``path`` as a Path if the file can be written there (nothing is created).
+
+    Raises:
+        OutputError: ``<path>: <what> cannot be written: <why>``.
+    """
+    why = writable_file_problem(path)
+    if why:
+        raise OutputError(f"{path}: {what} cannot be written: {why}")
+    return Path(path)
+
+
+def make_output_dir(path: str | Path, what: str = "output folder") -> Path:
+    """Create folder ``path`` (and its parents) for a command's output, checked first
+    (``ensure_writable_dir``); the folder, as a Path.
+
+    Raises:
+        OutputError: ``<path>: <what> cannot be written: <why>``.
+    """
+    path = ensure_writable_dir(path, what)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{path}: {what} cannot be written: {exc.strerror or exc}") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise OutputError(f"{path}: {what} cannot be written: no permission to write in it")
+    return path
+
+
+def write_text_file(path: str | Path, text: str, what: str = "output file") -> Path:
+    """Write ``text`` to ``path``, creating its missing folders; checked first (``ensure_writable_file``).
+
+    Raises:
+        OutputError: the file cannot be written (named, with the reason).
+    """
+    path = ensure_writable_file(path, what)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    except OSError as exc:
+        raise OutputError(f"{path}: {what} cannot be written: {exc.strerror or exc}") from None
+    return path

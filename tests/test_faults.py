@@ -85,7 +85,8 @@ def test_an_fmu_fault_stops_the_run_and_keeps_the_results(faulty_fmu, tmp_path):
     assert "t = 0.5" in result.message and "instance 'L_J1'" in result.message
     assert "state CaTRPN became nan" in result.message
     meta = json.loads((tmp_path / "run" / "metadata.json").read_text())
-    assert meta["complete"] is False and 0.45 <= meta["t_end_s"] <= 0.5
+    # t_end_s: the last communication point reached (the step from t = 0.5002.. failed), not the last row written
+    assert meta["complete"] is False and 0.45 <= meta["t_end_s"] <= 0.5025
     rows = (tmp_path / "run" / "timeseries.csv").read_text().strip().splitlines()
     assert len(rows) > 40  # the first 0.5 s are on disk (every 10 ms)
 

@@ -112,3 +112,90 @@ def test_the_stretch_signs():
     assert per_joint(theta, theta)[0] == pytest.approx([0.96, 0.96, 1.04, 1.04])
     assert common(theta, theta)[0] == pytest.approx([0.96] * 4)
     assert common(theta, theta)[1] == pytest.approx([-0.04] * 4)
+
+
+@pytest.fixture(scope="module")
+def every_step_vs(land_fmus):
+    """VS for 7 s (the window t >= 5 s holds one whole beat), a row written at every communication point."""
+    from biobot_cosim.cosim.coupling import load_checked
+    from biobot_cosim.cosim.orchestrator import CoSimulation
+    from biobot_cosim.paths import PAPER_SCENARIOS
+
+    sc = load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=7", "output.interval_s=0.002"])
+    with CoSimulation(sc) as cs:
+        r = cs.run()
+        ctx = cs.metrics_context()
+        last_full = cs.recorder.row(cs)
+        last_compact = cs._metric_row().copy()
+        compact_columns = cs.metric_columns
+    return r, ctx, last_full, last_compact, compact_columns
+
+
+def test_the_metrics_do_not_depend_on_how_often_rows_are_written(every_step_vs):
+    # issue 18: output.interval_s = 0.5 s made the peak torque 100x smaller; every metric must be the
+    # same whatever the interval, since the metrics see every communication point
+    from biobot_cosim.cosim.coupling import load_checked
+    from biobot_cosim.cosim.orchestrator import CoSimulation
+    from biobot_cosim.paths import PAPER_SCENARIOS
+    from biobot_cosim.studies.runner import flatten
+
+    r, *_ = every_step_vs
+    sc = load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=7", "output.interval_s=0.5"])
+    with CoSimulation(sc) as cs:
+        sparse = cs.run()
+    assert len(sparse.data) == 15 and len(r.data) == 3501  # 0, 0.5, ..., 7 s against every 2 ms
+    a, b = flatten(r.metrics), flatten(sparse.metrics)
+    assert a.keys() == b.keys() and len(a) > 50
+    assert a == pytest.approx(b, rel=1e-12, nan_ok=True)
+    assert a["L_J3.peak_torque_uNm"] > 0.1  # the peak of the beat, not of a sample 0.5 s apart
+
+
+def test_the_streamed_metrics_equal_the_definitions_on_every_sample(every_step_vs):
+    # the stream folds chunks of rows; the small array functions are the definitions it must match
+    r, ctx, *_ = every_step_vs
+    col = {c: r.data[:, i] for i, c in enumerate(r.columns)}
+    m, t0 = r.metrics, ctx.t_start_s
+    t, x, y = col["t_s"], col["rod_x_m"], col["rod_y_m"]
+    assert m["windowed_speed_um_s"] == pytest.approx(mean_speed(t, x, y, t0) * 1e6, rel=1e-12)
+    st = strides(t, x, y, ctx.period_s, t0)
+    assert m["stride_um"] == pytest.approx(np.mean(st) * 1e6, rel=1e-12)
+    assert m["fitted_heading_rate_deg_s"] == pytest.approx(
+        -np.degrees(heading_rate(t, col["heading_rad"], t0)), rel=1e-6
+    )
+    steady = t >= t0
+    assert m["L_J3"]["peak_torque_uNm"] == pytest.approx(np.abs(col["L_J3_tau_Nm"][steady]).max() * 1e6, rel=1e-12)
+    lags = phase_lags(t, [col[f"L_J{i}_alpha"] for i in range(1, 5)], ctx.period_s, t0)
+    assert m["phase_lags_L_s"] == pytest.approx(lags, rel=1e-12, nan_ok=True)
+    # chunk boundaries change nothing: the same rows pushed one at a time through 7-row chunks
+    from biobot_cosim.results.metrics import MetricsStream, metric_columns
+    from biobot_cosim.studies.runner import flatten
+
+    cols = metric_columns(r.columns)
+    idx = [r.columns.index(c) for c in cols]
+    s = MetricsStream(cols, ctx, planned_end_s=7.0, chunk_rows=7)
+    for row in r.data[:, idx]:
+        s.push(row)
+    assert flatten(s.result()) == pytest.approx(flatten(m), rel=1e-12, nan_ok=True)
+
+
+def test_the_compact_metric_row_is_the_recorders_row(every_step_vs):
+    _, _, full, compact, cols = every_step_vs
+    from biobot_cosim.cosim.recorder import signal_names
+    from biobot_cosim.mechanics.robot import RobotParameters, build_layout
+
+    names = signal_names(build_layout(RobotParameters()))
+    assert list(compact) == pytest.approx([full[names.index(c)] for c in cols], rel=0, abs=0, nan_ok=True)
+
+
+def test_a_run_shorter_than_the_window_says_so(land_fmus):
+    # issue 18: a 0.002 s run silently moved the metrics' start to 0 and reported a speed
+    from biobot_cosim.cosim.coupling import load_checked
+    from biobot_cosim.cosim.orchestrator import CoSimulation
+    from biobot_cosim.paths import PAPER_SCENARIOS
+
+    with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.002"])) as cs:
+        r = cs.run(keep_rows=False)
+    assert len(r.data) == 0  # nothing kept that was not asked for
+    assert r.metrics["metrics_t_start_s"] == 0.0
+    assert "shorter than output.metrics_t_start_s + one beat (6.5 s)" in r.metrics["window_note"]
+    assert "less than one beat" in r.metrics["window_note"]

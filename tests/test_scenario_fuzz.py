@@ -100,6 +100,8 @@ def test_a_scenario_is_refused_with_its_keys_named_or_runs_to_a_finite_end(land_
     except ScenarioError as exc:
         for p in exc.problems:
             assert p.startswith(str(PAPER_SCENARIOS["VS"])), p
+            for o in overrides:  # a problem of an override's key names the override first
+                p = p.replace(f"--set {o!r}: ", "", 1)
             named = re.match(r"^\S+: ([A-Za-z_][\w\[\]]*(?:\.[\w\[\]]+)*)", p)
             assert named, p
             top = named.group(1).split("[")[0]

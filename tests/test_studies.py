@@ -81,7 +81,10 @@ def test_a_failing_point_is_recorded_and_the_others_finish(land_fmus, tmp_path, 
 
 def test_a_point_its_fmu_refuses_is_reported_before_anything_runs(land_fmus, tmp_path):
     # T_ref = -1 passes the scenario schema (a number); the FMU's own check refuses it, at planning
-    with pytest.raises(ScenarioError, match=r"point 0 \{'T_ref_kPa': -1.0\}: .*cell.parameters.T_ref: T_ref = -1"):
+    # (the first value of the variable is checked once, before the points: named as the study's key)
+    with pytest.raises(
+        ScenarioError, match=r"refused.toml: design.variables\[0\] \(T_ref_kPa\) = -1.0 on paper:VS: .*T_ref = -1"
+    ):
         run_study(_study(tmp_path, "refused", "[-1.0, 9.2]"), tmp_path / "out")
     assert not (tmp_path / "out").exists()
 
@@ -242,6 +245,8 @@ def test_ctrl_c_keeps_what_finished_and_a_rerun_resumes(land_fmus, tmp_path, cli
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr[-2000:]
     assert "run the same command again to run the rest" in stderr
+    # the workers, their nannies and the point processes ignore the group's SIGINT (the study stops them)
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr[-3000:]
     finished = [json.loads(x) for x in journal.read_text().splitlines()]
     complete = [r for r in finished if r["status"] == "complete"]
     assert 2 <= len(complete) < 10

@@ -13,6 +13,7 @@ import pandas as pd
 
 from ..fmi.build import fmu_path
 from ..fmi.instance import FmuInstance
+from ..paths import make_output_dir
 
 
 def simulate_joint(
@@ -41,13 +42,17 @@ def simulate_joint(
 
 
 def run_demo(out_dir: Path) -> dict:
-    """Write demo.csv and demo.png to ``out_dir``; return the peak figures."""
+    """Write demo.csv and demo.png to ``out_dir``; return the peak figures.
+
+    Raises:
+        OutputError: ``out_dir`` cannot be written (before the simulation).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = make_output_dir(out_dir, "demo folder")
     df = simulate_joint(fmu_path("LandCardiomyocyte", 2))
     df.to_csv(out_dir / "demo.csv", index=False)
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6))

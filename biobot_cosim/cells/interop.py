@@ -4,7 +4,8 @@ Owns the stretch protocols (isometric, length ramp) and one runner per tool: fmp
 and 3.0 co-simulation and model exchange, through ``FmuInstance``), fmpy's own model-exchange
 simulation with CVode, libcosimpy (FMI 2.0) and rumoca (the Modelica twin in ``modelica/``).
 Each runner returns a DataFrame of t_s and T_active_kPa (plus tau_Nm where the tool gives it).
-``report`` writes the table of maximum differences and overlaid traces.
+``report`` writes the table of maximum differences and overlaid traces; ``compare`` does it all,
+its output folder and FMUs checked first.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import pandas as pd
 
 from ..errors import BiobotError, FmuError
 from ..fmi.instance import FmuInstance
-from ..paths import MODELICA_DIR
+from ..paths import MODELICA_DIR, make_output_dir
 
 
 @dataclass(frozen=True)
@@ -265,6 +266,26 @@ LIMITS = {
 REFERENCE = "fmpy FMI 2.0"
 
 
+def compare(
+    model: str, out_dir: Path, fmu2: Path | None = None, fmu3: Path | None = None
+) -> tuple[pd.DataFrame, list[Path]]:
+    """The whole comparison of ``model`` (its built FMUs unless ``fmu2`` / ``fmu3`` are given): the
+    output folder and the FMUs checked first, then every tool run, then ``report`` to ``out_dir``.
+
+    Raises:
+        OutputError: ``out_dir`` cannot be written; FmuError: an FMU of another model or FMI version.
+    """
+    from ..fmi import build
+
+    out_dir = make_output_dir(out_dir, "interop folder")
+    fmu2 = Path(fmu2) if fmu2 else build.fmu_path(model, 2)
+    fmu3 = Path(fmu3) if fmu3 else build.fmu_path(model, 3)
+    check_model(fmu2, model, 2)
+    check_model(fmu3, model, 3)
+    traces = run_all(fmu2, fmu3, modelica_model=f"BiobotCells.{model}")
+    return report(traces, out_dir)
+
+
 def report(traces: dict[str, dict[str, pd.DataFrame]], out_dir: Path) -> tuple[pd.DataFrame, list[Path]]:
     """Table of maximum differences to fmpy FMI 2.0 (Markdown, CSV) and overlaid traces (PNG)."""
     import matplotlib
@@ -272,7 +293,7 @@ def report(traces: dict[str, dict[str, pd.DataFrame]], out_dir: Path) -> tuple[p
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = make_output_dir(out_dir, "interop folder")
     rows = []
     for protocol, by_tool in traces.items():
         ref = by_tool[REFERENCE]

@@ -4,7 +4,7 @@ what it needs only when its command runs, so that ``--help`` answers at once.
 
 Exit status: 0 done; 1 a run or check that did not succeed (a run stopped early, an FMU that
 misses the interface, tools that disagree); 2 bad input (a scenario, FMU or folder that cannot
-be used), with ``error: ...`` on stderr.
+be used), with ``error: ...`` on stderr; 130 interrupted (Ctrl-C), with ``interrupted: ...``.
 """
 
 from __future__ import annotations
@@ -45,6 +45,9 @@ def main(argv: list[str] | None = None) -> int:
     except BiobotError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # a command without its own handling (run, study and animate have theirs)
+        print(f"interrupted: {args.command} stopped", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # the output went to `head` or similar, which stopped reading
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - Python flushes stdout at exit
         return 0

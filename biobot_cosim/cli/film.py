@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
+import signal
 import sys
+
+INTERRUPTED = 130  # the shell's status of a command ended by SIGINT
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt  # SIGTERM stops the rendering as Ctrl-C does
 
 
 def cmd_animate(args) -> int:
@@ -18,11 +25,19 @@ def cmd_animate(args) -> int:
             bar = tqdm(total=total, unit="frame", desc="rendering", file=sys.stderr, disable=args.quiet or None)
         bar.update(done - bar.n)
 
+    old_term = signal.signal(signal.SIGTERM, _interrupt)
     try:
         made = film.render(
             args.result, args.output, speed=args.speed, fps=args.fps, colour_by=args.colour_by, progress=progress
         )
+    except KeyboardInterrupt:
+        if bar is not None:
+            bar.close()
+            bar = None
+        print("interrupted: no film written (the partial file was removed)", file=sys.stderr)
+        return INTERRUPTED
     finally:
+        signal.signal(signal.SIGTERM, old_term)
         if bar is not None:
             bar.close()
     seconds = made.n_frames / args.fps

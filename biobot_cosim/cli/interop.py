@@ -9,14 +9,11 @@ MODELS = ("LandCardiomyocyte", "HillTwitch")
 
 def _cmd_interop(args) -> int:
     from ..cells import interop
-    from ..fmi import build
+    from ..fmi.build import fmu_file
 
-    fmu2 = Path(args.fmu2) if args.fmu2 else build.fmu_path(args.model, 2)
-    fmu3 = Path(args.fmu3) if args.fmu3 else build.fmu_path(args.model, 3)
-    interop.check_model(fmu2, args.model, 2)
-    interop.check_model(fmu3, args.model, 3)
-    traces = interop.run_all(fmu2, fmu3, modelica_model=f"BiobotCells.{args.model}")
-    table, written = interop.report(traces, Path(args.output))
+    fmu2 = fmu_file(args.fmu2) if args.fmu2 else None  # a path or a builtin: name, as in a scenario
+    fmu3 = fmu_file(args.fmu3) if args.fmu3 else None
+    table, written = interop.compare(args.model, Path(args.output), fmu2, fmu3)
     print(table.to_string(index=False))
     for p in written:
         print(f"wrote {p}")
@@ -44,8 +41,8 @@ def add_commands(sub) -> None:
         choices=MODELS,
         help="the cell model (its FMUs from fmus/ and its Modelica twin in modelica/)",
     )
-    p.add_argument("--fmu2", help="FMI 2.0 FMU (default: the built one of --model)")
-    p.add_argument("--fmu3", help="FMI 3.0 FMU (default: the built one of --model)")
+    p.add_argument("--fmu2", help="FMI 2.0 FMU, a path or builtin:<Model> (default: the built one of --model)")
+    p.add_argument("--fmu3", help="FMI 3.0 FMU, a path or builtin:fmi3/<Model> (default: the built one of --model)")
     p.set_defaults(func=_cmd_interop)
     p = sub.add_parser("demo", help="one ventricular joint for 3 s: peak tension and a plot")
     p.add_argument("-o", "--output", default="results/demo")

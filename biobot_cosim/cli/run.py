@@ -14,6 +14,7 @@ import os
 import signal
 import sys
 import time
+import warnings
 from concurrent.futures import CancelledError, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -91,19 +92,51 @@ def _run_one(
     progress = RunProgress(sc.name, sc.simulation.duration_s, position)
     try:
         with CoSimulation(sc, out_dir, lambda k, n: progress(k * sc.simulation.dt_comm_s), gui=gui) as cs:
-            result = cs.run(overwrite=overwrite, holder="biobot-cosim run " + " ".join(sys.argv[2:])[:200])
+            result = cs.run(
+                overwrite=overwrite, holder="biobot-cosim run " + " ".join(sys.argv[2:])[:200], keep_rows=False
+            )
     except BiobotError as exc:
         progress.close(False)
         return sc.name, f"failed: {exc}", False
     progress.close(result.complete)
-    return sc.name, result.message + f" (wall {result.timings_s['wall_s']:.1f} s) -> {out_dir}", result.complete
+    note = result.metrics.get("window_note")
+    message = result.message + f" (wall {result.timings_s['wall_s']:.1f} s) -> {out_dir}"
+    return sc.name, message + (f"\n  note: {note}" if note else ""), result.complete
+
+
+MAX_JOBS_PER_CORE = 4  # more processes than this per core only share the cores (and take memory)
+
+
+def batch_jobs(requested: int, n_scenarios: int) -> int:
+    """How many scenarios a batch runs at once: ``--jobs``, at most one per scenario (silently) and at
+    most MAX_JOBS_PER_CORE per CPU core of this machine (with a warning).
+
+    Raises:
+        BiobotError: ``--jobs`` below 1.
+    """
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    limit = MAX_JOBS_PER_CORE * cores
+    if requested < 1:
+        raise BiobotError(
+            f"--jobs {requested}: must be a whole number from 1 (one scenario at a time) to {limit} "
+            f"({MAX_JOBS_PER_CORE} per CPU core here)"
+        )
+    jobs = min(requested, n_scenarios)
+    if jobs > limit:
+        warnings.warn(
+            f"--jobs {requested}: more than {MAX_JOBS_PER_CORE} per CPU core ({cores} here); running {limit} at a time",
+            stacklevel=2,
+        )
+        jobs = limit
+    return jobs
 
 
 def cmd_run(args) -> int:
     from ..results.store import output_dir_problem
 
+    jobs = batch_jobs(args.jobs, len(args.scenarios))
     if args.gui:
-        if args.jobs > 1:
+        if jobs > 1:
             raise BiobotError("run --gui shows one run at a time: drop --jobs")
         from ..mechanics.bullet import gui_problem
 
@@ -132,7 +165,7 @@ def cmd_run(args) -> int:
             problems.append(problem)
     if problems:
         raise ScenarioError(problems)
-    outcomes, interrupted = _run_batch(args, max(1, args.jobs))
+    outcomes, interrupted = _run_batch(args, jobs)
     status = 0
     for path in args.scenarios:
         name, message, complete = outcomes.get(path, (Path(path).stem, "not started (batch interrupted)", False))
@@ -207,34 +240,35 @@ def _run_batch(args, jobs: int) -> tuple[dict, bool]:
 
 
 def cmd_check(args) -> int:
-    """Every problem of every file; exit 2 (bad input) if there is any."""
-    status = 0
+    """Every problem of every file, and (of several files) how many failed; exit 2 (bad input) if any."""
+    failed = 0
     for path in args.scenarios:
         try:
             sc = _load_checked(path, args.set)
             print(f"{path}: OK ({sc.name}, hash {sc.hash})")
         except BiobotError as exc:
-            status = 2
+            failed += 1
             print(f"{path}: {len(getattr(exc, 'problems', [])) or 1} problem(s)")
             for p in getattr(exc, "problems", [str(exc)]):
                 print(f"  - {p}")
-    return status
+    if len(args.scenarios) > 1:  # of one file, its own line says it all
+        print(summary_line(failed, len(args.scenarios), "files", "failed", "OK"))
+    return 2 if failed else 0
+
+
+def summary_line(failed: int, total: int, things: str, bad: str, good: str) -> str:
+    """The last line of a check of several things: "1 of 50 files failed" or "all 50 files OK"."""
+    return f"{failed} of {total} {things} {bad}" if failed else f"all {total} {things} {good}"
 
 
 def cmd_report(args) -> int:
     from ..errors import OutputError
-    from ..results.report import update_docs, write_report
-    from ..results.store import folder_state
+    from ..paths import ensure_writable_file
+    from ..results.report import check_result_folders, update_docs, write_report
 
-    unusable = []
-    for p in map(Path, args.results):
-        if not p.is_dir():
-            unusable.append(f"{p}: no such folder")
-        elif folder_state(p) == "empty":
-            unusable.append(f"{p}: not a run's result folder (no timeseries.csv, metadata.json or metrics.json)")
-    if unusable:
-        raise OutputError("; ".join(unusable))
-
+    check_result_folders([Path(p) for p in args.results])  # everything checked before the work
+    if args.docs:
+        ensure_writable_file(args.docs, "--docs file")
     out = write_report([Path(p) for p in args.results], Path(args.output), films=args.films)
     for p in out:
         print(f"wrote {p}")
@@ -249,10 +283,11 @@ def cmd_report(args) -> int:
 
 def cmd_reference(args) -> int:
     from ..cosim.schema import reference_markdown
+    from ..paths import write_text_file
 
     text = reference_markdown()
     if args.output:
-        Path(args.output).write_text(text)
+        write_text_file(args.output, text, "reference file")  # missing folders made; checked first
         print(f"wrote {args.output}")
     else:
         print(text)
@@ -279,7 +314,9 @@ def add_commands(sub) -> None:
     p = sub.add_parser("run", help="run scenario files")
     p.add_argument("scenarios", nargs="+")
     p.add_argument("-o", "--output", default="results")
-    p.add_argument("--jobs", type=int, default=1, help="scenarios run in parallel processes")
+    p.add_argument(
+        "--jobs", type=int, default=1, help="scenarios run at once, each in its own process (1 up; default 1)"
+    )
     p.add_argument(
         "--set",
         action="append",

@@ -22,7 +22,7 @@ from ..errors import BiobotError, OutputError, ScenarioError, SimulationError
 from ..mechanics.robot import SIDES
 from ..mechanics.world import Mechanics
 from ..results import store
-from ..results.metrics import MetricsContext, compute_metrics
+from ..results.metrics import MetricsContext, MetricsStream, metric_columns
 from .controller import Steering
 from .coupling import CellBank, FilmStretch, check_cell_models
 from .events import EventQueue
@@ -39,7 +39,7 @@ class RunResult:
     complete: bool
     message: str
     timings_s: dict = field(default_factory=dict)
-    metrics: dict = field(default_factory=dict)  # results.metrics.compute_metrics, or {"error": why not}
+    metrics: dict = field(default_factory=dict)  # results.metrics.MetricsStream's, or {"error": why not}
 
 
 class Stop(Exception):
@@ -105,6 +105,11 @@ class CoSimulation:
             next(k for k, leg in enumerate(legs) if leg.side == s and leg.corner and leg.anterior) for s in SIDES
         ]
         self.recorder = Recorder(self.mech.layout)
+        # the metrics see every communication point (not only the written rows): a compact row of
+        # the signals they read, built by _metric_row in the order of metric_columns
+        self.metric_columns = metric_columns(self.recorder.columns)
+        self._corner_legs = np.array([k for k, leg in enumerate(legs) if leg.corner])
+        self._metric_row_buf = np.empty(len(self.metric_columns))
         # the values at the current communication point (what the recorder reads)
         self.t_s = 0.0
         self.arm_gains = np.ones(2)
@@ -142,6 +147,21 @@ class CoSimulation:
             target_m=sc.environment.target_m,
             target_radius_m=sc.environment.target_radius_m,
         )
+
+    def _metric_row(self) -> np.ndarray:
+        """The values of ``metric_columns`` now (t_s, rod x y, heading, the three works, tau, lambda and
+        alpha of the eight joints, the corner legs' normal forces); tests check it against the
+        recorder's row."""
+        r, mech, cells = self._metric_row_buf, self.mech, self.cells
+        r[0] = self.t_s
+        r[1:3] = mech.rod_position_m[:2]
+        r[3] = mech.heading
+        r[4], r[5], r[6] = mech.work, mech.positive_work, mech.absolute_work
+        r[7:15] = cells.tau_Nm
+        r[15:23] = cells.stretch
+        r[23:31] = cells.extras[:, 0]
+        r[31:] = mech.leg_normal_forces_N[self._corner_legs]
+        return r
 
     # -- one communication step -------------------------------------------------------------
     def _anterior_leg_positions_m(self) -> np.ndarray:
@@ -197,12 +217,17 @@ class CoSimulation:
         self._timings["mechanics_s"] += time.perf_counter() - c1
 
     # -- the run ----------------------------------------------------------------------------------
-    def run(self, overwrite: bool = False, holder: str = "") -> RunResult:
+    def run(self, overwrite: bool = False, holder: str = "", keep_rows: bool = True) -> RunResult:
         """Run to the end (or to a failure or a stop request) and write the results.
 
         With an output folder, the folder is locked for the run (``holder`` names the run to a second
         writer), and ``metadata.json`` says "running" from the start: a folder whose run was killed
         says so. A failure to write (a full disk) ends the run like any failure: with its message.
+
+        The metrics see every communication point, whatever ``output.interval_s``; memory stays
+        bounded however long the run unless ``keep_rows``: keep the written rows in memory, as
+        ``RunResult.data`` (False: ``data`` is empty; with an output folder the rows are in
+        timeseries.csv; the command line and studies keep none they do not need).
 
         Raises:
             OutputError: the folder holds results and not ``overwrite``, or another run holds it.
@@ -218,8 +243,17 @@ class CoSimulation:
             except OSError as exc:
                 folder.close()
                 raise OutputError(f"{self.out_dir}: cannot write the results: {exc.strerror or exc}") from exc
-        rows: list[np.ndarray] = []
-        record = writer.append if writer else rows.append
+        rows = store.RowBlocks(len(cols))
+        if writer and keep_rows:
+
+            def record(row):
+                writer.append(row)
+                rows.append(row)
+
+        else:
+            record = writer.append if writer else rows.append if keep_rows else (lambda row: None)
+        metrics = MetricsStream(self.metric_columns, self.metrics_context(), planned_end_s=self.n_comm * self.dt_comm)
+        self._metrics = metrics
         wall0 = time.perf_counter()
         complete, message = False, ""
         old_handlers = self._install_signal_handlers()
@@ -227,6 +261,7 @@ class CoSimulation:
         try:
             for k in range(self.n_comm + 1):
                 self.sample(k)
+                metrics.push(self._metric_row())
                 if k % self.decimation == 0 or k == self.n_comm:  # the end state always
                     record(self.recorder.row(self))
                     if self.gui:
@@ -257,14 +292,14 @@ class CoSimulation:
                     if complete:
                         complete, message = False, f"failed at the end: cannot write {self.out_dir}: {exc.strerror}"
         try:
-            return self.finish(
-                writer.array() if writer else np.array(rows), complete, message, time.perf_counter() - wall0
-            )
+            return self.finish(rows.array(), complete, message, time.perf_counter() - wall0, metrics)
         finally:
             if folder is not None:
                 folder.close()
 
-    def finish(self, data: np.ndarray, complete: bool, message: str, wall_s: float) -> RunResult:
+    def finish(
+        self, data: np.ndarray, complete: bool, message: str, wall_s: float, metrics_stream: MetricsStream
+    ) -> RunResult:
         """The run's result; its metrics and metadata written where there is an output folder (a failure
         to write them is added to the message: what was computed is still returned)."""
         t = self._timings
@@ -276,7 +311,7 @@ class CoSimulation:
         }
         try:
             with np.errstate(invalid="ignore", divide="ignore"):  # a short run: NaN, its reason noted
-                metrics = compute_metrics(self.recorder.columns, data, self.metrics_context())
+                metrics = metrics_stream.result()
         except (ValueError, IndexError, KeyError, np.linalg.LinAlgError) as exc:  # too little data for some metric
             metrics = {"error": f"metrics not computed: {exc}"}
         result = RunResult(self.out_dir, self.recorder.columns, data, complete, message, timings, metrics)
@@ -318,7 +353,8 @@ class CoSimulation:
                 complete=result.complete,
                 message=result.message,
                 timings_s=result.timings_s,
-                t_end_s=float(result.data[-1, 0]) if len(result.data) else 0.0,
+                t_end_s=float(result.metrics.get("t_end_s", 0.0)),
+                events_applied=self.events.applied,
             )
         store.write_json_atomic(self.out_dir / "metadata.json", meta)
 

@@ -26,7 +26,7 @@ from pydantic import ValidationError
 from ..cells.presets import PRESETS
 from ..environment import oxygen
 from ..errors import ScenarioError
-from ..fmi.build import builtin_fmu, is_builtin
+from ..fmi.build import fmu_file, is_builtin
 from ..mechanics.robot import build_layout
 from . import recorder
 from .schema import Event, ScenarioSettings, check_name
@@ -99,7 +99,7 @@ class Scenario:
         """The FMU file of arm ``side`` or of one of its joints ("J1".."J4"): cell.joints.<side>_<joint>.fmu,
         else cell.left_fmu / cell.right_fmu, else cell.fmu; ``builtin:`` names are the project's built FMUs."""
         ref, _ = self.fmu_reference(side, joint)
-        return builtin_fmu(ref) if is_builtin(ref) else Path(ref)
+        return fmu_file(ref)
 
     def preset_for(self, side: str, joint: str | None = None) -> str:
         own = self._joint(side, joint)
@@ -162,6 +162,11 @@ def _read(path: Path, chain: tuple[Path, ...]) -> tuple[dict, list[Path], str]:
     try:
         raw = path.read_bytes()
     except OSError as exc:
+        if chain:  # a base: the file that extends it, and its key, are what to fix
+            why = {FileNotFoundError: "no such file", IsADirectoryError: "a folder, not a scenario file"}.get(
+                type(exc), exc.strerror
+            )
+            raise ScenarioError(f"{chain[-1]}: extends: {path}: {why}") from exc
         raise ScenarioError(f"{path}: cannot read the scenario file: {exc.strerror}") from exc
     try:
         text = raw.decode("utf-8")
@@ -181,6 +186,8 @@ def _read(path: Path, chain: tuple[Path, ...]) -> tuple[dict, list[Path], str]:
         ext = data.pop("extends")
         if not isinstance(ext, str):
             raise ScenarioError(f"{path}: extends: must be a file name (string), got {type(ext).__name__}")
+        if not ext.strip():
+            raise ScenarioError(f"{path}: extends: empty: name the base scenario file (relative to this one)")
         base, base_sources, base_text = _read(path.parent / ext, (*chain, path))
         data = _merge(base, data)
         sources = base_sources + sources
@@ -195,29 +202,81 @@ def _parse_value(text: str):
         return text  # a bare word: a string
 
 
+def _split_override(item: str) -> tuple[list[str], object]:
+    """(the key path, the value) of ``section.key=value``.
+
+    Raises:
+        ValueError: no ``=``, or an empty key or key part (``=5``, ``a..b``).
+    """
+    if "=" not in item:
+        raise ValueError("expected section.key=value")
+    key, value = item.split("=", 1)
+    parts = [p.strip() for p in key.strip().split(".")]
+    if parts == [""]:
+        raise ValueError("no key before '=' (expected section.key=value)")
+    if not all(parts):
+        raise ValueError(f"the key {key.strip()!r} has an empty part (expected section.key=value)")
+    return parts, _parse_value(value.strip())
+
+
+def _leaves(parts: list[str], value) -> list[str]:
+    """The key paths an override sets: its own, or (a table value) each key of the table."""
+    if isinstance(value, dict) and value:
+        return [leaf for k, v in value.items() for leaf in _leaves([*parts, str(k)], v)]
+    return [".".join(parts)]
+
+
 def apply_overrides(data: dict, overrides: list[str], origin: str = "--set") -> dict:
     """Apply ``section.key=value`` strings (values in TOML syntax; relative FMU paths against the
-    working folder)."""
+    working folder). A table value for a section of the schema is merged into it (``robot={E_Pa=5e4}``
+    changes E_Pa and keeps the other robot keys); one for a free table, such as an FMU's parameters,
+    replaces it (``cell.parameters={}`` clears them)."""
     data = copy.deepcopy(data)
     problems = []
     for item in overrides:
-        if "=" not in item:
-            problems.append(f"{origin} {item!r}: expected section.key=value")
+        try:
+            parts, value = _split_override(item)
+        except ValueError as exc:
+            problems.append(f"{origin} {item!r}: {exc}")
             continue
-        key, value = item.split("=", 1)
-        parts = key.strip().split(".")
         node = data
-        for p in parts[:-1]:
+        for k, p in enumerate(parts[:-1]):
             node = node.setdefault(p, {})
             if not isinstance(node, dict):
-                problems.append(f"{origin} {item!r}: {p} is not a section")
+                problems.append(f"{origin} {item!r}: {'.'.join(parts[: k + 1])} is not a section")
                 break
         else:
-            node[parts[-1]] = _parse_value(value.strip())
+            old = node.get(parts[-1])
+            # a section of the schema (robot = {...}) is merged; a free table (cell.parameters = {}) replaced
+            merge = isinstance(old, dict) and isinstance(value, dict) and _model_at(parts) is not None
+            node[parts[-1]] = _merge(old, value) if merge else value
     if problems:
         raise ScenarioError(problems)
     _resolve_fmu_paths(data, Path.cwd())  # absolute paths from the files are left as they are
     return data
+
+
+def blame_overrides(problems: list[str], where: str, overrides: list[str], origin: str = "--set") -> list[str]:
+    """Name the override in each problem that concerns a key it set (``<file>: --set 'x=1': x: ...``),
+    the last such override where several did; other problems are left as they are."""
+    sets = []
+    for item in overrides:
+        try:
+            sets.append((item, _leaves(*_split_override(item))))
+        except ValueError:
+            continue
+    out = []
+    for problem in problems:
+        key = _key_of(problem, where)
+        culprit = None
+        for item, leaves in sets:
+            if any(leaf == key or leaf.startswith(key + ".") or key.startswith(leaf + ".") for leaf in leaves):
+                culprit = item
+        if culprit is None or not key or not problem.startswith(f"{where}: "):
+            out.append(problem)
+        else:
+            out.append(f"{where}: {origin} {culprit!r}: {problem.removeprefix(f'{where}: ')}")
+    return out
 
 
 # -- validation -----------------------------------------------------------------------------------
@@ -370,7 +429,39 @@ def _key_of(problem: str, where: str) -> str:
 
 
 def _field_problems(settings: ScenarioSettings, where: str) -> list[str]:
-    """A grid field's file must load (before anything runs)."""
+    """A grid field's file must load (before anything runs): the scenario's own, and every one an
+    event switches to."""
+    return _start_field_problems(settings, where) + _event_field_problems(settings, where)
+
+
+def _grid_of(env: oxygen.OxygenSettings) -> tuple:
+    return (env.grid_file, env.grid_x_m, env.grid_y_m)
+
+
+def _event_field_problems(settings: ScenarioSettings, where: str) -> list[str]:
+    """The field after each environment event (in time order, as the run applies them) must be one
+    that can be built: a grid's file loads and its values are finite (the legs' positions then are
+    not known: their coverage is checked during the run)."""
+    env = settings.environment
+    built = {_grid_of(env)} if env.kind == "grid" else set()  # the start's: checked on its own
+    problems = []
+    for k, ev in sorted(enumerate(settings.events), key=lambda item: item[1].t_s):
+        section, _, key = ev.set.partition(".")
+        if section != "environment":
+            continue
+        env = type(env).model_validate({**env.model_dump(), key: ev.value})  # valid: the schema checked it
+        if env.kind != "grid" or _grid_of(env) in built:
+            continue
+        built.add(_grid_of(env))
+        try:
+            oxygen.field_from(env)
+        except ValueError as exc:
+            problems.append(f"{where}: events[{k}]: at t = {ev.t_s} s, {ev.set} = {ev.value!r}: {exc}")
+    return problems
+
+
+def _start_field_problems(settings: ScenarioSettings, where: str) -> list[str]:
+    """The field at the start: a grid's file loads and the grid covers the robot."""
     env = settings.environment
     if env.kind != "grid":
         return []
@@ -405,11 +496,14 @@ def _signal_problems(settings: ScenarioSettings, where: str) -> list[str]:
 def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     """Read, merge, override and validate a scenario; ``ScenarioError`` lists every problem."""
     path = Path(path)
+    where = str(path)
     data, sources, text = _read(path, ())
     if overrides:
-        data = apply_overrides(data, overrides)
+        try:
+            data = apply_overrides(data, overrides)
+        except ScenarioError as exc:
+            raise ScenarioError([f"{where}: {p}" for p in exc.problems]) from None
         text += "\n# ---- --set\n" + "\n".join(overrides)
-    where = str(path)
     unknown = [k for k in data if k not in ScenarioSettings.model_fields]
     problems = [
         f"{where}: {k}: unknown section (known: {', '.join(sorted(ScenarioSettings.model_fields))})" for k in unknown
@@ -424,5 +518,5 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
         origin = "name" if "name" in data else f'name (from the file name {path.name!r}; set name = "...")'
         problems.append(f"{where}: {origin}: {why}")
     if problems:
-        raise ScenarioError(list(dict.fromkeys(problems)))
+        raise ScenarioError(list(dict.fromkeys(blame_overrides(problems, where, overrides or []))))
     return Scenario(name, path.resolve(), settings, tuple(sources), text)

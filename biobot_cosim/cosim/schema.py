@@ -84,10 +84,10 @@ class Simulation(BaseModel):
         if not preset:
             return data
         clash = sorted(k for k in preset if k in data)
-        if clash:
+        if clash:  # one problem, one message (no "; ": that would read as two)
+            names = ", ".join(clash)
             raise ValueError(
-                f"accuracy: {data['accuracy']!r} sets {', '.join(clash)}; leave "
-                f"{'it' if len(clash) == 1 else 'them'} out or drop the preset"
+                f"accuracy: {data['accuracy']!r} sets {names} itself: leave {names} out, or drop the preset"
             )
         return {**data, **preset}
 
@@ -291,7 +291,7 @@ class Output(BaseModel):
         0.01,
         gt=0,
         description="a row of the time series every interval_s (a whole number "
-        "of communication steps; the metrics see the same rows)",
+        "of communication steps; the metrics see every communication point, whatever the interval)",
     )
     metrics_t_start_s: float = Field(5.0, ge=0, description="steady-state metrics over t >= this")
 

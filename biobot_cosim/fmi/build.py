@@ -22,7 +22,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from ..errors import FmuError
-from ..paths import FMU_BUILD_DIR, FMU_SOURCES, native_library
+from ..paths import FMU_BUILD_DIR, FMU_SOURCES, make_output_dir, native_library
 from .units import UNITS
 
 BUILD_DIR = FMU_BUILD_DIR
@@ -371,6 +371,17 @@ def builtin_fmu(reference: str, build_dir: Path = BUILD_DIR) -> Path:
     return fmu_path(model, version, build_dir)
 
 
+def fmu_file(reference: str | Path) -> Path:
+    """The FMU file a reference names, as a scenario's ``cell.fmu`` takes it: a ``builtin:`` name (the
+    project's built FMU, ``builtin_fmu``) or a path.
+
+    Raises:
+        FmuError: a ``builtin:`` name of no project FMU.
+    """
+    reference = str(reference)
+    return builtin_fmu(reference) if is_builtin(reference) else Path(reference)
+
+
 def _run(cmd: list[str], log: Path) -> None:
     with log.open("a") as fh:
         fh.write("$ " + " ".join(cmd) + "\n")
@@ -406,8 +417,9 @@ def build(
 
     Raises:
         FmuError: a table is invalid or the compiler or CMake failed (the log is quoted).
+        OutputError: ``build_dir`` cannot be written.
     """
-    build_dir = Path(build_dir)
+    build_dir = make_output_dir(build_dir, "build folder")  # checked before any work
     gen_dir = build_dir / "generated"
     cmake_dir = build_dir / "cmake"
     gen_dir.mkdir(parents=True, exist_ok=True)

@@ -22,7 +22,8 @@ import numpy as np
 
 from ..environment.oxygen import field_image
 from ..errors import OutputError
-from .store import read_timeseries
+from ..paths import ensure_writable_file
+from .store import folder_state, read_timeseries
 
 ARM_POINTS = ("rear_tip", "J1", "J2", "J3", "J4", "front_tip")
 SIDES = ("L", "R")
@@ -279,20 +280,29 @@ def render(
     """Render the run in ``folder`` to ``out_file`` (default: ``<folder>/film.mp4``).
 
     ``speed``: simulated seconds per second of film; ``fps``: frames per second of film. One frame
-    shows the sample nearest its time. ``progress(done, total)`` is called after each frame.
+    shows the sample nearest its time. ``progress(done, total)`` is called after each frame. A run
+    that is still running, was killed or stopped early is filmed as far as it was recorded, with a
+    warning that says so. Interrupted (KeyboardInterrupt) or failed, it leaves no partial file.
 
     Raises:
-        OutputError: the folder has no film data, a bad format or speed, or the file cannot be written.
+        OutputError: the folder has no film data, a bad format or speed, or the file cannot be
+            written (checked before any frame is drawn).
     """
     folder = Path(folder)
     out = Path(out_file) if out_file is not None else folder / "film.mp4"
     if out.suffix.lower() not in FORMATS:
         raise OutputError(f"{out}: a film is .mp4 or .gif")
+    ensure_writable_file(out, "film")
     if not (speed > 0 and fps > 0 and math.isfinite(speed) and math.isfinite(fps)):
         raise OutputError(f"--speed {speed} and --fps {fps} must be positive numbers")
     if colour_by not in ("force", "slip"):
         raise OutputError(f"colour_by: {colour_by!r} is not 'force' or 'slip'")
     data = load(folder)
+    unfinished = _unfinished(folder)
+    if unfinished:
+        warnings.warn(
+            f"{folder}: the film is of an incomplete run ({unfinished}), up to t = {data.t_s[-1]:g} s", stacklevel=2
+        )
     times = frame_times(data.t_s, speed, fps)
     span = data.t_s[-1] - data.t_s[0]
     if len(times) > MAX_FRAMES:
@@ -322,19 +332,51 @@ def render(
     return Film(out, len(rows), (w, h), data.t_s[rows])
 
 
+def _unfinished(folder: Path) -> str:
+    """Why the run in ``folder`` did not finish ("" if it did, or if nothing says)."""
+    state = folder_state(folder)
+    if state == "incomplete":
+        try:
+            message = json.loads((folder / "metadata.json").read_text()).get("message") or ""
+        except (OSError, ValueError):
+            message = ""
+        return message or "it stopped early"
+    return {
+        "running": "it is still running",
+        "killed": "it was killed before it finished",
+        "no metadata": "no metadata.json: it may have crashed",
+    }.get(state, "")
+
+
 def _write_mp4(out: Path, drawer: FrameDrawer, rows, fps, progress) -> None:
     import imageio.v2 as imageio
 
     tmp = out.with_name(out.name + ".partial.mp4")
-    writer = imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=16, ffmpeg_log_level="error")
     try:
-        for k, i in enumerate(rows):
-            writer.append_data(drawer.draw(int(i)))
-            if progress:
-                progress(k + 1, len(rows))
-    finally:
+        writer = imageio.get_writer(
+            tmp, fps=fps, codec="libx264", quality=7, macro_block_size=16, ffmpeg_log_level="error"
+        )
+        try:
+            for k, i in enumerate(rows):
+                writer.append_data(drawer.draw(int(i)))
+                if progress:
+                    progress(k + 1, len(rows))
+        except BaseException:
+            _close_quietly(writer)
+            raise
         writer.close()
-    tmp.replace(out)
+        tmp.replace(out)
+    except BaseException:  # interrupted (Ctrl-C) or failed: no partial file is left behind
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _close_quietly(writer) -> None:
+    """Close an MP4 writer; after an interrupt its ffmpeg may be gone already (Ctrl-C reaches it too)."""
+    try:
+        writer.close()
+    except (OSError, RuntimeError, ValueError):
+        pass
 
 
 def _write_gif(out: Path, drawer: FrameDrawer, rows, fps, progress) -> None:
@@ -346,5 +388,9 @@ def _write_gif(out: Path, drawer: FrameDrawer, rows, fps, progress) -> None:
         if progress:
             progress(k + 1, len(rows))
     tmp = out.with_name(out.name + ".partial.gif")
-    frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=int(round(1000 / fps)), loop=0)
-    tmp.replace(out)
+    try:
+        frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=int(round(1000 / fps)), loop=0)
+        tmp.replace(out)
+    except BaseException:  # interrupted or failed: no partial file is left behind
+        tmp.unlink(missing_ok=True)
+        raise

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import OutputError
+from ..paths import writable_dir_problem
 
 
 def read_timeseries(path: Path):
@@ -125,8 +126,9 @@ def folder_state(path: Path) -> str:
 
 def output_dir_problem(path: Path, overwrite: bool) -> str | None:
     """Why results cannot go to ``path`` (without creating anything), or None."""
-    if path.exists() and not path.is_dir():
-        return f"{path}: output folder cannot be written: a file of that name exists"
+    why = writable_dir_problem(path)
+    if why:
+        return f"{path}: output folder cannot be written: {why}"
     holder = lock_holder(path) if path.is_dir() else None
     if holder:
         return f"{path}: output folder is in use by a running run ({holder}); wait for it or use another -o"
@@ -139,10 +141,48 @@ def output_dir_problem(path: Path, overwrite: bool) -> str | None:
             "no metadata": "results without metadata (a crashed run?)",
         }[state]
         return f"{path}: output folder already holds {what}; use --overwrite to replace them"
-    parent = next((p for p in [path, *path.parents] if p.exists()), None)
-    if parent is None or not parent.is_dir() or not os.access(parent, os.W_OK):
-        return f"{path}: output folder cannot be written (no writable folder above it)"
     return None
+
+
+class FolderLock:
+    """An exclusive lock on a folder (``.lock``, flock) that names its holder to a second taker.
+
+    Raises:
+        OutputError: another process holds it (named), or the folder cannot be written.
+    """
+
+    def __init__(self, path: Path, holder: str = "", what: str = "output folder", user: str = "a running run"):
+        self.path = Path(path)
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            self._lock = (self.path / LOCK).open("a+")
+        except OSError as exc:
+            raise OutputError(f"{self.path}: {what} cannot be written: {exc.strerror}") from exc
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock.seek(0)
+            who = self._lock.read().strip() or "another process"
+            self._lock.close()
+            raise OutputError(
+                f"{self.path}: {what} is in use by {user} ({who}); wait for it or use another -o"
+            ) from None
+        self._lock.seek(0)
+        self._lock.truncate()
+        self._lock.write(f"pid {os.getpid()} on {platform.node()}: {holder or 'biobot-cosim'}\n")
+        self._lock.flush()
+
+    def close(self) -> None:
+        if not self._lock.closed:
+            fcntl.flock(self._lock, fcntl.LOCK_UN)
+            self._lock.close()
+            (self.path / LOCK).unlink(missing_ok=True)
+
+    def __enter__(self) -> FolderLock:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 class RunFolder:
@@ -162,32 +202,12 @@ class RunFolder:
         problem = output_dir_problem(self.path, overwrite)
         if problem:
             raise OutputError(problem)
-        try:
-            self.path.mkdir(parents=True, exist_ok=True)
-            self._lock = (self.path / LOCK).open("a+")
-        except OSError as exc:
-            raise OutputError(f"{self.path}: output folder cannot be written: {exc.strerror}") from exc
-        try:
-            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            self._lock.seek(0)
-            who = self._lock.read().strip()
-            self._lock.close()
-            raise OutputError(
-                f"{self.path}: output folder is in use by a running run ({who}); wait for it or use another -o"
-            ) from None
-        self._lock.seek(0)
-        self._lock.truncate()
-        self._lock.write(f"pid {os.getpid()} on {platform.node()}: {holder or 'biobot-cosim'}\n")
-        self._lock.flush()
+        self._lock = FolderLock(self.path, holder, "output folder")
         for name in RESULT_FILES:
             (self.path / name).unlink(missing_ok=True)
 
     def close(self) -> None:
-        if not self._lock.closed:
-            fcntl.flock(self._lock, fcntl.LOCK_UN)
-            self._lock.close()
-            (self.path / LOCK).unlink(missing_ok=True)
+        self._lock.close()
 
     def __enter__(self) -> RunFolder:
         return self
@@ -201,37 +221,62 @@ def prepare_output_dir(path: Path, overwrite: bool) -> None:
     RunFolder(path, overwrite).close()
 
 
+class RowBlocks:
+    """Rows of a fixed width, kept in blocks of ``block_rows`` (no per-row object): a run's rows in memory."""
+
+    def __init__(self, width: int, block_rows: int = 1024):
+        self.width = width
+        self._blocks: list[np.ndarray] = []
+        self._n = block_rows  # rows used in the last block (full: a new block is needed)
+        self.block_rows = block_rows
+
+    def append(self, row: np.ndarray) -> None:
+        if self._n == self.block_rows:
+            self._blocks.append(np.empty((self.block_rows, self.width)))
+            self._n = 0
+        self._blocks[-1][self._n] = row
+        self._n += 1
+
+    def __len__(self) -> int:
+        return 0 if not self._blocks else (len(self._blocks) - 1) * self.block_rows + self._n
+
+    def clear(self) -> None:
+        self._blocks, self._n = [], self.block_rows
+
+    def array(self) -> np.ndarray:
+        if not self._blocks:
+            return np.zeros((0, self.width))
+        return np.concatenate([*self._blocks[:-1], self._blocks[-1][: self._n]])
+
+
 class TimeSeriesWriter:
-    """Appends rows to ``timeseries.csv`` in chunks; keeps all rows in memory for the metrics.
-    ``keep`` (column indices) limits what goes to the file; the metrics still see every column."""
+    """Appends rows to ``timeseries.csv`` in chunks of ``chunk_rows`` (flushed), holding no more than one
+    chunk in memory. ``keep`` (column indices) limits what goes to the file."""
 
     def __init__(self, path: Path, columns: list[str], chunk_rows: int = 500, keep: list[int] | None = None):
         self.path = path
         self.columns = columns
         self.keep = list(range(len(columns))) if keep is None else list(keep)
-        self.rows: list[np.ndarray] = []
-        self._pending = 0
+        self._pending = RowBlocks(len(columns), block_rows=chunk_rows)
+        self.rows_written = 0
         self.chunk_rows = chunk_rows
         self._fh = path.open("w")
         self._fh.write(",".join(columns[i] for i in self.keep) + "\n")
 
     def append(self, row: np.ndarray) -> None:
-        self.rows.append(np.array(row, dtype=float))
-        self._pending += 1
-        if self._pending >= self.chunk_rows:
+        self._pending.append(row)
+        if len(self._pending) >= self.chunk_rows:
             self.flush()
 
     def flush(self) -> None:
-        if self._pending:
-            block = np.array(self.rows[-self._pending :])[:, self.keep]
+        if len(self._pending):
+            block = self._pending.array()[:, self.keep]
             np.savetxt(self._fh, block, delimiter=",", fmt="%.9g")
             self._fh.flush()
-            self._pending = 0
+            self.rows_written += len(block)
+            self._pending.clear()
 
     def close(self) -> None:
         if not self._fh.closed:
             self.flush()
             self._fh.close()
-
-    def array(self) -> np.ndarray:
-        return np.array(self.rows) if self.rows else np.zeros((0, len(self.columns)))

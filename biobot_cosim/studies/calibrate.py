@@ -82,6 +82,44 @@ def resolve_terms(targets: list[Target]) -> list[Term]:
     return terms
 
 
+def target_problems(study: Study, base_names: set[str], metrics: set[str]) -> list[str]:
+    """What is wrong with the calibration's targets, before anything runs: a ratio or metric that no run
+    reports, a scenario that is not one of the bases, a target the paper does not give."""
+    where = f"{study.path}: design.targets"
+    problems = []
+    paper = load_targets()
+    ratios = {r.name: r for r in paper.ratios}
+    for i, t in enumerate(study.design.targets):
+        if t.metric.startswith("ratio:"):
+            name = t.metric.split(":", 1)[1]
+            r = ratios.get(name)
+            if r is None:
+                problems.append(f"{where}[{i}].metric: {t.metric!r}: the paper's ratios are {', '.join(ratios)}")
+                continue
+            missing = [s for s in (r.numerator, r.denominator) if s not in base_names]
+            if missing:
+                problems.append(
+                    f"{where}[{i}]: {t.metric} needs the base scenarios {r.numerator} and {r.denominator}; "
+                    f"{', '.join(missing)} is not among {', '.join(sorted(base_names))}"
+                )
+            continue
+        if t.metric not in metrics:
+            problems.append(f"{where}[{i}].metric: {t.metric!r} is not a metric of these runs (docs/studies.md)")
+        if t.scenario is None:
+            problems.append(f"{where}[{i}].scenario: {t.metric!r} needs the base scenario it is a metric of")
+        elif t.scenario not in base_names:
+            problems.append(
+                f"{where}[{i}].scenario: {t.scenario!r} is not a base scenario (they are "
+                f"{', '.join(sorted(base_names))})"
+            )
+    if not problems:
+        try:
+            resolve_terms(study.design.targets)
+        except ValueError as exc:
+            problems.append(f"{study.path}: design.{exc}")
+    return problems
+
+
 def objective(terms: list[Term], by_scenario: dict[str, dict]) -> tuple[float, dict[str, float]]:
     """(weighted RMS of the relative misses, each term's relative miss); inf when a run failed."""
     misses, total, weights = {}, 0.0, 0.0
@@ -102,9 +140,12 @@ class CalibrationResult:
     candidates: pd.DataFrame = field(repr=False)
     converged: bool = False
     message: str = ""
+    reused: int = 0  # runs found in the table (an earlier try's), not run again
 
 
-def calibrate(study: Study, client, table: StudyTable, progress_label: str = "calibrate") -> CalibrationResult:
+def calibrate(
+    study: Study, client, table: StudyTable, bases=None, progress_label: str = "calibrate"
+) -> CalibrationResult:
     """Differential evolution over the design's variables; every candidate recorded (calibration.parquet)."""
     from scipy.optimize import differential_evolution
 
@@ -114,6 +155,7 @@ def calibrate(study: Study, client, table: StudyTable, progress_label: str = "ca
     names = [v.name for v in variables]
     candidates: list[dict] = []
     generation = [0]
+    counts = {"reused": 0}
 
     def evaluate(_func, population):
         population = np.atleast_2d(np.array(list(population)))
@@ -121,8 +163,11 @@ def calibrate(study: Study, client, table: StudyTable, progress_label: str = "ca
         start = len(candidates)
         points = pd.DataFrame(values, columns=names)
         points.insert(0, "point", np.arange(start, start + len(points)))
-        runs = plan_runs(study, points)
-        progress = Progress(len(runs), f"{progress_label}, generation {generation[0]}")
+        runs = plan_runs(study, points, bases)
+        done = table.done()
+        reused = sum(r.hash in done for r in runs)
+        counts["reused"] += reused
+        progress = Progress(len(runs), f"{progress_label}, generation {generation[0]}", reused=reused)
         try:
             rows = execute(
                 runs,
@@ -136,7 +181,8 @@ def calibrate(study: Study, client, table: StudyTable, progress_label: str = "ca
             progress.close()
         by_point: dict[int, dict[str, dict]] = {}
         for run, row in zip(runs, rows, strict=True):
-            by_point.setdefault(run.point, {})[run.scenario.name] = row
+            if row.get("status") == "complete":  # a failed run's metrics (of its cut-short part) do not score
+                by_point.setdefault(run.point, {})[run.scenario.name] = row
         scores = []
         for i, p in enumerate(points.itertuples(index=False)):
             score, misses = objective(terms, by_point.get(p.point, {}))
@@ -168,7 +214,18 @@ def calibrate(study: Study, client, table: StudyTable, progress_label: str = "ca
         polish=False,
     )
     frame = pd.DataFrame(candidates)
-    best = frame.loc[frame.objective.idxmin()]
+    scored = frame[np.isfinite(frame.objective)] if len(frame) else frame
+    if not len(scored):
+        return CalibrationResult(
+            {n: math.nan for n in names},
+            math.inf,
+            {},
+            frame,
+            False,
+            f"no candidate scored: every one of the {len(frame)} candidates had a failed run (see the table)",
+            counts["reused"],
+        )
+    best = scored.loc[scored.objective.idxmin()]
     misses = {c[len("miss.") :]: float(best[c]) for c in frame.columns if c.startswith("miss.")}
     return CalibrationResult(
         {n: float(best[n]) for n in names},
@@ -177,4 +234,5 @@ def calibrate(study: Study, client, table: StudyTable, progress_label: str = "ca
         frame,
         bool(result.success),
         str(result.message),
+        counts["reused"],
     )

@@ -9,6 +9,7 @@ log. The calibration proposes its own points (``calibrate``).
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pandas as pd
@@ -66,3 +67,18 @@ def design_points(design: Design) -> pd.DataFrame:
 def unit_to_values(unit: np.ndarray, variables: list[Variable]) -> np.ndarray:
     """Points of the unit cube (n, d) as variable values (the calibration searches the unit cube)."""
     return _scale(np.atleast_2d(unit), variables)
+
+
+def design_size(design: Design) -> int:
+    """How many points the design has (a calibration: at most population x (generations + 1)), counted
+    without making them."""
+    if design.kind == "grid":
+        return math.prod(len(v.values) for v in design.variables)
+    if design.kind == "list":
+        return len(design.points)
+    if design.kind == "lhs":
+        return design.samples
+    if design.kind == "sobol":
+        return design.base_samples * (len(design.variables) + 2)
+    d = len(design.variables)
+    return max(1, math.ceil(design.population / d)) * d * (design.generations + 1)

@@ -8,13 +8,12 @@ how each term of the objective moves with each variable. Reads the folder only.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .study_file import load_study
+from ..paths import make_output_dir
 
 
 def _plt():
@@ -72,12 +71,16 @@ def sobol_indices(frame: pd.DataFrame, study, metric: str) -> pd.DataFrame:
 
 def write_study_report(folder: Path, out: Path | None = None) -> list[Path]:
     """Figures (PNG) and summary.md of the study in ``folder``; returns the files written."""
+    from .study import load_study_folder
+    from .table import read_study_rows, write_table
+
     folder = Path(folder)
-    out = Path(out) if out else folder / "report"
-    out.mkdir(parents=True, exist_ok=True)
-    extra = folder / "study-set.json"
-    study = load_study(folder / "study.toml", json.loads(extra.read_text()) if extra.exists() else None)
-    frame = pd.read_parquet(folder / "results.parquet")
+    study, meta = load_study_folder(folder)  # refuses a missing folder or one that is not a study's
+    out = make_output_dir(Path(out) if out else folder / "report", "report folder")
+    frame, note = read_study_rows(folder)  # the journal first: a killed study's table lags behind it
+    if len(frame) and not (folder / "results.parquet").exists():
+        write_table(frame, folder / "results.parquet")  # rebuilt from the journal, as a rerun would
+    planned = meta.get("planned_runs")
     design = study.design
     names = [v.name for v in design.variables]
     plots = [m for m in study.settings.plots if f"metric.{m}" in frame.columns]
@@ -91,8 +94,15 @@ def write_study_report(folder: Path, out: Path | None = None) -> list[Path]:
         "",
         f"Design: {design.kind} over {', '.join(names)}; base scenarios: "
         f"{', '.join(sorted(frame.scenario.unique())) if len(frame) else '-'}.",
-        f"Runs: {len(frame)} ({int((frame.status == 'complete').sum()) if len(frame) else 0} complete, "
-        f"{int((frame.status != 'complete').sum()) if len(frame) else 0} not).",
+        f"Runs: {len(frame)}{f' of {planned} planned' if planned is not None else ''} "
+        f"({int((frame.status == 'complete').sum()) if len(frame) else 0} complete, "
+        f"{int((frame.status != 'complete').sum()) if len(frame) else 0} failed or lost)"
+        + (
+            f"; {planned - len(frame)} not run yet (the study was interrupted: run it again to finish)."
+            if planned is not None and len(frame) < planned
+            else "."
+        ),
+        *([f"Note: {note}."] if note else []),
         "",
     ]
     if design.kind == "grid" and len(names) == 1:
@@ -158,6 +168,9 @@ def write_study_report(folder: Path, out: Path | None = None) -> list[Path]:
     elif design.kind == "calibrate" and (folder / "calibration.parquet").exists():
         cand = pd.read_parquet(folder / "calibration.parquet")
         cand = cand[np.isfinite(cand.objective)]
+        if not len(cand):
+            lines += ["No candidate scored: every candidate had a failed run (the failures are below).", ""]
+    if design.kind == "calibrate" and (folder / "calibration.parquet").exists() and len(cand):
         fig, ax = plt.subplots(figsize=(6, 3.5))
         ax.scatter(cand.candidate, cand.objective, c=cand.generation, cmap="viridis", s=12)
         ax.plot(cand.candidate, cand.objective.cummin(), "k-", label="best so far")
@@ -198,6 +211,19 @@ def write_study_report(folder: Path, out: Path | None = None) -> list[Path]:
         for r in head.head(200).itertuples(index=False):
             lines.append("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r) + " |")
         lines.append("")
+    failed = frame[frame.status != "complete"] if len(frame) else frame
+    if len(failed):
+        lines += [
+            f"## Failed or lost runs ({len(failed)})",
+            "",
+            "| point | scenario | status | message |",
+            "|---|---|---|---|",
+        ]
+        for r in failed.sort_values(["scenario", "point"]).head(200).itertuples(index=False):
+            message = str(getattr(r, "message", "") or "").splitlines()
+            text = (message[0] if message else "").replace("|", "\\|")[:300]
+            lines.append(f"| {r.point} | {r.scenario} | {r.status} | {text} |")
+        lines += ["", "Run them again: `biobot-cosim study STUDY.toml -o FOLDER --retry-failed`.", ""]
     lines += [f"![{p.name}]({p.name})" for p in written if p.suffix == ".png"]
     summary = out / "summary.md"
     summary.write_text("\n".join(lines) + "\n")

@@ -17,22 +17,32 @@ import os
 import sys
 import time
 import traceback
+import uuid
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from ..cosim.coupling import check_cell_models
+from ..cosim.recorder import signal_names
 from ..cosim.scenario import Scenario, load
 from ..errors import BiobotError, ScenarioError
+from ..mechanics.robot import build_layout
+from ..results.metrics import flatten, metric_names
+from .designs import design_size
 from .study_file import Study
 from .table import StudyTable
+
+MAX_RUNS = 20_000  # a study plans at most this many runs unless asked (--max-runs): planning costs ~5 ms a run
 
 
 class StudyInterrupted(BiobotError):
     """The study was stopped (Ctrl-C, SIGTERM) before every run finished; what finished is kept."""
+
+
+class ClusterError(BiobotError):
+    """The Dask scheduler cannot be reached or used, or the workers asked for cannot be had."""
 
 
 @dataclass(frozen=True)
@@ -48,44 +58,148 @@ class PlannedRun:
         return self.scenario.hash
 
 
-def plan_runs(study: Study, points: pd.DataFrame) -> list[PlannedRun]:
-    """Every point on every base scenario; ``ScenarioError`` lists every problem of every point first."""
-    variables = study.design.variables
+@dataclass
+class Bases:
+    """The study's base scenarios, each loaded once with the study's common overrides."""
+
+    scenarios: dict[str, Scenario]  # by the reference in the study file
+    common: list[str]
+    metric_names: set[str]  # the flattened metrics of the bases' runs (metric.<name> columns)
+    signal_names: set[str]
+
+    @property
+    def names(self) -> list[str]:
+        return [sc.name for sc in self.scenarios.values()]
+
+
+def common_overrides(study: Study) -> list[str]:
     common = list(study.settings.set)
     if study.settings.duration_s is not None:
         common.append(f"simulation.duration_s={study.settings.duration_s!r}")
+    return common
+
+
+def check_study(study: Study, max_runs: int | None = MAX_RUNS) -> Bases:
+    """Everything about the study that can be checked once, before any point is planned: its size, each
+    base scenario with the common overrides (and their names: each a column value of its own), each
+    design variable's key on each base, the metric, signal and plot patterns, the calibration targets.
+    ``ScenarioError`` names the study file and key, once per problem."""
+    where = str(study.path)
+    settings, design = study.settings, study.design
+    n_points, n_bases = design_size(design), len(settings.scenarios)
+    if max_runs is not None and n_points * n_bases > max_runs:
+        what = "at most" if design.kind == "calibrate" else ""
+        raise ScenarioError(
+            f"{where}: design: {what + ' ' if what else ''}{n_points} points x {n_bases} base scenario(s) = "
+            f"{n_points * n_bases} runs, more than the limit of {max_runs}; raise it with --max-runs N if you mean it"
+        )
+    common = common_overrides(study)
+    problems: list[str] = []
+    bases: dict[str, Scenario] = {}
+    for ref, path in zip(settings.scenarios, study.base_paths(), strict=True):
+        try:
+            bases[ref] = load(path, common)
+        except ScenarioError as exc:
+            problems += [f"{where}: scenarios: {ref}: {p}" for p in exc.problems]
+    if problems:
+        raise ScenarioError(list(dict.fromkeys(problems)))
+    by_name: dict[str, str] = {}
+    for ref, sc in bases.items():
+        if sc.name in by_name:
+            problems.append(
+                f"{where}: scenarios: {ref!r} and {by_name[sc.name]!r} are both named {sc.name!r}, and the table "
+                "tells base scenarios apart by name: give one of them another name (a file that extends it "
+                'with name = "...")'
+            )
+        by_name[sc.name] = ref
+    # each variable on each base at its first value, with the FMU's check of its parameters: a key the
+    # scenarios or their cell models do not have is the study's (once, not once per point and arm)
+    for i, v in enumerate(design.variables):
+        first = design.points[0][v.name] if design.kind == "list" else v.values[0] if v.values else v.range[0]
+        for ref, path in zip(settings.scenarios, study.base_paths(), strict=True):
+            try:
+                found = check_cell_models(load(path, common + v.overrides(first)))
+            except ScenarioError as exc:
+                found = exc.problems
+            if found:
+                at = f"{where}: design.variables[{i}] ({v.name}) = {first!r} on {ref}"
+                problems += [f"{at}: {p}" for p in _merge_arms(found)]
+                break
+    metrics, signals = set(), set()
+    for sc in bases.values():
+        columns = signal_names(build_layout(sc.settings.robot))
+        metrics |= set(metric_names(columns, sc.environment.target_m is not None))
+        signals |= set(columns)
+    for key in ("metrics", "plots", "timeseries"):
+        known = signals if key == "timeseries" else metrics
+        for j, pattern in enumerate(getattr(settings, key)):
+            if not any(fnmatch.fnmatchcase(name, pattern) for name in known):
+                problems.append(
+                    f"{where}: {key}[{j}]: {pattern!r} matches no {'signal' if key == 'timeseries' else 'metric'} "
+                    f"of these scenarios (e.g. {', '.join(sorted(known)[:4])}; docs/studies.md)"
+                )
+    if design.kind == "calibrate":
+        from .calibrate import target_problems
+
+        problems += target_problems(study, set(by_name), metrics)
+    if problems:
+        raise ScenarioError(list(dict.fromkeys(problems)))
+    return Bases(bases, common, metrics, signals)
+
+
+def _merge_arms(problems: list[str]) -> list[str]:
+    """One line for a problem that the FMU checks report once per arm (``... (arm L)``, ``... (arm R)``)."""
+    import re
+
+    arms: dict[str, list[str]] = {}
+    for p in problems:
+        m = re.match(r"(.*) \(arm ([LR])\)$", p)
+        text, arm = (m.group(1), m.group(2)) if m else (p, None)
+        arms.setdefault(text, [])
+        if arm:
+            arms[text].append(arm)
+    return [f"{t} (arm{'s' if len(a) > 1 else ''} {', '.join(a)})" if a else t for t, a in arms.items()]
+
+
+def plan_runs(study: Study, points: pd.DataFrame, bases: Bases | None = None) -> list[PlannedRun]:
+    """Every point on every base scenario; ``ScenarioError`` lists every problem of every point first."""
+    bases = bases or check_study(study, max_runs=None)
+    variables = study.design.variables
     runs, problems, checked = [], [], {}
     for base in study.base_paths():
         for row in points.itertuples(index=False):
             values = {v.name: getattr(row, v.name) for v in variables}
-            overrides = common + [o for v in variables for o in v.overrides(values[v.name])]
+            overrides = bases.common + [o for v in variables for o in v.overrides(values[v.name])]
             try:
                 sc = load(base, overrides)
             except ScenarioError as exc:
-                problems += [f"point {row.point} {values}: {p}" for p in exc.problems]
+                problems += [(f"point {row.point} {values}", p) for p in exc.problems]
                 continue
             # the FMU checks depend on the cell models, which the designs rarely change: once per set-up
             key = (str(base), sc.cell.model_dump_json())
             if key not in checked:
                 checked[key] = check_cell_models(sc)
-            problems += [f"point {row.point} {values}: {p}" for p in checked[key]]
+            problems += [(f"point {row.point} {values}", p) for p in checked[key]]
             runs.append(PlannedRun(int(row.point), values, sc))
     if problems:
-        raise ScenarioError(list(dict.fromkeys(problems)))
+        raise ScenarioError(_collapse(problems))
     return runs
 
 
-def flatten(metrics: dict, prefix: str = "") -> dict[str, float]:
-    """Nested metrics as scalar columns: ``L_J1.peak_torque_uNm``, ``phase_lags_L_s.0``."""
-    out = {}
-    for k, v in metrics.items():
-        name = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(flatten(v, name + "."))
-        elif isinstance(v, list | tuple):
-            out.update({f"{name}.{i}": float(x) for i, x in enumerate(v)})
-        elif isinstance(v, int | float | np.floating) and not isinstance(v, bool):
-            out[name] = float(v)
+def _collapse(problems: list[tuple[str, str]]) -> list[str]:
+    """(point label, problem) pairs as lines, one per problem: the points that share it listed once."""
+    by_problem: dict[str, list[str]] = {}
+    for label, p in problems:
+        by_problem.setdefault(p, [])
+        if label not in by_problem[p]:
+            by_problem[p].append(label)
+    out = []
+    for p, labels in by_problem.items():
+        if len(labels) == 1:
+            out.append(f"{labels[0]}: {p}")
+        else:
+            shown = ", ".join(labels[:3]) + (f" and {len(labels) - 3} more" if len(labels) > 3 else "")
+            out.append(f"{len(labels)} points ({shown}): {p}")
     return out
 
 
@@ -115,7 +229,7 @@ def run_point(scenario: Scenario, signals: list[str]) -> dict:
     row = {}
     try:
         with CoSimulation(scenario) as cs:
-            result = cs.run()
+            result = cs.run(keep_rows=bool(signals))
         row.update(
             status="complete" if result.complete else "failed",
             message=result.message,
@@ -148,16 +262,138 @@ def run_on_worker(scenario: Scenario, signals: list[str]) -> dict:
     return {"worker": worker, **row}
 
 
+def scheduler_problem(address: str) -> str | None:
+    """Why ``address`` is not a Dask scheduler's address (``tcp://host:port``), or None."""
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(address)
+    if parts.scheme not in ("tcp", "tls") or not parts.hostname:
+        return f"--scheduler {address!r}: not a scheduler address; give tcp://HOST:PORT (e.g. tcp://127.0.0.1:8786)"
+    try:
+        port = parts.port
+    except ValueError:
+        port = None
+    if port is None:
+        return f"--scheduler {address!r}: no port; give tcp://HOST:PORT (a scheduler listens on 8786 by default)"
+    return None
+
+
+def worker_count(workers: int | None, todo: int, say: Callable[[str], None] | None = None) -> int:
+    """The embedded cluster's process workers: ``workers`` (>= 1; default one per core), at most one per
+    core and one per run to do; an adjustment is said."""
+    cores = os.cpu_count() or 1
+    if workers is not None and workers < 1:
+        raise ClusterError(f"--workers {workers}: give 1 or more (default: one per core, {cores} here)")
+    n = workers or cores
+    if n > cores:
+        if say:
+            say(f"--workers {n}: more than the {cores} cores here, each run needs one; using {cores}")
+        n = cores
+    return max(1, min(n, todo))
+
+
+def _probe(address: str, timeout_s: float) -> str | None:
+    """Ask whatever listens at ``address`` who it is, in an event loop of its own (a server that never
+    answers is abandoned cleanly at ``timeout_s``): None if a Dask scheduler answered, else why not."""
+    import asyncio
+    import threading
+
+    from distributed.comm import connect
+
+    async def ask():
+        comm = await asyncio.wait_for(connect(address, timeout=timeout_s), timeout_s)
+        try:
+            await asyncio.wait_for(comm.write({"op": "identity"}), timeout_s)
+            return await asyncio.wait_for(comm.read(), timeout_s)
+        finally:
+            comm.abort()
+
+    box: dict = {}
+
+    def run():
+        try:
+            box["reply"] = asyncio.run(ask())
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
+            box["error"] = exc
+
+    thread = threading.Thread(target=run, daemon=True)  # the caller may be inside a running loop (a notebook)
+    thread.start()
+    thread.join(3 * timeout_s + 5)
+    reply = box.get("reply")
+    if isinstance(reply, dict) and reply.get("type") == "Scheduler":
+        return None
+    if "error" in box:
+        exc = box["error"]
+        why = "no answer" if isinstance(exc, asyncio.TimeoutError | TimeoutError) else f"{type(exc).__name__}: {exc}"
+    else:
+        why = "no answer" if thread.is_alive() else f"it answered as {str(reply)[:80]!r}"
+    why = why.splitlines()[0][:200]
+    return f"something listens there but no Dask scheduler answered within {timeout_s:g} s ({why})"
+
+
+def _connect(address: str, timeout_s: float):
+    """A Client of the scheduler at ``address`` (or ClusterError, within about ``timeout_s``): a closed
+    port, a server that is not a scheduler (which may never answer), a scheduler that does not answer."""
+    import socket
+    from urllib.parse import urlsplit
+
+    from distributed import Client
+
+    parts = urlsplit(address)
+    try:
+        socket.create_connection((parts.hostname, parts.port), timeout=min(5.0, timeout_s)).close()
+    except OSError as exc:
+        raise ClusterError(
+            f"--scheduler {address}: cannot connect ({exc.strerror or exc}); is `dask scheduler` running there?"
+        ) from None
+    why = _probe(address, timeout_s)
+    if why:
+        raise ClusterError(f"--scheduler {address}: {why}")
+    try:
+        return Client(address, timeout=f"{timeout_s}s")
+    except (OSError, TimeoutError) as exc:
+        raise ClusterError(f"--scheduler {address}: the scheduler did not take the client: {exc}") from None
+
+
 @contextlib.contextmanager
-def dask_client(scheduler: str | None = None, workers: int | None = None, quiet: bool = False):
+def _ignoring_sigint():
+    """SIGINT ignored while the embedded cluster starts its processes, which inherit it: a Ctrl-C to the
+    process group then reaches only this process, which stops the study and closes the cluster (no
+    tracebacks from the workers, their nannies or the point processes)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+@contextlib.contextmanager
+def dask_client(
+    scheduler: str | None = None,
+    workers: int | None = None,
+    quiet: bool = False,
+    timeout_s: float = 20.0,
+):
     """A Dask client: of a running scheduler (``tcp://host:8786``), or of an embedded LocalCluster on
-    this machine (process workers, one per core unless ``workers``, listening on 127.0.0.1), shut down
-    at the end."""
+    this machine (``workers`` process workers, listening on 127.0.0.1), shut down at the end.
+
+    Raises:
+        ClusterError: the address is not a scheduler's, or none answers there within ``timeout_s``.
+    """
     import dask
     from distributed import Client, LocalCluster
 
     if scheduler:
-        client = Client(scheduler, timeout="20s")
+        why = scheduler_problem(scheduler)
+        if why:
+            raise ClusterError(why)
+        client = _connect(scheduler, timeout_s)
         try:
             yield client
         finally:
@@ -170,14 +406,15 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, quiet:
     except ImportError:
         dashboard = None
     dask.config.set({"distributed.worker.profile.enabled": False, "distributed.nanny.pre-spawn-environ": {}})
-    cluster = LocalCluster(
-        n_workers=workers or os.cpu_count() or 1,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=dashboard,
-        silence_logs=logging.ERROR if quiet else logging.WARNING,
-    )
+    with _ignoring_sigint():
+        cluster = LocalCluster(
+            n_workers=workers or os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=dashboard,
+            silence_logs=logging.ERROR if quiet else logging.WARNING,
+        )
     client = Client(cluster)
     try:
         yield client
@@ -187,24 +424,25 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, quiet:
 
 
 class Progress:
-    """Points done, failed and running: a bar on a terminal, a line every 10 s otherwise."""
+    """Runs done (reused ones counted from the start), failed and running: a bar on a terminal, a line
+    every 10 s otherwise (and at the end)."""
 
-    def __init__(self, total: int, label: str, stream=None):
-        self.total, self.done, self.failed = total, 0, 0
+    def __init__(self, total: int, label: str, stream=None, reused: int = 0):
+        self.total, self.done, self.failed = total, reused, 0
         self.stream = stream or sys.stderr
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self._last = 0.0
         self.bar = None
-        if self.tty and total:
+        if self.tty and total > reused:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, desc=label, unit="run", file=self.stream)
+            self.bar = tqdm(total=total, initial=reused, desc=label, unit="run", file=self.stream)
 
-    def update(self, status: str, running: int) -> None:
-        self.done += 1
-        self.failed += status != "complete"
+    def update(self, status: str, running: int, rows: int = 1) -> None:
+        self.done += rows
+        self.failed += rows * (status != "complete")
         if self.bar is not None:
-            self.bar.update(1)
+            self.bar.update(rows)
             self.bar.set_postfix(failed=self.failed, running=running, refresh=False)
         elif time.monotonic() - self._last > 10 or self.done == self.total:
             self._last = time.monotonic()
@@ -230,49 +468,58 @@ def execute(
     extra: Callable[[PlannedRun], dict] | None = None,
 ) -> list[dict]:
     """Run what the table does not hold yet; record each run as it finishes. Returns the rows of every
-    run asked for (also those done before).
+    run asked for (also those done before), in the order of ``runs``.
+
+    A scenario that several points share (same hash) runs once, and each of those points gets its row.
+    ``client`` may be None when nothing is left to run.
 
     Raises:
         StudyInterrupted: on KeyboardInterrupt (SIGINT, or SIGTERM turned into it by the caller): the
             pending runs are cancelled, the finished ones are in the table.
     """
-    from distributed import as_completed
-
     runs = list(runs)
     done = table.done()
-    rows = {r.hash: done[r.hash] for r in runs if r.hash in done}
-    todo: dict[str, PlannedRun] = {}  # by hash: a scenario that two points share runs once
+    rows: dict[tuple, dict] = {}
+    todo: dict[str, list[PlannedRun]] = {}  # by hash: a scenario that two points share runs once
     for r in runs:
-        if r.hash not in rows:
-            todo.setdefault(r.hash, r)
+        here = table.row_of(r.point, r.scenario.name)
+        if here is not None and here.get("hash") == r.hash and here.get("status") in table.done_statuses:
+            rows[(r.point, r.scenario.name)] = here
+        elif r.hash in done:  # a point whose scenario another point ran: its own row, from that run
+            row = _row(r, done[r.hash], extra, metrics)
+            table.append(row)
+            rows[(r.point, r.scenario.name)] = row
+        else:
+            todo.setdefault(r.hash, []).append(r)
+    if not todo:
+        return [rows[(r.point, r.scenario.name)] for r in runs]
+    from distributed import as_completed
+
     futures = {
-        client.submit(run_on_worker, r.scenario, signals or [], key=f"run-{h}", pure=False): r for h, r in todo.items()
+        # a key of its own per submission: a key the scheduler is still forgetting (a cancelled or
+        # released run of the same scenario) would make the new task wait for nothing
+        client.submit(run_on_worker, group[0].scenario, signals or [], key=f"run-{h}-{uuid.uuid4().hex[:8]}"): group
+        for h, group in todo.items()
     }
     pending = set(futures)
     try:
         for future in as_completed(futures):
-            r = futures[future]
+            group = futures[future]
             pending.discard(future)
             try:
-                row = future.result()
+                result = future.result()
             except Exception as exc:  # noqa: BLE001 - the worker died or the task could not run: run again next time
-                row = {"status": "lost", "message": f"{type(exc).__name__}: {exc}", "worker": None, "wall_s": None}
-            series = row.pop("_timeseries", None)
+                result = {"status": "lost", "message": f"{type(exc).__name__}: {exc}", "worker": None, "wall_s": None}
+            series = result.pop("_timeseries", None)
             if series is not None and timeseries_dir is not None:
                 timeseries_dir.mkdir(parents=True, exist_ok=True)
-                pd.DataFrame(series).to_parquet(timeseries_dir / f"{r.hash}.parquet", index=False)
-            row = {
-                "point": r.point,
-                "scenario": r.scenario.name,
-                "hash": r.hash,
-                **{f"var.{k}": v for k, v in r.values.items()},
-                **(extra(r) if extra else {}),
-                **_select(row, metrics),
-            }
-            table.append(row)
-            rows[r.hash] = row
+                pd.DataFrame(series).to_parquet(timeseries_dir / f"{group[0].hash}.parquet", index=False)
+            for r in group:
+                row = _row(r, result, extra, metrics)
+                table.append(row)
+                rows[(r.point, r.scenario.name)] = row
             if progress is not None:
-                progress.update(row["status"], len(pending))
+                progress.update(result["status"], len(pending), rows=len(group))
     except KeyboardInterrupt:
         client.cancel(list(pending))
         table.write()
@@ -280,7 +527,23 @@ def execute(
             f"interrupted: {len(rows)} of {len(runs)} runs are done and kept in {table.folder}; "
             "run the same command again to run the rest"
         ) from None
-    return [rows[r.hash] for r in runs if r.hash in rows]
+    return [rows[(r.point, r.scenario.name)] for r in runs if (r.point, r.scenario.name) in rows]
+
+
+_RUN_KEYS = ("point", "scenario", "hash")
+
+
+def _row(r: PlannedRun, result: dict, extra, metrics) -> dict:
+    """The table's row of run ``r`` from a worker's result (or from another point's row of its hash)."""
+    body = {k: v for k, v in result.items() if k not in _RUN_KEYS and not k.startswith("var.")}
+    return {
+        "point": r.point,
+        "scenario": r.scenario.name,
+        "hash": r.hash,
+        **{f"var.{k}": v for k, v in r.values.items()},
+        **(extra(r) if extra else {}),
+        **_select(body, metrics),
+    }
 
 
 def _select(row: dict, patterns: list[str] | None) -> dict:

@@ -1,24 +1,34 @@
-"""One study, from its file to its folder: plan every run, run what is not done on a Dask client,
-keep the table, and write the report on request.
+"""One study, from its file to its folder: check and plan every run, run what is not done on a Dask
+client, keep the table, and write the report on request.
 
-The folder holds ``study.toml`` (the study file as it was run), ``points.jsonl`` and
-``results.parquet`` (``table``), ``timeseries/`` where the study keeps signals, ``calibration.parquet``
-for a calibration, and ``report/``.
+The folder holds ``study.toml`` (the study file as it was run), ``study.json`` (where it came from,
+so that its relative scenario paths resolve as they did; the ``--set`` overrides; the fingerprint of
+its design; the number of runs planned), ``points.jsonl`` and ``results.parquet`` (``table``),
+``timeseries/`` where the study keeps signals, ``calibration.parquet`` for a calibration, and
+``report/``. The folder is locked while a study runs in it. A rerun of the same study resumes; a
+rerun whose design, scenarios or overrides differ from those in the folder is refused (the table
+would mix two designs).
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import OutputError
+from ..paths import ensure_writable_dir
+from ..results.store import FolderLock
 from .calibrate import CalibrationResult, calibrate
 from .designs import design_points
-from .runner import Progress, dask_client, execute, plan_runs
+from .runner import MAX_RUNS, Bases, Progress, check_study, dask_client, execute, plan_runs, worker_count
 from .study_file import Study, load_study
 from .table import StudyTable
+
+META = "study.json"
 
 
 @dataclass
@@ -30,6 +40,7 @@ class StudySummary:
     reused: int
     dashboard: str | None
     calibration: CalibrationResult | None = None
+    started_cluster: bool = False
 
 
 @contextlib.contextmanager
@@ -37,22 +48,110 @@ def _given(client):
     yield client
 
 
-def prepare_folder(study: Study, folder: Path) -> None:
-    """The study's folder: new, or the same study's (rerun: resume); another study's is refused."""
-    folder.mkdir(parents=True, exist_ok=True)
+def fingerprint(study: Study, bases: Bases) -> dict[str, str]:
+    """What decides the rows of a study, part by part: a rerun into the folder must match every part."""
+
+    def digest(value) -> str:
+        return hashlib.sha256(json.dumps(value, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+    settings = study.settings
+    return {
+        "design": digest(settings.design.model_dump(mode="json")),
+        "scenarios": digest({ref: sc.hash for ref, sc in bases.scenarios.items()}),
+        "set": digest(list(settings.set)),
+        "duration_s": digest(settings.duration_s),
+        "metrics": digest(list(settings.metrics)),
+        "timeseries": digest(list(settings.timeseries)),
+    }
+
+
+_PARTS = {
+    "design": "the design (its variables, values, ranges, samples or seed)",
+    "scenarios": "the base scenarios (their files, or the files they extend, were edited or changed)",
+    "set": "the overrides (set in the file, or --set)",
+    "duration_s": "duration_s",
+    "metrics": "the metrics kept",
+    "timeseries": "the signals kept",
+}
+
+
+def read_meta(folder: Path) -> dict | None:
+    """The folder's study.json (None: an older folder without one, or none at all)."""
+    path = Path(folder) / META
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise OutputError(f"{path}: cannot be read ({exc}); use another -o") from None
+
+
+def load_study_folder(folder: Path) -> tuple[Study, dict]:
+    """The study of a study folder, its relative scenario paths resolved as when it ran, and its meta.
+
+    Raises:
+        OutputError: not a study folder, or its study cannot be read.
+    """
+    folder = Path(folder)
     copy = folder / "study.toml"
-    if copy.exists():
-        try:
-            extra = folder / "study-set.json"
-            other = load_study(copy, json.loads(extra.read_text()) if extra.exists() else None)
-        except Exception as exc:  # noqa: BLE001 - any unreadable copy means: not ours to continue
-            raise OutputError(f"{folder}: holds a study.toml that cannot be read ({exc}); use another -o") from None
-        if other.name != study.name:
-            raise OutputError(
-                f"{folder}: holds the results of study {other.name!r}, not {study.name!r}; use another -o"
-            )
-    copy.write_text(study.text)
-    (folder / "study-set.json").write_text(json.dumps(study.overrides, indent=1))
+    if not folder.is_dir():
+        raise OutputError(f"{folder}: no such study folder")
+    if not copy.exists():
+        raise OutputError(f"{folder}: not a study folder (no study.toml); give the folder a study wrote (-o)")
+    meta = read_meta(folder) or {}
+    overrides = meta.get("cli_set")
+    if overrides is None and (folder / "study-set.json").exists():  # written by earlier versions
+        overrides = json.loads((folder / "study-set.json").read_text())
+    try:
+        study = load_study(copy, overrides, base_dir=meta.get("base_dir"))
+    except Exception as exc:  # noqa: BLE001 - any unreadable copy means: not ours to use
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise OutputError(f"{folder}: holds a study.toml that cannot be used ({first})") from None
+    return study, meta
+
+
+def prepare_folder(study: Study, folder: Path, bases: Bases, planned: int | None, holder: str) -> FolderLock:
+    """Lock the study's folder (new, or the same study's: a rerun resumes); another study's, or another
+    design of this one, is refused with what differs and how to go on."""
+    ensure_writable_dir(folder, "study folder")
+    lock = FolderLock(folder, holder, what="study folder", user="a running study")
+    try:
+        prints = fingerprint(study, bases)
+        copy = folder / "study.toml"
+        if copy.exists():
+            meta = read_meta(folder)
+            name = (meta or {}).get("name")
+            if name is None:
+                try:
+                    name = load_study_folder(folder)[0].name
+                except OutputError as exc:
+                    raise OutputError(f"{exc}; use another -o") from None
+            if name != study.name:
+                raise OutputError(f"{folder}: holds the results of study {name!r}, not {study.name!r}; use another -o")
+            if meta is not None and meta.get("fingerprint"):
+                changed = [p for p, v in prints.items() if meta["fingerprint"].get(p) != v]
+                if changed:
+                    raise OutputError(
+                        f"{folder}: holds the results of study {study.name!r} with other "
+                        f"{'; other '.join(_PARTS[p] for p in changed)}: one table must not mix two designs; "
+                        "use another -o for this one (or delete the folder to start again)"
+                    )
+        copy.write_text(study.text)
+        meta = {
+            "name": study.name,
+            "source": str(study.path),
+            "base_dir": str(study.base_dir),
+            "scenarios": {ref: str(sc.path) for ref, sc in bases.scenarios.items()},
+            "cli_set": study.overrides,
+            "fingerprint": prints,
+            "planned_runs": planned,
+        }
+        (folder / META).write_text(json.dumps(meta, indent=1))
+        (folder / "study-set.json").unlink(missing_ok=True)
+    except BaseException:
+        lock.close()
+        raise
+    return lock
 
 
 def run_study(
@@ -64,54 +163,88 @@ def run_study(
     on_client=None,
     client=None,
     overrides: list[str] | None = None,
+    retry_failed: bool = False,
+    max_runs: int | None = MAX_RUNS,
+    say=None,
 ) -> StudySummary:
     """Run the study at ``path`` into ``out_dir`` (default results/studies/<name>) and return what ran.
 
-    Every point's scenario is validated before anything is submitted (``ScenarioError`` lists every
-    problem). ``on_client(client)`` is called once the Dask client is up (e.g. to print the dashboard).
-    ``client``: an existing Dask client to use instead of making one. ``overrides``: scenario overrides
-    for every run, after the study's own ``set``.
+    The study is checked whole, and every point's scenario validated, before anything is submitted
+    (``ScenarioError`` lists every problem, naming the study file and key). No cluster is started when
+    every run is done already. ``on_client(client)`` is called once the Dask client is up (e.g. to
+    print the dashboard). ``client``: an existing Dask client to use instead of making one.
+    ``overrides``: scenario overrides for every run, after the study's own ``set``. ``retry_failed``:
+    run the failed runs again. ``max_runs``: refuse a larger study (None: no limit). ``say``: a
+    callable for one-line notes (the plan's size, adjustments), default stderr.
 
     Raises:
+        ScenarioError: the study or one of its points is invalid.
+        OutputError: the folder is another study's or design's, is in use, or cannot be written.
+        ClusterError: the scheduler cannot be reached, or bad --workers.
         StudyInterrupted: Ctrl-C; what finished is in the folder and a rerun resumes.
     """
+    say = say or (lambda text: None if quiet else print(text, file=sys.stderr, flush=True))
     study = load_study(path, overrides)
     folder = Path(out_dir) if out_dir else Path("results") / "studies" / study.name
-    points = None if study.design.kind == "calibrate" else design_points(study.design)
-    runs = plan_runs(study, points) if points is not None else []
-    prepare_folder(study, folder)
-    with StudyTable(folder) as table:
-        done_before = set(table.done())
-        with _given(client) if client is not None else dask_client(scheduler, workers, quiet=quiet) as client:
-            if on_client is not None:
-                on_client(client)
-            dashboard = getattr(client, "dashboard_link", None)
-            if study.design.kind == "calibrate":
-                result = calibrate(study, client, table)
-                frame = table.frame()
-                return StudySummary(
-                    folder,
-                    len(frame),
-                    int((frame.status == "complete").sum()),
-                    int((frame.status != "complete").sum()),
-                    0,
-                    dashboard,
-                    result,
-                )
-            progress = Progress(sum(r.hash not in done_before for r in runs), study.name)
-            try:
-                rows = execute(
-                    runs,
-                    client,
-                    table,
-                    signals=study.settings.timeseries,
-                    metrics=study.settings.metrics,
-                    timeseries_dir=folder / "timeseries",
-                    progress=progress,
-                )
-            finally:
-                progress.close()
+    ensure_writable_dir(folder, "study folder")
+    bases = check_study(study, max_runs)
+    calibrating = study.design.kind == "calibrate"
+    points = None if calibrating else design_points(study.design)
+    if points is not None:
+        n_bases = len(bases.scenarios)
+        say(f"{study.name}: {len(points)} points x {n_bases} base scenario(s) = {len(points) * n_bases} runs")
+    runs = plan_runs(study, points, bases) if points is not None else []
+    holder = "biobot-cosim study " + " ".join(sys.argv[2:])[:200] if sys.argv[1:2] == ["study"] else "a study"
+    lock = prepare_folder(study, folder, bases, None if calibrating else len(runs), holder)
+    try:
+        with StudyTable(folder, retry_failed=retry_failed) as table:
+            if table.damaged_lines:
+                say(f"{table.journal}: {table.damaged_lines} damaged line(s) skipped (their runs run again)")
+            done_before = table.done()
+            todo = {r.hash for r in runs if r.hash not in done_before}
+            if not calibrating and not todo:
+                rows = execute(runs, None, table, metrics=study.settings.metrics)
+                return _summary(folder, runs, rows, done_before, None, False)
+            n_workers = worker_count(workers, len(todo) if not calibrating else study.design.population, say)
+            if scheduler and workers is not None:
+                say(f"--workers {workers}: ignored with --scheduler (the scheduler's workers run the points)")
+            with _given(client) if client is not None else dask_client(scheduler, n_workers, quiet=quiet) as client:
+                if on_client is not None:
+                    on_client(client)
+                dashboard = getattr(client, "dashboard_link", None)
+                if calibrating:
+                    result = calibrate(study, client, table, bases)
+                    frame = table.frame()
+                    return StudySummary(
+                        folder,
+                        len(frame),
+                        int((frame.status == "complete").sum()),
+                        int((frame.status != "complete").sum()),
+                        result.reused,
+                        dashboard,
+                        result,
+                        True,
+                    )
+                reused = sum(r.hash in done_before for r in runs)
+                progress = Progress(len(runs), study.name, reused=reused)
+                try:
+                    rows = execute(
+                        runs,
+                        client,
+                        table,
+                        signals=study.settings.timeseries,
+                        metrics=study.settings.metrics,
+                        timeseries_dir=folder / "timeseries",
+                        progress=progress,
+                    )
+                finally:
+                    progress.close()
+            return _summary(folder, runs, rows, done_before, dashboard, True)
+    finally:
+        lock.close()
+
+
+def _summary(folder, runs, rows, done_before, dashboard, started) -> StudySummary:
     complete = sum(r["status"] == "complete" for r in rows)
-    return StudySummary(
-        folder, len(runs), complete, len(rows) - complete, sum(r.hash in done_before for r in runs), dashboard
-    )
+    reused = sum(r.hash in done_before for r in runs)
+    return StudySummary(folder, len(runs), complete, len(rows) - complete, reused, dashboard, None, started)

@@ -47,6 +47,10 @@ class Variable(BaseModel):
             data = {**data, "range": tuple(data["range"])}
         return data
 
+    def key_paths(self) -> list[str]:
+        """The scenario keys this variable sets."""
+        return [self.key.strip()] if self.key is not None else [k.strip() for k in self.keys]
+
     @model_validator(mode="after")
     def _one_target(self):
         if (self.key is None) == (self.keys is None):
@@ -112,6 +116,16 @@ class Design(BaseModel):
                     problems.append(f"points[{i}]: names {sorted(p)} are not the variables {sorted(names)}")
         if self.kind == "calibrate" and not self.targets:
             problems.append("targets: a calibration needs [[design.targets]]")
+        setters: dict[str, str] = {}
+        for i, v in enumerate(self.variables):
+            for key in v.key_paths():
+                other = next((k for k in setters if overlaps(k, key)), None)
+                if other is not None:
+                    problems.append(
+                        f"variables[{i}] ({v.name}): sets {key}, which variable {setters[other]} sets too "
+                        f"({other}): one key, one variable"
+                    )
+                setters[key] = v.name
         if problems:
             raise ValueError("; ".join(problems))
         return self
@@ -129,6 +143,12 @@ class StudySettings(BaseModel):
     timeseries: list[str] = Field(default_factory=list, description="signals kept per point (none by default)")
     plots: list[str] = Field(default_factory=lambda: ["speed_um_s"], description="metrics the report draws")
     design: Design
+
+
+def overlaps(a: str, b: str) -> bool:
+    """Whether two scenario key paths set the same value (equal, or one a table holding the other)."""
+    a, b = a.strip(), b.strip()
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
 
 
 def toml_literal(value) -> str:
@@ -159,11 +179,19 @@ def scenario_path(reference: str, study_dir: Path) -> Path:
 class Study:
     """A read and validated study file."""
 
-    def __init__(self, path: Path, settings: StudySettings, text: str, overrides: list[str] | None = None):
+    def __init__(
+        self,
+        path: Path,
+        settings: StudySettings,
+        text: str,
+        overrides: list[str] | None = None,
+        base_dir: Path | None = None,
+    ):
         self.path = path
         self.settings = settings
         self.text = text
         self.overrides = list(overrides or [])  # from the command line, already in settings.set
+        self.base_dir = Path(base_dir) if base_dir is not None else path.parent  # relative scenario paths
 
     @property
     def name(self) -> str:
@@ -178,12 +206,19 @@ class Study:
         return hashlib.sha256(self.text.encode()).hexdigest()[:16]
 
     def base_paths(self) -> list[Path]:
-        return [scenario_path(r, self.path.parent) for r in self.settings.scenarios]
+        return [scenario_path(r, self.base_dir) for r in self.settings.scenarios]
+
+    def override_origin(self, i: int) -> str:
+        """Where the ``i``-th entry of ``settings.set`` comes from: the file's ``set`` or ``--set``."""
+        own = len(self.settings.set) - len(self.overrides)
+        return f"{self.path}: set[{i}]" if i < own else f"--set {self.settings.set[i]}"
 
 
-def load_study(path: str | Path, overrides: list[str] | None = None) -> Study:
+def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: str | Path | None = None) -> Study:
     """Read and validate a study file; ``ScenarioError`` lists every problem with the file and key.
-    ``overrides`` (``section.key=value``) are added to the study's ``set``: applied to every run."""
+    ``overrides`` (``section.key=value``) are added to the study's ``set``: applied to every run.
+    ``base_dir``: where relative scenario paths start (default: the study file's folder; a study's
+    copy in its result folder names the original's)."""
     path = Path(path)
     try:
         text = path.read_bytes().decode("utf-8")
@@ -202,8 +237,27 @@ def load_study(path: str | Path, overrides: list[str] | None = None) -> Study:
         raise ScenarioError(list(dict.fromkeys(problems))) from None
     if overrides:
         settings = settings.model_copy(update={"set": [*settings.set, *overrides]})
-    study = Study(path.resolve(), settings, text, overrides)
-    missing = [f"{path}: scenarios: {p} not found" for p in study.base_paths() if not p.exists()]
-    if missing:
-        raise ScenarioError(missing)
+    study = Study(path.resolve(), settings, text, overrides, Path(base_dir) if base_dir is not None else None)
+    problems = []
+    seen: dict[Path, str] = {}
+    for ref, p in zip(settings.scenarios, study.base_paths(), strict=True):
+        if not p.exists():
+            problems.append(f"{path}: scenarios: {p} not found")
+        elif p.resolve() in seen:
+            problems.append(
+                f"{path}: scenarios: {ref!r} is the same file as {seen[p.resolve()]!r}: list each base scenario once"
+            )
+        else:
+            seen[p.resolve()] = ref
+    for i, item in enumerate(settings.set):
+        key = item.split("=", 1)[0].strip()
+        for j, v in enumerate(settings.design.variables):
+            hit = next((k for k in v.key_paths() if key and overlaps(k, key)), None)
+            if hit is not None:
+                problems.append(
+                    f"{study.override_origin(i)}: sets {key}, which design.variables[{j}] ({v.name}) varies "
+                    f"({hit}): drop one of them"
+                )
+    if problems:
+        raise ScenarioError(problems)
     return study

@@ -4,7 +4,12 @@
 appended and synced as the run finishes, so nothing finished is lost when the process or the
 machine dies. ``results.parquet`` holds the same rows as one table (pyarrow), rewritten by rename
 every few seconds and at the end; a crash between two rewrites leaves the previous table whole, and
-the next start rebuilds it from the journal. A rerun reads the journal to skip what is done.
+the next start (or ``study-report``) rebuilds it from the journal. A rerun reads the journal to skip
+what is done.
+
+A row is identified by its point and base scenario; two rows of one scenario hash (two points that
+give the same scenario) share one run but both are in the table. A line cut off by a kill during a
+write is cut from the journal when the table is next opened (it was never a finished run).
 """
 
 from __future__ import annotations
@@ -32,33 +37,74 @@ def _clean(value):
     return value
 
 
+def read_journal(path: Path, heal: bool = False) -> tuple[list[dict], int]:
+    """The rows of a journal and how many of its lines could not be read. With ``heal``, a last line
+    without its newline (a write cut off by a kill) is cut from the file, so that the next row starts
+    on a line of its own."""
+    if not path.exists():
+        return [], 0
+    data = path.read_bytes()
+    if heal and data and not data.endswith(b"\n"):
+        keep = data.rfind(b"\n") + 1
+        with path.open("r+b") as fh:
+            fh.truncate(keep)
+        data = data[:keep]
+    rows, damaged = [], 0
+    for line in data.decode("utf-8", errors="replace").splitlines():
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            damaged += 1
+            continue
+        if isinstance(row, dict) and "hash" in row:
+            rows.append(row)
+        else:
+            damaged += 1
+    return rows, damaged
+
+
+def latest_rows(rows: list[dict]) -> list[dict]:
+    """Every (point, scenario)'s latest row, in the order of their first appearance."""
+    latest: dict = {}
+    for r in rows:
+        latest[(r.get("point"), r.get("scenario"))] = r
+    return list(latest.values())
+
+
+def rows_frame(rows: list[dict]) -> pd.DataFrame:
+    return pd.DataFrame(latest_rows(rows)) if rows else pd.DataFrame()
+
+
 class StudyTable:
     """The table of one study folder.
 
     Args:
         folder: the study's output folder (created).
         rewrite_every_s: the shortest time between two rewrites of results.parquet.
+        retry_failed: failed runs count as not done (a rerun runs them again).
     """
 
-    def __init__(self, folder: Path, rewrite_every_s: float = 2.0):
+    def __init__(self, folder: Path, rewrite_every_s: float = 2.0, retry_failed: bool = False):
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.journal = self.folder / JOURNAL
         self.path = self.folder / TABLE
         self.rewrite_every_s = rewrite_every_s
-        self._rows: list[dict] = []
+        self.done_statuses = ("complete",) if retry_failed else DONE
+        self._rows, self.damaged_lines = read_journal(self.journal, heal=True)
+        self._latest = {(r.get("point"), r.get("scenario")): r for r in self._rows}
         self._last_write = 0.0
-        if self.journal.exists():
-            for line in self.journal.read_text().splitlines():
-                try:
-                    self._rows.append(json.loads(line))
-                except json.JSONDecodeError:
-                    continue  # the last line of a write that a crash cut off
         self._fh = self.journal.open("a")
 
+    def row_of(self, point, scenario: str) -> dict | None:
+        """The latest row of ``point`` on base ``scenario`` (None: none yet)."""
+        return self._latest.get((point, scenario))
+
     def done(self) -> dict[str, dict]:
-        """The finished runs by hash (the latest row of each)."""
-        return {r["hash"]: r for r in self._rows if r.get("status") in DONE}
+        """The finished runs by scenario hash (the latest row of each)."""
+        return {r["hash"]: r for r in self._rows if r.get("status") in self.done_statuses}
 
     def append(self, row: dict) -> None:
         """Record one finished run: on disk at once, in the table within ``rewrite_every_s``."""
@@ -67,24 +113,17 @@ class StudyTable:
         self._fh.flush()
         os.fsync(self._fh.fileno())
         self._rows.append(row)
+        self._latest[(row.get("point"), row.get("scenario"))] = row
         if time.monotonic() - self._last_write >= self.rewrite_every_s:
             self.write()
 
     def frame(self) -> pd.DataFrame:
-        """Every run's latest row."""
-        if not self._rows:
-            return pd.DataFrame()
-        latest = {}
-        for r in self._rows:
-            latest[(r.get("point"), r.get("scenario"), r.get("hash"))] = r
-        return pd.DataFrame(list(latest.values()))
+        """Every (point, scenario)'s latest row."""
+        return rows_frame(self._rows)
 
     def write(self) -> Path:
         """Rewrite results.parquet from the rows (by rename: never half a table)."""
-        frame = self.frame()
-        tmp = self.path.with_suffix(".parquet.tmp")
-        frame.to_parquet(tmp, index=False)
-        os.replace(tmp, self.path)
+        write_table(self.frame(), self.path)
         self._last_write = time.monotonic()
         return self.path
 
@@ -98,3 +137,27 @@ class StudyTable:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def write_table(frame: pd.DataFrame, path: Path) -> None:
+    tmp = path.with_suffix(".parquet.tmp")
+    frame.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
+
+
+def read_study_rows(folder: Path) -> tuple[pd.DataFrame, str]:
+    """A study folder's table for reading (``study-report``): from the journal, which a killed study
+    leaves ahead of results.parquet, else from results.parquet. Returns (table, note): the note says
+    where the rows came from when that is not the plain table, or what was damaged."""
+    folder = Path(folder)
+    rows, damaged = read_journal(folder / JOURNAL)
+    note = f"{damaged} damaged line(s) of {JOURNAL} skipped" if damaged else ""
+    if rows:
+        return rows_frame(rows), note
+    parquet = folder / TABLE
+    if parquet.exists():
+        try:
+            return pd.read_parquet(parquet), note
+        except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a damaged file
+            return pd.DataFrame(), f"{parquet} cannot be read ({type(exc).__name__}) and {JOURNAL} holds no rows"
+    return pd.DataFrame(), note

@@ -1,0 +1,349 @@
+"""Studies whose tables can be trusted (issue 18): no mixed designs, no lost or miscounted rows, bad
+input refused before anything runs with the study file and key named, clear errors for the cluster,
+and a report that reads what the journal holds."""
+
+import json
+import os
+import threading
+import time
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from biobot_cosim.cli import main
+from biobot_cosim.errors import OutputError, ScenarioError
+from biobot_cosim.paths import PAPER_SCENARIOS, SCENARIOS_DIR
+from biobot_cosim.results.store import FolderLock
+from biobot_cosim.studies.report import write_study_report
+from biobot_cosim.studies.runner import ClusterError, Progress, dask_client, worker_count
+from biobot_cosim.studies.study import run_study
+
+GRID = """
+name = "{name}"
+scenarios = {scenarios}
+duration_s = 0.05
+plots = ["speed_um_s"]
+{extra}
+[design]
+kind = "grid"
+
+[[design.variables]]
+name = "T_ref_kPa"
+key = "cell.parameters.T_ref"
+values = {values}
+"""
+
+
+def _study(folder: Path, name="trust", values="[4.0, 9.2]", scenarios='["paper:VS"]', extra="", text=None) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    f = folder / f"{name}.toml"
+    f.write_text(text or GRID.format(name=name, values=values, scenarios=scenarios, extra=extra))
+    return f
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A LocalCluster of two process workers on 127.0.0.1, stopped after the module."""
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None)
+    c = Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def _journal(out: Path) -> list[dict]:
+    return [json.loads(x) for x in (out / "points.jsonl").read_text().splitlines()]
+
+
+# -- results that can be trusted ------------------------------------------------------------------
+def test_relative_base_paths_resolve_from_the_study_file_in_the_report_and_a_rerun(land_fmus, tmp_path, client):
+    studies = tmp_path / "studies"
+    rel = os.path.relpath(PAPER_SCENARIOS["VS"], studies)
+    f = _study(studies, scenarios=json.dumps([rel]))
+    out = tmp_path / "results" / "trust"
+    assert run_study(f, out, client=client).complete == 2
+    # the report and a rerun read the folder's copy of the study: its paths still resolve as they did
+    assert (write_study_report(out)[0]).read_text().count("| VS |") == 2
+    again = run_study(f, out, client=client)
+    assert (again.reused, again.started_cluster) == (2, False)
+
+
+def test_a_study_folder_in_use_is_refused_naming_its_holder(land_fmus, tmp_path):
+    out = tmp_path / "out"
+    with FolderLock(out, "biobot-cosim study other.toml", what="study folder", user="a running study"):
+        with pytest.raises(OutputError, match=r"study folder is in use by a running study \(pid \d+ .*other.toml\)"):
+            run_study(_study(tmp_path), out)
+    assert not (out / "points.jsonl").exists()
+
+
+def test_a_rerun_with_another_design_or_set_is_refused_and_says_how_to_go_on(land_fmus, tmp_path, client):
+    out = tmp_path / "out"
+    f = _study(tmp_path)
+    run_study(f, out, client=client)
+    journal = (out / "points.jsonl").read_text()
+    f.write_text(f.read_text().replace("[4.0, 9.2]", "[4.0, 14.0]"))
+    with pytest.raises(OutputError, match="with other the design .*use another -o"):
+        run_study(f, out, client=client)
+    f.write_text(f.read_text().replace("[4.0, 14.0]", "[4.0, 9.2]"))
+    with pytest.raises(OutputError, match=r"other the overrides \(set in the file, or --set\)"):
+        run_study(f, out, client=client, overrides=["friction.mu_k_bwd=0.5"])
+    assert (out / "points.jsonl").read_text() == journal  # nothing ran, nothing mixed
+    assert run_study(f, out, client=client).reused == 2  # the same design still resumes
+
+
+def test_a_journal_line_cut_off_by_a_kill_is_healed(land_fmus, tmp_path, client):
+    out = tmp_path / "out"
+    f = _study(tmp_path)
+    run_study(f, out, client=client)
+    rows = _journal(out)
+    # a kill during the write of the second row: half a line, no newline
+    text = json.dumps(rows[0]) + "\n" + json.dumps(rows[1])[:40]
+    (out / "points.jsonl").write_text(text)
+    (out / "results.parquet").unlink()
+    summary = run_study(f, out, client=client)
+    assert (summary.complete, summary.reused) == (2, 1)  # the cut-off run ran again, once
+    healed = _journal(out)  # every line whole: the new row did not join the cut-off one
+    assert len(healed) == 2 and {r["point"] for r in healed} == {0, 1}
+    assert run_study(f, out, client=client).reused == 2  # and a later rerun runs nothing
+
+
+def test_a_base_listed_twice_or_two_bases_of_one_name_are_refused(tmp_path):
+    f = _study(tmp_path, scenarios='["paper:VS", "paper:VS", "paper:VS"]')
+    with pytest.raises(ScenarioError, match="'paper:VS' is the same file as 'paper:VS': list each base scenario once"):
+        run_study(f, tmp_path / "out")
+    physical = str(SCENARIOS_DIR / "paper-physical" / "VS.toml")
+    f = _study(tmp_path, scenarios=json.dumps(["paper:VS", physical]))
+    with pytest.raises(ScenarioError, match="are both named 'VS'.*give one of them another name"):
+        run_study(f, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_points_that_share_a_scenario_each_get_their_row(land_fmus, tmp_path, client):
+    # a one-variable Sobol design repeats points (Saltelli's AB matrix is B for D = 1): every point must
+    # be in the table, or no indices can be computed; the repeated scenarios run once
+    text = (
+        'name = "sobol1"\nscenarios = ["paper:VS"]\nduration_s = 0.05\nplots = ["speed_um_s"]\n'
+        '[design]\nkind = "sobol"\nbase_samples = 2\n'
+        '[[design.variables]]\nname = "T_ref_kPa"\nkey = "cell.parameters.T_ref"\nrange = [4.0, 14.0]\n'
+    )
+    out = tmp_path / "out"
+    summary = run_study(_study(tmp_path, text=text), out, client=client)
+    table = pd.read_parquet(out / "results.parquet")
+    assert summary.runs == summary.complete == 6 == len(table)
+    assert sorted(table.point) == list(range(6))
+    assert table.hash.nunique() == 4  # B's two points are AB's: two scenarios ran once for two rows each
+    indices = pd.read_csv(write_study_report(out)[1])
+    assert indices.variable.notna().all() and "note" not in indices  # computed, not "3 of 6 points"
+
+
+def test_retry_failed_runs_them_again_and_progress_reaches_the_total(land_fmus, tmp_path, client, capsys):
+    f = _study(tmp_path, values="[3000.0, 9.2]")  # 3000 kPa flips the robot within 0.6 s: a failed run
+    f.write_text(f.read_text().replace("duration_s = 0.05", "duration_s = 0.6"))
+    out = tmp_path / "out"
+    first = run_study(f, out, client=client)
+    assert (first.complete, first.failed) == (1, 1)
+    summary_md = write_study_report(out)[0].read_text()
+    assert "## Failed or lost runs (1)" in summary_md and "mechanics" in summary_md  # the message, not just "failed"
+    again = run_study(f, out, client=client)
+    assert (again.failed, again.reused) == (1, 2) and len(_journal(out)) == 2  # skipped: nothing ran
+    capsys.readouterr()
+    retried = run_study(f, out, client=client, retry_failed=True)
+    assert (retried.failed, retried.reused) == (1, 1) and len(_journal(out)) == 3
+    assert "2/2 runs done" in capsys.readouterr().err  # the reused run counts: progress reaches N/N
+
+
+def test_progress_counts_reused_runs_from_the_start():
+    import io
+
+    stream = io.StringIO()
+    p = Progress(6, "x", stream=stream, reused=3)
+    for _ in range(3):
+        p.update("complete", 0)
+    assert stream.getvalue().strip().splitlines()[-1] == "6/6 runs done (0 failed, 0 running)"
+
+
+# -- refused before anything runs ---------------------------------------------------------------
+CALIBRATE = """
+name = "cal"
+scenarios = ["paper:VS", "paper:AS"]
+duration_s = 0.6
+[design]
+kind = "calibrate"
+population = 4
+generations = 1
+[[design.variables]]
+name = "T_ref_kPa"
+key = "cell.parameters.T_ref"
+range = [3000.0, 4000.0]
+[[design.targets]]
+{target}
+"""
+
+
+@pytest.mark.parametrize(
+    "target, message",
+    [
+        ('metric = "ratio:nonsense"', r"design.targets\[0\].metric: 'ratio:nonsense': the paper's ratios are"),
+        ('metric = "sped_um_s"\nscenario = "VS"', r"design.targets\[0\].metric: 'sped_um_s' is not a metric"),
+        ('metric = "speed_um_s"\nscenario = "XS"', r"design.targets\[0\].scenario: 'XS' is not a base scenario"),
+        ('metric = "ratio:VG/AG speed"', r"needs the base scenarios VG and AG; VG, AG is not among AS, VS"),
+    ],
+)
+def test_calibration_targets_are_checked_before_the_cluster_starts(tmp_path, target, message):
+    f = _study(tmp_path, text=CALIBRATE.format(target=target))
+    t0 = time.perf_counter()
+    with pytest.raises(ScenarioError, match=message):
+        run_study(f, tmp_path / "out")
+    assert time.perf_counter() - t0 < 10 and not (tmp_path / "out").exists()
+
+
+def test_a_calibration_where_no_candidate_scores_says_so(land_fmus, tmp_path, client, capsys):
+    f = _study(tmp_path, text=CALIBRATE.format(target='metric = "speed_um_s"\nscenario = "VS"\nvalue = 10.0'))
+    out = tmp_path / "out"
+    summary = run_study(f, out, client=client)
+    assert summary.calibration.best_objective == float("inf") and "no candidate scored" in summary.calibration.message
+    assert "No candidate scored" in write_study_report(out)[0].read_text()
+    # the report's -o under a plain file: one error, nothing written
+    with pytest.raises(OutputError, match="report folder cannot be written"):
+        write_study_report(out, f / "report")
+    again = run_study(f, out, client=client)  # resumed: every run of the first try is reused
+    assert again.reused >= summary.runs // 2 > 0
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        ('metrics = ["sped*"]', r"trust.toml: metrics\[0\]: 'sped\*' matches no metric"),
+        ('timeseries = ["rod_q_m"]', r"trust.toml: timeseries\[0\]: 'rod_q_m' matches no signal"),
+        ('plots = ["speed_um_s", "nope"]', r"trust.toml: plots\[1\]: 'nope' matches no metric"),
+        ('set = ["cell.parameters.T_ref=5.0"]', r"trust.toml: set\[0\]: sets cell.parameters.T_ref, which design"),
+    ],
+)
+def test_patterns_that_match_nothing_and_a_set_on_a_design_key_are_refused(tmp_path, extra, message):
+    text = GRID.format(name="trust", values="[4.0]", scenarios='["paper:VS"]', extra=extra)
+    if extra.startswith("plots"):
+        text = text.replace('plots = ["speed_um_s"]\n', "")
+    with pytest.raises(ScenarioError, match=message):
+        run_study(_study(tmp_path, text=text), tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_set_on_a_design_key_from_the_command_line_is_refused(tmp_path):
+    with pytest.raises(ScenarioError, match=r"--set cell.parameters.T_ref=5: sets cell.parameters.T_ref, which design"):
+        run_study(_study(tmp_path), tmp_path / "out", overrides=["cell.parameters.T_ref=5"])
+
+
+def test_two_variables_on_one_key_are_refused(tmp_path):
+    text = GRID.format(name="trust", values="[4.0]", scenarios='["paper:VS"]', extra="") + (
+        '[[design.variables]]\nname = "again"\nkeys = {"cell.parameters.T_ref" = 1.0}\nvalues = [5.0]\n'
+    )
+    with pytest.raises(ScenarioError, match=r"variables\[1\] \(again\): sets cell.parameters.T_ref, which variable"):
+        run_study(_study(tmp_path, text=text), tmp_path / "out")
+
+
+def test_an_unknown_design_key_is_named_once_as_the_studys(land_fmus, tmp_path):
+    values = json.dumps([float(v) for v in range(1, 201)])
+    f = _study(tmp_path, values=values, scenarios='["paper:VS", "paper:AS"]')
+    f.write_text(f.read_text().replace("cell.parameters.T_ref", "cell.parameters.T_reff"))
+    with pytest.raises(ScenarioError) as info:
+        run_study(f, tmp_path / "out")
+    problems = info.value.problems
+    assert len(problems) == 1, problems  # not 200 points x 2 arms x 2 bases
+    assert "trust.toml: design.variables[0] (T_ref_kPa) = 1.0 on paper:VS:" in problems[0]
+    assert "T_reff" in problems[0]
+
+
+def test_a_huge_design_is_refused_at_once_with_its_size(tmp_path):
+    text = GRID.format(name="huge", values=json.dumps(list(range(1000))), scenarios='["paper:VS"]', extra="")
+    text += '[[design.variables]]\nname = "k"\nkey = "controller.k_p"\nvalues = ' + json.dumps(
+        [float(v) for v in range(1000)]
+    )
+    t0 = time.perf_counter()
+    with pytest.raises(ScenarioError, match=r"design: 1000000 points x 1 base scenario\(s\) = 1000000 runs, more than"):
+        run_study(_study(tmp_path, text=text), tmp_path / "out")
+    assert time.perf_counter() - t0 < 5  # counted, not planned
+
+
+# -- the cluster --------------------------------------------------------------------------------
+class _Http(BaseHTTPRequestHandler):
+    def do_GET(self):  # noqa: N802 - the http.server API
+        self.send_response(200)
+        self.end_headers()
+
+    def log_message(self, *args):
+        pass
+
+
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:1", "not a url", "tcp://127.0.0.1", "http://127.0.0.1:80"])
+def test_a_scheduler_that_cannot_be_used_is_a_clear_error(address):
+    t0 = time.perf_counter()
+    with pytest.raises(ClusterError, match=r"--scheduler "):
+        with dask_client(address, timeout_s=2):
+            pass
+    assert time.perf_counter() - t0 < 10
+
+
+def test_a_server_that_is_no_scheduler_is_an_error_within_the_timeout():
+    server = ThreadingHTTPServer(("127.0.0.1", 0), _Http)
+    server.daemon_threads = True  # shutdown does not wait for the connection the client leaves open
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        t0 = time.perf_counter()
+        with pytest.raises(ClusterError, match="no Dask scheduler answered within 2 s"):
+            with dask_client(f"tcp://127.0.0.1:{server.server_port}", timeout_s=2):
+                pass
+        assert time.perf_counter() - t0 < 15
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+def test_workers_are_checked_and_capped():
+    notes = []
+    with pytest.raises(ClusterError, match=r"--workers -1: give 1 or more"):
+        worker_count(-1, 10)
+    with pytest.raises(ClusterError, match=r"--workers 0: give 1 or more"):
+        worker_count(0, 10)
+    assert worker_count(1000, 10_000, notes.append) == (os.cpu_count() or 1)
+    assert "--workers 1000: more than the" in notes[0]
+    assert worker_count(None, 1) == 1  # one run to do: one worker
+
+
+def test_the_study_command_prints_one_error_line(tmp_path, capsys):
+    f = _study(tmp_path)
+    for argv, needle in [
+        (["study", str(f), "--workers", "0", "-o", str(tmp_path / "o1")], "--workers 0: give 1 or more"),
+        (["study", str(f), "--scheduler", "not a url", "-o", str(tmp_path / "o2")], "--scheduler 'not a url'"),
+        (["study-report", str(tmp_path / "missing")], "no such study folder"),
+        (["study", str(f), "-o", str(f / "sub")], "study folder cannot be written: "),
+        (["study-report", str(tmp_path)], "not a study folder (no study.toml)"),
+    ]:
+        code = main(argv)
+        err = capsys.readouterr().err
+        assert code == 2, (argv, err)
+        assert needle in err and "Traceback" not in err
+        assert [line for line in err.splitlines() if line.startswith("error:")] == [err.splitlines()[-1]]
+    assert not (tmp_path / "missing").exists()  # study-report created nothing
+
+
+# -- study-report reads what the journal holds ---------------------------------------------------
+def test_the_report_of_an_interrupted_or_killed_study(land_fmus, tmp_path, client):
+    out = tmp_path / "out"
+    f = _study(tmp_path, values="[4.0, 9.2, 14.0]")
+    run_study(f, out, client=client)
+    lines = (out / "points.jsonl").read_text().splitlines()
+    stale = pd.read_parquet(out / "results.parquet").head(1)
+    stale.to_parquet(out / "results.parquet")  # killed between two rewrites: the table lags the journal
+    (out / "points.jsonl").write_text("\n".join(lines[:2]) + "\n")  # and it was interrupted after two runs
+    text = write_study_report(out)[0].read_text()
+    assert "Runs: 2 of 3 planned" in text and "1 not run yet" in text
+    (out / "results.parquet").write_bytes(b"not parquet")  # a damaged table: the journal still has the rows
+    assert "Runs: 2 of 3 planned" in write_study_report(out)[0].read_text()
+    (out / "results.parquet").unlink()  # no table at all: rebuilt from the journal
+    write_study_report(out)
+    assert len(pd.read_parquet(out / "results.parquet")) == 2
