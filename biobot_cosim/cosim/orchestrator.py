@@ -108,7 +108,9 @@ class CoSimulation:
         # the metrics see every communication point (not only the written rows): a compact row of
         # the signals they read, built by _metric_row in the order of metric_columns
         self.metric_columns = metric_columns(self.recorder.columns)
-        self._corner_legs = np.array([k for k, leg in enumerate(legs) if leg.corner])
+        corner = [k for k, leg in enumerate(legs) if leg.corner]
+        self._packed = self.mech.packed_outputs(corner)  # rod x y, works, corner F_n: one np.take
+        self._packed_tmp = np.empty(len(self._packed[1]))
         self._metric_row_buf = np.empty(len(self.metric_columns))
         # the values at the current communication point (what the recorder reads)
         self.t_s = 0.0
@@ -148,19 +150,21 @@ class CoSimulation:
             target_radius_m=sc.environment.target_radius_m,
         )
 
-    def _metric_row(self) -> np.ndarray:
-        """The values of ``metric_columns`` now (t_s, rod x y, heading, the three works, tau, lambda and
-        alpha of the eight joints, the corner legs' normal forces); tests check it against the
-        recorder's row."""
-        r, mech, cells = self._metric_row_buf, self.mech, self.cells
+    def _metric_row(self, r: np.ndarray | None = None) -> np.ndarray:
+        """The values of ``metric_columns`` now, into ``r`` (t, heading, rod x y, the three works, the
+        corner legs' normal forces, then tau, lambda and alpha of the eight joints); tests check it
+        against the recorder's row. A few microseconds: it runs at every communication point."""
+        r = self._metric_row_buf if r is None else r
+        cells, tmp = self.cells, self._packed_tmp
+        state, index, scale = self._packed
         r[0] = self.t_s
-        r[1:3] = mech.rod_position_m[:2]
-        r[3] = mech.heading
-        r[4], r[5], r[6] = mech.work, mech.positive_work, mech.absolute_work
-        r[7:15] = cells.tau_Nm
-        r[15:23] = cells.stretch
-        r[23:31] = cells.extras[:, 0]
-        r[31:] = mech.leg_normal_forces_N[self._corner_legs]
+        r[1] = self.mech.heading
+        np.take(state, index, out=tmp)
+        np.multiply(tmp, scale, out=r[2 : 2 + len(tmp)])
+        k = 2 + len(tmp)
+        r[k : k + 8] = cells.tau_Nm
+        r[k + 8 : k + 16] = cells.stretch
+        r[k + 16 : k + 24] = cells.extras[:, 0]
         return r
 
     # -- one communication step -------------------------------------------------------------
@@ -261,7 +265,8 @@ class CoSimulation:
         try:
             for k in range(self.n_comm + 1):
                 self.sample(k)
-                metrics.push(self._metric_row())
+                self._metric_row(metrics.slot())
+                metrics.commit()
                 if k % self.decimation == 0 or k == self.n_comm:  # the end state always
                     record(self.recorder.row(self))
                     if self.gui:

@@ -430,6 +430,16 @@ class Mechanics:
             self.positive_work,
         )
 
+    def packed_outputs(self, legs: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(state, index, scale): rod x, rod y, the net, positive and absolute work and the normal forces
+        of ``legs`` are ``state[index] * scale`` in SI at any time (the state is updated in place): what
+        an observer of every step gathers in one ``np.take``."""
+        at = implicit_step.state_views(np.arange(len(self._x)), self.n_dof, len(self.layout.legs))  # positions
+        legs = np.asarray(legs, dtype=int)
+        index = np.concatenate([at["q"][self._base_xyz[:2]], at["work"], at["leg_fn"][legs]])
+        scale = np.concatenate([[LENGTH_M, LENGTH_M], [1.0, 1.0, 1.0], np.full(len(legs), FORCE_N)])
+        return self._x, index, scale
+
     @property
     def work(self) -> float:
         """Net actuator work [J] since the reset."""

@@ -95,20 +95,23 @@ def mean_power(t, work, t_start_s) -> float:
 
 METRIC_SIGNALS = (
     "t_s",
+    "heading_rad",
     "rod_x_m",
     "rod_y_m",
-    "heading_rad",
     "work_J",
     "positive_work_J",
     "absolute_work_J",
+    # then the corner legs' "<leg>_Fn_N"
     *(f"{j}_{s}" for s in ("tau_Nm", "lambda", "alpha") for j in JOINTS),
-)  # and every leg's "<leg>_Fn_N" (the corner legs' are used)
+)
 
 
 def metric_columns(columns: list[str]) -> list[str]:
-    """The columns of a run's time series that the metrics read, in their order in ``columns``."""
-    need = set(METRIC_SIGNALS)
-    return [c for c in columns if c in need or (c.endswith("_Fn_N") and "_corner_" in c)]
+    """The columns of a run's time series that the metrics read, in the order of the orchestrator's
+    compact row: t, heading, rod x y, the three works, the corner legs' normal forces (in the order of
+    ``columns``), then tau, lambda and alpha of the eight joints."""
+    corner = [c for c in columns if c.endswith("_Fn_N") and "_corner_" in c]
+    return [*METRIC_SIGNALS[:7], *corner, *METRIC_SIGNALS[7:]]
 
 
 def window_note(planned_end_s: float, context: MetricsContext) -> str:
@@ -187,6 +190,16 @@ class MetricsStream:
             }
 
     # -- feeding -----------------------------------------------------------------------------------
+    def slot(self) -> np.ndarray:
+        """The buffer row the next ``commit`` takes (to fill in place instead of ``push``)."""
+        return self._buf[self._n_buf]
+
+    def commit(self) -> None:
+        self._n_buf += 1
+        if self._n_buf == len(self._buf):
+            self._fold(self._buf)
+            self._n_buf = 0
+
     def push(self, row: np.ndarray) -> None:
         """One communication point (the metric columns' values)."""
         self._buf[self._n_buf] = row
