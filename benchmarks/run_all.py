@@ -10,6 +10,7 @@ for name, argv in (
     ("bench_cell_fmu.py", []),
     ("bench_mechanics.py", []),
     ("bench_end_to_end.py", []),
+    ("bench_memory.py", []),
     ("accuracy_budget.py", ["--default", "--candidates", ""]),
 ):
     print(f"== {name} {' '.join(argv)}", flush=True)
