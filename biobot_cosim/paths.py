@@ -11,6 +11,7 @@ Everything else asks here. It imports nothing of the package but ``errors``.
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 from .errors import OutputError
@@ -80,6 +81,13 @@ def writable_dir_problem(path: str | Path) -> str | None:
         pass
     if not os.access(existing, os.W_OK | os.X_OK):
         return f"no permission to write in {existing}"
+    # root passes every access check, and /proc or /sys answer like folders: try a file there
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".biobot-write-probe-", dir=existing)
+    except OSError as exc:
+        return f"{existing} does not take new files ({exc.strerror or exc})"
+    os.close(fd)
+    os.unlink(probe)
     return None
 
 

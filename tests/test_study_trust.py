@@ -86,10 +86,10 @@ def test_a_rerun_with_another_design_or_set_is_refused_and_says_how_to_go_on(lan
     run_study(f, out, client=client)
     journal = (out / "points.jsonl").read_text()
     f.write_text(f.read_text().replace("[4.0, 9.2]", "[4.0, 14.0]"))
-    with pytest.raises(OutputError, match="with other the design .*use another -o"):
+    with pytest.raises(OutputError, match="run with a different design .*use another -o"):
         run_study(f, out, client=client)
     f.write_text(f.read_text().replace("[4.0, 14.0]", "[4.0, 9.2]"))
-    with pytest.raises(OutputError, match=r"other the overrides \(set in the file, or --set\)"):
+    with pytest.raises(OutputError, match=r"a different set of overrides \(set in the file, or --set\)"):
         run_study(f, out, client=client, overrides=["friction.mu_k_bwd=0.5"])
     assert (out / "points.jsonl").read_text() == journal  # nothing ran, nothing mixed
     assert run_study(f, out, client=client).reused == 2  # the same design still resumes
@@ -163,7 +163,7 @@ def test_progress_counts_reused_runs_from_the_start():
     p = Progress(6, "x", stream=stream, reused=3)
     for _ in range(3):
         p.update("complete", 0)
-    assert stream.getvalue().strip().splitlines()[-1] == "6/6 runs done (0 failed, 0 running)"
+    assert stream.getvalue().strip().splitlines()[-1] == "6/6 runs done (0 failed, 0 queued or running)"
 
 
 # -- refused before anything runs ---------------------------------------------------------------
@@ -347,3 +347,173 @@ def test_the_report_of_an_interrupted_or_killed_study(land_fmus, tmp_path, clien
     (out / "results.parquet").unlink()  # no table at all: rebuilt from the journal
     write_study_report(out)
     assert len(pd.read_parquet(out / "results.parquet")) == 2
+
+
+# -- a second probe of the same classes ------------------------------------------------------------
+def test_any_variable_name_plans(tmp_path):
+    from biobot_cosim.studies.designs import design_points
+    from biobot_cosim.studies.runner import check_study, plan_runs
+    from biobot_cosim.studies.study_file import load_study
+
+    f = _study(tmp_path)
+    f.write_text(f.read_text().replace('name = "T_ref_kPa"', 'name = "T ref (kPa)"'))
+    study = load_study(f)
+    runs = plan_runs(study, design_points(study.design), check_study(study))
+    assert [r.values for r in runs] == [{"T ref (kPa)": 4.0}, {"T ref (kPa)": 9.2}]
+
+
+@pytest.mark.parametrize("name", ["", "/abs", "../../esc", "a/b"])
+def test_a_study_name_must_be_a_folder_name(tmp_path, name):
+    f = _study(tmp_path)
+    f.write_text(f.read_text().replace('name = "trust"', f"name = {json.dumps(name)}"))
+    with pytest.raises(ScenarioError, match=r"trust.toml: name: .* is not a usable folder name"):
+        run_study(f)
+    assert not Path("/abs").exists()
+
+
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        ('keys = {}\nvalues = [1.0]\nname = "k"', r"k.keys: empty"),
+        ('name = "k"\nkey = "controller.k_p"\nrange = [1.0, 2.0]', r"a grid design takes values, not range or log"),
+    ],
+)
+def test_design_keys_that_do_not_apply_are_refused(tmp_path, line, message):
+    text = GRID.format(name="trust", values="[4.0]", scenarios='["paper:VS"]', extra="")
+    text += "[[design.variables]]\n" + line + "\n"
+    with pytest.raises(ScenarioError, match=message):
+        run_study(_study(tmp_path, text=text), tmp_path / "out")
+
+
+def test_overrides_conflicts_and_the_command_line_winning(tmp_path):
+    from biobot_cosim.studies.runner import check_study
+    from biobot_cosim.studies.study_file import load_study
+
+    f = _study(tmp_path)  # duration_s = 0.05 in the file; --set wins
+    bases = check_study(load_study(f, ["simulation.duration_s=0.02"]))
+    assert bases.scenarios["paper:VS"].simulation.duration_s == 0.02
+    twice = _study(tmp_path, extra='set = ["robot.E_Pa=6e4", "robot.E_Pa=7e4"]')
+    with pytest.raises(ScenarioError, match=r"set\[1\]: sets robot.E_Pa again .*set\[0\] did"):
+        load_study(twice)
+    both = _study(tmp_path, extra='set = ["simulation.duration_s=1.0"]')
+    with pytest.raises(ScenarioError, match=r"set\[0\]: sets simulation.duration_s, and duration_s sets it too"):
+        load_study(both)
+    # a bad value of a design variable names the study's key, not a --set the user never typed
+    bad = _study(tmp_path, values='[4.0, "a"]')
+    with pytest.raises(ScenarioError) as info:
+        run_study(bad, tmp_path / "out")
+    assert "design.variables[0] 'cell.parameters.T_ref=\"a\"'" in str(info.value) and "--set" not in str(info.value)
+
+
+def test_hand_edited_or_foreign_folders_are_refused(land_fmus, tmp_path, client):
+    f = _study(tmp_path)
+    for setup, message in [
+        (lambda d: (d / "study.json").write_text("[]"), "study.json: not a study's record"),
+        (lambda d: (d / "metadata.json").write_text("{}"), r"holds other files \(metadata.json\)"),
+        (lambda d: (d / "study.toml").write_text(f.read_text()), "a study written by an earlier version"),
+    ]:
+        d = tmp_path / f"d{len(message)}"
+        d.mkdir()
+        setup(d)
+        with pytest.raises(OutputError, match=message):
+            run_study(f, d, client=client)
+    out = tmp_path / "out"
+    run_study(f, out, client=client)
+    (out / "points.jsonl").unlink()
+    (out / "points.jsonl").mkdir()
+    with pytest.raises(OutputError, match=r"points.jsonl: the study's journal cannot be (used|read)"):
+        run_study(f, out, client=client)
+    with pytest.raises(OutputError, match=r"points.jsonl: the study's journal cannot be read"):
+        write_study_report(out)
+
+
+def test_the_report_draws_each_metric_a_plots_pattern_matches(land_fmus, tmp_path, client):
+    f = _study(tmp_path)
+    f.write_text(
+        f.read_text().replace('plots = ["speed_um_s"]', 'plots = ["speed_um_s", "L_J1.peak_t*", "speed_um_s"]')
+    )
+    out = tmp_path / "out"
+    run_study(f, out, client=client)
+    names = sorted(p.name for p in write_study_report(out)[1:])
+    assert names == ["L_J1.peak_torque_uNm_vs_T_ref_kPa.png", "speed_um_s_vs_T_ref_kPa.png"]
+
+
+def test_a_scheduler_without_workers_is_an_error_after_the_wait(tmp_path):
+    import socket
+    import subprocess
+    import sys
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    dask = str(Path(sys.executable).parent / "dask")
+    proc = subprocess.Popen(
+        [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.time() + 30
+        while time.time() < deadline:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                time.sleep(0.2)
+        notes = []
+        with pytest.raises(ClusterError, match="no worker joined the scheduler within 1 s; start some"):
+            with dask_client(f"tcp://127.0.0.1:{port}", workers_timeout_s=1, say=notes.append):
+                pass
+        assert "has no workers yet" in notes[0]
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--scheduler", ""], "--scheduler '': not a scheduler address"),
+        (["--scheduler", "tcp://127.0.0.1:99999"], "the port must be a number from 1 to 65535"),
+        (["--max-runs", "0"], "--max-runs 0: give 1 or more"),
+    ],
+)
+def test_study_options_are_checked_first(tmp_path, capsys, argv, needle):
+    assert main(["study", str(_study(tmp_path)), "-o", str(tmp_path / "o"), *argv]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+
+
+def test_commands_refuse_what_cannot_be_written_or_read(tmp_path, capsys):
+    from biobot_cosim.paths import writable_dir_problem
+
+    vs = str(PAPER_SCENARIOS["VS"])
+    if Path("/proc/self").exists():  # root passes access checks: /proc takes no new files
+        assert writable_dir_problem("/proc/x") is not None
+        assert main(["run", vs, "-o", "/proc/x", "--set", "simulation.duration_s=0.01"]) == 2
+        assert "output folder cannot be written" in capsys.readouterr().err
+    a, b = tmp_path / "loopa.toml", tmp_path / "loopb.toml"
+    a.symlink_to(b)
+    b.symlink_to(a)
+    assert main(["check", str(a)]) == 2
+    out = capsys.readouterr().out
+    assert "loopa.toml: cannot be read" in out and "Traceback" not in out
+    assert main(["check", vs, "--set", "cell.parameters.NoSuchParam=1"]) == 2
+    lines = [x for x in capsys.readouterr().out.splitlines() if "NoSuchParam" in x]
+    assert len(lines) == 1 and "--set 'cell.parameters.NoSuchParam=1'" in lines[0] and "(arms L, R)" in lines[0]
+    study = _study(tmp_path)
+    assert main(["run", str(study)]) == 2
+    assert "this is a study file" in capsys.readouterr().err
+
+
+def test_a_film_of_too_many_frames_is_refused_before_they_are_made(land_fmus, tmp_path):
+    from biobot_cosim.cosim import scenario
+    from biobot_cosim.cosim.orchestrator import CoSimulation
+    from biobot_cosim.results.film import render
+
+    with CoSimulation(scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.05"]), tmp_path / "VS") as cs:
+        cs.run()
+    t0 = time.perf_counter()
+    with pytest.raises(OutputError, match="ask for 50000001 frames of this 0.05 s run"):
+        render(tmp_path / "VS", speed=1e-9, fps=1.0)
+    assert time.perf_counter() - t0 < 5

@@ -14,7 +14,7 @@ import os
 import sys
 import warnings
 
-from ..errors import BiobotError
+from ..errors import BiobotError, ScenarioError
 from . import film, fmu, interop, run, study
 
 COMMAND_GROUPS = (fmu, run, film, study, interop)
@@ -43,7 +43,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except BiobotError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        problems = getattr(exc, "problems", None)
+        if isinstance(exc, ScenarioError) and problems and len(problems) > 1:  # one error line per problem
+            print("\n".join(f"error: {p}" for p in problems), file=sys.stderr)
+        else:
+            print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # a command without its own handling (run, study and animate have theirs)
         print(f"interrupted: {args.command} stopped", file=sys.stderr)

@@ -39,7 +39,10 @@ def _cmd_study(args) -> int:
             max_runs=args.max_runs,
         )
     except (StudyInterrupted, KeyboardInterrupt) as exc:
-        print(str(exc) or "interrupted", file=sys.stderr)
+        print(
+            str(exc) or "interrupted: what finished is kept; run the same command again to run the rest",
+            file=sys.stderr,
+        )
         return 130
     finally:
         signal.signal(signal.SIGTERM, old)

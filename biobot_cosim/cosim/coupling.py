@@ -24,7 +24,7 @@ from ..fmi.batch import BatchExchange
 from ..fmi.description import load_model_description
 from ..fmi.instance import FmuInstance
 from ..mechanics.robot import JOINT_NAMES, SIDES
-from .scenario import Scenario, load
+from .scenario import Scenario, blame_overrides, load
 
 ARM_KEYS = {"L": "left", "R": "right"}
 EXTRA_OUTPUTS = ("alpha", "Ca", "T_active")  # recorded where the FMU has them (interface units 1, uM, kPa)
@@ -133,12 +133,24 @@ def _initialisation_problems(scenario: Scenario) -> list[str]:
 
 def load_checked(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     """A scenario that can run: ``scenario.load`` and ``check_cell_models``; ``ScenarioError`` lists
-    every problem of either."""
+    every problem of either (one that both arms share once; one of a key ``--set`` gave names it)."""
     sc = load(path, overrides)
     problems = check_cell_models(sc)
     if problems:
-        raise ScenarioError(problems)
+        raise ScenarioError(blame_overrides(merge_arms(problems), str(path), overrides or []))
     return sc
+
+
+def merge_arms(problems: list[str]) -> list[str]:
+    """One line for a problem that the FMU checks report once per arm (``... (arm L)``, ``... (arm R)``)."""
+    arms: dict[str, list[str]] = {}
+    for p in problems:
+        m = re.match(r"(.*) \(arm ([LR])\)$", p)
+        text, arm = (m.group(1), m.group(2)) if m else (p, None)
+        arms.setdefault(text, [])
+        if arm:
+            arms[text].append(arm)
+    return [f"{t} (arm{'s' if len(a) > 1 else ''} {', '.join(a)})" if a else t for t, a in arms.items()]
 
 
 @dataclass

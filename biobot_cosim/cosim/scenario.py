@@ -155,7 +155,11 @@ def _resolve_fmu_paths(data: dict, folder: Path) -> None:
 
 
 def _read(path: Path, chain: tuple[Path, ...]) -> tuple[dict, list[Path], str]:
-    path = path.resolve()
+    try:
+        path = path.resolve()
+    except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before Python 3.13)
+        where = f"{chain[-1]}: extends: {path}" if chain else str(path)
+        raise ScenarioError(f"{where}: cannot be read: {exc}") from None
     if path in chain:
         cycle = " -> ".join(str(p) for p in (*chain, path))
         raise ScenarioError(f"{path}: extends: cycle ({cycle})")
@@ -256,26 +260,29 @@ def apply_overrides(data: dict, overrides: list[str], origin: str = "--set") -> 
     return data
 
 
-def blame_overrides(problems: list[str], where: str, overrides: list[str], origin: str = "--set") -> list[str]:
+def blame_overrides(
+    problems: list[str], where: str, overrides: list[str], origin: str = "--set", labels: list[str] | None = None
+) -> list[str]:
     """Name the override in each problem that concerns a key it set (``<file>: --set 'x=1': x: ...``),
-    the last such override where several did; other problems are left as they are."""
+    the last such override where several did; other problems are left as they are. ``labels``: where
+    each override comes from (default ``origin`` for all; a study names its file's keys)."""
     sets = []
-    for item in overrides:
+    for i, item in enumerate(overrides):
         try:
-            sets.append((item, _leaves(*_split_override(item))))
+            sets.append((labels[i] if labels else origin, item, _leaves(*_split_override(item))))
         except ValueError:
             continue
     out = []
     for problem in problems:
         key = _key_of(problem, where)
         culprit = None
-        for item, leaves in sets:
+        for label, item, leaves in sets:
             if any(leaf == key or leaf.startswith(key + ".") or key.startswith(leaf + ".") for leaf in leaves):
-                culprit = item
+                culprit = (label, item)
         if culprit is None or not key or not problem.startswith(f"{where}: "):
             out.append(problem)
         else:
-            out.append(f"{where}: {origin} {culprit!r}: {problem.removeprefix(f'{where}: ')}")
+            out.append(f"{where}: {culprit[0]} {culprit[1]!r}: {problem.removeprefix(f'{where}: ')}")
     return out
 
 
@@ -493,8 +500,9 @@ def _signal_problems(settings: ScenarioSettings, where: str) -> list[str]:
     return out
 
 
-def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
-    """Read, merge, override and validate a scenario; ``ScenarioError`` lists every problem."""
+def load(path: str | Path, overrides: list[str] | None = None, labels: list[str] | None = None) -> Scenario:
+    """Read, merge, override and validate a scenario; ``ScenarioError`` lists every problem.
+    ``labels``: where each override comes from, to name in its problems (default ``--set``)."""
     path = Path(path)
     where = str(path)
     data, sources, text = _read(path, ())
@@ -508,6 +516,8 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     problems = [
         f"{where}: {k}: unknown section (known: {', '.join(sorted(ScenarioSettings.model_fields))})" for k in unknown
     ]
+    if {"design", "scenarios"} <= set(unknown):
+        problems = [f"{where}: this is a study file (it has [design] and scenarios): run it with `biobot-cosim study`"]
     for k in unknown:
         del data[k]
     settings, more = validate(data, where)
@@ -518,5 +528,5 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
         origin = "name" if "name" in data else f'name (from the file name {path.name!r}; set name = "...")'
         problems.append(f"{where}: {origin}: {why}")
     if problems:
-        raise ScenarioError(list(dict.fromkeys(blame_overrides(problems, where, overrides or []))))
+        raise ScenarioError(list(dict.fromkeys(blame_overrides(problems, where, overrides or [], labels=labels))))
     return Scenario(name, path.resolve(), settings, tuple(sources), text)

@@ -109,11 +109,14 @@ def load(folder: str | Path) -> FilmData:
     )
 
 
+def frame_count(t_s: np.ndarray, speed: float, fps: float) -> int:
+    """How many frames a film of samples ``t_s`` has at ``speed`` and ``fps`` (counted, not made)."""
+    return int(math.floor((t_s[-1] - t_s[0]) / (speed / fps) + 1e-9)) + 1
+
+
 def frame_times(t_s: np.ndarray, speed: float, fps: float) -> np.ndarray:
     """The simulated time of each frame: every speed / fps seconds from the first sample, to the last."""
-    step = speed / fps
-    n = int(math.floor((t_s[-1] - t_s[0]) / step + 1e-9)) + 1
-    return t_s[0] + step * np.arange(n)
+    return t_s[0] + speed / fps * np.arange(frame_count(t_s, speed, fps))
 
 
 class FrameDrawer:
@@ -303,13 +306,14 @@ def render(
         warnings.warn(
             f"{folder}: the film is of an incomplete run ({unfinished}), up to t = {data.t_s[-1]:g} s", stacklevel=2
         )
-    times = frame_times(data.t_s, speed, fps)
     span = data.t_s[-1] - data.t_s[0]
-    if len(times) > MAX_FRAMES:
+    n_frames = frame_count(data.t_s, speed, fps)  # before the frames' times are made: 1e9 frames fit no memory
+    if n_frames > MAX_FRAMES:
         raise OutputError(
-            f"--speed {speed:g} and --fps {fps:g} ask for {len(times)} frames of this {span:g} s run; "
+            f"--speed {speed:g} and --fps {fps:g} ask for {n_frames} frames of this {span:g} s run; "
             f"at most {MAX_FRAMES}: raise --speed or lower --fps"
         )
+    times = frame_times(data.t_s, speed, fps)
     if len(times) < 2:
         raise OutputError(f"--speed {speed:g} and --fps {fps:g} give one frame of this {span:g} s run: lower --speed")
     if len(times) > 2 * len(data.t_s):

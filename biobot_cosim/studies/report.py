@@ -8,6 +8,7 @@ how each term of the objective moves with each variable. Reads the folder only.
 
 from __future__ import annotations
 
+import fnmatch
 from pathlib import Path
 
 import numpy as np
@@ -83,7 +84,9 @@ def write_study_report(folder: Path, out: Path | None = None) -> list[Path]:
     planned = meta.get("planned_runs")
     design = study.design
     names = [v.name for v in design.variables]
-    plots = [m for m in study.settings.plots if f"metric.{m}" in frame.columns]
+    metric_cols = [c[len("metric.") :] for c in frame.columns if c.startswith("metric.")]
+    # each pattern of `plots` (a name or a glob, e.g. L_J*.peak_torque_uNm), each metric once
+    plots = list(dict.fromkeys(m for p in study.settings.plots for m in metric_cols if fnmatch.fnmatchcase(m, p)))
     ok = frame[frame.status == "complete"] if len(frame) else frame
     written: list[Path] = []
     plt = _plt()

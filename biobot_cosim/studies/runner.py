@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..cosim.coupling import check_cell_models
+from ..cosim.coupling import check_cell_models, merge_arms
 from ..cosim.recorder import signal_names
 from ..cosim.scenario import Scenario, load
 from ..errors import BiobotError, ScenarioError
@@ -64,6 +64,7 @@ class Bases:
 
     scenarios: dict[str, Scenario]  # by the reference in the study file
     common: list[str]
+    labels: list[str]  # where each of ``common`` comes from
     metric_names: set[str]  # the flattened metrics of the bases' runs (metric.<name> columns)
     signal_names: set[str]
 
@@ -72,11 +73,18 @@ class Bases:
         return [sc.name for sc in self.scenarios.values()]
 
 
-def common_overrides(study: Study) -> list[str]:
-    common = list(study.settings.set)
+def common_overrides(study: Study) -> tuple[list[str], list[str]]:
+    """The overrides of every run and where each comes from: the file's ``set``, its ``duration_s``,
+    then ``--set`` (last: the command line wins)."""
+    own = len(study.settings.set) - len(study.overrides)
+    common = list(study.settings.set[:own])
+    labels = [f"{study.path}: set[{i}]" for i in range(own)]
     if study.settings.duration_s is not None:
         common.append(f"simulation.duration_s={study.settings.duration_s!r}")
-    return common
+        labels.append(f"{study.path}: duration_s")
+    common += study.overrides
+    labels += ["--set"] * len(study.overrides)
+    return common, labels
 
 
 def check_study(study: Study, max_runs: int | None = MAX_RUNS) -> Bases:
@@ -93,12 +101,12 @@ def check_study(study: Study, max_runs: int | None = MAX_RUNS) -> Bases:
             f"{where}: design: {what + ' ' if what else ''}{n_points} points x {n_bases} base scenario(s) = "
             f"{n_points * n_bases} runs, more than the limit of {max_runs}; raise it with --max-runs N if you mean it"
         )
-    common = common_overrides(study)
+    common, labels = common_overrides(study)
     problems: list[str] = []
     bases: dict[str, Scenario] = {}
     for ref, path in zip(settings.scenarios, study.base_paths(), strict=True):
         try:
-            bases[ref] = load(path, common)
+            bases[ref] = load(path, common, labels)
         except ScenarioError as exc:
             problems += [f"{where}: scenarios: {ref}: {p}" for p in exc.problems]
     if problems:
@@ -116,14 +124,15 @@ def check_study(study: Study, max_runs: int | None = MAX_RUNS) -> Bases:
     # scenarios or their cell models do not have is the study's (once, not once per point and arm)
     for i, v in enumerate(design.variables):
         first = design.points[0][v.name] if design.kind == "list" else v.values[0] if v.values else v.range[0]
+        mine = v.overrides(first)
         for ref, path in zip(settings.scenarios, study.base_paths(), strict=True):
             try:
-                found = check_cell_models(load(path, common + v.overrides(first)))
+                found = check_cell_models(load(path, common + mine, labels + [f"design.variables[{i}]"] * len(mine)))
             except ScenarioError as exc:
                 found = exc.problems
             if found:
                 at = f"{where}: design.variables[{i}] ({v.name}) = {first!r} on {ref}"
-                problems += [f"{at}: {p}" for p in _merge_arms(found)]
+                problems += [f"{at}: {p}" for p in merge_arms(found)]
                 break
     metrics, signals = set(), set()
     for sc in bases.values():
@@ -144,21 +153,7 @@ def check_study(study: Study, max_runs: int | None = MAX_RUNS) -> Bases:
         problems += target_problems(study, set(by_name), metrics)
     if problems:
         raise ScenarioError(list(dict.fromkeys(problems)))
-    return Bases(bases, common, metrics, signals)
-
-
-def _merge_arms(problems: list[str]) -> list[str]:
-    """One line for a problem that the FMU checks report once per arm (``... (arm L)``, ``... (arm R)``)."""
-    import re
-
-    arms: dict[str, list[str]] = {}
-    for p in problems:
-        m = re.match(r"(.*) \(arm ([LR])\)$", p)
-        text, arm = (m.group(1), m.group(2)) if m else (p, None)
-        arms.setdefault(text, [])
-        if arm:
-            arms[text].append(arm)
-    return [f"{t} (arm{'s' if len(a) > 1 else ''} {', '.join(a)})" if a else t for t, a in arms.items()]
+    return Bases(bases, common, labels, metrics, signals)
 
 
 def plan_runs(study: Study, points: pd.DataFrame, bases: Bases | None = None) -> list[PlannedRun]:
@@ -167,20 +162,20 @@ def plan_runs(study: Study, points: pd.DataFrame, bases: Bases | None = None) ->
     variables = study.design.variables
     runs, problems, checked = [], [], {}
     for base in study.base_paths():
-        for row in points.itertuples(index=False):
-            values = {v.name: getattr(row, v.name) for v in variables}
-            overrides = bases.common + [o for v in variables for o in v.overrides(values[v.name])]
+        for row in points.to_dict("records"):  # any variable name (spaces, dashes): not itertuples
+            values = {v.name: row[v.name] for v in variables}
+            mine = [(f"design.variables[{i}]", o) for i, v in enumerate(variables) for o in v.overrides(values[v.name])]
             try:
-                sc = load(base, overrides)
+                sc = load(base, bases.common + [o for _, o in mine], bases.labels + [label for label, _ in mine])
             except ScenarioError as exc:
-                problems += [(f"point {row.point} {values}", p) for p in exc.problems]
+                problems += [(f"point {row['point']} {values}", p) for p in exc.problems]
                 continue
             # the FMU checks depend on the cell models, which the designs rarely change: once per set-up
             key = (str(base), sc.cell.model_dump_json())
             if key not in checked:
                 checked[key] = check_cell_models(sc)
-            problems += [(f"point {row.point} {values}", p) for p in checked[key]]
-            runs.append(PlannedRun(int(row.point), values, sc))
+            problems += [(f"point {row['point']} {values}", p) for p in merge_arms(checked[key])]
+            runs.append(PlannedRun(int(row["point"]), values, sc))
     if problems:
         raise ScenarioError(_collapse(problems))
     return runs
@@ -272,9 +267,11 @@ def scheduler_problem(address: str) -> str | None:
     try:
         port = parts.port
     except ValueError:
-        port = None
+        return f"--scheduler {address!r}: the port must be a number from 1 to 65535"
     if port is None:
         return f"--scheduler {address!r}: no port; give tcp://HOST:PORT (a scheduler listens on 8786 by default)"
+    if not 1 <= port <= 65535:
+        return f"--scheduler {address!r}: the port must be a number from 1 to 65535"
     return None
 
 
@@ -379,6 +376,8 @@ def dask_client(
     workers: int | None = None,
     quiet: bool = False,
     timeout_s: float = 20.0,
+    workers_timeout_s: float = 60.0,
+    say: Callable[[str], None] | None = None,
 ):
     """A Dask client: of a running scheduler (``tcp://host:8786``), or of an embedded LocalCluster on
     this machine (``workers`` process workers, listening on 127.0.0.1), shut down at the end.
@@ -395,6 +394,16 @@ def dask_client(
             raise ClusterError(why)
         client = _connect(scheduler, timeout_s)
         try:
+            if not client.scheduler_info().get("workers"):
+                if say:
+                    say(f"{scheduler}: the scheduler has no workers yet; waiting up to {workers_timeout_s:g} s for one")
+                try:
+                    client.wait_for_workers(1, timeout=workers_timeout_s)
+                except TimeoutError:
+                    raise ClusterError(
+                        f"--scheduler {scheduler}: no worker joined the scheduler within {workers_timeout_s:g} s; "
+                        f"start some: dask worker {scheduler} --nthreads 1"
+                    ) from None
             yield client
         finally:
             client.close()
@@ -413,7 +422,7 @@ def dask_client(
             processes=True,
             host="127.0.0.1",
             dashboard_address=dashboard,
-            silence_logs=logging.ERROR if quiet else logging.WARNING,
+            silence_logs=logging.ERROR,  # the workers' warnings (a cancelled task, ...) are not the user's
         )
     client = Client(cluster)
     try:
@@ -447,7 +456,7 @@ class Progress:
         elif time.monotonic() - self._last > 10 or self.done == self.total:
             self._last = time.monotonic()
             print(
-                f"{self.done}/{self.total} runs done ({self.failed} failed, {running} running)",
+                f"{self.done}/{self.total} runs done ({self.failed} failed, {running} queued or running)",
                 file=self.stream,
                 flush=True,
             )
@@ -495,6 +504,7 @@ def execute(
         return [rows[(r.point, r.scenario.name)] for r in runs]
     from distributed import as_completed
 
+    stop = _StopFlag()
     futures = {
         # a key of its own per submission: a key the scheduler is still forgetting (a cancelled or
         # released run of the same scenario) would make the new task wait for nothing
@@ -503,23 +513,29 @@ def execute(
     }
     pending = set(futures)
     try:
-        for future in as_completed(futures):
-            group = futures[future]
-            pending.discard(future)
-            try:
-                result = future.result()
-            except Exception as exc:  # noqa: BLE001 - the worker died or the task could not run: run again next time
-                result = {"status": "lost", "message": f"{type(exc).__name__}: {exc}", "worker": None, "wall_s": None}
-            series = result.pop("_timeseries", None)
-            if series is not None and timeseries_dir is not None:
-                timeseries_dir.mkdir(parents=True, exist_ok=True)
-                pd.DataFrame(series).to_parquet(timeseries_dir / f"{group[0].hash}.parquet", index=False)
-            for r in group:
-                row = _row(r, result, extra, metrics)
-                table.append(row)
-                rows[(r.point, r.scenario.name)] = row
-            if progress is not None:
-                progress.update(result["status"], len(pending), rows=len(group))
+        with stop:
+            for future in _as_they_finish(as_completed(futures), stop):
+                group = futures[future]
+                pending.discard(future)
+                try:
+                    result = future.result()
+                except Exception as exc:  # noqa: BLE001 - the worker died or the task could not run: run again next time
+                    result = {
+                        "status": "lost",
+                        "message": f"{type(exc).__name__}: {exc}",
+                        "worker": None,
+                        "wall_s": None,
+                    }
+                series = result.pop("_timeseries", None)
+                if series is not None and timeseries_dir is not None:
+                    timeseries_dir.mkdir(parents=True, exist_ok=True)
+                    pd.DataFrame(series).to_parquet(timeseries_dir / f"{group[0].hash}.parquet", index=False)
+                for r in group:
+                    row = _row(r, result, extra, metrics)
+                    table.append(row)
+                    rows[(r.point, r.scenario.name)] = row
+                if progress is not None:
+                    progress.update(result["status"], len(pending), rows=len(group))
     except KeyboardInterrupt:
         client.cancel(list(pending))
         table.write()
@@ -528,6 +544,48 @@ def execute(
             "run the same command again to run the rest"
         ) from None
     return [rows[(r.point, r.scenario.name)] for r in runs if (r.point, r.scenario.name) in rows]
+
+
+class _StopFlag:
+    """SIGINT and SIGTERM set a flag while the study waits for its runs (in the main thread): the loop
+    stops at its next look, instead of an exception raised in whatever code the signal hits (a
+    garbage-collector callback of Dask's, a socket read)."""
+
+    def __init__(self):
+        self.set = False
+        self._old = {}
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+
+            def handler(signum, frame):
+                self.set = True
+
+            self._old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def _as_they_finish(finished, stop: _StopFlag, poll_s: float = 0.1):
+    """The futures of ``finished`` (a distributed ``as_completed``) as they finish; KeyboardInterrupt
+    once ``stop`` is set."""
+    while not finished.is_empty():
+        if stop.set:
+            raise KeyboardInterrupt
+        batch = finished.next_batch(block=False)
+        if not batch:
+            time.sleep(poll_s)
+        yield from batch
+    if stop.set:
+        raise KeyboardInterrupt
 
 
 _RUN_KEYS = ("point", "scenario", "hash")

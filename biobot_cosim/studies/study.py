@@ -19,12 +19,24 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import OutputError
+from ..errors import OutputError, ScenarioError
 from ..paths import ensure_writable_dir
 from ..results.store import FolderLock
 from .calibrate import CalibrationResult, calibrate
 from .designs import design_points
-from .runner import MAX_RUNS, Bases, Progress, check_study, dask_client, execute, plan_runs, worker_count
+from .runner import (
+    MAX_RUNS,
+    Bases,
+    ClusterError,
+    Progress,
+    StudyInterrupted,
+    check_study,
+    dask_client,
+    execute,
+    plan_runs,
+    scheduler_problem,
+    worker_count,
+)
 from .study_file import Study, load_study
 from .table import StudyTable
 
@@ -66,12 +78,12 @@ def fingerprint(study: Study, bases: Bases) -> dict[str, str]:
 
 
 _PARTS = {
-    "design": "the design (its variables, values, ranges, samples or seed)",
-    "scenarios": "the base scenarios (their files, or the files they extend, were edited or changed)",
-    "set": "the overrides (set in the file, or --set)",
+    "design": "design (its variables, values, ranges, samples or seed)",
+    "scenarios": "set of base scenarios (their files, or the files they extend, were edited or changed)",
+    "set": "set of overrides (set in the file, or --set)",
     "duration_s": "duration_s",
-    "metrics": "the metrics kept",
-    "timeseries": "the signals kept",
+    "metrics": "list of metrics kept",
+    "timeseries": "list of signals kept",
 }
 
 
@@ -81,9 +93,14 @@ def read_meta(folder: Path) -> dict | None:
     if not path.exists():
         return None
     try:
-        return json.loads(path.read_text())
+        meta = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as exc:
-        raise OutputError(f"{path}: cannot be read ({exc}); use another -o") from None
+        raise OutputError(
+            f"{path}: cannot be read ({exc.strerror if isinstance(exc, OSError) else exc}); use another -o"
+        ) from None
+    if not isinstance(meta, dict):
+        raise OutputError(f"{path}: not a study's record (a JSON table was expected); use another -o")
+    return meta
 
 
 def load_study_folder(folder: Path) -> tuple[Study, dict]:
@@ -94,6 +111,8 @@ def load_study_folder(folder: Path) -> tuple[Study, dict]:
     """
     folder = Path(folder)
     copy = folder / "study.toml"
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"{folder}: not a folder (give the folder a study wrote, -o)")
     if not folder.is_dir():
         raise OutputError(f"{folder}: no such study folder")
     if not copy.exists():
@@ -118,24 +137,25 @@ def prepare_folder(study: Study, folder: Path, bases: Bases, planned: int | None
     try:
         prints = fingerprint(study, bases)
         copy = folder / "study.toml"
-        if copy.exists():
-            meta = read_meta(folder)
-            name = (meta or {}).get("name")
-            if name is None:
-                try:
-                    name = load_study_folder(folder)[0].name
-                except OutputError as exc:
-                    raise OutputError(f"{exc}; use another -o") from None
+        meta = read_meta(folder)
+        others = [p.name for p in folder.iterdir() if p.name not in (".lock",)] if folder.is_dir() else []
+        if others and (meta is None or not meta.get("fingerprint")):
+            what = "a study written by an earlier version (no study.json)" if copy.exists() else "other files"
+            raise OutputError(
+                f"{folder}: holds {what} ({', '.join(sorted(others)[:4])}): a study goes into a new or empty folder, "
+                "or its own; use another -o"
+            )
+        if meta is not None:
+            name = meta.get("name")
             if name != study.name:
                 raise OutputError(f"{folder}: holds the results of study {name!r}, not {study.name!r}; use another -o")
-            if meta is not None and meta.get("fingerprint"):
-                changed = [p for p, v in prints.items() if meta["fingerprint"].get(p) != v]
-                if changed:
-                    raise OutputError(
-                        f"{folder}: holds the results of study {study.name!r} with other "
-                        f"{'; other '.join(_PARTS[p] for p in changed)}: one table must not mix two designs; "
-                        "use another -o for this one (or delete the folder to start again)"
-                    )
+            changed = [p for p, v in prints.items() if meta["fingerprint"].get(p) != v]
+            if changed:
+                raise OutputError(
+                    f"{folder}: holds the results of study {study.name!r} run with a different "
+                    f"{'; a different '.join(_PARTS[p] for p in changed)}: one table must not mix two designs; "
+                    "use another -o for this one (or delete the folder to start again)"
+                )
         copy.write_text(study.text)
         meta = {
             "name": study.name,
@@ -184,6 +204,12 @@ def run_study(
         StudyInterrupted: Ctrl-C; what finished is in the folder and a rerun resumes.
     """
     say = say or (lambda text: None if quiet else print(text, file=sys.stderr, flush=True))
+    if max_runs is not None and max_runs < 1:
+        raise ScenarioError(f"--max-runs {max_runs}: give 1 or more")
+    if scheduler is not None:  # checked before anything else, also when nothing is left to run
+        why = scheduler_problem(scheduler)
+        if why:
+            raise ClusterError(why)
     study = load_study(path, overrides)
     folder = Path(out_dir) if out_dir else Path("results") / "studies" / study.name
     ensure_writable_dir(folder, "study folder")
@@ -197,51 +223,72 @@ def run_study(
     holder = "biobot-cosim study " + " ".join(sys.argv[2:])[:200] if sys.argv[1:2] == ["study"] else "a study"
     lock = prepare_folder(study, folder, bases, None if calibrating else len(runs), holder)
     try:
-        with StudyTable(folder, retry_failed=retry_failed) as table:
-            if table.damaged_lines:
-                say(f"{table.journal}: {table.damaged_lines} damaged line(s) skipped (their runs run again)")
-            done_before = table.done()
-            todo = {r.hash for r in runs if r.hash not in done_before}
-            if not calibrating and not todo:
-                rows = execute(runs, None, table, metrics=study.settings.metrics)
-                return _summary(folder, runs, rows, done_before, None, False)
-            n_workers = worker_count(workers, len(todo) if not calibrating else study.design.population, say)
-            if scheduler and workers is not None:
-                say(f"--workers {workers}: ignored with --scheduler (the scheduler's workers run the points)")
-            with _given(client) if client is not None else dask_client(scheduler, n_workers, quiet=quiet) as client:
-                if on_client is not None:
-                    on_client(client)
-                dashboard = getattr(client, "dashboard_link", None)
-                if calibrating:
-                    result = calibrate(study, client, table, bases)
-                    frame = table.frame()
-                    return StudySummary(
-                        folder,
-                        len(frame),
-                        int((frame.status == "complete").sum()),
-                        int((frame.status != "complete").sum()),
-                        result.reused,
-                        dashboard,
-                        result,
-                        True,
-                    )
-                reused = sum(r.hash in done_before for r in runs)
-                progress = Progress(len(runs), study.name, reused=reused)
-                try:
-                    rows = execute(
-                        runs,
-                        client,
-                        table,
-                        signals=study.settings.timeseries,
-                        metrics=study.settings.metrics,
-                        timeseries_dir=folder / "timeseries",
-                        progress=progress,
-                    )
-                finally:
-                    progress.close()
-            return _summary(folder, runs, rows, done_before, dashboard, True)
+        return _run_in_folder(
+            study, folder, bases, runs, calibrating, client, scheduler, workers, quiet, on_client, retry_failed, say
+        )
+    except KeyboardInterrupt:  # outside the loop that handles it (starting or closing the cluster)
+        raise StudyInterrupted(
+            f"interrupted: what finished is kept in {folder}; run the same command again to run the rest"
+        ) from None
     finally:
+        try:  # the table as the journal has it, whatever stopped the study
+            with StudyTable(folder):
+                pass
+        except (OSError, OutputError):
+            pass
         lock.close()
+
+
+def _run_in_folder(
+    study, folder, bases, runs, calibrating, client, scheduler, workers, quiet, on_client, retry_failed, say
+) -> StudySummary:
+    """The study in its locked folder: what is left to run, on the client (nothing started when
+    nothing is left)."""
+    with StudyTable(folder, retry_failed=retry_failed) as table:
+        if table.damaged_lines:
+            say(f"{table.journal}: {table.damaged_lines} damaged line(s) skipped (their runs run again)")
+        done_before = table.done()
+        todo = {r.hash for r in runs if r.hash not in done_before}
+        if not calibrating and not todo:
+            rows = execute(runs, None, table, metrics=study.settings.metrics)
+            return _summary(folder, runs, rows, done_before, None, False)
+        n_workers = worker_count(workers, len(todo) if not calibrating else study.design.population, say)
+        if scheduler and workers is not None:
+            say(f"--workers {workers}: ignored with --scheduler (the scheduler's workers run the points)")
+        with (
+            _given(client) if client is not None else dask_client(scheduler, n_workers, quiet=quiet, say=say) as client
+        ):
+            if on_client is not None:
+                on_client(client)
+            dashboard = getattr(client, "dashboard_link", None)
+            if calibrating:
+                result = calibrate(study, client, table, bases)
+                frame = table.frame()
+                return StudySummary(
+                    folder,
+                    len(frame),
+                    int((frame.status == "complete").sum()),
+                    int((frame.status != "complete").sum()),
+                    result.reused,
+                    dashboard,
+                    result,
+                    True,
+                )
+            reused = sum(r.hash in done_before for r in runs)
+            progress = Progress(len(runs), study.name, reused=reused)
+            try:
+                rows = execute(
+                    runs,
+                    client,
+                    table,
+                    signals=study.settings.timeseries,
+                    metrics=study.settings.metrics,
+                    timeseries_dir=folder / "timeseries",
+                    progress=progress,
+                )
+            finally:
+                progress.close()
+        return _summary(folder, runs, rows, done_before, dashboard, True)
 
 
 def _summary(folder, runs, rows, done_before, dashboard, started) -> StudySummary:

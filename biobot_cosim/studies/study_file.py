@@ -18,6 +18,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..cosim.scenario import describe_problem
+from ..cosim.schema import check_name
 from ..errors import ScenarioError
 from ..paths import PAPER_SCENARIOS, SCENARIOS_DIR
 
@@ -55,6 +56,8 @@ class Variable(BaseModel):
     def _one_target(self):
         if (self.key is None) == (self.keys is None):
             raise ValueError(f"{self.name}: give either key or keys")
+        if self.keys is not None and not self.keys:
+            raise ValueError(f"{self.name}.keys: empty: name at least one key and its factor")
         if self.range is not None:
             low, high = self.range
             if not low < high:
@@ -108,6 +111,24 @@ class Design(BaseModel):
                 problems.append(f"variables.{v.name}: a grid needs values")
             if self.kind in ("lhs", "sobol", "calibrate") and v.range is None:
                 problems.append(f"variables.{v.name}: a {self.kind} design needs a range")
+        given = self.model_fields_set
+        for key, kinds in (("points", ("list",)), ("samples", ("lhs",)), ("base_samples", ("sobol",))):
+            if key in given and self.kind not in kinds:
+                problems.append(f"{key}: a {self.kind} design has no {key} (it is for {' and '.join(kinds)})")
+        for key in ("targets", "population", "generations", "tolerance"):
+            if key in given and self.kind != "calibrate":
+                problems.append(f"{key}: a {self.kind} design has no {key} (it is for calibrate)")
+        if "seed" in given and self.kind in ("grid", "list"):
+            problems.append(f"seed: a {self.kind} design has no seed (it is for lhs, sobol and calibrate)")
+        for v in self.variables:
+            if self.kind in ("grid", "list") and ({"range", "log"} & v.model_fields_set):
+                problems.append(f"variables.{v.name}: a {self.kind} design takes values, not range or log")
+            if self.kind != "grid" and v.values is not None:
+                problems.append(
+                    f"variables.{v.name}: values are for a grid; a {self.kind} design takes a range"
+                    if self.kind != "list"
+                    else f"variables.{v.name}: a list design takes its values from points"
+                )
         if self.kind == "list":
             if not self.points:
                 problems.append("points: a list design needs [[design.points]]")
@@ -237,10 +258,18 @@ def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: s
         raise ScenarioError(list(dict.fromkeys(problems))) from None
     if overrides:
         settings = settings.model_copy(update={"set": [*settings.set, *overrides]})
+    own = len(settings.set) - len(overrides or [])
     study = Study(path.resolve(), settings, text, overrides, Path(base_dir) if base_dir is not None else None)
     problems = []
+    why = check_name(settings.name)
+    if why:
+        problems.append(f"{path}: name: {why} (it names the study's folder)")
     seen: dict[Path, str] = {}
-    for ref, p in zip(settings.scenarios, study.base_paths(), strict=True):
+    try:
+        bases = study.base_paths()
+    except ScenarioError as exc:
+        raise ScenarioError([f"{path}: scenarios: {p}" for p in exc.problems]) from None
+    for ref, p in zip(settings.scenarios, bases, strict=True):
         if not p.exists():
             problems.append(f"{path}: scenarios: {p} not found")
         elif p.resolve() in seen:
@@ -249,8 +278,17 @@ def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: s
             )
         else:
             seen[p.resolve()] = ref
+    keys_set: dict[str, int] = {}
     for i, item in enumerate(settings.set):
         key = item.split("=", 1)[0].strip()
+        earlier = next((j for k, j in keys_set.items() if key and overlaps(k, key)), None)
+        if earlier is not None:
+            problems.append(
+                f"{study.override_origin(i)}: sets {key} again ({study.override_origin(earlier)} did): once each"
+            )
+        keys_set[key] = i
+        if settings.duration_s is not None and overlaps(key, "simulation.duration_s") and i < own:
+            problems.append(f"{study.override_origin(i)}: sets {key}, and duration_s sets it too: drop one")
         for j, v in enumerate(settings.design.variables):
             hit = next((k for k in v.key_paths() if key and overlaps(k, key)), None)
             if hit is not None:

@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..errors import OutputError
+
 JOURNAL = "points.jsonl"
 TABLE = "results.parquet"
 DONE = ("complete", "failed")  # runs a rerun skips; "lost" (a worker died, the run was cut off) runs again
@@ -93,10 +95,13 @@ class StudyTable:
         self.path = self.folder / TABLE
         self.rewrite_every_s = rewrite_every_s
         self.done_statuses = ("complete",) if retry_failed else DONE
-        self._rows, self.damaged_lines = read_journal(self.journal, heal=True)
+        try:
+            self._rows, self.damaged_lines = read_journal(self.journal, heal=True)
+            self._fh = self.journal.open("a")
+        except OSError as exc:
+            raise OutputError(f"{self.journal}: the study's journal cannot be used: {exc.strerror or exc}") from None
         self._latest = {(r.get("point"), r.get("scenario")): r for r in self._rows}
         self._last_write = 0.0
-        self._fh = self.journal.open("a")
 
     def row_of(self, point, scenario: str) -> dict | None:
         """The latest row of ``point`` on base ``scenario`` (None: none yet)."""
@@ -140,9 +145,14 @@ class StudyTable:
 
 
 def write_table(frame: pd.DataFrame, path: Path) -> None:
+    """The table to ``path`` by rename (never half a table). Raises OutputError if it cannot be written."""
     tmp = path.with_suffix(".parquet.tmp")
-    frame.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
+    try:
+        frame.to_parquet(tmp, index=False)
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise OutputError(f"{path}: the study's table cannot be written: {exc.strerror or exc}") from None
 
 
 def read_study_rows(folder: Path) -> tuple[pd.DataFrame, str]:
@@ -150,7 +160,10 @@ def read_study_rows(folder: Path) -> tuple[pd.DataFrame, str]:
     leaves ahead of results.parquet, else from results.parquet. Returns (table, note): the note says
     where the rows came from when that is not the plain table, or what was damaged."""
     folder = Path(folder)
-    rows, damaged = read_journal(folder / JOURNAL)
+    try:
+        rows, damaged = read_journal(folder / JOURNAL)
+    except OSError as exc:
+        raise OutputError(f"{folder / JOURNAL}: the study's journal cannot be read: {exc.strerror or exc}") from None
     note = f"{damaged} damaged line(s) of {JOURNAL} skipped" if damaged else ""
     if rows:
         return rows_frame(rows), note
