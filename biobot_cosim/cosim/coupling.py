@@ -364,3 +364,21 @@ class FilmStretch:
     def __call__(self, angles_rad: np.ndarray, rates_rad_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lambda, dlambda/dt [1/s]) per joint."""
         return 1 - self.per_rad_signed * angles_rad, -self.per_rad_signed * rates_rad_s
+
+
+@njit
+def gather_metric_row(r, t, heading, state, index, scale, tau, stretch, extras):
+    """The compact row the metrics read at a communication point (orchestrator ``_metric_row``): t,
+    heading, ``state[index] * scale`` (rod x y, the works, corner normal forces), then each joint's
+    torque, stretch and activation (``extras[:, 0]``). One compiled call: it runs at every step."""
+    r[0] = t
+    r[1] = heading
+    k = 2
+    for i in range(index.shape[0]):
+        r[k + i] = state[index[i]] * scale[i]
+    k += index.shape[0]
+    n = tau.shape[0]
+    for j in range(n):
+        r[k + j] = tau[j]
+        r[k + n + j] = stretch[j]
+        r[k + 2 * n + j] = extras[j, 0]

@@ -24,7 +24,7 @@ from ..mechanics.world import Mechanics
 from ..results import store
 from ..results.metrics import MetricsContext, MetricsStream, metric_columns
 from .controller import Steering
-from .coupling import CellBank, FilmStretch, check_cell_models
+from .coupling import CellBank, FilmStretch, check_cell_models, gather_metric_row
 from .events import EventQueue
 from .master import MASTERS
 from .recorder import Recorder
@@ -110,7 +110,6 @@ class CoSimulation:
         self.metric_columns = metric_columns(self.recorder.columns)
         corner = [k for k, leg in enumerate(legs) if leg.corner]
         self._packed = self.mech.packed_outputs(corner)  # rod x y, works, corner F_n: one np.take
-        self._packed_tmp = np.empty(len(self._packed[1]))
         self._metric_row_buf = np.empty(len(self.metric_columns))
         # the values at the current communication point (what the recorder reads)
         self.t_s = 0.0
@@ -155,16 +154,11 @@ class CoSimulation:
         corner legs' normal forces, then tau, lambda and alpha of the eight joints); tests check it
         against the recorder's row. A few microseconds: it runs at every communication point."""
         r = self._metric_row_buf if r is None else r
-        cells, tmp = self.cells, self._packed_tmp
+        cells = self.cells
         state, index, scale = self._packed
-        r[0] = self.t_s
-        r[1] = self.mech.heading
-        np.take(state, index, out=tmp)
-        np.multiply(tmp, scale, out=r[2 : 2 + len(tmp)])
-        k = 2 + len(tmp)
-        r[k : k + 8] = cells.tau_Nm
-        r[k + 8 : k + 16] = cells.stretch
-        r[k + 16 : k + 24] = cells.extras[:, 0]
+        gather_metric_row(
+            r, self.t_s, self.mech.heading, state, index, scale, cells.tau_Nm, cells.stretch, cells.extras
+        )
         return r
 
     # -- one communication step -------------------------------------------------------------
