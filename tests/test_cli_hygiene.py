@@ -105,7 +105,7 @@ def test_scenario_reference_creates_missing_folders_and_refuses_a_file_above(tmp
     assert main(["scenario-reference", "-o", "afile/f.md"]) == 2
     _one_error(capsys, "afile/f.md: reference file cannot be written", "afile is a file, not a folder")
     assert main(["scenario-reference", "-o", "missing"]) == 2
-    _one_error(capsys, "missing: reference file cannot be written: a folder of that name exists")
+    _one_error(capsys, "missing: a folder; give the file to write, e.g. missing/keys.md")
 
 
 def test_fmu_build_into_an_unwritable_folder_is_refused_before_cmake(afile, capsys, monkeypatch):
@@ -338,3 +338,11 @@ def test_the_event_queue_records_what_it_applied():
         {"t_s": 0.5, "applied_at_s": 0.6, "section": "controller", "key": "enabled", "value": False},
     ]
     assert json.loads(json.dumps(queue.applied)) == queue.applied
+
+
+def test_fmu_check_of_a_missing_file_is_bad_input_and_the_reference_needs_a_file(tmp_path, capsys):
+    assert main(["fmu", "check", str(tmp_path / "nothere.fmu")]) == 2
+    assert "nothere.fmu: no such file" in capsys.readouterr().out
+    assert main(["scenario-reference", "-o", str(tmp_path / "newdir") + "/"]) == 2
+    assert "a folder; give the file to write" in capsys.readouterr().err
+    assert not (tmp_path / "newdir").exists()

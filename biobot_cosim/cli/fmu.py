@@ -53,13 +53,18 @@ def _cmd_check(args) -> int:
     from ..fmi.build import fmu_file
     from .run import summary_line
 
-    failed = 0
+    failed, unusable = 0, 0
     for reference in args.paths:
         try:
             path = fmu_file(reference)
         except FmuError as exc:  # a builtin: name of no project FMU
             path, problems = Path(reference), [str(exc)]
         else:
+            if not path.is_file():  # bad input (exit 2), not an FMU that misses the interface (exit 1)
+                why = "a folder, not an FMU" if path.is_dir() else "no such file"
+                print(f"{_shown(reference, path)}: {why}")
+                failed, unusable = failed + 1, unusable + 1
+                continue
             problems = check_fmu(path, strict=args.strict, load_binary=True)
         if problems:
             failed += 1
@@ -71,7 +76,7 @@ def _cmd_check(args) -> int:
             print(f"{_shown(reference, path)}: conforms to the cell-model interface{strict}")
     if len(args.paths) > 1:
         print(summary_line(failed, len(args.paths), "FMUs", "do not conform", "conform"))
-    return 1 if failed else 0
+    return 2 if unusable else 1 if failed else 0
 
 
 def add_commands(sub) -> None:

@@ -287,6 +287,10 @@ def cmd_reference(args) -> int:
 
     text = reference_markdown()
     if args.output:
+        if args.output.endswith(("/", "\\")) or Path(args.output).is_dir():
+            from ..errors import OutputError
+
+            raise OutputError(f"{args.output}: a folder; give the file to write, e.g. {Path(args.output) / 'keys.md'}")
         write_text_file(args.output, text, "reference file")  # missing folders made; checked first
         print(f"wrote {args.output}")
     else:
