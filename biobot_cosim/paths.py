@@ -104,28 +104,29 @@ def writable_file_problem(path: str | Path) -> str | None:
     return writable_dir_problem(path.parent)
 
 
+def _ensure(problem, path: str | Path, what: str) -> Path:
+    why = problem(path)
+    if why:
+        raise OutputError(f"{path}: {what} cannot be written: {why}")
+    return Path(path)
+
+
 def ensure_writable_dir(path: str | Path, what: str = "output folder") -> Path:
-    """``path`` as a Path if a folder can be created and written there (nothing is created).
+    """``path`` as a Path if a folder can be created and written there (nothing is left behind).
 
     Raises:
         OutputError: ``<path>: <what> cannot be written: <why>``.
     """
-    why = writable_dir_problem(path)
-    if why:
-        raise OutputError(f"{path}: {what} cannot be written: {why}")
-    return Path(path)
+    return _ensure(writable_dir_problem, path, what)
 
 
 def ensure_writable_file(path: str | Path, what: str = "output file") -> Path:
-    """``path`` as a Path if the file can be written there (nothing is created).
+    """``path`` as a Path if the file can be written there (nothing is left behind).
 
     Raises:
         OutputError: ``<path>: <what> cannot be written: <why>``.
     """
-    why = writable_file_problem(path)
-    if why:
-        raise OutputError(f"{path}: {what} cannot be written: {why}")
-    return Path(path)
+    return _ensure(writable_file_problem, path, what)
 
 
 def make_output_dir(path: str | Path, what: str = "output folder") -> Path:

@@ -38,3 +38,15 @@ def python_fmu_builder(tmp_path_factory):
         return out / f"{name}.fmu"
 
     return build
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A LocalCluster of two process workers on 127.0.0.1, stopped after the module."""
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None)
+    c = Client(cluster)
+    yield c
+    c.close()
+    cluster.close()

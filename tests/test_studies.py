@@ -40,18 +40,6 @@ def _study(tmp_path, name="smoke", values="[4.0, 9.2, 14.0]", text=None) -> Path
     return f
 
 
-@pytest.fixture(scope="module")
-def client():
-    """A LocalCluster of two process workers on 127.0.0.1, stopped after the module."""
-    from distributed import Client, LocalCluster
-
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None)
-    c = Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
-
-
 def test_a_grid_study_records_a_row_per_point_and_a_rerun_runs_nothing(land_fmus, tmp_path, client):
     f = _study(tmp_path)
     out = tmp_path / "out"

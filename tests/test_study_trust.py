@@ -43,18 +43,6 @@ def _study(folder: Path, name="trust", values="[4.0, 9.2]", scenarios='["paper:V
     return f
 
 
-@pytest.fixture(scope="module")
-def client():
-    """A LocalCluster of two process workers on 127.0.0.1, stopped after the module."""
-    from distributed import Client, LocalCluster
-
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None)
-    c = Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
-
-
 def _journal(out: Path) -> list[dict]:
     return [json.loads(x) for x in (out / "points.jsonl").read_text().splitlines()]
 
