@@ -4,14 +4,15 @@ STAMP := .venv/.installed
 
 .PHONY: paper navigate test test-slow fmus lint format docs bench demo clean
 
-paper: fmus ## the main job: the paper's four conditions -> results/, table and figures
-	$(PY) -m biobot_cosim run scenarios/paper/AS.toml scenarios/paper/VS.toml scenarios/paper/AG.toml scenarios/paper/VG.toml -o results/paper --jobs 2 --overwrite
-	$(PY) -m biobot_cosim report results/paper/AS results/paper/VS results/paper/AG results/paper/VG -o results/paper/report --docs docs/results.md --films
+PAPER_RUNS := results/paper/AS results/paper/VS results/paper/AG results/paper/VG
 
-navigate: fmus ## the navigation cases -> results/navigate/, trajectories and table (docs/navigation.md)
+paper: fmus ## the main job: the paper's four conditions -> results/ only (table, figures, films)
+	$(PY) -m biobot_cosim run scenarios/paper/AS.toml scenarios/paper/VS.toml scenarios/paper/AG.toml scenarios/paper/VG.toml -o results/paper --jobs 2 --overwrite
+	$(PY) -m biobot_cosim report $(PAPER_RUNS) -o results/paper/report --films
+
+navigate: fmus ## the navigation cases -> results/navigate/ only, trajectories and table
 	$(PY) -m biobot_cosim run scenarios/navigate/[AV]_*.toml -o results/navigate --jobs 2 --overwrite
-	$(PY) -m biobot_cosim report results/navigate/nav_* -o results/navigate/report --docs docs/navigation.md --docs-table navigation
-	mkdir -p docs/figures && cp results/navigate/report/navigation.png docs/figures/navigation.png
+	$(PY) -m biobot_cosim report results/navigate/nav_* -o results/navigate/report
 
 demo: fmus ## one ventricular joint for 3 s: peak tension and a plot
 	$(PY) -m biobot_cosim demo -o results/demo
@@ -31,8 +32,15 @@ format: $(STAMP)
 	.venv/bin/ruff check --fix biobot_cosim tests benchmarks
 	.venv/bin/ruff format biobot_cosim tests benchmarks
 
-docs: $(STAMP) ## regenerate the scenario key reference
+docs: $(STAMP) ## refresh the committed docs: the key reference; the tables and figure from results/ (after make paper / navigate)
 	$(PY) -m biobot_cosim scenario-reference -o docs/scenario-reference.md
+	@if [ -f results/paper/VG/metrics.json ]; then \
+		$(PY) -m biobot_cosim report $(PAPER_RUNS) -o results/paper/report --docs docs/results.md; \
+	else echo "docs: no results/paper (run make paper first): docs/results.md left as it is"; fi
+	@if ls results/navigate/nav_*/metrics.json >/dev/null 2>&1; then \
+		$(PY) -m biobot_cosim report results/navigate/nav_* -o results/navigate/report --docs docs/navigation.md --docs-table navigation \
+		&& mkdir -p docs/figures && cp results/navigate/report/navigation.png docs/figures/navigation.png; \
+	else echo "docs: no results/navigate (run make navigate first): docs/navigation.md left as it is"; fi
 
 bench: fmus
 	$(PY) benchmarks/run_all.py

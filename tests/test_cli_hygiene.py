@@ -346,3 +346,15 @@ def test_fmu_check_of_a_missing_file_is_bad_input_and_the_reference_needs_a_file
     assert main(["scenario-reference", "-o", str(tmp_path / "newdir") + "/"]) == 2
     assert "a folder; give the file to write" in capsys.readouterr().err
     assert not (tmp_path / "newdir").exists()
+
+
+def test_the_version_has_one_source(capsys):
+    from importlib.metadata import version
+
+    import biobot_cosim
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"biobot-cosim {biobot_cosim.__version__}"
+    assert version("biobot-cosim") == biobot_cosim.__version__  # pyproject.toml reads it from the package

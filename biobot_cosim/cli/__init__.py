@@ -26,6 +26,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="FMI co-simulation of cardiomyocyte-driven "
         "biohybrid microrobots: cell-model FMUs + PyBullet mechanics.",
     )
+    from .. import __version__
+
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for group in COMMAND_GROUPS:
         group.add_commands(sub)
