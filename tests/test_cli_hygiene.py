@@ -358,3 +358,35 @@ def test_the_version_has_one_source(capsys):
     assert info.value.code == 0
     assert capsys.readouterr().out.strip() == f"biobot-cosim {biobot_cosim.__version__}"
     assert version("biobot-cosim") == biobot_cosim.__version__  # pyproject.toml reads it from the package
+
+
+def test_every_option_of_every_command_has_a_help_text():
+    import argparse
+
+    from biobot_cosim.cli import build_parser
+
+    missing = []
+
+    def walk(parser, prefix):
+        for a in parser._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for name, sub in a.choices.items():
+                    walk(sub, [*prefix, name])
+            elif not a.help and not isinstance(a, argparse._HelpAction):
+                missing.append(" ".join([*prefix, *(a.option_strings or [a.dest])]))
+
+    walk(build_parser(), ["biobot-cosim"])
+    assert missing == []
+
+
+def test_run_quiet_prints_no_progress(land_fmus, tmp_path):
+    cmd = [sys.executable, "-m", "biobot_cosim", "run", str(VS), "-o", str(tmp_path), "-q"]
+    proc = subprocess.run(
+        [*cmd, "--set", "simulation.duration_s=10.5", "--set", "output.interval_s=0.5"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "s simulated" not in proc.stderr  # without -q: "VS: 10/10.5 s simulated"
+    assert proc.stdout.startswith("VS: complete")

@@ -34,7 +34,7 @@ def _cmd_demo(args) -> int:
 
 def add_commands(sub) -> None:
     p = sub.add_parser("interop", help="the cell model through fmpy (FMI 2.0, 3.0), libcosimpy and rumoca")
-    p.add_argument("-o", "--output", default="results/interop")
+    p.add_argument("-o", "--output", default="results/interop", help="the table and figures (default results/interop)")
     p.add_argument(
         "--model",
         default="LandCardiomyocyte",
@@ -45,5 +45,5 @@ def add_commands(sub) -> None:
     p.add_argument("--fmu3", help="FMI 3.0 FMU, a path or builtin:fmi3/<Model> (default: the built one of --model)")
     p.set_defaults(func=_cmd_interop)
     p = sub.add_parser("demo", help="one ventricular joint for 3 s: peak tension and a plot")
-    p.add_argument("-o", "--output", default="results/demo")
+    p.add_argument("-o", "--output", default="results/demo", help="the CSV and plot (default results/demo)")
     p.set_defaults(func=_cmd_demo)

@@ -51,9 +51,9 @@ def _load_checked(path: str, overrides: list[str]):
 class RunProgress:
     """A run's progress on stderr: a bar on a terminal; else a line every 10 simulated seconds at most."""
 
-    def __init__(self, name: str, duration_s: float, position: int):
-        self.name, self.duration = name, duration_s
-        self.tty = sys.stderr.isatty()
+    def __init__(self, name: str, duration_s: float, position: int, quiet: bool = False):
+        self.name, self.duration, self.quiet = name, duration_s, quiet
+        self.tty = sys.stderr.isatty() and not quiet
         self._last = -1
         self.bar = None
         if self.tty:
@@ -69,7 +69,7 @@ class RunProgress:
             if seconds != self.bar.n:  # a refresh per simulated second at most
                 self.bar.n = seconds
                 self.bar.refresh()
-        elif seconds // 10 != self._last // 10 and seconds > 0:
+        elif not self.quiet and seconds // 10 != self._last // 10 and seconds > 0:
             self._last = seconds
             print(f"{self.name}: {seconds}/{self.duration:g} s simulated", file=sys.stderr, flush=True)
 
@@ -81,7 +81,13 @@ class RunProgress:
 
 
 def _run_one(
-    path: str, out_root: str, overrides: list[str], overwrite: bool, position: int, gui: bool = False
+    path: str,
+    out_root: str,
+    overrides: list[str],
+    overwrite: bool,
+    position: int,
+    gui: bool = False,
+    quiet: bool = False,
 ) -> tuple[str, str, bool]:
     from ..cosim.orchestrator import CoSimulation
 
@@ -89,7 +95,7 @@ def _run_one(
     if _stopping():  # queued before the interrupt: do not start
         return sc.name, "not started (batch interrupted)", False
     out_dir = Path(out_root) / sc.name
-    progress = RunProgress(sc.name, sc.simulation.duration_s, position)
+    progress = RunProgress(sc.name, sc.simulation.duration_s, position, quiet)
     try:
         with CoSimulation(sc, out_dir, lambda k, n: progress(k * sc.simulation.dt_comm_s), gui=gui) as cs:
             result = cs.run(
@@ -186,7 +192,7 @@ def _run_batch(args, jobs: int) -> tuple[dict, bool]:
     if jobs == 1:
         try:
             for path in args.scenarios:
-                outcomes[path] = _run_one(path, args.output, args.set, args.overwrite, 0, args.gui)
+                outcomes[path] = _run_one(path, args.output, args.set, args.overwrite, 0, args.gui, args.quiet)
                 if "stopped by signal" in outcomes[path][1]:
                     return outcomes, True  # the run caught the signal: do not start the next
         except KeyboardInterrupt:  # between two runs
@@ -195,7 +201,8 @@ def _run_batch(args, jobs: int) -> tuple[dict, bool]:
     event = multiprocessing.get_context().Event()
     pool = ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(event,))
     futures = {
-        pool.submit(_run_one, p, args.output, args.set, args.overwrite, i): p for i, p in enumerate(args.scenarios)
+        pool.submit(_run_one, p, args.output, args.set, args.overwrite, i, False, args.quiet): p
+        for i, p in enumerate(args.scenarios)
     }
     state = {"interrupts": 0}
 
@@ -316,8 +323,10 @@ def cmd_compile(args) -> int:
 
 def add_commands(sub) -> None:
     p = sub.add_parser("run", help="run scenario files")
-    p.add_argument("scenarios", nargs="+")
-    p.add_argument("-o", "--output", default="results")
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario files (TOML; docs/scenario-reference.md)")
+    p.add_argument(
+        "-o", "--output", default="results", help="where the result folders go, one per scenario (default results)"
+    )
     p.add_argument(
         "--jobs", type=int, default=1, help="scenarios run at once, each in its own process (1 up; default 1)"
     )
@@ -330,14 +339,17 @@ def add_commands(sub) -> None:
     )
     p.add_argument("--overwrite", action="store_true", help="replace results already in the output folders")
     p.add_argument("--gui", action="store_true", help="watch the run live in PyBullet's window (needs a display)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bars or progress lines (the outcome still)")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("check", help="validate scenario files (and their FMUs) without running them")
-    p.add_argument("scenarios", nargs="+")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario files (TOML)")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key, as for run"
+    )
     p.set_defaults(func=cmd_check)
     p = sub.add_parser("report", help="comparison table and figures from result folders")
-    p.add_argument("results", nargs="+")
-    p.add_argument("-o", "--output", default="results/report")
+    p.add_argument("results", nargs="+", metavar="RESULT_DIR", help="runs' result folders (what run -o wrote)")
+    p.add_argument("-o", "--output", default="results/report", help="the report's folder (default results/report)")
     p.add_argument("--docs", help="also put the comparison into this Markdown file (between its markers)")
     p.add_argument("--films", action="store_true", help="also a short film of each run (films/<run>.mp4)")
     p.add_argument(
