@@ -48,7 +48,7 @@ def main(n: int = 8) -> None:
         for workers in (1, 2):
             study = Path(tmp) / f"bench{workers}.toml"
             study.write_text(STUDY.format(values=[3.0 + 0.01 * i + workers for i in range(n)]))
-            with dask_client(workers=workers, quiet=True) as client:
+            with dask_client(workers=workers) as client:
                 # start-up is not a point's cost: each worker starts its point process on its first point
                 warm = Path(tmp) / f"warm{workers}.toml"
                 warm.write_text(STUDY.format(values=[1.0 + 0.01 * i + workers for i in range(workers)]))

@@ -65,20 +65,13 @@ class Bases:
     scenarios: dict[str, Scenario]  # by the reference in the study file
     common: list[str]
     labels: list[str]  # where each of ``common`` comes from
-    metric_names: set[str]  # the flattened metrics of the bases' runs (metric.<name> columns)
-    signal_names: set[str]
-
-    @property
-    def names(self) -> list[str]:
-        return [sc.name for sc in self.scenarios.values()]
 
 
 def common_overrides(study: Study) -> tuple[list[str], list[str]]:
     """The overrides of every run and where each comes from: the file's ``set``, its ``duration_s``,
     then ``--set`` (last: the command line wins)."""
-    own = len(study.settings.set) - len(study.overrides)
-    common = list(study.settings.set[:own])
-    labels = [f"{study.path}: set[{i}]" for i in range(own)]
+    common = list(study.own_set)
+    labels = [study.override_origin(i) for i in range(len(common))]
     if study.settings.duration_s is not None:
         common.append(f"simulation.duration_s={study.settings.duration_s!r}")
         labels.append(f"{study.path}: duration_s")
@@ -153,7 +146,7 @@ def check_study(study: Study, max_runs: int | None = MAX_RUNS) -> Bases:
         problems += target_problems(study, set(by_name), metrics)
     if problems:
         raise ScenarioError(list(dict.fromkeys(problems)))
-    return Bases(bases, common, labels, metrics, signals)
+    return Bases(bases, common, labels)
 
 
 def plan_runs(study: Study, points: pd.DataFrame, bases: Bases | None = None) -> list[PlannedRun]:
@@ -374,7 +367,6 @@ def _ignoring_sigint():
 def dask_client(
     scheduler: str | None = None,
     workers: int | None = None,
-    quiet: bool = False,
     timeout_s: float = 20.0,
     workers_timeout_s: float = 60.0,
     say: Callable[[str], None] | None = None,

@@ -69,7 +69,13 @@ def fingerprint(study: Study, bases: Bases) -> dict[str, str]:
     settings = study.settings
     return {
         "design": digest(settings.design.model_dump(mode="json")),
-        "scenarios": digest({ref: sc.hash for ref, sc in bases.scenarios.items()}),
+        # the base files themselves (and the files they extend): the overrides are parts of their own
+        "scenarios": digest(
+            {
+                ref: [hashlib.sha256(p.read_bytes()).hexdigest() for p in sc.sources]
+                for ref, sc in bases.scenarios.items()
+            }
+        ),
         "set": digest(list(settings.set)),
         "duration_s": digest(settings.duration_s),
         "metrics": digest(list(settings.metrics)),
@@ -131,8 +137,8 @@ def load_study_folder(folder: Path) -> tuple[Study, dict]:
 
 def prepare_folder(study: Study, folder: Path, bases: Bases, planned: int | None, holder: str) -> FolderLock:
     """Lock the study's folder (new, or the same study's: a rerun resumes); another study's, or another
-    design of this one, is refused with what differs and how to go on."""
-    ensure_writable_dir(folder, "study folder")
+    design of this one, is refused with what differs and how to go on. The caller has checked that the
+    folder can be written (``ensure_writable_dir``)."""
     lock = FolderLock(folder, holder, what="study folder", user="a running study")
     try:
         prints = fingerprint(study, bases)
@@ -223,27 +229,28 @@ def run_study(
     holder = "biobot-cosim study " + " ".join(sys.argv[2:])[:200] if sys.argv[1:2] == ["study"] else "a study"
     lock = prepare_folder(study, folder, bases, None if calibrating else len(runs), holder)
     try:
-        return _run_in_folder(
-            study, folder, bases, runs, calibrating, client, scheduler, workers, quiet, on_client, retry_failed, say
-        )
-    except KeyboardInterrupt:  # outside the loop that handles it (starting or closing the cluster)
-        raise StudyInterrupted(
+        return _run_in_folder(study, folder, bases, runs, client, scheduler, workers, on_client, retry_failed, say)
+    except (KeyboardInterrupt, StudyInterrupted) as exc:
+        try:  # an interrupt can cut the table's last rewrite short: the table as the journal has it
+            with StudyTable(folder):
+                pass
+        except OutputError:
+            pass
+        if isinstance(exc, StudyInterrupted):
+            raise
+        raise StudyInterrupted(  # outside the loop that handles it (starting or closing the cluster)
             f"interrupted: what finished is kept in {folder}; run the same command again to run the rest"
         ) from None
     finally:
-        try:  # the table as the journal has it, whatever stopped the study
-            with StudyTable(folder):
-                pass
-        except (OSError, OutputError):
-            pass
         lock.close()
 
 
 def _run_in_folder(
-    study, folder, bases, runs, calibrating, client, scheduler, workers, quiet, on_client, retry_failed, say
+    study, folder, bases, runs, client, scheduler, workers, on_client, retry_failed, say
 ) -> StudySummary:
     """The study in its locked folder: what is left to run, on the client (nothing started when
     nothing is left)."""
+    calibrating = study.design.kind == "calibrate"
     with StudyTable(folder, retry_failed=retry_failed) as table:
         if table.damaged_lines:
             say(f"{table.journal}: {table.damaged_lines} damaged line(s) skipped (their runs run again)")
@@ -252,12 +259,13 @@ def _run_in_folder(
         if not calibrating and not todo:
             rows = execute(runs, None, table, metrics=study.settings.metrics)
             return _summary(folder, runs, rows, done_before, None, False)
-        n_workers = worker_count(workers, len(todo) if not calibrating else study.design.population, say)
-        if scheduler and workers is not None:
-            say(f"--workers {workers}: ignored with --scheduler (the scheduler's workers run the points)")
-        with (
-            _given(client) if client is not None else dask_client(scheduler, n_workers, quiet=quiet, say=say) as client
-        ):
+        if scheduler:
+            n_workers = None
+            if workers is not None:
+                say(f"--workers {workers}: ignored with --scheduler (the scheduler's workers run the points)")
+        else:
+            n_workers = worker_count(workers, study.design.population if calibrating else len(todo), say)
+        with _given(client) if client is not None else dask_client(scheduler, n_workers, say=say) as client:
             if on_client is not None:
                 on_client(client)
             dashboard = getattr(client, "dashboard_link", None)

@@ -229,10 +229,14 @@ class Study:
     def base_paths(self) -> list[Path]:
         return [scenario_path(r, self.base_dir) for r in self.settings.scenarios]
 
+    @property
+    def own_set(self) -> list[str]:
+        """The file's own ``set`` (``settings.set`` without the command line's ``--set``, which follow it)."""
+        return self.settings.set[: len(self.settings.set) - len(self.overrides)]
+
     def override_origin(self, i: int) -> str:
         """Where the ``i``-th entry of ``settings.set`` comes from: the file's ``set`` or ``--set``."""
-        own = len(self.settings.set) - len(self.overrides)
-        return f"{self.path}: set[{i}]" if i < own else f"--set {self.settings.set[i]}"
+        return f"{self.path}: set[{i}]" if i < len(self.own_set) else f"--set {self.settings.set[i]}"
 
 
 def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: str | Path | None = None) -> Study:
@@ -258,7 +262,6 @@ def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: s
         raise ScenarioError(list(dict.fromkeys(problems))) from None
     if overrides:
         settings = settings.model_copy(update={"set": [*settings.set, *overrides]})
-    own = len(settings.set) - len(overrides or [])
     study = Study(path.resolve(), settings, text, overrides, Path(base_dir) if base_dir is not None else None)
     problems = []
     why = check_name(settings.name)
@@ -287,7 +290,7 @@ def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: s
                 f"{study.override_origin(i)}: sets {key} again ({study.override_origin(earlier)} did): once each"
             )
         keys_set[key] = i
-        if settings.duration_s is not None and overlaps(key, "simulation.duration_s") and i < own:
+        if settings.duration_s is not None and overlaps(key, "simulation.duration_s") and i < len(study.own_set):
             problems.append(f"{study.override_origin(i)}: sets {key}, and duration_s sets it too: drop one")
         for j, v in enumerate(settings.design.variables):
             hit = next((k for k in v.key_paths() if key and overlaps(k, key)), None)
