@@ -228,17 +228,13 @@ class MetricsStream:
             self.first = d[0].copy()
         self.n += len(d)
         self._alpha_finite &= np.isfinite(d[:, self._alpha_ix]).all(axis=0)
-        # the positions once per beat, interpolated between samples (strides); marks from t0
-        pt = np.concatenate([[prev[ix["t_s"]]], t]) if prev is not None else t
-        px = np.concatenate([[prev[ix["rod_x_m"]]], x]) if prev is not None else x
-        py = np.concatenate([[prev[ix["rod_y_m"]]], y]) if prev is not None else y
-        k = len(self._stride_marks)
-        while True:
-            mark = self.t0 + k * self.period  # as numpy's arange(t0, ..., period)
-            if mark > t[-1]:
-                break
-            self._stride_marks.append((float(np.interp(mark, pt, px)), float(np.interp(mark, pt, py))))
-            k += 1
+        # the rod's track through this chunk, from the last sample before it
+        track = (
+            (t, x, y)
+            if prev is None
+            else tuple(np.concatenate([[prev[ix[c]]], v]) for c, v in (("t_s", t), ("rod_x_m", x), ("rod_y_m", y)))
+        )
+        self._sample_marks(self._stride_marks, self.t0, track, float(t[-1]))  # strides: once per beat from t0
         m = t >= self.t0 - 1e-12
         if m.any():
             s = d[m]
@@ -256,8 +252,20 @@ class MetricsStream:
             self._fit += (len(s), dt.sum(), h.sum(), (dt * dt).sum(), (dt * h).sum())
             self._fold_cycles(ts, s[:, self._alpha_ix], tau)
         if self._nav is not None:
-            self._fold_navigation(d, prev)
+            self._fold_navigation(d, track)
         self.last = d[-1].copy()
+
+    def _sample_marks(self, marks: list, start: float, track, end: float, before_end: bool = False) -> None:
+        """Append to ``marks`` the rod's position at start + k period (k from len(marks): as numpy's
+        arange) up to ``end`` (or strictly before it), interpolated along ``track`` (t, x, y)."""
+        pt, px, py = track
+        k = len(marks)
+        while True:
+            mark = start + k * self.period
+            if mark > end or (before_end and mark >= end):
+                return
+            marks.append((float(np.interp(mark, pt, px)), float(np.interp(mark, pt, py))))
+            k += 1
 
     def _fold_cycles(self, ts: np.ndarray, alpha: np.ndarray, tau: np.ndarray) -> None:
         """Each beat's peak (value and time) of each joint's activation and torque magnitude."""
@@ -281,7 +289,7 @@ class MetricsStream:
                 cur[kind, better, 0] = peak[better]
                 cur[kind, better, 1] = tw[arg[better]]
 
-    def _fold_navigation(self, d: np.ndarray, prev) -> None:
+    def _fold_navigation(self, d: np.ndarray, track) -> None:
         nav, ix = self._nav, self._i
         tx, ty = self.context.target_m
         t, x, y, h = d[:, ix["t_s"]], d[:, ix["rod_x_m"]], d[:, ix["rod_y_m"]], d[:, ix["heading_rad"]]
@@ -307,17 +315,8 @@ class MetricsStream:
         nav["err_sum"] += float(np.abs(error[:upto]).sum())
         nav["err_n"] += upto
         # the path once per beat from the start until arrival (else the end)
-        pt = np.concatenate([[prev[ix["t_s"]]], t]) if prev is not None else t
-        px = np.concatenate([[prev[ix["rod_x_m"]]], x]) if prev is not None else x
-        py = np.concatenate([[prev[ix["rod_y_m"]]], y]) if prev is not None else y
         end = nav["arrival"] if len(inside) else float(t[-1])
-        k = len(nav["marks"])
-        while True:
-            mark = nav["t_first"] + k * self.period
-            if mark > end or (len(inside) and mark >= end):
-                break
-            nav["marks"].append((float(np.interp(mark, pt, px)), float(np.interp(mark, pt, py))))
-            k += 1
+        self._sample_marks(nav["marks"], nav["t_first"], track, end, before_end=bool(len(inside)))
         if len(inside):
             nav["marks"].append((float(x[inside[0]]), float(y[inside[0]])))
 
