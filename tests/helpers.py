@@ -41,3 +41,24 @@ def in_child_process(func, *args):
         exc, text = value
         raise exc from RuntimeError(f"in the child process:\n{text}")
     return value
+
+
+GRID_STUDY = """
+name = "{name}"
+scenarios = {scenarios}
+duration_s = {duration_s!r}
+plots = ["speed_um_s"]
+{extra}
+[design]
+kind = "grid"
+
+[[design.variables]]
+name = "T_ref_kPa"
+key = "cell.parameters.T_ref"
+values = {values}
+"""
+
+
+def grid_study_text(name: str, values: str, scenarios: str = '["paper:VS"]', duration_s: float = 0.6, extra: str = ""):
+    """A one-variable grid study over T_ref (the study tests' shared file; ``values`` and ``scenarios`` in TOML)."""
+    return GRID_STUDY.format(name=name, values=values, scenarios=scenarios, duration_s=duration_s, extra=extra)

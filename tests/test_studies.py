@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import grid_study_text
 
 from biobot_cosim.errors import OutputError, ScenarioError
 from biobot_cosim.studies.designs import design_points
@@ -18,25 +19,10 @@ from biobot_cosim.studies.report import sobol_indices, write_study_report
 from biobot_cosim.studies.study import run_study
 from biobot_cosim.studies.study_file import load_study
 
-SMOKE = """
-name = "{name}"
-scenarios = ["paper:VS"]
-duration_s = 0.6
-plots = ["speed_um_s"]
-
-[design]
-kind = "grid"
-
-[[design.variables]]
-name = "T_ref_kPa"
-key = "cell.parameters.T_ref"
-values = {values}
-"""
-
 
 def _study(tmp_path, name="smoke", values="[4.0, 9.2, 14.0]", text=None) -> Path:
     f = tmp_path / f"{name}.toml"
-    f.write_text(text or SMOKE.format(name=name, values=values))
+    f.write_text(text or grid_study_text(name, values))
     return f
 
 
@@ -78,7 +64,7 @@ def test_a_point_its_fmu_refuses_is_reported_before_anything_runs(land_fmus, tmp
 
 
 def test_an_invalid_point_is_reported_before_anything_runs(tmp_path):
-    text = SMOKE.format(name="invalid", values="[1]").replace(
+    text = grid_study_text("invalid", "[1]").replace(
         'name = "T_ref_kPa"\nkey = "cell.parameters.T_ref"\nvalues = [1]',
         'name = "dt_s"\nkey = "simulation.dt_comm_s"\nvalues = [2e-3, 3e-3]',
     )

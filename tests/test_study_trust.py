@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from helpers import grid_study_text
 
 from biobot_cosim.cli import main
 from biobot_cosim.errors import OutputError, ScenarioError
@@ -20,26 +21,11 @@ from biobot_cosim.studies.report import write_study_report
 from biobot_cosim.studies.runner import ClusterError, Progress, dask_client, worker_count
 from biobot_cosim.studies.study import run_study
 
-GRID = """
-name = "{name}"
-scenarios = {scenarios}
-duration_s = 0.05
-plots = ["speed_um_s"]
-{extra}
-[design]
-kind = "grid"
-
-[[design.variables]]
-name = "T_ref_kPa"
-key = "cell.parameters.T_ref"
-values = {values}
-"""
-
 
 def _study(folder: Path, name="trust", values="[4.0, 9.2]", scenarios='["paper:VS"]', extra="", text=None) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     f = folder / f"{name}.toml"
-    f.write_text(text or GRID.format(name=name, values=values, scenarios=scenarios, extra=extra))
+    f.write_text(text or grid_study_text(name, values, scenarios, 0.05, extra))
     return f
 
 
@@ -212,7 +198,7 @@ def test_a_calibration_where_no_candidate_scores_says_so(land_fmus, tmp_path, cl
     ],
 )
 def test_patterns_that_match_nothing_and_a_set_on_a_design_key_are_refused(tmp_path, extra, message):
-    text = GRID.format(name="trust", values="[4.0]", scenarios='["paper:VS"]', extra=extra)
+    text = grid_study_text("trust", "[4.0]", '["paper:VS"]', 0.05, extra)
     if extra.startswith("plots"):
         text = text.replace('plots = ["speed_um_s"]\n', "")
     with pytest.raises(ScenarioError, match=message):
@@ -226,7 +212,7 @@ def test_set_on_a_design_key_from_the_command_line_is_refused(tmp_path):
 
 
 def test_two_variables_on_one_key_are_refused(tmp_path):
-    text = GRID.format(name="trust", values="[4.0]", scenarios='["paper:VS"]', extra="") + (
+    text = grid_study_text("trust", "[4.0]", '["paper:VS"]', 0.05, "") + (
         '[[design.variables]]\nname = "again"\nkeys = {"cell.parameters.T_ref" = 1.0}\nvalues = [5.0]\n'
     )
     with pytest.raises(ScenarioError, match=r"variables\[1\] \(again\): sets cell.parameters.T_ref, which variable"):
@@ -246,7 +232,7 @@ def test_an_unknown_design_key_is_named_once_as_the_studys(land_fmus, tmp_path):
 
 
 def test_a_huge_design_is_refused_at_once_with_its_size(tmp_path):
-    text = GRID.format(name="huge", values=json.dumps(list(range(1000))), scenarios='["paper:VS"]', extra="")
+    text = grid_study_text("huge", json.dumps(list(range(1000))), '["paper:VS"]', 0.05, "")
     text += '[[design.variables]]\nname = "k"\nkey = "controller.k_p"\nvalues = ' + json.dumps(
         [float(v) for v in range(1000)]
     )
@@ -367,7 +353,7 @@ def test_a_study_name_must_be_a_folder_name(tmp_path, name):
     ],
 )
 def test_design_keys_that_do_not_apply_are_refused(tmp_path, line, message):
-    text = GRID.format(name="trust", values="[4.0]", scenarios='["paper:VS"]', extra="")
+    text = grid_study_text("trust", "[4.0]", '["paper:VS"]', 0.05, "")
     text += "[[design.variables]]\n" + line + "\n"
     with pytest.raises(ScenarioError, match=message):
         run_study(_study(tmp_path, text=text), tmp_path / "out")

@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import OutputError
-from ..paths import ensure_writable_file, make_output_dir, write_text_file
+from ..paths import make_output_dir, write_text_file
 from .store import folder_state, read_timeseries
 from .targets import load_targets
 
@@ -303,7 +303,7 @@ def update_docs(doc: Path, comparison: Path, command: str) -> None:
     Raises:
         OutputError: ``doc`` cannot be read or written.
     """
-    doc = ensure_writable_file(doc, "--docs file")
+    doc = Path(doc)
     try:
         text = doc.read_text() if doc.exists() else ""
     except (OSError, UnicodeDecodeError) as exc:
