@@ -125,3 +125,32 @@ def test_a_cut_off_recording_still_makes_a_film_and_says_what_it_left_out(short_
     with pytest.warns(UserWarning, match="1 damaged row"):
         made = film.render(folder, tmp_path / "cut.gif", speed=1, fps=4)
     assert made.n_frames == 6  # t = 0 .. 1.25 s: the last sample (1.5 s) was the one cut off
+
+
+def test_at_the_default_speed_a_beat_spans_ten_frames_and_a_paper_run_films_in_under_40_s(short_run, tmp_path):
+    # the gait is what a viewer wants to see: a 1.5 s beat on at least 10 frames (issue 22), while a
+    # 60 s paper run still gives a film of under 40 s
+    made = film.render(short_run, tmp_path / "d.gif")
+    spacing_s = float(np.median(np.diff(made.frame_times_s)))
+    assert 1.5 / spacing_s >= 10
+    assert made.frames_per_beat == pytest.approx(1.5 / spacing_s, rel=0.05)  # 0.05 s samples round the times
+    assert film.frame_count(np.array([0.0, 60.0]), film.SPEED, film.FPS) / film.FPS < 40
+
+
+def test_the_side_view_multiplies_every_segment_angle_and_keeps_its_length(short_run):
+    # the bending drawn is the recorded one times BEND_EXAGGERATION: each segment's angle to the
+    # ground, with its length kept (so 3-4 degrees show as 30-40), the rod's point left in place
+    data = film.load(short_run)
+    drawer = film.FrameDrawer(data)
+    k = film.BEND_EXAGGERATION
+    i = int(np.argmax(np.ptp(data.arms_m[:, 0, :, 2], axis=1)))  # the most bent sample of the left arm
+    h = data.heading_rad[i]
+    along = np.array([np.cos(h), np.sin(h)])
+    a = (data.arms_m[i, 0, :, :2] - data.rod_xy_m[i]) @ along * 1e3
+    z = data.arms_m[i, 0, :, 2] * 1e3
+    a2, z2, _, _ = drawer.side_view_mm(i)
+    angle, angle2 = np.arctan2(np.diff(z), np.diff(a)), np.arctan2(np.diff(z2), np.diff(a2))
+    assert np.degrees(np.abs(angle)).max() > 1.0  # a beat bends the arm by degrees: the test sees it
+    np.testing.assert_allclose(angle2, k * angle, atol=1e-9)
+    np.testing.assert_allclose(np.hypot(np.diff(a2), np.diff(z2)), np.hypot(np.diff(a), np.diff(z)), rtol=1e-9)
+    np.testing.assert_allclose(0.5 * (z2[2] + z2[3]), 0.5 * (z[2] + z[3]), atol=1e-12)

@@ -27,9 +27,9 @@ def cmd_animate(args) -> int:
 
     old_term = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        made = film.render(
-            args.result, args.output, speed=args.speed, fps=args.fps, colour_by=args.colour_by, progress=progress
-        )
+        speed = film.SPEED if args.speed is None else args.speed
+        fps = film.FPS if args.fps is None else args.fps
+        made = film.render(args.result, args.output, speed=speed, fps=fps, colour_by=args.colour_by, progress=progress)
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()
@@ -40,8 +40,12 @@ def cmd_animate(args) -> int:
         signal.signal(signal.SIGTERM, old_term)
         if bar is not None:
             bar.close()
-    seconds = made.n_frames / args.fps
-    print(f"{made.path}: {made.n_frames} frames, {made.size_px[0]} x {made.size_px[1]} px, {seconds:.1f} s of film")
+    seconds = made.n_frames / fps
+    per_beat = f", {made.frames_per_beat:.0f} frames per beat" if made.frames_per_beat else ""
+    print(
+        f"{made.path}: {made.n_frames} frames, {made.size_px[0]} x {made.size_px[1]} px, "
+        f"{seconds:.1f} s of film{per_beat}"
+    )
     return 0
 
 
@@ -49,8 +53,12 @@ def add_commands(sub) -> None:
     p = sub.add_parser("animate", help="render a film (MP4 or GIF) of a run from its result folder")
     p.add_argument("result", metavar="RESULT_DIR", help="a run's result folder (holding timeseries.csv)")
     p.add_argument("-o", "--output", metavar="FILE", help="FILE.mp4 or FILE.gif (default: RESULT_DIR/film.mp4)")
-    p.add_argument("--speed", type=float, default=10.0, help="simulated seconds per second of film (default 10)")
-    p.add_argument("--fps", type=float, default=20.0, help="frames per second of film (default 20)")
+    p.add_argument(
+        "--speed",
+        type=float,
+        help="simulated seconds per second of film (default 2.5: a 1.5 s beat on 12 frames, a 60 s run in 24 s)",
+    )
+    p.add_argument("--fps", type=float, help="frames per second of film (default 20)")
     p.add_argument(
         "--colour-by", choices=("force", "slip"), default="force", help="leg colours: normal force or stick/slip"
     )

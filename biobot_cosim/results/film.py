@@ -2,8 +2,12 @@
 
 A frame shows a top view (the arms' outlines through their joints, the rod, the ten legs coloured
 by normal force or by stick/slip, the trail of the rod midpoint, the O2 field behind and the
-target if any) and a side view of the left arm bending (heights exaggerated), with the time and
-the speed over the last beat. ``render`` writes MP4 (imageio-ffmpeg) or GIF (Pillow).
+target if any) and a side view of the left arm with its bending exaggerated (every segment's
+angle to the ground times ``BEND_EXAGGERATION``, written on the frame: the films bend 3-4 degrees),
+with the time, the beat's phase and the speed over the last beat. ``render`` writes MP4
+(imageio-ffmpeg) or GIF (Pillow). At the defaults (``SPEED``, ``FPS``) a 1.5 s beat spans 12
+frames and a 60 s run makes a 24 s film. Only the moving artists are drawn per frame (the axes,
+the O2 field and the labels once, as a background).
 
 The recorder keeps what a frame needs at the output decimation: ``<arm>_<point>_<axis>_m`` for
 the arms, ``<leg>_<axis>_m``, ``<leg>_Fn_N`` and ``<leg>_v_fwd_m_s`` for the legs.
@@ -31,6 +35,9 @@ ROD_COLOUR = (1.0, 0.0, 1.0)  # magenta, drawn without antialiasing: the rod mid
 SIZE_PX = (960, 544)  # divisible by 16, as H.264 wants
 FORMATS = (".mp4", ".gif")
 MAX_FRAMES = 20000  # about 17 minutes of film at 20 frames per second
+SPEED = 2.5  # simulated seconds per second of film: a 1.5 s beat on 12 frames at FPS
+FPS = 20.0
+BEND_EXAGGERATION = 10.0  # the side view's segment angles: 3-4 degrees of bending become 30-40
 
 
 @dataclass(frozen=True)
@@ -41,6 +48,7 @@ class Film:
     n_frames: int
     size_px: tuple[int, int]  # width, height
     frame_times_s: np.ndarray
+    frames_per_beat: float = 0.0  # the beat's period over the frames' spacing (0: the period is not known)
 
 
 @dataclass
@@ -57,6 +65,7 @@ class FilmData:
     leg_names: list[str]
     settings: dict  # the scenario as it ran (metadata.json), may be empty
     name: str
+    period_s: float = 0.0  # the beat's period (metadata.json's metrics context; 0: not known)
 
 
 def load(folder: str | Path) -> FilmData:
@@ -106,7 +115,13 @@ def load(folder: str | Path) -> FilmData:
         leg_names=legs,
         settings=meta.get("settings") or {},
         name=meta.get("scenario") or folder.name,
+        period_s=_period_s(meta),
     )
+
+
+def _period_s(meta: dict) -> float:
+    period = (meta.get("metrics_context") or {}).get("period_s")
+    return float(period) if isinstance(period, int | float) and math.isfinite(period) and period > 0 else 0.0
 
 
 def frame_count(t_s: np.ndarray, speed: float, fps: float) -> int:
@@ -142,7 +157,22 @@ class FrameDrawer:
         self.text.axis("off")
         self._setup_top()
         self._setup_side()
+        self._left_legs = [k for k, n in enumerate(data.leg_names) if n.startswith("L_")]
         self.label = self.text.text(0.0, 0.9, "", va="top", family="monospace", fontsize=10)
+        self._period_s = data.period_s
+        self._moving = [
+            self.trail,
+            *self.arms,
+            self.rod,
+            self.legs,
+            self.rod_marker,
+            self.side_arm,
+            self.side_legs,
+            self.label,
+        ]
+        for artist in self._moving:  # drawn frame by frame over the background, not with it
+            artist.set_animated(True)
+        self._background = None
 
     # -- layout ----------------------------------------------------------------------------
     def _extent_mm(self):
@@ -200,19 +230,44 @@ class FrameDrawer:
         self.fig.colorbar(im, cax=self.colour_bar_axes, label="O$_2$ (normalised)")
 
     def _setup_side(self):
-        ax, d = self.side, self.data
-        ax.set_title("left arm, side view (heights stretched)", fontsize=9)
+        ax = self.side
+        k = BEND_EXAGGERATION
+        ax.set_title(f"left arm, side view: bending x{k:g}", fontsize=9)
         ax.set_xlabel("along the heading (mm)", fontsize=8)
         ax.set_ylabel("z (mm)", fontsize=8)
         ax.tick_params(labelsize=7)
-        z = d.arms_m[:, 0, :, 2] * 1e3
-        zmin, zmax = min(0.0, float(np.nanmin(z))), float(np.nanmax(z))
-        pad = 0.15 * (zmax - zmin) + 0.02
-        ax.set_ylim(zmin - pad, zmax + pad)
-        ax.set_xlim(-3.2, 3.2)
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_xlim(-3.4, 3.4)
+        ax.set_ylim(-1.6, 2.4)
         ax.axhline(0.0, color="0.5", lw=1)
         (self.side_arm,) = ax.plot([], [], "-o", color="0.35", lw=2, ms=3)
         (self.side_legs,) = ax.plot([], [], "o", color="tab:blue", ms=4)
+
+    def side_view_mm(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The left arm and its legs in the side view at sample i [mm]: (arm along, arm z, legs along,
+        legs z), every segment's angle to the ground times BEND_EXAGGERATION, its lengths kept, the
+        point between J2 and J3 (the rod) where it is; a leg's height above the ground (its contact
+        point's) exaggerated as much, at its place along the bent arm."""
+        d = self.data
+        h = d.heading_rad[i]
+        along = np.array([math.cos(h), math.sin(h)])
+        arm = d.arms_m[i, 0]
+        a = (arm[:, :2] - d.rod_xy_m[i]) @ along * 1e3
+        z = arm[:, 2] * 1e3
+        da, dz = np.diff(a), np.diff(z)
+        length, angle = np.hypot(da, dz), np.arctan2(dz, da)
+        a_new = np.concatenate([[0.0], np.cumsum(length * np.cos(BEND_EXAGGERATION * angle))])
+        z_new = np.concatenate([[0.0], np.cumsum(length * np.sin(BEND_EXAGGERATION * angle))])
+        mid = len(a) // 2  # the rod sits between the middle joints (J2, J3)
+        a_new += 0.5 * (a[mid - 1] + a[mid]) - 0.5 * (a_new[mid - 1] + a_new[mid])
+        z_new += 0.5 * (z[mid - 1] + z[mid]) - 0.5 * (z_new[mid - 1] + z_new[mid])
+        left = self._left_legs
+        la = (d.legs_m[i, left, :2] - d.rod_xy_m[i]) @ along * 1e3
+        # a leg where its place along the arm went; its height above the ground exaggerated as much
+        s_cum = np.concatenate([[0.0], np.cumsum(length)])
+        la_new = np.interp(np.interp(la, a, s_cum), s_cum, a_new)
+        lz_new = BEND_EXAGGERATION * d.legs_m[i, left, 2] * 1e3
+        return a_new, z_new, la_new, lz_new
 
     # -- a frame ---------------------------------------------------------------------------------
     def _leg_colours(self, i: int):
@@ -240,26 +295,40 @@ class FrameDrawer:
         self.legs.set_facecolors(self._leg_colours(i))
         self.rod_marker.set_data([d.rod_xy_m[i, 0] * mm], [d.rod_xy_m[i, 1] * mm])
         h = d.heading_rad[i]
-        along = np.array([math.cos(h), math.sin(h)])
-        rel = (d.arms_m[i, 0, :, :2] - d.rod_xy_m[i]) @ along * mm
-        self.side_arm.set_data(rel, d.arms_m[i, 0, :, 2] * mm)
-        left = [k for k, n in enumerate(d.leg_names) if n.startswith("L_")]
-        rel_legs = (d.legs_m[i, left, :2] - d.rod_xy_m[i]) @ along * mm
-        self.side_legs.set_data(rel_legs, d.legs_m[i, left, 2] * mm)
+        arm_a, arm_z, leg_a, leg_z = self.side_view_mm(i)
+        self.side_arm.set_data(arm_a, arm_z)
+        self.side_legs.set_data(leg_a, leg_z)
         self.label.set_text(
-            f"t = {d.t_s[i]:6.2f} s\nspeed {self._speed_um_s(i):6.1f} um/s (last beat)\n"
+            f"t = {d.t_s[i]:6.2f} s   beat {self._beat_phase(i)}\n"
+            f"speed {self._speed_um_s(i):6.1f} um/s (last beat)\n"
             f"heading {-math.degrees(h - d.heading_rad[0]):+6.2f} deg (+: right)\n"
             + (
-                "legs: green slips forward, red back, grey sticks"
+                "legs: green slips forward,\n      red back, grey sticks"
                 if self.colour_by == "slip"
-                else f"legs: normal force, purple 0 to yellow {self.fn_max * 1e6:.0f} uN"
+                else f"legs: normal force,\n      purple 0 to yellow {self.fn_max * 1e6:.0f} uN"
             )
         )
-        self.canvas.draw()
-        return np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
+        canvas = self.canvas
+        if self._background is None:  # the first frame: all but the moving artists, kept as the background
+            canvas.draw()
+            self._background = canvas.copy_from_bbox(self.fig.bbox)
+        else:
+            canvas.restore_region(self._background)
+        for artist in self._moving:
+            artist.axes.draw_artist(artist)
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
-    def _speed_um_s(self, i: int, period_s: float = 1.5) -> float:
+    def _beat_phase(self, i: int) -> str:
+        """Which beat, and how far into it (the prescribed transient's period; '' if not known)."""
+        period = self._period_s
+        if not period:
+            return ""
+        n, frac = divmod(self.data.t_s[i] / period, 1.0)
+        return f"{int(n) + 1} at {frac:4.0%}"
+
+    def _speed_um_s(self, i: int) -> float:
         d = self.data
+        period_s = self._period_s or 1.5
         j = int(np.searchsorted(d.t_s, d.t_s[i] - period_s))
         dt = d.t_s[i] - d.t_s[j]
         return float(np.hypot(*(d.rod_xy_m[i] - d.rod_xy_m[j])) / dt * 1e6) if dt > 0 else 0.0
@@ -275,8 +344,8 @@ def render(
     folder: str | Path,
     out_file: str | Path | None = None,
     *,
-    speed: float = 10.0,
-    fps: float = 20.0,
+    speed: float = SPEED,
+    fps: float = FPS,
     colour_by: str = "force",
     progress: Callable[[int, int], None] | None = None,
 ) -> Film:
@@ -333,7 +402,7 @@ def render(
     except OSError as exc:
         raise OutputError(f"{out}: cannot write the film: {exc.strerror or exc}") from None
     w, h = drawer.canvas.get_width_height()
-    return Film(out, len(rows), (w, h), data.t_s[rows])
+    return Film(out, len(rows), (w, h), data.t_s[rows], data.period_s * fps / speed)
 
 
 def _unfinished(folder: Path) -> str:

@@ -254,7 +254,7 @@ def joint_tables(runs: list[RunRecord]) -> tuple[pd.DataFrame, list[str]]:
 
 def write_report(folders: list[Path], out: Path, films: bool = False) -> list[Path]:
     """comparison.md / .csv, joints.csv and the figures of the runs in ``folders``; with ``films``, a
-    short film of each run too (films/<run>.mp4: 30 s of simulated time per second).
+    film of each run too (films/<run>.mp4, at results.film's default speed: 12 frames per beat).
 
     Raises:
         OutputError: a folder given twice, or ``out`` cannot be written (both before any work).
@@ -280,10 +280,12 @@ def write_report(folders: list[Path], out: Path, films: bool = False) -> list[Pa
     return written
 
 
-def write_films(runs: list[RunRecord], out: Path, speed: float = 30.0, fps: float = 15.0) -> list[Path]:
-    """A film per run; a run whose recording cannot make one is skipped with a warning."""
+def write_films(runs: list[RunRecord], out: Path, speed: float | None = None, fps: float | None = None) -> list[Path]:
+    """A film per run (at the film's default speed and frame rate unless given); a run whose
+    recording cannot make one is skipped with a warning."""
     from . import film
 
+    speed, fps = speed or film.SPEED, fps or film.FPS
     made = []
     for r in runs:
         safe = re.sub(r"[^\w.-]+", "_", r.label)
