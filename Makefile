@@ -17,11 +17,11 @@ navigate: fmus ## the navigation cases -> results/navigate/ only, trajectories a
 demo: fmus ## one ventricular joint for 3 s: peak tension and a plot
 	$(PY) -m biobot_cosim demo -o results/demo
 
-test: fmus lint ## lint, the layer check and the default (quick) test suite
-	$(PY) -m pytest -q
+test: fmus lint ## lint, the layer check and the default (quick) test suite, on every core (pytest-xdist)
+	$(PY) -m pytest -q -n auto --durations=5
 
-test-slow: fmus ## the long studies too
-	$(PY) -m pytest -q -m slow
+test-slow: fmus ## the long studies and checks (marked slow), on every core
+	$(PY) -m pytest -q -n auto -m slow
 
 lint: $(STAMP) ## ruff (lint and format) and the layer contracts of pyproject.toml
 	.venv/bin/ruff check biobot_cosim tests benchmarks
