@@ -6,15 +6,21 @@ folder per user (``paths.COMPILED_CACHE_DIR``) holding a subfolder per source fo
 content of that folder, so that every checkout and install of the same sources shares one
 compilation, and a changed source gets its own. The locator plugs into numba's list of cache
 locators; should a numba release change that interface, numba's own locators serve as before.
+
+numba itself is imported only when compiled code is first called (about 0.2 s of every start-up
+otherwise: ``check``, ``--help`` and the tools that never step the mechanics need none of it).
+Until then ``njit`` hands back a stand-in (``_Deferred``); the first call of any of them compiles
+(or loads from the cache) nothing yet, but puts numba's dispatchers in place of every stand-in in
+this package's modules, so that compiled code that calls another compiled function sees numba's
+dispatcher when it is typed.
 """
 
 from __future__ import annotations
 
 import functools
 import hashlib
+import sys
 from pathlib import Path
-
-import numba
 
 from .paths import COMPILED_CACHE_DIR, PACKAGE_DIR
 
@@ -30,6 +36,8 @@ def _folder_digest(folder: Path) -> str:
 
 
 def _install_locator() -> bool:
+    import numba
+
     try:
         from numba.core import caching
 
@@ -73,12 +81,74 @@ def _install_locator() -> bool:
     return True
 
 
-LOCATOR_INSTALLED = _install_locator()
+_state = {"numba": None, "locator": False}
+_deferred: list[_Deferred] = []
+
+
+def _numba():
+    """numba, imported (and this package's cache locator installed) on first use."""
+    if _state["numba"] is None:
+        import numba
+
+        _state["locator"] = _install_locator()
+        _state["numba"] = numba
+    return _state["numba"]
+
+
+class _Deferred:
+    """A function to be compiled by numba: it becomes numba's dispatcher when any such function is
+    first called (or one of its dispatcher's attributes is asked for)."""
+
+    def __init__(self, function, options: dict):
+        self.py_func = function
+        self.options = options
+        self.dispatcher = None
+        functools.update_wrapper(self, function)
+
+    def __call__(self, *args, **kwargs):
+        if self.dispatcher is None:
+            _materialise()
+        return self.dispatcher(*args, **kwargs)
+
+    def __getattr__(self, name):
+        if name in ("dispatcher", "py_func", "options") or name.startswith("__"):
+            raise AttributeError(name)
+        if self.dispatcher is None:
+            _materialise()
+        return getattr(self.dispatcher, name)
+
+
+def _materialise() -> None:
+    """numba's dispatcher for every deferred function, put in their place in this package's modules."""
+    numba = _numba()
+    for d in _deferred:
+        if d.dispatcher is None:
+            d.dispatcher = numba.njit(**d.options)(d.py_func)
+    _deferred.clear()
+    for name, module in list(sys.modules.items()):
+        if module is None or not (name == __package__ or name.startswith(f"{__package__}.")):
+            continue
+        for attr, value in list(vars(module).items()):
+            if isinstance(value, _Deferred) and value.dispatcher is not None:
+                setattr(module, attr, value.dispatcher)
+
+
+def __getattr__(name: str):
+    if name == "LOCATOR_INSTALLED":  # whether compiled code goes to the per-user cache (numba imported to tell)
+        _numba()
+        return _state["locator"]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def njit(function=None, **options):
-    """numba.njit with the cache on (usable as @njit and @njit(...))."""
+    """numba.njit with the cache on (usable as @njit and @njit(...)); compiled when first called."""
     options.setdefault("cache", True)
-    if function is None:
-        return numba.njit(**options)
-    return numba.njit(**options)(function)
+
+    def wrap(f):
+        if _state["numba"] is not None:  # numba is in already: straight to its dispatcher
+            return _state["numba"].njit(**options)(f)
+        d = _Deferred(f, options)
+        _deferred.append(d)
+        return d
+
+    return wrap if function is None else wrap(function)
