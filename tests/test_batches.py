@@ -193,13 +193,20 @@ def test_metrics_json_is_strict_and_says_why_a_value_is_missing(land_fmus, tmp_p
     assert metrics["null_because"]["stride_cov_percent"] == "fewer than two strides after metrics_t_start_s"
 
 
-def test_a_run_leaves_no_temporary_fmu_folders(land_fmus, tmp_path):
+def test_a_run_leaves_no_temporary_fmu_folders(land_fmus, tmp_path, monkeypatch):
+    # the instances' folders go to a temporary folder of this test's own (tests run in parallel)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     before = set(Path(tempfile.gettempdir()).glob("biobot-fmu-*"))
     sc = scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.2"])
     with CoSimulation(sc) as cs:
         cs.run()
     with pytest.raises(scenario.ScenarioError):  # one that fails while opening
         CoSimulation(scenario.load(PAPER_SCENARIOS["VS"], ['cell.fmu="/nowhere/x.fmu"']))
+    assert set(Path(tempfile.gettempdir()).glob("biobot-fmu-*")) == before
+    # the eight joints of a run share one extracted FMU folder while they are open
+    with CoSimulation(sc) as cs:
+        assert len({i._unzip_dir for i in cs.instances}) == 1 and len(cs.instances) == 8
+        assert len(set(Path(tmp_path).glob("biobot-fmu-*"))) == 1
     assert set(Path(tempfile.gettempdir()).glob("biobot-fmu-*")) == before
 
 

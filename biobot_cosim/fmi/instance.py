@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+import os
 import shutil
 import tempfile
 import weakref
@@ -37,6 +38,42 @@ INTERFACES = ("auto", "co-simulation", "model-exchange")
 _FMI2_INSTANCES: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
 _FMI2_CALLBACKS = None
 _instance_counter = itertools.count()
+
+# The instances of one FMU file share its extracted folder (the eight joints of a run: one unzip,
+# one shared library loaded, as FMI allows unless canBeInstantiatedOnlyOncePerProcess); the folder
+# is removed when the last of them closes. Keyed by the file's identity and the process.
+_EXTRACTED: dict[tuple, list] = {}  # key -> [folder, number of open instances]
+
+
+def _extract(path: Path) -> tuple[str, tuple]:
+    """The extracted folder of the FMU at ``path`` (made, or shared with the open instances of the same
+    file), and the key to release it with."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size, os.getpid())
+    entry = _EXTRACTED.get(key)
+    if entry is not None and os.path.isdir(entry[0]):
+        entry[1] += 1
+        return entry[0], key
+    folder = tempfile.mkdtemp(prefix="biobot-fmu-")
+    try:
+        with zipfile.ZipFile(path) as z:
+            z.extractall(folder)
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    _EXTRACTED[key] = [folder, 1]
+    return folder, key
+
+
+def _release(key: tuple | None, folder: str | None) -> None:
+    entry = _EXTRACTED.get(key) if key is not None else None
+    if entry is not None and entry[0] == folder:
+        entry[1] -= 1
+        if entry[1] > 0:
+            return
+        del _EXTRACTED[key]
+    if folder:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _route_fmi2(env, instance_name, status, category, message) -> None:
@@ -96,12 +133,19 @@ class FmuInstance:
         if not use_cs and (self.md.modelExchange is None or interface == "co-simulation"):
             raise FmuError(f"{self.path}: the FMU has no {interface} interface")
         self.interface = "co-simulation" if use_cs else "model-exchange"
-        self._unzip_dir = tempfile.mkdtemp(prefix="biobot-fmu-")
+        self._unzip_dir, self._unzip_key, self._released = None, None, False
         self.fmpy_instance = None
         self._state = "closed"
         try:
-            with zipfile.ZipFile(self.path) as z:
-                z.extractall(self._unzip_dir)
+            once = getattr(
+                self.md.coSimulation if use_cs else self.md.modelExchange, "canBeInstantiatedOnlyOncePerProcess", False
+            )
+            if once:  # alone in the process anyway: a folder of its own
+                self._unzip_dir = tempfile.mkdtemp(prefix="biobot-fmu-")
+                with zipfile.ZipFile(self.path) as z:
+                    z.extractall(self._unzip_dir)
+            else:
+                self._unzip_dir, self._unzip_key = _extract(self.path)
             kwargs = dict(
                 guid=self.guid,
                 unzipDirectory=self._unzip_dir,
@@ -265,7 +309,14 @@ class FmuInstance:
         self._cleanup()
 
     def _cleanup(self) -> None:
-        shutil.rmtree(self._unzip_dir, ignore_errors=True)
+        if self._released:  # released once: a second close leaves a shared folder alone
+            return
+        self._released = True
+        folder, key = self._unzip_dir, self._unzip_key
+        if key is not None:
+            _release(key, folder)
+        elif folder:
+            shutil.rmtree(folder, ignore_errors=True)
 
     def __enter__(self) -> FmuInstance:
         return self
