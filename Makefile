@@ -32,8 +32,9 @@ format: $(STAMP)
 	.venv/bin/ruff check --fix biobot_cosim tests benchmarks
 	.venv/bin/ruff format biobot_cosim tests benchmarks
 
-docs: $(STAMP) ## refresh the committed docs: the key reference; the tables and figure from results/ (after make paper / navigate)
+docs: $(STAMP) ## refresh the docs: the key reference, the API reference (docs/api/, HTML, not committed); the tables and figure from results/ (after make paper / navigate)
 	$(PY) -m biobot_cosim scenario-reference -o docs/scenario-reference.md
+	$(PY) -m biobot_cosim.api.reference docs/api
 	@if [ -f results/paper/VG/metrics.json ]; then \
 		$(PY) -m biobot_cosim report $(PAPER_RUNS) -o results/paper/report --docs docs/results.md; \
 	else echo "docs: no results/paper (run make paper first): docs/results.md left as it is"; fi

@@ -1,2 +1,37 @@
-"""The public Python API (re-exported from the package's top level): run, load, Result,
-load_scenario, study. The command line is its thinnest client."""
+"""The public Python API, re-exported from the package's top level (``import biobot_cosim as bc``):
+``run``, ``load``, ``Result``, ``load_scenario``, ``Scenario``, ``study`` and ``compare``. The command
+line is its client: ``biobot-cosim run`` takes ``execute``, the path ``run`` takes.
+
+Each name is imported on first use, so that ``import biobot_cosim`` stays light."""
+
+from __future__ import annotations
+
+import importlib
+
+_WHERE = {
+    "run": "runs",
+    "load_scenario": "runs",
+    "execute": "runs",
+    "scenario_file": "runs",
+    "load": "results",
+    "Result": "results",
+    "compare": "compare",
+    "study": "studies",
+}
+
+__all__ = ["run", "load", "Result", "load_scenario", "Scenario", "study", "compare"]
+
+
+def __getattr__(name: str):
+    if name == "Scenario":
+        from ..cosim.scenario import Scenario
+
+        return Scenario
+    if name in _WHERE:
+        value = globals()[name] = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_WHERE, "Scenario"})

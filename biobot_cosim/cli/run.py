@@ -43,9 +43,9 @@ def _stopping() -> bool:
 
 
 def _load_checked(path: str, overrides: list[str]):
-    from ..cosim.coupling import load_checked
+    from ..api.runs import checked_scenario  # a file, or a packaged name (paper:VS)
 
-    return load_checked(path, overrides)
+    return checked_scenario(path, overrides)
 
 
 class RunProgress:
@@ -89,7 +89,7 @@ def _run_one(
     gui: bool = False,
     quiet: bool = False,
 ) -> tuple[str, str, bool]:
-    from ..cosim.orchestrator import CoSimulation
+    from ..api.runs import execute  # the path the Python API's run takes
 
     sc = _load_checked(path, overrides)
     if _stopping():  # queued before the interrupt: do not start
@@ -97,16 +97,15 @@ def _run_one(
     out_dir = Path(out_root) / sc.name
     progress = RunProgress(sc.name, sc.simulation.duration_s, position, quiet)
     try:
-        with CoSimulation(sc, out_dir, lambda k, n: progress(k * sc.simulation.dt_comm_s), gui=gui) as cs:
-            result = cs.run(
-                overwrite=overwrite, holder="biobot-cosim run " + " ".join(sys.argv[2:])[:200], keep_rows=False
-            )
+        holder = "biobot-cosim run " + " ".join(sys.argv[2:])[:200]
+        result = execute(sc, out_dir, overwrite=overwrite, progress=progress, gui=gui, holder=holder)
     except BiobotError as exc:
         progress.close(False)
         return sc.name, f"failed: {exc}", False
     progress.close(result.complete)
     note = result.metrics.get("window_note")
-    message = result.message + f" (wall {result.timings_s['wall_s']:.1f} s) -> {out_dir}"
+    # the run's own words (metadata.json's), not the API's label of an interrupt
+    message = result.metadata["message"] + f" (wall {result.timings_s['wall_s']:.1f} s) -> {out_dir}"
     return sc.name, message + (f"\n  note: {note}" if note else ""), result.complete
 
 

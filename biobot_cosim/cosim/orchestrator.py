@@ -261,20 +261,21 @@ class CoSimulation:
                 self.sample(k)
                 self._metric_row(metrics.slot())
                 metrics.commit()
-                if k % self.decimation == 0 or k == self.n_comm:  # the end state always
+                stopping = self.stop_requested  # read once: a stopped run's last state is recorded too
+                if k % self.decimation == 0 or k == self.n_comm or stopping:  # the end state always
                     record(self.recorder.row(self))
                     if self.gui:
                         self.mech.show()
                         time.sleep(max(0.0, self.t_s - (time.perf_counter() - wall0)))
                 if k == self.n_comm:
                     break
-                if self.stop_requested:
+                if stopping:
                     raise Stop()
                 self.step()
                 if self.progress and k % self._progress_every == 0:
                     self.progress(k, self.n_comm)
             complete, message = True, "complete"
-        except Stop:
+        except (Stop, KeyboardInterrupt):  # a KeyboardInterrupt the handler did not catch (a progress callback's)
             message = f"stopped by signal at t = {k * self.dt_comm:.6g} s"
         except BiobotError as exc:
             message = f"failed: {exc}"
@@ -325,6 +326,10 @@ class CoSimulation:
 
     def _write_metadata(self, result: RunResult | None) -> None:
         """metadata.json of a finished run, or (result None) of one that starts: status "running"."""
+        store.write_json_atomic(self.out_dir / "metadata.json", self.metadata(result))
+
+    def metadata(self, result: RunResult | None) -> dict:
+        """What metadata.json holds: of a finished run, or (result None) of one that starts ("running")."""
         sc = self.scenario
         meta = {
             "scenario": sc.name,
@@ -355,7 +360,7 @@ class CoSimulation:
                 t_end_s=float(result.metrics.get("t_end_s", 0.0)),
                 events_applied=self.events.applied,
             )
-        store.write_json_atomic(self.out_dir / "metadata.json", meta)
+        return meta
 
     def _install_signal_handlers(self):
         def handler(signum, frame):

@@ -16,6 +16,7 @@ import math
 import re
 import tomllib
 import typing
+from collections.abc import Mapping
 from dataclasses import dataclass
 from fnmatch import fnmatchcase
 from pathlib import Path
@@ -37,17 +38,50 @@ FMU_KEYS = ("fmu", "left_fmu", "right_fmu")
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated scenario: its settings, name, source files, text and hash."""
+    """A validated scenario (immutable): what ``load`` (and ``biobot_cosim.load_scenario``) returns.
+
+    Attributes:
+        name: the run's name (its result folder's).
+        path: the scenario file.
+        settings: every key, defaults filled in (``cosim.schema.ScenarioSettings``); its sections are
+            attributes here too: ``simulation``, ``robot``, ``friction``, ``cell``, ``environment``,
+            ``controller``, ``output`` and ``events`` (``sc.simulation.duration_s``).
+        sources: the files read (``extends`` bases first).
+        text: their text and the overrides: what ``hash`` (16 hex digits) is of.
+        overrides: the ``section.key=value`` overrides applied, in order.
+
+    ``with_`` returns an edited copy, validated again.
+    """
 
     name: str
     path: Path
     settings: ScenarioSettings
     sources: tuple[Path, ...]
     text: str
+    overrides: tuple[str, ...] = ()  # the ``section.key=value`` overrides applied to the file, in order
 
     @property
     def hash(self) -> str:
         return hashlib.sha256(self.text.encode()).hexdigest()[:16]
+
+    def with_(self, changes: Mapping[str, object] | None = None, /, **keys) -> Scenario:
+        """A new scenario: this one's file and overrides, then ``changes``, validated as ``--set`` is.
+
+        Args:
+            changes: key paths to values, e.g. ``{"cell.parameters.T_ref": 12.0}``; a value is any
+                Python value TOML can hold (number, bool, string, list, dict: a table).
+            **keys: more of the same, with ``__`` for the dots: ``with_(robot__E_Pa=5e4)``.
+
+        Returns:
+            The validated scenario; this one is left as it is (scenarios are immutable). The file is
+            read again, so the new scenario's hash is the one ``biobot-cosim run FILE --set ...`` gives.
+
+        Raises:
+            ScenarioError: an unknown key, a wrong type or a value out of range, with the message
+                ``--set`` gives (``<file>: --set 'key=value': key: ...``).
+        """
+        items = {**(changes or {}), **{k.replace("__", "."): v for k, v in keys.items()}}
+        return load(self.path, [*self.overrides, *override_strings(items)])
 
     # the sections, as attributes: scenario.simulation.dt_comm_s
     @property
@@ -204,6 +238,70 @@ def _parse_value(text: str):
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text  # a bare word: a string
+
+
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def toml_literal(value) -> str:
+    """``value`` as TOML text: the value part of an override (``section.key=<this>``).
+
+    Numbers (NaN and infinities as TOML's ``nan``, ``inf``; the schema refuses them with its own
+    message), bools, strings (quoted and escaped), paths (as strings), lists and tuples (arrays) and
+    mappings (inline tables) nest freely; NumPy scalars are their Python values.
+
+    Raises:
+        TypeError: a value TOML cannot hold (None, an object), naming its type.
+    """
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, str | Path):
+        text = str(value)
+        out = "".join(
+            {"\\": "\\\\", '"': '\\"', "\n": "\\n", "\t": "\\t", "\r": "\\r"}.get(c)
+            or (f"\\u{ord(c):04x}" if ord(c) < 0x20 or ord(c) == 0x7F else c)
+            for c in text
+        )
+        return f'"{out}"'
+    if isinstance(value, Mapping):
+        parts = []
+        for k, v in value.items():
+            key = str(k)
+            parts.append(f"{key if _BARE_KEY.match(key) else toml_literal(key)} = {toml_literal(v)}")
+        return "{" + ", ".join(parts) + "}"
+    if isinstance(value, list | tuple | np.ndarray):
+        return "[" + ", ".join(toml_literal(v) for v in value) + "]"
+    raise TypeError(f"{type(value).__name__} {value!r} has no TOML form (give a number, bool, string, list or dict)")
+
+
+def override_strings(changes: Mapping[str, object], origin: str = "--set") -> list[str]:
+    """``{"section.key": value}`` as the ``section.key=value`` strings ``--set`` takes (``toml_literal``).
+
+    Raises:
+        ScenarioError: a key that is not a string, or a value TOML cannot hold (every such, named).
+    """
+    out, problems = [], []
+    for key, value in changes.items():
+        if not isinstance(key, str):
+            problems.append(f"{origin} {key!r}: a key path is a string, e.g. 'simulation.duration_s'")
+            continue
+        try:
+            out.append(f"{key}={toml_literal(value)}")
+        except TypeError as exc:
+            problems.append(f"{origin} {key}: {exc}")
+    if problems:
+        raise ScenarioError(problems)
+    return out
 
 
 def _split_override(item: str) -> tuple[list[str], object]:
@@ -529,4 +627,4 @@ def load(path: str | Path, overrides: list[str] | None = None, labels: list[str]
         problems.append(f"{where}: {origin}: {why}")
     if problems:
         raise ScenarioError(list(dict.fromkeys(blame_overrides(problems, where, overrides or [], labels=labels))))
-    return Scenario(name, path.resolve(), settings, tuple(sources), text)
+    return Scenario(name, path.resolve(), settings, tuple(sources), text, tuple(overrides or ()))

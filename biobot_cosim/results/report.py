@@ -323,6 +323,12 @@ def update_docs(doc: Path, comparison: Path, command: str) -> None:
 
 # -- figures --------------------------------------------------------------------------------------
 def _plt():
+    """pyplot: with the backend already in use (a notebook's inline one: switching would close its open
+    figures), or Agg where pyplot is not loaded yet (no display needed)."""
+    import sys
+
+    if "matplotlib.pyplot" in sys.modules:
+        return sys.modules["matplotlib.pyplot"]
     import matplotlib
 
     matplotlib.use("Agg")

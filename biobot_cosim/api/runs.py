@@ -1,0 +1,224 @@
+"""``run`` and ``load_scenario``: a scenario (a file, a packaged name or a ``Scenario``) checked whole,
+then run in this process, in memory or into a result folder. ``execute`` is the one path from a
+checked scenario to a ``Result``; ``biobot-cosim run`` takes it too."""
+
+from __future__ import annotations
+
+import os
+import sys
+import warnings
+from collections.abc import Callable, Mapping
+from pathlib import Path
+
+from ..errors import OutputError
+from .results import Result, in_memory
+
+PACKAGED_PREFIXES = ("paper:", "packaged:")
+
+
+def scenario_file(reference: str | os.PathLike) -> Path:
+    """The file of a scenario reference: ``paper:VS`` (one of the paper's four conditions, AS, VS, AG,
+    VG), ``packaged:<path>`` (a scenario shipped with the package, e.g. ``packaged:hill_twitch.toml``)
+    or a path, as given.
+
+    Raises:
+        ScenarioError: ``paper:`` with a name that is not one of the four.
+    """
+    if isinstance(reference, str) and reference.startswith(PACKAGED_PREFIXES):
+        from ..studies.study_file import scenario_path
+
+        return scenario_path(reference, Path.cwd())
+    return Path(reference)
+
+
+def checked_scenario(reference: str | os.PathLike, overrides: list[str] | None = None):
+    """A scenario that can run, from a file or packaged name and ``section.key=value`` overrides: read,
+    validated and its cell models checked against their FMUs, every problem listed with the messages of
+    ``biobot-cosim check`` (``coupling.load_checked``).
+
+    Raises:
+        ScenarioError: every problem found.
+    """
+    from ..cosim.coupling import load_checked
+
+    return load_checked(scenario_file(reference), overrides)
+
+
+def load_scenario(path: str | os.PathLike, set: Mapping[str, object] | None = None):  # set: the CLI's word
+    """Read and check a scenario file (or a packaged name, ``"paper:VS"``) as ``biobot-cosim check`` does.
+
+    Args:
+        path: a scenario file (TOML; ``docs/scenario-reference.md``), ``paper:AS|VS|AG|VG`` or
+            ``packaged:<path>``.
+        set: key paths to values, applied as ``--set`` is: ``{"cell.parameters.T_ref": 12.0}``.
+
+    Returns:
+        The typed, immutable scenario (``biobot_cosim.Scenario``): its sections as attributes
+        (``sc.simulation.duration_s``, ``sc.cell.preset``), ``sc.name``, ``sc.hash``, and ``sc.with_(...)``
+        for an edited copy, validated again.
+
+    Raises:
+        ScenarioError: a missing or unreadable file, an unknown key, a wrong type, a value out of range,
+            a cell model that does not fit its FMU: every problem, with the messages the CLI prints.
+    """
+    from ..cosim.scenario import override_strings
+
+    return checked_scenario(path, override_strings(set or {}))
+
+
+def _prepare(scenario, set, duration_s):
+    """The checked scenario a run takes, with ``set`` then ``duration_s`` applied."""
+    from ..cosim.coupling import check_cell_models, merge_arms
+    from ..cosim.scenario import Scenario, blame_overrides, override_strings
+    from ..errors import ScenarioError
+
+    changes = override_strings(set or {})
+    if duration_s is not None:
+        changes += override_strings({"simulation.duration_s": duration_s})
+    if isinstance(scenario, Scenario):
+        if changes:
+            return checked_scenario(scenario.path, [*scenario.overrides, *changes])
+        problems = check_cell_models(scenario)
+        if problems:
+            where = str(scenario.path)
+            raise ScenarioError(blame_overrides(merge_arms(problems), where, list(scenario.overrides)))
+        return scenario
+    if not isinstance(scenario, str | os.PathLike):
+        raise TypeError(
+            f"run: scenario must be a file path, a packaged name ('paper:VS') or a Scenario, "
+            f"not {type(scenario).__name__}"
+        )
+    return checked_scenario(scenario, changes)
+
+
+def _progress_callback(progress, duration_s: float):
+    """(callable(t_s), close()) of ``run``'s ``progress``: None, True (a bar: tqdm.auto, a widget in
+    Jupyter) or a callable(t_s, duration_s)."""
+    if progress is None or progress is False:
+        return None, lambda complete: None
+    if progress is True:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=round(duration_s, 6), unit="sim s", bar_format="{l_bar}{bar}| {n:.1f}/{total:g} s")
+
+        def update(t_s: float) -> None:
+            bar.n = round(t_s, 6)
+            bar.refresh()
+
+        def close(complete: bool) -> None:
+            if complete:
+                bar.n = bar.total
+            bar.close()
+
+        return update, close
+    if not callable(progress):
+        raise TypeError(f"run: progress must be None, True or a callable(t_s, duration_s), not {progress!r}")
+    return (lambda t_s: progress(t_s, duration_s)), (lambda complete: None)
+
+
+def execute(
+    scenario,
+    out_dir: str | os.PathLike | None = None,
+    *,
+    overwrite: bool = False,
+    progress: Callable[[float], None] | None = None,
+    gui: bool = False,
+    holder: str = "",
+) -> Result:
+    """Run a checked scenario in this process: the one path from a scenario to a ``Result`` (``run``
+    and ``biobot-cosim run`` take it).
+
+    In memory (``out_dir`` None) the recorded rows are kept; with a folder they stream to its
+    ``timeseries.csv`` (bounded memory) and the result reads them back when asked. A stop request
+    (SIGINT, SIGTERM, a KeyboardInterrupt in the loop) ends the run at its next communication point
+    with what it computed; the FMU instances are closed however the run ends.
+
+    Args:
+        scenario: a checked ``Scenario`` (``checked_scenario``, ``load_scenario``).
+        out_dir: the result folder, or None.
+        overwrite: replace results already in ``out_dir``.
+        progress: called with the simulated time [s] every 0.1 s of it.
+        gui: show the run in PyBullet's window.
+        holder: who holds the folder's lock (named to a second writer).
+
+    Raises:
+        ScenarioError: the cell models do not fit their FMUs.
+        FmuError: an FMU fails to instantiate or initialise.
+        OutputError: the folder holds results (not ``overwrite``), is in use or cannot be written.
+    """
+    from ..cosim.orchestrator import CoSimulation
+
+    dt = scenario.simulation.dt_comm_s
+    on_step = (lambda k, n: progress(k * dt)) if progress is not None else None
+    folder = Path(out_dir) if out_dir is not None else None
+    with CoSimulation(scenario, folder, on_step, gui=gui) as cs:
+        outcome = cs.run(overwrite=overwrite, holder=holder, keep_rows=folder is None)
+        metadata = cs.metadata(outcome)
+    return in_memory(outcome, metadata, scenario)
+
+
+def run(
+    scenario,
+    *,
+    set: Mapping[str, object] | None = None,  # the CLI's word (shadows the builtin here)
+    duration_s: float | None = None,
+    output: str | os.PathLike | None = None,
+    overwrite: bool = False,
+    progress=None,
+) -> Result:
+    """Run a scenario in this process and return its ``Result``.
+
+    Everything is checked before the run starts (nothing is created on a problem): the scenario with
+    ``set`` and ``duration_s`` applied, its cell models against their FMUs, and the output folder.
+
+    Args:
+        scenario: a scenario file (``"my.toml"``), a packaged name (``"paper:VS"``: the paper's AS, VS,
+            AG or VG; ``"packaged:hill_twitch.toml"``) or a ``Scenario`` (``load_scenario``, ``with_``).
+        set: key paths to values, as ``--set key=value`` on the command line, with the same checks and
+            messages: ``{"cell.parameters.T_ref": 12.0, "robot": {"E_Pa": 5e4}}``. Values are Python
+            values (numbers, bools, strings, lists, dicts: tables), written as TOML for you.
+        duration_s: the simulated time [s] (``simulation.duration_s``; after ``set``).
+        output: None keeps the result in memory only (no folder); a path is the result folder to
+            write (``timeseries.csv``, ``metrics.json``, ``metadata.json``: what ``load``,
+            ``biobot-cosim report`` and ``animate`` read). Unlike ``biobot-cosim run -o``, it is the
+            run's own folder, not a folder of result folders.
+        overwrite: replace the results already in ``output``.
+        progress: None (quiet), True (a progress bar; a widget in Jupyter) or a callable
+            ``progress(t_s, duration_s)`` called every 0.1 s of simulated time.
+
+    Returns:
+        The run's ``Result``. A run interrupted (Ctrl-C; Jupyter's interrupt button, which sends
+        SIGINT) stops at its next communication point and returns a partial result: ``complete`` is
+        False, ``interrupted`` True and ``message`` says ``interrupted at t = ... s``; a warning says
+        so too. Its FMU instances are closed, and a result folder is marked incomplete. (An interrupt
+        before the first step, while the FMUs load, raises KeyboardInterrupt: nothing ran.) A run
+        that fails (a non-finite torque, a full disk) also returns, ``message`` saying why; check
+        ``complete``.
+
+    Raises:
+        ScenarioError: a missing or unreadable file, an unknown key, a wrong type or a value out of
+            range (also in ``set``), a cell model that does not fit its FMU: every problem, with the
+            messages the CLI prints (``<file>: --set 'key=value': key: ...``).
+        OutputError: ``output`` holds results (and not ``overwrite``), is in use or cannot be written.
+        FmuError: an FMU fails to instantiate or initialise.
+    """
+    from ..results.store import output_dir_problem
+
+    sc = _prepare(scenario, set, duration_s)
+    if output is not None:
+        why = output_dir_problem(Path(output), overwrite)
+        if why:
+            raise OutputError(why)
+    update, close = _progress_callback(progress, sc.simulation.duration_s)
+    complete = False
+    try:
+        holder = f"biobot_cosim.run({sc.name!r}) in pid {os.getpid()}" + (
+            f" ({Path(sys.argv[0]).name})" if sys.argv and sys.argv[0] else ""
+        )
+        result = execute(sc, output, overwrite=overwrite, progress=update, holder=holder)
+        complete = result.complete
+    finally:
+        close(complete)
+    if result.interrupted:
+        warnings.warn(f"{sc.name}: {result.message}", stacklevel=2)
+    return result
