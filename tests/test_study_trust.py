@@ -491,3 +491,29 @@ def test_a_film_of_too_many_frames_is_refused_before_they_are_made(land_fmus, tm
     with pytest.raises(OutputError, match="ask for 50000001 frames of this 0.05 s run"):
         render(tmp_path / "VS", speed=1e-9, fps=1.0)
     assert time.perf_counter() - t0 < 5
+
+
+def test_a_rerun_loads_and_validates_only_the_points_left(land_fmus, tmp_path, client, monkeypatch):
+    # a rerun of a study of thousands of points must not validate again what its journal holds as
+    # done (27 ms a point): of four points, two cut from the journal are the only ones loaded again
+    from biobot_cosim.studies import runner
+
+    f = _study(tmp_path, values="[4.0, 6.0, 9.2, 12.0]")
+    out = tmp_path / "out"
+    assert run_study(f, out, client=client).complete == 4
+    journal = out / "points.jsonl"
+    lines = journal.read_text().splitlines()
+    kept = [x for x in lines if json.loads(x)["point"] in (0, 2)]
+    journal.write_text("\n".join(kept) + "\n")
+    (out / "results.parquet").unlink()
+    loaded = []
+    real_load = runner.load
+    monkeypatch.setattr(runner, "load", lambda path, o=None, lab=None: loaded.append(o) or real_load(path, o, lab))
+    again = run_study(f, out, client=client)
+    assert (again.runs, again.complete, again.reused) == (4, 4, 2)
+    # check_study loads the base once per variable; plan_runs then only the points 1 and 3
+    point_loads = [o for o in loaded if any(x.startswith("cell.parameters.T_ref=") for x in o)]
+    assert sorted(
+        float(next(x for x in o if x.startswith("cell.parameters.T_ref=")).split("=")[1]) for o in point_loads[1:]
+    ) == [6.0, 12.0]
+    assert sorted(pd.read_parquet(out / "results.parquet").point) == [0, 1, 2, 3]

@@ -182,7 +182,7 @@ def calibrate(
         by_point: dict[int, dict[str, dict]] = {}
         for run, row in zip(runs, rows, strict=True):
             if row.get("status") == "complete":  # a failed run's metrics (of its cut-short part) do not score
-                by_point.setdefault(run.point, {})[run.scenario.name] = row
+                by_point.setdefault(run.point, {})[run.name] = row
         scores = []
         for i, p in enumerate(points.itertuples(index=False)):
             score, misses = objective(terms, by_point.get(p.point, {}))

@@ -47,15 +47,22 @@ class ClusterError(BiobotError):
 
 @dataclass(frozen=True)
 class PlannedRun:
-    """One point of the design on one base scenario, validated."""
+    """One point of the design on one base scenario, validated; or (``scenario`` None) one that a
+    rerun found finished in the study's journal, which is not loaded or validated again."""
 
     point: int
     values: dict
-    scenario: Scenario
+    scenario: Scenario | None
+    base_name: str = ""  # the base scenario's name (the table's ``scenario`` column)
+    known_hash: str = ""  # the finished run's scenario hash, from the journal
 
     @property
     def hash(self) -> str:
-        return self.scenario.hash
+        return self.scenario.hash if self.scenario is not None else self.known_hash
+
+    @property
+    def name(self) -> str:
+        return self.scenario.name if self.scenario is not None else self.base_name
 
 
 @dataclass
@@ -149,14 +156,25 @@ def check_study(study: Study, max_runs: int | None = MAX_RUNS) -> Bases:
     return Bases(bases, common, labels)
 
 
-def plan_runs(study: Study, points: pd.DataFrame, bases: Bases | None = None) -> list[PlannedRun]:
-    """Every point on every base scenario; ``ScenarioError`` lists every problem of every point first."""
+def plan_runs(
+    study: Study, points: pd.DataFrame, bases: Bases | None = None, finished: dict | None = None
+) -> list[PlannedRun]:
+    """Every point on every base scenario; ``ScenarioError`` lists every problem of every point first.
+    ``finished``: {(point, base scenario name): scenario hash} of the runs a rerun finds done in the
+    study's journal (the same study and design: ``study.finished_in_folder``); those are not loaded or
+    validated again."""
     bases = bases or check_study(study, max_runs=None)
+    finished = finished or {}
     variables = study.design.variables
     runs, problems, checked = [], [], {}
-    for base in study.base_paths():
+    for ref, base in zip(study.settings.scenarios, study.base_paths(), strict=True):
+        base_name = bases.scenarios[ref].name
         for row in points.to_dict("records"):  # any variable name (spaces, dashes): not itertuples
             values = {v.name: row[v.name] for v in variables}
+            done_hash = finished.get((int(row["point"]), base_name))
+            if done_hash:
+                runs.append(PlannedRun(int(row["point"]), values, None, base_name, done_hash))
+                continue
             mine = [(f"design.variables[{i}]", o) for i, v in enumerate(variables) for o in v.overrides(values[v.name])]
             try:
                 sc = load(base, bases.common + [o for _, o in mine], bases.labels + [label for label, _ in mine])
@@ -483,17 +501,19 @@ def execute(
     rows: dict[tuple, dict] = {}
     todo: dict[str, list[PlannedRun]] = {}  # by hash: a scenario that two points share runs once
     for r in runs:
-        here = table.row_of(r.point, r.scenario.name)
+        here = table.row_of(r.point, r.name)
         if here is not None and here.get("hash") == r.hash and here.get("status") in table.done_statuses:
-            rows[(r.point, r.scenario.name)] = here
+            rows[(r.point, r.name)] = here
         elif r.hash in done:  # a point whose scenario another point ran: its own row, from that run
             row = _row(r, done[r.hash], extra, metrics)
             table.append(row)
-            rows[(r.point, r.scenario.name)] = row
+            rows[(r.point, r.name)] = row
+        elif r.scenario is None:  # planned as finished, but the journal changed since: cannot run it unloaded
+            raise StudyInterrupted(f"{table.journal}: changed while the study was planned; run the same command again")
         else:
             todo.setdefault(r.hash, []).append(r)
     if not todo:
-        return [rows[(r.point, r.scenario.name)] for r in runs]
+        return [rows[(r.point, r.name)] for r in runs]
     from distributed import as_completed
 
     stop = _StopFlag()
@@ -525,7 +545,7 @@ def execute(
                 for r in group:
                     row = _row(r, result, extra, metrics)
                     table.append(row)
-                    rows[(r.point, r.scenario.name)] = row
+                    rows[(r.point, r.name)] = row
                 if progress is not None:
                     progress.update(result["status"], len(pending), rows=len(group))
     except KeyboardInterrupt:
@@ -535,7 +555,7 @@ def execute(
             f"interrupted: {len(rows)} of {len(runs)} runs are done and kept in {table.folder}; "
             "run the same command again to run the rest"
         ) from None
-    return [rows[(r.point, r.scenario.name)] for r in runs if (r.point, r.scenario.name) in rows]
+    return [rows[(r.point, r.name)] for r in runs if (r.point, r.name) in rows]
 
 
 class _StopFlag:
@@ -588,7 +608,7 @@ def _row(r: PlannedRun, result: dict, extra, metrics) -> dict:
     body = {k: v for k, v in result.items() if k not in _RUN_KEYS and not k.startswith("var.")}
     return {
         "point": r.point,
-        "scenario": r.scenario.name,
+        "scenario": r.name,
         "hash": r.hash,
         **{f"var.{k}": v for k, v in r.values.items()},
         **(extra(r) if extra else {}),
