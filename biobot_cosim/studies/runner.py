@@ -446,10 +446,11 @@ class Progress:
     """Runs done (reused ones counted from the start), failed and running: a bar on a terminal, a line
     every 10 s otherwise (and at the end)."""
 
-    def __init__(self, total: int, label: str, stream=None, reused: int = 0):
+    def __init__(self, total: int, label: str, stream=None, reused: int = 0, quiet: bool = False):
         self.total, self.done, self.failed = total, reused, 0
         self.stream = stream or sys.stderr
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.quiet = quiet  # count, print nothing
+        self.tty = not quiet and hasattr(self.stream, "isatty") and self.stream.isatty()
         self._last = 0.0
         self.bar = None
         if self.tty and total > reused:
@@ -463,7 +464,7 @@ class Progress:
         if self.bar is not None:
             self.bar.update(rows)
             self.bar.set_postfix(failed=self.failed, running=running, refresh=False)
-        elif time.monotonic() - self._last > 10 or self.done == self.total:
+        elif not self.quiet and (time.monotonic() - self._last > 10 or self.done == self.total):
             self._last = time.monotonic()
             print(
                 f"{self.done}/{self.total} runs done ({self.failed} failed, {running} queued or running)",

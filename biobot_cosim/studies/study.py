@@ -247,7 +247,9 @@ def run_study(
     holder = "biobot-cosim study " + " ".join(sys.argv[2:])[:200] if sys.argv[1:2] == ["study"] else "a study"
     lock = prepare_folder(study, folder, bases, None if calibrating else len(runs), holder)
     try:
-        return _run_in_folder(study, folder, bases, runs, client, scheduler, workers, on_client, retry_failed, say)
+        return _run_in_folder(
+            study, folder, bases, runs, client, scheduler, workers, on_client, retry_failed, say, quiet
+        )
     except (KeyboardInterrupt, StudyInterrupted) as exc:
         try:  # an interrupt can cut the table's last rewrite short: the table as the journal has it
             with StudyTable(folder):
@@ -264,7 +266,7 @@ def run_study(
 
 
 def _run_in_folder(
-    study, folder, bases, runs, client, scheduler, workers, on_client, retry_failed, say
+    study, folder, bases, runs, client, scheduler, workers, on_client, retry_failed, say, quiet=False
 ) -> StudySummary:
     """The study in its locked folder: what is left to run, on the client (nothing started when
     nothing is left)."""
@@ -301,7 +303,7 @@ def _run_in_folder(
                     True,
                 )
             reused = sum(r.hash in done_before for r in runs)
-            progress = Progress(len(runs), study.name, reused=reused)
+            progress = Progress(len(runs), study.name, reused=reused, quiet=quiet)
             try:
                 rows = execute(
                     runs,

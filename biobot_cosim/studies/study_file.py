@@ -10,14 +10,13 @@ anything.
 from __future__ import annotations
 
 import hashlib
-import json
 import tomllib
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..cosim.scenario import describe_problem
+from ..cosim.scenario import describe_problem, toml_literal
 from ..cosim.schema import check_name
 from ..errors import ScenarioError
 from ..paths import PAPER_SCENARIOS, SCENARIOS_DIR
@@ -170,17 +169,6 @@ def overlaps(a: str, b: str) -> bool:
     """Whether two scenario key paths set the same value (equal, or one a table holding the other)."""
     a, b = a.strip(), b.strip()
     return a == b or a.startswith(b + ".") or b.startswith(a + ".")
-
-
-def toml_literal(value) -> str:
-    """A value in TOML syntax, for an override."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, int):
-        return str(value)
-    return json.dumps(value)
 
 
 def scenario_path(reference: str, study_dir: Path) -> Path:
