@@ -98,6 +98,9 @@ def test_bad_grid_files_are_refused_naming_the_file(tmp_path, content, suffix, m
     assert str(path) in str(info.value)
     with pytest.raises(ValueError, match="no such grid file"):
         load_grid(tmp_path / "missing.csv")
+    (tmp_path / "grid.csv").mkdir()
+    with pytest.raises(ValueError, match=r"grid\.csv: is a folder, not a grid file"):
+        load_grid(tmp_path / "grid.csv")
 
 
 def test_grid_settings_need_their_file_and_extent():

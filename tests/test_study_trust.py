@@ -517,3 +517,18 @@ def test_a_rerun_loads_and_validates_only_the_points_left(land_fmus, tmp_path, c
         float(next(x for x in o if x.startswith("cell.parameters.T_ref=")).split("=")[1]) for o in point_loads[1:]
     ) == [6.0, 12.0]
     assert sorted(pd.read_parquet(out / "results.parquet").point) == [0, 1, 2, 3]
+
+
+@pytest.mark.parametrize(("value", "message"), [("nan", "nan is not finite"), ("[1]", "expected a number, got [1]")])
+def test_a_bad_value_in_a_list_design_is_one_error_naming_its_key(tmp_path, value, message):
+    # a point's value may be a number, bool or string: one line for a bad one, not one per type it is not
+    text = (
+        'name = "listbad"\nscenarios = ["paper:VS"]\nduration_s = 0.05\n[design]\nkind = "list"\n'
+        f"points = [{{T_ref_kPa = {value}}}, {{T_ref_kPa = 9.2}}]\n"
+        '[[design.variables]]\nname = "T_ref_kPa"\nkey = "cell.parameters.T_ref"\n'
+    )
+    f = _study(tmp_path, text=text)
+    with pytest.raises(ScenarioError) as info:
+        run_study(f, tmp_path / "out")
+    assert info.value.problems == [f"{f}: design.points[0].T_ref_kPa: {message}"]
+    assert not (tmp_path / "out").exists()

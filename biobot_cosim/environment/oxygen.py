@@ -179,6 +179,8 @@ def load_grid(path: str | Path) -> np.ndarray:
             the message names the file.
     """
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path}: is a folder, not a grid file (.csv or .npy)")
     if not path.is_file():
         raise ValueError(f"{path}: no such grid file")
     suffix = path.suffix.lower()

@@ -26,6 +26,28 @@ DESIGNS = ("grid", "list", "lhs", "sobol", "calibrate")
 Value = float | int | bool | str
 
 
+_VALUE_KINDS = {"float": float, "int": int, "bool": bool, "str": str}  # the members of Value, as pydantic tags them
+
+
+def _one_per_union(errors: list[dict]) -> list[dict]:
+    """Pydantic's errors with those of a ``Value`` union cut to one per value: the member of the value's
+    own type (nan: "not finite", not also "not a whole number, true or false, a string")."""
+    out, seen = [], {}
+    for err in errors:
+        loc = tuple(err.get("loc", ()))
+        if loc and loc[-1] in _VALUE_KINDS:
+            key = loc[:-1]
+            mine = type(err.get("input")) is _VALUE_KINDS[loc[-1]]
+            err = {**err, "loc": key}  # the value's own key, without pydantic's member tag
+            if key in seen:
+                if mine:
+                    out[seen[key]] = err
+                continue
+            seen[key] = len(out)
+        out.append(err)
+    return out
+
+
 class Variable(BaseModel):
     """One design variable: the scenario key(s) it sets and the values it takes."""
 
@@ -246,7 +268,8 @@ def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: s
     try:
         settings = StudySettings.model_validate(data)
     except ValidationError as exc:
-        problems = [p for err in exc.errors() for p in describe_problem(err, str(path), root=StudySettings)]
+        errors = _one_per_union(exc.errors())
+        problems = [p for err in errors for p in describe_problem(err, str(path), root=StudySettings)]
         raise ScenarioError(list(dict.fromkeys(problems))) from None
     if overrides:
         settings = settings.model_copy(update={"set": [*settings.set, *overrides]})
