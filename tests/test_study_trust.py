@@ -478,6 +478,11 @@ def test_commands_refuse_what_cannot_be_written_or_read(tmp_path, capsys):
     study = _study(tmp_path)
     assert main(["run", str(study)]) == 2
     assert "this is a study file" in capsys.readouterr().err
+    child = tmp_path / "child.toml"  # a scenario that extends a study: the study named, as what it extends
+    child.write_text(f'extends = "{study.name}"\n')
+    assert main(["check", str(child)]) == 2
+    out = capsys.readouterr().out
+    assert f"{child}: extends {study}, a study file" in out and "run it with" not in out
 
 
 def test_a_film_of_too_many_frames_is_refused_before_they_are_made(land_fmus, tmp_path):

@@ -598,6 +598,15 @@ def _signal_problems(settings: ScenarioSettings, where: str) -> list[str]:
     return out
 
 
+def _is_study_text(path: Path) -> bool:
+    """Whether the TOML file at ``path`` has a study's top-level ``design`` and ``scenarios``."""
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    return "design" in data and "scenarios" in data
+
+
 def load(path: str | Path, overrides: list[str] | None = None, labels: list[str] | None = None) -> Scenario:
     """Read, merge, override and validate a scenario; ``ScenarioError`` lists every problem.
     ``labels``: where each override comes from, to name in its problems (default ``--set``)."""
@@ -615,7 +624,16 @@ def load(path: str | Path, overrides: list[str] | None = None, labels: list[str]
         f"{where}: {k}: unknown section (known: {', '.join(sorted(ScenarioSettings.model_fields))})" for k in unknown
     ]
     if {"design", "scenarios"} <= set(unknown):
-        problems = [f"{where}: this is a study file (it has [design] and scenarios): run it with `biobot-cosim study`"]
+        study_files = [s for s in sources if _is_study_text(s)]
+        if study_files and study_files[0].resolve() != path.resolve():  # it extends one
+            problems = [
+                f"{where}: extends {study_files[0]}, a study file (it has [design] and scenarios): a scenario "
+                "cannot extend a study; a study names its base scenarios in its `scenarios` list"
+            ]
+        else:
+            problems = [
+                f"{where}: this is a study file (it has [design] and scenarios): run it with `biobot-cosim study`"
+            ]
     for k in unknown:
         del data[k]
     settings, more = validate(data, where)
