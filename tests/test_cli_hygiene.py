@@ -390,3 +390,12 @@ def test_run_quiet_prints_no_progress(land_fmus, tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "s simulated" not in proc.stderr  # without -q: "VS: 10/10.5 s simulated"
     assert proc.stdout.startswith("VS: complete")
+
+
+def test_interop_names_the_option_of_an_fmu_it_cannot_find(tmp_path, capsys):
+    # --fmu2 and --fmu3 both take a path: the error says which option it came from, before any work
+    assert main(["interop", "--fmu2", str(tmp_path / "fake.fmu"), "-o", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err.strip() == f"error: --fmu2: {tmp_path / 'fake.fmu'}: no such FMU file"
+    assert main(["interop", "--fmu3", "builtin:Nope", "-o", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err.startswith("error: --fmu3: 'builtin:Nope' names no project FMU")
+    assert not (tmp_path / "out").exists()

@@ -15,9 +15,9 @@ import sys
 import warnings
 
 from ..errors import BiobotError, ScenarioError
-from . import film, fmu, interop, run, study
+from . import film, fmu, interop, run, study, system
 
-COMMAND_GROUPS = (fmu, run, film, study, interop)
+COMMAND_GROUPS = (fmu, run, film, study, interop, system)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -5,15 +5,45 @@ from __future__ import annotations
 from pathlib import Path
 
 MODELS = ("LandCardiomyocyte", "HillTwitch")
+DEFAULT_OUTPUT = "results/interop"
+
+
+def _cmd_interop_system(args) -> int:
+    from ..system.interop import compare_system
+
+    out = Path(args.output or "results/interop-system")
+    result = compare_system(Path(args.system), out, args.duration)
+    width = max(len(r["master"]) for r in result.table)
+    for r in result.table:
+        limit = "" if r["limit"] is None else f"  limit {r['limit']:g}  {'ok' if r['within'] else 'BEYOND'}"
+        print(f"{r['master']:<{width}}  {r['quantity']:<11}  {r['difference']:.3g}{limit}")
+    for p in result.written:
+        print(f"wrote {p}")
+    if not result.ok:
+        print("libcosim and the native Jacobi run disagree beyond the limit", flush=True)
+    return 0 if result.ok else 1
 
 
 def _cmd_interop(args) -> int:
+    if args.system:
+        return _cmd_interop_system(args)
+    if args.duration is not None:
+        from ..errors import BiobotError
+
+        raise BiobotError("--duration goes with --system SCENARIO")
     from ..cells import interop
+    from ..errors import BiobotError
     from ..fmi.build import fmu_file
 
-    fmu2 = fmu_file(args.fmu2) if args.fmu2 else None  # a path or a builtin: name, as in a scenario
-    fmu3 = fmu_file(args.fmu3) if args.fmu3 else None
-    table, written = interop.compare(args.model, Path(args.output), fmu2, fmu3)
+    found = {}
+    for option, ref in (("--fmu2", args.fmu2), ("--fmu3", args.fmu3)):
+        try:
+            found[option] = fmu_file(ref) if ref else None  # a path or a builtin: name, as in a scenario
+        except BiobotError as exc:
+            raise type(exc)(f"{option}: {exc}") from None
+        if found[option] is not None and not found[option].is_file():
+            raise BiobotError(f"{option}: {ref}: no such FMU file")
+    table, written = interop.compare(args.model, Path(args.output or DEFAULT_OUTPUT), found["--fmu2"], found["--fmu3"])
     print(table.to_string(index=False))
     for p in written:
         print(f"wrote {p}")
@@ -34,7 +64,11 @@ def _cmd_demo(args) -> int:
 
 def add_commands(sub) -> None:
     p = sub.add_parser("interop", help="the cell model through fmpy (FMI 2.0, 3.0), libcosimpy and rumoca")
-    p.add_argument("-o", "--output", default="results/interop", help="the table and figures (default results/interop)")
+    p.add_argument(
+        "-o",
+        "--output",
+        help="the table and figures (default results/interop; with --system results/interop-system)",
+    )
     p.add_argument(
         "--model",
         default="LandCardiomyocyte",
@@ -43,6 +77,12 @@ def add_commands(sub) -> None:
     )
     p.add_argument("--fmu2", help="FMI 2.0 FMU, a path or builtin:<Model> (default: the built one of --model)")
     p.add_argument("--fmu3", help="FMI 3.0 FMU, a path or builtin:fmi3/<Model> (default: the built one of --model)")
+    p.add_argument(
+        "--system",
+        metavar="SCENARIO",
+        help="instead: the whole robot exported as SSP, run in libcosim against the native Jacobi master",
+    )
+    p.add_argument("--duration", type=float, help="with --system: the simulated time [s] (default: the scenario's)")
     p.set_defaults(func=_cmd_interop)
     p = sub.add_parser("demo", help="one ventricular joint for 3 s: peak tension and a plot")
     p.add_argument("-o", "--output", default="results/demo", help="the CSV and plot (default results/demo)")

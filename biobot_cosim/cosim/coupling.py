@@ -11,6 +11,7 @@ lambda and dlambda/dt).
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,6 +53,7 @@ def check_cell_models(scenario: Scenario) -> list[str]:
     where, cell = str(scenario.path), scenario.cell
     problems: list[str] = []
     checked: dict[Path, list[str]] = {}
+    notes: list[str] = []
     for side in SIDES:
         for joint in JOINT_NAMES:
             jid = f"{side}_{joint}"
@@ -78,13 +80,38 @@ def check_cell_models(scenario: Scenario) -> list[str]:
                     if name not in names
                 ]
             preset = scenario.preset_for(side, joint)
-            problems += [
-                f'{where}: cell.preset: {preset!r} sets {name!r}, which {fmu.name} does not have (use preset = "none")'
-                for name in PRESETS[preset]
-                if name not in names
-            ]
+            absent = absent_preset_keys(scenario, side, joint)
+            if not any(name in names for name in PRESETS[preset]):  # a preset for another kind of model
+                problems += [
+                    f"{where}: cell.preset: {preset!r} sets {name!r}, which {fmu.name} does not have "
+                    '(use preset = "none")'
+                    for name in absent
+                ]
+            elif absent:  # an imported model lacks the prescribed transient's keys: noted, not applied
+                notes.append(
+                    f"{where}: cell.preset {preset!r} sets {', '.join(absent)}, which {fmu.name} does not have: "
+                    "not applied (its own values hold)"
+                )
+    for note in dict.fromkeys(notes):  # one line for all joints that share it
+        warnings.warn(note, stacklevel=1)  # one place: said once per process as well
     problems = list(dict.fromkeys(problems))  # a shared parameter missing in one FMU: said once
     return problems or _initialisation_problems(scenario)
+
+
+def absent_preset_keys(scenario: Scenario, side: str, joint: str) -> list[str]:
+    """The keys the joint's preset sets that its FMU does not have (and no parameter table gives): an
+    imported cell model has no prescribed transient, so ``tau_ttp`` of ``ventricular`` is left out."""
+    preset = PRESETS[scenario.preset_for(side, joint)]
+    if not preset:
+        return []
+    names = {v.name for v in load_model_description(scenario.fmu_path_for(side, joint)).modelVariables}
+    own = getattr(scenario.cell.joints, f"{side}_{joint}")
+    given = (
+        set(scenario.cell.parameters)
+        | set(getattr(scenario.cell, f"{ARM_KEYS[side]}_parameters"))
+        | set(own.parameters if own else {})
+    )
+    return [n for n in preset if n not in names and n not in given]
 
 
 def _key_setting(scenario: Scenario, side: str, joint: str, name: str) -> str:
@@ -167,6 +194,20 @@ class CellJoint:
     moment_arm_m: float
 
 
+def joint_start_values(scenario: Scenario, side: str, index: int, binding: CellBinding) -> dict[str, float]:
+    """The FMU parameter values of joint ``index`` of arm ``side``: the preset's and the scenario's,
+    the phase offset x_i / v_C and the torque sign, in the FMU's names and units (what a run sets;
+    the SSP export writes the same)."""
+    cell = scenario.cell
+    values = dict(scenario.cell_parameters(side, JOINT_NAMES[index]))
+    for name in absent_preset_keys(scenario, side, JOINT_NAMES[index]):  # noted by check_cell_models
+        del values[name]
+    values[binding.name("phase_offset")] = cell.joint_x_m[index] / cell.wave_speed_m_s * binding.factor("phase_offset")
+    if binding.name("tau_sign"):
+        values[binding.name("tau_sign")] = float(cell.tau_sign[index]) * binding.factor("tau_sign")
+    return values
+
+
 def _open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding) -> CellJoint:
     """One joint's FMU instance, parameterised and initialised, with its conversions."""
     cell = scenario.cell
@@ -193,14 +234,8 @@ def _open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding)
                 columns.append(-1)
             scales.append(1.0 / binding.factor(role) if binding.name(role) else np.nan)
         inst.configure_exchange(inst.input_names, outputs)
-        values = dict(scenario.cell_parameters(side, jname))
-        values[binding.name("phase_offset")] = (
-            cell.joint_x_m[index] / cell.wave_speed_m_s * binding.factor("phase_offset")
-        )
+        inst.initialize(0.0, joint_start_values(scenario, side, index, binding))
         sign = float(cell.tau_sign[index])
-        if binding.name("tau_sign"):
-            values[binding.name("tau_sign")] = sign * binding.factor("tau_sign")
-        inst.initialize(0.0, values)
         # the film's moment arm: the FMU's own, else the scenario's (the paper's d = half the thickness)
         arm = inst.get(["moment_arm"])["moment_arm"] if "moment_arm" in inst.variables else cell.moment_arm_m
         if binding.torque_from_tension:  # tau = tau_sign * T_active [kPa -> Pa] * A_film * d * gain

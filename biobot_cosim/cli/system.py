@@ -1,0 +1,58 @@
+"""``biobot-cosim export-ssp`` and ``export-fmu``: the robot as an SSP package, or as one FMU."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def _cmd_export_ssp(args) -> int:
+    from ..cosim.coupling import load_checked
+    from ..system.ssp import export_ssp
+
+    sc = load_checked(args.scenario, args.set)
+    result = export_ssp(sc, Path(args.output))
+    for note in result.notes:
+        print(f"note: {note}")
+    print(f"wrote {result.path} ({len(result.fmus)} components, {result.connections} connections)")
+    return 0
+
+
+def _cmd_export_fmu(args) -> int:
+    from ..cosim.coupling import load_checked
+    from ..system.robot_export import export_robot_fmu
+
+    sc = load_checked(args.scenario, args.set)
+    path = export_robot_fmu(sc, Path(args.output))
+    print(f"wrote {path} (inputs gain_L, gain_R; outputs rod_x_m, rod_y_m, heading_rad, speed_m_s)")
+    return 0
+
+
+def _cmd_check_ssp(args) -> int:
+    import tempfile
+
+    from ..system.ssp import check_ssp
+
+    with tempfile.TemporaryDirectory(prefix="biobot_ssp_check_") as tmp:
+        package = check_ssp(Path(args.package), Path(tmp))
+    print(
+        f"{args.package}: {len(package.components)} components, {len(package.connections)} connections: "
+        "the schemas, resources, connectors and parameters check"
+    )
+    return 0
+
+
+def add_commands(sub) -> None:
+    for name, func, default, what in (
+        ("export-ssp", _cmd_export_ssp, "robot.ssp", "the scenario as an SSP package (cells, mechanics, connections)"),
+        ("export-fmu", _cmd_export_fmu, "robot.fmu", "the whole robot as one co-simulation FMU (FMI 2.0)"),
+    ):
+        p = sub.add_parser(name, help=what)
+        p.add_argument("scenario", help="a scenario file")
+        p.add_argument("-o", "--output", default=default, help=f"the file to write (default {default})")
+        p.add_argument(
+            "--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key, as for run"
+        )
+        p.set_defaults(func=func)
+    p = sub.add_parser("check-ssp", help="check an SSP package: schemas, resources, connections, parameters")
+    p.add_argument("package", help="an .ssp file")
+    p.set_defaults(func=_cmd_check_ssp)

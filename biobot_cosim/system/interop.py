@@ -1,0 +1,298 @@
+"""The robot in another FMI master: the exported SSP run by libcosim against the native orchestrator.
+
+``compare_system`` exports the scenario (``ssp.export_ssp``), runs the package in libcosim
+(libcosimpy ``CosimExecution.from_ssp_file``, in a child process: ``isolation``) and the native
+orchestrator in the matching mode (Jacobi, torque held over the step, the physics step equal to the
+communication step), and compares the rod trajectory and every joint's stretch and torque. The
+native default (Gauss-Seidel) runs beside them, for scale. A table (CSV, Markdown) and a figure
+go to the output folder.
+
+libcosim's fixed-step algorithm is Jacobi: every component steps from t_k with the inputs it was
+given at t_k, the outputs transferred after all have stepped. The mechanics FMU holds its torque
+inputs over the step and gives the stretch and gains at t_k+1, exactly what the orchestrator's
+Jacobi master does, so the two differ by rounding only. libcosim reports values after steps only:
+the comparison starts at t = dt.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..cosim.coupling import load_checked
+from ..cosim.orchestrator import CoSimulation
+from ..cosim.scenario import Scenario
+from ..errors import FmuError, SimulationError
+from ..mechanics.robot import JOINT_IDS
+from ..paths import make_output_dir
+from .isolation import in_child_process
+from .ssp import MECHANICS, check_ssp, export_ssp, fmi_versions
+
+# the agreement asked of libcosim against the native Jacobi run (issue 19): the rod position
+# relative to the distance travelled, each joint's stretch and torque relative to its peak
+LIMIT = 1e-6
+MATCHING_MODE = ["simulation.master=jacobi", 'simulation.torque_hold="constant"']
+
+
+@dataclass
+class Trace:
+    """One master's run: t (from dt), rod x y, heading, and per joint lambda and tau [N.m]."""
+
+    t: np.ndarray
+    rod: np.ndarray  # (n, 2)
+    heading: np.ndarray
+    stretch: np.ndarray  # (n, 8)
+    tau: np.ndarray  # (n, 8)
+    wall_s: float = 0.0  # the stepping alone
+    startup_s: float = 0.0  # loading and initialisation
+
+
+def matching_overrides(scenario: Scenario, duration_s: float | None) -> list[str]:
+    """The --set lines that put a scenario in the mode an SSP master runs: Jacobi, the torque held,
+    the physics step equal to the communication step (and the duration)."""
+    sim = scenario.simulation
+    out = list(MATCHING_MODE) + [f"simulation.dt_physics_s={sim.dt_comm_s!r}"]
+    k = sim.kinematics_every
+    if sim.n_sub > 1:  # the refreshes keep their period in time
+        out += [
+            f"simulation.kinematics_every={max(1, k // sim.n_sub)}",
+            f"simulation.mass_matrix_every={max(1, sim.mass_matrix_every // sim.n_sub)}",
+        ]
+    if duration_s is not None:
+        out.append(f"simulation.duration_s={duration_s!r}")
+    return out
+
+
+def run_native(scenario: Scenario) -> Trace:
+    """The orchestrator on ``scenario``, every communication point recorded."""
+    dt = scenario.simulation.dt_comm_s
+    sc = load_checked(scenario.path, _overrides_of(scenario) + [f"output.interval_s={dt!r}"])
+    t0 = time.perf_counter()
+    with CoSimulation(sc) as cs:
+        t1 = time.perf_counter()
+        result = cs.run()
+    if not result.complete:
+        raise SimulationError(f"the native run did not finish: {result.message}")
+    col = {c: i for i, c in enumerate(result.columns)}
+    d = result.data[1:]  # from t = dt, as libcosim reports
+    return Trace(
+        d[:, col["t_s"]],
+        d[:, [col["rod_x_m"], col["rod_y_m"]]],
+        d[:, col["heading_rad"]],
+        d[:, [col[f"{j}_lambda"] for j in JOINT_IDS]],
+        d[:, [col[f"{j}_tau_Nm"] for j in JOINT_IDS]],
+        wall_s=result.timings_s["wall_s"],
+        startup_s=t1 - t0,
+    )
+
+
+def _overrides_of(scenario: Scenario) -> list[str]:
+    """The --set lines a scenario was loaded with (load appends them to its text)."""
+    marker = "\n# ---- --set\n"
+    return scenario.text.split(marker, 1)[1].splitlines() if marker in scenario.text else []
+
+
+def libcosim_missing() -> str | None:
+    try:
+        import libcosimpy  # noqa: F401
+    except ImportError:
+        return "libcosimpy is not installed (pip install libcosimpy, or the dev extras)"
+    return None
+
+
+def _libcosim_run(ssp: str, step_s: float, n_steps: int, torque_scale: list[float], observe: bool) -> dict:
+    """The package through libcosim (in the child process); plain arrays back."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    t0 = time.perf_counter()
+    ex = CosimExecution.from_ssp_file(ssp, step_size=int(round(step_s * 1e9)))
+    mech = ex.slave_index_from_instance_name(MECHANICS)
+    ref = {v.name.decode(): v.reference for v in ex.slave_variables(mech)}
+    mech_refs = [ref[n] for n in ("rod_x_m", "rod_y_m", "heading_rad")] + [ref[f"{j}_lambda"] for j in JOINT_IDS]
+    cells = [ex.slave_index_from_instance_name(j) for j in JOINT_IDS]
+    cell_ref = []
+    for c in cells:
+        names = {v.name.decode(): v.reference for v in ex.slave_variables(c)}
+        cell_ref.append(names["tau"] if "tau" in names else names["T_active"])
+    observer = CosimObserver.create_last_value()
+    ex.add_observer(observer)
+    if not ex.step():  # the first step initialises: counted as start-up
+        raise RuntimeError("libcosim: the first step failed")
+    t1 = time.perf_counter()
+    out = np.zeros((n_steps, 3 + 16))
+    scale = np.asarray(torque_scale)
+
+    def read(k):
+        out[k, :11] = observer.last_real_values(mech, mech_refs)
+        out[k, 11:] = [observer.last_real_values(c, [r])[0] for c, r in zip(cells, cell_ref, strict=True)] * scale
+
+    if observe:
+        read(0)
+    for k in range(1, n_steps):
+        if not ex.step():
+            raise RuntimeError(f"libcosim: step {k + 1} (t = {(k + 1) * step_s:.6g} s) failed")
+        if observe:
+            read(k)
+    if not observe:
+        read(n_steps - 1)
+    wall = time.perf_counter() - t1
+    return {"data": out, "wall_s": wall, "startup_s": t1 - t0}
+
+
+def run_libcosim(ssp: Path, step_s: float, n_steps: int, torque_scale, observe: bool = True) -> Trace:
+    """The SSP package through libcosim, in a child process (a pythonfmu binary may abort a process as
+    it unloads). FMI 3.0 components are refused first: libcosimpy crashes on them."""
+    missing = libcosim_missing()
+    if missing:
+        raise FmuError(f"libcosim: {missing}")
+    try:
+        got = in_child_process(_libcosim_run, str(ssp), step_s, n_steps, list(torque_scale), observe)
+    except RuntimeError as exc:
+        raise SimulationError(f"libcosim: {exc}") from None
+    d = got["data"]
+    t = np.arange(1, n_steps + 1) * step_s
+    return Trace(t, d[:, :2], d[:, 2], d[:, 3:11], d[:, 11:], got["wall_s"], got["startup_s"])
+
+
+def refuse_fmi3(package) -> None:
+    bad = {n: v for n, v in fmi_versions(package).items() if not v.startswith("2")}
+    if bad:
+        names = ", ".join(f"{n} (FMI {v})" for n, v in bad.items())
+        raise FmuError(f"libcosim imports FMI 2.0 FMUs only; the package has {names} (use builtin:<Model>)")
+
+
+def differences(ref: Trace, other: Trace) -> dict[str, float]:
+    """The measures of agreement: rod position (the end and the worst point, relative to the distance
+    travelled), heading [rad], stretch and torque (worst joint, relative to its peak)."""
+    travelled = np.linalg.norm(ref.rod[-1] - ref.rod[0]) or 1.0
+    rod_err = np.linalg.norm(other.rod - ref.rod, axis=1)
+    lam = np.abs(other.stretch - ref.stretch).max(axis=0) / np.abs(ref.stretch).max(axis=0)
+    tau_peak = np.abs(ref.tau).max(axis=0)
+    tau = np.abs(other.tau - ref.tau).max(axis=0) / np.where(tau_peak > 0, tau_peak, 1.0)
+    return {
+        "rod_end": float(rod_err[-1] / travelled),
+        "rod_max": float(rod_err.max() / travelled),
+        "heading_rad": float(np.abs(other.heading - ref.heading).max()),
+        "lambda": float(lam.max()),
+        "tau": float(tau.max()),
+    }
+
+
+@dataclass
+class SystemComparison:
+    table: list[dict]
+    written: list[Path]
+    ok: bool
+    traces: dict[str, Trace]
+
+
+def compare_system(scenario_path: Path, out_dir: Path, duration_s: float | None = None) -> SystemComparison:
+    """Export, run in libcosim and natively, compare, write the table and figure.
+
+    Raises:
+        ScenarioError: the scenario does not load or does not export; FmuError: a missing build or
+        master, a broken package; OutputError: ``out_dir`` cannot be written.
+    """
+    out_dir = make_output_dir(out_dir, "interop folder")
+    base = load_checked(scenario_path, [f"simulation.duration_s={duration_s!r}"] if duration_s else None)
+    jacobi = load_checked(scenario_path, matching_overrides(base, duration_s))
+    missing = libcosim_missing()
+    if missing:
+        raise FmuError(f"libcosim: {missing}")
+    ssp = out_dir / f"{jacobi.name}.ssp"
+    export = export_ssp(jacobi, ssp)
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="biobot_ssp_check_") as tmp:
+        package = check_ssp(ssp, Path(tmp))
+        refuse_fmi3(package)
+    sim = jacobi.simulation
+    native = run_native(jacobi)
+    gauss = run_native(
+        load_checked(scenario_path, matching_overrides(base, duration_s) + ["simulation.master=gauss-seidel"])
+    )
+    lib = run_libcosim(ssp, sim.dt_comm_s, sim.n_comm, export.torque_scale)
+    traces = {"native Jacobi": native, "libcosim (SSP)": lib, "native Gauss-Seidel": gauss}
+    rows = []
+    for name, other in (("libcosim (SSP)", lib), ("native Gauss-Seidel", gauss)):
+        d = differences(native, other)
+        for q, value in d.items():
+            limit = LIMIT if name.startswith("libcosim") and q != "heading_rad" else None
+            rows.append(
+                {
+                    "master": name,
+                    "quantity": q,
+                    "difference": value,
+                    "limit": limit,
+                    "within": None if limit is None else bool(value <= limit),
+                }
+            )
+    ok = all(r["within"] for r in rows if r["within"] is not None)
+    written = _write(rows, traces, out_dir, jacobi)
+    return SystemComparison(rows, written + [ssp], ok, traces)
+
+
+_MEANING = {
+    "rod_end": "rod position at the end, |difference| / distance travelled",
+    "rod_max": "rod position, worst time, |difference| / distance travelled",
+    "heading_rad": "heading, worst time [rad]",
+    "lambda": "film stretch, worst joint and time, / its peak",
+    "tau": "joint torque, worst joint and time, / its peak",
+}
+
+
+def _write(rows, traces, out_dir: Path, scenario: Scenario) -> list[Path]:
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    csv_path, md_path, png = (out_dir / f"system_{scenario.name}.{ext}" for ext in ("csv", "md", "png"))
+    with csv_path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    lines = [
+        f"Against the native orchestrator in Jacobi mode ({scenario.name}, {scenario.simulation.duration_s:g} s, "
+        f"dt = {scenario.simulation.dt_comm_s:g} s)",
+        "",
+        "| master | quantity | difference | limit | ok |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ok = "" if r["within"] is None else ("yes" if r["within"] else "NO")
+        limit = "" if r["limit"] is None else f"{r['limit']:g}"
+        lines.append(f"| {r['master']} | {_MEANING[r['quantity']]} | {r['difference']:.3g} | {limit} | {ok} |")
+    md_path.write_text("\n".join(lines) + "\n")
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    native = traces["native Jacobi"]
+    travelled = np.linalg.norm(native.rod[-1] - native.rod[0]) or 1.0
+    planar = np.abs(native.rod[:, 1] - native.rod[0, 1]).max() > 0.01 * travelled  # a turning run: its path
+    for (name, tr), style, colour in zip(traces.items(), ["-", "--", ":"], ["C0", "C1", "C2"], strict=True):
+        if planar:
+            a.plot(tr.rod[:, 0] * 1e3, tr.rod[:, 1] * 1e3, style, color=colour, label=name)
+        else:
+            a.plot(tr.t, tr.rod[:, 0] * 1e3, style, color=colour, label=name)
+        if tr is not native:
+            err = np.linalg.norm(tr.rod - native.rod, axis=1)
+            b.semilogy(tr.t, np.maximum(err, 1e-18), style, color=colour, label=f"{name} - native Jacobi")
+    a.set_xlabel("rod x [mm]" if planar else "t [s]")
+    a.set_ylabel("rod y [mm]" if planar else "rod x [mm]")
+    a.set_title("rod path" if planar else "rod position along the heading")
+    a.legend()
+    b.set_xlabel("t [s]")
+    b.set_ylabel("|rod position difference| [m] (1e-18: none)")
+    b.set_title("difference to the native Jacobi run")
+    b.legend()
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return [csv_path, md_path, png]

@@ -1,0 +1,54 @@
+"""Work in a child process: for code that loads a pythonfmu binary.
+
+A pythonfmu binary unloaded after pybullet and numba have run can corrupt the heap as the process
+exits (status 134, seen under fmpy). The child does the work, sends its result back and leaves
+with ``os._exit``, without the finalisers: the user never sees that status, and a failure inside
+is still raised here.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import pickle
+import traceback
+
+
+def _child(conn, func, args):
+    try:
+        conn.send_bytes(pickle.dumps((True, func(*args))))
+    except BaseException as exc:  # noqa: BLE001 - everything goes back to the parent, which re-raises it
+        text = traceback.format_exc()
+        try:
+            payload = pickle.dumps((False, (exc, text)))
+            pickle.loads(payload)  # some exceptions (fmpy's) pickle but do not unpickle
+        except Exception:  # noqa: BLE001 - an exception that does not travel: its text
+            payload = pickle.dumps((False, (RuntimeError(f"{type(exc).__name__}: {exc}"), text)))
+        conn.send_bytes(payload)
+    finally:
+        conn.close()
+        os._exit(0)
+
+
+def in_child_process(func, *args):
+    """``func(*args)`` in a forked child process; its result, or its exception raised here.
+
+    ``func`` must be a module-level function and its result picklable.
+
+    Raises:
+        RuntimeError: the child died before it answered (its exit status named).
+    """
+    parent, child = multiprocessing.Pipe(duplex=False)
+    proc = multiprocessing.get_context("fork").Process(target=_child, args=(child, func, args))
+    proc.start()
+    child.close()
+    try:
+        ok, value = pickle.loads(parent.recv_bytes())
+    except EOFError:
+        proc.join()
+        raise RuntimeError(f"the child process died with exit status {proc.exitcode} before it answered") from None
+    proc.join()
+    if not ok:
+        exc, text = value
+        raise exc from RuntimeError(f"in the child process:\n{text}")
+    return value

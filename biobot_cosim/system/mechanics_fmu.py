@@ -1,0 +1,63 @@
+"""The mechanics FMU for FMI 2.0 (pythonfmu): ``mechanics_slave.MechanicsSlave`` behind the FMI
+interface.
+
+Inputs: the eight joint torques ``<joint>_tau_Nm`` (L_J1..R_J4). Outputs: per joint the film
+stretch ``<joint>_lambda``, its rate ``<joint>_dlambda_dt`` and the angle; the arm gains
+``gain_L``, ``gain_R`` (the O2 controller, inside: ``mechanics_model`` says why) and the O2 they
+come from; the rod position, heading and the actuator works (what the metrics read).
+Parameters: ``scenario_json`` (the scenario's settings as JSON: every key, so none is lost),
+one parameter per scalar robot, friction, environment and controller key (set: it wins over
+the JSON), and per joint the film's moment arm and the torque input's scale.
+
+The binary pythonfmu ships does not link libpython: the FMU runs only inside a Python process
+where biobot-cosim (and so pybullet, numba and scipy) is installed; ``needsExecutionTool`` says
+so. Importing this module needs pythonfmu.
+"""
+
+from __future__ import annotations
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Status
+
+from biobot_cosim.system.build import package_version
+from biobot_cosim.system.mechanics_slave import DESCRIPTION, MODEL_NAME, MechanicsSlave
+
+_TYPES = {float: Real, int: Integer, bool: Boolean, str: String}
+_CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input, "output": Fmi2Causality.output}
+_VARIABILITY = {"parameter": Fmi2Variability.fixed, "input": Fmi2Variability.continuous}
+
+
+class BiobotMechanics(MechanicsSlave, Fmi2Slave):
+    author = "biobot-cosim"
+    description = DESCRIPTION
+    version = package_version()
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.modelName = MODEL_NAME
+        self._declare(self._make)
+
+    def _make(self, name, kind, causality, description, getter, setter) -> None:
+        self.register_variable(
+            _TYPES[kind](
+                name,
+                causality=_CAUSALITY[causality],
+                variability=_VARIABILITY.get(causality, Fmi2Variability.continuous),
+                description=description or None,
+                getter=getter,
+                setter=setter,
+            ),
+            nested=False,
+        )
+
+    def _error(self, message: str) -> None:
+        self.log(message, status=Fmi2Status.error)
+
+    def exit_initialization_mode(self):
+        self._ensure()
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        return self._step(current_time, step_size)
+
+    def terminate(self):
+        self._close()

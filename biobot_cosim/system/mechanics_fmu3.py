@@ -1,0 +1,60 @@
+"""The mechanics FMU for FMI 3.0 (pythonfmu3): the same ``mechanics_slave.MechanicsSlave`` and the same
+variables as the FMI 2.0 one (``mechanics_fmu``), plus FMI 3.0's independent variable ``time``.
+
+libcosim imports FMI 2.0 only: the SSP package uses the FMI 2.0 FMU; this one is for FMI 3.0
+importers with a Python host (fmpy). Importing this module needs pythonfmu3.
+"""
+
+from __future__ import annotations
+
+from pythonfmu3 import Boolean, Float64, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3Variability, Int32, String
+
+from biobot_cosim.system.build import package_version
+from biobot_cosim.system.mechanics_slave import DESCRIPTION, MODEL_NAME, MechanicsSlave
+
+_TYPES = {float: Float64, int: Int32, bool: Boolean, str: String}
+_CAUSALITY = {"parameter": Fmi3Causality.parameter, "input": Fmi3Causality.input, "output": Fmi3Causality.output}
+_VARIABILITY = {"parameter": Fmi3Variability.fixed, "input": Fmi3Variability.continuous}
+
+
+class BiobotMechanics(MechanicsSlave, Fmi3Slave):
+    author = "biobot-cosim"
+    description = DESCRIPTION
+    version = package_version()
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.modelName = MODEL_NAME
+        self.time = 0.0
+        self.register_variable(
+            Float64("time", causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous)
+        )
+        self._declare(self._make)
+
+    def _make(self, name, kind, causality, description, getter, setter) -> None:
+        extra = {"start": getter()} if causality != "output" else {}
+        self.register_variable(
+            _TYPES[kind](
+                name,
+                causality=_CAUSALITY[causality],
+                variability=_VARIABILITY.get(causality, Fmi3Variability.continuous),
+                description=description or None,
+                getter=getter,
+                setter=setter,
+                **extra,
+            ),
+            nested=False,
+        )
+
+    def _error(self, message: str) -> None:
+        self.log(message, status=Fmi3Status.error)
+
+    def exit_initialization_mode(self):
+        self._ensure()
+
+    def do_step(self, current_time: float, step_size: float):
+        self.time = current_time + step_size
+        return self._step(current_time, step_size)
+
+    def terminate(self):
+        self._close()

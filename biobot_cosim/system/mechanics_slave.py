@@ -1,0 +1,162 @@
+"""What the mechanics FMU does, whichever wrapper packs it: its variables (declared once, through the
+wrapper's own variable classes) and its life cycle around ``MechanicsModel``. ``mechanics_fmu``
+(pythonfmu, FMI 2.0) and ``mechanics_fmu3`` (pythonfmu3, FMI 3.0) only adapt it."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from pydantic import ValidationError
+
+from biobot_cosim.errors import BiobotError
+from biobot_cosim.mechanics.robot import JOINT_IDS
+from biobot_cosim.system.mechanics_model import MechanicsModel, scalar_keys, settings_from
+
+MODEL_NAME = "BiobotMechanics"
+DESCRIPTION = (
+    "biobot-cosim H-robot mechanics (PyBullet + implicit contact and friction), film stretch and O2 "
+    "steering; needs a Python host (fmpy, libcosimpy, OMSimulator's Python API) with biobot-cosim installed"
+)
+
+# make(name, python type, causality ("parameter", "input", "output"), description, getter, setter)
+Make = Callable[[str, type, str, str, Callable, Callable | None], None]
+
+
+def output_names() -> list[str]:
+    """The FMU's outputs, in order."""
+    per_joint = [f"{j}_{what}" for j in JOINT_IDS for what in ("lambda", "dlambda_dt", "angle_rad")]
+    return per_joint + [
+        "gain_L",
+        "gain_R",
+        "O2_L",
+        "O2_R",
+        "rod_x_m",
+        "rod_y_m",
+        "rod_z_m",
+        "heading_rad",
+        "work_J",
+        "positive_work_J",
+        "absolute_work_J",
+    ]
+
+
+class MechanicsSlave:
+    """The wrapper-independent part of the mechanics FMU (a mixin before the wrapper's slave class)."""
+
+    def _declare(self, make: Make) -> None:
+        """Set up the state and declare every variable through ``make`` (cheap: the wrappers instantiate
+        the class to write the model description)."""
+        self.scenario_json = ""
+        self._overrides: dict[str, object] = {}
+        self._model: MechanicsModel | None = None
+        self._out: np.ndarray | None = None  # the outputs of the current time, computed once
+        self._tau = np.zeros(len(JOINT_IDS))
+        self._moment_arm = np.full(len(JOINT_IDS), 5e-4)
+        self._torque_scale = np.ones(len(JOINT_IDS))
+        make(
+            "scenario_json",
+            str,
+            "parameter",
+            "the scenario's settings as JSON (empty: the defaults)",
+            lambda: self.scenario_json,
+            self._set_json,
+        )
+        defaults = settings_from("", {})
+        for name, kind in scalar_keys().items():
+            section, key = name.split(".", 1)
+            default = getattr(getattr(defaults, section), key)
+            make(
+                name,
+                kind,
+                "parameter",
+                f"the scenario's {name} (set: it wins over scenario_json)",
+                lambda name=name, default=default: self._overrides.get(name, default),
+                lambda value, name=name: self._set_override(name, value),
+            )
+        for i, j in enumerate(JOINT_IDS):
+            for label, array, what in (
+                ("moment_arm_m", self._moment_arm, "the film's moment arm [m]"),
+                ("torque_scale", self._torque_scale, "the torque input's factor to N.m"),
+            ):
+                make(
+                    f"{j}_{label}",
+                    float,
+                    "parameter",
+                    what,
+                    lambda a=array, i=i: float(a[i]),
+                    lambda v, a=array, i=i: self._set_item(a, i, v),
+                )
+            make(
+                f"{j}_tau_Nm",
+                float,
+                "input",
+                f"torque of joint {j} [N.m]",
+                lambda i=i: float(self._tau[i]),
+                lambda v, i=i: self._tau.__setitem__(i, v),
+            )
+        for k, name in enumerate(output_names()):
+            make(name, float, "output", "", lambda k=k: float(self._outputs()[k]), None)
+
+    # a parameter set after the model was built (a master that reads outputs in initialisation mode
+    # before it sets everything) builds it again
+    def _changed(self) -> None:
+        if self._model is not None:
+            self._model.close()
+            self._model = None
+        self._out = None
+
+    def _set_override(self, name: str, value) -> None:
+        self._overrides[name] = value
+        self._changed()
+
+    def _set_json(self, value: str) -> None:
+        self.scenario_json = value
+        self._changed()
+
+    def _set_item(self, array: np.ndarray, i: int, value: float) -> None:
+        array[i] = value
+        self._changed()
+
+    # -- the model, built once the parameters are in ---------------------------------------------
+    def _ensure(self) -> MechanicsModel:
+        if self._model is None:
+            try:
+                settings = settings_from(self.scenario_json, self._overrides)
+            except (ValueError, ValidationError) as exc:
+                self._error(f"invalid parameters: {exc}")
+                raise
+            self._model = MechanicsModel(settings, self._moment_arm, self._torque_scale)
+        return self._model
+
+    def _outputs(self) -> np.ndarray:
+        if self._out is None:
+            self._out = self._compute_outputs()
+        return self._out
+
+    def _compute_outputs(self) -> np.ndarray:
+        m = self._ensure()
+        mech = m.mech
+        o2 = m.o2_at_anterior_legs()
+        per_joint = np.stack([m.stretch, m.rate, m.angles], axis=1).ravel()
+        rod = mech.rod_position_m
+        rest = [m.gains[0], m.gains[1], o2[0], o2[1], rod[0], rod[1], rod[2], mech.heading]
+        return np.concatenate([per_joint, rest, [mech.work, mech.positive_work, mech.absolute_work]])
+
+    def _step(self, current_time: float, step_size: float) -> bool:
+        try:
+            self._out = None
+            self._ensure().step(current_time, step_size, self._tau)
+        except (BiobotError, ValueError) as exc:
+            self._error(f"t = {current_time + step_size:.6g} s: {exc}")
+            return False
+        return True
+
+    def _close(self) -> None:
+        if self._model is not None:
+            self._model.close()
+            self._model = None
+        self._out = None
+
+    def _error(self, message: str) -> None:  # the wrapper logs it with its error status
+        raise NotImplementedError
