@@ -46,9 +46,17 @@ docs: $(STAMP) ## refresh the docs: the key reference, the API reference (docs/a
 bench: fmus
 	$(PY) benchmarks/run_all.py
 
-fmus: $(STAMP) ## the FMUs and the importer's native helper; the compiled kernels into the user's cache
+IMPORTED := build/imported/fmi2/Land2017.fmu build/imported/fmi2/beeler_reuter_1977_Land2017.fmu
+
+fmus: $(STAMP) $(IMPORTED) ## the FMUs (cells, mechanics, the imported CellML models of scenarios/cells) and the importer's native helper; the compiled kernels into the user's cache
 	$(PY) -m biobot_cosim fmu build
 	$(PY) -m biobot_cosim compile
+
+build/imported/fmi2/Land2017.fmu: biobot_cosim/cells/models/Land2017.cellml biobot_cosim/cells/importer.py $(STAMP)
+	$(PY) -m biobot_cosim fmu import biobot_cosim/cells/models/Land2017.cellml
+
+build/imported/fmi2/beeler_reuter_1977_Land2017.fmu: scenarios/cells/models/beeler_reuter_1977.cellml biobot_cosim/cells/importer.py $(STAMP)
+	$(PY) -m biobot_cosim fmu import scenarios/cells/models/beeler_reuter_1977.cellml --contraction builtin:Land2017 --period 1.5 --prepace-beats 10
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv

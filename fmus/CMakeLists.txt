@@ -14,10 +14,16 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 foreach(model IN LISTS MODELS)
+  # a model outside this folder (an imported one) names its folder in MODEL_DIR_<model>
+  if(DEFINED MODEL_DIR_${model})
+    set(model_src ${MODEL_DIR_${model}})
+  else()
+    set(model_src ${CMAKE_CURRENT_SOURCE_DIR}/${model})
+  endif()
   foreach(version 2 3)
     set(target ${model}_fmi${version})
     add_library(${target} SHARED
-      ${model}/model.c
+      ${model_src}/model.c
       framework/cosim_framework.c
       framework/value_access.c
       framework/fmi${version}Functions.c)

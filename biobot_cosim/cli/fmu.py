@@ -9,9 +9,17 @@ from pathlib import Path
 def _cmd_build(args) -> int:
     from ..fmi import build
 
-    results = build.build(build_dir=Path(args.build_dir) if args.build_dir else build.BUILD_DIR)
+    build_dir = Path(args.build_dir) if args.build_dir else build.BUILD_DIR
+    results = build.build(build_dir=build_dir)
     for (model, version), path in sorted(results.items()):
         print(f"{model} (FMI {version}.0): {path}")
+    from ..system.build import build_mechanics_fmus  # the robot's mechanics (Python)
+
+    mechanics, notes = build_mechanics_fmus(build_dir)
+    for version, path in mechanics.items():
+        print(f"BiobotMechanics (FMI {version}.0, Python host): {path}")
+    for note in notes:
+        print(f"note: {note}")
     return 0
 
 
@@ -79,6 +87,36 @@ def _cmd_check(args) -> int:
     return 2 if unusable else 1 if failed else 0
 
 
+def _cmd_import(args) -> int:
+    from ..cells import importer
+
+    mapping = importer.read_mapping_file(args.mapping) if args.mapping else {}
+    mapping.update(importer.parse_map_options(args.map or []))
+    result = importer.import_model(
+        args.model,
+        name=args.name,
+        mapping=mapping,
+        contraction=args.contraction,
+        prepace_beats=args.prepace_beats,
+        output_dir=Path(args.output) if args.output else importer.DEFAULT_OUTPUT_DIR,
+        solver=args.solver,
+        step_s=args.step,
+        period_s=args.period,
+    )
+    print(f"{args.model} -> {result.folder}")
+    print("  roles: " + ", ".join(f"{r} = {v}" for r, v in result.roles.items()))
+    for note in result.notes:
+        print(f"  note: {note}")
+    beat = result.beat
+    print(
+        f"  beat at rest: peak T_active {beat['peak_T_active_kPa']:.4g} kPa at {1e3 * beat['time_to_peak_s']:.1f} ms"
+        + (f", Ca {beat['Ca_min_uM']:.3g}..{beat['Ca_max_uM']:.3g} uM" if "Ca_min_uM" in beat else "")
+    )
+    for version, path in sorted(result.fmus.items()):
+        print(f"{result.name} (FMI {version}.0): {path}: conforms to the cell-model interface")
+    return 0
+
+
 def add_commands(sub) -> None:
     fmu = sub.add_parser("fmu", help="build, inspect and check cell-model FMUs")
     fsub = fmu.add_subparsers(dest="fmu_command", required=True)
@@ -92,3 +130,24 @@ def add_commands(sub) -> None:
     p.add_argument("paths", nargs="+", help=".fmu files or project FMUs' names (builtin:HillTwitch, ...)")
     p.add_argument("--strict", action="store_true", help="require the full LandCardiomyocyte contract")
     p.set_defaults(func=_cmd_check)
+    p = fsub.add_parser(
+        "import", help="turn a CellML or Myokit (.mmt) cell model into cell FMUs (FMI 2.0, 3.0); docs/cell-import.md"
+    )
+    p.add_argument("model", help="a CellML (1.0, 1.1, 2.0) or Myokit .mmt file")
+    p.add_argument("--name", help="the FMU's model identifier (default: from the file name)")
+    p.add_argument(
+        "--map",
+        action="append",
+        metavar="ROLE=VARIABLE",
+        help="lambda, dlambda_dt, tension or calcium = component.variable",
+    )
+    p.add_argument("--mapping", metavar="FILE.toml", help="a [roles] table of ROLE = 'component.variable'")
+    p.add_argument("--contraction", metavar="builtin:Land2017", help="join the model's Ca2+ to the project's Land 2017")
+    p.add_argument("--prepace-beats", type=int, default=0, metavar="N", help="pre-pace N beats to a steady state")
+    p.add_argument("--period", type=float, metavar="S", help="pacing period [s] (default: the model's stimulus period)")
+    p.add_argument("--solver", choices=("rush-larsen", "rk4"), help="default: rush-larsen where the model has gates")
+    p.add_argument(
+        "--step", type=float, metavar="S", help="the solver's internal step [s] (default: by its error budget)"
+    )
+    p.add_argument("-o", "--output", metavar="DIR", help="output folder (default: build/imported)")
+    p.set_defaults(func=_cmd_import)

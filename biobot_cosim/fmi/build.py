@@ -60,10 +60,11 @@ class ModelTable:
     token: str
 
 
-def source_digest(model: str, sources: Path = FMU_SOURCES) -> str:
-    """SHA-256 over the model's and the framework's sources: changes when the binary would."""
+def source_digest(model: str, sources: Path = FMU_SOURCES, model_dir: Path | None = None) -> str:
+    """SHA-256 over the model's and the framework's sources: changes when the binary would.
+    ``model_dir``: the model's folder where it is not ``sources / model`` (an imported model)."""
     h = hashlib.sha256()
-    files = sorted((sources / model).glob("*")) + sorted((sources / "framework").glob("*"))
+    files = sorted((model_dir or sources / model).glob("*")) + sorted((sources / "framework").glob("*"))
     for f in files:
         if f.is_file():
             h.update(f.name.encode())
@@ -71,9 +72,9 @@ def source_digest(model: str, sources: Path = FMU_SOURCES) -> str:
     return h.hexdigest()
 
 
-def load_table(model: str, sources: Path = FMU_SOURCES) -> ModelTable:
-    """Read ``fmus/<model>/variables.toml`` and assign value references."""
-    path = sources / model / "variables.toml"
+def load_table(model: str, sources: Path = FMU_SOURCES, model_dir: Path | None = None) -> ModelTable:
+    """Read ``fmus/<model>/variables.toml`` (or ``model_dir/variables.toml``) and assign value references."""
+    path = (model_dir or sources / model) / "variables.toml"
     try:
         data = tomllib.loads(path.read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
@@ -133,7 +134,7 @@ def load_table(model: str, sources: Path = FMU_SOURCES) -> ModelTable:
             )
         )
         n_real += 1
-    digest = source_digest(model, sources)
+    digest = source_digest(model, sources, model_dir)
     token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"biobot-cosim/{model}/{digest}")) + "}"
     m = data["model"]
     return ModelTable(m["identifier"], m.get("description", ""), m.get("version", "0"), tuple(variables), token)
@@ -402,7 +403,10 @@ def _cmake() -> str:
 
 
 def build(
-    models: tuple[str, ...] = MODELS, build_dir: Path = BUILD_DIR, sources: Path = FMU_SOURCES
+    models: tuple[str, ...] = MODELS,
+    build_dir: Path = BUILD_DIR,
+    sources: Path = FMU_SOURCES,
+    model_dirs: dict[str, Path] | None = None,
 ) -> dict[tuple[str, int], Path]:
     """Generate, compile and zip the FMUs of ``models`` for FMI 2.0 and 3.0.
 
@@ -411,6 +415,8 @@ def build(
         build_dir: output folder (git-ignored); FMUs land in ``build_dir/fmi{2,3}/``.
         sources: the folder with ``CMakeLists.txt``, ``framework/`` and the models (default ``fmus/``;
             tests build modified copies elsewhere).
+        model_dirs: model -> its folder, for models that live outside ``sources`` (the imported ones,
+            ``cells/importer.py``); built with the framework of ``sources``.
 
     Returns:
         ``{(model, fmi_version): path_to_fmu}``.
@@ -427,8 +433,9 @@ def build(
     log = build_dir / "build.log"
     log.write_text("")
     tables = {}
+    model_dirs = {m: Path(d).resolve() for m, d in (model_dirs or {}).items()}
     for model in models:
-        table = load_table(model, sources)
+        table = load_table(model, sources, model_dirs.get(model))
         tables[model] = table
         out = gen_dir / model
         out.mkdir(exist_ok=True)
@@ -436,7 +443,8 @@ def build(
         _write_if_changed(out / "fmi2" / "modelDescription.xml", render_fmi2(table))
         _write_if_changed(out / "fmi3" / "modelDescription.xml", render_fmi3(table))
     cmake = _cmake()
-    native = str(NATIVE_SOURCES) if Path(sources).resolve() == FMU_SOURCES.resolve() else ""
+    # the importer's helper comes with the project's own models (not with imported ones, nor with test copies)
+    native = str(NATIVE_SOURCES) if Path(sources).resolve() == FMU_SOURCES.resolve() and not model_dirs else ""
     _run(
         [
             cmake,
@@ -448,6 +456,7 @@ def build(
             f"-DGEN_DIR={gen_dir}",
             f"-DFMI_HEADERS_DIR={fmi_headers_dir()}",
             f"-DIMPORTER_SOURCES={native}",
+            *(f"-DMODEL_DIR_{m}={d}" for m, d in model_dirs.items()),
             "-DCMAKE_BUILD_TYPE=Release",
         ],
         log,
@@ -463,7 +472,7 @@ def build(
             with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
                 z.write(gen_dir / model / f"fmi{version}" / "modelDescription.xml", "modelDescription.xml")
                 z.write(lib, f"binaries/{_binary_platform(version)}/{lib.name}")
-                readme = sources / model / "README.md"
+                readme = model_dirs.get(model, sources / model) / "README.md"
                 if readme.exists():
                     z.write(readme, "documentation/README.md")
             tmp.replace(target)  # never leave a half-written FMU behind

@@ -24,6 +24,26 @@ UNITS: dict[str, tuple[dict[str, int], float]] = {
     "N.m": ({"kg": 1, "m": 2, "s": -2}, 1.0),
     "%": ({}, 1e-2),
     "%/s": ({"s": -1}, 1e-2),
+    # what imported electrophysiology models use (cells/importer.py): potentials, concentrations,
+    # currents per capacitance or area, conductances, capacitances, constants
+    "mV": ({"kg": 1, "m": 2, "s": -3, "A": -1}, 1e-3),
+    "V": ({"kg": 1, "m": 2, "s": -3, "A": -1}, 1.0),
+    "mM": ({"mol": 1, "m": -3}, 1.0),
+    "M": ({"mol": 1, "m": -3}, 1e3),
+    "nM": ({"mol": 1, "m": -3}, 1e-6),
+    "mM/s": ({"mol": 1, "m": -3, "s": -1}, 1.0),
+    "A/F": ({"kg": 1, "m": 2, "s": -4, "A": -1}, 1.0),
+    "A": ({"A": 1}, 1.0),
+    "A/m2": ({"A": 1, "m": -2}, 1.0),
+    "S": ({"kg": -1, "m": -2, "s": 3, "A": 2}, 1.0),
+    "S/m2": ({"kg": -1, "m": -4, "s": 3, "A": 2}, 1.0),
+    "F": ({"kg": -1, "m": -2, "s": 4, "A": 2}, 1.0),
+    "F/m2": ({"kg": -1, "m": -4, "s": 4, "A": 2}, 1.0),
+    "C/mol": ({"s": 1, "A": 1, "mol": -1}, 1.0),
+    "J/mol/K": ({"kg": 1, "m": 2, "s": -2, "mol": -1, "K": -1}, 1.0),
+    "K": ({"K": 1}, 1.0),
+    "m3": ({"m": 3}, 1.0),
+    "1/m": ({"m": -1}, 1.0),
 }
 
 
