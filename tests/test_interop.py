@@ -32,6 +32,7 @@ def test_interop_command_writes_the_report(land_fmus, tmp_path):
     assert (tmp_path / "interop_ramp.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow  # the same tools as the Land model's tests above, on HillTwitch (6 s): make test-slow
 def test_second_cell_model_agrees_across_tools(land_fmus, tmp_path):
     # HillTwitch: the same C framework, its own equations, and its own Modelica twin
     from biobot_cosim.cli import main

@@ -45,6 +45,7 @@ def test_crawling_matches_the_planar_model_over_one_cycle():
     assert _pybullet_distance(1.5, 0.5) == pytest.approx(planar, rel=0.01)
 
 
+@pytest.mark.slow  # a variant of the crawl above (7 s): make test-slow
 def test_crawling_with_the_corner_legs_on_the_tip_segments_matches_the_planar_model():
     # the corner legs on the tip segments (the default) with the supports out of reach (20 um)
     robot = RobotParameters(corner_leg_attachment="outer", support_clearance_m=20e-6)
