@@ -215,6 +215,14 @@ def test_a_spontaneously_beating_model_runs_free_with_its_phase_from_its_cycle(t
     diff = np.abs(b - a[shift : shift + 1000]).max(axis=0)
     assert diff[0] < 1e-3 and diff[1] < 1e-4 * a[:, 1].max()
     assert b[0, 0] < a[0, 0] - 10  # and it is not where the phase-0 joint is (just after its upstroke)
+    # the metrics' and films' beat is the model's own cycle, not the paper's 1.5 s (strides, beat phase)
+    from biobot_cosim.cosim import scenario as scenario_files
+    from biobot_cosim.cosim.orchestrator import CoSimulation
+    from biobot_cosim.paths import PAPER_SCENARIOS
+
+    sc = scenario_files.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.01", f'cell.fmu="{res.fmus[2]}"'])
+    with pytest.warns(UserWarning), CoSimulation(sc) as cs:  # the preset's keys it lacks: one note
+        assert cs.metrics_context().period_s == pytest.approx(period, rel=1e-9)
 
 
 def test_the_ep_fmu_drives_the_robot_as_the_ventricular_scenario(ep_import, tmp_path):

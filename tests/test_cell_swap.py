@@ -110,3 +110,24 @@ def test_a_joint_parameter_the_fmu_lacks_is_refused(land_fmus):
     assert (
         "cell.joints.L_J1.parameters.no_such: the FMU LandCardiomyocyte.fmu has no variable 'no_such' (joint L_J1)"
     ) in str(info.value)
+
+
+def _arm_ratio_and_heading(overrides):
+    sc = scenario.load(PAPER_SCENARIOS["VG"], ["simulation.duration_s=3.0", *overrides])
+    with CoSimulation(sc) as cs:
+        r = cs.run()
+    c = {n: r.data[:, i] for i, n in enumerate(r.columns)}
+    late = c["t_s"] > 1.5  # the gradient's gain acts from t = 1 s
+    ratio = np.abs(c["R_J1_tau_Nm"][late]).max() / np.abs(c["L_J1_tau_Nm"][late]).max()
+    return ratio, c["gain_R"][late].min(), c["heading_rad"][-1]
+
+
+def test_a_torque_made_from_t_active_takes_the_arm_gain(land_fmus):
+    # with torque_from_tension the orchestrator makes tau from T_active, so it must apply the steering
+    # gain too (the FMU's gain input scales only the FMU's own tau): the weakened arm's torque follows
+    # its gain (0.55) and the robot turns as with the FMU's tau (the stretch differs a little: 0.02)
+    ratio_fmu, gain_r, heading_fmu = _arm_ratio_and_heading([])
+    ratio, _, heading = _arm_ratio_and_heading(["cell.torque_from_tension=true"])
+    assert gain_r == pytest.approx(0.55, abs=1e-3)
+    assert 0.5 < ratio < 0.7 and abs(ratio - ratio_fmu) < 0.02
+    assert heading < -1e-3 and np.sign(heading) == np.sign(heading_fmu)

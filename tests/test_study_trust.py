@@ -303,6 +303,7 @@ def test_the_study_command_prints_one_error_line(tmp_path, capsys):
         assert needle in err and "Traceback" not in err
         assert [line for line in err.splitlines() if line.startswith("error:")] == [err.splitlines()[-1]]
     assert not (tmp_path / "missing").exists()  # study-report created nothing
+    assert not (tmp_path / "o1").exists()  # a bad --workers leaves no study folder to block the next try
 
 
 # -- study-report reads what the journal holds ---------------------------------------------------

@@ -151,6 +151,16 @@ def test_a_key_an_ssp_cannot_express_is_refused_by_name(mechanics_fmu, tmp_path,
     sc = load_checked(VS, ['cell.fmi_interface="model-exchange"'])
     with pytest.raises(ScenarioError, match="cell.fmi_interface"):
         export_ssp(sc, out)
+    # the orchestrator multiplies a torque it makes from T_active by the arm's gain: no SSP connection can
+    sc = load_checked(VS, ["cell.torque_from_tension=true"])
+    with pytest.raises(ScenarioError, match="cell.torque_from_tension: true cannot be exported"):
+        export_ssp(sc, out)
+    # the robot FMU would read the grid from this machine's disk: refused as well, before any build
+    args[0], args[3] = "export-fmu", str(tmp_path / "robot.fmu")
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "environment.grid_file: a grid O2 field" in err[0]
+    assert not (tmp_path / "robot.fmu").exists()
 
 
 def test_without_the_mechanics_fmu_the_export_says_how_to_build_it(land_fmus, tmp_path):
@@ -319,3 +329,62 @@ def test_the_checks_catch_a_broken_fmu(land_fmus, tmp_path):
     if fmutool_command() is None:
         pytest.skip("fmu-manipulation-toolbox is not installed")
     assert fmutool_check(broken)[0] != 0
+
+
+def test_the_exports_take_a_packaged_name_as_run_does(mechanics_fmu, tmp_path, capsys):
+    # `run paper:VS` works, so `export-ssp paper:VS` must too (not "cannot read the scenario file")
+    out = tmp_path / "robot.ssp"
+    assert main(["export-ssp", "paper:VS", "-o", str(out)]) == 0
+    assert out.is_file() and main(["check-ssp", str(out)]) == 0
+    assert main(["export-ssp", "paper:XX", "-o", str(tmp_path / "x.ssp")]) == 2
+    assert "paper:XX" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            lambda t: t.replace(
+                '<ssd:Connector name="lambda" kind="input">', '<ssd:Connector name="lambda" kind="output">', 1
+            ),
+            r"component L_J1: connector 'lambda' is declared output, but the FMU's variable is an input",
+        ),
+        (
+            lambda t: t.replace(
+                '<ssd:Connector name="gain" kind="input">', '<ssd:Connector name="gainX" kind="input">', 1
+            ),
+            r"component L_J1: connector 'gainX' is no variable of resources/LandCardiomyocyte.fmu",
+        ),
+        (
+            lambda t: t.replace(
+                '<ssd:Connector name="lambda" kind="input">\n            <ssc:Real/>',
+                '<ssd:Connector name="lambda" kind="input">\n            <ssc:Integer/>',
+                1,
+            ),
+            r"connector 'lambda' is declared Integer, but the FMU's variable is Real",
+        ),
+        (
+            lambda t: t.replace(
+                'endElement="L_J1" endConnector="lambda"/>',
+                'endElement="L_J1" endConnector="lambda"/>\n      <ssd:Connection startElement="mechanics" '
+                'startConnector="L_J2_lambda" endElement="L_J1" endConnector="lambda"/>',
+                1,
+            ),
+            r"mechanics.L_J2_lambda -> L_J1.lambda both feed L_J1.lambda",
+        ),
+        (
+            lambda t: t.replace('source="resources/LandCardiomyocyte.fmu"', 'source="../../etc/passwd"', 1),
+            r"component L_J1: its FMU '../../etc/passwd' is outside the package",
+        ),
+        (
+            lambda t: t.replace('<ssd:Component name="L_J2"', '<ssd:Component name="L_J1"', 1),
+            r"two components are named 'L_J1'",
+        ),
+    ],
+)
+def test_a_package_that_contradicts_its_fmus_is_refused(vs_ssp, tmp_path, edit, message):
+    # what the schemas allow but the FMUs contradict: declared connectors, two feeds of one input, a
+    # resource outside the package, two components of one name (a probe found each passed check-ssp)
+    broken = _rewrite(vs_ssp.path, tmp_path / "broken.ssp", edit=edit)
+    with pytest.raises(FmuError, match=message):
+        check_ssp(broken, tmp_path / "x")

@@ -925,6 +925,17 @@ def render_variables(
             )
         )
     elif not any(e.name == "phase_offset" for e in prep.parameters):
+        if free_cycle_s:
+            out.append(
+                row(
+                    "T_cycle",
+                    "parameter",
+                    free_cycle_s,
+                    "s",
+                    "The model's own cycle length, measured at import (for the metrics' beat; setting it "
+                    "changes nothing)",
+                )
+            )
         out.append(
             row(
                 "phase_offset",

@@ -12,7 +12,9 @@ def _cmd_interop_system(args) -> int:
     from ..system.interop import compare_system
 
     out = Path(args.output or "results/interop-system")
-    result = compare_system(Path(args.system), out, args.duration)
+    from ..api.runs import scenario_file
+
+    result = compare_system(scenario_file(args.system), out, args.duration)  # a file or paper:VS
     width = max(len(r["master"]) for r in result.table)
     for r in result.table:
         limit = "" if r["limit"] is None else f"  limit {r['limit']:g}  {'ok' if r['within'] else 'BEYOND'}"

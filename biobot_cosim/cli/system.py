@@ -6,7 +6,7 @@ from pathlib import Path
 
 
 def _cmd_export_ssp(args) -> int:
-    from ..cosim.coupling import load_checked
+    from ..api.runs import checked_scenario as load_checked  # a file or a packaged name (paper:VS)
     from ..system.ssp import export_ssp
 
     sc = load_checked(args.scenario, args.set)
@@ -18,7 +18,7 @@ def _cmd_export_ssp(args) -> int:
 
 
 def _cmd_export_fmu(args) -> int:
-    from ..cosim.coupling import load_checked
+    from ..api.runs import checked_scenario as load_checked  # a file or a packaged name (paper:VS)
     from ..system.robot_export import export_robot_fmu
 
     sc = load_checked(args.scenario, args.set)

@@ -246,7 +246,8 @@ def _open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding)
             f"{side}_{jname}",
             inst,
             np.array([binding.factor(r) for r in names]),
-            bool(binding.name("gain")),
+            # the FMU's gain scales its own tau; a torque made here from T_active takes the gain here
+            bool(binding.name("gain")) and not binding.torque_from_tension,
             scale,
             np.array(columns),
             np.array(scales),
@@ -348,6 +349,14 @@ class CellBank:
     @property
     def alpha(self) -> np.ndarray:
         return self.extras[:, 0]
+
+    def start_value(self, name: str) -> float | None:
+        """The start value of parameter ``name`` in the first joint's FMU (None: it has none)."""
+        v = self.joints[0].fmu.variables.get(name) if self.joints else None
+        try:
+            return float(v.start) if v is not None and v.start is not None else None
+        except (TypeError, ValueError):
+            return None
 
     def close(self) -> None:
         for j in self.joints:

@@ -141,13 +141,24 @@ class CoSimulation:
         params, cell = sc.cell_parameters("L"), sc.cell
         return MetricsContext(
             t_start_s=sc.output.metrics_t_start_s,
-            period_s=float(params.get("T_period", 1.5)),
+            period_s=self._beat_period_s(params),
             A_film_m2=float(params.get("A_film", cell.A_film_m2)),
             moment_arm_m=float(params.get("moment_arm", cell.moment_arm_m)),
             weight_N=sc.robot.weight_N,
             target_m=sc.environment.target_m,
             target_radius_m=sc.environment.target_radius_m,
         )
+
+    def _beat_period_s(self, params: dict) -> float:
+        """The beat's period: the scenario's T_period, else the FMU's own (an imported model paced at its
+        own rate: T_period; a free-running one: its cycle T_cycle, measured at import), else 1.5 s."""
+        if "T_period" in params:
+            return float(params["T_period"])
+        for name in ("T_period", "T_cycle"):
+            own = self.cells.start_value(name) if self.cells is not None else None
+            if own is not None and math.isfinite(own) and own > 0:
+                return float(own)
+        return 1.5
 
     def _metric_row(self, r: np.ndarray | None = None) -> np.ndarray:
         """The values of ``metric_columns`` now, into ``r`` (t, heading, rod x y, the three works, the

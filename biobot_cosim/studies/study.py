@@ -233,6 +233,8 @@ def run_study(
         why = scheduler_problem(scheduler)
         if why:
             raise ClusterError(why)
+    if workers is not None and scheduler is None:
+        worker_count(workers, 1)  # a bad --workers is refused before the study's folder is touched
     study = load_study(path, overrides)
     folder = Path(out_dir) if out_dir else Path("results") / "studies" / study.name
     ensure_writable_dir(folder, "study folder")

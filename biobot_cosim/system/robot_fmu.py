@@ -16,6 +16,7 @@ not link libpython). Importing this module needs pythonfmu.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -127,13 +128,18 @@ class BiobotRobot(Fmi2Slave):
     def exit_initialization_mode(self):
         self._start()
 
+    def _error(self, message: str) -> None:
+        """To the FMI log and to stderr: pythonfmu hands its log only to a host that enabled its categories
+        (fmpy's simulate_fmu does not), and a refused step would otherwise look like an early end."""
+        self.log(message, status=Fmi2Status.error)
+        print(f"error: {MODEL_NAME}: {message}", file=sys.stderr, flush=True)
+
     def do_step(self, current_time: float, step_size: float) -> bool:
         cs = self._start()
         n = step_size / cs.dt_comm
         if abs(n - round(n)) > 1e-9 * max(n, 1) or round(n) < 1:
-            self.log(
-                f"the step {step_size!r} s is not a whole multiple of the scenario's dt_comm_s = {cs.dt_comm!r} s",
-                status=Fmi2Status.error,
+            self._error(
+                f"the step {step_size!r} s is not a whole multiple of the scenario's dt_comm_s = {cs.dt_comm!r} s"
             )
             return False
         self._rod_prev = cs.mech.rod_position_m[:2].copy()
@@ -144,7 +150,7 @@ class BiobotRobot(Fmi2Slave):
                 self._k += 1
             cs.sample(self._k)  # the state at the end of the step, with the gains given now
         except BiobotError as exc:
-            self.log(f"t = {current_time + step_size:.6g} s: {exc}", status=Fmi2Status.error)
+            self._error(f"t = {current_time + step_size:.6g} s: {exc}")
             return False
         self._update(step_size)
         return True

@@ -69,6 +69,12 @@ def export_problems(scenario: Scenario) -> list[str]:
             ev.set != "environment.kind" or ev.value == "grid"
         ):
             problems.append(f"{where}: events[{i}]: {ev.set} = {ev.value!r}: a grid O2 field cannot be exported")
+    if cell.torque_from_tension:
+        problems.append(
+            f"{where}: cell.torque_from_tension: true cannot be exported: the orchestrator makes the torque "
+            "from T_active and multiplies it by the arm's gain, which an SSP connection cannot do (use a cell "
+            "FMU with a tau output)"
+        )
     if cell.fmi_interface == "model-exchange":
         problems.append(
             f"{where}: cell.fmi_interface: 'model-exchange' cannot be exported: an SSP's masters step "
@@ -338,15 +344,41 @@ def check_ssp(path: Path, folder: Path) -> Package:
     ssd = SSD(folder / SSD_NAME, mode="r")
     comps: dict[str, Path] = {}
     variables: dict[str, dict[str, str]] = {}
+    types: dict[str, dict[str, str]] = {}
+    inside = folder.resolve()
     for comp in ssd.system.elements:
+        if comp.name in comps:
+            raise FmuError(f"{path}: two components are named {comp.name!r}: a connection could not tell them apart")
         fmu = folder / (comp.source or "")
+        if comp.source and inside not in fmu.resolve().parents:
+            raise FmuError(f"{path}: component {comp.name}: its FMU {comp.source!r} is outside the package")
         if not comp.source or not fmu.is_file():
             raise FmuError(f"{path}: component {comp.name}: its FMU {comp.source!r} is not in the package")
-        md = load_model_description(fmu)
+        try:
+            md = load_model_description(fmu)
+        except FmuError:
+            raise FmuError(f"{path}: component {comp.name}: {comp.source} is not a readable FMU") from None
         if md.fmiVersion != "2.0" and not md.fmiVersion.startswith("3"):
             raise FmuError(f"{path}: component {comp.name}: FMI {md.fmiVersion} is not supported")
         comps[comp.name] = fmu
         variables[comp.name] = {v.name: v.causality for v in md.modelVariables}
+        types[comp.name] = {v.name: v.type for v in md.modelVariables}
+        for k in comp.connectors or []:  # each declared connector: a variable of the FMU, of its causality and type
+            causality = variables[comp.name].get(k.name)
+            if causality is None:
+                raise FmuError(f"{path}: component {comp.name}: connector {k.name!r} is no variable of {comp.source}")
+            if k.kind in ("input", "output", "parameter") and k.kind != causality:
+                raise FmuError(
+                    f"{path}: component {comp.name}: connector {k.name!r} is declared {k.kind}, but the FMU's "
+                    f"variable is {_a(causality)}"
+                )
+            declared = type(k.type_).__name__.removeprefix("Type") if k.type_ is not None else None
+            actual = types[comp.name].get(k.name)
+            if declared and actual and declared not in (actual, "Float64" if actual == "Real" else actual):
+                raise FmuError(
+                    f"{path}: component {comp.name}: connector {k.name!r} is declared {declared}, but the FMU's "
+                    f"variable is {actual}"
+                )
         for b in comp.parameter_bindings or []:
             ssv_path = folder / (b.source or "")
             if not ssv_path.is_file():
@@ -356,7 +388,7 @@ def check_ssp(path: Path, folder: Path) -> Package:
                     raise FmuError(
                         f"{path}: {b.source}: {name!r} is not a parameter of component {comp.name} ({fmu.name})"
                     )
-    conns = []
+    conns, fed = [], {}
     for c in ssd.system.connections:
         ends = ((c.start_element, c.start_connector, "output"), (c.end_element, c.end_connector, "input"))
         for elem, conn, role in ends:
@@ -368,11 +400,19 @@ def check_ssp(path: Path, folder: Path) -> Package:
                     f"{path}: connection {_conn(c)}: component {elem} ({comps[elem].name}) has no variable {conn!r}"
                 )
             if causality not in _CAUSALITY_OK[role]:
-                raise FmuError(f"{path}: connection {_conn(c)}: {elem}.{conn} is a {causality}, not an {role}")
+                raise FmuError(f"{path}: connection {_conn(c)}: {elem}.{conn} is {_a(causality)}, not {_a(role)}")
+        end = (c.end_element, c.end_connector)
+        if end in fed:
+            raise FmuError(f"{path}: connections {fed[end]} and {_conn(c)} both feed {end[0]}.{end[1]}")
+        fed[end] = _conn(c)
         conns.append((c.start_element, c.start_connector, c.end_element, c.end_connector))
     step = _osp_step(folder / SSD_NAME)
     stop = ssd.default_experiment.stop_time if ssd.default_experiment is not None else None
     return Package(folder, comps, conns, step, stop)
+
+
+def _a(word: str) -> str:
+    return f"an {word}" if word[:1] in "aeiou" else f"a {word}"
 
 
 def _conn(c) -> str:
