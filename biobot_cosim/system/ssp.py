@@ -373,8 +373,8 @@ def check_ssp(path: Path, folder: Path) -> Package:
                     f"variable is {_a(causality)}"
                 )
             declared = type(k.type_).__name__.removeprefix("Type") if k.type_ is not None else None
-            actual = types[comp.name].get(k.name)
-            if declared and actual and declared not in (actual, "Float64" if actual == "Real" else actual):
+            actual = _ssp_type(types[comp.name].get(k.name))
+            if declared and actual and declared != actual:
                 raise FmuError(
                     f"{path}: component {comp.name}: connector {k.name!r} is declared {declared}, but the FMU's "
                     f"variable is {actual}"
@@ -409,6 +409,17 @@ def check_ssp(path: Path, folder: Path) -> Package:
     step = _osp_step(folder / SSD_NAME)
     stop = ssd.default_experiment.stop_time if ssd.default_experiment is not None else None
     return Package(folder, comps, conns, step, stop)
+
+
+def _ssp_type(fmi_type: str | None) -> str | None:
+    """The SSP 1.0 connector type of an FMI 2.0 or 3.0 variable type (Float64 -> Real, Int32 -> Integer)."""
+    if fmi_type is None:
+        return None
+    if fmi_type.startswith("Float"):
+        return "Real"
+    if fmi_type.startswith(("Int", "UInt")):
+        return "Integer"
+    return fmi_type
 
 
 def _a(word: str) -> str:
