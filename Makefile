@@ -18,10 +18,10 @@ demo: fmus ## one ventricular joint for 3 s: peak tension and a plot
 	$(PY) -m biobot_cosim demo -o results/demo
 
 test: fmus lint ## lint, the layer check and the default (quick) test suite, on every core (pytest-xdist)
-	$(PY) -m pytest -q -n auto --durations=5
+	$(PY) -m pytest -q -n auto --dist loadfile --durations=5
 
 test-slow: fmus ## the long studies and checks (marked slow), on every core
-	$(PY) -m pytest -q -n auto -m slow
+	$(PY) -m pytest -q -n auto --dist loadfile -m slow
 
 lint: $(STAMP) ## ruff (lint and format) and the layer contracts of pyproject.toml
 	.venv/bin/ruff check biobot_cosim tests benchmarks

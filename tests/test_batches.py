@@ -212,13 +212,15 @@ def test_a_run_leaves_no_temporary_fmu_folders(land_fmus, tmp_path, monkeypatch)
 
 def test_commands_print_no_banners_and_few_progress_lines_into_a_log(land_fmus, tmp_path):
     result = subprocess.run(
-        [*CLI, "run", str(PAPER_SCENARIOS["VS"]), "-o", str(tmp_path)], capture_output=True, text=True
+        [*CLI, "run", str(PAPER_SCENARIOS["VS"]), "-o", str(tmp_path), "--set", "simulation.duration_s=30"],
+        capture_output=True,
+        text=True,
     )
     assert result.returncode == 0
     for banner in ("argv[0]=", "pybullet build time"):
         assert banner not in result.stdout + result.stderr
-    # not a terminal: a line every 10 simulated seconds at most
-    assert len(result.stderr.splitlines()) <= 7, result.stderr
+    # not a terminal: a line every 10 simulated seconds at most (and one after the first second)
+    assert len(result.stderr.splitlines()) <= 4, result.stderr
     assert result.stdout.startswith("VS: complete")
 
 

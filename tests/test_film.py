@@ -109,11 +109,14 @@ def test_the_film_draws_the_target_of_a_navigation_run(short_run, tmp_path):
 
 def test_frame_counts_out_of_reason_are_refused_before_rendering(short_run, tmp_path, capsys):
     # 1.5 s at speed 0.001 and 10 000 fps would be 15 million frames; at speed 1000 a single one
-    assert main(["animate", str(short_run), "-o", str(tmp_path / "a.gif"), "--speed", "0.001", "--fps", "10000"]) == 2
+    assert main(["animate", str(short_run), "-o", str(tmp_path / "a.mp4"), "--speed", "0.001", "--fps", "10000"]) == 2
     assert "ask for 15000001 frames" in capsys.readouterr().err
     assert main(["animate", str(short_run), "-o", str(tmp_path / "b.gif"), "--speed", "1000"]) == 2
     assert "give one frame" in capsys.readouterr().err
-    assert not list(tmp_path.glob("*.gif"))
+    # a GIF's delays are in hundredths of a second: 100 fps would be shown at 10 fps by most viewers
+    assert main(["animate", str(short_run), "-o", str(tmp_path / "c.gif"), "--fps", "100"]) == 2
+    assert "at most 50 frames per second" in capsys.readouterr().err
+    assert not list(tmp_path.glob("*.gif")) and not list(tmp_path.glob("*.mp4"))
 
 
 def test_a_cut_off_recording_still_makes_a_film_and_says_what_it_left_out(short_run, tmp_path):

@@ -62,9 +62,10 @@ def draw(result, kind: str, ax, style: dict):
             ax.set_ylabel("y, to its left [mm]")
             ax.set_aspect("equal", adjustable="datalim")
     elif kind == "heading":
-        ax.plot(t, np.degrees(ts.heading_rad), label=label, **style)
+        # +: right, as final_heading_deg, the report and the film count it (heading_rad is +: left)
+        ax.plot(t, -np.degrees(ts.heading_rad - ts.heading_rad.iloc[0]), label=label, **style)
         ax.set_xlabel("t [s]")
-        ax.set_ylabel("heading [deg] (+: turned left)")
+        ax.set_ylabel("turned [deg] (+: right)")
     elif kind in ("speed", "strides"):
         period, marks, px, py = _beats(result, ts)
         stride_um = np.hypot(np.diff(px), np.diff(py)) * 1e6

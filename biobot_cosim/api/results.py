@@ -322,6 +322,8 @@ def load(result_dir: str | Path) -> Result:
     from ..results.store import folder_state
 
     folder = Path(result_dir)
+    if folder.is_file():
+        raise OutputError(f"{folder}: is a file, not a run's result folder (give the folder that holds metadata.json)")
     check_result_folders([folder])
     state = folder_state(folder)
     meta = _read_json(folder / "metadata.json")

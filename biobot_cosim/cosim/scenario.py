@@ -290,6 +290,10 @@ def override_strings(changes: Mapping[str, object], origin: str = "--set") -> li
     Raises:
         ScenarioError: a key that is not a string, or a value TOML cannot hold (every such, named).
     """
+    if not isinstance(changes, Mapping):
+        raise ScenarioError(
+            f"set: a dict of key paths to values, e.g. {{'simulation.duration_s': 5.0}}, not {type(changes).__name__}"
+        )
     out, problems = [], []
     for key, value in changes.items():
         if not isinstance(key, str):

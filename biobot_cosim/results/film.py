@@ -367,6 +367,11 @@ def render(
     ensure_writable_file(out, "film")
     if not (speed > 0 and fps > 0 and math.isfinite(speed) and math.isfinite(fps)):
         raise OutputError(f"--speed {speed} and --fps {fps} must be positive numbers")
+    if out.suffix.lower() == ".gif" and fps > 50:
+        raise OutputError(
+            f"--fps {fps:g}: a GIF's frame delays are in hundredths of a second and viewers slow delays under "
+            "0.02 s down: at most 50 frames per second (or make an .mp4)"
+        )
     if colour_by not in ("force", "slip"):
         raise OutputError(f"colour_by: {colour_by!r} is not 'force' or 'slip'")
     data = load(folder)

@@ -239,8 +239,8 @@ def compare_system(scenario_path: Path, out_dir: Path, duration_s: float | None 
 
 
 _MEANING = {
-    "rod_end": "rod position at the end, |difference| / distance travelled",
-    "rod_max": "rod position, worst time, |difference| / distance travelled",
+    "rod_end": "rod position at the end, abs(difference) / distance travelled",
+    "rod_max": "rod position, worst time, abs(difference) / distance travelled",
     "heading_rad": "heading, worst time [rad]",
     "lambda": "film stretch, worst joint and time, / its peak",
     "tau": "joint torque, worst joint and time, / its peak",
