@@ -157,3 +157,19 @@ def test_the_side_view_multiplies_every_segment_angle_and_keeps_its_length(short
     np.testing.assert_allclose(angle2, k * angle, atol=1e-9)
     np.testing.assert_allclose(np.hypot(np.diff(a2), np.diff(z2)), np.hypot(np.diff(a), np.diff(z)), rtol=1e-9)
     np.testing.assert_allclose(0.5 * (z2[2] + z2[3]), 0.5 * (z[2] + z[3]), atol=1e-12)
+
+
+def test_the_report_films_every_run_on_parallel_processes(short_run, tmp_path):
+    # `report --films` (make paper) renders one film per run, one process per core: each file whole
+    import shutil
+
+    other = tmp_path / "other" / "VG"
+    shutil.copytree(short_run, other)
+    out = tmp_path / "report"
+    assert main(["report", str(short_run), str(other), "-o", str(out), "--films"]) == 0
+    films = sorted((out / "films").glob("*.mp4"))
+    assert len(films) == 2 and not list((out / "films").glob("*.partial*"))
+    import imageio.v3 as iio
+
+    for f in films:  # 1.5 s at 2.5 simulated s per film s and 20 fps: 13 frames
+        assert len(list(iio.imiter(f))) == film.frame_count(np.array([0.0, 1.5]), film.SPEED, film.FPS)

@@ -281,19 +281,39 @@ def write_report(folders: list[Path], out: Path, films: bool = False) -> list[Pa
 
 
 def write_films(runs: list[RunRecord], out: Path, speed: float | None = None, fps: float | None = None) -> list[Path]:
-    """A film per run (at the film's default speed and frame rate unless given); a run whose
-    recording cannot make one is skipped with a warning."""
+    """A film per run (at the film's default speed and frame rate unless given), rendered on up to one
+    process per core; a run whose recording cannot make one is skipped with a warning."""
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
     from . import film
 
     speed, fps = speed or film.SPEED, fps or film.FPS
+    jobs = [(r.label, r.folder, out / (re.sub(r"[^\w.-]+", "_", r.label) + ".mp4"), speed, fps) for r in runs]
+    workers = min(len(jobs), os.cpu_count() or 1)
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            done = list(pool.map(_film_of, jobs))
+    else:
+        done = [_film_of(job) for job in jobs]
     made = []
-    for r in runs:
-        safe = re.sub(r"[^\w.-]+", "_", r.label)
-        try:
-            made.append(film.render(r.folder, out / f"{safe}.mp4", speed=speed, fps=fps).path)
-        except OutputError as exc:
-            warnings.warn(f"no film of {r.label}: {exc}", stacklevel=2)
+    for (label, *_), (path, problem) in zip(jobs, done, strict=True):
+        if problem:
+            warnings.warn(f"no film of {label}: {problem}", stacklevel=2)
+        else:
+            made.append(path)
     return made
+
+
+def _film_of(job) -> tuple[Path | None, str]:
+    """(the film, "") or (None, why not) of one run: a worker process's task."""
+    from . import film
+
+    _label, folder, path, speed, fps = job
+    try:
+        return film.render(folder, path, speed=speed, fps=fps).path, ""
+    except OutputError as exc:
+        return None, str(exc)
 
 
 BEGIN, END = "<!-- comparison: begin (written by biobot-cosim report --docs) -->", "<!-- comparison: end -->"
