@@ -2,45 +2,11 @@
 
 from __future__ import annotations
 
-import multiprocessing
-import os
-import pickle
-import traceback
+from biobot_cosim.system.isolation import in_child_process  # noqa: F401 - the tests' import of it
 
-
-def _child(conn, func, args):
-    try:
-        conn.send_bytes(pickle.dumps((True, func(*args))))
-    except BaseException as exc:  # noqa: BLE001 - everything goes back to the parent, which re-raises it
-        conn.send_bytes(pickle.dumps((False, (exc, traceback.format_exc()))))
-    finally:
-        conn.close()
-        # pythonfmu3's export library (0.3.x) frees a static shared_ptr twice at process exit, which
-        # corrupts the heap now and then (exit status 134): the child leaves without the finalisers
-        os._exit(0)
-
-
-def in_child_process(func, *args):
-    """``func(*args)`` in a forked child process; its result, or its exception raised here.
-
-    For code that loads FMUs made by pythonfmu3: their binaries crash now and then while a process
-    exits, after all the work is done; a child that ends with os._exit keeps that out of the test
-    session. ``func`` must be a module-level function and its result picklable.
-    """
-    parent, child = multiprocessing.Pipe(duplex=False)
-    proc = multiprocessing.get_context("fork").Process(target=_child, args=(child, func, args))
-    proc.start()
-    child.close()
-    try:
-        ok, value = pickle.loads(parent.recv_bytes())
-    except EOFError:
-        proc.join()
-        raise RuntimeError(f"the child process died with exit status {proc.exitcode} before it answered") from None
-    proc.join()
-    if not ok:
-        exc, text = value
-        raise exc from RuntimeError(f"in the child process:\n{text}")
-    return value
+# in_child_process: for code that loads FMUs made by pythonfmu or pythonfmu3, whose binaries crash now
+# and then while a process exits (status 134), after all the work is done; the child leaves with
+# os._exit, which keeps that out of the test session.
 
 
 GRID_STUDY = """
