@@ -388,3 +388,14 @@ def test_a_package_that_contradicts_its_fmus_is_refused(vs_ssp, tmp_path, edit, 
     broken = _rewrite(vs_ssp.path, tmp_path / "broken.ssp", edit=edit)
     with pytest.raises(FmuError, match=message):
         check_ssp(broken, tmp_path / "x")
+
+
+def test_a_package_that_breaks_the_ssp_schema_is_named(vs_ssp, tmp_path):
+    # the SSD against SSP 1.0's schema (compiled once per process): an element the schema does not know
+    broken = _rewrite(
+        vs_ssp.path,
+        tmp_path / "broken.ssp",
+        edit=lambda t: t.replace("<ssd:Connections>", "<ssd:Bogus/><ssd:Connections>", 1),
+    )
+    with pytest.raises(FmuError, match=r"broken.ssp: SystemStructure.ssd: not a valid SSP file: failed validating"):
+        check_ssp(broken, tmp_path / "x")

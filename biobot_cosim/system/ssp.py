@@ -20,6 +20,7 @@ problem instead of a crash inside the importing tool.
 
 from __future__ import annotations
 
+import functools
 import json
 import shutil
 import tempfile
@@ -292,9 +293,18 @@ def _check_schemas(root: Path) -> None:
     for path, kind in files:
         try:
             doc = kind(path, mode="r")
-            doc.__check_compliance__()
+            # pyssp's own check (doc.__check_compliance__) compiles the schema for every file: once here
+            _schema(str(doc.schemas[doc.identifier])).validate(str(path), namespaces=doc.namespaces)
         except Exception as exc:  # noqa: BLE001 - lxml and xmlschema raise their own kinds
             raise FmuError(f"{path.name}: not a valid SSP file: {_first_line(exc)}") from None
+
+
+@functools.lru_cache(maxsize=8)
+def _schema(xsd: str):
+    """pyssp's SSP schema at ``xsd``, compiled once per process (XSD 1.1 where its name says so, as pyssp)."""
+    import xmlschema
+
+    return xmlschema.XMLSchema11(xsd) if "11" in xsd else xmlschema.XMLSchema10(xsd)
 
 
 def _first_line(exc: BaseException) -> str:
