@@ -21,7 +21,7 @@ from biobot_cosim.cosim.coupling import load_checked
 from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.errors import FmuError, ScenarioError
 from biobot_cosim.fmi import build as fmu_build
-from biobot_cosim.fmi.validation import fmpy_problems, fmutool_check, fmutool_command
+from biobot_cosim.fmi.validation import fmpy_problems, fmutool_check, fmutool_check_all, fmutool_command
 from biobot_cosim.paths import PAPER_SCENARIOS
 from biobot_cosim.system.isolation import in_child_process
 from biobot_cosim.system.ssp import check_ssp, export_ssp
@@ -307,8 +307,9 @@ def test_every_project_fmu_passes_fmpy_validation_and_fmutool(project_fmus):
         assert fmpy_problems(fmu) == [], fmu
     if fmutool_command() is None:
         pytest.skip("fmu-manipulation-toolbox is not installed")
-    for fmu in project_fmus:
-        rc, text = fmutool_check(fmu)
+    checked = fmutool_check_all(project_fmus)
+    assert sorted(checked) == sorted(str(p) for p in project_fmus)
+    for fmu, (rc, text) in checked.items():
         assert rc == 0, f"{fmu}: {text[-500:]}"
 
 
@@ -329,6 +330,9 @@ def test_the_checks_catch_a_broken_fmu(land_fmus, tmp_path):
     if fmutool_command() is None:
         pytest.skip("fmu-manipulation-toolbox is not installed")
     assert fmutool_check(broken)[0] != 0
+    # the one-process check of many FMUs says what the command says, FMU by FMU
+    many = fmutool_check_all([broken, land_fmus[2]])
+    assert many[str(broken)][0] == fmutool_check(broken)[0] and many[str(land_fmus[2])][0] == 0
 
 
 def test_the_exports_take_a_packaged_name_as_run_does(mechanics_fmu, tmp_path, capsys):
