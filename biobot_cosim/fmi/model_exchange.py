@@ -24,6 +24,12 @@ class ModelExchangeIntegrator:
         max_step_s: the longest RK4 step.
     """
 
+    def _hint(self) -> str:
+        return (
+            f" (the importer's RK4 steps at most {self.max_step_s:g} s: a stiff model, an ionic one, needs a "
+            "shorter step, me_max_step_s, or its co-simulation interface)"
+        )
+
     def __init__(self, owner, max_step_s: float):
         self.owner = owner
         self.max_step_s = float(max_step_s)
@@ -137,7 +143,7 @@ class ModelExchangeIntegrator:
         except FmuError:
             raise
         except Exception as exc:  # fmpy raises FMICallException; the FMU's log says why
-            raise owner.error(f"model-exchange step at t = {t:.9g} s failed: {exc}") from exc
+            raise owner.error(f"model-exchange step at t = {t:.9g} s failed: {exc}{self._hint()}") from exc
         if not np.all(np.isfinite(x)):
-            raise owner.error(f"states became {x} in the step from t = {t_s:.9g} s", with_log=False)
+            raise owner.error(f"states became {x} in the step from t = {t_s:.9g} s{self._hint()}", with_log=False)
         return owner.reals.outputs
