@@ -70,7 +70,7 @@ def test_run_to_a_folder_and_load_give_the_same_result(vs, tmp_path):
     assert list(back.timeseries.columns) == list(vs.timeseries.columns)
     np.testing.assert_allclose(back.timeseries.to_numpy(), vs.timeseries.to_numpy(), rtol=2e-8, atol=1e-15)
     assert back.timeseries.attrs["units"] == vs.timeseries.attrs["units"]
-    with pytest.raises(OutputError, match="already holds results; use --overwrite"):
+    with pytest.raises(OutputError, match="already holds results; pass overwrite=True to replace them"):
         bc.run("paper:VS", duration_s=0.5, output=out)
     assert bc.run("paper:VS", duration_s=0.5, output=out, overwrite=True).complete
 

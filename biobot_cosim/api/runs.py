@@ -207,8 +207,9 @@ def run(
     sc = _prepare(scenario, set, duration_s)
     if output is not None:
         why = output_dir_problem(Path(output), overwrite)
-        if why:
-            raise OutputError(why)
+        if why:  # in the API's words: its arguments, not the command line's options
+            why = why.replace("use --overwrite to replace them", "pass overwrite=True to replace them")
+            raise OutputError(why.replace("or use another -o", "or give another output"))
     update, close = _progress_callback(progress, sc.simulation.duration_s)
     complete = False
     try:
