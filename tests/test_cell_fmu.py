@@ -151,3 +151,18 @@ def test_reference_result_is_reproduced(land_fmus, ventricular_reference):
     t_ref, T_ref = ventricular_reference
     independent = np.interp(ref.t_s, t_ref, T_ref)
     assert np.max(np.abs(independent - ref.T_active_kPa)) < 1e-6 * ref.T_active_kPa.max()
+
+
+def test_a_build_folder_that_moved_forgets_cmakes_cache(tmp_path):
+    # CMake refuses a cache written for another folder (a checkout or an import folder copied or
+    # moved): the build drops such a cache and configures again; its own cache it keeps
+    from biobot_cosim.fmi import build as fmu_build
+
+    cmake_dir = tmp_path / "cmake"
+    (cmake_dir / "CMakeFiles").mkdir(parents=True)
+    cache = cmake_dir / "CMakeCache.txt"
+    sources = fmu_build.FMU_SOURCES
+    for where, kept in ((cmake_dir, True), (tmp_path / "elsewhere" / "cmake", False)):
+        cache.write_text(f"CMAKE_CACHEFILE_DIR:INTERNAL={where}\nCMAKE_HOME_DIRECTORY:INTERNAL={sources}\n")
+        fmu_build._forget_moved_cache(cmake_dir, sources)
+        assert cache.exists() is kept and (cmake_dir / "CMakeFiles").exists() is kept

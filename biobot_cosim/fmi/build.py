@@ -395,6 +395,29 @@ def _run(cmd: list[str], log: Path) -> None:
         )
 
 
+def _forget_moved_cache(cmake_dir: Path, sources: Path) -> None:
+    """Remove CMake's cache where it belongs to another folder (a build folder copied or moved with its
+    checkout, or sources that moved): CMake refuses such a cache, and a fresh configure is cheap."""
+    cache = cmake_dir / "CMakeCache.txt"
+    if not cache.is_file():
+        return
+    found = {}
+    for line in cache.read_text(errors="replace").splitlines():
+        for key in ("CMAKE_CACHEFILE_DIR", "CMAKE_HOME_DIRECTORY"):
+            if line.startswith(f"{key}:"):
+                found[key] = line.split("=", 1)[-1].strip()
+    try:
+        same = (
+            Path(found.get("CMAKE_CACHEFILE_DIR", cmake_dir)).resolve() == cmake_dir.resolve()
+            and Path(found.get("CMAKE_HOME_DIRECTORY", sources)).resolve() == sources.resolve()
+        )
+    except OSError:
+        same = False
+    if not same:
+        cache.unlink()
+        shutil.rmtree(cmake_dir / "CMakeFiles", ignore_errors=True)
+
+
 def _cmake() -> str:
     exe = shutil.which("cmake") or str(Path(sys.executable).parent / "cmake")
     if not Path(exe).exists() and not shutil.which(exe):
@@ -442,6 +465,7 @@ def build(
         _write_if_changed(out / "model_variables.h", render_header(table))
         _write_if_changed(out / "fmi2" / "modelDescription.xml", render_fmi2(table))
         _write_if_changed(out / "fmi3" / "modelDescription.xml", render_fmi3(table))
+    _forget_moved_cache(cmake_dir, Path(sources))
     cmake = _cmake()
     # the importer's helper comes with the project's own models (not with imported ones, nor with test copies)
     native = str(NATIVE_SOURCES) if Path(sources).resolve() == FMU_SOURCES.resolve() and not model_dirs else ""
