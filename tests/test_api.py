@@ -43,7 +43,8 @@ def test_run_in_memory_keeps_a_result_with_units_and_no_folder(vs, tmp_path, mon
     assert len(ts) == 51
     units = ts.attrs["units"]
     assert units["t_s"] == "s" and units["rod_x_m"] == "m" and units["L_J1_tau_Nm"] == "N.m"
-    assert units["L_FL_v_fwd_m_s"] == "m/s" if "L_FL_v_fwd_m_s" in units else True
+    v_fwd = [c for c in units if c.endswith("_v_fwd_m_s")]
+    assert v_fwd and all(units[c] == "m/s" for c in v_fwd)  # the legs' forward speeds, recorded for films
     assert all(units[c] for c in ts.columns), [c for c in ts.columns if not units[c]]
     # the columns are in SI as named: speed_um_s is |rod(end) - rod(0)| / t_end, in um/s
     dist_m = math.hypot(ts.rod_x_m.iloc[-1] - ts.rod_x_m.iloc[0], ts.rod_y_m.iloc[-1] - ts.rod_y_m.iloc[0])
@@ -274,9 +275,10 @@ def test_plots_and_compare(vs):
     assert y[-1] == pytest.approx(vs.metrics["distance_mm"], rel=1e-9)  # mm, as labelled
     with pytest.raises(ValueError, match="not one of"):
         vs.plot("nope")
-    table = bc.compare(vs, other=vs)
+    hot = bc.run("paper:VS", duration_s=0.5, set={"cell.parameters.T_ref": 12.0})
+    table = bc.compare(vs, hot=hot)  # two different runs: each column must hold its own run's value
     assert table.loc["speed_um_s", ("VS", "ours")] == vs.metrics["speed_um_s"]
-    assert table.loc["speed_um_s", ("other", "ours")] == vs.metrics["speed_um_s"]
+    assert table.loc["speed_um_s", ("hot", "ours")] == hot.metrics["speed_um_s"] != vs.metrics["speed_um_s"]
     from biobot_cosim.results.targets import load_targets
 
     assert table.loc["speed_um_s", ("VS", "paper")] == load_targets().metrics["speed_um_s"]["VS"]
@@ -343,3 +345,19 @@ def test_figures_keep_the_backend_in_use_and_a_progress_bar_runs(vs, tmp_path, c
     plt.close(fig)
     r = bc.run("paper:VS", duration_s=0.3, progress=True)
     assert r.complete and "0.3/0.3 s" in capsys.readouterr().err
+
+
+def test_an_edit_of_a_scenario_whose_file_changed_is_refused(land_fmus, tmp_path):
+    # with_ and run(sc, set=...) read the file again: after an edit of the file (or of one it extends)
+    # the result would mix the scenario as read (or as it ran) with the new file, without a word
+    f = tmp_path / "mine.toml"
+    f.write_text(f'extends = "{VS}"\n[simulation]\nduration_s = 0.1\n')
+    sc = bc.load_scenario(f)
+    assert sc.with_({"cell.parameters.T_ref": 12.0}).cell.parameters["T_ref"] == 12.0  # unchanged file: fine
+    r = bc.run(sc, output=tmp_path / "out")
+    f.write_text(f'extends = "{VS}"\n[simulation]\nduration_s = 0.1\n[robot]\nstop_angle_rad = 0.25\n')
+    for edit in (lambda: sc.with_(simulation__duration_s=0.2), lambda: bc.run(sc, duration_s=0.2)):
+        with pytest.raises(bc.ScenarioError, match=r"mine.toml: its files changed since this scenario was read"):
+            edit()
+    with pytest.raises(bc.ScenarioError, match=r"its files changed"):  # a loaded result's scenario too
+        bc.load(r.folder).scenario.with_(simulation__duration_s=0.2)

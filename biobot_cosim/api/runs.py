@@ -76,8 +76,8 @@ def _prepare(scenario, set, duration_s):
     if duration_s is not None:
         changes += override_strings({"simulation.duration_s": duration_s})
     if isinstance(scenario, Scenario):
-        if changes:
-            return checked_scenario(scenario.path, [*scenario.overrides, *changes])
+        if changes:  # the file read again (refused if it changed since), then the changes
+            return checked_scenario(scenario.reread(changes).path, [*scenario.overrides, *changes])
         problems = check_cell_models(scenario)
         if problems:
             where = str(scenario.path)

@@ -58,7 +58,7 @@ def study(
             temporary folder, removed once the table is read.
         set: key paths to values applied to every run, as ``--set`` (after the study's own ``set``).
         retry_failed: run an earlier try's failed runs again.
-        quiet: no notes on stderr (the plan's size, adjustments; the progress lines stay).
+        quiet: nothing on stderr (neither the notes, the plan's size and adjustments, nor progress).
 
     Returns:
         A pandas DataFrame: ``point``, ``scenario``, ``hash``, ``var.<variable>`` (the design's values),

@@ -81,7 +81,23 @@ class Scenario:
                 ``--set`` gives (``<file>: --set 'key=value': key: ...``).
         """
         items = {**(changes or {}), **{k.replace("__", "."): v for k, v in keys.items()}}
-        return load(self.path, [*self.overrides, *override_strings(items)])
+        return self.reread(override_strings(items))
+
+    def reread(self, overrides: list[str]) -> Scenario:
+        """This scenario's file read again with its overrides and then ``overrides``; refused where the
+        files no longer give this scenario (edited since it was read, or since a loaded result ran):
+        an edit must not mix two inputs without a word.
+
+        Raises:
+            ScenarioError: the files changed (both hashes named) or cannot be read.
+        """
+        fresh = load(self.path, list(self.overrides))
+        if fresh.hash != self.hash:
+            raise ScenarioError(
+                f"{self.path}: its files changed since this scenario was read (hash {self.hash}, now "
+                f"{fresh.hash}): an edit of it would mix the two; read the file again (load_scenario)"
+            )
+        return load(self.path, [*self.overrides, *overrides]) if overrides else fresh
 
     # the sections, as attributes: scenario.simulation.dt_comm_s
     @property

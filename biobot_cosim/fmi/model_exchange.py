@@ -26,8 +26,8 @@ class ModelExchangeIntegrator:
 
     def _hint(self) -> str:
         return (
-            f" (the importer's RK4 steps at most {self.max_step_s:g} s: a stiff model, an ionic one, needs a "
-            "shorter step, me_max_step_s, or its co-simulation interface)"
+            f" (the orchestrator's RK4 steps at most {self.max_step_s:g} s: a stiff model, an ionic one, needs "
+            "a shorter step, cell.me_max_step_s, or its co-simulation interface)"
         )
 
     def __init__(self, owner, max_step_s: float):
@@ -143,7 +143,9 @@ class ModelExchangeIntegrator:
         except FmuError:
             raise
         except Exception as exc:  # fmpy raises FMICallException; the FMU's log says why
-            raise owner.error(f"model-exchange step at t = {t:.9g} s failed: {exc}{self._hint()}") from exc
+            said = " ".join([str(exc), *owner.messages[-4:]]).lower()  # the exception and the FMU's last words
+            hint = self._hint() if "finite" in said or "nan" in said else ""
+            raise owner.error(f"model-exchange step at t = {t:.9g} s failed: {exc}{hint}") from exc
         if not np.all(np.isfinite(x)):
             raise owner.error(f"states became {x} in the step from t = {t_s:.9g} s{self._hint()}", with_log=False)
         return owner.reals.outputs

@@ -366,10 +366,10 @@ def render(
         raise OutputError(f"{out}: a film is .mp4 or .gif")
     ensure_writable_file(out, "film")
     if not (speed > 0 and fps > 0 and math.isfinite(speed) and math.isfinite(fps)):
-        raise OutputError(f"--speed {speed} and --fps {fps} must be positive numbers")
+        raise OutputError(f"speed {speed} and fps {fps} must be positive numbers")
     if out.suffix.lower() == ".gif" and fps > 50:
         raise OutputError(
-            f"--fps {fps:g}: a GIF's frame delays are in hundredths of a second and viewers slow delays under "
+            f"fps {fps:g}: a GIF's frame delays are in hundredths of a second and viewers slow delays under "
             "0.02 s down: at most 50 frames per second (or make an .mp4)"
         )
     if colour_by not in ("force", "slip"):
@@ -384,12 +384,12 @@ def render(
     n_frames = frame_count(data.t_s, speed, fps)  # before the frames' times are made: 1e9 frames fit no memory
     if n_frames > MAX_FRAMES:
         raise OutputError(
-            f"--speed {speed:g} and --fps {fps:g} ask for {n_frames} frames of this {span:g} s run; "
-            f"at most {MAX_FRAMES}: raise --speed or lower --fps"
+            f"speed {speed:g} and fps {fps:g} ask for {n_frames} frames of this {span:g} s run; "
+            f"at most {MAX_FRAMES}: raise the speed or lower the fps"
         )
     times = frame_times(data.t_s, speed, fps)
     if len(times) < 2:
-        raise OutputError(f"--speed {speed:g} and --fps {fps:g} give one frame of this {span:g} s run: lower --speed")
+        raise OutputError(f"speed {speed:g} and fps {fps:g} give one frame of this {span:g} s run: lower the speed")
     if len(times) > 2 * len(data.t_s):
         warnings.warn(
             f"{len(times)} frames from {len(data.t_s)} recorded samples: each sample shows in about "

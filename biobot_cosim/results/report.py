@@ -288,8 +288,16 @@ def write_films(runs: list[RunRecord], out: Path, speed: float | None = None, fp
 
     from . import film
 
-    speed, fps = speed or film.SPEED, fps or film.FPS
-    jobs = [(r.label, r.folder, out / (re.sub(r"[^\w.-]+", "_", r.label) + ".mp4"), speed, fps) for r in runs]
+    speed = film.SPEED if speed is None else speed  # a bad one (0, negative) is refused by film.render
+    fps = film.FPS if fps is None else fps
+    jobs, taken = [], set()
+    for r in runs:  # one file per run: labels that clean up alike ("a b", "a_b") get a number
+        stem = re.sub(r"[^\w.-]+", "_", r.label)
+        name, k = stem, 2
+        while name in taken:
+            name, k = f"{stem}-{k}", k + 1
+        taken.add(name)
+        jobs.append((r.label, r.folder, out / f"{name}.mp4", speed, fps))
     workers = min(len(jobs), os.cpu_count() or 1)
     if workers > 1:
         with ProcessPoolExecutor(workers) as pool:

@@ -169,10 +169,12 @@ def refuse_fmi3(package) -> None:
 
 def differences(ref: Trace, other: Trace) -> dict[str, float]:
     """The measures of agreement: rod position (the end and the worst point, relative to the distance
-    travelled), heading [rad], stretch and torque (worst joint, relative to its peak)."""
+    travelled), heading [rad], stretch (worst joint, relative to its largest strain |lambda - 1|: lambda
+    itself is about 1, its excursion about 1e-3) and torque (worst joint, relative to its peak)."""
     travelled = np.linalg.norm(ref.rod[-1] - ref.rod[0]) or 1.0
     rod_err = np.linalg.norm(other.rod - ref.rod, axis=1)
-    lam = np.abs(other.stretch - ref.stretch).max(axis=0) / np.abs(ref.stretch).max(axis=0)
+    strain_peak = np.abs(ref.stretch - 1.0).max(axis=0)
+    lam = np.abs(other.stretch - ref.stretch).max(axis=0) / np.where(strain_peak > 0, strain_peak, 1.0)
     tau_peak = np.abs(ref.tau).max(axis=0)
     tau = np.abs(other.tau - ref.tau).max(axis=0) / np.where(tau_peak > 0, tau_peak, 1.0)
     return {
@@ -223,7 +225,7 @@ def compare_system(scenario_path: Path, out_dir: Path, duration_s: float | None 
     for name, other in (("libcosim (SSP)", lib), ("native Gauss-Seidel", gauss)):
         d = differences(native, other)
         for q, value in d.items():
-            limit = LIMIT if name.startswith("libcosim") and q != "heading_rad" else None
+            limit = LIMIT if name.startswith("libcosim") else None  # heading: 1e-6 rad
             rows.append(
                 {
                     "master": name,
@@ -242,7 +244,7 @@ _MEANING = {
     "rod_end": "rod position at the end, abs(difference) / distance travelled",
     "rod_max": "rod position, worst time, abs(difference) / distance travelled",
     "heading_rad": "heading, worst time [rad]",
-    "lambda": "film stretch, worst joint and time, / its peak",
+    "lambda": "film stretch, worst joint and time, / its largest strain abs(lambda - 1)",
     "tau": "joint torque, worst joint and time, / its peak",
 }
 

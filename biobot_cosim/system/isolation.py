@@ -43,11 +43,17 @@ def in_child_process(func, *args):
     proc.start()
     child.close()
     try:
-        ok, value = pickle.loads(parent.recv_bytes())
-    except EOFError:
+        try:
+            ok, value = pickle.loads(parent.recv_bytes())
+        except EOFError:
+            proc.join()
+            raise RuntimeError(f"the child process died with exit status {proc.exitcode} before it answered") from None
         proc.join()
-        raise RuntimeError(f"the child process died with exit status {proc.exitcode} before it answered") from None
-    proc.join()
+    finally:  # interrupted (Ctrl-C, SIGTERM turned into an exception) or done: no child left working
+        parent.close()
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(5)
     if not ok:
         exc, text = value
         raise exc from RuntimeError(f"in the child process:\n{text}")

@@ -11,10 +11,12 @@ What an SSP cannot say is carried or refused, never dropped: every key travels i
 component's ``scenario_json`` parameter (events, the controller and the environment act inside
 the mechanics FMU, so they take effect in any master); the master algorithm is the importing
 tool's (noted); a grid O2 field, a model-exchange cell FMU, unit conversions on the exchanged
-values and a cell FMU without a gain input are refused with the key named (``export_problems``).
+values, a cell FMU without a gain input and ``cell.torque_from_tension`` (the orchestrator
+multiplies that torque by the gain) are refused with the key named (``export_problems``).
 
-``check_ssp`` reads a package back: the schemas, every component's FMU present, every connector
-and parameter a variable of its FMU with the right causality. One clear ``FmuError`` for each
+``check_ssp`` reads a package back: the schemas, every component's FMU present and inside the
+package, one component per name, every connector and parameter a variable of its FMU with the
+right causality and type, one connection into each input. One clear ``FmuError`` for each
 problem instead of a crash inside the importing tool.
 """
 
