@@ -303,8 +303,11 @@ def _scenario_of(meta: dict, folder: Path):
         return None
     path = Path(meta.get("scenario_file") or folder)
     text = meta.get("scenario_text") or ""
-    marker = "\n# ---- --set\n"  # scenario.load's: the overrides follow the files' text
-    overrides = tuple(text.rsplit(marker, 1)[1].splitlines()) if marker in text else ()
+    overrides = meta.get("overrides")
+    if not isinstance(overrides, list):  # a folder written before metadata listed them: from the text
+        marker = "\n# ---- --set\n"  # scenario.load's: the overrides follow the files' text
+        overrides = text.split(marker, 1)[1].splitlines() if marker in text else []
+    overrides = tuple(str(o) for o in overrides)
     return Scenario(meta.get("scenario") or folder.name, path, valid, (path,), text, overrides)
 
 

@@ -346,6 +346,7 @@ class CoSimulation:
             "scenario": sc.name,
             "scenario_file": str(sc.path),
             "scenario_hash": sc.hash,
+            "overrides": list(sc.overrides),  # the --set lines, in order (also at the end of scenario_text)
             "scenario_text": sc.text,
             "fmu": {j.name: str(j.fmu.path) for j in self.cells.joints} if self.cells else {},
             "fmu_guids": sorted({i.guid for i in self.instances}),

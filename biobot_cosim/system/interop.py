@@ -69,7 +69,7 @@ def matching_overrides(scenario: Scenario, duration_s: float | None) -> list[str
 def run_native(scenario: Scenario) -> Trace:
     """The orchestrator on ``scenario``, every communication point recorded."""
     dt = scenario.simulation.dt_comm_s
-    sc = load_checked(scenario.path, _overrides_of(scenario) + [f"output.interval_s={dt!r}"])
+    sc = load_checked(scenario.path, [*scenario.overrides, f"output.interval_s={dt!r}"])
     t0 = time.perf_counter()
     with CoSimulation(sc) as cs:
         t1 = time.perf_counter()
@@ -87,12 +87,6 @@ def run_native(scenario: Scenario) -> Trace:
         wall_s=result.timings_s["wall_s"],
         startup_s=t1 - t0,
     )
-
-
-def _overrides_of(scenario: Scenario) -> list[str]:
-    """The --set lines a scenario was loaded with (load appends them to its text)."""
-    marker = "\n# ---- --set\n"
-    return scenario.text.split(marker, 1)[1].splitlines() if marker in scenario.text else []
 
 
 def libcosim_missing() -> str | None:

@@ -19,29 +19,12 @@ from ..mechanics.robot import JOINT_IDS
 from ..paths import ensure_writable_file
 from .build import pythonfmu_missing, wrapper_imports_undone, write_completed_fmu
 from .robot_fmu import MODEL_NAME, SETTINGS_FILE
+from .ssp import grid_problems
 
 _SCRIPT = f'''"""The biobot-cosim robot FMU: the class lives in the installed package (pip install biobot-cosim)."""
 
 from biobot_cosim.system.robot_fmu import {MODEL_NAME}  # noqa: F401
 '''
-
-
-def _grid_problems(scenario: Scenario) -> list[str]:
-    """A grid O2 field is a file the FMU would read from this machine: refused, naming the key."""
-    where, env = str(scenario.path), scenario.environment
-    events = [
-        i
-        for i, ev in enumerate(scenario.settings.events)
-        if ev.set == "environment.grid_file" or (ev.set == "environment.kind" and ev.value == "grid")
-    ]
-    out = []
-    if env.kind == "grid":
-        out.append(
-            f"{where}: environment.grid_file: a grid O2 field ({env.grid_file}) cannot be exported: the robot "
-            "FMU would read the file from this machine's disk; use a linear or radial field"
-        )
-    out += [f"{where}: events[{i}]: a grid O2 field cannot be exported" for i in events]
-    return out
 
 
 def export_robot_fmu(scenario: Scenario, out: Path) -> Path:
@@ -57,7 +40,9 @@ def export_robot_fmu(scenario: Scenario, out: Path) -> Path:
         raise FmuError(f"the robot FMU cannot be built: {missing}")
     from pythonfmu import FmuBuilder
 
-    problems = check_cell_models(scenario) + _grid_problems(scenario)
+    problems = check_cell_models(scenario) + grid_problems(
+        scenario, "the robot FMU would read the file from this machine's disk"
+    )
     if problems:
         raise ScenarioError(problems)
     out = Path(out)

@@ -58,20 +58,26 @@ class Export:
     torque_scale: list[float] = field(default_factory=list)  # per joint: cell torque output -> N.m
 
 
-def export_problems(scenario: Scenario) -> list[str]:
-    """Why the scenario cannot become an SSP package, each naming its key (empty: it can)."""
-    where, problems = str(scenario.path), []
-    env, cell = scenario.environment, scenario.cell
+def grid_problems(scenario: Scenario, why: str) -> list[str]:
+    """A grid O2 field (a file) cannot travel into an exported FMU or package: each place that asks for
+    one (the environment, an event), naming its key and ``why``."""
+    where, env, out = str(scenario.path), scenario.environment, []
     if env.kind == "grid":
-        problems.append(
-            f"{where}: environment.grid_file: a grid O2 field ({env.grid_file}) cannot be exported: the "
-            "mechanics FMU reads no file from the package; use a linear or radial field"
+        out.append(
+            f"{where}: environment.grid_file: a grid O2 field ({env.grid_file}) cannot be exported: {why}; "
+            "use a linear or radial field"
         )
     for i, ev in enumerate(scenario.settings.events):
-        if ev.set in ("environment.grid_file", "environment.kind") and (
-            ev.set != "environment.kind" or ev.value == "grid"
-        ):
-            problems.append(f"{where}: events[{i}]: {ev.set} = {ev.value!r}: a grid O2 field cannot be exported")
+        if ev.set == "environment.grid_file" or (ev.set == "environment.kind" and ev.value == "grid"):
+            out.append(f"{where}: events[{i}]: {ev.set} = {ev.value!r}: a grid O2 field cannot be exported")
+    return out
+
+
+def export_problems(scenario: Scenario) -> list[str]:
+    """Why the scenario cannot become an SSP package, each naming its key (empty: it can)."""
+    where = str(scenario.path)
+    cell = scenario.cell
+    problems = grid_problems(scenario, "the mechanics FMU reads no file from the package")
     if cell.torque_from_tension:
         problems.append(
             f"{where}: cell.torque_from_tension: true cannot be exported: the orchestrator makes the torque "
