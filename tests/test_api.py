@@ -361,3 +361,21 @@ def test_an_edit_of_a_scenario_whose_file_changed_is_refused(land_fmus, tmp_path
             edit()
     with pytest.raises(bc.ScenarioError, match=r"its files changed"):  # a loaded result's scenario too
         bc.load(r.folder).scenario.with_(simulation__duration_s=0.2)
+
+
+def test_a_study_given_as_a_dict_reads_its_paths_from_here_and_is_named_as_a_dict(tmp_path, monkeypatch):
+    # the dict becomes a temporary study file: its relative base paths must still be the working
+    # folder's, and its errors must not name a file that is gone when they are read
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.toml").write_text(f'extends = "{VS}"\n')
+    grid = {
+        "name": "d",
+        "scenarios": ["mine.toml"],
+        "duration_s": 0.05,
+        "design": {"kind": "grid", "variables": [{"name": "T", "key": "robot.nope", "values": [1.0]}]},
+    }
+    with pytest.raises(ScenarioError) as info:
+        bc.study(grid, workers=1, quiet=True)
+    text = str(info.value)
+    assert text.startswith("study (dict): design.variables[0] (T)") and "biobot-study-" not in text
+    assert f"{tmp_path / 'mine.toml'}: " in text and "robot.nope: unknown key" in text

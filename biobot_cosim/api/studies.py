@@ -9,6 +9,19 @@ from collections.abc import Mapping
 from pathlib import Path
 
 
+def _from_here(tables: Mapping) -> dict:
+    """The study's tables with relative base-scenario paths made absolute from the working folder (a
+    study file's are relative to its own folder, and this one's file is temporary)."""
+    out = dict(tables)
+    refs = out.get("scenarios")
+    if isinstance(refs, list):
+        out["scenarios"] = [
+            str(Path.cwd() / r) if isinstance(r, str) and ":" not in r and not Path(r).is_absolute() else r
+            for r in refs
+        ]
+    return out
+
+
 def _study_text(settings: Mapping) -> str:
     """A study given as a dict, as the text of a study file (every table inline), its relative scenario
     paths made absolute against the working folder (as a file's are against its folder)."""
@@ -84,7 +97,7 @@ def study(
             source, overrides = path_or_object.path, [*path_or_object.overrides, *overrides]
         elif isinstance(path_or_object, Mapping):
             source = Path(tmp) / "study.toml"
-            source.write_text(_study_text(path_or_object))
+            source.write_text(_study_text(_from_here(path_or_object)))
         elif isinstance(path_or_object, str | os.PathLike):
             source = Path(path_or_object)
         else:
@@ -92,9 +105,15 @@ def study(
                 f"study: give a study file, a dict of its tables or a Study, not {type(path_or_object).__name__}"
             )
         folder = Path(output) if output is not None else Path(tmp) / "out"
-        summary = run_study(
-            source, folder, scheduler, workers, quiet=quiet, overrides=overrides, retry_failed=retry_failed
-        )
+        try:
+            summary = run_study(
+                source, folder, scheduler, workers, quiet=quiet, overrides=overrides, retry_failed=retry_failed
+            )
+        except ScenarioError as exc:
+            if not isinstance(path_or_object, Mapping):
+                raise
+            # the file is this call's temporary one: name the dict instead
+            raise ScenarioError([p.replace(str(source), "study (dict)") for p in exc.problems]) from None
         table, note = read_study_rows(summary.folder)
         if {"point", "scenario"}.issubset(table.columns):
             table = table.sort_values(["point", "scenario"], kind="stable").reset_index(drop=True)
