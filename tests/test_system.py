@@ -83,6 +83,9 @@ def test_the_mechanics_fmus_are_the_packages_mechanics(mechanics_fmu):
     for k in range(50):
         model.step(k * 2e-3, 2e-3, tau)
     x_end = model.mech.rod_position_m[0]
+    # a master that repeats a step (or starts elsewhere) is refused: the mechanics only steps forward
+    with pytest.raises(ValueError, match=r"a step from t = 0.098 s, but the mechanics is at t = 0.1 s"):
+        model.step(49 * 2e-3, 2e-3, tau)
     model.close()
     assert abs(x_end) > 1e-9  # it moved
     assert fmi2["rod_x_m"][-1] == pytest.approx(x_end, rel=1e-12)

@@ -122,6 +122,11 @@ class MechanicsModel:
     def step(self, t_s: float, dt_s: float, tau_in) -> None:
         """From t_s to t_s + dt_s with the torque inputs held (or, with torque_hold = linear,
         extrapolated from the previous step's, as the Jacobi master does)."""
+        if abs(t_s - self.t_s) > 1e-9 * max(dt_s, 1e-12) + 1e-12:  # a master that repeats or skips a step
+            raise ValueError(
+                f"a step from t = {t_s!r} s, but the mechanics is at t = {self.t_s!r} s: it steps forward only, "
+                "from where it is (no rollback)"
+            )
         n_sub = int(round(dt_s / self.dt_physics))
         if n_sub < 1 or abs(n_sub * self.dt_physics - dt_s) > 1e-9 * dt_s:
             raise ValueError(
