@@ -16,8 +16,6 @@ so. Importing this module needs pythonfmu.
 
 from __future__ import annotations
 
-import sys
-
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
@@ -52,10 +50,8 @@ class BiobotMechanics(MechanicsSlave, Fmi2Slave):
             nested=False,
         )
 
-    def _error(self, message: str) -> None:
-        """To the FMI log and to stderr (pythonfmu hands its log only to a host that enabled its categories)."""
+    def _log_error(self, message: str) -> None:
         self.log(message, status=Fmi2Status.error)
-        print(f"error: {MODEL_NAME}: {message}", file=sys.stderr, flush=True)
 
     def exit_initialization_mode(self):
         self._ensure()

@@ -7,8 +7,6 @@ importers with a Python host (fmpy). Importing this module needs pythonfmu3.
 
 from __future__ import annotations
 
-import sys
-
 from pythonfmu3 import Boolean, Float64, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3Variability, Int32, String
 
 from biobot_cosim.system.build import package_version
@@ -48,10 +46,8 @@ class BiobotMechanics(MechanicsSlave, Fmi3Slave):
             nested=False,
         )
 
-    def _error(self, message: str) -> None:
-        """To the FMI log and to stderr, as the FMI 2.0 one does."""
+    def _log_error(self, message: str) -> None:
         self.log(message, status=Fmi3Status.error)
-        print(f"error: {MODEL_NAME}: {message}", file=sys.stderr, flush=True)
 
     def exit_initialization_mode(self):
         self._ensure()

@@ -4,6 +4,7 @@ wrapper's own variable classes) and its life cycle around ``MechanicsModel``. ``
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 
 import numpy as np
@@ -158,5 +159,11 @@ class MechanicsSlave:
             self._model = None
         self._out = None
 
-    def _error(self, message: str) -> None:  # the wrapper logs it with its error status
+    def _error(self, message: str) -> None:
+        """To the FMI log (the wrapper's, with its error status) and to stderr: pythonfmu and pythonfmu3
+        hand their log only to a host that enabled its categories (fmpy's simulate_fmu does not)."""
+        self._log_error(message)
+        print(f"error: {MODEL_NAME}: {message}", file=sys.stderr, flush=True)
+
+    def _log_error(self, message: str) -> None:  # the wrapper's log call with its FMI version's status
         raise NotImplementedError
