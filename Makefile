@@ -24,13 +24,13 @@ test-slow: fmus ## the long studies and checks (marked slow), on every core
 	$(PY) -m pytest -q -n auto --dist loadfile -m slow
 
 lint: $(STAMP) ## ruff (lint and format) and the layer contracts of pyproject.toml
-	.venv/bin/ruff check biobot_cosim tests benchmarks
-	.venv/bin/ruff format --check biobot_cosim tests benchmarks
+	.venv/bin/ruff check .
+	.venv/bin/ruff format --check .
 	.venv/bin/lint-imports
 
 format: $(STAMP)
-	.venv/bin/ruff check --fix biobot_cosim tests benchmarks
-	.venv/bin/ruff format biobot_cosim tests benchmarks
+	.venv/bin/ruff check --fix .
+	.venv/bin/ruff format .
 
 docs: $(STAMP) ## refresh the docs: the key reference, the API reference (docs/api/, HTML, not committed); the tables and figure from results/ (after make paper / navigate)
 	$(PY) -m biobot_cosim scenario-reference -o docs/scenario-reference.md
