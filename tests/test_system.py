@@ -130,16 +130,6 @@ def test_a_package_with_a_missing_resource_is_one_clear_error(vs_ssp, tmp_path, 
     assert len(err) == 1 and err[0].startswith("error: ") and "LandCardiomyocyte.fmu" in err[0]
 
 
-def test_a_connection_to_a_variable_that_does_not_exist_is_named(vs_ssp, tmp_path):
-    broken = _rewrite(
-        vs_ssp.path,
-        tmp_path / "broken.ssp",
-        edit=lambda t: t.replace('endElement="L_J2" endConnector="gain"', 'endElement="L_J2" endConnector="gainX"', 1),
-    )
-    with pytest.raises(FmuError, match=r"mechanics.gain_L -> L_J2.gainX: component L_J2 .* has no variable 'gainX'"):
-        check_ssp(broken, tmp_path / "x")
-
-
 def test_a_key_an_ssp_cannot_express_is_refused_by_name(mechanics_fmu, tmp_path, capsys):
     grid = tmp_path / "o2.csv"
     grid.write_text("1,1\n1,1\n")
@@ -350,6 +340,14 @@ def test_the_exports_take_a_packaged_name_as_run_does(mechanics_fmu, tmp_path, c
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
+        (  # a connection to a variable its FMU does not have
+            lambda t: t.replace('endElement="L_J2" endConnector="gain"', 'endElement="L_J2" endConnector="gainX"', 1),
+            r"mechanics.gain_L -> L_J2.gainX: component L_J2 .* has no variable 'gainX'",
+        ),
+        (  # an element SSP 1.0's schema does not know (the schema is compiled once per process)
+            lambda t: t.replace("<ssd:Connections>", "<ssd:Bogus/><ssd:Connections>", 1),
+            r"broken.ssp: SystemStructure.ssd: not a valid SSP file: failed validating",
+        ),
         (
             lambda t: t.replace(
                 '<ssd:Connector name="lambda" kind="input">', '<ssd:Connector name="lambda" kind="output">', 1
@@ -389,20 +387,10 @@ def test_the_exports_take_a_packaged_name_as_run_does(mechanics_fmu, tmp_path, c
         ),
     ],
 )
-def test_a_package_that_contradicts_its_fmus_is_refused(vs_ssp, tmp_path, edit, message):
-    # what the schemas allow but the FMUs contradict: declared connectors, two feeds of one input, a
-    # resource outside the package, two components of one name (a probe found each passed check-ssp)
+def test_a_broken_package_is_refused_naming_what_is_wrong(vs_ssp, tmp_path, edit, message):
+    # a connection or element the schema or the FMUs contradict; and what the schemas allow but the FMUs
+    # contradict: declared connectors, two feeds of one input, a resource outside the package, two
+    # components of one name (a probe found each of these passed check-ssp)
     broken = _rewrite(vs_ssp.path, tmp_path / "broken.ssp", edit=edit)
     with pytest.raises(FmuError, match=message):
-        check_ssp(broken, tmp_path / "x")
-
-
-def test_a_package_that_breaks_the_ssp_schema_is_named(vs_ssp, tmp_path):
-    # the SSD against SSP 1.0's schema (compiled once per process): an element the schema does not know
-    broken = _rewrite(
-        vs_ssp.path,
-        tmp_path / "broken.ssp",
-        edit=lambda t: t.replace("<ssd:Connections>", "<ssd:Bogus/><ssd:Connections>", 1),
-    )
-    with pytest.raises(FmuError, match=r"broken.ssp: SystemStructure.ssd: not a valid SSP file: failed validating"):
         check_ssp(broken, tmp_path / "x")
