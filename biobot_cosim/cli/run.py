@@ -81,17 +81,16 @@ class RunProgress:
 
 
 def _run_one(
-    path: str,
+    sc,
     out_root: str,
-    overrides: list[str],
     overwrite: bool,
     position: int,
     gui: bool = False,
     quiet: bool = False,
 ) -> tuple[str, str, bool]:
+    """Run the checked scenario ``sc`` (checked once, by cmd_run, before any run starts)."""
     from ..api.runs import execute  # the path the Python API's run takes
 
-    sc = _load_checked(path, overrides)
     if _stopping():  # queued before the interrupt: do not start
         return sc.name, "not started (batch interrupted)", False
     out_dir = Path(out_root) / sc.name
@@ -150,10 +149,10 @@ def cmd_run(args) -> int:
             raise BiobotError(
                 f"run --gui: {why}; run without --gui and watch the film: biobot-cosim animate <result folder>"
             )
-    problems, folders = [], {}
+    problems, folders, checked = [], {}, {}
     for path in args.scenarios:  # validate everything, output folders included, before running anything
         try:
-            sc = _load_checked(path, args.set)
+            sc = checked[path] = _load_checked(path, args.set)
         except ScenarioError as exc:
             problems += exc.problems
             continue
@@ -170,7 +169,7 @@ def cmd_run(args) -> int:
             problems.append(problem)
     if problems:
         raise ScenarioError(problems)
-    outcomes, interrupted = _run_batch(args, jobs)
+    outcomes, interrupted = _run_batch(args, jobs, checked)
     status = 0
     for path in args.scenarios:
         name, message, complete = outcomes.get(path, (Path(path).stem, "not started (batch interrupted)", False))
@@ -185,13 +184,13 @@ def cmd_run(args) -> int:
     return status
 
 
-def _run_batch(args, jobs: int) -> tuple[dict, bool]:
+def _run_batch(args, jobs: int, checked: dict) -> tuple[dict, bool]:
     """Run the scenarios, ``jobs`` at a time: (outcome by path, whether an interrupt came)."""
     outcomes: dict = {}
     if jobs == 1:
         try:
             for path in args.scenarios:
-                outcomes[path] = _run_one(path, args.output, args.set, args.overwrite, 0, args.gui, args.quiet)
+                outcomes[path] = _run_one(checked[path], args.output, args.overwrite, 0, args.gui, args.quiet)
                 if "stopped by signal" in outcomes[path][1]:
                     return outcomes, True  # the run caught the signal: do not start the next
         except KeyboardInterrupt:  # between two runs
@@ -200,7 +199,7 @@ def _run_batch(args, jobs: int) -> tuple[dict, bool]:
     event = multiprocessing.get_context().Event()
     pool = ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(event,))
     futures = {
-        pool.submit(_run_one, p, args.output, args.set, args.overwrite, i, False, args.quiet): p
+        pool.submit(_run_one, checked[p], args.output, args.overwrite, i, False, args.quiet): p
         for i, p in enumerate(args.scenarios)
     }
     state = {"interrupts": 0}
