@@ -76,13 +76,12 @@ def _prepare(scenario, set, duration_s):
     if duration_s is not None:
         changes += override_strings({"simulation.duration_s": duration_s})
     if isinstance(scenario, Scenario):
-        if changes:  # the file read again (refused if it changed since), then the changes
-            return checked_scenario(scenario.reread(changes).path, [*scenario.overrides, *changes])
-        problems = check_cell_models(scenario)
+        # with changes: the file read again (refused if it changed since), then the changes
+        sc = scenario.reread(changes) if changes else scenario
+        problems = check_cell_models(sc)
         if problems:
-            where = str(scenario.path)
-            raise ScenarioError(blame_overrides(merge_arms(problems), where, list(scenario.overrides)))
-        return scenario
+            raise ScenarioError(blame_overrides(merge_arms(problems), str(sc.path), list(sc.overrides)))
+        return sc
     if not isinstance(scenario, str | os.PathLike):
         raise TypeError(
             f"run: scenario must be a file path, a packaged name ('paper:VS') or a Scenario, "
