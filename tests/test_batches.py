@@ -208,6 +208,16 @@ def test_a_run_leaves_no_temporary_fmu_folders(land_fmus, tmp_path, monkeypatch)
         assert len({i._unzip_dir for i in cs.instances}) == 1 and len(cs.instances) == 8
         assert len(set(Path(tmp_path).glob("biobot-fmu-*"))) == 1
     assert set(Path(tempfile.gettempdir()).glob("biobot-fmu-*")) == before
+    # a study's plan opens one instance after another: inside keep_extracted they share one folder
+    from biobot_cosim.fmi.instance import FmuInstance, keep_extracted
+
+    with keep_extracted():
+        folders = []
+        for _ in range(3):
+            with FmuInstance(land_fmus[2], "plan") as inst:
+                folders.append(inst._unzip_dir)
+        assert len(set(folders)) == 1 and Path(folders[0]).is_dir()
+    assert set(Path(tempfile.gettempdir()).glob("biobot-fmu-*")) == before  # gone when the block ends
 
 
 def test_commands_print_no_banners_and_few_progress_lines_into_a_log(land_fmus, tmp_path):

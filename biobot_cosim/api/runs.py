@@ -68,7 +68,7 @@ def load_scenario(path: str | os.PathLike, set: Mapping[str, object] | None = No
 
 def _prepare(scenario, set, duration_s):
     """The checked scenario a run takes, with ``set`` then ``duration_s`` applied."""
-    from ..cosim.coupling import check_cell_models, merge_arms
+    from ..cosim.coupling import check_cell_models
     from ..cosim.scenario import Scenario, blame_overrides, override_strings
     from ..errors import ScenarioError
 
@@ -80,7 +80,7 @@ def _prepare(scenario, set, duration_s):
         sc = scenario.reread(changes) if changes else scenario
         problems = check_cell_models(sc)
         if problems:
-            raise ScenarioError(blame_overrides(merge_arms(problems), str(sc.path), list(sc.overrides)))
+            raise ScenarioError(blame_overrides(problems, str(sc.path), list(sc.overrides)))
         return sc
     if not isinstance(scenario, str | os.PathLike):
         raise TypeError(

@@ -95,7 +95,7 @@ def check_cell_models(scenario: Scenario) -> list[str]:
     for note in dict.fromkeys(notes):  # one line for all joints that share it
         warnings.warn(note, stacklevel=1)  # one place: said once per process as well
     problems = list(dict.fromkeys(problems))  # a shared parameter missing in one FMU: said once
-    return problems or _initialisation_problems(scenario)
+    return merge_arms(problems or _initialisation_problems(scenario))  # a problem of both arms: one line
 
 
 def absent_preset_keys(scenario: Scenario, side: str, joint: str) -> list[str]:
@@ -164,7 +164,7 @@ def load_checked(path: str | Path, overrides: list[str] | None = None) -> Scenar
     sc = load(path, overrides)
     problems = check_cell_models(sc)
     if problems:
-        raise ScenarioError(blame_overrides(merge_arms(problems), str(path), overrides or []))
+        raise ScenarioError(blame_overrides(problems, str(path), overrides or []))
     return sc
 
 

@@ -10,6 +10,7 @@ It knows nothing of cells, robots or scenarios.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import itertools
 import os
@@ -41,19 +42,23 @@ _instance_counter = itertools.count()
 
 # The instances of one FMU file share its extracted folder (the eight joints of a run: one unzip,
 # one shared library loaded, as FMI allows unless canBeInstantiatedOnlyOncePerProcess); the folder
-# is removed when the last of them closes. Keyed by the file's identity and the process.
+# is removed when the last of them closes, or, inside ``keep_extracted``, when that ends (a study's
+# planning opens and closes one instance per point). Keyed by the file's identity and the process.
 _EXTRACTED: dict[tuple, list] = {}  # key -> [folder, number of open instances]
+_KEEP = [0]  # how many keep_extracted blocks are open
 
 
-def _extract(path: Path) -> tuple[str, tuple]:
-    """The extracted folder of the FMU at ``path`` (made, or shared with the open instances of the same
-    file), and the key to release it with."""
-    st = path.stat()
-    key = (str(path.resolve()), st.st_mtime_ns, st.st_size, os.getpid())
-    entry = _EXTRACTED.get(key)
-    if entry is not None and os.path.isdir(entry[0]):
-        entry[1] += 1
-        return entry[0], key
+def _extract(path: Path, shared: bool = True) -> tuple[str, tuple | None]:
+    """The extracted folder of the FMU at ``path`` (made, or, ``shared``, shared with the open instances
+    of the same file), and the key to release it with (None: a folder of its own)."""
+    key = None
+    if shared:
+        st = path.stat()
+        key = (str(path.resolve()), st.st_mtime_ns, st.st_size, os.getpid())
+        entry = _EXTRACTED.get(key)
+        if entry is not None and os.path.isdir(entry[0]):
+            entry[1] += 1
+            return entry[0], key
     folder = tempfile.mkdtemp(prefix="biobot-fmu-")
     try:
         with zipfile.ZipFile(path) as z:
@@ -61,7 +66,8 @@ def _extract(path: Path) -> tuple[str, tuple]:
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
         raise
-    _EXTRACTED[key] = [folder, 1]
+    if key is not None:
+        _EXTRACTED[key] = [folder, 1]
     return folder, key
 
 
@@ -69,11 +75,27 @@ def _release(key: tuple | None, folder: str | None) -> None:
     entry = _EXTRACTED.get(key) if key is not None else None
     if entry is not None and entry[0] == folder:
         entry[1] -= 1
-        if entry[1] > 0:
+        if entry[1] > 0 or _KEEP[0]:
             return
         del _EXTRACTED[key]
     if folder:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def keep_extracted():
+    """Within the block, an FMU's extracted folder outlives its last instance, for the next one (each
+    point of a study's plan instantiates its FMU once); at its end those no instance uses go."""
+    _KEEP[0] += 1
+    try:
+        yield
+    finally:
+        _KEEP[0] -= 1
+        if not _KEEP[0]:
+            for key, (folder, users) in list(_EXTRACTED.items()):
+                if users <= 0:
+                    del _EXTRACTED[key]
+                    shutil.rmtree(folder, ignore_errors=True)
 
 
 def _route_fmi2(env, instance_name, status, category, message) -> None:
@@ -140,12 +162,8 @@ class FmuInstance:
             once = getattr(
                 self.md.coSimulation if use_cs else self.md.modelExchange, "canBeInstantiatedOnlyOncePerProcess", False
             )
-            if once:  # alone in the process anyway: a folder of its own
-                self._unzip_dir = tempfile.mkdtemp(prefix="biobot-fmu-")
-                with zipfile.ZipFile(self.path) as z:
-                    z.extractall(self._unzip_dir)
-            else:
-                self._unzip_dir, self._unzip_key = _extract(self.path)
+            # alone in the process anyway (canBeInstantiatedOnlyOncePerProcess): a folder of its own
+            self._unzip_dir, self._unzip_key = _extract(self.path, shared=not once)
             kwargs = dict(
                 guid=self.guid,
                 unzipDirectory=self._unzip_dir,
@@ -312,11 +330,7 @@ class FmuInstance:
         if self._released:  # released once: a second close leaves a shared folder alone
             return
         self._released = True
-        folder, key = self._unzip_dir, self._unzip_key
-        if key is not None:
-            _release(key, folder)
-        elif folder:
-            shutil.rmtree(folder, ignore_errors=True)
+        _release(self._unzip_key, self._unzip_dir)
 
     def __enter__(self) -> FmuInstance:
         return self

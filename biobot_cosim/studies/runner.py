@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..cosim.coupling import check_cell_models, merge_arms
+from ..cosim.coupling import check_cell_models
 from ..cosim.recorder import signal_names
 from ..cosim.scenario import Scenario, load
 from ..errors import BiobotError, ScenarioError
@@ -132,7 +132,7 @@ def check_study(study: Study, max_runs: int | None = MAX_RUNS) -> Bases:
                 found = exc.problems
             if found:
                 at = f"{where}: design.variables[{i}] ({v.name}) = {first!r} on {ref}"
-                problems += [f"{at}: {p}" for p in merge_arms(found)]
+                problems += [f"{at}: {p}" for p in found]
                 break
     metrics, signals = set(), set()
     for sc in bases.values():
@@ -185,7 +185,7 @@ def plan_runs(
             key = (str(base), sc.cell.model_dump_json())
             if key not in checked:
                 checked[key] = check_cell_models(sc)
-            problems += [(f"point {row['point']} {values}", p) for p in merge_arms(checked[key])]
+            problems += [(f"point {row['point']} {values}", p) for p in checked[key]]
             runs.append(PlannedRun(int(row["point"]), values, sc))
     if problems:
         raise ScenarioError(_collapse(problems))

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import OutputError, ScenarioError
+from ..fmi.instance import keep_extracted
 from ..paths import ensure_writable_dir
 from ..results.store import FolderLock
 from .calibrate import CalibrationResult, calibrate
@@ -238,14 +239,15 @@ def run_study(
     study = load_study(path, overrides)
     folder = Path(out_dir) if out_dir else Path("results") / "studies" / study.name
     ensure_writable_dir(folder, "study folder")
-    bases = check_study(study, max_runs)
-    calibrating = study.design.kind == "calibrate"
-    points = None if calibrating else design_points(study.design)
-    if points is not None:
-        n_bases = len(bases.scenarios)
-        say(f"{study.name}: {len(points)} points x {n_bases} base scenario(s) = {len(points) * n_bases} runs")
-    finished = finished_in_folder(study, folder, bases, retry_failed) if points is not None else {}
-    runs = plan_runs(study, points, bases, finished) if points is not None else []
+    with keep_extracted():  # each point's FMU check instantiates its FMU: one unzip for the plan, not per point
+        bases = check_study(study, max_runs)
+        calibrating = study.design.kind == "calibrate"
+        points = None if calibrating else design_points(study.design)
+        if points is not None:
+            n_bases = len(bases.scenarios)
+            say(f"{study.name}: {len(points)} points x {n_bases} base scenario(s) = {len(points) * n_bases} runs")
+        finished = finished_in_folder(study, folder, bases, retry_failed) if points is not None else {}
+        runs = plan_runs(study, points, bases, finished) if points is not None else []
     holder = "biobot-cosim study " + " ".join(sys.argv[2:])[:200] if sys.argv[1:2] == ["study"] else "a study"
     lock = prepare_folder(study, folder, bases, None if calibrating else len(runs), holder)
     try:
