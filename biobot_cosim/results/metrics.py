@@ -202,11 +202,8 @@ class MetricsStream:
 
     def push(self, row: np.ndarray) -> None:
         """One communication point (the metric columns' values)."""
-        self._buf[self._n_buf] = row
-        self._n_buf += 1
-        if self._n_buf == len(self._buf):
-            self._fold(self._buf)
-            self._n_buf = 0
+        self.slot()[:] = row
+        self.commit()
 
     def push_block(self, data: np.ndarray) -> MetricsStream:
         """Many rows at once (e.g. a whole recorded time series, every column of ``columns``)."""

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from ..results.targets import load_targets
-from .designs import unit_to_values
+from .designs import population_factor, unit_to_values
 from .runner import Progress, execute, plan_runs
 from .study_file import Study, Target
 from .table import StudyTable
@@ -204,7 +204,7 @@ def calibrate(
     result = differential_evolution(
         lambda x: 0.0,
         bounds=[(0.0, 1.0)] * d,
-        popsize=max(1, math.ceil(design.population / d)),
+        popsize=population_factor(design),
         maxiter=design.generations,
         seed=design.seed,
         tol=design.tolerance,

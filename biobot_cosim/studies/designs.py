@@ -80,5 +80,10 @@ def design_size(design: Design) -> int:
         return design.samples
     if design.kind == "sobol":
         return design.base_samples * (len(design.variables) + 2)
-    d = len(design.variables)
-    return max(1, math.ceil(design.population / d)) * d * (design.generations + 1)
+    return population_factor(design) * len(design.variables) * (design.generations + 1)
+
+
+def population_factor(design) -> int:
+    """A calibration's population per generation over its variable count: SciPy's ``popsize`` (the
+    population is popsize x variables, at least the design's ``population``)."""
+    return max(1, math.ceil(design.population / len(design.variables)))

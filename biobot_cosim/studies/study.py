@@ -39,7 +39,7 @@ from .runner import (
     worker_count,
 )
 from .study_file import Study, load_study
-from .table import DONE, JOURNAL, StudyTable, read_journal
+from .table import DONE, JOURNAL, StudyTable, latest_rows, read_journal
 
 META = "study.json"
 
@@ -136,30 +136,38 @@ def load_study_folder(folder: Path) -> tuple[Study, dict]:
     return study, meta
 
 
-def finished_in_folder(study: Study, folder: Path, bases: Bases, retry_failed: bool = False) -> dict:
+def finished_in_folder(
+    study: Study, folder: Path, bases: Bases, retry_failed: bool = False, prints: dict | None = None
+) -> dict:
     """{(point, base scenario name): scenario hash} of the runs the folder's journal holds as done, when
     the folder is this study's with this design (its fingerprint): a rerun loads and validates only the
     other points. Anything else (another design, no journal, a journal that cannot be read): {}, and
     every point is planned and validated (``prepare_folder`` then refuses a foreign folder)."""
     meta = read_meta(folder)
-    if not meta or meta.get("name") != study.name or meta.get("fingerprint") != fingerprint(study, bases):
+    prints = prints or fingerprint(study, bases)
+    if not meta or meta.get("name") != study.name or meta.get("fingerprint") != prints:
         return {}
     try:
         rows, _ = read_journal(folder / JOURNAL)
     except OSError:
         return {}
     statuses = ("complete",) if retry_failed else DONE
-    latest = {(r.get("point"), r.get("scenario")): r for r in rows}  # the last row of each run counts
-    return {key: r["hash"] for key, r in latest.items() if r.get("status") in statuses and r.get("hash")}
+    return {  # the last row of each run counts
+        (r.get("point"), r.get("scenario")): r["hash"]
+        for r in latest_rows(rows)
+        if r.get("status") in statuses and r.get("hash")
+    }
 
 
-def prepare_folder(study: Study, folder: Path, bases: Bases, planned: int | None, holder: str) -> FolderLock:
+def prepare_folder(
+    study: Study, folder: Path, bases: Bases, planned: int | None, holder: str, prints: dict | None = None
+) -> FolderLock:
     """Lock the study's folder (new, or the same study's: a rerun resumes); another study's, or another
     design of this one, is refused with what differs and how to go on. The caller has checked that the
     folder can be written (``ensure_writable_dir``)."""
     lock = FolderLock(folder, holder, what="study folder", user="a running study")
     try:
-        prints = fingerprint(study, bases)
+        prints = prints or fingerprint(study, bases)
         copy = folder / "study.toml"
         meta = read_meta(folder)
         others = [p.name for p in folder.iterdir() if p.name not in (".lock",)] if folder.is_dir() else []
@@ -246,10 +254,11 @@ def run_study(
         if points is not None:
             n_bases = len(bases.scenarios)
             say(f"{study.name}: {len(points)} points x {n_bases} base scenario(s) = {len(points) * n_bases} runs")
-        finished = finished_in_folder(study, folder, bases, retry_failed) if points is not None else {}
+        prints = fingerprint(study, bases)  # once: the rerun's plan and the folder's check compare it
+        finished = finished_in_folder(study, folder, bases, retry_failed, prints) if points is not None else {}
         runs = plan_runs(study, points, bases, finished) if points is not None else []
     holder = "biobot-cosim study " + " ".join(sys.argv[2:])[:200] if sys.argv[1:2] == ["study"] else "a study"
-    lock = prepare_folder(study, folder, bases, None if calibrating else len(runs), holder)
+    lock = prepare_folder(study, folder, bases, None if calibrating else len(runs), holder, prints)
     try:
         return _run_in_folder(
             study, folder, bases, runs, client, scheduler, workers, on_client, retry_failed, say, quiet

@@ -123,8 +123,8 @@ class StudyTable:
             self.write()
 
     def frame(self) -> pd.DataFrame:
-        """Every (point, scenario)'s latest row."""
-        return rows_frame(self._rows)
+        """Every (point, scenario)'s latest row (kept up to date by ``append``: ``latest_rows`` of them)."""
+        return pd.DataFrame(list(self._latest.values())) if self._latest else pd.DataFrame()
 
     def write(self) -> Path:
         """Rewrite results.parquet from the rows (by rename: never half a table)."""
