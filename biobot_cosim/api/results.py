@@ -247,8 +247,8 @@ class Result:
             made = film.render(
                 self._on_disk(stack),
                 path,
-                speed=film.SPEED if speed is None else speed,
-                fps=film.FPS if fps is None else fps,
+                speed=speed,
+                fps=fps,
                 colour_by=colour_by,
             )
         return made.path

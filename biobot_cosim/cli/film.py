@@ -27,9 +27,9 @@ def cmd_animate(args) -> int:
 
     old_term = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        speed = film.SPEED if args.speed is None else args.speed
-        fps = film.FPS if args.fps is None else args.fps
-        made = film.render(args.result, args.output, speed=speed, fps=fps, colour_by=args.colour_by, progress=progress)
+        made = film.render(
+            args.result, args.output, speed=args.speed, fps=args.fps, colour_by=args.colour_by, progress=progress
+        )
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()
@@ -40,7 +40,7 @@ def cmd_animate(args) -> int:
         signal.signal(signal.SIGTERM, old_term)
         if bar is not None:
             bar.close()
-    seconds = made.n_frames / fps
+    seconds = made.n_frames / (args.fps or film.FPS)
     per_beat = f", {made.frames_per_beat:.0f} frames per beat" if made.frames_per_beat else ""
     print(
         f"{made.path}: {made.n_frames} frames, {made.size_px[0]} x {made.size_px[1]} px, "

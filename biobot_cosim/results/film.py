@@ -344,14 +344,15 @@ def render(
     folder: str | Path,
     out_file: str | Path | None = None,
     *,
-    speed: float = SPEED,
-    fps: float = FPS,
+    speed: float | None = None,
+    fps: float | None = None,
     colour_by: str = "force",
     progress: Callable[[int, int], None] | None = None,
 ) -> Film:
     """Render the run in ``folder`` to ``out_file`` (default: ``<folder>/film.mp4``).
 
-    ``speed``: simulated seconds per second of film; ``fps``: frames per second of film. One frame
+    ``speed``: simulated seconds per second of film (None: ``SPEED``); ``fps``: frames per second of
+    film (None: ``FPS``). One frame
     shows the sample nearest its time. ``progress(done, total)`` is called after each frame. A run
     that is still running, was killed or stopped early is filmed as far as it was recorded, with a
     warning that says so. Interrupted (KeyboardInterrupt) or failed, it leaves no partial file.
@@ -361,6 +362,8 @@ def render(
             written (checked before any frame is drawn).
     """
     folder = Path(folder)
+    speed = SPEED if speed is None else speed
+    fps = FPS if fps is None else fps
     out = Path(out_file) if out_file is not None else folder / "film.mp4"
     if out.suffix.lower() not in FORMATS:
         raise OutputError(f"{out}: a film is .mp4 or .gif")

@@ -286,10 +286,6 @@ def write_films(runs: list[RunRecord], out: Path, speed: float | None = None, fp
     import os
     from concurrent.futures import ProcessPoolExecutor
 
-    from . import film
-
-    speed = film.SPEED if speed is None else speed  # a bad one (0, negative) is refused by film.render
-    fps = film.FPS if fps is None else fps
     jobs, taken = [], set()
     for r in runs:  # one file per run: labels that clean up alike ("a b", "a_b") get a number
         stem = re.sub(r"[^\w.-]+", "_", r.label)
