@@ -19,15 +19,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BiobotError, OutputError, ScenarioError, SimulationError
-from ..mechanics.robot import SIDES
-from ..mechanics.world import Mechanics
 from ..results import store
 from ..results.metrics import MetricsContext, MetricsStream, metric_columns
-from .controller import Steering
-from .coupling import CellBank, FilmStretch, check_cell_models, gather_metric_row
-from .events import EventQueue
+from .coupling import CellBank, check_cell_models, gather_metric_row
 from .master import MASTERS
 from .recorder import Recorder
+from .robot_parts import anterior_legs, film_stretch, gains_at, make_mechanics, steering_and_events
 from .scenario import Scenario
 
 
@@ -74,36 +71,20 @@ class CoSimulation:
         self.linear_torque = sim.torque_hold == "linear"
         self.decimation = max(1, int(round(scenario.output.interval_s / self.dt_comm)))
         self._progress_every = max(1, int(round(0.1 / self.dt_comm)))  # progress: every 0.1 s of simulated time
-        self.events = EventQueue(scenario.events)
-        self.steering = Steering(
-            scenario.controller, scenario.environment, math.radians(scenario.simulation.start_heading_deg)
-        )
+        self.steering, self.events = steering_and_events(scenario)
         self.stop_requested = False
         self.gui = gui  # show each recorded state in PyBullet's window, in real time
         self.mech = None
         self.cells = None
         try:
-            self.mech = Mechanics(
-                scenario.robot,
-                scenario.friction,
-                dt_s=sim.dt_physics_s,
-                kinematics_every=sim.kinematics_every,
-                mass_matrix_every=sim.mass_matrix_every,
-                gui=gui,
-            )
-            if sim.start_heading_deg:
-                self.mech.reset(math.radians(sim.start_heading_deg))
+            self.mech = make_mechanics(scenario, gui)
             self.cells = CellBank(scenario)
         except BaseException:
             self.close()
             raise
-        # one sign per joint, J1..J4 of each arm
-        signs = tuple(scenario.cell.tau_sign) if scenario.cell.stretch_sign == "per-joint" else (1.0,) * 4
-        self.stretch_of = FilmStretch(signs * len(SIDES), self.cells.moment_arm_m, scenario.robot.segment_length_m)
+        self.stretch_of = film_stretch(scenario, self.cells.moment_arm_m)
+        self.anterior_legs = anterior_legs(self.mech)
         legs = self.mech.layout.legs
-        self.anterior_legs = [
-            next(k for k, leg in enumerate(legs) if leg.side == s and leg.corner and leg.anterior) for s in SIDES
-        ]
         self.recorder = Recorder(self.mech.layout)
         # the metrics see every communication point (not only the written rows): a compact row of
         # the signals they read, built by _metric_row in the order of metric_columns
@@ -173,15 +154,11 @@ class CoSimulation:
         return r
 
     # -- one communication step -------------------------------------------------------------
-    def _anterior_leg_positions_m(self) -> np.ndarray:
-        return self.mech.leg_positions_m[self.anterior_legs]
-
     def sample(self, k: int) -> None:
         """The state at t_k: events due, the arm gains, the film stretch (and the cells' next inputs)."""
         self.t_s = k * self.dt_comm
-        self.events.apply_due(self.t_s, lambda section, key, value: self.steering.set(section, key, value, self.t_s))
         mech = self.mech
-        self.arm_gains[:] = self.steering.gains(self.t_s, self._anterior_leg_positions_m, mech.kinematics_version)
+        self.arm_gains[:] = gains_at(self.t_s, self.steering, self.events, mech, self.anterior_legs)
         self.cells.prepare(self.stretch_of, mech.joint_angles_rad, mech.joint_rates_rad_s, self.arm_gains)
 
     @property

@@ -20,17 +20,13 @@ the orchestrator's Jacobi master does. The O2 samples at the anterior legs are o
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 
-from biobot_cosim.cosim.controller import Steering
-from biobot_cosim.cosim.coupling import FilmStretch
-from biobot_cosim.cosim.events import EventQueue
 from biobot_cosim.cosim.master import MASTERS
+from biobot_cosim.cosim.robot_parts import anterior_legs, film_stretch, gains_at, make_mechanics, steering_and_events
 from biobot_cosim.cosim.schema import ScenarioSettings
-from biobot_cosim.mechanics.robot import JOINT_IDS, SIDES
-from biobot_cosim.mechanics.world import Mechanics
+from biobot_cosim.mechanics.robot import JOINT_IDS
 
 # the sections whose scalar keys are parameters of their own in the mechanics FMU
 PARAMETER_SECTIONS = ("robot", "friction", "environment", "controller")
@@ -72,31 +68,17 @@ class MechanicsModel:
     """
 
     def __init__(self, settings: ScenarioSettings, moment_arm_m, torque_scale):
-        sim, cell = settings.simulation, settings.cell
+        sim = settings.simulation
         self.settings = settings
         self.dt_physics = sim.dt_physics_s
         self.linear = sim.torque_hold == "linear"
         self.master = MASTERS["jacobi"]  # a master outside sets the torques once per step: Jacobi
-        heading = math.radians(sim.start_heading_deg)
-        self.mech = Mechanics(
-            settings.robot,
-            settings.friction,
-            dt_s=sim.dt_physics_s,
-            kinematics_every=sim.kinematics_every,
-            mass_matrix_every=sim.mass_matrix_every,
-        )
+        self.mech = make_mechanics(settings)
         try:
-            if sim.start_heading_deg:
-                self.mech.reset(heading)
-            signs = tuple(cell.tau_sign) if cell.stretch_sign == "per-joint" else (1.0,) * 4
-            self.stretch_of = FilmStretch(signs * len(SIDES), np.asarray(moment_arm_m), settings.robot.segment_length_m)
+            self.stretch_of = film_stretch(settings, moment_arm_m)
             self.torque_scale = np.asarray(torque_scale, dtype=float)
-            self.steering = Steering(settings.controller, settings.environment, heading)
-            self.events = EventQueue(sorted(settings.events, key=lambda e: e.t_s))
-            legs = self.mech.layout.legs
-            self.anterior_legs = [
-                next(k for k, leg in enumerate(legs) if leg.side == s and leg.corner and leg.anterior) for s in SIDES
-            ]
+            self.steering, self.events = steering_and_events(settings)
+            self.anterior_legs = anterior_legs(self.mech)
             self.tau_prev = np.zeros(len(JOINT_IDS))
             self.sample(0.0)
         except BaseException:
@@ -110,10 +92,9 @@ class MechanicsModel:
         """The outputs at t_s: events due, the arm gains, the stretch and its rate (``CoSimulation.sample``)."""
         mech = self.mech
         self.t_s = t_s
-        self.events.apply_due(t_s, lambda section, key, value: self.steering.set(section, key, value, t_s))
-        self.gains = self.steering.gains(t_s, self._anterior_leg_positions_m, mech.kinematics_version)
-        self.stretch, self.rate = self.stretch_of(mech.joint_angles_rad, mech.joint_rates_rad_s)
+        self.gains = gains_at(t_s, self.steering, self.events, mech, self.anterior_legs)
         self.angles = mech.joint_angles_rad
+        self.stretch, self.rate = self.stretch_of(self.angles, mech.joint_rates_rad_s)
 
     def o2_at_anterior_legs(self) -> np.ndarray:
         """The O2 at the left and right anterior leg (the controller's inputs)."""

@@ -1,0 +1,65 @@
+"""The robot's parts as the orchestrator (``CoSimulation``) and the mechanics FMU
+(``system.mechanics_model``) both build and sample them, written once so that the two stay the
+same system (the libcosim check compares them to 1e-6): the mechanics with its start heading, the
+films' stretch, the anterior legs the O2 controller samples, and, at a communication point, the
+events due and then the arms' gains.
+
+``settings`` is a ``Scenario`` or its ``ScenarioSettings`` (the same section attributes).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..mechanics.robot import SIDES
+from ..mechanics.world import Mechanics
+from .controller import Steering
+from .coupling import FilmStretch
+from .events import EventQueue
+
+
+def make_mechanics(settings, gui: bool = False) -> Mechanics:
+    """The PyBullet world of the scenario's robot and friction, turned to its start heading."""
+    sim = settings.simulation
+    mech = Mechanics(
+        settings.robot,
+        settings.friction,
+        dt_s=sim.dt_physics_s,
+        kinematics_every=sim.kinematics_every,
+        mass_matrix_every=sim.mass_matrix_every,
+        gui=gui,
+    )
+    try:
+        if sim.start_heading_deg:
+            mech.reset(math.radians(sim.start_heading_deg))
+    except BaseException:
+        mech.close()
+        raise
+    return mech
+
+
+def film_stretch(settings, moment_arm_m) -> FilmStretch:
+    """The films' stretch from the joint angles: one sign per joint, J1..J4 of each arm."""
+    cell = settings.cell
+    signs = tuple(cell.tau_sign) if cell.stretch_sign == "per-joint" else (1.0,) * 4
+    return FilmStretch(signs * len(SIDES), np.asarray(moment_arm_m), settings.robot.segment_length_m)
+
+
+def anterior_legs(mech: Mechanics) -> list[int]:
+    """The index of each arm's anterior corner leg (L, R): where the O2 controller samples the field."""
+    legs = mech.layout.legs
+    return [next(k for k, leg in enumerate(legs) if leg.side == s and leg.corner and leg.anterior) for s in SIDES]
+
+
+def steering_and_events(settings) -> tuple[Steering, EventQueue]:
+    """The O2 controller (at the start heading) and the scenario's events."""
+    heading = math.radians(settings.simulation.start_heading_deg)
+    return Steering(settings.controller, settings.environment, heading), EventQueue(settings.events)
+
+
+def gains_at(t_s: float, steering: Steering, events: EventQueue, mech: Mechanics, legs: list[int]) -> np.ndarray:
+    """The arms' gains at t_s, after the events due then (which may change the controller or field)."""
+    events.apply_due(t_s, lambda section, key, value: steering.set(section, key, value, t_s))
+    return steering.gains(t_s, lambda: mech.leg_positions_m[legs], mech.kinematics_version)
