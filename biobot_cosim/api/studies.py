@@ -9,34 +9,13 @@ from collections.abc import Mapping
 from pathlib import Path
 
 
-def _from_here(tables: Mapping) -> dict:
-    """The study's tables with relative base-scenario paths made absolute from the working folder (a
-    study file's are relative to its own folder, and this one's file is temporary)."""
-    out = dict(tables)
-    refs = out.get("scenarios")
-    if isinstance(refs, list):
-        out["scenarios"] = [
-            str(Path.cwd() / r) if isinstance(r, str) and ":" not in r and not Path(r).is_absolute() else r
-            for r in refs
-        ]
-    return out
-
-
 def _study_text(settings: Mapping) -> str:
-    """A study given as a dict, as the text of a study file (every table inline), its relative scenario
-    paths made absolute against the working folder (as a file's are against its folder)."""
-    from ..cosim.scenario import toml_literal
-    from .runs import PACKAGED_PREFIXES
+    """A study given as a dict, as the text of a study file (every table inline; paths as strings)."""
+    from ..toml_text import toml_literal
 
     data = dict(settings)
-    scenarios = data.get("scenarios")
-    if isinstance(scenarios, list | tuple):
-        data["scenarios"] = [
-            s
-            if not isinstance(s, str | os.PathLike) or str(s).startswith(PACKAGED_PREFIXES) or Path(s).is_absolute()
-            else str(Path(s).resolve())
-            for s in scenarios
-        ]
+    if isinstance(data.get("scenarios"), tuple):
+        data["scenarios"] = list(data["scenarios"])
     lines = []
     for key, value in data.items():
         try:
@@ -95,11 +74,13 @@ def study(
     with tempfile.TemporaryDirectory(prefix="biobot-study-") as tmp:
         if isinstance(path_or_object, Study):
             source, overrides = path_or_object.path, [*path_or_object.overrides, *overrides]
+            base_dir = path_or_object.base_dir
         elif isinstance(path_or_object, Mapping):
             source = Path(tmp) / "study.toml"
-            source.write_text(_study_text(_from_here(path_or_object)))
+            source.write_text(_study_text(path_or_object))
+            base_dir = Path.cwd()  # its relative paths are the working folder's (its file is temporary)
         elif isinstance(path_or_object, str | os.PathLike):
-            source = Path(path_or_object)
+            source, base_dir = Path(path_or_object), None
         else:
             raise ScenarioError(
                 f"study: give a study file, a dict of its tables or a Study, not {type(path_or_object).__name__}"
@@ -107,7 +88,14 @@ def study(
         folder = Path(output) if output is not None else Path(tmp) / "out"
         try:
             summary = run_study(
-                source, folder, scheduler, workers, quiet=quiet, overrides=overrides, retry_failed=retry_failed
+                source,
+                folder,
+                scheduler,
+                workers,
+                quiet=quiet,
+                overrides=overrides,
+                retry_failed=retry_failed,
+                base_dir=base_dir,
             )
         except ScenarioError as exc:
             if not isinstance(path_or_object, Mapping):

@@ -218,6 +218,7 @@ def run_study(
     retry_failed: bool = False,
     max_runs: int | None = MAX_RUNS,
     say=None,
+    base_dir: str | Path | None = None,
 ) -> StudySummary:
     """Run the study at ``path`` into ``out_dir`` (default results/studies/<name>) and return what ran.
 
@@ -227,7 +228,8 @@ def run_study(
     print the dashboard). ``client``: an existing Dask client to use instead of making one.
     ``overrides``: scenario overrides for every run, after the study's own ``set``. ``retry_failed``:
     run the failed runs again. ``max_runs``: refuse a larger study (None: no limit). ``say``: a
-    callable for one-line notes (the plan's size, adjustments), default stderr.
+    callable for one-line notes (the plan's size, adjustments), default stderr. ``base_dir``: where the
+    study's relative scenario paths start (default: the study file's folder).
 
     Raises:
         ScenarioError: the study or one of its points is invalid.
@@ -244,7 +246,7 @@ def run_study(
             raise ClusterError(why)
     if workers is not None and scheduler is None:
         worker_count(workers, 1)  # a bad --workers is refused before the study's folder is touched
-    study = load_study(path, overrides)
+    study = load_study(path, overrides, base_dir)
     folder = Path(out_dir) if out_dir else Path("results") / "studies" / study.name
     ensure_writable_dir(folder, "study folder")
     with keep_extracted():  # each point's FMU check instantiates its FMU: one unzip for the plan, not per point
