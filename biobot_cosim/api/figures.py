@@ -6,7 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 
-JOINTS = ("L_J1", "L_J2", "L_J3", "L_J4")
+from ..mechanics.robot import JOINT_IDS
+from ..results.metrics import strides
+
+JOINTS = JOINT_IDS[:4]  # the left arm's
 # kind: (columns it needs, the output.signals pattern that records them)
 NEEDS = {
     "displacement": (("rod_x_m", "rod_y_m"), "rod_*"),
@@ -21,12 +24,9 @@ NEEDS = {
 }
 
 
-def _beats(result, ts):
-    """(times of the beat marks, rod x, rod y at them): every period from the first sample."""
-    period = float((result.metadata.get("metrics_context") or {}).get("period_s") or 1.5)
-    t = ts.index.to_numpy(dtype=float)
-    marks = np.arange(t[0], t[-1] + 1e-9, period)
-    return period, marks, np.interp(marks, t, ts.rod_x_m), np.interp(marks, t, ts.rod_y_m)
+def _period_s(result) -> float:
+    """The beat's period the run's metrics used (metadata.json's metrics context; 1.5 s, the paper's)."""
+    return float((result.metadata.get("metrics_context") or {}).get("period_s") or 1.5)
 
 
 def draw(result, kind: str, ax, style: dict):
@@ -67,8 +67,9 @@ def draw(result, kind: str, ax, style: dict):
         ax.set_xlabel("t [s]")
         ax.set_ylabel("turned [deg] (+: right)")
     elif kind in ("speed", "strides"):
-        period, marks, px, py = _beats(result, ts)
-        stride_um = np.hypot(np.diff(px), np.diff(py)) * 1e6
+        period = _period_s(result)
+        stride_um = strides(t, ts.rod_x_m.to_numpy(), ts.rod_y_m.to_numpy(), period, t[0]) * 1e6
+        marks = t[0] + period * np.arange(len(stride_um) + 1)  # the beat marks strides() samples at
         if kind == "speed":
             ax.plot(marks[1:], stride_um / period, "o-", ms=3, label=label, **style)
             ax.set_xlabel("t (end of the beat) [s]")
@@ -78,7 +79,7 @@ def draw(result, kind: str, ax, style: dict):
             ax.set_xlabel("beat")
             ax.set_ylabel("stride [um]")
     elif kind == "workloop":
-        period = float((result.metadata.get("metrics_context") or {}).get("period_s") or 1.5)
+        period = _period_s(result)
         w = t >= t[-1] - period
         ax.plot(ts.L_J1_angle_rad[w], ts.L_J1_tau_Nm[w] * 1e6, label=label, **style)
         ax.set_xlabel("J1 angle [rad]")
