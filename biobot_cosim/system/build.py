@@ -173,10 +173,7 @@ def write_completed_fmu(built: Path, target: Path) -> None:
 
 
 def package_version() -> str:
-    """biobot-cosim's version as installed (the FMUs' version attribute)."""
-    from importlib.metadata import PackageNotFoundError, version
+    """biobot-cosim's version (the FMUs' version attribute): the package's one source of it."""
+    from .. import __version__
 
-    try:
-        return version("biobot-cosim")
-    except PackageNotFoundError:
-        return "0"
+    return __version__
