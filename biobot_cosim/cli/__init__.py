@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import warnings
 
@@ -43,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     warnings.formatwarning = _warning_line  # one line, without the source line it came from
     parser = build_parser()
     args = parser.parse_args(argv)
+    old_term = _sigterm_as_interrupt()
     try:
         return int(args.func(args) or 0)
     except BiobotError as exc:
@@ -58,6 +60,23 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # the output went to `head` or similar, which stopped reading
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - Python flushes stdout at exit
         return 0
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+
+
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def _sigterm_as_interrupt():
+    """SIGTERM stops a command as Ctrl-C does (each command cleans up on KeyboardInterrupt; a run and a
+    batch install their own handlers while they run). The handler it replaced (None: not the main
+    thread, where signals cannot be set)."""
+    try:
+        return signal.signal(signal.SIGTERM, _raise_interrupt)
+    except ValueError:
+        return None
 
 
 def console_main() -> None:

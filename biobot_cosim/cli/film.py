@@ -2,14 +2,9 @@
 
 from __future__ import annotations
 
-import signal
 import sys
 
 INTERRUPTED = 130  # the shell's status of a command ended by SIGINT
-
-
-def _interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt  # SIGTERM stops the rendering as Ctrl-C does
 
 
 def cmd_animate(args) -> int:
@@ -25,8 +20,7 @@ def cmd_animate(args) -> int:
             bar = tqdm(total=total, unit="frame", desc="rendering", file=sys.stderr, disable=args.quiet or None)
         bar.update(done - bar.n)
 
-    old_term = signal.signal(signal.SIGTERM, _interrupt)
-    try:
+    try:  # SIGTERM arrives as KeyboardInterrupt, as Ctrl-C does (cli.main)
         made = film.render(
             args.result, args.output, speed=args.speed, fps=args.fps, colour_by=args.colour_by, progress=progress
         )
@@ -37,7 +31,6 @@ def cmd_animate(args) -> int:
         print("interrupted: no film written (the partial file was removed)", file=sys.stderr)
         return INTERRUPTED
     finally:
-        signal.signal(signal.SIGTERM, old_term)
         if bar is not None:
             bar.close()
     seconds = made.n_frames / (args.fps or film.FPS)

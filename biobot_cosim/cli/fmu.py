@@ -92,26 +92,18 @@ def _cmd_import(args) -> int:
 
     mapping = importer.read_mapping_file(args.mapping) if args.mapping else {}
     mapping.update(importer.parse_map_options(args.map or []))
-    import signal
-
-    def interrupt(signum, frame):
-        raise KeyboardInterrupt  # SIGTERM stops the import as Ctrl-C does: nothing half-built left
-
-    old_term = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        result = importer.import_model(
-            args.model,
-            name=args.name,
-            mapping=mapping,
-            contraction=args.contraction,
-            prepace_beats=args.prepace_beats,
-            output_dir=Path(args.output) if args.output else importer.DEFAULT_OUTPUT_DIR,
-            solver=args.solver,
-            step_s=args.step,
-            period_s=args.period,
-        )
-    finally:
-        signal.signal(signal.SIGTERM, old_term)
+    # SIGTERM arrives as KeyboardInterrupt, as Ctrl-C does (cli.main): nothing half-built is left
+    result = importer.import_model(
+        args.model,
+        name=args.name,
+        mapping=mapping,
+        contraction=args.contraction,
+        prepace_beats=args.prepace_beats,
+        output_dir=Path(args.output) if args.output else importer.DEFAULT_OUTPUT_DIR,
+        solver=args.solver,
+        step_s=args.step,
+        period_s=args.period,
+    )
     print(f"{args.model} -> {result.folder}")
     print("  roles: " + ", ".join(f"{r} = {v}" for r, v in result.roles.items()))
     for note in result.notes:

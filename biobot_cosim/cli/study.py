@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import signal
 import sys
 from pathlib import Path
 
@@ -23,11 +22,7 @@ def _cmd_study(args) -> int:
             flush=True,
         )
 
-    def terminate(signum, frame):  # SIGTERM like Ctrl-C: cancel, keep what finished
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, terminate)
-    try:
+    try:  # SIGTERM arrives as KeyboardInterrupt, as Ctrl-C does (cli.main): cancel, keep what finished
         summary = run_study(
             args.study,
             args.output,
@@ -44,8 +39,6 @@ def _cmd_study(args) -> int:
             file=sys.stderr,
         )
         return 130
-    finally:
-        signal.signal(signal.SIGTERM, old)
     print(
         f"{summary.runs} runs: {summary.complete} complete, {summary.failed} failed, {summary.reused} from an "
         f"earlier run -> {summary.folder}"
