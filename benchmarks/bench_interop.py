@@ -81,10 +81,7 @@ def main() -> None:
         ssp = Path(tmp) / "VS.ssp"
         export = export_ssp(sc, ssp)
         nat = [native(sc) for _ in range(args.repeat)]
-        lib = [
-            run_libcosim(ssp, sc.simulation.dt_comm_s, n, export.torque_scale, observe=False)
-            for _ in range(args.repeat)
-        ]
+        lib = [run_libcosim(ssp, sc.simulation.dt_comm_s, n, export, observe=False) for _ in range(args.repeat)]
         cold_native = cold(COLD_NATIVE, str(vs), *matching_overrides(load_checked(vs), 0.01))
         cold_lib = cold(COLD_LIBCOSIM, str(ssp))
     rows = [

@@ -203,7 +203,7 @@ def test_with_libcosims_clock_the_native_run_is_identical_to_the_bit(mechanics_f
     base = load_checked(VS)
     sc = load_checked(VS, matching_overrides(base, 0.1))
     export = export_ssp(sc, tmp_path / "robot.ssp")
-    lib = run_libcosim(tmp_path / "robot.ssp", 2e-3, sc.simulation.n_comm, export.torque_scale)
+    lib = run_libcosim(tmp_path / "robot.ssp", 2e-3, sc.simulation.n_comm, export)
     exchange = coupling.CellBank.exchange
     ns = 2_000_000
 

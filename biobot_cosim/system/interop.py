@@ -97,7 +97,9 @@ def libcosim_missing() -> str | None:
     return None
 
 
-def _libcosim_run(ssp: str, step_s: float, n_steps: int, torque_scale: list[float], observe: bool) -> dict:
+def _libcosim_run(
+    ssp: str, step_s: float, n_steps: int, torque_scale: list[float], observe: bool, torque_outputs: list[str]
+) -> dict:
     """The package through libcosim (in the child process); plain arrays back."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -111,9 +113,9 @@ def _libcosim_run(ssp: str, step_s: float, n_steps: int, torque_scale: list[floa
     mech_refs = [ref[n] for n in ("rod_x_m", "rod_y_m", "heading_rad")] + [ref[f"{j}_lambda"] for j in JOINT_IDS]
     cells = [ex.slave_index_from_instance_name(j) for j in JOINT_IDS]
     cell_ref = []
-    for c in cells:
+    for c, torque in zip(cells, torque_outputs, strict=True):  # the outputs the export connected
         names = {v.name.decode(): v.reference for v in ex.slave_variables(c)}
-        cell_ref.append(names["tau"] if "tau" in names else names["T_active"])
+        cell_ref.append(names[torque])
     observer = CosimObserver.create_last_value()
     ex.add_observer(observer)
     if not ex.step():  # the first step initialises: counted as start-up
@@ -139,14 +141,18 @@ def _libcosim_run(ssp: str, step_s: float, n_steps: int, torque_scale: list[floa
     return {"data": out, "wall_s": wall, "startup_s": t1 - t0}
 
 
-def run_libcosim(ssp: Path, step_s: float, n_steps: int, torque_scale, observe: bool = True) -> Trace:
+def run_libcosim(ssp: Path, step_s: float, n_steps: int, export, observe: bool = True) -> Trace:
     """The SSP package through libcosim, in a child process (a pythonfmu binary may abort a process as
-    it unloads). FMI 3.0 components are refused first: libcosimpy crashes on them."""
+    it unloads). ``export``: what ``export_ssp`` returned (each joint's connected torque output and
+    its scale to N.m). The caller refuses FMI 3.0 components first (``refuse_fmi3``): libcosimpy
+    crashes on them."""
     missing = libcosim_missing()
     if missing:
         raise FmuError(f"libcosim: {missing}")
     try:
-        got = in_child_process(_libcosim_run, str(ssp), step_s, n_steps, list(torque_scale), observe)
+        got = in_child_process(
+            _libcosim_run, str(ssp), step_s, n_steps, list(export.torque_scale), observe, list(export.torque_outputs)
+        )
     except RuntimeError as exc:
         raise SimulationError(f"libcosim: {exc}") from None
     d = got["data"]
@@ -213,7 +219,7 @@ def compare_system(scenario_path: Path, out_dir: Path, duration_s: float | None 
     gauss = run_native(
         load_checked(scenario_path, matching_overrides(base, duration_s) + ["simulation.master=gauss-seidel"])
     )
-    lib = run_libcosim(ssp, sim.dt_comm_s, sim.n_comm, export.torque_scale)
+    lib = run_libcosim(ssp, sim.dt_comm_s, sim.n_comm, export)
     traces = {"native Jacobi": native, "libcosim (SSP)": lib, "native Gauss-Seidel": gauss}
     rows = []
     for name, other in (("libcosim (SSP)", lib), ("native Gauss-Seidel", gauss)):

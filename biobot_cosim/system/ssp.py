@@ -56,6 +56,7 @@ class Export:
     notes: list[str] = field(default_factory=list)
     connections: int = 0
     torque_scale: list[float] = field(default_factory=list)  # per joint: cell torque output -> N.m
+    torque_outputs: list[str] = field(default_factory=list)  # per joint: the cell FMU's output connected
 
 
 def grid_problems(scenario: Scenario, why: str) -> list[str]:
@@ -199,6 +200,7 @@ def export_ssp(scenario: Scenario, out: Path, build_dir: Path = BUILD_DIR) -> Ex
     try:
         moment_arm = bank.moment_arm_m.copy()
         torque_scale = bank.torque_scale.copy()
+        torque_outputs: dict[str, str] = {}
     finally:
         bank.close()
     names = _resource_names(list(fmus.values()) + [mech_fmu])
@@ -220,6 +222,7 @@ def export_ssp(scenario: Scenario, out: Path, build_dir: Path = BUILD_DIR) -> Ex
                 comp = Component()
                 comp.name, comp.component_type, comp.source = jid, FMU_TYPE, f"resources/{names[fmus[jid]]}"
                 torque = binding.name("T_active" if cell.torque_from_tension else "tau")
+                torque_outputs[jid] = torque
                 inputs = {r: binding.name(r) for r in ("lambda", "dlambda_dt", "gain")}
                 comp.connectors = [_connector(n, "input") for n in inputs.values()] + [_connector(torque, "output")]
                 values = joint_start_values(scenario, side, i, binding)
@@ -272,7 +275,14 @@ def export_ssp(scenario: Scenario, out: Path, build_dir: Path = BUILD_DIR) -> Ex
         except OSError as exc:
             raise OutputError(f"{out}: cannot write the package: {exc.strerror or exc}") from exc
     comps = {j: fmus[j] for j in JOINT_IDS} | {MECHANICS: mech_fmu}
-    return Export(out, comps, _notes(scenario), len(connections), [float(x) for x in torque_scale])
+    return Export(
+        out,
+        comps,
+        _notes(scenario),
+        len(connections),
+        [float(x) for x in torque_scale],
+        [torque_outputs[j] for j in JOINT_IDS],
+    )
 
 
 def _osp_step_annotation(Annotation, step_s: float):
