@@ -24,7 +24,7 @@ import numpy as np
 
 from ..cosim.coupling import load_checked
 from ..cosim.orchestrator import CoSimulation
-from ..cosim.scenario import Scenario
+from ..cosim.scenario import Scenario, load
 from ..errors import FmuError, SimulationError
 from ..mechanics.robot import JOINT_IDS
 from ..paths import make_output_dir
@@ -202,8 +202,9 @@ def compare_system(scenario_path: Path, out_dir: Path, duration_s: float | None 
         master, a broken package; OutputError: ``out_dir`` cannot be written.
     """
     out_dir = make_output_dir(out_dir, "interop folder")
-    base = load_checked(scenario_path, [f"simulation.duration_s={duration_s!r}"] if duration_s else None)
-    jacobi = load_checked(scenario_path, matching_overrides(base, duration_s))
+    base = load(scenario_path, [f"simulation.duration_s={duration_s!r}"] if duration_s else None)  # its steps
+    matching = matching_overrides(base, duration_s)
+    jacobi = load_checked(scenario_path, matching)
     missing = libcosim_missing()
     if missing:
         raise FmuError(f"libcosim: {missing}")
@@ -216,9 +217,7 @@ def compare_system(scenario_path: Path, out_dir: Path, duration_s: float | None 
         refuse_fmi3(package)
     sim = jacobi.simulation
     native = run_native(jacobi)
-    gauss = run_native(
-        load_checked(scenario_path, matching_overrides(base, duration_s) + ["simulation.master=gauss-seidel"])
-    )
+    gauss = run_native(jacobi.reread(["simulation.master=gauss-seidel"]))  # the native default beside it
     lib = run_libcosim(ssp, sim.dt_comm_s, sim.n_comm, export)
     traces = {"native Jacobi": native, "libcosim (SSP)": lib, "native Gauss-Seidel": gauss}
     rows = []
