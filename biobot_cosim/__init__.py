@@ -17,7 +17,7 @@ the command line's message), ``OutputError``, ``FmuError``, ``SimulationError``.
 
 __docformat__ = "google"
 
-__version__ = "0.1.0"  # the one source of the version (pyproject.toml reads it; `biobot-cosim --version`)
+from .version import __version__  # the one source of the version (biobot_cosim/version.py)
 
 # The Python API (biobot_cosim.api), imported on first use: `import biobot_cosim` and `biobot-cosim
 # --help` stay fast (no NumPy, numba, PyBullet or pandas until a name below is used).

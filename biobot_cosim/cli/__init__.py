@@ -27,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="FMI co-simulation of cardiomyocyte-driven "
         "biohybrid microrobots: cell-model FMUs + PyBullet mechanics.",
     )
-    from .. import __version__
+    from ..version import __version__
 
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)

@@ -174,6 +174,6 @@ def write_completed_fmu(built: Path, target: Path) -> None:
 
 def package_version() -> str:
     """biobot-cosim's version (the FMUs' version attribute): the package's one source of it."""
-    from .. import __version__
+    from ..version import __version__
 
     return __version__
