@@ -13,14 +13,28 @@ Until then ``njit`` hands back a stand-in (``_Deferred``); the first call of any
 (or loads from the cache) nothing yet, but puts numba's dispatchers in place of every stand-in in
 this package's modules, so that compiled code that calls another compiled function sees numba's
 dispatcher when it is typed.
+
+Ahead of time. Even from its cache, numba costs about 0.7 s of every process that steps the
+mechanics (its import, its CPU target, the loading of the cached code): more than a short run
+itself (benchmarks/bench_startup.py). So the functions Python calls on every step carry their
+signature (``@njit(aot="...")``) and ``biobot-cosim compile`` (``build_ahead_of_time``) compiles
+them, with everything they call, into one extension module with numba's AOT compiler. A process
+that finds that module, built from the same sources, uses its functions and never imports numba.
+Where it is missing or stale for a function's source folder (the sources changed since), that
+function is numba's as before; and once any function needs numba (one without an AOT version, or a
+dispatcher's attribute asked for), every function is numba's dispatcher, so that compiled code only
+ever sees numba's dispatchers. ``BIOBOT_COSIM_AOT=0`` turns the module off (tests compare the two).
 """
 
 from __future__ import annotations
 
 import functools
 import hashlib
+import json
+import os
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 from .paths import COMPILED_CACHE_DIR, PACKAGE_DIR
 
@@ -81,8 +95,23 @@ def _install_locator() -> bool:
     return True
 
 
-_state = {"numba": None, "locator": False}
+_state = {"numba": None, "locator": False, "materialised": False}
 _deferred: list[_Deferred] = []
+AOT_MODULE = "_biobot_cosim_kernels"
+
+
+class _Ahead(NamedTuple):
+    """A function with a signature for the AOT module."""
+
+    module: str
+    name: str
+    py_func: object
+    signature: str
+    aot: object  # its AOT version in use, or None
+    deferred: object  # its stand-in (None: numba was imported when it was defined)
+
+
+_ahead: list[_Ahead] = []
 
 
 def _numba():
@@ -119,18 +148,25 @@ class _Deferred:
 
 
 def _materialise() -> None:
-    """numba's dispatcher for every deferred function, put in their place in this package's modules."""
+    """numba's dispatcher for every deferred function, put in their place in this package's modules
+    (and in place of their AOT versions: from now on compiled code may be typed, and it calls dispatchers)."""
     numba = _numba()
+    replace = {}
     for d in _deferred:
         if d.dispatcher is None:
             d.dispatcher = numba.njit(**d.options)(d.py_func)
+        replace[id(d)] = d.dispatcher
     _deferred.clear()
+    for entry in _ahead:
+        if entry.aot is not None:
+            replace[id(entry.aot)] = entry.deferred.dispatcher
+    _state["materialised"] = True
     for name, module in list(sys.modules.items()):
         if module is None or not (name == __package__ or name.startswith(f"{__package__}.")):
             continue
         for attr, value in list(vars(module).items()):
-            if isinstance(value, _Deferred) and value.dispatcher is not None:
-                setattr(module, attr, value.dispatcher)
+            if id(value) in replace:
+                setattr(module, attr, replace[id(value)])
 
 
 def __getattr__(name: str):
@@ -140,15 +176,135 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def njit(function=None, **options):
-    """numba.njit with the cache on (usable as @njit and @njit(...)); compiled when first called."""
+# -- ahead of time ---------------------------------------------------------------------------------
+def use_numba() -> None:
+    """From now on every compiled function is numba's (its AOT version unused): to fill numba's cache."""
+    _materialise()
+
+
+def _export_name(module: str, name: str) -> str:
+    return f"{module.removeprefix(__package__ + '.').replace('.', '__')}__{name}"
+
+
+def _source_digest(py_func) -> str:
+    return _folder_digest(Path(py_func.__code__.co_filename).resolve().parent)
+
+
+def aot_dir() -> Path:
+    """Where the AOT module of this Python and NumPy is kept (one per user, beside numba's cache)."""
+    import sysconfig
+
+    import numpy
+
+    tag = sysconfig.get_config_var("EXT_SUFFIX").split(".")[1]
+    return COMPILED_CACHE_DIR / f"aot-{tag}-numpy{numpy.__version__}"
+
+
+@functools.lru_cache(maxsize=1)
+def _aot_module():
+    """(the AOT module, its manifest: export name -> source digest), or (None, {}) where there is none."""
+    if os.environ.get("BIOBOT_COSIM_AOT", "1") == "0":
+        return None, {}
+    folder = aot_dir()
+    try:
+        manifest = json.loads((folder / "manifest.json").read_text())
+        import importlib.machinery
+        import importlib.util
+
+        path = folder / f"{AOT_MODULE}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
+        spec = importlib.util.spec_from_file_location(AOT_MODULE, path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    except (OSError, ValueError, ImportError, AttributeError):
+        return None, {}  # none built, or a broken one: numba's
+    return module, manifest
+
+
+def _ahead_of_time(f):
+    """The AOT version of ``f`` if the module has one built from the sources of ``f``'s folder."""
+    if _state["numba"] is not None:
+        return None
+    module, manifest = _aot_module()
+    name = _export_name(f.__module__, f.__name__)
+    if module is None or manifest.get(name) != _source_digest(f):
+        return None
+    return getattr(module, name, None)
+
+
+def aot_functions() -> dict[str, bool]:
+    """Every function with an AOT signature imported so far: whether its AOT version is in use."""
+    return {f"{e.module}.{e.name}": e.aot is not None and not _state["materialised"] for e in _ahead}
+
+
+def _built_from_these_sources() -> bool:
+    """Whether the AOT module holds every function with an AOT signature imported so far, each built
+    from the sources it has now."""
+    module, manifest = _aot_module()
+    return module is not None and all(
+        manifest.get(_export_name(e.module, e.name)) == _source_digest(e.py_func) for e in _ahead
+    )
+
+
+def build_ahead_of_time(force: bool = False) -> Path | None:
+    """Compile every function with an AOT signature among the imported modules (the caller imports
+    them) into the AOT module, with all they call; returns its folder (about 20 s), or None where it
+    was built from these sources already (and ``force`` is not given). ImportError: this numba has
+    no AOT compiler (numba.pycc)."""
+    import shutil
+    import tempfile
+    import warnings
+
+    if not force and _built_from_these_sources():
+        return None
+
+    from numba.core.errors import NumbaPendingDeprecationWarning, NumbaPerformanceWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaPendingDeprecationWarning)
+        from numba.pycc import CC
+
+    _materialise()  # what they call are numba's dispatchers while they are compiled
+    folder = aot_dir()
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=".aot-"))
+    try:
+        cc = CC(AOT_MODULE)
+        cc.output_dir = str(tmp)
+        cc.verbose = False
+        for e in _ahead:
+            cc.export(_export_name(e.module, e.name), e.signature)(e.py_func)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", NumbaPerformanceWarning)
+            cc.compile()
+        manifest = {_export_name(e.module, e.name): _source_digest(e.py_func) for e in _ahead}
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
+        shutil.rmtree(folder, ignore_errors=True)  # a process that loaded the old module keeps it
+        tmp.rename(folder)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    _aot_module.cache_clear()
+    return folder
+
+
+def njit(function=None, *, aot: str | None = None, **options):
+    """numba.njit with the cache on (usable as @njit and @njit(...)); compiled when first called.
+
+    ``aot``: the function's signature (numba's notation) for the AOT module; the caller must pass
+    exactly these types (an AOT function does not dispatch on them)."""
     options.setdefault("cache", True)
 
     def wrap(f):
         if _state["numba"] is not None:  # numba is in already: straight to its dispatcher
-            return _state["numba"].njit(**options)(f)
+            d = _state["numba"].njit(**options)(f)
+            if aot is not None:
+                _ahead.append(_Ahead(f.__module__, f.__name__, f, aot, None, None))
+            return d
         d = _Deferred(f, options)
         _deferred.append(d)
-        return d
+        if aot is None:
+            return d
+        fast = _ahead_of_time(f)
+        _ahead.append(_Ahead(f.__module__, f.__name__, f, aot, fast, d))
+        return d if fast is None else fast
 
     return wrap if function is None else wrap(function)

@@ -266,15 +266,18 @@ def _frame(df, name: str, complete: bool, dropped: int):
 
 def in_memory(run_result, metadata: dict, scenario) -> Result:
     """The ``Result`` of an orchestrator ``RunResult`` kept in memory (its rows: the signals of
-    ``output.signals``, as a folder would hold them)."""
-    import pandas as pd
+    ``output.signals``, as a folder would hold them; a run written to a folder reads them from there
+    when asked, so pandas is not imported for it)."""
+    frame = None
+    if run_result.out_dir is None:
+        import pandas as pd
 
-    from ..results.store import select_signals
+        from ..results.store import select_signals
 
-    keep = select_signals(run_result.columns, scenario.output.signals)
-    columns = [run_result.columns[i] for i in keep]
-    data = run_result.data[:, keep] if len(run_result.data) else np.zeros((0, len(columns)))
-    frame = _frame(pd.DataFrame(data, columns=columns), scenario.name, run_result.complete, 0)
+        keep = select_signals(run_result.columns, scenario.output.signals)
+        columns = [run_result.columns[i] for i in keep]
+        data = run_result.data[:, keep] if len(run_result.data) else np.zeros((0, len(columns)))
+        frame = _frame(pd.DataFrame(data, columns=columns), scenario.name, run_result.complete, 0)
     return Result(
         name=scenario.name,
         metrics=_json_copy(run_result.metrics),
@@ -283,7 +286,7 @@ def in_memory(run_result, metadata: dict, scenario) -> Result:
         complete=run_result.complete,
         message=run_result.message,
         folder=run_result.out_dir,
-        frame=frame if run_result.out_dir is None else None,
+        frame=frame,
     )
 
 

@@ -304,19 +304,20 @@ def cmd_reference(args) -> int:
 
 
 def cmd_compile(args) -> int:
-    """Run a 10 ms simulation: numba compiles the mechanics and the coupling kernels into the user's
-    cache (biobot_cosim/compiled.py), or finds them there."""
-    import time
+    """Compile the kernels (cosim.kernels): the AOT module, numba's cache, and the check."""
+    from ..cosim.kernels import compile_kernels
 
-    from ..cosim.coupling import load_checked
-    from ..cosim.orchestrator import CoSimulation
-    from ..paths import COMPILED_CACHE_DIR, PAPER_SCENARIOS
-
-    t0 = time.perf_counter()
-    with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.01"])) as cs:
-        result = cs.run()
-    print(f"compiled code ready in {COMPILED_CACHE_DIR} ({time.perf_counter() - t0:.1f} s)")
-    return 0 if result.complete else 1
+    r = compile_kernels(force=args.force)
+    used = sum(r["aot"].values())
+    if r["unavailable"]:
+        print(f"numba's cache ready ({r['seconds']:.1f} s); no AOT module: {r['unavailable']}")
+        return 0 if r["complete"] else 1
+    state = "built" if r["built"] else "up to date"
+    print(
+        f"compiled code ready in {r['folder']} ({state}, {r['seconds']:.1f} s): "
+        f"{used} of {len(r['aot'])} kernels ahead of time" + ("" if r["numba_imported"] else ", a run imports no numba")
+    )
+    return 0 if r["complete"] and used == len(r["aot"]) else 1
 
 
 def add_commands(sub) -> None:
@@ -357,7 +358,10 @@ def add_commands(sub) -> None:
         help="which table --docs writes (navigation: runs with a target)",
     )
     p.set_defaults(func=cmd_report)
-    p = sub.add_parser("compile", help="compile the numba kernels into the user's cache (the first run would)")
+    p = sub.add_parser("compile", help="compile the kernels ahead of time and into numba's cache (make fmus does)")
+    p.add_argument(
+        "--force", action="store_true", help="rebuild the AOT module even if it was built from these sources"
+    )
     p.set_defaults(func=cmd_compile)
     p = sub.add_parser("scenario-reference", help="the key reference of scenario files (Markdown)")
     p.add_argument("-o", "--output", help="write it to this file (default: print it)")

@@ -364,7 +364,7 @@ class CellBank:
         self.joints = []
 
 
-@njit
+@njit(aot="void(f8[:], f8[:], f8[:], f8[:, :], f8[:], f8[:, :], f8[:], f8[:])")
 def _cell_inputs(angles, rates, per_rad_signed, in_factors, gains, inputs, stretch, rate):
     """lambda = 1 - s theta d / L and its rate per joint, and the FMU inputs (in FMU units)."""
     for i in range(angles.size):
@@ -376,7 +376,7 @@ def _cell_inputs(angles, rates, per_rad_signed, in_factors, gains, inputs, stret
             inputs[i, 2] = gains[i] * in_factors[i, 2]
 
 
-@njit
+@njit(aot="i8(f8[:, :], f8[:], i8[:, :], f8[:, :], f8[:], f8[:, :])")
 def _cell_outputs(outputs, torque_scale, extra_columns, extra_scales, tau, extras):
     """Torques [N.m] and the recorded extras (alpha, Ca, T_active) from the FMU outputs; the first joint
     with a non-finite torque, or -1."""
@@ -410,7 +410,7 @@ class FilmStretch:
         return 1 - self.per_rad_signed * angles_rad, -self.per_rad_signed * rates_rad_s
 
 
-@njit
+@njit(aot="void(f8[:], f8, f8, f8[:], i8[:], f8[:], f8[:], f8[:], f8[:, :])")
 def gather_metric_row(r, t, heading, state, index, scale, tau, stretch, extras):
     """The compact row the metrics read at a communication point (orchestrator ``_metric_row``): t,
     heading, ``state[index] * scale`` (rod x y, the works, corner normal forces), then each joint's

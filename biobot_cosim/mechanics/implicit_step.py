@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..compiled import njit
+from .dense import matvec, rmatmul, rmatvec
+from .dense import solve as dense_solve
 from .force_laws import (
     B_C,
     EXPLICIT_FRICTION,
@@ -56,7 +58,7 @@ def state_views(x: np.ndarray, n: int, n_leg: int) -> dict[str, np.ndarray]:
 def residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p):
     """(residual, F_n per leg, Newton matrix) of the implicit step of length h at u."""
     n_leg = J.shape[0] // 3
-    v = J @ u
+    v = matvec(J, u)
     forces = np.zeros(3 * n_leg)
     A = np.zeros_like(J)  # dF/dv @ J, row by row
     explicit = p[EXPLICIT_FRICTION] > 0.5
@@ -79,14 +81,14 @@ def residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p):
             # the friction depends on v directly and through F_n(v_z)
             A[i] = dff * J[i] + dff_dfn * dfn * J[2 * n_leg + i]
             A[n_leg + i] = dfl * J[n_leg + i] + dfl_dfn * dfn * J[2 * n_leg + i]
-    g = J.T @ forces
-    dg = J.T @ A
+    g = rmatvec(J, forces)
+    dg = rmatmul(J, A)
     for j in range(act.size):  # joint springs, dampers and the anterior stop at the end of the step
         k = act[j]
         tau, dtau = joint_law(q_act_base[j] + h * u[k], u[k], anterior[j], h, p)
         g[k] += tau
         dg[k, k] += dtau
-    return M @ (u - qd_star) - h * g, fn_out, M - h * dg
+    return matvec(M, u - qd_star) - h * g, fn_out, M - h * dg
 
 
 @njit
@@ -104,7 +106,7 @@ def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, m
     for _ in range(max_newton):
         if norm <= res_tol:
             return True, u, fn, norm
-        du = np.linalg.solve(jac, -res)
+        du = dense_solve(jac, -res)
         alpha = 1.0
         while True:
             trial = u + alpha * du
@@ -116,12 +118,12 @@ def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, m
                 return False, u, fn, norm
             alpha *= 0.5
         u, res, fn, jac, norm = trial, res_t, fn_t, jac_t, norm_t
-        if alpha * np.max(np.abs(J @ du)) < tol:
+        if alpha * np.max(np.abs(matvec(J, du))) < tol:
             return True, u, fn, norm
     return False, u, fn, norm
 
 
-@njit
+@njit(aot="Tuple((b1, f8))(f8, b1, f8[::1], f8[:, ::1], i8[::1], f8[::1], f8[::1], f8[::1])")
 def step(dt, bdf2, x, K, ix, p, tau_fixed, tau_act):
     """One step of dt, updating the state ``x`` in place: (converged, residual norm).
 
@@ -153,14 +155,14 @@ def step(dt, bdf2, x, K, ix, p, tau_fixed, tau_act):
     for a in range(n_act):
         tau[act[a]] += tau_act[a]
     if p[EXPLICIT_FRICTION] > 0.5:
-        v = J @ qd
+        v = matvec(J, qd)
         for i in range(n_leg):
             ff = forward_law(
                 v[i], leg_fn[i], p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6]
             )[0]
             fl = lateral_law(v[n_leg + i], leg_fn[i], p[LAT], p[LAT + 1], p[LAT + 2])[0]
             tau += ff * J[i] + fl * J[n_leg + i]
-    qd_star = qd_base + h * (M_inv @ tau)
+    qd_star = qd_base + h * matvec(M_inv, tau)
     q_act_base = np.empty(n_act)
     for a in range(n_act):
         q_act_base[a] = q_base[act[a]]
@@ -186,12 +188,12 @@ def step(dt, bdf2, x, K, ix, p, tau_fixed, tau_act):
     prev_depth[:] = depth
     qd[:] = u
     q[:] = q_base + h * u
-    depth[:] = depth_base - h * (J[2 * n_leg :] @ u)  # M and J are refreshed every few steps, depths every step
+    depth[:] = depth_base - h * matvec(J[2 * n_leg :], u)  # M and J are refreshed every few steps, depths every step
     leg_fn[:] = fn
     return True, norm
 
 
-@njit
+@njit(aot="i8(i8, f8, f8[::1], f8[:, ::1], i8[::1], f8[::1], f8[::1], f8[:, ::1], f8, f8)")
 def run_steps(n_steps, dt, x, K, ix, p, tau_fixed, ramp, ramp_offset, ramp_len):
     """Up to ``n_steps`` steps of dt with the model K (M, J) and the bias held. The actuator torque of
     step j is ramp[0] + (ramp_offset + j + 0.5) / ramp_len (ramp[1] - ramp[0]). Returns the number of

@@ -9,9 +9,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..compiled import njit
+from .dense import matmul, matvec
 
 
-@njit
+@njit(aot="Tuple((f8[:, ::1], f8[:, :, ::1]))(f8[::1], i8[::1], f8[:, ::1], f8[:, ::1], b1[::1])")
 def forward_kinematics(q, parent, origin, axis_local, revolute):
     """World position (n, 3) and orientation (n, 3, 3) of every link frame at the coordinates q.
 
@@ -32,16 +33,16 @@ def forward_kinematics(q, parent, origin, axis_local, revolute):
         if revolute[j]:
             # Rodrigues: R(a, q) = I + sin q [a]x + (1 - cos q) [a]x^2
             k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-            turn = np.eye(3) + np.sin(q[j]) * k + (1.0 - np.cos(q[j])) * (k @ k)
-            pos[j] = p_par + r_par @ origin[j]
-            rot[j] = r_par @ turn
+            turn = np.eye(3) + np.sin(q[j]) * k + (1.0 - np.cos(q[j])) * matmul(k, k)
+            pos[j] = p_par + matvec(r_par, origin[j])
+            rot[j] = matmul(r_par, turn)
         else:
-            pos[j] = p_par + r_par @ (origin[j] + a * q[j])
+            pos[j] = p_par + matvec(r_par, origin[j] + a * q[j])
             rot[j] = r_par
     return pos, rot
 
 
-@njit
+@njit(aot="f8[:, ::1](f8[:, ::1], f8[:, :, ::1], i8[::1], f8[:, ::1], b1[::1], i8[::1], f8[:, ::1], f8, f8[:, ::1])")
 def leg_points_and_jacobian(frame_pos, frame_rot, parent, axis_local, revolute, leg_link, local, yaw, out):
     """The contact points (L, 3) of L legs, and their stacked Jacobian written into ``out`` (3 L, n).
 
@@ -65,11 +66,11 @@ def leg_points_and_jacobian(frame_pos, frame_rot, parent, axis_local, revolute, 
     out[:] = 0.0
     axes = np.empty((n, 3))
     for j in range(n):
-        axes[j] = frame_rot[j] @ axis_local[j]
+        axes[j] = matvec(frame_rot[j], axis_local[j])
     c, s = np.cos(yaw), np.sin(yaw)
     for i in range(n_leg):
         k = leg_link[i]
-        p = frame_pos[k] + frame_rot[k] @ local[i]
+        p = frame_pos[k] + matvec(frame_rot[k], local[i])
         pts[i] = p
         j = k
         while j >= 0:
@@ -86,7 +87,7 @@ def leg_points_and_jacobian(frame_pos, frame_rot, parent, axis_local, revolute, 
     return pts
 
 
-@njit
+@njit(aot="b1(f8[::1], f8[::1], f8[::1], i8[::1], i8[::1], f8, f8, f8)")
 def state_in_range(q, qd, depth, angle_idx, base_idx, max_depth, max_angle, max_speed):
     """True while every coordinate is finite, no leg is deeper than max_depth, no angle at angle_idx
     exceeds max_angle and no base speed (the coordinates at base_idx) exceeds max_speed."""

@@ -1,0 +1,90 @@
+"""Products and the linear solve of the step's small dense arrays (14 coordinates, 30 leg rows),
+written out for numba instead of ``@`` and ``np.linalg.solve``: those call BLAS and LAPACK through
+SciPy, whose import (about 0.18 s) would be the largest part of starting the compiled mechanics
+(compiled.py). At these sizes the loops are as fast as the library calls. The results agree with
+NumPy's to rounding (tests/test_mechanics.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..compiled import njit
+
+
+@njit
+def matvec(a, x):
+    """a @ x for a 2-D ``a``."""
+    out = np.zeros(a.shape[0])
+    for i in range(a.shape[0]):
+        s = 0.0
+        for j in range(a.shape[1]):
+            s += a[i, j] * x[j]
+        out[i] = s
+    return out
+
+
+@njit
+def rmatvec(a, x):
+    """a.T @ x for a 2-D ``a``."""
+    out = np.zeros(a.shape[1])
+    for i in range(a.shape[0]):
+        xi = x[i]
+        for j in range(a.shape[1]):
+            out[j] += a[i, j] * xi
+    return out
+
+
+@njit
+def matmul(a, b):
+    """a @ b for 2-D arrays."""
+    out = np.zeros((a.shape[0], b.shape[1]))
+    for i in range(a.shape[0]):
+        for k in range(a.shape[1]):
+            aik = a[i, k]
+            for j in range(b.shape[1]):
+                out[i, j] += aik * b[k, j]
+    return out
+
+
+@njit
+def rmatmul(a, b):
+    """a.T @ b for 2-D arrays."""
+    out = np.zeros((a.shape[1], b.shape[1]))
+    for k in range(a.shape[0]):
+        for i in range(a.shape[1]):
+            aki = a[k, i]
+            for j in range(b.shape[1]):
+                out[i, j] += aki * b[k, j]
+    return out
+
+
+@njit
+def solve(a, b):
+    """x with a x = b: Gaussian elimination with partial pivoting (LAPACK's dgesv does the same).
+    A singular ``a`` gives non-finite x (the caller's residual check then fails the step)."""
+    n = b.size
+    lu = a.copy()
+    x = b.copy()
+    for k in range(n):
+        p = k
+        big = abs(lu[k, k])
+        for i in range(k + 1, n):
+            if abs(lu[i, k]) > big:
+                p, big = i, abs(lu[i, k])
+        if p != k:
+            for j in range(n):
+                lu[k, j], lu[p, j] = lu[p, j], lu[k, j]
+            x[k], x[p] = x[p], x[k]
+        pivot = lu[k, k]
+        for i in range(k + 1, n):
+            f = lu[i, k] / pivot
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    lu[i, j] -= f * lu[k, j]
+                x[i] -= f * x[k]
+    for k in range(n - 1, -1, -1):
+        s = x[k]
+        for j in range(k + 1, n):
+            s -= lu[k, j] * x[j]
+        x[k] = s / lu[k, k]
+    return x
