@@ -2,9 +2,10 @@
 
 Prints each figure beside its goal (issue 22, on the 2-core machine): `check` of one file
 <= 0.3 s, a 0.01 s run <= 0.6 s, the 60 s VS command <= its run + 0.5 s, and a rerun of a finished
-study with nothing left to run < 2 s (no cluster is started). Then where a 0.01 s run's time goes:
-the imports (``python -X importtime``, the largest), numba's loading of the cached machine code,
-PyBullet and the FMUs, and the run itself.
+study with nothing left to run < 2 s (no cluster is started). Then the same short run with numba's
+cached code instead of the AOT module (what ``biobot-cosim compile`` saves), where a 0.01 s run's
+time goes (the imports, the set-up: PyBullet and the FMUs, the run itself), and the largest imports
+of ``check`` (``python -X importtime``).
 
 Run: .venv/bin/python benchmarks/bench_startup.py
 """
@@ -73,26 +74,14 @@ print(json.dumps(dict(imports_s=t1 - t0, scenario_s=t2 - t1, set_up_s=t3 - t2, r
     return best
 
 
-NUMBA_FLOOR = """
-import time
-t0 = time.perf_counter()
-import numpy as np, numba
-@numba.njit(cache=True)
-def f(x):
-    return x.sum()
-f(np.ones(3))
-print(time.perf_counter() - t0)
-"""
-
-
-def numba_floor_s() -> float:
-    """numpy, numba and one trivial function from numba's cache, whole process: what any process that
-    steps the compiled mechanics pays before its first step (numba initialises its CPU target once)."""
-    with tempfile.TemporaryDirectory() as tmp:
-        script = Path(tmp) / "floor.py"
-        script.write_text(NUMBA_FLOOR)
-        subprocess.run([sys.executable, str(script)], check=True, capture_output=True)  # fills the cache
-        return wall([sys.executable, str(script)])
+def wall_with(cmd: list[str], env: dict, n: int = 5) -> float:
+    """``wall`` with extra environment variables."""
+    best = float("inf")
+    for _ in range(n):
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True, cwd=CHECKOUT_DIR, env={**os.environ, **env})
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def row(name: str, value_s: float, goal: str, ok: bool) -> None:
@@ -128,9 +117,14 @@ def main() -> None:
         subprocess.run([*study, "--workers", "2"], check=True, capture_output=True, cwd=CHECKOUT_DIR)
         rerun_s = wall(study, 3)
         row("study smoke.toml again, nothing left to run", rerun_s, "< 2 s, no cluster", rerun_s < 2.0)
-    floor = numba_floor_s()
-    print(f"  {'floor: python + numpy + numba, one cached call':<44} {floor:7.2f} s   (the 0.6 s goal minus this is")
-    print(f"  {'':<44} {'':>7}     what is left for PyBullet, 8 FMUs, the scenario and the run)")
+    from biobot_cosim.cosim.kernels import aot_in_use
+
+    used = aot_in_use()["aot"]
+    print(f"  the kernels ahead of time (biobot-cosim compile): {sum(used.values())} of {len(used)} in use")
+    with tempfile.TemporaryDirectory() as tmp:
+        short = [*CLI, "run", VS, "--set", "simulation.duration_s=0.01", "-o", tmp, "--overwrite", "-q"]
+        jit_s = wall_with(short, {"BIOBOT_COSIM_AOT": "0"})
+    print(f"  {'the 0.01 s run with numba (BIOBOT_COSIM_AOT=0)':<44} {jit_s:7.2f} s   (numba from its cache)")
     print("a 0.01 s run in one process, best of 3:")
     for k, v in split_of_a_short_run().items():
         print(f"  {k:<44} {v:7.3f} s")

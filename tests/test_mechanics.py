@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 from biobot_cosim.mechanics.force_laws import FrictionParameters, forward_friction
 from biobot_cosim.mechanics.planar_reference import static_leg_forces
@@ -66,6 +65,8 @@ def _creep_speed(force_N):
         v = (m.rod_position_m[0] - x0) / 0.5
         fn = m.state().leg_normal_forces_N
     law = FrictionParameters().forward_law_si()
+    from scipy.optimize import brentq  # here: SciPy's optimize is 0.3 s of every worker's collection
+
     predicted = brentq(lambda u: np.sum(forward_friction(u, fn, **law)) + force_N, -1e-2, 1e-2, xtol=1e-12)
     return v, predicted
 

@@ -209,7 +209,7 @@ def test_ctrl_c_keeps_what_finished_and_a_rerun_resumes(land_fmus, tmp_path, cli
     f = _study(tmp_path, "interrupted", "[4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0]")
     f.write_text(f.read_text().replace("duration_s = 0.6", "duration_s = 5.0"))
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "biobot_cosim", "study", str(f), "-o", str(out), "--workers", "2"]
+    cmd = [sys.executable, "-m", "biobot_cosim", "study", str(f), "-o", str(out), "--workers", "1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     journal = out / "points.jsonl"
     deadline = time.time() + 90

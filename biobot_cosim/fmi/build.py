@@ -19,11 +19,19 @@ import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 from ..errors import FmuError
 from ..paths import FMU_BUILD_DIR, FMU_SOURCES, make_output_dir, native_library
 from .units import UNITS
+
+
+def quoteattr(text: str) -> str:
+    """An XML attribute value, quoted (xml.sax.saxutils' is imported only here: it pulls in urllib,
+    http and ssl, about 10 ms of every start-up)."""
+    from xml.sax.saxutils import quoteattr as quote
+
+    return quote(text)
+
 
 BUILD_DIR = FMU_BUILD_DIR
 NATIVE_SOURCES = Path(__file__).resolve().parent / "native"
