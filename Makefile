@@ -63,7 +63,9 @@ build/imported/fmi2/beeler_reuter_1977_Land2017.fmu: scenarios/cells/models/beel
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
+	@# setuptools' box saying the install is editable (its finder maps biobot_cosim.scenarios and .fmus to
+	@# the top-level folders) is information only: silenced by its message, every other warning still shows
+	PYTHONWARNINGS='ignore:Editable installation' $(PY) -m pip install -q -e '.[dev]'
 	touch $(STAMP)
 
 clean:

@@ -27,12 +27,12 @@ CLI = [sys.executable, "-m", "biobot_cosim"]
 VS = str(PAPER_SCENARIOS["VS"])
 
 
-def wall(cmd: list[str], n: int = 5) -> float:
-    """Best wall time of ``n`` runs of ``cmd`` (whole process)."""
+def wall(cmd: list[str], n: int = 5, env: dict | None = None) -> float:
+    """Best wall time of ``n`` runs of ``cmd`` (whole process; ``env`` added to the environment)."""
     best = float("inf")
     for _ in range(n):
         t0 = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True, cwd=CHECKOUT_DIR)
+        subprocess.run(cmd, check=True, capture_output=True, cwd=CHECKOUT_DIR, env={**os.environ, **(env or {})})
         best = min(best, time.perf_counter() - t0)
     return best
 
@@ -49,7 +49,7 @@ def largest_imports(cmd: list[str], top: int = 8) -> list[tuple[str, float]]:
 
 
 def split_of_a_short_run() -> dict:
-    """In one process: the imports, the set-up (PyBullet, the FMUs, numba's cached code), the run."""
+    """In one process: the imports, the set-up (PyBullet, the URDF, the FMUs), the run."""
     code = f"""
 import json, time
 t0 = time.perf_counter()
@@ -71,16 +71,6 @@ print(json.dumps(dict(imports_s=t1 - t0, scenario_s=t2 - t1, set_up_s=t3 - t2, r
         d = json.loads(p.stdout.strip().splitlines()[-1])
         if best is None or sum(d.values()) < sum(best.values()):
             best = d
-    return best
-
-
-def wall_with(cmd: list[str], env: dict, n: int = 5) -> float:
-    """``wall`` with extra environment variables."""
-    best = float("inf")
-    for _ in range(n):
-        t0 = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True, cwd=CHECKOUT_DIR, env={**os.environ, **env})
-        best = min(best, time.perf_counter() - t0)
     return best
 
 
@@ -123,7 +113,7 @@ def main() -> None:
     print(f"  the kernels ahead of time (biobot-cosim compile): {sum(used.values())} of {len(used)} in use")
     with tempfile.TemporaryDirectory() as tmp:
         short = [*CLI, "run", VS, "--set", "simulation.duration_s=0.01", "-o", tmp, "--overwrite", "-q"]
-        jit_s = wall_with(short, {"BIOBOT_COSIM_AOT": "0"})
+        jit_s = wall(short, env={"BIOBOT_COSIM_AOT": "0"})
     print(f"  {'the 0.01 s run with numba (BIOBOT_COSIM_AOT=0)':<44} {jit_s:7.2f} s   (numba from its cache)")
     print("a 0.01 s run in one process, best of 3:")
     for k, v in split_of_a_short_run().items():

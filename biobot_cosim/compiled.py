@@ -18,8 +18,10 @@ Ahead of time. Even from its cache, numba costs about 0.7 s of every process tha
 mechanics (its import, its CPU target, the loading of the cached code): more than a short run
 itself (benchmarks/bench_startup.py). So the functions Python calls on every step carry their
 signature (``@njit(aot="...")``) and ``biobot-cosim compile`` (``build_ahead_of_time``) compiles
-them, with everything they call, into one extension module with numba's AOT compiler. A process
-that finds that module, built from the same sources, uses its functions and never imports numba.
+them, with everything they call, into one extension module with numba's AOT compiler. Each function
+is exported under its name and the digest of its source folder, so a process uses the module's
+version only where it was built from the sources it runs (whatever build or process wrote the file),
+and never imports numba.
 Where it is missing or stale for a function's source folder (the sources changed since), that
 function is numba's as before; and once any function needs numba (one without an AOT version, or a
 dispatcher's attribute asked for), every function is numba's dispatcher, so that compiled code only
@@ -30,7 +32,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import json
 import os
 import sys
 from pathlib import Path
@@ -115,7 +116,9 @@ _ahead: list[_Ahead] = []
 
 
 def _numba():
-    """numba, imported (and this package's cache locator installed) on first use."""
+    """numba, imported (and this package's cache locator installed) on first use. Only through
+    ``_materialise``: numba imported while AOT versions are in place would let numba's functions
+    defined later call them (a typing error)."""
     if _state["numba"] is None:
         import numba
 
@@ -170,28 +173,31 @@ def _materialise() -> None:
 
 
 def __getattr__(name: str):
-    if name == "LOCATOR_INSTALLED":  # whether compiled code goes to the per-user cache (numba imported to tell)
-        _numba()
+    if name == "LOCATOR_INSTALLED":  # whether compiled code goes to the per-user cache (numba's, from now on)
+        _materialise()
         return _state["locator"]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # -- ahead of time ---------------------------------------------------------------------------------
-def use_numba() -> None:
-    """From now on every compiled function is numba's (its AOT version unused): to fill numba's cache."""
-    _materialise()
+use_numba = _materialise  # from now on every compiled function is numba's (to fill numba's cache)
 
 
-def _export_name(module: str, name: str) -> str:
-    return f"{module.removeprefix(__package__ + '.').replace('.', '__')}__{name}"
+def _export_name(module: str, name: str, digest: str) -> str:
+    """The name in the AOT module: the function's, and the digest of the sources it was built from (a
+    module built from other sources has no such name, whatever folder or process it came from)."""
+    return f"{module.removeprefix(__package__ + '.').replace('.', '__')}__{name}__{digest}"
 
 
 def _source_digest(py_func) -> str:
+    """The digest of the function's source folder: compiled functions call compiled functions of
+    their own folder only (the rule numba's cache locator above relies on too)."""
     return _folder_digest(Path(py_func.__code__.co_filename).resolve().parent)
 
 
 def aot_dir() -> Path:
-    """Where the AOT module of this Python and NumPy is kept (one per user, beside numba's cache)."""
+    """Where the AOT module of this Python and NumPy is kept (one per user, beside numba's cache; a
+    build from other sources replaces it)."""
     import sysconfig
 
     import numpy
@@ -202,33 +208,100 @@ def aot_dir() -> Path:
 
 @functools.lru_cache(maxsize=1)
 def _aot_module():
-    """(the AOT module, its manifest: export name -> source digest), or (None, {}) where there is none."""
+    """The AOT module, or None where there is none (or ``BIOBOT_COSIM_AOT=0``)."""
     if os.environ.get("BIOBOT_COSIM_AOT", "1") == "0":
-        return None, {}
-    folder = aot_dir()
-    try:
-        manifest = json.loads((folder / "manifest.json").read_text())
-        import importlib.machinery
-        import importlib.util
+        return None
+    import importlib.machinery
+    import importlib.util
 
-        path = folder / f"{AOT_MODULE}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
+    path = aot_dir() / f"{AOT_MODULE}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
+    try:
         spec = importlib.util.spec_from_file_location(AOT_MODULE, path)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
-    except (OSError, ValueError, ImportError, AttributeError):
-        return None, {}  # none built, or a broken one: numba's
-    return module, manifest
+    except (OSError, ImportError, AttributeError):
+        return None  # none built, or a broken one: numba's
+    return module
 
 
-def _ahead_of_time(f):
-    """The AOT version of ``f`` if the module has one built from the sources of ``f``'s folder."""
+def _ahead_of_time(f, signature: str):
+    """The AOT version of ``f`` if the module has one built from the sources of ``f``'s folder
+    (argument-checked with ``BIOBOT_COSIM_AOT_CHECK=1``)."""
     if _state["numba"] is not None:
         return None
-    module, manifest = _aot_module()
-    name = _export_name(f.__module__, f.__name__)
-    if module is None or manifest.get(name) != _source_digest(f):
-        return None
-    return getattr(module, name, None)
+    module = _aot_module()
+    fast = getattr(module, _export_name(f.__module__, f.__name__, _source_digest(f)), None)
+    if fast is not None and os.environ.get("BIOBOT_COSIM_AOT_CHECK") == "1":
+        fast = _checked(fast, signature, f"{f.__module__}.{f.__name__}")
+    return fast
+
+
+def _argument_checks(signature: str) -> list:
+    """(text, check) per argument of a signature such as ``i8(f8, b1, f8[::1], f8[:, ::1])``: for
+    arrays the dtype, the dimensions and (``::1``) C order; for scalars a number of that kind. Only
+    the notation ``aot=`` uses here."""
+    import numbers
+
+    import numpy as np
+
+    depth = 0
+    for start in range(len(signature) - 1, -1, -1):  # the argument list: the last top-level parenthesis
+        depth += {")": 1, "(": -1}.get(signature[start], 0)
+        if depth == 0:
+            break
+    args, part, depth = [], "", 0
+    for ch in signature[start + 1 : -1] + ",":
+        depth += {"[": 1, "]": -1}.get(ch, 0)
+        if ch == "," and depth == 0:
+            args.append(part.strip())
+            part = ""
+        else:
+            part += ch
+    scalars = {"f8": numbers.Real, "i8": numbers.Integral, "b1": (bool, np.bool_)}
+    dtypes = {"f8": np.float64, "i8": np.int64, "b1": np.bool_}
+    checks = []
+    for a in args:
+        kind = a.split("[")[0]
+        if "[" not in a:
+            checks.append((a, lambda v, t=scalars[kind]: isinstance(v, t)))
+        else:
+            ndim, c_order = a.count(":") - a.count("::1"), a.endswith("::1]")
+            checks.append(
+                (
+                    a,
+                    lambda v, d=dtypes[kind], n=ndim, c=c_order: (
+                        isinstance(v, np.ndarray) and v.dtype == d and v.ndim == n and (v.flags.c_contiguous or not c)
+                    ),
+                )
+            )
+    return checks
+
+
+def _checked(fast, signature: str, name: str, calls: int = 200):
+    """``fast`` with its arguments checked against its signature for its first ``calls`` calls (each
+    call site passes the same types every time; checking every call would cost the tests about 15 s of
+    CPU): an AOT function does no checks of its own, and a wrong dtype or layout is read as if it were
+    right (or crashes)."""
+    checks = _argument_checks(signature)
+    left = [calls]
+
+    def call(*args):
+        if left[0] <= 0:
+            return fast(*args)
+        left[0] -= 1
+        if len(args) != len(checks):
+            raise TypeError(f"{name}: {len(args)} arguments, its AOT signature has {len(checks)}")
+        for i, (v, (want, ok)) in enumerate(zip(args, checks, strict=True)):
+            if not ok(v):
+                got = (
+                    f"{v.dtype}, {v.ndim} dimensions, C order {v.flags.c_contiguous}"
+                    if hasattr(v, "flags")
+                    else type(v).__name__
+                )
+                raise TypeError(f"{name}: argument {i} is {got}; its AOT signature says {want}")
+        return fast(*args)
+
+    return call
 
 
 def aot_functions() -> dict[str, bool]:
@@ -239,31 +312,34 @@ def aot_functions() -> dict[str, bool]:
 def _built_from_these_sources() -> bool:
     """Whether the AOT module holds every function with an AOT signature imported so far, each built
     from the sources it has now."""
-    module, manifest = _aot_module()
+    module = _aot_module()
     return module is not None and all(
-        manifest.get(_export_name(e.module, e.name)) == _source_digest(e.py_func) for e in _ahead
+        hasattr(module, _export_name(e.module, e.name, _source_digest(e.py_func))) for e in _ahead
     )
 
 
 def build_ahead_of_time(force: bool = False) -> Path | None:
     """Compile every function with an AOT signature among the imported modules (the caller imports
     them) into the AOT module, with all they call; returns its folder (about 20 s), or None where it
-    was built from these sources already (and ``force`` is not given). ImportError: this numba has
-    no AOT compiler (numba.pycc)."""
+    was built from these sources already (and ``force`` is not given).
+
+    Raises:
+        ImportError: this numba has no AOT compiler (numba.pycc).
+        Exception: what the compiler raises (no C compiler: RuntimeError).
+    """
     import shutil
     import tempfile
     import warnings
 
     if not force and _built_from_these_sources():
         return None
-
+    _materialise()  # what they call are numba's dispatchers while they are compiled
     from numba.core.errors import NumbaPendingDeprecationWarning, NumbaPerformanceWarning
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NumbaPendingDeprecationWarning)
         from numba.pycc import CC
 
-    _materialise()  # what they call are numba's dispatchers while they are compiled
     folder = aot_dir()
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=".aot-"))
@@ -272,14 +348,15 @@ def build_ahead_of_time(force: bool = False) -> Path | None:
         cc.output_dir = str(tmp)
         cc.verbose = False
         for e in _ahead:
-            cc.export(_export_name(e.module, e.name), e.signature)(e.py_func)
+            cc.export(_export_name(e.module, e.name, _source_digest(e.py_func)), e.signature)(e.py_func)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NumbaPerformanceWarning)
             cc.compile()
-        manifest = {_export_name(e.module, e.name): _source_digest(e.py_func) for e in _ahead}
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
         shutil.rmtree(folder, ignore_errors=True)  # a process that loaded the old module keeps it
-        tmp.rename(folder)
+        try:
+            tmp.rename(folder)
+        except OSError:  # another build put its folder there meanwhile: the names tell which sources each holds
+            pass
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     _aot_module.cache_clear()
@@ -289,8 +366,10 @@ def build_ahead_of_time(force: bool = False) -> Path | None:
 def njit(function=None, *, aot: str | None = None, **options):
     """numba.njit with the cache on (usable as @njit and @njit(...)); compiled when first called.
 
-    ``aot``: the function's signature (numba's notation) for the AOT module; the caller must pass
-    exactly these types (an AOT function does not dispatch on them)."""
+    ``aot``: the function's signature (numba's notation) for the AOT module. The caller must pass
+    exactly these types: an AOT function neither dispatches on them nor checks them (a wrong dtype or
+    a non-contiguous array where ``::1`` is given is read wrongly or crashes the process). The tests
+    run with ``BIOBOT_COSIM_AOT_CHECK=1``, which checks the first calls of each against the signature."""
     options.setdefault("cache", True)
 
     def wrap(f):
@@ -303,7 +382,7 @@ def njit(function=None, *, aot: str | None = None, **options):
         _deferred.append(d)
         if aot is None:
             return d
-        fast = _ahead_of_time(f)
+        fast = _ahead_of_time(f, aot)
         _ahead.append(_Ahead(f.__module__, f.__name__, f, aot, fast, d))
         return d if fast is None else fast
 

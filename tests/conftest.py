@@ -3,11 +3,17 @@ from Python sources by pythonfmu3 (load those through ``helpers.in_child_process
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+# the calls of every AOT kernel checked against its signature (the first 200 of each), here and in every
+# process the tests start
+# (an AOT function checks nothing itself: biobot_cosim/compiled.py)
+os.environ.setdefault("BIOBOT_COSIM_AOT_CHECK", "1")
 
 from biobot_cosim.fmi import build as fmu_build
 

@@ -2,45 +2,26 @@
 the kernels every step calls come from the AOT module built at set-up (``biobot-cosim compile``),
 which gives the same numbers as numba's versions and is never used for changed sources."""
 
-import json
-import os
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from biobot_cosim import compiled
-from biobot_cosim.cosim import coupling
-from biobot_cosim.cosim.kernels import AOT_MODULES
+from biobot_cosim.cosim.kernels import aot_in_use
 from biobot_cosim.mechanics import dense, force_laws
 from biobot_cosim.paths import COMPILED_CACHE_DIR
 
-RUN = """
-import json, sys
-from biobot_cosim import compiled
-from biobot_cosim.cosim.coupling import load_checked
-from biobot_cosim.cosim.orchestrator import CoSimulation
-with CoSimulation(load_checked("scenarios/paper/VS.toml", ["simulation.duration_s=%s"])) as cs:
-    r = cs.run(keep_rows=False)
-    q = [float(v) for v in cs.mech.q]
-imported = sorted(m for m in ("numba", "scipy") if m in sys.modules)
-print(json.dumps({"q": q, "aot": compiled.aot_functions(), "imported": imported}))
-"""
-
-
-def _run(duration_s: float, **env) -> dict:
-    p = subprocess.run(
-        [sys.executable, "-c", RUN % duration_s],
-        capture_output=True,
-        text=True,
-        check=True,
-        env={**os.environ, **env},
-        cwd=Path(__file__).parents[1],
-    )
-    return json.loads(p.stdout.strip().splitlines()[-1])
+KERNELS = {
+    "biobot_cosim.mechanics.implicit_step.run_steps",
+    "biobot_cosim.mechanics.implicit_step.step",
+    "biobot_cosim.mechanics.leg_kinematics.forward_kinematics",
+    "biobot_cosim.mechanics.leg_kinematics.leg_points_and_jacobian",
+    "biobot_cosim.mechanics.leg_kinematics.state_in_range",
+    "biobot_cosim.cosim.coupling._cell_inputs",
+    "biobot_cosim.cosim.coupling._cell_outputs",
+    "biobot_cosim.cosim.coupling.gather_metric_row",
+}
 
 
 def test_the_compiled_laws_are_cached_in_the_users_cache_by_content():
@@ -54,40 +35,47 @@ def test_the_compiled_laws_are_cached_in_the_users_cache_by_content():
 def test_a_run_uses_the_aot_kernels_imports_neither_numba_nor_scipy_and_matches_numba():
     # make fmus built the AOT module: a run finds every kernel in it and never loads numba (0.7 s of
     # start-up) nor SciPy (BLAS, LAPACK: 0.18 s); numba's versions of the same sources give the same
-    # state after 1 s of crawling (both are the same LLVM code of the same functions, without
-    # fast-math: equal to rounding, 1e-12 of the metre-scale coordinates leaves room for a different
-    # CPU target)
-    aot = _run(1.0)
-    assert {f"{m}.run_steps" for m in AOT_MODULES[:1]} <= set(aot["aot"])
-    assert all(aot["aot"].values()), aot["aot"]
+    # state after 1 s of crawling (the same LLVM code of the same functions, without fast-math: equal
+    # to rounding; 1e-12 of the millimetre-scale coordinates leaves room for another CPU target)
+    aot = aot_in_use(1.0)
+    assert aot["aot"] == dict.fromkeys(KERNELS, True)
     assert aot["imported"] == []
-    jit = _run(1.0, BIOBOT_COSIM_AOT="0")
-    assert not any(jit["aot"].values()) and "numba" in jit["imported"]
+    jit = aot_in_use(1.0, env={"BIOBOT_COSIM_AOT": "0"})
+    assert jit["aot"] == dict.fromkeys(KERNELS, False) and "numba" in jit["imported"]
     np.testing.assert_allclose(aot["q"], jit["q"], rtol=0, atol=1e-12)
-    assert aot["q"] != [0.0] * len(aot["q"])
+    assert aot["q"][0] > 0.05  # it crawled: the body 0.07 mm along x in its first second
 
 
-def test_a_kernel_whose_sources_changed_is_numbas_not_the_stale_aot_version(tmp_path):
-    # a copy of the user's AOT module in a cache of its own, its manifest saying that the mechanics
-    # were built from other sources: those kernels are numba's, the coupling's stay AOT
-    built = compiled.aot_dir()
-    if not (built / "manifest.json").exists():
-        pytest.skip("no AOT module built (make fmus builds it)")
-    cache = tmp_path / "cache"
-    target = cache / "compiled" / built.name
-    shutil.copytree(built, target)
-    numba_cache = f"numba-{compiled._numba().__version__}"
-    for module in (dense, coupling):  # numba's cached code of these sources (as make fmus left it)
-        folder = f"{Path(module.__file__).parent.name}-{compiled._folder_digest(Path(module.__file__).parent)}"
-        shutil.copytree(COMPILED_CACHE_DIR / numba_cache / folder, cache / "compiled" / numba_cache / folder)
-    manifest = json.loads((target / "manifest.json").read_text())
-    for name in manifest:
-        if name.startswith("mechanics__"):
-            manifest[name] = "0" * 16
-    (target / "manifest.json").write_text(json.dumps(manifest))
-    got = _run(0.01, BIOBOT_COSIM_CACHE_DIR=str(cache))
-    assert not any(v for k, v in got["aot"].items() if ".mechanics." in k)
-    assert "numba" in got["imported"]
+def test_kernels_whose_sources_changed_are_numbas_not_the_stale_aot_versions():
+    # the mechanics' sources as if edited since the module was built (their digest differs): those
+    # kernels are not in the module under that digest, so they are numba's; the first call of one
+    # makes every kernel numba's (numba's code may only call numba's), and the run is the same
+    stale = (
+        "from biobot_cosim import compiled\n"
+        "real = compiled._source_digest\n"
+        "compiled._source_digest = lambda f: '0' * 16 if '.mechanics.' in f.__module__ else real(f)\n"
+    )
+    got = aot_in_use(0.3, before=stale)
+    assert got["aot"] == dict.fromkeys(KERNELS, False) and "numba" in got["imported"]
+    fresh = aot_in_use(0.3)
+    np.testing.assert_allclose(got["q"], fresh["q"], rtol=0, atol=1e-12)
+
+
+def test_wrong_argument_types_are_refused_by_the_checked_aot_functions():
+    # an AOT function checks nothing (a strided array is read as if contiguous, an int32 array can
+    # crash the process); the tests run with BIOBOT_COSIM_AOT_CHECK=1 (conftest), which checks the
+    # first 200 calls of every kernel against its signature
+    checks = dict(compiled._argument_checks("i8(f8, i8, b1, f8[::1], f8[:, :], i8[::1])"))
+    assert checks["f8"](np.float64(2.0)) and checks["f8"](3) and not checks["i8"](2.0)
+    assert checks["b1"](np.bool_(True)) and not checks["b1"](1)
+    assert checks["f8[::1]"](np.zeros(3)) and not checks["f8[::1]"](np.zeros(6)[::2])
+    assert checks["f8[:, :]"](np.zeros((3, 4))[:, ::2]) and not checks["f8[:, :]"](np.zeros(3))
+    assert not checks["i8[::1]"](np.zeros(3, dtype=np.int32))
+    fast = compiled._checked(lambda *a: "called", "b1(f8[::1], i8[::1])", "kernel", calls=2)
+    assert fast(np.zeros(2), np.zeros(2, dtype=np.int64)) == "called"
+    with pytest.raises(TypeError, match=r"kernel: argument 1 is int32, 1 dimensions.*says i8\[::1\]"):
+        fast(np.zeros(2), np.zeros(2, dtype=np.int32))
+    assert fast(np.zeros(2), np.zeros(2, dtype=np.int32)) == "called"  # past its first two calls: unchecked
 
 
 def test_the_written_out_products_and_solve_match_numpy():
@@ -106,3 +94,6 @@ def test_the_written_out_products_and_solve_match_numpy():
     got = dense.solve(m, rhs)
     np.testing.assert_allclose(got, np.linalg.solve(m, rhs), rtol=1e-11)
     assert np.max(np.abs(m @ got - rhs)) < 1e-12
+    # a singular matrix: NaN (the step's line search then fails and the step is split), no exception
+    m[:, 3] = 0.0
+    assert np.all(np.isnan(dense.solve(m, rhs)))

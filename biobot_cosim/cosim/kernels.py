@@ -5,32 +5,37 @@ process that the AOT module is the one it uses."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
 
-# the modules whose functions carry an AOT signature (the build compiles what is imported)
-AOT_MODULES = (
-    "biobot_cosim.mechanics.implicit_step",
-    "biobot_cosim.mechanics.leg_kinematics",
-    "biobot_cosim.cosim.coupling",
-)
-
-_PROBE = """
+# a run of paper VS in a fresh process: what it used and imported, and where the robot ended
+PROBE = """
 import json, sys
 from biobot_cosim import compiled
 from biobot_cosim.cosim.coupling import load_checked
 from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.paths import PAPER_SCENARIOS
-with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.01"])) as cs:
+with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=%r"])) as cs:
     ok = cs.run(keep_rows=False).complete
-print(json.dumps({"complete": ok, "aot": compiled.aot_functions(), "numba": "numba" in sys.modules}))
+    q = [float(v) for v in cs.mech.q]
+imported = sorted(m for m in ("numba", "scipy") if m in sys.modules)
+print(json.dumps({"complete": ok, "aot": compiled.aot_functions(), "imported": imported, "q": q}))
 """
 
 
-def aot_in_use() -> dict:
-    """In a fresh process, a 10 ms VS run: {"complete", "aot": function -> AOT version used, "numba": imported}."""
-    p = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, check=True)
+def aot_in_use(duration_s: float = 0.01, env: dict | None = None, before: str = "") -> dict:
+    """In a fresh process (``env`` added to its environment, the code ``before`` run first), a VS run
+    of ``duration_s``: {"complete", "aot": function -> its AOT version used, "imported": which of numba
+    and SciPy it imported, "q": the robot's coordinates at the end}."""
+    p = subprocess.run(
+        [sys.executable, "-c", before + PROBE % duration_s],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**os.environ, **(env or {})},
+    )
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
@@ -39,21 +44,17 @@ def compile_kernels(force: bool = False) -> dict:
     with the mechanics and coupling (what a process uses where the AOT module is stale or cannot be
     built), and check the module in a fresh process. Returns its folder, whether it was built now,
     why it cannot be built (or None), the seconds taken and the check's findings."""
-    import importlib
-
     from .. import compiled
     from ..paths import PAPER_SCENARIOS
     from .coupling import load_checked
-    from .orchestrator import CoSimulation
+    from .orchestrator import CoSimulation  # imports every module whose functions carry an AOT signature
 
     t0 = time.perf_counter()
-    for name in AOT_MODULES:
-        importlib.import_module(name)
     unavailable = None
     try:
         built = compiled.build_ahead_of_time(force=force)
-    except ImportError as e:  # a numba without numba.pycc: numba's cache serves, as before
-        built, unavailable = None, f"numba has no AOT compiler ({e})"
+    except Exception as e:  # no numba.pycc, no C compiler: numba's cache serves, as before
+        built, unavailable = None, f"{type(e).__name__}: {str(e).strip().splitlines()[-1] if str(e).strip() else e!r}"
     compiled.use_numba()
     with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.01"])) as cs:
         complete = cs.run(keep_rows=False).complete  # numba's versions, into its cache
@@ -65,5 +66,5 @@ def compile_kernels(force: bool = False) -> dict:
         "seconds": time.perf_counter() - t0,
         "complete": complete and probe["complete"],
         "aot": probe["aot"],
-        "numba_imported": probe["numba"],
+        "numba_imported": "numba" in probe["imported"],
     }

@@ -2,7 +2,7 @@
 written out for numba instead of ``@`` and ``np.linalg.solve``: those call BLAS and LAPACK through
 SciPy, whose import (about 0.18 s) would be the largest part of starting the compiled mechanics
 (compiled.py). At these sizes the loops are as fast as the library calls. The results agree with
-NumPy's to rounding (tests/test_mechanics.py)."""
+NumPy's to rounding (tests/test_compiled.py)."""
 
 from __future__ import annotations
 
@@ -60,8 +60,9 @@ def rmatmul(a, b):
 
 @njit
 def solve(a, b):
-    """x with a x = b: Gaussian elimination with partial pivoting (LAPACK's dgesv does the same).
-    A singular ``a`` gives non-finite x (the caller's residual check then fails the step)."""
+    """x with a x = b: Gaussian elimination with partial pivoting (LAPACK's dgesv does the same; of
+    equal pivots the first). A singular ``a`` gives x = NaN: Newton's line search then finds no
+    descent and the step is split (world.py), where a ZeroDivisionError would end the run."""
     n = b.size
     lu = a.copy()
     x = b.copy()
@@ -76,6 +77,9 @@ def solve(a, b):
                 lu[k, j], lu[p, j] = lu[p, j], lu[k, j]
             x[k], x[p] = x[p], x[k]
         pivot = lu[k, k]
+        if pivot == 0.0:
+            x[:] = np.nan
+            return x
         for i in range(k + 1, n):
             f = lu[i, k] / pivot
             if f != 0.0:
