@@ -39,7 +39,8 @@ def _build_with_injection(tmp_path_factory, name: str, anchor: str, code: str, a
     if after_statement:
         at = text.index("\n", text.index(";", at)) + 1
     model_c.write_text(text[:at] + code + text[at:])
-    return fmu_build.build(build_dir=root / "build", sources=src)[("LandCardiomyocyte", 2)]
+    built = fmu_build.build(models=("LandCardiomyocyte",), build_dir=root / "build", sources=src)  # the one it needs
+    return built[("LandCardiomyocyte", 2)]
 
 
 @pytest.fixture(scope="module")

@@ -9,14 +9,11 @@ A second interrupt abandons the running scenarios at once.
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import signal
 import sys
 import time
 import warnings
-from concurrent.futures import CancelledError, ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from ..errors import BiobotError, ScenarioError
@@ -196,6 +193,10 @@ def _run_batch(args, jobs: int, checked: dict) -> tuple[dict, bool]:
         except KeyboardInterrupt:  # between two runs
             return outcomes, True
         return outcomes, False
+    import multiprocessing  # here: a run of one job at a time needs neither (about 20 ms of start-up)
+    from concurrent.futures import CancelledError, ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
     event = multiprocessing.get_context().Event()
     pool = ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(event,))
     futures = {

@@ -271,7 +271,7 @@ class MetricsStream:
         start = tt0 + beat * period
         beat -= ts < start  # the window of beat i is [tt0 + i period, its start + period)
         beat += ts >= tt0 + beat * period + period
-        for b in np.unique(beat):
+        for b in sorted(set(beat.tolist())):  # not np.unique: it imports numpy.ma (7 ms of every run's start)
             w = beat == b
             tw = ts[w]
             cur = self._cycles.get(int(b))

@@ -10,6 +10,7 @@ renamed, so a crash never leaves a half-written file that looks complete.
 from __future__ import annotations
 
 import fcntl
+import functools
 import json
 import math
 import os
@@ -55,13 +56,20 @@ PACKAGES = ("biobot-cosim", "fmpy", "pybullet", "numpy", "scipy", "pandas")
 
 
 def package_versions() -> dict[str, str]:
+    """The versions of Python and of ``PACKAGES`` (each run's metadata records them)."""
+    return dict(_package_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _package_versions() -> tuple:
+    """Read once a process (about 8 ms: importlib.metadata scans the installed distributions)."""
     out = {"python": platform.python_version()}
     for name in PACKAGES:
         try:
             out[name] = importlib_metadata.version(name)
         except importlib_metadata.PackageNotFoundError:
             out[name] = "not installed"
-    return out
+    return tuple(out.items())
 
 
 def strict_json(value):
