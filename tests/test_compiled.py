@@ -78,16 +78,12 @@ def test_wrong_argument_types_are_refused_by_the_checked_aot_functions():
     assert fast(np.zeros(2), np.zeros(2, dtype=np.int32)) == "called"  # past its first two calls: unchecked
 
 
-def test_the_written_out_products_and_solve_match_numpy():
+def test_the_written_out_product_and_solve_match_numpy():
     # dense.py replaces @ and np.linalg.solve in the kernels (no SciPy); a matrix whose first pivot is
     # tiny needs the row exchange, and a Newton matrix of the step's size (14) is solved to rounding
     rng = np.random.default_rng(1)
-    a, b = rng.normal(size=(30, 14)), rng.normal(size=(30, 5))
-    x, y = rng.normal(size=14), rng.normal(size=30)
+    a, x = rng.normal(size=(30, 14)), rng.normal(size=14)
     np.testing.assert_allclose(dense.matvec(a, x), a @ x, rtol=1e-13, atol=1e-13)
-    np.testing.assert_allclose(dense.rmatvec(a, y), a.T @ y, rtol=1e-13, atol=1e-13)
-    np.testing.assert_allclose(dense.rmatmul(a, b), a.T @ b, rtol=1e-13, atol=1e-13)
-    np.testing.assert_allclose(dense.matmul(a[:5].T, b[:5]), a[:5].T @ b[:5], rtol=1e-13, atol=1e-13)
     m = rng.normal(size=(14, 14)) + 14 * np.eye(14)
     m[0, 0] = 1e-14
     rhs = rng.normal(size=14)

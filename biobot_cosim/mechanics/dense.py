@@ -1,8 +1,9 @@
-"""Products and the linear solve of the step's small dense arrays (14 coordinates, 30 leg rows),
-written out for numba instead of ``@`` and ``np.linalg.solve``: those call BLAS and LAPACK through
-SciPy, whose import (about 0.18 s) would be the largest part of starting the compiled mechanics
-(compiled.py). At these sizes the loops are as fast as the library calls. The results agree with
-NumPy's to rounding (tests/test_compiled.py)."""
+"""The matrix-vector product and the linear solve of the step's small dense arrays (14 coordinates,
+30 leg rows), written out for numba instead of ``@`` and ``np.linalg.solve``, which call BLAS and
+LAPACK through SciPy, whose import (about 0.18 s) would be the largest part of starting the compiled
+mechanics (compiled.py); the step's other products are written out where they are used. At these
+sizes the loops are as fast as the library calls. The results agree with NumPy's to rounding
+(tests/test_compiled.py)."""
 
 from __future__ import annotations
 
@@ -20,41 +21,6 @@ def matvec(a, x):
         for j in range(a.shape[1]):
             s += a[i, j] * x[j]
         out[i] = s
-    return out
-
-
-@njit
-def rmatvec(a, x):
-    """a.T @ x for a 2-D ``a``."""
-    out = np.zeros(a.shape[1])
-    for i in range(a.shape[0]):
-        xi = x[i]
-        for j in range(a.shape[1]):
-            out[j] += a[i, j] * xi
-    return out
-
-
-@njit
-def matmul(a, b):
-    """a @ b for 2-D arrays."""
-    out = np.zeros((a.shape[0], b.shape[1]))
-    for i in range(a.shape[0]):
-        for k in range(a.shape[1]):
-            aik = a[i, k]
-            for j in range(b.shape[1]):
-                out[i, j] += aik * b[k, j]
-    return out
-
-
-@njit
-def rmatmul(a, b):
-    """a.T @ b for 2-D arrays."""
-    out = np.zeros((a.shape[1], b.shape[1]))
-    for k in range(a.shape[0]):
-        for i in range(a.shape[1]):
-            aki = a[k, i]
-            for j in range(b.shape[1]):
-                out[i, j] += aki * b[k, j]
     return out
 
 

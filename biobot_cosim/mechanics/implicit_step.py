@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..compiled import njit
-from .dense import matvec, rmatmul, rmatvec
+from .dense import matvec
 from .dense import solve as dense_solve
 from .force_laws import (
     B_C,
@@ -55,14 +55,22 @@ def state_views(x: np.ndarray, n: int, n_leg: int) -> dict[str, np.ndarray]:
 
 
 @njit
-def residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p):
-    """(residual, F_n per leg, Newton matrix) of the implicit step of length h at u."""
-    n_leg = J.shape[0] // 3
-    v = matvec(J, u)
-    forces = np.zeros(3 * n_leg)
-    A = np.zeros_like(J)  # dF/dv @ J, row by row
+def residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, out, work):
+    """The residual, F_n per leg and the Newton matrix of the implicit step of length h at u, into
+    ``out`` = (res, fn, jac); ``work`` = (v, forces, A, g, dg) is scratch. Written element by element
+    into arrays made once per step (``solve``), in the order of the array expressions they replace:
+    a step allocates no arrays per Newton iteration."""
+    res, fn_out, jac = out
+    v, forces, A, g, dg = work
+    n_leg, n = J.shape[0] // 3, J.shape[1]
+    for r in range(3 * n_leg):  # v = J u
+        acc = 0.0
+        for c in range(n):
+            acc += J[r, c] * u[c]
+        v[r] = acc
+    forces[:] = 0.0
+    A[:] = 0.0  # dF/dv @ J, row by row
     explicit = p[EXPLICIT_FRICTION] > 0.5
-    fn_out = np.zeros(n_leg)
     for i in range(n_leg):
         vf, vl, vz = v[i], v[n_leg + i], v[2 * n_leg + i]
         # penetration rate d_dot = -v_z; the depth at the end of the step is depth + h d_dot
@@ -70,7 +78,8 @@ def residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p):
         dfn = -dfn_dddot  # d F_n / d v_z
         fn_out[i] = fn
         forces[2 * n_leg + i] = fn
-        A[2 * n_leg + i] = dfn * J[2 * n_leg + i]
+        for c in range(n):
+            A[2 * n_leg + i, c] = dfn * J[2 * n_leg + i, c]
         if not explicit:
             ff, dff, dff_dfn = forward_law(
                 vf, fn, p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6]
@@ -79,16 +88,33 @@ def residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p):
             forces[i] = ff
             forces[n_leg + i] = fl
             # the friction depends on v directly and through F_n(v_z)
-            A[i] = dff * J[i] + dff_dfn * dfn * J[2 * n_leg + i]
-            A[n_leg + i] = dfl * J[n_leg + i] + dfl_dfn * dfn * J[2 * n_leg + i]
-    g = rmatvec(J, forces)
-    dg = rmatmul(J, A)
+            f_through_fn, l_through_fn = dff_dfn * dfn, dfl_dfn * dfn
+            for c in range(n):
+                A[i, c] = dff * J[i, c] + f_through_fn * J[2 * n_leg + i, c]
+                A[n_leg + i, c] = dfl * J[n_leg + i, c] + l_through_fn * J[2 * n_leg + i, c]
+    g[:] = 0.0  # g = J^T forces, dg = J^T A
+    dg[:] = 0.0
+    for r in range(3 * n_leg):
+        fr = forces[r]
+        for c in range(n):
+            g[c] += J[r, c] * fr
+    for r in range(3 * n_leg):
+        for i in range(n):
+            jri = J[r, i]
+            for c in range(n):
+                dg[i, c] += jri * A[r, c]
     for j in range(act.size):  # joint springs, dampers and the anterior stop at the end of the step
         k = act[j]
         tau, dtau = joint_law(q_act_base[j] + h * u[k], u[k], anterior[j], h, p)
         g[k] += tau
         dg[k, k] += dtau
-    return matvec(M, u - qd_star) - h * g, fn_out, M - h * dg
+    for i in range(n):  # res = M (u - qd*) - h g, jac = M - h dg
+        acc = 0.0
+        for c in range(n):
+            acc += M[i, c] * (u[c] - qd_star[c])
+        res[i] = acc - h * g[i]
+        for c in range(n):
+            jac[i, c] = M[i, c] - h * dg[i, c]
 
 
 @njit
@@ -99,8 +125,12 @@ def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, m
     is below ``tol`` times the heaviest diagonal entry of M. Not converged when the line search
     finds no descent (the caller then halves the step) or after ``max_newton`` iterations.
     """
-    u = u0.copy()
-    res, fn, jac = residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p)
+    n, n_leg = M.shape[0], J.shape[0] // 3
+    work = (np.empty(3 * n_leg), np.empty(3 * n_leg), np.empty((3 * n_leg, n)), np.empty(n), np.empty((n, n)))
+    u, trial = u0.copy(), np.empty(n)
+    res, fn, jac = np.empty(n), np.empty(n_leg), np.empty((n, n))  # at u
+    res_t, fn_t, jac_t = np.empty(n), np.empty(n_leg), np.empty((n, n))  # at the trial point
+    residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, (res, fn, jac), work)
     res_tol = tol * np.max(np.diag(M))
     norm = np.sqrt(np.sum(res * res))
     for _ in range(max_newton):
@@ -109,15 +139,17 @@ def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, m
         du = dense_solve(jac, -res)
         alpha = 1.0
         while True:
-            trial = u + alpha * du
-            res_t, fn_t, jac_t = residual(trial, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p)
+            for i in range(n):
+                trial[i] = u[i] + alpha * du[i]
+            residual(trial, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, (res_t, fn_t, jac_t), work)
             norm_t = np.sqrt(np.sum(res_t * res_t))
             if norm_t <= (1.0 - 1e-4 * alpha) * norm:
                 break
             if alpha < 1e-3:
                 return False, u, fn, norm
             alpha *= 0.5
-        u, res, fn, jac, norm = trial, res_t, fn_t, jac_t, norm_t
+        # the trial point is the new iterate: the two sets of arrays change roles
+        u, trial, res, res_t, fn, fn_t, jac, jac_t, norm = trial, u, res_t, res, fn_t, fn, jac_t, jac, norm_t
         if alpha * np.max(np.abs(matvec(J, du))) < tol:
             return True, u, fn, norm
     return False, u, fn, norm

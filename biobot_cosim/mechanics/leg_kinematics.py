@@ -1,15 +1,15 @@
 """The robot's forward kinematics, the legs' contact points and their Jacobians, and the check that
 the state is still physical: what a kinematics refresh needs, from the joint table of the URDF
 (compiled: a few hundred multiply-adds on small arrays, where NumPy's per-call cost and PyBullet's
-would dominate). Rows of the stacked Jacobian: forward, lateral and up per leg, the forward and
-lateral axes turning with the body's yaw. tests/test_mechanics.py checks both against PyBullet."""
+would dominate; written out on scalars, so that a refresh allocates only its results). Rows of the
+stacked Jacobian: forward, lateral and up per leg, the forward and lateral axes turning with the
+body's yaw. tests/test_mechanics.py checks both against PyBullet."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from ..compiled import njit
-from .dense import matmul, matvec
 
 
 @njit(aot="Tuple((f8[:, ::1], f8[:, :, ::1]))(f8[::1], i8[::1], f8[:, ::1], f8[:, ::1], b1[::1])")
@@ -24,21 +24,40 @@ def forward_kinematics(q, parent, origin, axis_local, revolute):
     n = q.size
     pos = np.empty((n, 3))
     rot = np.empty((n, 3, 3))
+    k = np.empty((3, 3))  # [a]x, its square and the joint's turn, reused (no allocation per joint)
+    kk = np.empty((3, 3))
+    turn = np.empty((3, 3))
+    o = np.empty(3)
     for j in range(n):
-        if parent[j] >= 0:
-            p_par, r_par = pos[parent[j]], rot[parent[j]]
-        else:
-            p_par, r_par = np.zeros(3), np.eye(3)
-        a = axis_local[j]
+        a0, a1, a2 = axis_local[j, 0], axis_local[j, 1], axis_local[j, 2]
         if revolute[j]:
             # Rodrigues: R(a, q) = I + sin q [a]x + (1 - cos q) [a]x^2
-            k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-            turn = np.eye(3) + np.sin(q[j]) * k + (1.0 - np.cos(q[j])) * matmul(k, k)
-            pos[j] = p_par + matvec(r_par, origin[j])
-            rot[j] = matmul(r_par, turn)
+            k[0, 0], k[0, 1], k[0, 2] = 0.0, -a2, a1
+            k[1, 0], k[1, 1], k[1, 2] = a2, 0.0, -a0
+            k[2, 0], k[2, 1], k[2, 2] = -a1, a0, 0.0
+            s, c1 = np.sin(q[j]), 1.0 - np.cos(q[j])
+            for r in range(3):
+                for c in range(3):
+                    kk[r, c] = k[r, 0] * k[0, c] + k[r, 1] * k[1, c] + k[r, 2] * k[2, c]
+                    turn[r, c] = ((1.0 if r == c else 0.0) + s * k[r, c]) + c1 * kk[r, c]
+            for r in range(3):
+                o[r] = origin[j, r]
         else:
-            pos[j] = p_par + matvec(r_par, origin[j] + a * q[j])
-            rot[j] = r_par
+            for r in range(3):
+                for c in range(3):
+                    turn[r, c] = 1.0 if r == c else 0.0
+            o[0], o[1], o[2] = origin[j, 0] + a0 * q[j], origin[j, 1] + a1 * q[j], origin[j, 2] + a2 * q[j]
+        pj = parent[j]
+        if pj >= 0:
+            for r in range(3):
+                pos[j, r] = pos[pj, r] + (rot[pj, r, 0] * o[0] + rot[pj, r, 1] * o[1] + rot[pj, r, 2] * o[2])
+                for c in range(3):
+                    rot[j, r, c] = rot[pj, r, 0] * turn[0, c] + rot[pj, r, 1] * turn[1, c] + rot[pj, r, 2] * turn[2, c]
+        else:
+            for r in range(3):
+                pos[j, r] = o[r]
+                for c in range(3):
+                    rot[j, r, c] = turn[r, c]
     return pos, rot
 
 
@@ -66,20 +85,28 @@ def leg_points_and_jacobian(frame_pos, frame_rot, parent, axis_local, revolute, 
     out[:] = 0.0
     axes = np.empty((n, 3))
     for j in range(n):
-        axes[j] = matvec(frame_rot[j], axis_local[j])
+        for r in range(3):
+            axes[j, r] = (
+                frame_rot[j, r, 0] * axis_local[j, 0]
+                + frame_rot[j, r, 1] * axis_local[j, 1]
+                + frame_rot[j, r, 2] * axis_local[j, 2]
+            )
     c, s = np.cos(yaw), np.sin(yaw)
     for i in range(n_leg):
         k = leg_link[i]
-        p = frame_pos[k] + matvec(frame_rot[k], local[i])
-        pts[i] = p
+        for r in range(3):
+            pts[i, r] = frame_pos[k, r] + (
+                frame_rot[k, r, 0] * local[i, 0] + frame_rot[k, r, 1] * local[i, 1] + frame_rot[k, r, 2] * local[i, 2]
+            )
+        p0, p1, p2 = pts[i, 0], pts[i, 1], pts[i, 2]
         j = k
         while j >= 0:
-            a = axes[j]
+            a0, a1, a2 = axes[j, 0], axes[j, 1], axes[j, 2]
             if revolute[j]:
-                r = p - frame_pos[j]
-                jx, jy, jz = a[1] * r[2] - a[2] * r[1], a[2] * r[0] - a[0] * r[2], a[0] * r[1] - a[1] * r[0]
+                r0, r1, r2 = p0 - frame_pos[j, 0], p1 - frame_pos[j, 1], p2 - frame_pos[j, 2]
+                jx, jy, jz = a1 * r2 - a2 * r1, a2 * r0 - a0 * r2, a0 * r1 - a1 * r0
             else:
-                jx, jy, jz = a[0], a[1], a[2]
+                jx, jy, jz = a0, a1, a2
             out[i, j] = c * jx + s * jy
             out[n_leg + i, j] = -s * jx + c * jy
             out[2 * n_leg + i, j] = jz
