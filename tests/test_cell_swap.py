@@ -42,6 +42,23 @@ def test_a_scenario_that_sets_parameters_the_fmu_lacks_is_refused(hill_fmu):
     assert "cell.preset: 'ventricular' sets 'T_ref'" in text
 
 
+def test_an_fmu_file_replaced_since_the_last_check_is_checked_again(hill_fmu, land_fmus, tmp_path):
+    # the checks are found once a process per scenario and FMU file version: the same file name with
+    # other contents (a rebuild, another model copied over it) is checked anew, not taken from before
+    import os
+    import shutil
+
+    from biobot_cosim.cosim.coupling import check_cell_models
+
+    fmu = tmp_path / "cell.fmu"
+    shutil.copyfile(land_fmus[2], fmu)
+    sc = scenario.load(PAPER_SCENARIOS["VS"], [f'cell.fmu="{fmu}"'])
+    assert check_cell_models(sc) == []
+    shutil.copyfile(hill_fmu, fmu)
+    os.utime(fmu, ns=(fmu.stat().st_atime_ns, fmu.stat().st_mtime_ns + 1_000_000))  # a later version
+    assert any("has no variable 'gamma_exp'" in p for p in check_cell_models(sc))
+
+
 def test_different_cell_models_per_arm(hill_fmu, land_fmus):
     # ventricular Land model on the left, HillTwitch on the right: the arms push differently, so the
     # robot turns; the metadata records both FMUs
