@@ -237,7 +237,7 @@ class CoSimulation:
                 rows.append(row)
 
         else:
-            record = writer.append if writer else rows.append if keep_rows else (lambda row: None)
+            record = writer.append if writer else rows.append if keep_rows else None  # None: no row is built
         metrics = MetricsStream(self.metric_columns, self.metrics_context(), planned_end_s=self.n_comm * self.dt_comm)
         self._metrics = metrics
         wall0 = time.perf_counter()
@@ -251,7 +251,8 @@ class CoSimulation:
                 metrics.commit()
                 stopping = self.stop_requested  # read once: a stopped run's last state is recorded too
                 if k % self.decimation == 0 or k == self.n_comm or stopping:  # the end state always
-                    record(self.recorder.row(self))
+                    if record is not None:  # a study's point keeps no rows: about 10 % of its run
+                        record(self.recorder.row(self))
                     if self.gui:
                         self.mech.show()
                         time.sleep(max(0.0, self.t_s - (time.perf_counter() - wall0)))

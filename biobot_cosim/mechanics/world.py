@@ -153,6 +153,11 @@ class Mechanics:
         self._origin = np.array([self.layout.joint_origins_mm[info[1].decode()] for info in infos])
         self._anterior = np.array([n in self.layout.anterior_joints for n in self.layout.joint_names])
         self._arm_joints = np.array([[self.joint_index[f"{s}_J{k}"] for k in range(1, 5)] for s in SIDES])
+        # arm_points_m in three array operations: per arm the frames of J1, J1..J4, J4, the two tips moved
+        # along their segment's x axis (rear: -L, front: +L)
+        self._arm_point_frames = self._arm_joints[:, [0, 0, 1, 2, 3, 3]].ravel()
+        self._arm_tip_rows = np.array([0, 5, 6, 11])
+        self._arm_tip_offsets = np.array([-1.0, 1.0, -1.0, 1.0])[:, None] * (self.robot.segment_length_m / LENGTH_M)
         self._joints_ix = np.concatenate([self._actuated, self._anterior.astype(np.int64)])
         self._params = np.concatenate([self._params, [self.newton_tol, self.max_newton, TORQUE_NM]])
         # the state the compiled step changes in place; q, qd, ... are views into it
@@ -395,13 +400,10 @@ class Mechanics:
         """(2, 6, 3): per arm (left, right), world points from the rear tip through J1..J4 to the front
         tip (at the last kinematics refresh): what a drawing of the arms needs."""
         pos, rot = self._frames
-        ix = self._arm_joints  # (2, 4): J1..J4 of each arm
-        L = self.robot.segment_length_m / LENGTH_M
-        out = np.empty((2, 6, 3))
-        out[:, 1:5] = pos[ix]
-        out[:, 0] = pos[ix[:, 0]] - L * rot[ix[:, 0], :, 0]  # the segment's own x axis, towards the rear tip
-        out[:, 5] = pos[ix[:, 3]] + L * rot[ix[:, 3], :, 0]
-        return out * LENGTH_M
+        out = pos[self._arm_point_frames]
+        tips = self._arm_point_frames[self._arm_tip_rows]
+        out[self._arm_tip_rows] += self._arm_tip_offsets * rot[tips, :, 0]  # each segment's own x axis
+        return (out * LENGTH_M).reshape(2, 6, 3)
 
     @property
     def leg_normal_forces_N(self) -> np.ndarray:
