@@ -150,6 +150,25 @@ def test_the_metrics_do_not_depend_on_how_often_rows_are_written(every_step_vs):
     assert a["L_J3.peak_torque_uNm"] > 0.1  # the peak of the beat, not of a sample 0.5 s apart
 
 
+def test_a_run_that_keeps_no_rows_builds_none_and_has_the_same_metrics(every_step_vs, monkeypatch):
+    # a study's point without signals keeps no rows: none is built (the recorder is about a quarter of
+    # a run), and its metrics are those of the run that kept a row at every communication point
+    from biobot_cosim.cosim.coupling import load_checked
+    from biobot_cosim.cosim.orchestrator import CoSimulation
+    from biobot_cosim.cosim.recorder import Recorder
+    from biobot_cosim.paths import PAPER_SCENARIOS
+    from biobot_cosim.studies.runner import flatten
+
+    r, *_ = every_step_vs
+    built = []
+    real_row = Recorder.row
+    monkeypatch.setattr(Recorder, "row", lambda self, state: built.append(1) or real_row(self, state))
+    with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=7"])) as cs:
+        bare = cs.run(keep_rows=False)
+    assert built == [] and len(bare.data) == 0
+    assert flatten(bare.metrics) == pytest.approx(flatten(r.metrics), rel=1e-12, nan_ok=True)
+
+
 def test_the_streamed_metrics_equal_the_definitions_on_every_sample(every_step_vs):
     # the stream folds chunks of rows; the small array functions are the definitions it must match
     r, ctx, *_ = every_step_vs
