@@ -19,10 +19,10 @@ mechanics (its import, its CPU target, the loading of the cached code): more tha
 itself (benchmarks/bench_startup.py). So the functions Python calls on every step carry their
 signature (``@njit(aot="...")``) and ``biobot-cosim compile`` (``build_ahead_of_time``) compiles
 them, with everything they call, into one extension module with numba's AOT compiler. Each function
-is exported under its name and the digest of its source folder, so a process uses the module's
-version only where it was built from the sources it runs (whatever build or process wrote the file),
-and never imports numba.
-Where it is missing or stale for a function's source folder (the sources changed since), that
+is exported under its name and the digest of the files its machine code comes from (its module's
+and those of the compiled functions it calls), so a process uses the module's version only where it
+was built from the sources it runs (whatever build or process wrote the file), and never imports
+numba. Where it is missing or stale for a function (one of those files changed since), that
 function is numba's as before; and once any function needs numba (one without an AOT version, or a
 dispatcher's attribute asked for), every function is numba's dispatcher, so that compiled code only
 ever sees numba's dispatchers. ``BIOBOT_COSIM_AOT=0`` turns the module off (tests compare the two).
@@ -189,10 +189,35 @@ def _export_name(module: str, name: str, digest: str) -> str:
     return f"{module.removeprefix(__package__ + '.').replace('.', '__')}__{name}__{digest}"
 
 
+@functools.lru_cache(maxsize=64)
+def _file_digest(path: Path) -> bytes:
+    return hashlib.sha256(path.read_bytes()).digest()
+
+
 def _source_digest(py_func) -> str:
-    """The digest of the function's source folder: compiled functions call compiled functions of
-    their own folder only (the rule numba's cache locator above relies on too)."""
-    return _folder_digest(Path(py_func.__code__.co_filename).resolve().parent)
+    """The digest of the files that make the function's machine code: its own module's and those of
+    every compiled function it can call (found through the module globals, whatever stands there: the
+    stand-in, numba's dispatcher or an AOT version), so that editing any other file leaves the AOT
+    module in use."""
+    aot_sources = {id(e.aot): e.py_func for e in _ahead if e.aot is not None}
+    files, todo = set(), [py_func]
+    while todo:
+        f = todo.pop()
+        path = Path(f.__code__.co_filename).resolve()
+        if path in files:
+            continue
+        files.add(path)
+        for v in list(f.__globals__.values()):
+            inner = aot_sources.get(id(v))
+            if inner is None and (isinstance(v, _Deferred) or type(v).__name__ == "CPUDispatcher"):
+                inner = v.py_func
+            if inner is not None:
+                todo.append(inner)
+    h = hashlib.sha256()
+    for path in sorted(files):
+        h.update(path.name.encode())
+        h.update(_file_digest(path))
+    return h.hexdigest()[:16]
 
 
 def aot_dir() -> Path:

@@ -46,19 +46,25 @@ def test_a_run_uses_the_aot_kernels_imports_neither_numba_nor_scipy_and_matches_
     assert aot["q"][0] > 0.05  # it crawled: the body 0.07 mm along x in its first second
 
 
-def test_kernels_whose_sources_changed_are_numbas_not_the_stale_aot_versions():
-    # the mechanics' sources as if edited since the module was built (their digest differs): those
-    # kernels are not in the module under that digest, so they are numba's; the first call of one
-    # makes every kernel numba's (numba's code may only call numba's), and the run is the same
-    stale = (
+def _as_if_edited(name: str) -> str:
+    """Code for aot_in_use's ``before``: the file ``name`` as if edited since the module was built."""
+    return (
         "from biobot_cosim import compiled\n"
-        "real = compiled._source_digest\n"
-        "compiled._source_digest = lambda f: '0' * 16 if '.mechanics.' in f.__module__ else real(f)\n"
+        "real = compiled._file_digest.__wrapped__\n"
+        f"compiled._file_digest = lambda path: b'edited' if path.name == {name!r} else real(path)\n"
     )
-    got = aot_in_use(0.3, before=stale)
+
+
+def test_kernels_whose_sources_changed_are_numbas_not_the_stale_aot_versions():
+    # force_laws.py (which the step calls into) as if edited: the step's kernels are not in the module
+    # under that digest, so they are numba's; the first call of one makes every kernel numba's (numba's
+    # code may only call numba's), and the run is the same
+    got = aot_in_use(0.3, before=_as_if_edited("force_laws.py"))
     assert got["aot"] == dict.fromkeys(KERNELS, False) and "numba" in got["imported"]
-    fresh = aot_in_use(0.3)
-    np.testing.assert_allclose(got["q"], fresh["q"], rtol=0, atol=1e-12)
+    # world.py, which no kernel's machine code comes from, as if edited: every kernel stays AOT
+    kept = aot_in_use(0.3, before=_as_if_edited("world.py"))
+    assert kept["aot"] == dict.fromkeys(KERNELS, True) and kept["imported"] == []
+    np.testing.assert_allclose(got["q"], kept["q"], rtol=0, atol=1e-12)
 
 
 def test_wrong_argument_types_are_refused_by_the_checked_aot_functions():
