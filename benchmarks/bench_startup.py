@@ -27,19 +27,33 @@ CLI = [sys.executable, "-m", "biobot_cosim"]
 VS = str(PAPER_SCENARIOS["VS"])
 
 
+# Python's default: compiled modules cached as .pyc (a container may set PYTHONDONTWRITEBYTECODE, and then
+# every process compiles the package from source: about 0.04 s more; main() shows that figure too)
+DEFAULT_ENV = {"PYTHONDONTWRITEBYTECODE": ""}
+
+
+def _env(extra: dict | None = None) -> dict:
+    return {**os.environ, **DEFAULT_ENV, **(extra or {})}
+
+
 def wall(cmd: list[str], n: int = 5, env: dict | None = None) -> float:
-    """Best wall time of ``n`` runs of ``cmd`` (whole process; ``env`` added to the environment)."""
+    """Best wall time of ``n`` runs of ``cmd`` (whole process; ``env`` added to the environment), after
+    one that fills Python's bytecode cache."""
+    env = _env(env)
+    subprocess.run(cmd, check=True, capture_output=True, cwd=CHECKOUT_DIR, env=env)
     best = float("inf")
     for _ in range(n):
         t0 = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True, cwd=CHECKOUT_DIR, env={**os.environ, **(env or {})})
+        subprocess.run(cmd, check=True, capture_output=True, cwd=CHECKOUT_DIR, env=env)
         best = min(best, time.perf_counter() - t0)
     return best
 
 
 def largest_imports(cmd: list[str], top: int = 8) -> list[tuple[str, float]]:
     """The top-level imports that cost most (cumulative ms), from ``python -X importtime``."""
-    p = subprocess.run([sys.executable, "-X", "importtime", *cmd[1:]], capture_output=True, text=True, cwd=CHECKOUT_DIR)
+    p = subprocess.run(
+        [sys.executable, "-X", "importtime", *cmd[1:]], capture_output=True, text=True, cwd=CHECKOUT_DIR, env=_env()
+    )
     rows = []
     for line in p.stderr.splitlines():
         m = re.match(r"import time:\s+\d+ \|\s+(\d+) \|( *)(\S+)", line)
@@ -67,7 +81,9 @@ print(json.dumps(dict(imports_s=t1 - t0, scenario_s=t2 - t1, set_up_s=t3 - t2, r
 """
     best = None
     for _ in range(3):
-        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=CHECKOUT_DIR)
+        p = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=CHECKOUT_DIR, env=_env()
+        )
         d = json.loads(p.stdout.strip().splitlines()[-1])
         if best is None or sum(d.values()) < sum(best.values()):
             best = d
@@ -79,11 +95,14 @@ def row(name: str, value_s: float, goal: str, ok: bool) -> None:
 
 
 def main() -> None:
-    print(f"start-up, whole process, best of 5 ({os.cpu_count()} cores):")
+    print(f"start-up, whole process, best of 5 ({os.cpu_count()} cores; Python's bytecode cache on, its default):")
     help_s = wall([*CLI, "--help"])
     row("biobot-cosim --help", help_s, "well under 1 s", help_s < 0.5)
     check_s = wall([*CLI, "check", VS])
     row("biobot-cosim check paper/VS.toml", check_s, "<= 0.3 s", check_s <= 0.3)
+    if os.environ.get("PYTHONDONTWRITEBYTECODE"):
+        no_cache_s = wall([*CLI, "check", VS], env={"PYTHONDONTWRITEBYTECODE": "1"})
+        print(f"  {'  the same, as this shell has it (no .pyc)':<44} {no_cache_s:7.2f} s")
     with tempfile.TemporaryDirectory() as tmp:
         short = [*CLI, "run", VS, "--set", "simulation.duration_s=0.01", "-o", tmp, "--overwrite", "-q"]
         short_s = wall(short)
@@ -92,7 +111,7 @@ def main() -> None:
         best_cmd, best_run = float("inf"), float("inf")
         for _ in range(3):
             t0 = time.perf_counter()
-            subprocess.run(full, check=True, capture_output=True, cwd=CHECKOUT_DIR)
+            subprocess.run(full, check=True, capture_output=True, cwd=CHECKOUT_DIR, env=_env())
             best_cmd = min(best_cmd, time.perf_counter() - t0)
             meta = json.loads((Path(tmp) / "VS" / "metadata.json").read_text())
             best_run = min(best_run, meta["timings_s"]["wall_s"])
@@ -104,7 +123,7 @@ def main() -> None:
         )
         print(f"  {'  of which the run itself (metadata wall_s)':<44} {best_run:7.2f} s")
         study = [*CLI, "study", str(CHECKOUT_DIR / "studies" / "smoke.toml"), "-o", str(Path(tmp) / "smoke")]
-        subprocess.run([*study, "--workers", "2"], check=True, capture_output=True, cwd=CHECKOUT_DIR)
+        subprocess.run([*study, "--workers", "2"], check=True, capture_output=True, cwd=CHECKOUT_DIR, env=_env())
         rerun_s = wall(study, 3)
         row("study smoke.toml again, nothing left to run", rerun_s, "< 2 s, no cluster", rerun_s < 2.0)
     from biobot_cosim.cosim.kernels import aot_in_use

@@ -1,6 +1,7 @@
 """The quick test suite's time and where its CPU goes (issue 22: `make test` under 60 s on 2 cores).
 
-Runs the suite as `make test` does (pytest-xdist, `-n auto --dist loadfile`) with a plugin that
+Runs the suite as `make test` does (pytest-xdist, `-n auto --dist loadfile`, Python's bytecode cache
+on) with a plugin that
 measures each test's CPU seconds, its own and its child processes' (benchmarks/plugins/
 cpu_per_test.py), and prints the wall time, the CPU the tests and the whole run took, the floor that
 CPU sets on this many cores (CPU / cores: no distribution of the tests beats it), and the test files
@@ -34,6 +35,7 @@ def main() -> None:
         env = {
             **os.environ,
             "BIOBOT_TEST_CPU_DIR": tmp,
+            "PYTHONDONTWRITEBYTECODE": "",  # as make test runs it: Python's bytecode cache on
             "PYTHONPATH": os.pathsep.join(
                 filter(None, [str(Path(__file__).parent / "plugins"), os.environ.get("PYTHONPATH")])
             ),
