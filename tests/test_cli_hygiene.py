@@ -168,7 +168,7 @@ def test_ctrl_c_while_rendering_leaves_no_partial_film_and_exits_130(short_run, 
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 130
+    assert proc.returncode == 130, err[-3000:]  # what it said, should it ever exit otherwise (seen once, exit 1)
     assert "Traceback" not in out + err, err
     assert [line for line in err.splitlines() if line.startswith("interrupted:")] == [
         "interrupted: no film written (the partial file was removed)"
