@@ -27,8 +27,8 @@ CLI = [sys.executable, "-m", "biobot_cosim"]
 VS = str(PAPER_SCENARIOS["VS"])
 
 
-# Python's default: compiled modules cached as .pyc (a container may set PYTHONDONTWRITEBYTECODE, and then
-# every process compiles the package from source: about 0.04 s more; main() shows that figure too)
+# Python's default: compiled modules cached as .pyc (a container may set PYTHONDONTWRITEBYTECODE; where no
+# process ever wrote them, every process compiles the package from source: about 0.05 s more)
 DEFAULT_ENV = {"PYTHONDONTWRITEBYTECODE": ""}
 
 
@@ -100,9 +100,6 @@ def main() -> None:
     row("biobot-cosim --help", help_s, "well under 1 s", help_s < 0.5)
     check_s = wall([*CLI, "check", VS])
     row("biobot-cosim check paper/VS.toml", check_s, "<= 0.3 s", check_s <= 0.3)
-    if os.environ.get("PYTHONDONTWRITEBYTECODE"):
-        no_cache_s = wall([*CLI, "check", VS], env={"PYTHONDONTWRITEBYTECODE": "1"})
-        print(f"  {'  the same, as this shell has it (no .pyc)':<44} {no_cache_s:7.2f} s")
     with tempfile.TemporaryDirectory() as tmp:
         short = [*CLI, "run", VS, "--set", "simulation.duration_s=0.01", "-o", tmp, "--overwrite", "-q"]
         short_s = wall(short)
