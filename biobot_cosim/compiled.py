@@ -250,8 +250,8 @@ def _aot_module():
 
 
 def _ahead_of_time(f, signature: str):
-    """The AOT version of ``f`` if the module has one built from the sources of ``f``'s folder
-    (argument-checked with ``BIOBOT_COSIM_AOT_CHECK=1``)."""
+    """The AOT version of ``f`` if the module has one built from the files its machine code comes
+    from as they are now (``_source_digest``); argument-checked with ``BIOBOT_COSIM_AOT_CHECK=1``."""
     if _state["numba"] is not None:
         return None
     module = _aot_module()
