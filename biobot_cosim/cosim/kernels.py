@@ -42,7 +42,8 @@ def aot_in_use(duration_s: float = 0.01, env: dict | None = None, before: str = 
 def compile_kernels(force: bool = False) -> dict:
     """Build the AOT module (unless built from these sources already, or ``force``), fill numba's cache
     with the mechanics and coupling (what a process uses where the AOT module is stale or cannot be
-    built), and check the module in a fresh process. Returns its folder, whether it was built now,
+    built) and with the rest (the planar reference, the force laws on arrays), and check the module
+    in a fresh process. Returns its folder, whether it was built now,
     why it cannot be built (or None), the seconds taken and the check's findings."""
     from .. import compiled
     from ..paths import PAPER_SCENARIOS
@@ -58,6 +59,14 @@ def compile_kernels(force: bool = False) -> dict:
     compiled.use_numba()
     with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.01"])) as cs:
         complete = cs.run(keep_rows=False).complete  # numba's versions, into its cache
+    # and the compiled code no run uses: the planar reference model and the force laws on arrays (the
+    # tests and benchmarks; about 11 s to compile from nothing, 1 s once cached)
+    from ..mechanics import force_laws, planar_reference
+
+    planar_reference.static_leg_forces(settle_s=0.01)
+    force_laws.forward_friction_with_slope(0.0, 1.0, 0.5, 0.4, 0.6, 0.5, 1e-3, 1e-4, 0.0)
+    force_laws.lateral_friction_with_slope(0.0, 1.0, 0.5, 1e-4, 0.0)
+    force_laws.normal_force_with_slope(0.0, 0.0, 1.0, 0.1, 0.0, 0.0)
     probe = aot_in_use()
     return {
         "folder": compiled.aot_dir(),
