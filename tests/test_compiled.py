@@ -21,6 +21,7 @@ KERNELS = {
     "biobot_cosim.cosim.coupling._cell_inputs",
     "biobot_cosim.cosim.coupling._cell_outputs",
     "biobot_cosim.cosim.coupling.gather_metric_row",
+    "biobot_cosim.cosim.recorder.gather_row",
 }
 
 

@@ -36,3 +36,28 @@ def test_a_robot_with_fewer_legs_records_each_leg_in_its_own_column(land_fmus):
         assert last["R_J4_angle_rad"] == cs.mech.joint_angles_rad[-1]
     # and the legs still carry the weight between them
     assert np.sum(fn) == pytest.approx(RobotParameters().weight_N, rel=0.05)
+
+
+@pytest.mark.parametrize("sets", [[], ["robot.support_leg_x_m=[2.5e-3]"]], ids=["paper robot", "six legs"])
+def test_the_compiled_row_is_the_getters_row_at_every_step(land_fmus, sets):
+    # the orchestrator gathers each row in one compiled call (gather_row, from each signal's plan);
+    # the getters are the definition: every column equal at every step of a crawl, except the legs'
+    # slip velocities, a product whose sum NumPy orders its own way (to rounding)
+    pairs = []
+    sc = scenario.load(PAPER_SCENARIOS["VS"], ["simulation.duration_s=2", "output.interval_s=0.002", *sets])
+    with CoSimulation(sc) as cs:
+        recorder, fast_row = cs.recorder, cs.recorder.row
+
+        def both(state):
+            pairs.append((fast_row(state), recorder.reference_row(state)))
+            return pairs[-1][0]
+
+        recorder.row = both
+        cs.run(keep_rows=True)
+    fast, ref = (np.array([p[i] for p in pairs]) for i in (0, 1))
+    assert fast.shape == (1001, len(recorder.columns))
+    slip = np.array([c.endswith("_v_fwd_m_s") for c in recorder.columns])
+    np.testing.assert_array_equal(fast[:, ~slip], ref[:, ~slip])
+    np.testing.assert_allclose(fast[:, slip], ref[:, slip], rtol=1e-12, atol=1e-18)
+    assert np.max(np.abs(ref[:, slip])) > 1e-6  # the legs slip (um/s): the products are not all zero
+    assert np.sum(np.ptp(ref, axis=0) > 0) > 0.8 * len(recorder.columns)  # most columns change as it crawls

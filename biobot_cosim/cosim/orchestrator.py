@@ -97,6 +97,7 @@ class CoSimulation:
         self.arm_gains = np.ones(2)
         self._tau_prev = np.zeros(8)  # the torques at the previous communication point (Jacobi, linear)
         self._timings = {"fmu_s": 0.0, "mechanics_s": 0.0}
+        self.recorder.prepare(self)  # each row in one compiled call from the arrays above
 
     def close(self) -> None:
         if self.cells is not None:
@@ -180,6 +181,10 @@ class CoSimulation:
     @property
     def active_tension_kPa(self) -> np.ndarray:
         return self.cells.extras[:, 2]
+
+    @property
+    def extras(self) -> np.ndarray:
+        return self.cells.extras
 
     def step(self) -> None:
         """From t_k (after ``sample``) to t_k+1: the cells, then the mechanics."""

@@ -432,6 +432,32 @@ class Mechanics:
             self.positive_work,
         )
 
+    @property
+    def frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """World position (n, 3) and orientation (n, 3, 3) of every link frame [model units], at the last
+        kinematics refresh (new arrays at each refresh)."""
+        return self._frames
+
+    def row_sources(self) -> dict:
+        """Where the recorded mechanics signals are, for a compiled gather of a row (cosim/recorder.py):
+        ``x`` (the state, updated in place), ``K`` (the model: rows from ``jacobian_row0`` are the legs'
+        Jacobian, forward rows first), ``at`` (the positions in ``x`` of q, qd, the works and the leg
+        normal forces), ``base_xyz`` and ``actuated`` (coordinates), and per arm point (rear tip, J1..J4,
+        front tip of each arm) its link frame ``arm_frames`` and its offset along the frame's x axis
+        ``arm_offsets`` [model units]; ``leg_pos`` and ``frames`` are new at each refresh."""
+        offsets = np.zeros(len(self._arm_point_frames))
+        offsets[self._arm_tip_rows] = self._arm_tip_offsets[:, 0]
+        return {
+            "x": self._x,
+            "K": self._K,
+            "jacobian_row0": 2 * self.n_dof,
+            "at": implicit_step.state_views(np.arange(len(self._x)), self.n_dof, len(self.layout.legs)),
+            "base_xyz": self._base_xyz,
+            "actuated": self._actuated,
+            "arm_frames": self._arm_point_frames,
+            "arm_offsets": offsets,
+        }
+
     def packed_outputs(self, legs: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(state, index, scale): rod x, rod y, the net, positive and absolute work and the normal forces
         of ``legs`` are ``state[index] * scale`` in SI at any time (the state is updated in place): what
