@@ -57,6 +57,14 @@ def test_an_fmu_file_replaced_since_the_last_check_is_checked_again(hill_fmu, la
     shutil.copyfile(hill_fmu, fmu)
     os.utime(fmu, ns=(fmu.stat().st_atime_ns, fmu.stat().st_mtime_ns + 1_000_000))  # a later version
     assert any("has no variable 'gamma_exp'" in p for p in check_cell_models(sc))
+    # and a scenario of the same file and text whose settings differ (made in code) is checked anew
+    import dataclasses
+
+    plain = scenario.load(PAPER_SCENARIOS["VS"])
+    assert check_cell_models(plain) == []
+    other = scenario.load(PAPER_SCENARIOS["VS"], ["cell.parameters.no_such_param=1.0"])
+    mixed = dataclasses.replace(plain, settings=other.settings)
+    assert any("no_such_param" in p for p in check_cell_models(mixed))
 
 
 def test_different_cell_models_per_arm(hill_fmu, land_fmus):

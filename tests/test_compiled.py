@@ -44,6 +44,7 @@ def test_a_run_uses_the_aot_kernels_imports_neither_numba_nor_scipy_and_matches_
     jit = aot_in_use(1.0, env={"BIOBOT_COSIM_AOT": "0"})
     assert jit["aot"] == dict.fromkeys(KERNELS, False) and "numba" in jit["imported"]
     np.testing.assert_allclose(aot["q"], jit["q"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(aot["row"], jit["row"], rtol=1e-12, atol=1e-18)
     assert aot["q"][0] > 0.05  # it crawled: the body 0.07 mm along x in its first second
 
 

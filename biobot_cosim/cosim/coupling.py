@@ -54,16 +54,16 @@ def check_cell_models(scenario: Scenario) -> list[str]:
     """Every problem of the scenario's cell models: FMUs that are missing or miss the interface,
     parameters an FMU lacks, presets that set what an FMU lacks. Empty: the cells can run.
 
-    Found once a process for a scenario (its file, text and overrides) and the versions of its FMU
-    files (size and modification time): ``run`` checks before it reports, and the run checks again
-    (about 15 ms, two FMU instances initialised)."""
+    Found once a process for a scenario (its file and its settings as they are now) and the versions
+    of its FMU files (inode, size, modification and change times): ``run`` checks before it reports,
+    and the run checks again (about 15 ms, two FMU instances initialised)."""
     versions = []
     for side in SIDES:
         for joint in JOINT_NAMES:
             fmu = _fmu_or_problem(scenario, side, joint)[0]
-            stat = fmu.stat() if fmu is not None else None
-            versions.append((str(fmu), stat.st_size, stat.st_mtime_ns) if stat is not None else None)
-    key = (str(scenario.path), scenario.hash, tuple(versions))
+            st = fmu.stat() if fmu is not None else None
+            versions.append((str(fmu), st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns) if st else None)
+    key = (str(scenario.path), scenario.settings.model_dump_json(), tuple(versions))
     if key not in _CHECKED:
         _CHECKED[key] = _cell_model_problems(scenario)
     return list(_CHECKED[key])

@@ -19,16 +19,17 @@ from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.paths import PAPER_SCENARIOS
 with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=%r"])) as cs:
     ok = cs.run(keep_rows=False).complete
+    row = cs.recorder.row(cs)  # the recorded row's kernel too (a run that keeps no rows builds none)
     q = [float(v) for v in cs.mech.q]
 imported = sorted(m for m in ("numba", "scipy") if m in sys.modules)
-print(json.dumps({"complete": ok, "aot": compiled.aot_functions(), "imported": imported, "q": q}))
+print(json.dumps({"complete": ok, "aot": compiled.aot_functions(), "imported": imported, "q": q, "row": row.tolist()}))
 """
 
 
 def aot_in_use(duration_s: float = 0.01, env: dict | None = None, before: str = "") -> dict:
     """In a fresh process (``env`` added to its environment, the code ``before`` run first), a VS run
     of ``duration_s``: {"complete", "aot": function -> its AOT version used, "imported": which of numba
-    and SciPy it imported, "q": the robot's coordinates at the end}."""
+    and SciPy it imported, "q": the robot's coordinates at the end, "row": its recorded row then}."""
     p = subprocess.run(
         [sys.executable, "-c", before + PROBE % duration_s],
         capture_output=True,
@@ -58,7 +59,7 @@ def compile_kernels(force: bool = False) -> dict:
         built, unavailable = None, f"{type(e).__name__}: {str(e).strip().splitlines()[-1] if str(e).strip() else e!r}"
     compiled.use_numba()
     with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.01"])) as cs:
-        complete = cs.run(keep_rows=False).complete  # numba's versions, into its cache
+        complete = cs.run(keep_rows=True).complete  # numba's versions (the recorded row's too), into its cache
     # and the compiled code no run uses: the planar reference model and the force laws on arrays (the
     # tests and benchmarks; about 11 s to compile from nothing, 1 s once cached)
     from ..mechanics import force_laws, planar_reference

@@ -76,28 +76,28 @@ class CoSimulation:
         self.gui = gui  # show each recorded state in PyBullet's window, in real time
         self.mech = None
         self.cells = None
-        try:
+        try:  # whatever fails from here closes what was opened (the FMU instances, PyBullet)
             self.mech = make_mechanics(scenario, gui)
             self.cells = CellBank(scenario)
+            self.stretch_of = film_stretch(scenario, self.cells.moment_arm_m)
+            self.anterior_legs = anterior_legs(self.mech)
+            legs = self.mech.layout.legs
+            self.recorder = Recorder(self.mech.layout)
+            # the metrics see every communication point (not only the written rows): a compact row of
+            # the signals they read, built by _metric_row in the order of metric_columns
+            self.metric_columns = metric_columns(self.recorder.columns)
+            corner = [k for k, leg in enumerate(legs) if leg.corner]
+            self._packed = self.mech.packed_outputs(corner)  # rod x y, works, corner F_n: one np.take
+            self._metric_row_buf = np.empty(len(self.metric_columns))
+            # the values at the current communication point (what the recorder reads)
+            self.t_s = 0.0
+            self.arm_gains = np.ones(2)
+            self._tau_prev = np.zeros(8)  # the torques at the previous communication point (Jacobi, linear)
+            self._timings = {"fmu_s": 0.0, "mechanics_s": 0.0}
+            self.recorder.prepare(self)  # each row in one compiled call from the arrays above
         except BaseException:
             self.close()
             raise
-        self.stretch_of = film_stretch(scenario, self.cells.moment_arm_m)
-        self.anterior_legs = anterior_legs(self.mech)
-        legs = self.mech.layout.legs
-        self.recorder = Recorder(self.mech.layout)
-        # the metrics see every communication point (not only the written rows): a compact row of
-        # the signals they read, built by _metric_row in the order of metric_columns
-        self.metric_columns = metric_columns(self.recorder.columns)
-        corner = [k for k, leg in enumerate(legs) if leg.corner]
-        self._packed = self.mech.packed_outputs(corner)  # rod x y, works, corner F_n: one np.take
-        self._metric_row_buf = np.empty(len(self.metric_columns))
-        # the values at the current communication point (what the recorder reads)
-        self.t_s = 0.0
-        self.arm_gains = np.ones(2)
-        self._tau_prev = np.zeros(8)  # the torques at the previous communication point (Jacobi, linear)
-        self._timings = {"fmu_s": 0.0, "mechanics_s": 0.0}
-        self.recorder.prepare(self)  # each row in one compiled call from the arrays above
 
     def close(self) -> None:
         if self.cells is not None:

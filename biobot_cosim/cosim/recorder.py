@@ -279,7 +279,7 @@ class Recorder:
         self.groups = SIGNALS
         self.columns = signal_names(layout)
         self._widths = [len(g.names(layout)) for g in self.groups]
-        self._plan = None
+        self._plan = self._state = None
 
     def prepare(self, state: RunState) -> None:
         """Plan the compiled gather (``gather_row``) from the state's mechanics and cells, whose arrays
@@ -295,14 +295,15 @@ class Recorder:
                 raise ValueError(f"signal {group.pattern}: a plan of {len(planned)} columns for {width}")
             rows += planned
             i += width
+        self._state = state
         self._plan = np.array([r[:3] for r in rows], dtype=np.int64)
         self._factors = np.array([r[3:] for r in rows], dtype=float)
         self._scalars = np.zeros(len(SCALARS))
         self._arrays = (src["x"], state.tau_Nm, state.stretch, state.extras, src["K"])
 
     def row(self, state: RunState) -> np.ndarray:
-        """The current values of every column."""
-        if self._plan is None:
+        """The current values of every column (compiled for the state ``prepare`` planned)."""
+        if state is not self._state:
             return self.reference_row(state)
         out = np.empty(len(self.columns))
         sc, mech = self._scalars, state.mech
