@@ -19,45 +19,17 @@ from __future__ import annotations
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
-from biobot_cosim.system.build import package_version
-from biobot_cosim.system.mechanics_slave import DESCRIPTION, MODEL_NAME, MechanicsSlave
-
-_TYPES = {float: Real, int: Integer, bool: Boolean, str: String}
-_CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input, "output": Fmi2Causality.output}
-_VARIABILITY = {"parameter": Fmi2Variability.fixed, "input": Fmi2Variability.continuous}
+from biobot_cosim.system.mechanics_slave import MODEL_NAME, MechanicsSlave
 
 
 class BiobotMechanics(MechanicsSlave, Fmi2Slave):
-    author = "biobot-cosim"
-    description = DESCRIPTION
-    version = package_version()
+    _types = {float: Real, int: Integer, bool: Boolean, str: String}
+    _causalities = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input, "output": Fmi2Causality.output}
+    _variabilities = {"parameter": Fmi2Variability.fixed, "input": Fmi2Variability.continuous}
+    _continuous = Fmi2Variability.continuous
+    _error_status = Fmi2Status.error
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.modelName = MODEL_NAME
         self._declare(self._make)
-
-    def _make(self, name, kind, causality, description, getter, setter) -> None:
-        self.register_variable(
-            _TYPES[kind](
-                name,
-                causality=_CAUSALITY[causality],
-                variability=_VARIABILITY.get(causality, Fmi2Variability.continuous),
-                description=description or None,
-                getter=getter,
-                setter=setter,
-            ),
-            nested=False,
-        )
-
-    def _log_error(self, message: str) -> None:
-        self.log(message, status=Fmi2Status.error)
-
-    def exit_initialization_mode(self):
-        self._ensure()
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        return self._step(current_time, step_size)
-
-    def terminate(self):
-        self._close()

@@ -9,18 +9,16 @@ from __future__ import annotations
 
 from pythonfmu3 import Boolean, Float64, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3Variability, Int32, String
 
-from biobot_cosim.system.build import package_version
-from biobot_cosim.system.mechanics_slave import DESCRIPTION, MODEL_NAME, MechanicsSlave
-
-_TYPES = {float: Float64, int: Int32, bool: Boolean, str: String}
-_CAUSALITY = {"parameter": Fmi3Causality.parameter, "input": Fmi3Causality.input, "output": Fmi3Causality.output}
-_VARIABILITY = {"parameter": Fmi3Variability.fixed, "input": Fmi3Variability.continuous}
+from biobot_cosim.system.mechanics_slave import MODEL_NAME, MechanicsSlave
 
 
 class BiobotMechanics(MechanicsSlave, Fmi3Slave):
-    author = "biobot-cosim"
-    description = DESCRIPTION
-    version = package_version()
+    _types = {float: Float64, int: Int32, bool: Boolean, str: String}
+    _causalities = {"parameter": Fmi3Causality.parameter, "input": Fmi3Causality.input, "output": Fmi3Causality.output}
+    _variabilities = {"parameter": Fmi3Variability.fixed, "input": Fmi3Variability.continuous}
+    _continuous = Fmi3Variability.continuous
+    _error_status = Fmi3Status.error
+    _start_values = True
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -31,30 +29,6 @@ class BiobotMechanics(MechanicsSlave, Fmi3Slave):
         )
         self._declare(self._make)
 
-    def _make(self, name, kind, causality, description, getter, setter) -> None:
-        extra = {"start": getter()} if causality != "output" else {}
-        self.register_variable(
-            _TYPES[kind](
-                name,
-                causality=_CAUSALITY[causality],
-                variability=_VARIABILITY.get(causality, Fmi3Variability.continuous),
-                description=description or None,
-                getter=getter,
-                setter=setter,
-                **extra,
-            ),
-            nested=False,
-        )
-
-    def _log_error(self, message: str) -> None:
-        self.log(message, status=Fmi3Status.error)
-
-    def exit_initialization_mode(self):
-        self._ensure()
-
     def do_step(self, current_time: float, step_size: float):
         self.time = current_time + step_size
-        return self._step(current_time, step_size)
-
-    def terminate(self):
-        self._close()
+        return super().do_step(current_time, step_size)

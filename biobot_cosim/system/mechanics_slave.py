@@ -12,6 +12,7 @@ from pydantic import ValidationError
 
 from biobot_cosim.errors import BiobotError
 from biobot_cosim.mechanics.robot import JOINT_IDS
+from biobot_cosim.system.build import package_version
 from biobot_cosim.system.mechanics_model import MechanicsModel, scalar_keys, settings_from
 
 MODEL_NAME = "BiobotMechanics"
@@ -43,7 +44,45 @@ def output_names() -> list[str]:
 
 
 class MechanicsSlave:
-    """The wrapper-independent part of the mechanics FMU (a mixin before the wrapper's slave class)."""
+    """The wrapper-independent part of the mechanics FMU (a mixin before the wrapper's slave class),
+    with the FMI life cycle both wrappers share. A wrapper sets the class attributes below to its FMI
+    version's variable classes (by Python type), causalities, variabilities and error status, and
+    calls ``_declare(self._make)`` in its ``__init__``."""
+
+    author = "biobot-cosim"
+    description = DESCRIPTION
+    version = package_version()
+    _types: dict = {}
+    _causalities: dict = {}
+    _variabilities: dict = {}  # by causality; the rest are continuous
+    _continuous = None
+    _error_status = None
+    _start_values = False  # whether the variable classes take the start value (pythonfmu3's do)
+
+    def _make(self, name, kind, causality, description, getter, setter) -> None:
+        """A ``Make``: the variable registered with the wrapper's classes."""
+        extra = {"start": getter()} if self._start_values and causality != "output" else {}
+        self.register_variable(
+            self._types[kind](
+                name,
+                causality=self._causalities[causality],
+                variability=self._variabilities.get(causality, self._continuous),
+                description=description or None,
+                getter=getter,
+                setter=setter,
+                **extra,
+            ),
+            nested=False,
+        )
+
+    def exit_initialization_mode(self):
+        self._ensure()
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        return self._step(current_time, step_size)
+
+    def terminate(self):
+        self._close()
 
     def _declare(self, make: Make) -> None:
         """Set up the state and declare every variable through ``make`` (cheap: the wrappers instantiate
@@ -166,4 +205,4 @@ class MechanicsSlave:
         print(f"error: {MODEL_NAME}: {message}", file=sys.stderr, flush=True)
 
     def _log_error(self, message: str) -> None:  # the wrapper's log call with its FMI version's status
-        raise NotImplementedError
+        self.log(message, status=self._error_status)
