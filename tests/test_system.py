@@ -103,6 +103,14 @@ def test_the_mechanics_fmus_are_the_packages_mechanics(mechanics_fmu):
     if pythonfmu_missing(3) is None:  # the FMI 3.0 one (pythonfmu3) gives the same numbers
         fmi3 = in_child_process(_fmpy_mechanics, str(mechanics_fmu_path(version=3)), torques, 0.1)
         assert fmi3["rod_x_m"][-1] == pytest.approx(x_end, rel=1e-12)
+    # both say what they are (pythonfmu3 once wrote its model description without these)
+    from biobot_cosim.fmi.description import load_model_description
+
+    for version in (2, 3):
+        if version == 3 and pythonfmu_missing(3) is not None:
+            continue
+        md = load_model_description(mechanics_fmu_path(version=version))
+        assert md.author == "biobot-cosim" and md.description.startswith("biobot-cosim H-robot mechanics")
 
 
 # -- the SSP package -------------------------------------------------------------------------------

@@ -19,7 +19,7 @@ from __future__ import annotations
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
-from biobot_cosim.system.mechanics_slave import MODEL_NAME, MechanicsSlave
+from biobot_cosim.system.mechanics_slave import MechanicsSlave
 
 
 class BiobotMechanics(MechanicsSlave, Fmi2Slave):
@@ -31,5 +31,4 @@ class BiobotMechanics(MechanicsSlave, Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.modelName = MODEL_NAME
-        self._declare(self._make)
+        self._set_up()

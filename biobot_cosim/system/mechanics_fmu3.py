@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pythonfmu3 import Boolean, Float64, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3Variability, Int32, String
 
-from biobot_cosim.system.mechanics_slave import MODEL_NAME, MechanicsSlave
+from biobot_cosim.system.mechanics_slave import MechanicsSlave
 
 
 class BiobotMechanics(MechanicsSlave, Fmi3Slave):
@@ -22,12 +22,11 @@ class BiobotMechanics(MechanicsSlave, Fmi3Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.modelName = MODEL_NAME
         self.time = 0.0
         self.register_variable(
             Float64("time", causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous)
         )
-        self._declare(self._make)
+        self._set_up()
 
     def do_step(self, current_time: float, step_size: float):
         self.time = current_time + step_size

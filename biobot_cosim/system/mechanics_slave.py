@@ -47,17 +47,24 @@ class MechanicsSlave:
     """The wrapper-independent part of the mechanics FMU (a mixin before the wrapper's slave class),
     with the FMI life cycle both wrappers share. A wrapper sets the class attributes below to its FMI
     version's variable classes (by Python type), causalities, variabilities and error status, and
-    calls ``_declare(self._make)`` in its ``__init__``."""
+    calls ``_set_up()`` in its ``__init__``."""
 
-    author = "biobot-cosim"
-    description = DESCRIPTION
-    version = package_version()
     _types: dict = {}
     _causalities: dict = {}
     _variabilities: dict = {}  # by causality; the rest are continuous
     _continuous = None
     _error_status = None
     _start_values = False  # whether the variable classes take the start value (pythonfmu3's do)
+
+    def _set_up(self) -> None:
+        """The model's name, author, description and version (set on the instance: pythonfmu3's slave
+        sets them to None in its own ``__init__``, so class attributes left its model description
+        without them), and every variable."""
+        self.modelName = MODEL_NAME
+        self.author = "biobot-cosim"
+        self.description = DESCRIPTION
+        self.version = package_version()
+        self._declare(self._make)
 
     def _make(self, name, kind, causality, description, getter, setter) -> None:
         """A ``Make``: the variable registered with the wrapper's classes."""
