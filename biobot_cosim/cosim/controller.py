@@ -52,6 +52,8 @@ class Steering:
         self.field = field_from(environment, start_heading_rad)
         self._key = None
         self._value = (1.0, 1.0)
+        self._o2_key = None
+        self._o2 = None
         self._version = 0  # bumped whenever a parameter changes
 
     def set(self, section: str, key: str, value, t_s: float | None = None) -> None:
@@ -78,17 +80,29 @@ class Steering:
         c = self.controller
         if not c.enabled or t_s < c.t_enable_s:
             return 1.0, 1.0
-        # a uniform field gives the same gains wherever the legs are: computed once per parameter change
-        key = (0 if getattr(self.field, "uniform", False) else legs_version, self._version)
+        key = self._sample_key(legs_version)
         if key != self._key:
-            legs = anterior_legs_m()
-            try:
-                o2 = self.field.value(np.asarray(legs)[:, :2])
-            except OutsideFieldError as exc:
-                raise SimulationError(f"O2 field: {exc}", t_s=t_s, participant="environment") from None
+            o2 = self.o2(t_s, anterior_legs_m, legs_version)
             self._key = key
             if c.gain_source == "local":
                 self._value = local_gains(o2[0], o2[1], self.environment.O2_ref, c.gain_min, c.gain_max)
             else:
                 self._value = arm_gains(o2[0], o2[1], c.k_p, c.deadband, c.gain_min, c.gain_max)
         return self._value
+
+    def _sample_key(self, legs_version: int) -> tuple[int, int]:
+        # a uniform field has the same O2 wherever the legs are: sampled once per parameter change
+        return (0 if getattr(self.field, "uniform", False) else legs_version, self._version)
+
+    def o2(self, t_s: float, anterior_legs_m, legs_version: int) -> np.ndarray:
+        """The O2 at the left and right anterior leg (what the gains come from), sampled once per
+        change of the legs (``legs_version``; ``anterior_legs_m`` is called only then) or of a
+        parameter, whether the controller is on or not (the mechanics FMU outputs it)."""
+        key = self._sample_key(legs_version)
+        if key != self._o2_key:
+            try:
+                self._o2 = np.asarray(self.field.value(np.asarray(anterior_legs_m())[:, :2]), dtype=float)
+            except OutsideFieldError as exc:
+                raise SimulationError(f"O2 field: {exc}", t_s=t_s, participant="environment") from None
+            self._o2_key = key
+        return self._o2

@@ -97,8 +97,8 @@ class MechanicsModel:
         self.stretch, self.rate = self.stretch_of(self.angles, mech.joint_rates_rad_s)
 
     def o2_at_anterior_legs(self) -> np.ndarray:
-        """The O2 at the left and right anterior leg (the controller's inputs)."""
-        return np.asarray(self.steering.field.value(np.asarray(self._anterior_leg_positions_m())[:, :2]), dtype=float)
+        """The O2 at the left and right anterior leg (the controller's inputs; the samples it took)."""
+        return self.steering.o2(self.t_s, self._anterior_leg_positions_m, self.mech.kinematics_version)
 
     def step(self, t_s: float, dt_s: float, tau_in) -> None:
         """From t_s to t_s + dt_s with the torque inputs held (or, with torque_hold = linear,
