@@ -40,14 +40,24 @@ from typing import NamedTuple
 from .paths import COMPILED_CACHE_DIR, PACKAGE_DIR
 
 
+@functools.lru_cache(maxsize=64)
+def _file_digest(path: Path) -> bytes:
+    return hashlib.sha256(path.read_bytes()).digest()
+
+
+def _files_digest(paths) -> str:
+    """16 hex digits of SHA-256 over the names and contents of ``paths``, in sorted order."""
+    h = hashlib.sha256()
+    for path in sorted(paths):
+        h.update(path.name.encode())
+        h.update(_file_digest(path))
+    return h.hexdigest()[:16]
+
+
 @functools.lru_cache(maxsize=32)
 def _folder_digest(folder: Path) -> str:
-    """SHA-256 over the Python sources of a folder: compiled code may call any function of its folder."""
-    h = hashlib.sha256()
-    for f in sorted(folder.glob("*.py")):
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()[:16]
+    """The digest of the Python sources of a folder: numba's compiled code may call any function of its folder."""
+    return _files_digest(folder.glob("*.py"))
 
 
 def _install_locator() -> bool:
@@ -189,11 +199,6 @@ def _export_name(module: str, name: str, digest: str) -> str:
     return f"{module.removeprefix(__package__ + '.').replace('.', '__')}__{name}__{digest}"
 
 
-@functools.lru_cache(maxsize=64)
-def _file_digest(path: Path) -> bytes:
-    return hashlib.sha256(path.read_bytes()).digest()
-
-
 def _source_digest(py_func) -> str:
     """The digest of the files that make the function's machine code: its own module's and those of
     every compiled function it can call (found through the module globals, whatever stands there: the
@@ -213,11 +218,7 @@ def _source_digest(py_func) -> str:
                 inner = v.py_func
             if inner is not None:
                 todo.append(inner)
-    h = hashlib.sha256()
-    for path in sorted(files):
-        h.update(path.name.encode())
-        h.update(_file_digest(path))
-    return h.hexdigest()[:16]
+    return _files_digest(files)
 
 
 def aot_dir() -> Path:

@@ -69,7 +69,7 @@ def _scalars(*names: str):
     return lambda src: [(SCALAR, SCALARS.index(n), 0, 1.0, 0.0) for n in names]
 
 
-def _state(field: str, picks=None, scale: float = 1.0):
+def _from_state(field: str, picks=None, scale: float = 1.0):
     """Columns x[at[field][k]] * scale, for k in ``picks(src)`` (default: every position of the field)."""
 
     def plan(src):
@@ -92,7 +92,7 @@ SIGNALS: tuple[SignalGroup, ...] = (
         "rod-midpoint position (x: the initial heading, y: to its left, z: up)",
         ("x", "y", "z"),
         lambda r: r.mech.rod_position_m,
-        _state("q", lambda src: src["base_xyz"], LENGTH_M),
+        _from_state("q", lambda src: src["base_xyz"], LENGTH_M),
     ),
     SignalGroup(
         "heading_rad",
@@ -116,7 +116,7 @@ SIGNALS: tuple[SignalGroup, ...] = (
         "net actuator work since the start (sum over joints of tau * omega dt)",
         None,
         lambda r: r.mech.work,
-        _state("work", lambda src: [0]),
+        _from_state("work", lambda src: [0]),
     ),
     SignalGroup(
         "positive_work_J",
@@ -124,7 +124,7 @@ SIGNALS: tuple[SignalGroup, ...] = (
         "positive actuator work since the start (of the summed joint power)",
         None,
         lambda r: r.mech.positive_work,
-        _state("work", lambda src: [1]),
+        _from_state("work", lambda src: [1]),
     ),
     SignalGroup(
         "absolute_work_J",
@@ -132,7 +132,7 @@ SIGNALS: tuple[SignalGroup, ...] = (
         "absolute actuator work since the start (sum over joints of |tau * omega| dt)",
         None,
         lambda r: r.mech.absolute_work,
-        _state("work", lambda src: [2]),
+        _from_state("work", lambda src: [2]),
     ),
     SignalGroup(
         "{}_angle_rad",
@@ -140,7 +140,7 @@ SIGNALS: tuple[SignalGroup, ...] = (
         "joint angle",
         JOINT_IDS,
         lambda r: r.mech.joint_angles_rad,
-        _state("q", lambda src: src["actuated"]),
+        _from_state("q", lambda src: src["actuated"]),
     ),
     SignalGroup("{}_tau_Nm", "N.m", "joint torque from the cell model", JOINT_IDS, lambda r: r.tau_Nm, _per_joint(TAU)),
     SignalGroup(
@@ -176,7 +176,7 @@ SIGNALS: tuple[SignalGroup, ...] = (
         "normal force of the leg",
         _leg_names,
         lambda r: r.mech.leg_normal_forces_N,
-        _state("leg_fn", scale=FORCE_N),
+        _from_state("leg_fn", scale=FORCE_N),
     ),
     SignalGroup(
         "{}_v_fwd_m_s",
