@@ -10,6 +10,7 @@ lambda and dlambda/dt).
 
 from __future__ import annotations
 
+import hashlib
 import re
 import warnings
 from dataclasses import dataclass
@@ -63,8 +64,11 @@ def check_cell_models(scenario: Scenario) -> list[str]:
             fmu = _fmu_or_problem(scenario, side, joint)[0]
             st = fmu.stat() if fmu is not None else None
             versions.append((str(fmu), st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns) if st else None)
-    key = (str(scenario.path), scenario.settings.model_dump_json(), tuple(versions))
+    settings = hashlib.sha256(scenario.settings.model_dump_json().encode()).digest()
+    key = (str(scenario.path), settings, tuple(versions))
     if key not in _CHECKED:
+        if len(_CHECKED) >= 64:  # a study plans thousands of scenarios: keep the latest few
+            del _CHECKED[next(iter(_CHECKED))]
         _CHECKED[key] = _cell_model_problems(scenario)
     return list(_CHECKED[key])
 
