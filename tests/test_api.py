@@ -76,28 +76,29 @@ def test_run_to_a_folder_and_load_give_the_same_result(vs, tmp_path):
     assert bc.run("paper:VS", duration_s=0.5, output=out, overwrite=True).complete
 
 
-def test_a_wrong_key_in_set_is_the_clis_error_before_anything_runs(land_fmus, tmp_path, capsys):
+def test_a_wrong_key_in_set_is_the_clis_error_in_the_apis_words_before_anything_runs(land_fmus, tmp_path, capsys):
     out = tmp_path / "never"
     with pytest.raises(ScenarioError) as caught:
         bc.run("paper:VS", set={"robot.bogus": 1}, output=out)
     assert not out.exists()
-    assert str(caught.value).startswith(f"{VS}: --set 'robot.bogus=1': robot.bogus: unknown key (known: ")
-    # the command line says exactly this
+    assert str(caught.value).startswith(f"{VS}: set['robot.bogus']: robot.bogus: unknown key (known: ")
+    # the command line says the same of its own option
     assert main(["run", str(VS), "--set", "robot.bogus=1", "-o", str(tmp_path / "cli")]) == 2
-    assert capsys.readouterr().err.strip() == f"error: {caught.value}"
+    cli_words = str(caught.value).replace("set['robot.bogus']", "--set 'robot.bogus=1'")
+    assert capsys.readouterr().err.strip() == f"error: {cli_words}"
     assert not (tmp_path / "cli").exists()
 
 
 def test_a_value_out_of_range_and_a_missing_file_are_scenario_errors(land_fmus, tmp_path):
-    with pytest.raises(ScenarioError, match=r"simulation.duration_s: value -1.0 is out of range \(must be > 0\)"):
+    with pytest.raises(ScenarioError, match=r"duration_s=-1.0: simulation.duration_s: value -1.0 is out of range"):
         bc.run("paper:VS", duration_s=-1.0, output=tmp_path / "x")
-    with pytest.raises(ScenarioError, match=r"--set 'robot.E_Pa=-5': robot.E_Pa: value -5 is out of range"):
+    with pytest.raises(ScenarioError, match=r"set\['robot.E_Pa'\]: robot.E_Pa: value -5 is out of range"):
         bc.run(VS, set={"robot.E_Pa": -5})
     with pytest.raises(ScenarioError, match="nothere.toml: cannot read the scenario file: No such file"):
         bc.run(tmp_path / "nothere.toml")
     with pytest.raises(ScenarioError, match="'paper:XX': the paper conditions are AS, VS, AG, VG"):
         bc.run("paper:XX")
-    with pytest.raises(ScenarioError, match="--set simulation.duration_s: NoneType None has no TOML form"):
+    with pytest.raises(ScenarioError, match="set simulation.duration_s: NoneType None has no TOML form"):
         bc.run("paper:VS", set={"simulation.duration_s": None})
     with pytest.raises(TypeError, match="scenario must be a file path"):
         bc.run(3)

@@ -162,8 +162,8 @@ class Result:
         """
         from ..results import store
 
-        folder = Path(folder)
-        with store.RunFolder(folder, overwrite, f"Result.save of {self.name}"):
+        folder = Path(folder).expanduser()
+        with store.RunFolder(folder, overwrite, f"Result.save of {self.name}", words=store.API_WORDS):
             df = self.timeseries
             writer = store.TimeSeriesWriter(folder / "timeseries.csv", [df.index.name or "t_s", *df.columns])
             data = np.column_stack([df.index.to_numpy(dtype=float), df.to_numpy(dtype=float)])
@@ -325,9 +325,9 @@ def load(result_dir: str | Path) -> Result:
         OutputError: no such folder, or not a run's result folder (none of its three files).
     """
     from ..results.report import check_result_folders
-    from ..results.store import folder_state
+    from ..results.store import folder_state, read_json_object
 
-    folder = Path(result_dir)
+    folder = Path(result_dir).expanduser()
     if folder.is_file():
         raise OutputError(f"{folder}: is a file, not a run's result folder (give the folder that holds metadata.json)")
     check_result_folders([folder])
@@ -341,6 +341,8 @@ def load(result_dir: str | Path) -> Result:
         message = "still running (the time series as far as it is written)"
     elif state == "no metadata":
         message = "no metadata.json (a crashed run?)"
+    elif state == "unreadable metadata":
+        message = f"metadata.json {read_json_object(folder / 'metadata.json')[1]}: how the run ended is unknown"
     return Result(
         name=meta.get("scenario") or folder.name,
         metrics=metrics,
@@ -353,8 +355,8 @@ def load(result_dir: str | Path) -> Result:
 
 
 def _read_json(path: Path) -> dict:
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return {}
-    return data if isinstance(data, dict) else {}
+    """The JSON object in ``path``; {} where there is none or it cannot be used (``folder_state`` and
+    the message say which)."""
+    from ..results.store import read_json_object
+
+    return read_json_object(path)[0] or {}

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -14,6 +15,12 @@ from ..errors import OutputError
 from .results import Result, in_memory
 
 PACKAGED_PREFIXES = ("paper:", "packaged:")
+
+# Runs in threads of one process take turns: a run changes process-wide state for moments (fmpy loads
+# an FMU's library with the working folder changed, PyBullet connects with descriptors 1 and 2 at
+# /dev/null), and the Python loop holds the GIL anyway; runs in parallel are processes (``study``,
+# ``biobot-cosim run --jobs``). docs/errors.md, "One process, many users".
+_RUN_LOCK = threading.RLock()
 
 
 def scenario_file(reference: str | os.PathLike) -> Path:
@@ -72,22 +79,36 @@ def _prepare(scenario, set, duration_s):
     from ..cosim.scenario import Scenario, blame_overrides, override_strings
     from ..errors import ScenarioError
 
-    changes = override_strings(set or {})
+    changes = override_strings(set or {}, origin="set")
+    words = {f"--set {c!r}": f"set[{c.split('=', 1)[0]!r}]" for c in changes}  # the API's words for them
     if duration_s is not None:
-        changes += override_strings({"simulation.duration_s": duration_s})
-    if isinstance(scenario, Scenario):
+        if isinstance(duration_s, bool) or not isinstance(duration_s, int | float):
+            raise ScenarioError(f"run: duration_s must be a number of seconds, not {duration_s!r}")
+        (extra,) = override_strings({"simulation.duration_s": duration_s})
+        words[f"--set {extra!r}"] = f"duration_s={duration_s!r}"
+        changes.append(extra)
+    if not isinstance(scenario, str | os.PathLike | Scenario):
+        raise TypeError(
+            f"run: scenario must be a file path, a packaged name ('paper:VS') or a Scenario, "
+            f"not {type(scenario).__name__}"
+        )
+    try:
+        if not isinstance(scenario, Scenario):
+            return checked_scenario(scenario, changes)
         # with changes: the file read again (refused if it changed since), then the changes
         sc = scenario.reread(changes) if changes else scenario
         problems = check_cell_models(sc)
         if problems:
             raise ScenarioError(blame_overrides(problems, str(sc.path), list(sc.overrides)))
         return sc
-    if not isinstance(scenario, str | os.PathLike):
-        raise TypeError(
-            f"run: scenario must be a file path, a packaged name ('paper:VS') or a Scenario, "
-            f"not {type(scenario).__name__}"
-        )
-    return checked_scenario(scenario, changes)
+    except ScenarioError as exc:  # the problems of set= and duration_s= named as the API's arguments
+        raise ScenarioError([_in_words(p, words) for p in exc.problems]) from None
+
+
+def _in_words(problem: str, words: dict[str, str]) -> str:
+    for cli, api in words.items():
+        problem = problem.replace(cli, api)
+    return problem
 
 
 def _progress_callback(progress, duration_s: float):
@@ -127,6 +148,7 @@ def execute(
     """Run a checked scenario in this process: the one path from a scenario to a ``Result`` (``run``
     and ``biobot-cosim run`` take it).
 
+    Runs in threads of one process take turns (one at a time; a second waits for the first).
     In memory (``out_dir`` None) the recorded rows are kept; with a folder they stream to its
     ``timeseries.csv`` (bounded memory) and the result reads them back when asked. A stop request
     (SIGINT, SIGTERM, a KeyboardInterrupt in the loop) ends the run at its next communication point
@@ -149,8 +171,8 @@ def execute(
 
     dt = scenario.simulation.dt_comm_s
     on_step = (lambda k, n: progress(k * dt)) if progress is not None else None
-    folder = Path(out_dir) if out_dir is not None else None
-    with CoSimulation(scenario, folder, on_step, gui=gui) as cs:
+    folder = Path(out_dir).expanduser().absolute() if out_dir is not None else None
+    with _RUN_LOCK, CoSimulation(scenario, folder, on_step, gui=gui) as cs:
         outcome = cs.run(overwrite=overwrite, holder=holder, keep_rows=folder is None)
         metadata = cs.metadata(outcome)
     return in_memory(outcome, metadata, scenario)
@@ -201,14 +223,18 @@ def run(
         OutputError: ``output`` holds results (and not ``overwrite``), is in use or cannot be written.
         FmuError: an FMU fails to instantiate or initialise.
     """
-    from ..results.store import output_dir_problem
+    from ..results.store import API_WORDS, output_dir_problem
 
+    if output is not None and not isinstance(output, str | os.PathLike):
+        raise TypeError(f"run: output must be None or a folder path, not {type(output).__name__}")
+    if not isinstance(overwrite, bool):
+        raise TypeError(f"run: overwrite must be True or False, not {overwrite!r}")
     sc = _prepare(scenario, set, duration_s)
     if output is not None:
-        why = output_dir_problem(Path(output), overwrite)
-        if why:  # in the API's words: its arguments, not the command line's options
-            why = why.replace("use --overwrite to replace them", "pass overwrite=True to replace them")
-            raise OutputError(why.replace("or use another -o", "or give another output"))
+        output = Path(output).expanduser()  # "~/runs/x" is the home folder's, as in a shell
+        why = output_dir_problem(output, overwrite, API_WORDS)  # in the API's words: its arguments
+        if why:
+            raise OutputError(why)
     update, close = _progress_callback(progress, sc.simulation.duration_s)
     complete = False
     try:

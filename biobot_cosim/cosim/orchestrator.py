@@ -249,6 +249,7 @@ class CoSimulation:
         complete, message = False, ""
         old_handlers = self._install_signal_handlers()
         k = 0
+        raised = None
         try:
             for k in range(self.n_comm + 1):
                 self.sample(k)
@@ -277,6 +278,10 @@ class CoSimulation:
                 message = f"failed at t = {k * self.dt_comm:.6g} s: {exc}"
         except OSError as exc:  # the time series could not be written: a full disk, a vanished folder
             message = f"failed at t = {k * self.dt_comm:.6g} s: cannot write {self.out_dir}: {exc.strerror or exc}"
+        except BaseException as exc:  # anything else (a progress callback's error, a bug): the folder is
+            # finished as a failed run (its metadata says so, its lock is released), then it propagates
+            raised = exc
+            message = f"failed at t = {k * self.dt_comm:.6g} s: {type(exc).__name__}: {exc}"
         finally:
             self._restore_signal_handlers(old_handlers)
             if writer:
@@ -286,10 +291,13 @@ class CoSimulation:
                     if complete:
                         complete, message = False, f"failed at the end: cannot write {self.out_dir}: {exc.strerror}"
         try:
-            return self.finish(rows.array(), complete, message, time.perf_counter() - wall0, metrics)
+            result = self.finish(rows.array(), complete, message, time.perf_counter() - wall0, metrics)
         finally:
             if folder is not None:
                 folder.close()
+        if raised is not None:
+            raise raised
+        return result
 
     def finish(
         self, data: np.ndarray, complete: bool, message: str, wall_s: float, metrics_stream: MetricsStream

@@ -16,6 +16,7 @@ import itertools
 import os
 import shutil
 import tempfile
+import threading
 import weakref
 import zipfile
 from collections.abc import Sequence
@@ -46,11 +47,20 @@ _instance_counter = itertools.count()
 # planning opens and closes one instance per point). Keyed by the file's identity and the process.
 _EXTRACTED: dict[tuple, list] = {}  # key -> [folder, number of open instances]
 _KEEP = [0]  # how many keep_extracted blocks are open
+# Threads of one process (two runs in a notebook): the shared folders' counts, and fmpy's loading of a
+# shared library, which changes the process's working folder around it (os.chdir to the binaries and
+# back): two loads at once would restore each other's folder. Held for those moments only.
+_LOCK = threading.RLock()
 
 
 def _extract(path: Path, shared: bool = True) -> tuple[str, tuple | None]:
     """The extracted folder of the FMU at ``path`` (made, or, ``shared``, shared with the open instances
     of the same file), and the key to release it with (None: a folder of its own)."""
+    with _LOCK:
+        return _extract_locked(path, shared)
+
+
+def _extract_locked(path: Path, shared: bool) -> tuple[str, tuple | None]:
     key = None
     if shared:
         st = path.stat()
@@ -72,12 +82,13 @@ def _extract(path: Path, shared: bool = True) -> tuple[str, tuple | None]:
 
 
 def _release(key: tuple | None, folder: str | None) -> None:
-    entry = _EXTRACTED.get(key) if key is not None else None
-    if entry is not None and entry[0] == folder:
-        entry[1] -= 1
-        if entry[1] > 0 or _KEEP[0]:
-            return
-        del _EXTRACTED[key]
+    with _LOCK:
+        entry = _EXTRACTED.get(key) if key is not None else None
+        if entry is not None and entry[0] == folder:
+            entry[1] -= 1
+            if entry[1] > 0 or _KEEP[0]:
+                return
+            del _EXTRACTED[key]
     if folder:
         shutil.rmtree(folder, ignore_errors=True)
 
@@ -86,16 +97,21 @@ def _release(key: tuple | None, folder: str | None) -> None:
 def keep_extracted():
     """Within the block, an FMU's extracted folder outlives its last instance, for the next one (each
     point of a study's plan instantiates its FMU once); at its end those no instance uses go."""
-    _KEEP[0] += 1
+    with _LOCK:
+        _KEEP[0] += 1
     try:
         yield
     finally:
-        _KEEP[0] -= 1
-        if not _KEEP[0]:
-            for key, (folder, users) in list(_EXTRACTED.items()):
-                if users <= 0:
-                    del _EXTRACTED[key]
-                    shutil.rmtree(folder, ignore_errors=True)
+        with _LOCK:
+            _KEEP[0] -= 1
+            unused = []
+            if not _KEEP[0]:
+                for key, (folder, users) in list(_EXTRACTED.items()):
+                    if users <= 0:
+                        del _EXTRACTED[key]
+                        unused.append(folder)
+        for folder in unused:
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 def _route_fmi2(env, instance_name, status, category, message) -> None:
@@ -170,13 +186,14 @@ class FmuInstance:
                 modelIdentifier=(self.md.coSimulation if use_cs else self.md.modelExchange).modelIdentifier,
                 instanceName=f"{instance_name}#{next(_instance_counter)}",
             )
-            if self.fmi2:
-                self.fmpy_instance = (FMU2Slave if use_cs else FMU2Model)(**kwargs)
-                _FMI2_INSTANCES[kwargs["instanceName"]] = self
-                self.fmpy_instance.instantiate(callbacks=_fmi2_callbacks(), loggingOn=logging_on)
-            else:
-                self.fmpy_instance = (FMU3Slave if use_cs else FMU3Model)(**kwargs)
-                self.fmpy_instance.instantiate(loggingOn=logging_on, logMessage=self._log3)
+            with _LOCK:  # fmpy loads the library with the working folder changed around it
+                if self.fmi2:
+                    self.fmpy_instance = (FMU2Slave if use_cs else FMU2Model)(**kwargs)
+                    _FMI2_INSTANCES[kwargs["instanceName"]] = self
+                    self.fmpy_instance.instantiate(callbacks=_fmi2_callbacks(), loggingOn=logging_on)
+                else:
+                    self.fmpy_instance = (FMU3Slave if use_cs else FMU3Model)(**kwargs)
+                    self.fmpy_instance.instantiate(loggingOn=logging_on, logMessage=self._log3)
         except FmuError:
             self._cleanup()
             raise

@@ -12,25 +12,33 @@ import contextlib
 import os
 import subprocess
 import sys
+import threading
+
+# one silenced moment at a time: two threads saving and restoring descriptors 1 and 2 in turn would
+# leave them at /dev/null for the rest of the process
+_SILENCE_LOCK = threading.RLock()
 
 
 @contextlib.contextmanager
 def native_stdout_silenced():
     """Descriptors 1 and 2 at /dev/null inside the block (Python's own buffered output is flushed
-    first; an exception still propagates and is shown after the block)."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = [os.dup(1), os.dup(2)]
-    try:
-        with open(os.devnull, "wb") as null:
-            os.dup2(null.fileno(), 1)
-            os.dup2(null.fileno(), 2)
-        yield
-    finally:
-        os.dup2(saved[0], 1)
-        os.dup2(saved[1], 2)
-        for fd in saved:
-            os.close(fd)
+    first; an exception still propagates and is shown after the block). One thread at a time: the
+    process's descriptors are restored whatever other threads do (what they print natively inside the
+    block, a few milliseconds, is lost)."""
+    with _SILENCE_LOCK:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        saved = [os.dup(1), os.dup(2)]
+        try:
+            with open(os.devnull, "wb") as null:
+                os.dup2(null.fileno(), 1)
+                os.dup2(null.fileno(), 2)
+            yield
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
 
 
 with native_stdout_silenced():

@@ -15,7 +15,6 @@ the arms, ``<leg>_<axis>_m``, ``<leg>_Fn_N`` and ``<leg>_v_fwd_m_s`` for the leg
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from collections.abc import Callable
@@ -27,7 +26,7 @@ import numpy as np
 from ..environment.oxygen import field_image
 from ..errors import OutputError
 from ..paths import ensure_writable_file
-from .store import folder_state, read_timeseries
+from .store import folder_state, read_json_object, read_timeseries
 
 ARM_POINTS = ("rear_tip", "J1", "J2", "J3", "J4", "front_tip")
 SIDES = ("L", "R")
@@ -85,11 +84,7 @@ def load(folder: str | Path) -> FilmData:
         raise OutputError(f"{csv}: cannot read the time series: {exc}") from None
     if dropped:
         warnings.warn(f"{csv}: {dropped} damaged row(s) left out of the film", stacklevel=2)
-    meta = {}
-    try:
-        meta = json.loads((folder / "metadata.json").read_text())
-    except (OSError, ValueError):
-        pass
+    meta = read_json_object(folder / "metadata.json")[0] or {}
     legs = [c.removesuffix("_Fn_N") for c in df.columns if c.endswith("_Fn_N")]
     arm_cols = [f"{s}_{p}_{ax}_m" for s in SIDES for p in ARM_POINTS for ax in "xyz"]
     leg_cols = [f"{leg}_{ax}_m" for leg in legs for ax in "xyz"]
@@ -417,15 +412,13 @@ def _unfinished(folder: Path) -> str:
     """Why the run in ``folder`` did not finish ("" if it did, or if nothing says)."""
     state = folder_state(folder)
     if state == "incomplete":
-        try:
-            message = json.loads((folder / "metadata.json").read_text()).get("message") or ""
-        except (OSError, ValueError):
-            message = ""
+        message = (read_json_object(folder / "metadata.json")[0] or {}).get("message") or ""
         return message or "it stopped early"
     return {
         "running": "it is still running",
         "killed": "it was killed before it finished",
         "no metadata": "no metadata.json: it may have crashed",
+        "unreadable metadata": f"its metadata.json {read_json_object(folder / 'metadata.json')[1]}",
     }.get(state, "")
 
 

@@ -10,7 +10,6 @@ of the same name are both kept, under their folders' names.
 
 from __future__ import annotations
 
-import json
 import re
 import warnings
 from dataclasses import dataclass
@@ -21,7 +20,7 @@ import pandas as pd
 
 from ..errors import OutputError
 from ..paths import make_output_dir, write_text_file
-from .store import folder_state, read_timeseries
+from .store import folder_state, read_json_object, read_timeseries
 from .targets import load_targets
 
 JOINTS = tuple(f"L_{j}" for j in ("J1", "J2", "J3", "J4"))
@@ -46,10 +45,7 @@ class RunRecord:
 
 
 def _read_json(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return {}
+    return read_json_object(path)[0] or {}
 
 
 def load_run(folder: Path) -> RunRecord:
@@ -69,6 +65,7 @@ def load_run(folder: Path) -> RunRecord:
         "running": "still running",
         "killed": "killed before it finished (no metrics)",
         "no metadata": "no metadata (a crashed run?)",
+        "unreadable metadata": f"metadata.json {read_json_object(folder / 'metadata.json')[1]}",
         "incomplete": f"incomplete: {meta.get('message', '?')}",
     }
     note = notes.get(state, "")

@@ -15,6 +15,7 @@ import json
 import math
 import os
 import platform
+import time
 from fnmatch import fnmatchcase
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -30,15 +31,23 @@ def read_timeseries(path: Path):
     (a line cut off by a killed run, a cell that is not a number). A column that is NaN throughout (a
     cell model without that output) is kept; a row with any other NaN is dropped.
 
+    An empty file (a run killed before its first line reached the disk) is a table without rows.
+
     Raises:
-        OSError, ValueError: the file cannot be read as a table at all.
+        OSError, ValueError: the file cannot be read as a table at all, or is not a time series (its
+            first column is not ``t_s``).
     """
     import pandas as pd
 
+    if Path(path).stat().st_size == 0:  # a run killed before its header reached the disk: no rows
+        return pd.DataFrame({"t_s": []}, dtype=float), 0
     try:
         df = pd.read_csv(path, dtype=str, keep_default_na=False, on_bad_lines="skip")
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise ValueError(f"{path}: not a table: {exc}") from None
+    if not len(df.columns) or df.columns[0] != "t_s":  # every time series starts with the time
+        first = str(df.columns[0])[:40] if len(df.columns) else ""
+        raise ValueError(f"{path}: not a run's time series (its first column is {first!r}, not 't_s')")
     raw = len(df)
     df = df.apply(lambda column: pd.to_numeric(column.replace({"": "nan"}), errors="coerce"))
     empty_columns = df.columns[df.isna().all()]
@@ -92,6 +101,24 @@ def write_json_atomic(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
+def read_json_object(path: Path) -> tuple[dict | None, str | None]:
+    """(the JSON object in ``path``, None), (None, None) where there is no such file, or (None, why it
+    cannot be used): not readable, not JSON, or JSON that is not an object (a list, a string)."""
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        return None, None
+    except (OSError, UnicodeDecodeError) as exc:
+        return None, f"cannot be read ({getattr(exc, 'strerror', None) or exc})"
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        return None, f"not JSON ({exc})"
+    if not isinstance(data, dict):
+        return None, f"not a JSON object (it holds a {type(data).__name__})"
+    return data, None
+
+
 RESULT_FILES = ("timeseries.csv", "metrics.json", "metadata.json")
 LOCK = ".lock"
 
@@ -115,31 +142,38 @@ def lock_holder(path: Path) -> str | None:
 
 def folder_state(path: Path) -> str:
     """What a result folder holds: empty, complete, incomplete (stopped or failed: metadata says why),
-    killed (a run started and never finished: no process holds it), running, or no metadata."""
+    killed (a run started and never finished: no process holds it), running, no metadata, or
+    unreadable metadata (a metadata.json that is not a JSON object: ``read_json_object`` says why)."""
     if not path.exists() or not any(p.name in RESULT_FILES for p in path.iterdir()):
         return "empty"
     if lock_holder(path):
         return "running"
-    meta = path / "metadata.json"
-    if not meta.exists():
-        return "no metadata"
-    try:
-        data = json.loads(meta.read_text())
-    except (OSError, json.JSONDecodeError):
+    data, why = read_json_object(path / "metadata.json")
+    if why:
+        return "unreadable metadata"
+    if data is None:
         return "no metadata"
     if data.get("status") == "running":
         return "killed"
     return "complete" if data.get("complete") else "incomplete"
 
 
-def output_dir_problem(path: Path, overwrite: bool) -> str | None:
-    """Why results cannot go to ``path`` (without creating anything), or None."""
+# How a message tells the reader to go on, in the words of the layer that called: the command line's
+# options, or the Python API's arguments
+CLI_WORDS = {"overwrite": "use --overwrite to replace them", "other": "use another -o"}
+API_WORDS = {"overwrite": "pass overwrite=True to replace them", "other": "give another folder"}
+
+
+def output_dir_problem(path: Path, overwrite: bool, words: dict | None = None) -> str | None:
+    """Why results cannot go to ``path`` (without creating anything), or None; ``words``: ``CLI_WORDS``
+    (the default) or ``API_WORDS``."""
+    words = words or CLI_WORDS
     why = writable_dir_problem(path)
     if why:
         return f"{path}: output folder cannot be written: {why}"
     holder = lock_holder(path) if path.is_dir() else None
     if holder:
-        return f"{path}: output folder is in use by a running run ({holder}); wait for it or use another -o"
+        return f"{path}: output folder is in use by a running run ({holder}); wait for it or {words['other']}"
     state = folder_state(path) if path.is_dir() else "empty"
     if state != "empty" and not overwrite:
         what = {
@@ -147,8 +181,9 @@ def output_dir_problem(path: Path, overwrite: bool) -> str | None:
             "incomplete": "the results of an incomplete run",
             "killed": "the results of a run that was killed before it finished",
             "no metadata": "results without metadata (a crashed run?)",
+            "unreadable metadata": f"results whose metadata.json {read_json_object(path / 'metadata.json')[1]}",
         }[state]
-        return f"{path}: output folder already holds {what}; use --overwrite to replace them"
+        return f"{path}: output folder already holds {what}; {words['overwrite']}"
     return None
 
 
@@ -159,8 +194,16 @@ class FolderLock:
         OutputError: another process holds it (named), or the folder cannot be written.
     """
 
-    def __init__(self, path: Path, holder: str = "", what: str = "output folder", user: str = "a running run"):
+    def __init__(
+        self,
+        path: Path,
+        holder: str = "",
+        what: str = "output folder",
+        user: str = "a running run",
+        words: dict | None = None,
+    ):
         self.path = Path(path)
+        words = words or CLI_WORDS
         try:
             self.path.mkdir(parents=True, exist_ok=True)
             self._lock = (self.path / LOCK).open("a+")
@@ -173,7 +216,7 @@ class FolderLock:
             who = self._lock.read().strip() or "another process"
             self._lock.close()
             raise OutputError(
-                f"{self.path}: {what} is in use by {user} ({who}); wait for it or use another -o"
+                f"{self.path}: {what} is in use by {user} ({who}); wait for it or {words['other']}"
             ) from None
         self._lock.seek(0)
         self._lock.truncate()
@@ -200,17 +243,18 @@ class RunFolder:
         path: the folder (created).
         overwrite: replace results already there (never while another run holds the folder).
         holder: who locks it (shown to a second writer), e.g. the command line.
+        words: how its messages say to go on (``CLI_WORDS``, ``API_WORDS``).
 
     Raises:
         OutputError: the folder holds results and not ``overwrite``, is locked, or cannot be written.
     """
 
-    def __init__(self, path: Path, overwrite: bool, holder: str = ""):
+    def __init__(self, path: Path, overwrite: bool, holder: str = "", words: dict | None = None):
         self.path = Path(path)
-        problem = output_dir_problem(self.path, overwrite)
+        problem = output_dir_problem(self.path, overwrite, words)
         if problem:
             raise OutputError(problem)
-        self._lock = FolderLock(self.path, holder, "output folder")
+        self._lock = FolderLock(self.path, holder, "output folder", words=words)
         for name in RESULT_FILES:
             (self.path / name).unlink(missing_ok=True)
 
@@ -258,22 +302,37 @@ class RowBlocks:
 
 
 class TimeSeriesWriter:
-    """Appends rows to ``timeseries.csv`` in chunks of ``chunk_rows`` (flushed), holding no more than one
-    chunk in memory. ``keep`` (column indices) limits what goes to the file."""
+    """Appends rows to ``timeseries.csv`` in chunks (flushed), holding no more than one chunk in memory:
+    a chunk goes to the disk when it has ``chunk_rows`` rows or its first row is ``flush_every_s`` of wall
+    time old, whichever comes first, so that a killed run loses at most that much (the header is on the
+    disk before the first row). ``keep`` (column indices) limits what goes to the file."""
 
-    def __init__(self, path: Path, columns: list[str], chunk_rows: int = 500, keep: list[int] | None = None):
+    def __init__(
+        self,
+        path: Path,
+        columns: list[str],
+        chunk_rows: int = 500,
+        keep: list[int] | None = None,
+        flush_every_s: float = 2.0,
+    ):
         self.path = path
         self.columns = columns
         self.keep = list(range(len(columns))) if keep is None else list(keep)
         self._pending = RowBlocks(len(columns), block_rows=chunk_rows)
         self.rows_written = 0
         self.chunk_rows = chunk_rows
+        self.flush_every_s = flush_every_s
         self._fh = path.open("w")
         self._fh.write(",".join(columns[i] for i in self.keep) + "\n")
+        self._fh.flush()
+        self._due = math.inf  # the wall time by which the pending rows go to the disk
 
     def append(self, row: np.ndarray) -> None:
         self._pending.append(row)
-        if len(self._pending) >= self.chunk_rows:
+        n = len(self._pending)
+        if n == 1:
+            self._due = time.monotonic() + self.flush_every_s
+        if n >= self.chunk_rows or time.monotonic() >= self._due:
             self.flush()
 
     def flush(self) -> None:
