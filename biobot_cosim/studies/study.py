@@ -70,10 +70,12 @@ def fingerprint(study: Study, bases: Bases) -> dict[str, str]:
     settings = study.settings
     return {
         "design": digest(settings.design.model_dump(mode="json")),
-        # the base files themselves (and the files they extend): the overrides are parts of their own
+        # the base files themselves (and the files they extend), and the files they name (FMUs, grids:
+        # one re-imported at the same path is another input); the overrides are parts of their own
         "scenarios": digest(
             {
                 ref: [hashlib.sha256(p.read_bytes()).hexdigest() for p in sc.sources]
+                + ([list(pair) for pair in sc.inputs] if sc.inputs else [])
                 for ref, sc in bases.scenarios.items()
             }
         ),
@@ -86,7 +88,8 @@ def fingerprint(study: Study, bases: Bases) -> dict[str, str]:
 
 _PARTS = {
     "design": "design (its variables, values, ranges, samples or seed)",
-    "scenarios": "set of base scenarios (their files, or the files they extend, were edited or changed)",
+    "scenarios": "set of base scenarios (their files, the files they extend, or the FMU and grid files they "
+    "name were edited or changed)",
     "set": "set of overrides (set in the file, or --set)",
     "duration_s": "duration_s",
     "metrics": "list of metrics kept",
