@@ -129,6 +129,25 @@ def ensure_writable_file(path: str | Path, what: str = "output file") -> Path:
     return _ensure(writable_file_problem, path, what)
 
 
+def refuse_to_replace(path: str | Path, what: str, overwrite: bool, hint: str = "use --overwrite to replace") -> None:
+    """Unless ``overwrite``: refuse a file that exists at ``path``, or a folder there that holds anything
+    (the outputs of an earlier command), as ``run`` and ``study`` refuse their folders.
+
+    Raises:
+        OutputError: ``<path>: <what> already exists (...); <hint> it``, naming a few of a folder's files.
+    """
+    path = Path(path)
+    if overwrite or not path.exists():
+        return
+    if path.is_dir():
+        held = sorted(p.name for p in path.iterdir())
+        if not held:
+            return
+        shown = ", ".join(held[:3]) + (f" and {len(held) - 3} more" if len(held) > 3 else "")
+        raise OutputError(f"{path}: {what} already holds files ({shown}); {hint} them, or give another folder")
+    raise OutputError(f"{path}: {what} already exists; {hint} it")
+
+
 def make_output_dir(path: str | Path, what: str = "output folder") -> Path:
     """Create folder ``path`` (and its parents) for a command's output, checked first
     (``ensure_writable_dir``); the folder, as a Path.

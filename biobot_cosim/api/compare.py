@@ -23,13 +23,17 @@ def compare(*results, **named):
         each run (incomplete, shorter than the paper's 60 s, ...).
 
     Raises:
-        TypeError: an argument that is not a ``Result``.
+        TypeError: no argument, or one that is not a ``Result``.
+        ValueError: a keyword that is also the name of a run given without one (``compare(vs, VS=as_)``):
+            one label, one run.
     """
     import pandas as pd
 
     from ..results.report import RunRecord, comparison_tables
     from .results import Result
 
+    if not results and not named:
+        raise TypeError("compare: give at least one Result (what run or load returns): compare(vs, as_)")
     items = [(None, r) for r in results] + list(named.items())
     records, seen = [], {}
     for label, r in items:
@@ -38,6 +42,11 @@ def compare(*results, **named):
         if label is None:
             seen[r.name] = seen.get(r.name, 0) + 1
             label = r.name if seen[r.name] == 1 else f"{r.name} ({seen[r.name]})"
+            if label in named:  # the table would file two runs under one label
+                raise ValueError(
+                    f"compare: {label}=: a keyword that is also the name of a run given without one "
+                    f"(the {r.name} run): give the keyword another label"
+                )
         note = "" if r.complete else r.message
         t_end = r.metrics.get("t_end_s") if isinstance(r.metrics, dict) else None
         if r.complete and t_end is not None and abs(t_end - 60.0) > 1e-6:

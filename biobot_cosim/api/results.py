@@ -311,7 +311,9 @@ def _scenario_of(meta: dict, folder: Path):
         marker = "\n# ---- --set\n"  # scenario.load's: the overrides follow the files' text
         overrides = text.split(marker, 1)[1].splitlines() if marker in text else []
     overrides = tuple(str(o) for o in overrides)
-    return Scenario(meta.get("scenario") or folder.name, path, valid, (path,), text, overrides)
+    files = meta.get("input_files")
+    inputs = tuple((str(k), str(v)) for k, v in files.items()) if isinstance(files, dict) else ()
+    return Scenario(meta.get("scenario") or folder.name, path, valid, (path,), text, overrides, inputs)
 
 
 def load(result_dir: str | Path) -> Result:

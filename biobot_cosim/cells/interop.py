@@ -18,7 +18,7 @@ import pandas as pd
 
 from ..errors import BiobotError, FmuError
 from ..fmi.instance import FmuInstance
-from ..paths import MODELICA_DIR, make_output_dir
+from ..paths import MODELICA_DIR, make_output_dir, refuse_to_replace
 
 
 @dataclass(frozen=True)
@@ -267,16 +267,19 @@ REFERENCE = "fmpy FMI 2.0"
 
 
 def compare(
-    model: str, out_dir: Path, fmu2: Path | None = None, fmu3: Path | None = None
+    model: str, out_dir: Path, fmu2: Path | None = None, fmu3: Path | None = None, overwrite: bool = False
 ) -> tuple[pd.DataFrame, list[Path]]:
     """The whole comparison of ``model`` (its built FMUs unless ``fmu2`` / ``fmu3`` are given): the
-    output folder and the FMUs checked first, then every tool run, then ``report`` to ``out_dir``.
+    output folder and the FMUs checked first, then every tool run, then ``report`` to ``out_dir`` (new
+    or empty, or with ``overwrite`` over an earlier comparison's files).
 
     Raises:
-        OutputError: ``out_dir`` cannot be written; FmuError: an FMU of another model or FMI version.
+        OutputError: ``out_dir`` cannot be written, or holds files and not ``overwrite``; FmuError: an
+        FMU of another model or FMI version.
     """
     from ..fmi import build
 
+    refuse_to_replace(out_dir, "interop folder", overwrite)
     out_dir = make_output_dir(out_dir, "interop folder")
     fmu2 = Path(fmu2) if fmu2 else build.fmu_path(model, 2)
     fmu3 = Path(fmu3) if fmu3 else build.fmu_path(model, 3)

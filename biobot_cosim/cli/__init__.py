@@ -2,9 +2,9 @@
 the work is in the layers below. Each command group has its module here, and each module imports
 what it needs only when its command runs, so that ``--help`` answers at once.
 
-Exit status: 0 done; 1 a run or check that did not succeed (a run stopped early, an FMU that
-misses the interface, tools that disagree); 2 bad input (a scenario, FMU or folder that cannot
-be used), with ``error: ...`` on stderr; 130 interrupted (Ctrl-C), with ``interrupted: ...``.
+Exit status: 0 done; 1 a run or check that did not succeed (a run stopped early or failed, an
+FMU that misses the interface, tools that disagree); 2 bad input (a scenario, FMU or folder that
+cannot be used), with ``error: ...`` on stderr; 130 interrupted (Ctrl-C), with ``interrupted: ...``.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import signal
 import sys
 import warnings
 
-from ..errors import BiobotError, ScenarioError
+from ..errors import BiobotError, ScenarioError, SimulationError
 from . import film, fmu, interop, run, study, system
 
 COMMAND_GROUPS = (fmu, run, film, study, interop, system)
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
             print("\n".join(f"error: {p}" for p in problems), file=sys.stderr)
         else:
             print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return 1 if isinstance(exc, SimulationError) else 2  # a run that failed is no bad input
     except KeyboardInterrupt:  # a command without its own handling (run, study and animate have theirs)
         print(f"interrupted: {args.command} stopped", file=sys.stderr)
         return 130

@@ -14,7 +14,7 @@ def _cmd_interop_system(args) -> int:
     out = Path(args.output or "results/interop-system")
     from ..api.runs import scenario_file
 
-    result = compare_system(scenario_file(args.system), out, args.duration)  # a file or paper:VS
+    result = compare_system(scenario_file(args.system), out, args.duration, args.overwrite)  # a file or paper:VS
     width = max(len(r["master"]) for r in result.table)
     for r in result.table:
         limit = "" if r["limit"] is None else f"  limit {r['limit']:g}  {'ok' if r['within'] else 'BEYOND'}"
@@ -45,7 +45,8 @@ def _cmd_interop(args) -> int:
             raise type(exc)(f"{option}: {exc}") from None
         if found[option] is not None and not found[option].is_file():
             raise BiobotError(f"{option}: {ref}: no such FMU file")
-    table, written = interop.compare(args.model, Path(args.output or DEFAULT_OUTPUT), found["--fmu2"], found["--fmu3"])
+    out = Path(args.output or DEFAULT_OUTPUT)
+    table, written = interop.compare(args.model, out, found["--fmu2"], found["--fmu3"], args.overwrite)
     print(table.to_string(index=False))
     for p in written:
         print(f"wrote {p}")
@@ -85,6 +86,9 @@ def add_commands(sub) -> None:
         help="instead: the whole robot exported as SSP, run in libcosim against the native Jacobi master",
     )
     p.add_argument("--duration", type=float, help="with --system: the simulated time [s] (default: the scenario's)")
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace an earlier comparison's files in -o (else refused)"
+    )
     p.set_defaults(func=_cmd_interop)
     p = sub.add_parser("demo", help="one ventricular joint for 3 s: peak tension and a plot")
     p.add_argument("-o", "--output", default="results/demo", help="the CSV and plot (default results/demo)")

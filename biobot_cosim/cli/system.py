@@ -10,7 +10,7 @@ def _cmd_export_ssp(args) -> int:
     from ..system.ssp import export_ssp
 
     sc = load_checked(args.scenario, args.set)
-    result = export_ssp(sc, Path(args.output))
+    result = export_ssp(sc, Path(args.output), overwrite=args.overwrite)
     for note in result.notes:
         print(f"note: {note}")
     print(f"wrote {result.path} ({len(result.fmus)} components, {result.connections} connections)")
@@ -22,7 +22,7 @@ def _cmd_export_fmu(args) -> int:
     from ..system.robot_export import export_robot_fmu
 
     sc = load_checked(args.scenario, args.set)
-    path = export_robot_fmu(sc, Path(args.output))
+    path = export_robot_fmu(sc, Path(args.output), overwrite=args.overwrite)
     print(f"wrote {path} (inputs gain_L, gain_R; outputs rod_x_m, rod_y_m, heading_rad, speed_m_s)")
     return 0
 
@@ -49,6 +49,7 @@ def add_commands(sub) -> None:
         p = sub.add_parser(name, help=what)
         p.add_argument("scenario", help="a scenario file")
         p.add_argument("-o", "--output", default=default, help=f"the file to write (default {default})")
+        p.add_argument("--overwrite", action="store_true", help="replace the file if it exists (else refused)")
         p.add_argument(
             "--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key, as for run"
         )

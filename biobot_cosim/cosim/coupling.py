@@ -90,7 +90,8 @@ def _cell_model_problems(scenario: Scenario) -> list[str]:
                 problems += [f"{where}: {key} ({fmu}): {p}" for p in checked[fmu]]
             if checked[fmu]:
                 continue
-            names = {v.name for v in load_model_description(fmu).modelVariables}
+            variables = {v.name: v for v in load_model_description(fmu).modelVariables}
+            names = set(variables)
             own = getattr(cell.joints, jid)
             sources = [
                 ("parameters", cell.parameters, f"arm {side}"),
@@ -102,6 +103,11 @@ def _cell_model_problems(scenario: Scenario) -> list[str]:
                     f"{where}: cell.{source}.{name}: the FMU {fmu.name} has no variable {name!r} ({whose})"
                     for name in given
                     if name not in names
+                ]
+                problems += [
+                    f"{where}: cell.{source}.{name}: {why} ({whose})"
+                    for name, value in given.items()
+                    if name in names and (why := value_type_problem(variables[name], value, fmu.name))
                 ]
             preset = scenario.preset_for(side, joint)
             absent = absent_preset_keys(scenario, side, joint)
@@ -120,6 +126,26 @@ def _cell_model_problems(scenario: Scenario) -> list[str]:
         warnings.warn(note, stacklevel=1)  # one place: said once per process as well
     problems = list(dict.fromkeys(problems))  # a shared parameter missing in one FMU: said once
     return merge_arms(problems or _initialisation_problems(scenario))  # a problem of both arms: one line
+
+
+_NUMBER_TYPES = ("Real", "Float64", "Float32")
+_WHOLE_TYPES = ("Integer", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Enumeration")
+
+
+def value_type_problem(variable, value, fmu_name: str) -> str | None:
+    """Why ``value`` cannot be the start value of the FMU's ``variable`` (None: it can): a boolean is not
+    a number, a number is not a boolean, a whole-number variable takes no fraction."""
+    kind = variable.type
+    shown = "true" if value is True else "false" if value is False else repr(value)
+    if kind in _NUMBER_TYPES + _WHOLE_TYPES and isinstance(value, bool):
+        return f"expected a number, got {shown} ({variable.name} is a {kind} variable of {fmu_name})"
+    if kind in _WHOLE_TYPES and isinstance(value, float) and not value.is_integer():
+        return f"expected a whole number, got {shown} ({variable.name} is an {kind} variable of {fmu_name})"
+    if kind == "Boolean" and not isinstance(value, bool):
+        return f"expected true or false, got {shown} ({variable.name} is a Boolean variable of {fmu_name})"
+    if kind == "String":
+        return f"{variable.name} is a String variable of {fmu_name}: scenario parameters are numbers or booleans"
+    return None
 
 
 def absent_preset_keys(scenario: Scenario, side: str, joint: str) -> list[str]:
@@ -187,8 +213,8 @@ def load_checked(path: str | Path, overrides: list[str] | None = None) -> Scenar
     every problem of either (one that both arms share once; one of a key ``--set`` gave names it)."""
     sc = load(path, overrides)
     problems = check_cell_models(sc)
-    if problems:
-        raise ScenarioError(blame_overrides(problems, str(path), overrides or []))
+    if problems:  # the cell-model checks name the file by its resolved path
+        raise ScenarioError(blame_overrides(problems, str(sc.path), overrides or []))
     return sc
 
 

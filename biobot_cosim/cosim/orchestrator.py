@@ -339,6 +339,7 @@ class CoSimulation:
             "scenario_hash": sc.hash,
             "overrides": list(sc.overrides),  # the --set lines, in order (also at the end of scenario_text)
             "scenario_text": sc.text,
+            "input_files": dict(sc.inputs),  # each file the settings name, with its SHA-256 (in the hash)
             "fmu": {j.name: str(j.fmu.path) for j in self.cells.joints} if self.cells else {},
             "fmu_guids": sorted({i.guid for i in self.instances}),
             "packages": store.package_versions(),

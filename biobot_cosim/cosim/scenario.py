@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import math
+import os
 import re
 import tomllib
 import typing
@@ -48,8 +49,11 @@ class Scenario:
             attributes here too: ``simulation``, ``robot``, ``friction``, ``cell``, ``environment``,
             ``controller``, ``output`` and ``events`` (``sc.simulation.duration_s``).
         sources: the files read (``extends`` bases first).
-        text: their text and the overrides: what ``hash`` (16 hex digits) is of.
+        text: their text and the overrides.
         overrides: the ``section.key=value`` overrides applied, in order.
+        inputs: the files the settings name by path (cell FMUs, grid files), each with the SHA-256
+            of its bytes when read ("missing" where there is none): ``hash`` (16 hex digits) is of
+            ``text`` and these, so that a file replaced at the same path is another scenario.
 
     ``with_`` returns an edited copy, validated again.
     """
@@ -60,10 +64,14 @@ class Scenario:
     sources: tuple[Path, ...]
     text: str
     overrides: tuple[str, ...] = ()  # the ``section.key=value`` overrides applied to the file, in order
+    inputs: tuple[tuple[str, str], ...] = ()  # (file, its SHA-256) of each file the settings name
 
     @property
     def hash(self) -> str:
-        return hashlib.sha256(self.text.encode()).hexdigest()[:16]
+        text = self.text
+        if self.inputs:  # a scenario that names no file keeps the hash of its text alone
+            text += "\n# ---- inputs\n" + "\n".join(f"{path} {digest}" for path, digest in self.inputs)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def with_(self, changes: Mapping[str, object] | None = None, /, **keys) -> Scenario:
         """A new scenario: this one's file and overrides, then ``changes``, validated as ``--set`` is.
@@ -171,14 +179,64 @@ class Scenario:
         return params
 
 
-def _merge(base: dict, over: dict) -> dict:
+def _merge(base: dict, over: dict, loc: tuple = ()) -> dict:
+    """``over`` merged into ``base``: tables key by key, except that an empty free table (one that is
+    not a section of the schema, e.g. ``cell.parameters = {}``) clears the base's (as swapping the cell
+    model needs: the base's parameters would name variables the new FMU lacks)."""
     out = copy.deepcopy(base)
     for k, v in over.items():
+        here = (*loc, k)
         if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
+            clear = not v and _model_at(here) is None and not _is_event_loc(here)
+            out[k] = {} if clear else _merge(out[k], v, here)
         else:
             out[k] = copy.deepcopy(v)
     return out
+
+
+def _is_event_loc(loc: tuple) -> bool:
+    return bool(loc) and loc[0] == "events"
+
+
+_DIGESTS: dict[tuple, str] = {}  # a file's SHA-256 by its identity and version (a study plans thousands)
+
+
+def _file_digest(path: str) -> str:
+    """The SHA-256 of a file's bytes ("missing" if there is none: the checks say so)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return "missing"
+    key = (path, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+    if key not in _DIGESTS:
+        try:
+            with open(path, "rb") as fh:
+                digest = hashlib.file_digest(fh, "sha256").hexdigest()
+        except OSError:
+            return "unreadable"
+        if len(_DIGESTS) >= 256:
+            del _DIGESTS[next(iter(_DIGESTS))]
+        _DIGESTS[key] = digest
+    return _DIGESTS[key]
+
+
+def named_files(settings: ScenarioSettings) -> list[str]:
+    """The files the settings name by path, in a fixed order: the cell FMUs (``builtin:`` names are the
+    project's own, built from its sources), the grid file and the grid files events switch to."""
+    cell = settings.cell
+    refs = [cell.fmu, cell.left_fmu, cell.right_fmu]
+    refs += [getattr(getattr(cell.joints, j), "fmu", None) for j in sorted(type(cell.joints).model_fields)]
+    files = [r for r in refs if isinstance(r, str) and r and not is_builtin(r)]
+    env = settings.environment
+    if env.kind == "grid" and env.grid_file:
+        files.append(env.grid_file)
+    files += [ev.value for ev in settings.events if ev.set == "environment.grid_file" and isinstance(ev.value, str)]
+    return sorted(dict.fromkeys(str(f) for f in files))
+
+
+def input_digests(settings: ScenarioSettings) -> tuple[tuple[str, str], ...]:
+    """(file, SHA-256) of each file the settings name (``named_files``)."""
+    return tuple((f, _file_digest(f)) for f in named_files(settings))
 
 
 def _resolve_fmu_paths(data: dict, folder: Path) -> None:
@@ -224,7 +282,7 @@ def _read(path: Path, chain: tuple[Path, ...]) -> tuple[dict, list[Path], str]:
             raise ScenarioError(f"{chain[-1]}: extends: {path}: {why}") from exc
         raise ScenarioError(f"{path}: cannot read the scenario file: {exc.strerror}") from exc
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8").removeprefix("\ufeff")  # a byte-order mark (some Windows editors) is no key
     except UnicodeDecodeError as exc:
         raise ScenarioError(
             f"{path}: not a UTF-8 text file (byte {exc.start}: {raw[exc.start : exc.start + 1]!r})"
@@ -244,7 +302,7 @@ def _read(path: Path, chain: tuple[Path, ...]) -> tuple[dict, list[Path], str]:
         if not ext.strip():
             raise ScenarioError(f"{path}: extends: empty: name the base scenario file (relative to this one)")
         base, base_sources, base_text = _read(path.parent / ext, (*chain, path))
-        data = _merge(base, data)
+        data = _merge(base, data)  # the base's keys, then this file's
         sources = base_sources + sources
         text = base_text + "\n# ---- " + path.name + "\n" + text
     return data, sources, text
@@ -328,7 +386,7 @@ def apply_overrides(data: dict, overrides: list[str], origin: str = "--set") -> 
             old = node.get(parts[-1])
             # a section of the schema (robot = {...}) is merged; a free table (cell.parameters = {}) replaced
             merge = isinstance(old, dict) and isinstance(value, dict) and _model_at(parts) is not None
-            node[parts[-1]] = _merge(old, value) if merge else value
+            node[parts[-1]] = _merge(old, value, tuple(parts)) if merge else value
     if problems:
         raise ScenarioError(problems)
     _resolve_fmu_paths(data, Path.cwd())  # absolute paths from the files are left as they are
@@ -622,4 +680,6 @@ def load(path: str | Path, overrides: list[str] | None = None, labels: list[str]
         problems.append(f"{where}: {origin}: {why}")
     if problems:
         raise ScenarioError(list(dict.fromkeys(blame_overrides(problems, where, overrides or [], labels=labels))))
-    return Scenario(name, path.resolve(), settings, tuple(sources), text, tuple(overrides or ()))
+    return Scenario(
+        name, path.resolve(), settings, tuple(sources), text, tuple(overrides or ()), input_digests(settings)
+    )

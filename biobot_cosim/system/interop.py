@@ -27,7 +27,7 @@ from ..cosim.orchestrator import CoSimulation
 from ..cosim.scenario import Scenario, load
 from ..errors import FmuError, SimulationError
 from ..mechanics.robot import JOINT_IDS
-from ..paths import make_output_dir
+from ..paths import make_output_dir, refuse_to_replace
 from .isolation import in_child_process
 from .ssp import MECHANICS, check_ssp, export_ssp, fmi_versions
 
@@ -194,13 +194,18 @@ class SystemComparison:
     traces: dict[str, Trace]
 
 
-def compare_system(scenario_path: Path, out_dir: Path, duration_s: float | None = None) -> SystemComparison:
-    """Export, run in libcosim and natively, compare, write the table and figure.
+def compare_system(
+    scenario_path: Path, out_dir: Path, duration_s: float | None = None, overwrite: bool = False
+) -> SystemComparison:
+    """Export, run in libcosim and natively, compare, write the table and figure (into a new or empty
+    ``out_dir``, or with ``overwrite`` over an earlier comparison's files).
 
     Raises:
         ScenarioError: the scenario does not load or does not export; FmuError: a missing build or
-        master, a broken package; OutputError: ``out_dir`` cannot be written.
+        master, a broken package; OutputError: ``out_dir`` cannot be written, or holds files and not
+        ``overwrite``; SimulationError: the native or the libcosim run failed.
     """
+    refuse_to_replace(out_dir, "interop folder", overwrite)
     out_dir = make_output_dir(out_dir, "interop folder")
     base = load(scenario_path, [f"simulation.duration_s={duration_s!r}"] if duration_s else None)  # its steps
     matching = matching_overrides(base, duration_s)
@@ -209,7 +214,7 @@ def compare_system(scenario_path: Path, out_dir: Path, duration_s: float | None 
     if missing:
         raise FmuError(f"libcosim: {missing}")
     ssp = out_dir / f"{jacobi.name}.ssp"
-    export = export_ssp(jacobi, ssp)
+    export = export_ssp(jacobi, ssp, overwrite=True)  # the folder was checked above
     import tempfile
 
     with tempfile.TemporaryDirectory(prefix="biobot_ssp_check_") as tmp:

@@ -16,7 +16,7 @@ from ..cosim.coupling import check_cell_models
 from ..cosim.scenario import Scenario
 from ..errors import FmuError, OutputError, ScenarioError
 from ..mechanics.robot import JOINT_IDS
-from ..paths import ensure_writable_file
+from ..paths import ensure_writable_file, refuse_to_replace
 from .build import pythonfmu_missing, wrapper_imports_undone, write_completed_fmu
 from .robot_fmu import MODEL_NAME, SETTINGS_FILE
 from .ssp import grid_problems
@@ -27,8 +27,9 @@ from biobot_cosim.system.robot_fmu import {MODEL_NAME}  # noqa: F401
 '''
 
 
-def export_robot_fmu(scenario: Scenario, out: Path) -> Path:
-    """Write the robot of ``scenario`` as one co-simulation FMU at ``out``.
+def export_robot_fmu(scenario: Scenario, out: Path, overwrite: bool = False) -> Path:
+    """Write the robot of ``scenario`` as one co-simulation FMU at ``out`` (a file already there only
+    with ``overwrite``).
 
     Raises:
         ScenarioError: the scenario's cell models do not fit their FMUs.
@@ -48,6 +49,7 @@ def export_robot_fmu(scenario: Scenario, out: Path) -> Path:
     out = Path(out)
     if out.suffix != ".fmu":
         raise OutputError(f"{out}: an FMU's file name ends in .fmu")
+    refuse_to_replace(out, "robot FMU", overwrite)
     out = ensure_writable_file(out, "robot FMU")
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="biobot_robot_fmu_", dir=out.parent) as tmp:

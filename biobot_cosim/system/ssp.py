@@ -37,7 +37,7 @@ from ..errors import FmuError, OutputError, ScenarioError
 from ..fmi.build import BUILD_DIR
 from ..fmi.description import load_model_description
 from ..mechanics.robot import JOINT_IDS, JOINT_NAMES, SIDES
-from ..paths import ensure_writable_file
+from ..paths import ensure_writable_file, refuse_to_replace
 from .build import mechanics_fmu_path
 from .mechanics_model import scalar_keys
 
@@ -173,13 +173,13 @@ def _connector(name: str, kind: str, vtype: str = "Real"):
     return Connector(name=name, kind=kind, type_=TypeReal(None) if vtype == "Real" else TypeString())
 
 
-def export_ssp(scenario: Scenario, out: Path, build_dir: Path = BUILD_DIR) -> Export:
-    """Write ``scenario`` as an SSP package at ``out``.
+def export_ssp(scenario: Scenario, out: Path, build_dir: Path = BUILD_DIR, overwrite: bool = False) -> Export:
+    """Write ``scenario`` as an SSP package at ``out`` (a file already there only with ``overwrite``).
 
     Raises:
         ScenarioError: a key the package cannot express (``export_problems``), each named.
         FmuError: the mechanics FMU is not built (``biobot-cosim fmu build``), or a cell FMU does not open.
-        OutputError: ``out`` cannot be written.
+        OutputError: ``out`` cannot be written, or exists and not ``overwrite``.
     """
     from pyssp_standard.common_content_ssc import Annotation
     from pyssp_standard.ssd import SSD, Component, Connection, DefaultExperiment, ParameterBinding, System
@@ -190,6 +190,7 @@ def export_ssp(scenario: Scenario, out: Path, build_dir: Path = BUILD_DIR) -> Ex
     mech_fmu = mechanics_fmu_path(build_dir)
     if not mech_fmu.is_file():
         raise FmuError(f"the mechanics FMU is not built ({mech_fmu}): run `biobot-cosim fmu build`")
+    refuse_to_replace(out, "SSP package", overwrite)
     out = ensure_writable_file(out, "SSP package")
     out.parent.mkdir(parents=True, exist_ok=True)
 

@@ -1,0 +1,265 @@
+"""Runs, result folders and the API under odd use (issue 27): results that must not lie, mix or
+vanish, one process shared by threads, inputs of the wrong kind, and each layer's words in its
+messages. Runs are 0.3-0.5 s of VS (about 0.1 s each)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import biobot_cosim as bc
+from biobot_cosim.cli import main
+from biobot_cosim.cosim import scenario as scenario_mod
+from biobot_cosim.errors import OutputError, ScenarioError, SimulationError
+from biobot_cosim.fmi import build as fmu_build
+from biobot_cosim.paths import PAPER_SCENARIOS
+from biobot_cosim.results import store
+
+VS = PAPER_SCENARIOS["VS"]
+
+
+def _one_error_line(err: str) -> str:
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+# -- rows reach the disk ------------------------------------------------------------------------------
+def test_the_header_is_on_disk_at_once_and_rows_within_the_wall_time_bound(tmp_path):
+    path = tmp_path / "timeseries.csv"
+    writer = store.TimeSeriesWriter(path, ["t_s", "x_m"], chunk_rows=500, flush_every_s=0.05)
+    assert path.read_text() == "t_s,x_m\n"  # a run killed now leaves a readable, empty series
+    writer.append(np.array([0.0, 1.0]))
+    assert path.read_text() == "t_s,x_m\n"  # one row, younger than the bound: still pending
+    time.sleep(0.1)
+    writer.append(np.array([1.0, 2.0]))  # the first pending row is older than 0.05 s: both go out
+    assert path.read_text().splitlines() == ["t_s,x_m", "0,1", "1,2"]
+    writer.close()
+
+
+def test_an_empty_or_header_only_series_loads_as_no_rows_and_garbage_is_refused(tmp_path):
+    empty = tmp_path / "empty.csv"
+    empty.write_text("")
+    df, dropped = store.read_timeseries(empty)
+    assert len(df) == 0 and list(df.columns) == ["t_s"] and dropped == 0
+    garbage = tmp_path / "garbage.csv"
+    garbage.write_text("hello world\nnot,a,series\n")
+    with pytest.raises(ValueError, match=r"not a run's time series \(its first column is 'hello world', not 't_s'\)"):
+        store.read_timeseries(garbage)
+
+
+# -- a run that raises -----------------------------------------------------------------------------------
+def test_an_exception_in_a_progress_callback_finishes_the_folder_as_failed(land_fmus, tmp_path):
+    out = tmp_path / "run"
+
+    def progress(t_s, duration_s):
+        if t_s > 0.1:
+            raise ValueError("my callback broke")
+
+    with pytest.raises(ValueError, match="my callback broke"):  # the user's own error, as it was raised
+        bc.run("paper:VS", duration_s=0.5, output=out, progress=progress)
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["status"] == "incomplete" and meta["complete"] is False
+    assert "ValueError: my callback broke" in meta["message"] and meta["message"].startswith("failed at t = 0.2 s")
+    assert not (out / ".lock").exists() and store.lock_holder(out) is None  # the lock released
+    assert store.folder_state(out) == "incomplete"
+    back = bc.load(out)
+    assert not back.complete and "my callback broke" in back.message
+    assert 0.1 <= back.timeseries.index[-1] <= 0.2  # the rows up to the failure are kept
+    assert bc.run("paper:VS", duration_s=0.3, output=out, overwrite=True).complete  # nothing holds it
+
+
+# -- unreadable metadata ------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("content", "why"),
+    [("[1, 2]", "not a JSON object (it holds a list)"), ('"text"', "it holds a str"), ("{", "not JSON")],
+)
+def test_a_metadata_json_that_is_no_object_is_said_so_and_overwrite_clears_it(
+    land_fmus, tmp_path, capsys, content, why
+):
+    out = tmp_path / "VS"
+    assert bc.run("paper:VS", duration_s=0.3, output=out).complete
+    (out / "metadata.json").write_text(content)
+    assert store.folder_state(out) == "unreadable metadata"
+    loaded = bc.load(out)  # no AttributeError: a result whose ending is unknown
+    assert not loaded.complete and why in loaded.message and "how the run ended is unknown" in loaded.message
+    assert main(["report", str(out), "-o", str(tmp_path / "rep")]) == 0
+    capsys.readouterr()
+    assert main(["run", str(VS), "-o", str(tmp_path), "--set", "simulation.duration_s=0.3", "-q"]) == 2
+    line = _one_error_line(capsys.readouterr().err)
+    assert f"{out}: output folder already holds results whose metadata.json" in line and why in line
+    assert "--overwrite" in line
+    assert main(["run", str(VS), "-o", str(tmp_path), "--set", "simulation.duration_s=0.3", "-q", "--overwrite"]) == 0
+    assert json.loads((out / "metadata.json").read_text())["complete"] is True
+
+
+def test_a_garbage_time_series_is_an_error_not_an_invented_frame(land_fmus, tmp_path):
+    out = bc.run("paper:VS", duration_s=0.3, output=tmp_path / "VS").folder
+    (out / "timeseries.csv").write_text("garbage\n\x01\x02\n")
+    with pytest.raises(OutputError, match=r"timeseries.csv: cannot read the time series: .*not a run's time series"):
+        _ = bc.load(out).timeseries
+
+
+# -- compare -------------------------------------------------------------------------------------------------
+def test_compare_refuses_a_keyword_that_is_another_runs_name_and_no_argument(land_fmus):
+    vs = bc.run("paper:VS", duration_s=0.3)
+    as_ = bc.run("paper:AS", duration_s=0.3)
+    with pytest.raises(ValueError, match=r"compare: VS=: a keyword that is also the name of a run given without one"):
+        bc.compare(vs, VS=as_)
+    with pytest.raises(TypeError, match=r"compare: give at least one Result"):
+        bc.compare()
+    table = bc.compare(vs, atrial=as_)  # distinct labels: each run once
+    assert sorted(set(table.columns.get_level_values(0))) == ["VS", "atrial"]
+
+
+# -- threads ---------------------------------------------------------------------------------------------------
+def test_runs_in_threads_take_turns_and_leave_the_process_as_it_was(land_fmus, tmp_path, capfd):
+    cwd = os.getcwd()
+    serial = bc.run("paper:VS", duration_s=0.3).metrics
+    results, errors = {}, []
+
+    def one(i):
+        try:
+            results[i] = bc.run("paper:VS", duration_s=0.3, output=tmp_path / f"r{i}")
+        except Exception as exc:  # noqa: BLE001 - the test reports any
+            errors.append(exc)
+
+    threads = [threading.Thread(target=one, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert not errors and len(results) == 4
+    assert os.getcwd() == cwd  # no thread's working folder restored into another's
+    print("still printing")  # descriptor 1 is not left at /dev/null
+    assert "still printing" in capfd.readouterr().out
+    for r in results.values():  # the same run as one alone, to the bit
+        assert r.complete and r.metrics == serial
+
+
+# -- inputs of the wrong kind ----------------------------------------------------------------------------
+def test_a_boolean_is_not_a_number_for_a_real_parameter(land_fmus, capsys):
+    assert main(["check", str(VS), "--set", "cell.parameters.T_ref=true"]) == 2
+    out = capsys.readouterr().out
+    assert "--set 'cell.parameters.T_ref=true': cell.parameters.T_ref: expected a number, got true" in out
+    assert "T_ref is a Real variable of LandCardiomyocyte.fmu" in out
+    with pytest.raises(
+        ScenarioError, match=r"set\['cell.parameters.T_ref'\]: cell.parameters.T_ref: expected a number"
+    ):
+        bc.run("paper:VS", set={"cell.parameters.T_ref": True})
+
+
+def test_run_refuses_arguments_of_the_wrong_type_in_the_apis_words(land_fmus, tmp_path):
+    with pytest.raises(ScenarioError, match=r"run: duration_s must be a number of seconds, not '5'"):
+        bc.run("paper:VS", duration_s="5")
+    with pytest.raises(TypeError, match="run: output must be None or a folder path, not int"):
+        bc.run("paper:VS", duration_s=0.3, output=5)
+    with pytest.raises(TypeError, match="run: overwrite must be True or False"):
+        bc.run("paper:VS", duration_s=0.3, output=tmp_path / "x", overwrite="yes")
+    assert not (tmp_path / "x").exists()
+
+
+def test_api_folder_messages_speak_the_apis_arguments(land_fmus, tmp_path):
+    r = bc.run("paper:VS", duration_s=0.3, output=tmp_path / "a")
+    with pytest.raises(OutputError, match="already holds results; pass overwrite=True to replace them$"):
+        r.save(tmp_path / "a")
+    assert r.save(tmp_path / "a", overwrite=True) == tmp_path / "a"
+
+
+def test_output_with_a_tilde_is_the_home_folder(land_fmus, tmp_path, monkeypatch):
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.chdir(tmp_path)
+    r = bc.run("paper:VS", duration_s=0.3, output="~/runs/VS")
+    assert r.folder == tmp_path / "home" / "runs" / "VS" and (r.folder / "metadata.json").is_file()
+    assert not (tmp_path / "~").exists()
+
+
+# -- scenario files ------------------------------------------------------------------------------------------
+def test_a_byte_order_mark_is_not_a_key(tmp_path):
+    plain = tmp_path / "plain.toml"
+    plain.write_text(f'extends = "{VS}"\nname = "bom"\n')
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    assert scenario_mod.load(bom).settings == scenario_mod.load(plain).settings
+
+
+def test_an_extending_file_clears_the_bases_free_table_with_an_empty_one(tmp_path):
+    base = tmp_path / "base.toml"
+    base.write_text(f'extends = "{VS}"\n[cell.parameters]\nT_ref = 12.0\nk_TRPN = 0.1\n')
+    (tmp_path / "merge.toml").write_text('extends = "base.toml"\n[cell.parameters]\nT_ref = 10.0\n')
+    (tmp_path / "clear.toml").write_text('extends = "base.toml"\n[cell]\nparameters = {}\n')
+    vs_own = scenario_mod.load(VS).cell.parameters  # VS's own parameters, under the base's
+    merged = {**vs_own, "T_ref": 10.0, "k_TRPN": 0.1}
+    assert scenario_mod.load(tmp_path / "merge.toml").cell.parameters == merged  # merged key by key
+    assert scenario_mod.load(tmp_path / "clear.toml").cell.parameters == {}  # cleared, as swapping the cell needs
+    # a section's table in set= clears the free table inside it the same way
+    sc = scenario_mod.load(base, scenario_mod.override_strings({"cell": {"parameters": {}}}))
+    assert sc.cell.parameters == {} and sc.cell.preset == scenario_mod.load(base).cell.preset
+    # an empty section is no change
+    (tmp_path / "robot.toml").write_text('extends = "base.toml"\nrobot = {}\n')
+    assert scenario_mod.load(tmp_path / "robot.toml").robot == scenario_mod.load(base).robot
+
+
+def test_a_file_replaced_at_the_same_path_is_another_scenario(land_fmus, tmp_path):
+    fmu = tmp_path / "cell.fmu"
+    shutil.copy(fmu_build.fmu_path("LandCardiomyocyte", 2), fmu)
+    sc_file = tmp_path / "sc.toml"
+    sc_file.write_text(f'extends = "{VS}"\nname = "mine"\n[cell]\nfmu = "cell.fmu"\n')
+    first = scenario_mod.load(sc_file)
+    assert first.inputs == ((str(fmu), __import__("hashlib").sha256(fmu.read_bytes()).hexdigest()),)
+    assert first.hash != scenario_mod.load(VS).hash
+    shutil.copy(fmu_build.fmu_path("HillTwitch", 2), fmu)  # re-imported from another model, same path
+    second = scenario_mod.load(sc_file)
+    assert second.text == first.text and second.hash != first.hash
+    with pytest.raises(ScenarioError, match="its files changed since this scenario was read"):
+        first.with_({"simulation.duration_s": 1.0})
+    r = bc.run(second, set={"cell.preset": "none", "cell.parameters": {}}, duration_s=0.2, output=tmp_path / "r")
+    meta = json.loads((r.folder / "metadata.json").read_text())
+    assert meta["input_files"] == {str(fmu): second.inputs[0][1]}  # what ran, with the file's digest
+    assert bc.load(r.folder).scenario.hash == meta["scenario_hash"]
+
+
+# -- exports and comparisons refuse to replace silently ------------------------------------------------------
+def test_exports_and_interop_refuse_to_replace_what_is_there(land_fmus, tmp_path, capsys):
+    ssp = tmp_path / "robot.ssp"
+    ssp.write_text("earlier")
+    assert main(["export-ssp", str(VS), "-o", str(ssp)]) == 2
+    assert (
+        _one_error_line(capsys.readouterr().err)
+        == f"error: {ssp}: SSP package already exists; use --overwrite to replace it"
+    )
+    assert ssp.read_text() == "earlier"
+    fmu = tmp_path / "robot.fmu"
+    fmu.write_text("earlier")
+    assert main(["export-fmu", str(VS), "-o", str(fmu)]) == 2
+    assert "robot FMU already exists; use --overwrite" in _one_error_line(capsys.readouterr().err)
+    folder = tmp_path / "interop"
+    folder.mkdir()
+    (folder / "table.csv").write_text("earlier")
+    assert main(["interop", "-o", str(folder)]) == 2
+    line = _one_error_line(capsys.readouterr().err)
+    assert line == (
+        f"error: {folder}: interop folder already holds files (table.csv); use --overwrite to replace them, "
+        "or give another folder"
+    )
+    assert main(["interop", "--system", str(VS), "-o", str(folder)]) == 2
+    assert "interop folder already holds files (table.csv)" in _one_error_line(capsys.readouterr().err)
+    assert (folder / "table.csv").read_text() == "earlier"
+
+
+def test_a_failed_run_is_exit_1_not_bad_input(monkeypatch, capsys):
+    from biobot_cosim.system import interop
+
+    def fails(*args, **kwargs):
+        raise SimulationError("the native run did not finish: failed at t = 0.2 s", t_s=0.2, participant="native")
+
+    monkeypatch.setattr(interop, "compare_system", fails)
+    assert main(["interop", "--system", str(VS)]) == 1
+    assert "the native run did not finish" in _one_error_line(capsys.readouterr().err)
