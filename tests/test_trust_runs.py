@@ -263,3 +263,19 @@ def test_a_failed_run_is_exit_1_not_bad_input(monkeypatch, capsys):
     monkeypatch.setattr(interop, "compare_system", fails)
     assert main(["interop", "--system", str(VS)]) == 1
     assert "the native run did not finish" in _one_error_line(capsys.readouterr().err)
+
+
+def test_api_arguments_of_the_wrong_type_are_named(land_fmus, tmp_path):
+    r = bc.run("paper:VS", duration_s=0.2)
+    cases = [
+        (lambda: bc.load(123), TypeError, r"load: result_dir must be a folder path \(a str or pathlib.Path\), not int"),
+        (lambda: bc.load_scenario(5), TypeError, r"load_scenario: path must be a scenario file"),
+        (lambda: r.save(5), TypeError, r"Result.save: folder must be a folder path"),
+        (lambda: r.figures(None), TypeError, r"Result.figures: out_dir must be a folder path"),
+        (lambda: r.film(tmp_path / "f.gif", speed="fast"), OutputError, r"speed: 'fast' is not a number"),
+        (lambda: r.scenario.with_(5), ScenarioError, r"with_: a dict of key paths to values"),
+    ]
+    for call, kind, message in cases:
+        with pytest.raises(kind, match=message):
+            call()
+    assert not (tmp_path / "f.gif").exists()

@@ -32,6 +32,19 @@ def _label(message: str) -> str:
     return message
 
 
+def path_argument(value, where: str) -> Path:
+    """``value`` (a str or path-like) as a Path, ``~`` expanded.
+
+    Raises:
+        TypeError: anything else, named as ``where`` (``load: result_dir``).
+    """
+    import os
+
+    if isinstance(value, str | os.PathLike) and not isinstance(value, bytes):
+        return Path(value).expanduser()
+    raise TypeError(f"{where} must be a folder path (a str or pathlib.Path), not {type(value).__name__}")
+
+
 def units_of(columns) -> dict[str, str]:
     """The unit of each time-series column (``recorder.SIGNALS``, where each signal is declared once):
     ``{"rod_x_m": "m", "L_J1_tau_Nm": "N.m", "gain_L": "1", ...}``; "" for a column no signal declares."""
@@ -162,7 +175,7 @@ class Result:
         """
         from ..results import store
 
-        folder = Path(folder).expanduser()
+        folder = path_argument(folder, "Result.save: folder")
         with store.RunFolder(folder, overwrite, f"Result.save of {self.name}", words=store.API_WORDS):
             df = self.timeseries
             writer = store.TimeSeriesWriter(folder / "timeseries.csv", [df.index.name or "t_s", *df.columns])
@@ -216,7 +229,7 @@ class Result:
         from ..paths import make_output_dir
         from ..results import report
 
-        out = make_output_dir(out_dir, "figure folder")
+        out = make_output_dir(path_argument(out_dir, "Result.figures: out_dir"), "figure folder")
         with contextlib.ExitStack() as stack:
             record = report.load_run(self._on_disk(stack))
             if record.series is None or len(record.series) < 2:
@@ -329,7 +342,7 @@ def load(result_dir: str | Path) -> Result:
     from ..results.report import check_result_folders
     from ..results.store import folder_state, read_json_object
 
-    folder = Path(result_dir).expanduser()
+    folder = path_argument(result_dir, "load: result_dir")
     if folder.is_file():
         raise OutputError(f"{folder}: is a file, not a run's result folder (give the folder that holds metadata.json)")
     check_result_folders([folder])

@@ -70,7 +70,11 @@ def load_scenario(path: str | os.PathLike, set: Mapping[str, object] | None = No
     """
     from ..cosim.scenario import override_strings
 
-    return checked_scenario(path, override_strings(set or {}))
+    if not isinstance(path, str | os.PathLike):
+        raise TypeError(
+            f"load_scenario: path must be a scenario file or a packaged name ('paper:VS'), not {type(path).__name__}"
+        )
+    return checked_scenario(path, override_strings(set or {}, origin="set"))
 
 
 def _prepare(scenario, set, duration_s):

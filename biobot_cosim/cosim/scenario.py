@@ -89,6 +89,11 @@ class Scenario:
             ScenarioError: an unknown key, a wrong type or a value out of range, with the message
                 ``--set`` gives (``<file>: --set 'key=value': key: ...``).
         """
+        if changes is not None and not isinstance(changes, Mapping):
+            raise ScenarioError(
+                f"with_: a dict of key paths to values, e.g. {{'simulation.duration_s': 5.0}}, not "
+                f"{type(changes).__name__}"
+            )
         items = {**(changes or {}), **{k.replace("__", "."): v for k, v in keys.items()}}
         return self.reread(override_strings(items))
 

@@ -363,6 +363,9 @@ def render(
     if out.suffix.lower() not in FORMATS:
         raise OutputError(f"{out}: a film is .mp4 or .gif")
     ensure_writable_file(out, "film")
+    for name, value in (("speed", speed), ("fps", fps)):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise OutputError(f"{name}: {value!r} is not a number")
     if not (speed > 0 and fps > 0 and math.isfinite(speed) and math.isfinite(fps)):
         raise OutputError(f"speed {speed} and fps {fps} must be positive numbers")
     if out.suffix.lower() == ".gif" and fps > 50:
