@@ -1,8 +1,11 @@
 # Every target creates what it needs: the virtual environment, the packages and the FMUs.
 PY := .venv/bin/python
 STAMP := .venv/.installed
+LOCK := .ci/requirements.lock
+UV := .venv/bin/uv
+UV_VERSION := 0.13.15
 
-.PHONY: paper navigate test test-slow fmus lint format docs bench demo clean
+.PHONY: paper navigate test test-slow fmus lint format docs bench demo clean lock
 
 PAPER_RUNS := results/paper/AS results/paper/VS results/paper/AG results/paper/VG
 
@@ -62,13 +65,22 @@ build/imported/fmi2/Land2017.fmu: biobot_cosim/cells/models/Land2017.cellml biob
 build/imported/fmi2/beeler_reuter_1977_Land2017.fmu: scenarios/cells/models/beeler_reuter_1977.cellml biobot_cosim/cells/importer.py $(STAMP)
 	$(PY) -m biobot_cosim fmu import scenarios/cells/models/beeler_reuter_1977.cellml --contraction builtin:Land2017 --period 1.5 --prepace-beats 10
 
-$(STAMP): pyproject.toml
+# The packages: the versions locked in $(LOCK) (what the docs' figures were measured with), installed by
+# uv (pinned here), about 30 s from an empty cache where pip took about 100 s; `make lock` regenerates it.
+$(STAMP): pyproject.toml $(LOCK)
 	test -x $(PY) || python3 -m venv .venv
-	$(PY) -m pip install -q --upgrade pip
-	@# setuptools' box saying the install is editable (its finder maps biobot_cosim.scenarios and .fmus to
-	@# the top-level folders) is information only: silenced by its message, every other warning still shows
-	PYTHONWARNINGS='ignore:Editable installation' $(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q "uv==$(UV_VERSION)"
+	$(UV) pip install --python $(PY) -q -r $(LOCK) -e .
 	touch $(STAMP)
+
+lock: ## regenerate the lock of the packages make installs: the newest versions pyproject.toml's ranges allow
+	test -x $(UV) || (python3 -m venv .venv && $(PY) -m pip install -q "uv==$(UV_VERSION)")
+	$(UV) pip compile pyproject.toml --extra dev --upgrade --python-version 3.11 \
+		--python-platform x86_64-unknown-linux-gnu --no-header -q -o $(LOCK).new
+	@{ echo "# The locked versions of what \`make\` installs (pyproject.toml with the dev extras), for CPython 3.11 on"; \
+	   echo "# Linux x86-64. Regenerate with \`make lock\` (uv pip compile --upgrade); never edit by hand."; \
+	   cat $(LOCK).new; } > $(LOCK) && rm $(LOCK).new
+	@echo "wrote $(LOCK): run make test (the venv installs it) and commit it with the figures it gives"
 
 clean:
 	rm -rf build results

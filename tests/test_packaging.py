@@ -80,3 +80,40 @@ def test_the_installed_package_builds_its_fmus_from_package_data(installed, tmp_
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "fmus" / "fmi2" / "LandCardiomyocyte.fmu").exists()
     assert (tmp_path / "fmus" / "native").is_dir()
+
+
+def _locked() -> dict[str, str]:
+    """{normalised name: version} of every package the lock pins."""
+    import re
+
+    pins = {}
+    for line in (CHECKOUT_DIR / ".ci" / "requirements.lock").read_text().splitlines():
+        m = re.match(r"^([A-Za-z0-9_.\-]+)==([^\s;]+)", line)
+        if m:
+            pins[re.sub(r"[-_.]+", "-", m.group(1)).lower()] = m.group(2)
+    return pins
+
+
+def test_the_environment_is_the_lock(tmp_path):
+    """What `make` installed is what .ci/requirements.lock pins, package by package (the figures in docs/
+    were measured with these versions); the lock covers every dependency pyproject.toml names."""
+    import re
+    import tomllib
+    from importlib import metadata
+
+    pins = _locked()
+    assert len(pins) > 50  # the whole tree: the dev extras and what they need
+    wrong = {}
+    for name, version in pins.items():
+        try:
+            have = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            have = "not installed"
+        if have != version:
+            wrong[name] = (version, have)
+    assert not wrong, f"installed versions differ from the lock (locked, installed): {wrong}; run make"
+    project = tomllib.loads((CHECKOUT_DIR / "pyproject.toml").read_text())["project"]
+    named = project["dependencies"] + project["optional-dependencies"]["dev"]
+    for requirement in named:
+        name = re.sub(r"[-_.]+", "-", re.split(r"[\[<>=!~ ;]", requirement, maxsplit=1)[0]).lower()
+        assert name in pins, f"{requirement}: not in the lock (make lock)"
