@@ -7,9 +7,16 @@ from pathlib import Path
 
 
 def _cmd_build(args) -> int:
+    from ..cells.importer import output_folder_problem
+    from ..errors import OutputError
     from ..fmi import build
 
+    if args.build_dir is not None and not args.build_dir.strip():
+        raise OutputError("--build-dir '': empty: name the folder to build into (or leave the option out)")
     build_dir = Path(args.build_dir) if args.build_dir else build.BUILD_DIR
+    why = output_folder_problem(build_dir)  # checked before CMake runs: nothing half-built
+    if why:
+        raise OutputError(f"{build_dir}: build folder {why}")
     results = build.build(build_dir=build_dir)
     for (model, version), path in sorted(results.items()):
         print(f"{model} (FMI {version}.0): {path}")
@@ -23,6 +30,34 @@ def _cmd_build(args) -> int:
     return 0
 
 
+def _one_line(exc: Exception) -> str:
+    """An error's message on one line (fmpy's schema validation lists its findings one a line)."""
+    return " ".join(str(exc).split())
+
+
+def _unusable(reference: str, path: Path) -> str | None:
+    """Why the FMU a reference names cannot be read at all (bad input, exit 2), or None: an empty
+    name, no such file, a folder, not a zip archive, a model description that does not load."""
+    from ..errors import FmuError
+    from ..fmi.description import load_model_description
+
+    if not reference.strip():
+        return "empty: name an .fmu file or a project FMU (builtin:LandCardiomyocyte, ...)"
+    if not path.exists():
+        return "no such file" + ("; build it: biobot-cosim fmu build" if reference.startswith("builtin:") else "")
+    if path.is_dir():
+        return "a folder, not an FMU"
+    try:
+        load_model_description(path)
+    except FmuError as exc:
+        text = _one_line(exc)  # "PATH: why" or "PATH is not an FMU (...)": the why, as the caller names the file
+        for head in (f"{path}: ", f"{path} is "):
+            if text.startswith(head):
+                return text[len(head) :]
+        return text
+    return None
+
+
 def _shown(reference: str, path: Path) -> str:
     """An FMU as the user named it, with its file where that was a ``builtin:`` name."""
     return reference if str(path) == reference else f"{reference} ({path})"
@@ -30,10 +65,14 @@ def _shown(reference: str, path: Path) -> str:
 
 def _cmd_info(args) -> int:
     from ..cells.interface import describe_fmu
+    from ..errors import FmuError
     from ..fmi.build import fmu_file
     from ..fmi.description import instantiation_token, load_model_description
 
     path = fmu_file(args.path)
+    why = _unusable(args.path, path)
+    if why:
+        raise FmuError(f"{_shown(args.path, path)}: {why}")
     md = load_model_description(path)
     interfaces = [
         name
@@ -46,7 +85,7 @@ def _cmd_info(args) -> int:
         f"{md.numberOfEventIndicators or 0} event indicators"
     )
     rows = describe_fmu(path)
-    width = max(len(r["name"]) for r in rows)
+    width = max((len(r["name"]) for r in rows), default=0)
     for r in rows:
         print(
             f"  {r['name']:<{width}}  {r['causality']:<11} {r['variability']:<10} {r['type']:<8} "
@@ -68,8 +107,8 @@ def _cmd_check(args) -> int:
         except FmuError as exc:  # a builtin: name of no project FMU
             path, problems = Path(reference), [str(exc)]
         else:
-            if not path.is_file():  # bad input (exit 2), not an FMU that misses the interface (exit 1)
-                why = "a folder, not an FMU" if path.is_dir() else "no such file"
+            why = _unusable(reference, path)
+            if why:  # bad input (exit 2), not an FMU that misses the interface (exit 1)
                 print(f"{_shown(reference, path)}: {why}")
                 failed, unusable = failed + 1, unusable + 1
                 continue
@@ -89,9 +128,13 @@ def _cmd_check(args) -> int:
 
 def _cmd_import(args) -> int:
     from ..cells import importer
+    from ..errors import FmuError
 
+    for option, value, what in (("-o", args.output, "the output folder"), ("--mapping", args.mapping, "a file")):
+        if value is not None and not value.strip():
+            raise importer.ImportFailure(f"{args.model}: {option} '': empty: name {what} (or leave the option out)")
     mapping = importer.read_mapping_file(args.mapping) if args.mapping else {}
-    mapping.update(importer.parse_map_options(args.map or []))
+    mapping.update(importer.parse_map_options(args.map or [], args.model))
     # SIGTERM arrives as KeyboardInterrupt, as Ctrl-C does (cli.main): nothing half-built is left
     result = importer.import_model(
         args.model,
@@ -104,6 +147,9 @@ def _cmd_import(args) -> int:
         step_s=args.step,
         period_s=args.period,
     )
+    missing = [str(path) for path in result.fmus.values() if not path.is_file()]
+    if missing:  # never a "conforms" line for a file that is not there
+        raise FmuError(f"{args.model}: the import's FMUs are not there: {', '.join(missing)}")
     print(f"{args.model} -> {result.folder}")
     print("  roles: " + ", ".join(f"{r} = {v}" for r, v in result.roles.items()))
     for note in result.notes:
