@@ -113,9 +113,9 @@ def read_json_object(path: Path) -> tuple[dict | None, str | None]:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        return None, f"not JSON ({exc})"
+        return None, f"is not JSON ({exc})"
     if not isinstance(data, dict):
-        return None, f"not a JSON object (it holds a {type(data).__name__})"
+        return None, f"is not a JSON object (it holds a {type(data).__name__})"
     return data, None
 
 
