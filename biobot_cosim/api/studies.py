@@ -67,7 +67,7 @@ def study(
     from ..cosim.scenario import override_strings
     from ..errors import ScenarioError
     from ..studies.study import run_study
-    from ..studies.study_file import Study
+    from ..studies.study_file import API_WORDS, Study
     from ..studies.table import read_study_rows
 
     overrides = override_strings(set or {})
@@ -96,6 +96,7 @@ def study(
                 overrides=overrides,
                 retry_failed=retry_failed,
                 base_dir=base_dir,
+                words=API_WORDS,  # the messages name output=, set=, ... (the CLI's name -o, --set)
             )
         except ScenarioError as exc:
             if not isinstance(path_or_object, Mapping):

@@ -45,24 +45,54 @@ def _cmd_study(args) -> int:
     )
     if summary.failed:
         print(f"  the failed runs' messages: {summary.folder}/points.jsonl; run them again with --retry-failed")
+    code = 0 if summary.failed == 0 else 1
+    scored = True
     if summary.calibration is not None:
         c = summary.calibration
         if c.best_objective == float("inf"):
-            print(f"no candidate scored: {c.message}")
-            return 1
-        values = ", ".join(f"{k} = {v:.6g}" for k, v in c.best_values.items())
-        print(f"best objective {c.best_objective:.4f} at {values}")
-    if args.report:
-        for p in write_study_report(summary.folder):
+            print(c.message)  # what kept every candidate from scoring: failed runs or undefined metrics
+            code, scored = 1, False
+        else:
+            values = ", ".join(f"{k} = {v:.6g}" for k, v in c.best_values.items())
+            print(f"best objective {c.best_objective:.4f} at {values}")
+    note = _sobol_note(summary.folder)
+    if note:
+        print(f"note: {note}")
+    if args.report:  # also when no candidate scored: the runs, the candidates and why are still worth reading
+        notes: list[str] = []
+        for p in write_study_report(summary.folder, notes=notes):
             print(f"wrote {p}")
-    return 0 if summary.failed == 0 else 1
+        for line in notes:
+            if scored or "no candidate scored" not in line:  # said above already
+                print(f"note: {line}")
+    return code
+
+
+def _sobol_note(folder) -> str | None:
+    """The caveat of a Sobol study whose base sample is too small to trust its indices (None: none)."""
+    from ..studies.report import SOBOL_MIN_N
+    from ..studies.study import load_study_folder
+
+    try:
+        design = load_study_folder(folder)[0].design
+    except Exception:  # noqa: BLE001 - a note only: the study ran, its folder is what the summary says
+        return None
+    if design.kind != "sobol" or design.base_samples >= SOBOL_MIN_N:
+        return None
+    return (
+        f"a Sobol design of N = {design.base_samples} base samples (fewer than {SOBOL_MIN_N}): its indices and "
+        "their intervals are from too small a sample; the report flags them (docs/studies.md)"
+    )
 
 
 def _cmd_report(args) -> int:
     from ..studies.report import write_study_report
 
-    for p in write_study_report(Path(args.folder), Path(args.output) if args.output else None):
+    notes: list[str] = []
+    for p in write_study_report(Path(args.folder), Path(args.output) if args.output else None, notes=notes):
         print(f"wrote {p}")
+    for line in notes:  # a partial report of a running study, flagged Sobol indices, no candidate scored
+        print(f"note: {line}")
     return 0
 
 

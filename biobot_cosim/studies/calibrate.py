@@ -36,12 +36,24 @@ class Term:
     denominator: str | None = None
 
     def value(self, by_scenario: dict[str, dict]) -> float:
-        """Our value of the term from the candidate's rows by scenario name (NaN where missing)."""
+        """Our value of the term from the candidate's rows by scenario name (NaN where missing, or null:
+        a row read back from the journal holds an undefined metric as null)."""
+
+        def metric(scenario: str | None) -> float:
+            v = by_scenario.get(scenario, {}).get(f"metric.{self.metric}")
+            return math.nan if v is None else float(v)
+
         if self.scenario is not None:
-            return by_scenario.get(self.scenario, {}).get(f"metric.{self.metric}", math.nan)
-        num = by_scenario.get(self.numerator, {}).get(f"metric.{self.metric}", math.nan)
-        den = by_scenario.get(self.denominator, {}).get(f"metric.{self.metric}", math.nan)
+            return metric(self.scenario)
+        num, den = metric(self.numerator), metric(self.denominator)
         return num / den if den else math.nan
+
+    @property
+    def what(self) -> str:
+        """The metric the term needs, with its scenario(s): ``VS stride_um``, ``speed_um_s of VS and AS``."""
+        if self.scenario is not None:
+            return f"{self.scenario} {self.metric}"
+        return f"{self.metric} of {self.numerator} and {self.denominator}"
 
 
 def resolve_terms(targets: list[Target]) -> list[Term]:
@@ -132,6 +144,27 @@ def objective(terms: list[Term], by_scenario: dict[str, dict]) -> tuple[float, d
     return (math.sqrt(total / weights) if weights and math.isfinite(total) else math.inf), misses
 
 
+def no_score_message(candidates: pd.DataFrame) -> str:
+    """Why no candidate of a calibration scored: failed runs, or target metrics that the complete runs
+    leave undefined (null: no window for them, e.g. a stride in a run shorter than one beat), or both."""
+    n = len(candidates)
+    if not n:
+        return "no candidate scored: the calibration proposed no candidate"
+    failed = candidates.failed_runs > 0 if "failed_runs" in candidates else pd.Series(True, index=candidates.index)
+    undefined = candidates.undefined[~failed] if "undefined" in candidates else pd.Series([], dtype=str)
+    named = list(dict.fromkeys(t.strip() for text in undefined for t in str(text).split(",") if t.strip()))
+    if failed.all():
+        return f"no candidate scored: every one of the {n} candidates had a failed run (see the table)"
+    said = ", ".join(named) or "a target metric"
+    whose = f"{n} candidates" if not failed.any() else f"{int((~failed).sum())} candidates whose runs all completed"
+    return (
+        f"no candidate scored: the target metric {said} was undefined (null) for every one of the {whose}"
+        + (f" ({int(failed.sum())} other(s) had a failed run)" if failed.any() else "; no run failed")
+        + ": the runs do not give it (a metric is null where the run has no window for it, e.g. stride_um "
+        "without a whole beat after output.metrics_t_start_s: lengthen duration_s; docs/studies.md)"
+    )
+
+
 @dataclass
 class CalibrationResult:
     best_values: dict[str, float]
@@ -180,19 +213,26 @@ def calibrate(
         finally:
             progress.close()
         by_point: dict[int, dict[str, dict]] = {}
+        failed: dict[int, int] = {}
         for run, row in zip(runs, rows, strict=True):
             if row.get("status") == "complete":  # a failed run's metrics (of its cut-short part) do not score
                 by_point.setdefault(run.point, {})[run.name] = row
+            else:
+                failed[run.point] = failed.get(run.point, 0) + 1
         scores = []
-        for i, p in enumerate(points.itertuples(index=False)):
-            score, misses = objective(terms, by_point.get(p.point, {}))
+        for i, p in enumerate(points.to_dict("records")):  # any variable name: not itertuples
+            score, misses = objective(terms, by_point.get(p["point"], {}))
+            # why a candidate did not score: its failed runs, or the terms its complete runs leave undefined
+            undefined = [t.what for t in terms if not math.isfinite(t.value(by_point.get(p["point"], {})))]
             candidates.append(
                 {
                     "candidate": start + i,
                     "generation": generation[0],
                     "objective": score,
-                    **{n: getattr(p, n) for n in names},
+                    **{n: p[n] for n in names},
                     **{f"miss.{k}": v for k, v in misses.items()},
+                    "failed_runs": failed.get(p["point"], 0),
+                    "undefined": ", ".join(undefined) if not failed.get(p["point"]) else "",
                 }
             )
             scores.append(score if math.isfinite(score) else 1e9)
@@ -217,13 +257,7 @@ def calibrate(
     scored = frame[np.isfinite(frame.objective)] if len(frame) else frame
     if not len(scored):
         return CalibrationResult(
-            {n: math.nan for n in names},
-            math.inf,
-            {},
-            frame,
-            False,
-            f"no candidate scored: every one of the {len(frame)} candidates had a failed run (see the table)",
-            counts["reused"],
+            {n: math.nan for n in names}, math.inf, {}, frame, False, no_score_message(frame), counts["reused"]
         )
     best = scored.loc[scored.objective.idxmin()]
     misses = {c[len("miss.") :]: float(best[c]) for c in frame.columns if c.startswith("miss.")}

@@ -87,3 +87,23 @@ def population_factor(design) -> int:
     """A calibration's population per generation over its variable count: SciPy's ``popsize`` (the
     population is popsize x variables, at least the design's ``population``)."""
     return max(1, math.ceil(design.population / len(design.variables)))
+
+
+def planned_values(study) -> dict | None:
+    """{(point, base scenario name): {variable: value}} of every run a grid, list, lhs or sobol study
+    plans (None: a calibration, whose candidates are its own, or bases that cannot be read now): what a
+    journal row of each run must hold (``table.foreign_reason``)."""
+    from ..cosim.scenario import load
+    from ..errors import ScenarioError
+    from .runner import common_overrides
+
+    if study.design.kind == "calibrate":
+        return None
+    common, labels = common_overrides(study)
+    try:
+        bases = [load(p, common, labels).name for p in study.base_paths()]
+    except ScenarioError:
+        return None
+    names = [v.name for v in study.design.variables]
+    points = design_points(study.design).to_dict("records")
+    return {(int(p["point"]), b): {n: p[n] for n in names} for b in bases for p in points}

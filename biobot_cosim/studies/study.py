@@ -38,8 +38,8 @@ from .runner import (
     scheduler_problem,
     worker_count,
 )
-from .study_file import Study, load_study
-from .table import DONE, JOURNAL, StudyTable, latest_rows, read_journal
+from .study_file import CLI_WORDS, Study, Words, load_study
+from .table import DONE, JOURNAL, STAMP, StudyTable, foreign_note, latest_rows, read_journal, split_rows, study_stamp
 
 META = "study.json"
 
@@ -140,12 +140,19 @@ def load_study_folder(folder: Path) -> tuple[Study, dict]:
 
 
 def finished_in_folder(
-    study: Study, folder: Path, bases: Bases, retry_failed: bool = False, prints: dict | None = None
+    study: Study,
+    folder: Path,
+    bases: Bases,
+    retry_failed: bool = False,
+    prints: dict | None = None,
+    expected: dict | None = None,
 ) -> dict:
     """{(point, base scenario name): scenario hash} of the runs the folder's journal holds as done, when
     the folder is this study's with this design (its fingerprint): a rerun loads and validates only the
-    other points. Anything else (another design, no journal, a journal that cannot be read): {}, and
-    every point is planned and validated (``prepare_folder`` then refuses a foreign folder)."""
+    other points. Only rows stamped by this study, with their point's values (``expected``: {(point,
+    base scenario name): values}), count: any other row's run is planned and validated, and its hash
+    checked against the journal's. Anything else (another design, no journal, a journal that cannot be
+    read): {}, and every point is planned and validated (``prepare_folder`` then refuses a foreign folder)."""
     meta = read_meta(folder)
     prints = prints or fingerprint(study, bases)
     if not meta or meta.get("name") != study.name or meta.get("fingerprint") != prints:
@@ -155,10 +162,12 @@ def finished_in_folder(
     except OSError:
         return {}
     statuses = ("complete",) if retry_failed else DONE
+    stamp = study_stamp(study.name, prints)
+    mine, _ = split_rows(rows, stamp, expected)
     return {  # the last row of each run counts
         (r.get("point"), r.get("scenario")): r["hash"]
-        for r in latest_rows(rows)
-        if r.get("status") in statuses and r.get("hash")
+        for r in latest_rows(mine)
+        if r.get("status") in statuses and r.get("hash") and r.get(STAMP) == stamp
     }
 
 
@@ -194,7 +203,7 @@ def prepare_folder(
         copy.write_text(study.text)
         meta = {
             "name": study.name,
-            "source": str(study.path),
+            "source": str(study.source),
             "base_dir": str(study.base_dir),
             "scenarios": {ref: str(sc.path) for ref, sc in bases.scenarios.items()},
             "cli_set": study.overrides,
@@ -222,6 +231,7 @@ def run_study(
     max_runs: int | None = MAX_RUNS,
     say=None,
     base_dir: str | Path | None = None,
+    words: Words = CLI_WORDS,
 ) -> StudySummary:
     """Run the study at ``path`` into ``out_dir`` (default results/studies/<name>) and return what ran.
 
@@ -232,7 +242,10 @@ def run_study(
     ``overrides``: scenario overrides for every run, after the study's own ``set``. ``retry_failed``:
     run the failed runs again. ``max_runs``: refuse a larger study (None: no limit). ``say``: a
     callable for one-line notes (the plan's size, adjustments), default stderr. ``base_dir``: where the
-    study's relative scenario paths start (default: the study file's folder).
+    study's relative scenario paths start (default: the study file's folder; a study folder's kept
+    study.toml: as when it ran, and ``out_dir`` defaults to that folder). ``words``: how the caller names
+    these options in the messages (``study_file.CLI_WORDS``: ``-o``, ``--set``; ``API_WORDS``: ``output=``,
+    ``set=``).
 
     Raises:
         ScenarioError: the study or one of its points is invalid.
@@ -240,7 +253,35 @@ def run_study(
         ClusterError: the scheduler cannot be reached, or bad --workers.
         StudyInterrupted: Ctrl-C; what finished is in the folder and a rerun resumes.
     """
-    say = say or (lambda text: None if quiet else print(text, file=sys.stderr, flush=True))
+    given = list(overrides or [])
+    tell = say or (lambda text: None if quiet else print(text, file=sys.stderr, flush=True))
+    try:
+        return _run_study(
+            path,
+            out_dir,
+            scheduler,
+            workers,
+            quiet,
+            on_client,
+            client,
+            overrides,
+            retry_failed,
+            max_runs,
+            lambda text: tell(words.reword(text, given, scheduler)),
+            base_dir,
+        )
+    except (ScenarioError, OutputError, ClusterError, StudyInterrupted) as exc:
+        if not words.api:
+            raise
+        if isinstance(exc, ScenarioError):
+            raise ScenarioError([words.reword(p, given, scheduler) for p in exc.problems]) from None
+        raise type(exc)(words.reword(str(exc), given, scheduler)) from None
+
+
+def _run_study(
+    path, out_dir, scheduler, workers, quiet, on_client, client, overrides, retry_failed, max_runs, say, base_dir
+) -> StudySummary:
+    """``run_study``, its messages in the command line's words."""
     if max_runs is not None and max_runs < 1:
         raise ScenarioError(f"--max-runs {max_runs}: give 1 or more")
     if scheduler is not None:  # checked before anything else, also when nothing is left to run
@@ -250,7 +291,7 @@ def run_study(
     if workers is not None and scheduler is None:
         worker_count(workers, 1)  # a bad --workers is refused before the study's folder is touched
     study = load_study(path, overrides, base_dir)
-    folder = Path(out_dir) if out_dir else Path("results") / "studies" / study.name
+    folder = Path(out_dir) if out_dir else study.kept_in or Path("results") / "studies" / study.name
     ensure_writable_dir(folder, "study folder")
     with keep_extracted():  # each point's FMU check instantiates its FMU: one unzip for the plan, not per point
         bases = check_study(study, max_runs)
@@ -260,7 +301,8 @@ def run_study(
             n_bases = len(bases.scenarios)
             say(f"{study.name}: {len(points)} points x {n_bases} base scenario(s) = {len(points) * n_bases} runs")
         prints = fingerprint(study, bases)  # once: the rerun's plan and the folder's check compare it
-        finished = finished_in_folder(study, folder, bases, retry_failed, prints) if points is not None else {}
+        expected = _expected(points, study, bases) if points is not None else None
+        finished = finished_in_folder(study, folder, bases, retry_failed, prints, expected) if expected else {}
         runs = plan_runs(study, points, bases, finished) if points is not None else []
     holder = "biobot-cosim study " + " ".join(sys.argv[2:])[:200] if sys.argv[1:2] == ["study"] else "a study"
     lock = prepare_folder(study, folder, bases, None if calibrating else len(runs), holder, prints)
@@ -289,9 +331,17 @@ def _run_in_folder(
     """The study in its locked folder: what is left to run, on the client (nothing started when
     nothing is left)."""
     calibrating = study.design.kind == "calibrate"
-    with StudyTable(folder, retry_failed=retry_failed) as table:
+    expected = None if calibrating else {(r.point, r.name): r.values for r in runs}
+    with StudyTable(folder, retry_failed=retry_failed, expected=expected) as table:
         if table.damaged_lines:
             say(f"{table.journal}: {table.damaged_lines} damaged line(s) skipped (their runs run again)")
+        if table.foreign:
+            keys = {(r.get("point"), r.get("scenario")) for r, _ in table.foreign}
+            keys = {k for k in keys if expected is None or k in expected}  # the runs of this study they stood for
+            again = sum(table.row_of(*k) is None for k in keys)
+            kept = f"this study's own rows of {len(keys) - again} of those runs are kept" if again < len(keys) else ""
+            more = f"{again} run(s) of this study's that they stood for run again" if again else ""
+            say("; ".join(x for x in (f"{table.folder}: {foreign_note(table.foreign)}", kept, more) if x))
         done_before = table.done()
         todo = {r.hash for r in runs if r.hash not in done_before}
         if not calibrating and not todo:
@@ -335,6 +385,13 @@ def _run_in_folder(
             finally:
                 progress.close()
         return _summary(folder, runs, rows, done_before, dashboard, True)
+
+
+def _expected(points, study: Study, bases: Bases) -> dict:
+    """{(point, base scenario name): {variable: value}} of the design's points on every base."""
+    names = [v.name for v in study.design.variables]
+    records = points.to_dict("records")
+    return {(int(p["point"]), sc.name): {n: p[n] for n in names} for sc in bases.scenarios.values() for p in records}
 
 
 def _summary(folder, runs, rows, done_before, dashboard, started) -> StudySummary:

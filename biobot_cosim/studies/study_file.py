@@ -10,7 +10,10 @@ anything.
 from __future__ import annotations
 
 import hashlib
+import json
+import re
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
@@ -207,6 +210,59 @@ def scenario_path(reference: str, study_dir: Path) -> Path:
     return path if path.is_absolute() else (study_dir / path).resolve()
 
 
+@dataclass(frozen=True)
+class Words:
+    """How the caller of a study names its options, for the studies layer's messages: the command line's
+    flags (``-o``, ``--set``; the layer's own spelling, so ``reword`` leaves them) or the Python API's
+    arguments (``output=``, ``set=``), which ``reword`` puts in their place."""
+
+    api: bool = False
+
+    def reword(self, text: str, overrides: list[str] | tuple = (), scheduler: str | None = None) -> str:
+        """``text`` (a message of the studies layer, in the command line's words) in this caller's words.
+        ``overrides``: the ``set`` items as given (``section.key=value``); ``scheduler``: its address."""
+        if not self.api:
+            return text
+        for item in sorted(overrides, key=len, reverse=True):  # a longer item first: no partial replacement
+            key = item.split("=", 1)[0].strip()
+            text = text.replace(f"--set {item!r}", f"set[{key!r}]").replace(f"--set {item}", f"set[{key!r}]")
+        if scheduler is not None:
+            for form in (repr(scheduler), scheduler):
+                text = text.replace(f"--scheduler {form}", f"scheduler={scheduler!r}")
+        for cli, api in _API_WORDS:
+            text = re.sub(cli, api, text)
+        return text
+
+
+_API_WORDS = [  # (the command line's words, the API's), as regular expressions, in this order
+    (r"use another -o\b", "pass another output="),
+    (r"\(give the folder a study wrote, -o\)", "(give the folder a study wrote, output=)"),
+    (r"run the same command again", "call study() again with the same arguments"),
+    (r"--workers (-?\d+)", r"workers=\1"),
+    (r"--max-runs (-?\d+)", r"max_runs=\1"),
+    (r"--max-runs N", "max_runs=N"),
+    (r"--retry-failed", "retry_failed=True"),
+    (r"--scheduler\b", "scheduler="),
+    (r"--workers\b", "workers="),
+    (r"--set\b", "set="),
+]
+CLI_WORDS = Words()
+API_WORDS = Words(api=True)
+
+
+def kept_copy_record(path: Path) -> dict | None:
+    """The record (``study.json``) of the study folder whose kept ``study.toml`` ``path`` is, or None:
+    a study rerun from its folder resolves its paths, and takes its ``--set``, as when it ran."""
+    path = Path(path)
+    if path.name != "study.toml":
+        return None
+    try:
+        record = json.loads((path.parent / "study.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) and isinstance(record.get("base_dir"), str) else None
+
+
 class Study:
     """A read and validated study file."""
 
@@ -223,6 +279,8 @@ class Study:
         self.text = text
         self.overrides = list(overrides or [])  # from the command line, already in settings.set
         self.base_dir = Path(base_dir) if base_dir is not None else path.parent  # relative scenario paths
+        self.kept_in: Path | None = None  # the study folder whose kept study.toml this is (rerun there)
+        self.source = path  # the study file it came from (a kept copy's: the original)
 
     @property
     def name(self) -> str:
@@ -253,8 +311,17 @@ def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: s
     """Read and validate a study file; ``ScenarioError`` lists every problem with the file and key.
     ``overrides`` (``section.key=value``) are added to the study's ``set``: applied to every run.
     ``base_dir``: where relative scenario paths start (default: the study file's folder; a study's
-    copy in its result folder names the original's)."""
+    copy in its result folder names the original's).
+
+    A study folder's own ``study.toml`` (its ``study.json`` beside it) is the study as it ran: its
+    relative paths resolve from the original's folder, its ``--set`` overrides apply again unless
+    ``overrides`` are given (they replace them), and ``kept_in`` names the folder (a rerun's default)."""
     path = Path(path)
+    record = kept_copy_record(path) if base_dir is None else None
+    if record is not None:
+        base_dir = record["base_dir"]
+        if not overrides and isinstance(record.get("cli_set"), list):
+            overrides = [str(o) for o in record["cli_set"]]
     try:
         text = path.read_bytes().decode("utf-8")
     except OSError as exc:
@@ -274,6 +341,9 @@ def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: s
     if overrides:
         settings = settings.model_copy(update={"set": [*settings.set, *overrides]})
     study = Study(path.resolve(), settings, text, overrides, Path(base_dir) if base_dir is not None else None)
+    if record is not None:
+        study.kept_in = path.parent.resolve()
+        study.source = Path(record.get("source") or path).resolve()
     problems = []
     why = check_name(settings.name)
     if why:

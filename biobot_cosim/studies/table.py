@@ -10,10 +10,16 @@ what is done.
 A row is identified by its point and base scenario; two rows of one scenario hash (two points that
 give the same scenario) share one run but both are in the table. A line cut off by a kill during a
 write is cut from the journal when the table is next opened (it was never a finished run).
+
+Every row carries the study's stamp (``study_id``: a digest of the study's name and fingerprint, from
+the folder's ``study.json``): a line copied in from another study, or from another design of this one,
+is not this study's and is never taken as a finished run; a line whose values are not its point's
+(``expected``) is not taken either. Such lines stay in the file (nothing is deleted) and are counted.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -28,6 +34,61 @@ from ..errors import OutputError
 JOURNAL = "points.jsonl"
 TABLE = "results.parquet"
 DONE = ("complete", "failed")  # runs a rerun skips; "lost" (a worker died, the run was cut off) runs again
+STAMP = "study_id"  # the column of every row that names the study (and design) that wrote it
+META = "study.json"  # = study.META (the study's record, written before any row)
+
+
+def study_stamp(name: str, fingerprint: dict) -> str:
+    """The stamp of the rows of study ``name`` with ``fingerprint`` (its parts: ``study.fingerprint``)."""
+    text = json.dumps({"name": name, "fingerprint": fingerprint}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def folder_stamp(folder: Path) -> str | None:
+    """The stamp of the study whose record (study.json) is in ``folder`` (None: no usable record)."""
+    try:
+        meta = json.loads((Path(folder) / META).read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    if not isinstance(meta, dict) or not isinstance(meta.get("fingerprint"), dict):
+        return None
+    return study_stamp(meta.get("name"), meta["fingerprint"])
+
+
+def foreign_reason(row: dict, stamp: str | None, expected: dict | None = None, stamped: bool = False) -> str | None:
+    """Why journal row ``row`` is not this study's (None: it may be). ``stamp``: this study's stamp (a
+    row stamped otherwise was written by another study or design). An unstamped row was written by an
+    earlier version: taken only before the first row of this study's stamp (``stamped``: one came
+    before it), and a rerun checks its scenario hash when it plans its run. ``expected``: {(point, base
+    scenario name): {variable: value}} of the design's points, where known: a row of no such point, or
+    with other values, is not one of them."""
+    theirs = row.get(STAMP)
+    if stamp is not None and theirs is not None and theirs != stamp:
+        return "written by another study (or another design of it)"
+    if stamp is not None and theirs is None and stamped:
+        return "no study stamp, after rows that have one (copied in)"
+    if expected is not None:
+        key = (row.get("point"), row.get("scenario"))
+        if key not in expected:
+            return f"point {key[0]!r} on {key[1]!r} is not a run of this design"
+        values = {k[len("var.") :]: v for k, v in row.items() if k.startswith("var.")}
+        want = {k: _clean(v) for k, v in expected[key].items()}
+        if values != want:
+            return f"its values {values} are not point {key[0]}'s ({want})"
+    return None
+
+
+def split_rows(rows: list[dict], stamp: str | None, expected: dict | None = None) -> tuple[list, list]:
+    """(this study's rows, [(row, why), ...] of the others), in journal order (``foreign_reason``)."""
+    mine, foreign, stamped = [], [], False
+    for r in rows:
+        why = foreign_reason(r, stamp, expected, stamped)
+        if why is None:
+            mine.append(r)
+            stamped = stamped or (stamp is not None and r.get(STAMP) == stamp)
+        else:
+            foreign.append((r, why))
+    return mine, foreign
 
 
 def _clean(value):
@@ -40,16 +101,18 @@ def _clean(value):
 
 
 def read_journal(path: Path, heal: bool = False) -> tuple[list[dict], int]:
-    """The rows of a journal and how many of its lines could not be read. With ``heal``, a last line
-    without its newline (a write cut off by a kill) is cut from the file, so that the next row starts
-    on a line of its own."""
+    """The rows of a journal and how many of its lines could not be read. A last line without its
+    newline (a write cut off by a kill, or one a running study is writing) is no finished run: not
+    read, not counted as damaged; with ``heal`` it is cut from the file, so that the next row starts on
+    a line of its own."""
     if not path.exists():
         return [], 0
     data = path.read_bytes()
-    if heal and data and not data.endswith(b"\n"):
+    if data and not data.endswith(b"\n"):
         keep = data.rfind(b"\n") + 1
-        with path.open("r+b") as fh:
-            fh.truncate(keep)
+        if heal:
+            with path.open("r+b") as fh:
+                fh.truncate(keep)
         data = data[:keep]
     rows, damaged = [], 0
     for line in data.decode("utf-8", errors="replace").splitlines():
@@ -86,20 +149,30 @@ class StudyTable:
         folder: the study's output folder (created).
         rewrite_every_s: the shortest time between two rewrites of results.parquet.
         retry_failed: failed runs count as not done (a rerun runs them again).
+        expected: {(point, base scenario name): {variable: value}} of the planned runs, where known;
+            a row that is none of them is not taken (``foreign``).
+
+    The rows are stamped with the study of the folder's study.json; the journal's lines of another
+    study (or another point) are left in the file, not taken, and listed in ``foreign``.
     """
 
-    def __init__(self, folder: Path, rewrite_every_s: float = 2.0, retry_failed: bool = False):
+    def __init__(
+        self, folder: Path, rewrite_every_s: float = 2.0, retry_failed: bool = False, expected: dict | None = None
+    ):
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.journal = self.folder / JOURNAL
         self.path = self.folder / TABLE
         self.rewrite_every_s = rewrite_every_s
         self.done_statuses = ("complete",) if retry_failed else DONE
+        self.stamp = folder_stamp(self.folder)
         try:
-            self._rows, self.damaged_lines = read_journal(self.journal, heal=True)
+            rows, self.damaged_lines = read_journal(self.journal, heal=True)
             self._fh = self.journal.open("a")
         except OSError as exc:
             raise OutputError(f"{self.journal}: the study's journal cannot be used: {exc.strerror or exc}") from None
+        # the rows of this study; the others (row, why it is not this study's) stay in the file, untaken
+        self._rows, self.foreign = split_rows(rows, self.stamp, expected)
         self._latest = {(r.get("point"), r.get("scenario")): r for r in self._rows}
         self._last_write = 0.0
 
@@ -114,6 +187,8 @@ class StudyTable:
     def append(self, row: dict) -> None:
         """Record one finished run: on disk at once, in the table within ``rewrite_every_s``."""
         row = {k: _clean(v) for k, v in row.items()}
+        if self.stamp is not None:
+            row[STAMP] = self.stamp
         self._fh.write(json.dumps(row) + "\n")
         self._fh.flush()
         os.fsync(self._fh.fileno())
@@ -155,17 +230,46 @@ def write_table(frame: pd.DataFrame, path: Path) -> None:
         raise OutputError(f"{path}: the study's table cannot be written: {exc.strerror or exc}") from None
 
 
-def read_study_rows(folder: Path) -> tuple[pd.DataFrame, str]:
-    """A study folder's table for reading (``study-report``): from the journal, which a killed study
-    leaves ahead of results.parquet, else from results.parquet. Returns (table, note): the note says
-    where the rows came from when that is not the plain table, or what was damaged."""
+def foreign_note(foreign: list[tuple[dict, str]]) -> str:
+    """One line on the journal lines that are not this study's ("" when none)."""
+    if not foreign:
+        return ""
+    row, why = foreign[0]
+    first = f"point {row.get('point')!r} on {row.get('scenario')!r}: {why}"
+    more = f" and {len(foreign) - 1} more" if len(foreign) > 1 else ""
+    return f"{len(foreign)} line(s) of {JOURNAL} are not this study's ({first}{more}): not taken"
+
+
+def _planned(folder: Path) -> dict | None:
+    """``designs.planned_values`` of the study in ``folder`` (None: it cannot be read: stamps only)."""
+    from .designs import planned_values
+    from .study import load_study_folder
+
+    try:
+        return planned_values(load_study_folder(folder)[0])
+    except OutputError:
+        return None
+
+
+def read_study_rows(folder: Path, expected: dict | None = None) -> tuple[pd.DataFrame, str]:
+    """A study folder's table for reading (``study-report``, ``bc.study``): from the journal, which a
+    killed study leaves ahead of results.parquet, else from results.parquet. Lines of another study, or
+    of no planned point (``expected``, by default the folder's study's: ``foreign_reason``), are not
+    taken. Returns (table, note):
+    the note says where the rows came from when that is not the plain table, or what was damaged or
+    left out."""
     folder = Path(folder)
     try:
         rows, damaged = read_journal(folder / JOURNAL)
     except OSError as exc:
         raise OutputError(f"{folder / JOURNAL}: the study's journal cannot be read: {exc.strerror or exc}") from None
-    note = f"{damaged} damaged line(s) of {JOURNAL} skipped" if damaged else ""
-    if rows:
+    if expected is None and rows:
+        expected = _planned(folder)
+    rows, foreign = split_rows(rows, folder_stamp(folder), expected)
+    notes = [f"{damaged} damaged line(s) of {JOURNAL} skipped"] if damaged else []
+    notes += [foreign_note(foreign)] if foreign else []
+    note = "; ".join(notes)
+    if rows or foreign:
         return rows_frame(rows), note
     parquet = folder / TABLE
     if parquet.exists():
