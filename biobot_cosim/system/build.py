@@ -24,10 +24,49 @@ from ..paths import make_output_dir
 
 MECHANICS_MODEL = "BiobotMechanics"
 _SOURCES = ("mechanics_fmu.py", "mechanics_fmu3.py", "mechanics_slave.py", "mechanics_model.py", "build.py")
-_SCRIPT = '''"""The biobot-cosim mechanics FMU: the class lives in the installed package (pip install biobot-cosim)."""
+# The first lines of every pythonfmu script the project writes. pythonfmu 0.7's binary runs the script
+# again for each instance, in the module's namespace, and then releases that namespace once: a
+# reference it never took (PyModule_GetDict's is borrowed). A second instance in one process found the
+# namespace freed ("module has no attribute 'BiobotRobot'"), and a process could abort at exit (status
+# 134). One reference taken in each of those runs keeps the namespace alive (one is left over: the
+# module's, which lives as long as the process anyway).
+SLAVE_PRELUDE = """import ctypes as _ctypes
 
-from biobot_cosim.system.mechanics_fmu import BiobotMechanics  # noqa: F401
+_ctypes.pythonapi.Py_IncRef(_ctypes.py_object(globals()))  # pythonfmu releases it once per instance
+"""
+
+_SCRIPT = (
+    '''"""The biobot-cosim mechanics FMU: the class lives in the installed package (pip install biobot-cosim)."""
+
 '''
+    + SLAVE_PRELUDE
+    + """
+from biobot_cosim.system.mechanics_fmu import BiobotMechanics  # noqa: F401
+"""
+)
+
+
+def outputs_without_feedthrough(root) -> None:
+    """Mark every output in the model description ``root`` (an ElementTree element, FMI 2.0 or 3.0) as
+    depending on no input (``dependencies=""``): what the Python FMUs' outputs are (the mechanics' and
+    the robot's come from their state after the last step; an input counts from the next step on). A
+    master then sees no algebraic loop through them (pythonfmu writes no dependencies: all inputs)."""
+    structure = root.find("ModelStructure")
+    if structure is None:
+        return
+    for unknown in [*structure.findall("Outputs/Unknown"), *structure.findall("Output")]:
+        unknown.set("dependencies", "")
+
+
+def refuse_start_time(start_time: float, model: str) -> str | None:
+    """Why a Python FMU cannot start at ``start_time`` (None: at 0, or within rounding of it): its scenario's
+    times (events, controller.t_enable_s, the cells' phase offsets) count from 0."""
+    if abs(start_time) <= 1e-12:
+        return None
+    return (
+        f"tStart = {start_time!r} s: {model} starts at t = 0 s (the scenario's events, controller.t_enable_s and "
+        "the cells' phases count from 0); start the master at 0, or shift the outer model's time"
+    )
 
 
 def mechanics_fmu_path(build_dir: Path = BUILD_DIR, version: int = 2) -> Path:
@@ -45,6 +84,7 @@ def _digest(version: int) -> str:
     h.update(json.dumps(ScenarioSettings().model_dump(mode="json"), sort_keys=True).encode())
     h.update(_wrapper(version).__version__.encode())
     h.update(_script(version).encode())
+    h.update(b"script names: BiobotMechanics.py, BiobotMechanics_fmi3.py")
     return h.hexdigest()
 
 
@@ -58,8 +98,12 @@ def _wrapper(version: int):
     return pythonfmu
 
 
-_SCRIPT3 = '''"""The biobot-cosim mechanics FMU (FMI 3.0): the class lives in the installed package."""
+_SCRIPT3 = (
+    '''"""The biobot-cosim mechanics FMU (FMI 3.0): the class lives in the installed package."""
 
+'''
+    + SLAVE_PRELUDE
+    + """
 from pythonfmu3 import Fmi3Slave
 
 from biobot_cosim.system.mechanics_fmu3 import BiobotMechanics as _Mechanics
@@ -67,7 +111,8 @@ from biobot_cosim.system.mechanics_fmu3 import BiobotMechanics as _Mechanics
 
 class BiobotMechanics(_Mechanics, Fmi3Slave):  # pythonfmu3 finds the class by this line
     pass
-'''
+"""
+)
 
 
 def _script(version: int) -> str:
@@ -103,7 +148,9 @@ def build_mechanics_fmu(build_dir: Path = BUILD_DIR, force: bool = False, versio
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="biobot_mech_") as tmp:
-        script = Path(tmp) / f"{MECHANICS_MODEL}.py"
+        # the script's name is the module the FMU's binary imports: one per FMI version, so that both FMUs
+        # load in one process (the second would find the first's module under a shared name)
+        script = Path(tmp) / f"{MECHANICS_MODEL}{'' if version == 2 else '_fmi3'}.py"
         script.write_text(_script(version))
         out = Path(tmp) / "out"
         out.mkdir()

@@ -102,8 +102,13 @@ class MechanicsModel:
 
     def step(self, t_s: float, dt_s: float, tau_in) -> None:
         """From t_s to t_s + dt_s with the torque inputs held (or, with torque_hold = linear,
-        extrapolated from the previous step's, as the Jacobi master does)."""
-        if abs(t_s - self.t_s) > 1e-9 * max(dt_s, 1e-12) + 1e-12:  # a master that repeats or skips a step
+        extrapolated from the previous step's, as the Jacobi master does). A step within rounding of zero
+        (a master's last step to its stop time on a clock that sums its steps) changes nothing; a master's
+        time within rounding of the mechanics' counts as it (a running sum drifts by about 1e-13 s in 10 s)."""
+        close = 1e-6 * self.dt_physics  # far below any step a master would repeat or skip, far above rounding
+        if abs(dt_s) <= close:
+            return
+        if abs(t_s - self.t_s) > close:  # a master that repeats or skips a step
             raise ValueError(
                 f"a step from t = {t_s!r} s, but the mechanics is at t = {self.t_s!r} s: it steps forward only, "
                 "from where it is (no rollback)"

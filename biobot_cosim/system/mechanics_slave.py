@@ -12,7 +12,7 @@ from pydantic import ValidationError
 
 from biobot_cosim.errors import BiobotError
 from biobot_cosim.mechanics.robot import JOINT_IDS
-from biobot_cosim.system.build import package_version
+from biobot_cosim.system.build import outputs_without_feedthrough, package_version, refuse_start_time
 from biobot_cosim.system.mechanics_model import MechanicsModel, scalar_keys, settings_from
 
 MODEL_NAME = "BiobotMechanics"
@@ -81,6 +81,20 @@ class MechanicsSlave:
             ),
             nested=False,
         )
+
+    def to_xml(self, model_options=None):
+        """The wrapper's model description, every output declared without direct feedthrough (they are
+        the state after the last step: the torque inputs act from the next step on)."""
+        root = super().to_xml(model_options if model_options is not None else {})
+        outputs_without_feedthrough(root)
+        return root
+
+    def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
+        """tStart other than 0 is refused (an error status and its message), never shifted silently."""
+        why = refuse_start_time(start_time, MODEL_NAME)
+        if why:
+            self._error(why)
+            raise ValueError(why)
 
     def exit_initialization_mode(self):
         self._ensure()
@@ -191,6 +205,11 @@ class MechanicsSlave:
         return np.concatenate([per_joint, rest, [mech.work, mech.positive_work, mech.absolute_work]])
 
     def _step(self, current_time: float, step_size: float) -> bool:
+        model = self._model
+        if (model is None or model.t_s == 0.0) and refuse_start_time(current_time, MODEL_NAME):
+            # FMI 3.0 (pythonfmu3) hands the FMU no tStart before the first step: refused there
+            self._error(refuse_start_time(current_time, MODEL_NAME))
+            return False
         try:
             self._out = None
             self._ensure().step(current_time, step_size, self._tau)

@@ -17,14 +17,19 @@ from ..cosim.scenario import Scenario
 from ..errors import FmuError, OutputError, ScenarioError
 from ..mechanics.robot import JOINT_IDS
 from ..paths import ensure_writable_file, refuse_to_replace
-from .build import pythonfmu_missing, wrapper_imports_undone, write_completed_fmu
+from .build import SLAVE_PRELUDE, pythonfmu_missing, wrapper_imports_undone, write_completed_fmu
 from .robot_fmu import MODEL_NAME, SETTINGS_FILE
 from .ssp import grid_problems
 
-_SCRIPT = f'''"""The biobot-cosim robot FMU: the class lives in the installed package (pip install biobot-cosim)."""
+_SCRIPT = (
+    '''"""The biobot-cosim robot FMU: the class lives in the installed package (pip install biobot-cosim)."""
 
-from biobot_cosim.system.robot_fmu import {MODEL_NAME}  # noqa: F401
 '''
+    + SLAVE_PRELUDE
+    + f"""
+from biobot_cosim.system.robot_fmu import {MODEL_NAME}  # noqa: F401
+"""
+)
 
 
 def export_robot_fmu(scenario: Scenario, out: Path, overwrite: bool = False) -> Path:

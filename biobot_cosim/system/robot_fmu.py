@@ -24,7 +24,7 @@ from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variabili
 from pythonfmu.enums import Fmi2Status
 
 from biobot_cosim.errors import BiobotError
-from biobot_cosim.system.build import package_version
+from biobot_cosim.system.build import outputs_without_feedthrough, package_version, refuse_start_time
 
 MODEL_NAME = "BiobotRobot"
 SETTINGS_FILE = "robot_scenario.json"
@@ -125,6 +125,20 @@ class BiobotRobot(Fmi2Slave):
         self._start()
         return self._out
 
+    def to_xml(self, model_options=None):
+        """pythonfmu's model description, every output declared without direct feedthrough (the gain
+        inputs act from the next communication step on, as the orchestrator's Jacobi master has them)."""
+        root = super().to_xml(model_options if model_options is not None else {})
+        outputs_without_feedthrough(root)
+        return root
+
+    def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
+        """tStart other than 0 is refused (an error status and its message), never shifted silently."""
+        why = refuse_start_time(start_time, MODEL_NAME)
+        if why:
+            self._error(why)
+            raise ValueError(why)
+
     def exit_initialization_mode(self):
         self._start()
 
@@ -137,7 +151,10 @@ class BiobotRobot(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         cs = self._start()
         n = step_size / cs.dt_comm
-        if abs(n - round(n)) > 1e-9 * max(n, 1) or round(n) < 1:
+        if abs(n) <= 1e-6:  # within rounding of zero (a master's last step to its stop time): nothing to do
+            return True
+        if abs(n - round(n)) > 1e-6 or round(n) < 1:  # within rounding of the grid, as the Reference FMUs'
+            # closeness test: a master's clock that sums its steps is off k * dt by about 1e-13 s
             self._error(
                 f"the step {step_size!r} s is not a whole multiple of the scenario's dt_comm_s = {cs.dt_comm!r} s"
             )
