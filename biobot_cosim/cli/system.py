@@ -33,10 +33,10 @@ def _cmd_check_ssp(args) -> int:
     from ..system.ssp import check_ssp
 
     with tempfile.TemporaryDirectory(prefix="biobot_ssp_check_") as tmp:
-        package = check_ssp(Path(args.package), Path(tmp))
+        package = check_ssp(Path(args.package), Path(tmp), master=args.master)
     print(
         f"{args.package}: {len(package.components)} components, {len(package.connections)} connections: "
-        "the schemas, resources, connectors and parameters check"
+        "the schemas, resources, connectors, parameters and scenario check"
     )
     return 0
 
@@ -56,4 +56,9 @@ def add_commands(sub) -> None:
         p.set_defaults(func=func)
     p = sub.add_parser("check-ssp", help="check an SSP package: schemas, resources, connections, parameters")
     p.add_argument("package", help="an .ssp file")
+    p.add_argument(
+        "--master",
+        choices=("libcosim", "omsimulator"),
+        help="also refuse what this master cannot import (libcosim: FMI 2.0 FMUs only)",
+    )
     p.set_defaults(func=_cmd_check_ssp)

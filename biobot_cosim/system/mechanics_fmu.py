@@ -5,7 +5,8 @@ Inputs: the eight joint torques ``<joint>_tau_Nm`` (L_J1..R_J4). Outputs: per jo
 stretch ``<joint>_lambda``, its rate ``<joint>_dlambda_dt`` and the angle; the arm gains
 ``gain_L``, ``gain_R`` (the O2 controller, inside: ``mechanics_model`` says why) and the O2 they
 come from; the rod position, heading and the actuator works (what the metrics read).
-Parameters: ``scenario_json`` (the scenario's settings as JSON: every key, so none is lost),
+Parameters: ``scenario_json`` (the scenario's settings as JSON: every key, so none is lost; empty,
+the settings packed in the FMU's ``resources/scenario.json``, as an SSP package's copy has them),
 one parameter per scalar robot, friction, environment and controller key (set: it wins over
 the JSON), and per joint the film's moment arm and the torque input's scale.
 

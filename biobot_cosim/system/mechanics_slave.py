@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 from pydantic import ValidationError
@@ -16,6 +17,9 @@ from biobot_cosim.system.build import outputs_without_feedthrough, package_versi
 from biobot_cosim.system.mechanics_model import MechanicsModel, scalar_keys, settings_from
 
 MODEL_NAME = "BiobotMechanics"
+# the scenario an SSP package packs into its copy of the mechanics FMU (resources/): the settings every
+# master delivers (a String parameter some masters drop, OMSimulator among them)
+PACKED_SCENARIO = "scenario.json"
 DESCRIPTION = (
     "biobot-cosim H-robot mechanics (PyBullet + implicit contact and friction), film stretch and O2 "
     "steering; needs a Python host (fmpy, libcosimpy, OMSimulator's Python API) with biobot-cosim installed"
@@ -119,7 +123,7 @@ class MechanicsSlave:
             "scenario_json",
             str,
             "parameter",
-            "the scenario's settings as JSON (empty: the defaults)",
+            "the scenario's settings as JSON (empty: the ones packed in resources/scenario.json, else the defaults)",
             lambda: self.scenario_json,
             self._set_json,
         )
@@ -180,10 +184,19 @@ class MechanicsSlave:
         self._changed()
 
     # -- the model, built once the parameters are in ---------------------------------------------
+    def _scenario_text(self) -> str:
+        """The settings' JSON: ``scenario_json`` where a master set it, else the one packed in this FMU's
+        resources (``PACKED_SCENARIO``), else none (the defaults)."""
+        if self.scenario_json.strip():
+            return self.scenario_json
+        resources = getattr(self, "resources", None)
+        packed = Path(resources) / PACKED_SCENARIO if resources else None
+        return packed.read_text() if packed is not None and packed.is_file() else ""
+
     def _ensure(self) -> MechanicsModel:
         if self._model is None:
             try:
-                settings = settings_from(self.scenario_json, self._overrides)
+                settings = settings_from(self._scenario_text(), self._overrides)
             except (ValueError, ValidationError) as exc:
                 self._error(f"invalid parameters: {exc}")
                 raise

@@ -7,16 +7,20 @@ torque sign and phenotype parameters; the mechanics' scenario keys) and the scen
 Written with pyssp-standard and checked against the SSP schemas; written to a temporary file and
 renamed, so a package that is there is complete.
 
-What an SSP cannot say is carried or refused, never dropped: every key travels in the mechanics
-component's ``scenario_json`` parameter (events, the controller and the environment act inside
-the mechanics FMU, so they take effect in any master); the master algorithm is the importing
-tool's (noted); a grid O2 field, a model-exchange cell FMU, unit conversions on the exchanged
-values, a cell FMU without a gain input and ``cell.torque_from_tension`` (the orchestrator
-multiplies that torque by the gain) are refused with the key named (``export_problems``).
+What an SSP cannot say is carried or refused, never dropped: every key travels in the package's
+copy of the mechanics FMU, in its resources (``resources/scenario.json``: events, the controller and
+the environment act inside the mechanics FMU, so they take effect in any master); no parameter is a
+String (a master may drop those: OMSimulator applies Boolean, Integer and Real values only); the
+master algorithm is the importing tool's (noted); a grid O2 field, a model-exchange cell FMU, unit
+conversions on the exchanged values, a cell FMU without a gain input and
+``cell.torque_from_tension`` (the orchestrator multiplies that torque by the gain) are refused with
+the key named (``export_problems``).
 
-``check_ssp`` reads a package back: the schemas, every component's FMU present and inside the
-package, one component per name, every connector and parameter a variable of its FMU with the
-right causality and type, one connection into each input. One clear ``FmuError`` for each
+``check_ssp`` reads a package back: no entry outside it, the schemas, every component's FMU present
+and inside the package, one component per name, every connector and parameter a variable of its FMU
+with the right causality and type, one connection into each input and none left unconnected,
+parameters typed, finite, in range and accepted by their FMUs, the packed scenario valid, a positive
+step and stop time, FMI versions the named master imports. One clear ``FmuError`` for each
 problem instead of a crash inside the importing tool.
 """
 
@@ -49,7 +53,7 @@ FMU_TYPE = "application/x-fmu-sharedlibrary"
 @dataclass
 class Export:
     """What ``export_ssp`` wrote: the package, its components' FMUs and the notes on keys an SSP
-    cannot express itself (carried in ``scenario_json``)."""
+    cannot express itself (carried in the mechanics FMU's resources/scenario.json)."""
 
     path: Path
     fmus: dict[str, Path]  # component -> FMU file
@@ -123,10 +127,10 @@ def _notes(scenario: Scenario) -> list[str]:
         )
     if scenario.settings.events:
         notes.append(
-            f"events: {len(scenario.settings.events)} event(s) carried in mechanics.scenario_json; the mechanics "
-            "FMU applies them (they change only its controller and O2 field)"
+            f"events: {len(scenario.settings.events)} event(s) carried in the mechanics FMU's scenario; it "
+            "applies them (they change only its controller and O2 field)"
         )
-    notes.append("output.*: carried in mechanics.scenario_json; what a tool records is its own choice")
+    notes.append("output.*: carried in the mechanics FMU's scenario; what a tool records is its own choice")
     return notes
 
 
@@ -210,8 +214,12 @@ def export_ssp(scenario: Scenario, out: Path, build_dir: Path = BUILD_DIR, overw
         root = Path(tmp) / "pkg"
         res = root / "resources"
         res.mkdir(parents=True)
+        settings_json = json.dumps(scenario.settings.model_dump(mode="json"))
         for p, name in names.items():
-            shutil.copyfile(p, res / name)
+            if p == mech_fmu:  # the package's own copy, the scenario in its resources
+                _with_packed_scenario(p, res / name, settings_json)
+            else:
+                shutil.copyfile(p, res / name)
         (res / "scenario.toml").write_text(scenario.text)
 
         system = System(name=scenario.name)
@@ -243,10 +251,13 @@ def export_ssp(scenario: Scenario, out: Path, build_dir: Path = BUILD_DIR, overw
         mech.connectors = [_connector(f"{j}_tau_Nm", "input") for j in JOINT_IDS] + [
             _connector(n, "output") for n in outputs
         ]
-        mech_values: dict[str, object] = {"scenario_json": json.dumps(scenario.settings.model_dump(mode="json"))}
-        for name in scalar_keys():
+        # no String parameter: a master may drop them (OMSimulator applies Boolean, Integer and Real only);
+        # the whole scenario is in the mechanics FMU's resources, the typed keys say it again
+        mech_values: dict[str, object] = {}
+        for name, kind in scalar_keys().items():
             section, key = name.split(".", 1)
-            mech_values[name] = getattr(getattr(scenario.settings, section), key)
+            if kind is not str:
+                mech_values[name] = getattr(getattr(scenario.settings, section), key)
         for k, jid in enumerate(JOINT_IDS):
             mech_values[f"{jid}_moment_arm_m"] = float(moment_arm[k])
             mech_values[f"{jid}_torque_scale"] = float(torque_scale[k])
@@ -284,6 +295,18 @@ def export_ssp(scenario: Scenario, out: Path, build_dir: Path = BUILD_DIR, overw
         [float(x) for x in torque_scale],
         [torque_outputs[j] for j in JOINT_IDS],
     )
+
+
+def _with_packed_scenario(fmu: Path, out: Path, settings_json: str) -> None:
+    """A copy of the mechanics FMU ``fmu`` at ``out`` with the scenario's settings in its resources
+    (``mechanics_slave.PACKED_SCENARIO``), where the FMU reads them when no master sets ``scenario_json``."""
+    from .mechanics_slave import PACKED_SCENARIO
+
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            if item.filename != f"resources/{PACKED_SCENARIO}":
+                dst.writestr(item, src.read(item))
+        dst.writestr(f"resources/{PACKED_SCENARIO}", settings_json)
 
 
 def _osp_step_annotation(Annotation, step_s: float):
@@ -346,10 +369,17 @@ class Package:
 _CAUSALITY_OK = {"input": ("input",), "output": ("output",)}
 
 
-def check_ssp(path: Path, folder: Path) -> Package:
-    """Unpack the package at ``path`` into ``folder`` and check it: the schemas, each component's
-    FMU there, every connection between variables that exist (output to input), every SSV
-    parameter a parameter of its FMU.
+# the masters a package is checked for, and the FMI versions each imports
+MASTERS = {"libcosim": ("2",), "omsimulator": ("2", "3")}
+
+
+def check_ssp(path: Path, folder: Path, master: str | None = None) -> Package:
+    """Unpack the package at ``path`` into ``folder`` and check it: no entry outside the package, the
+    schemas, each component's FMU there, every connection between variables that exist (output to
+    input), every input of the mechanics and every declared input connector fed, every SSV parameter a
+    parameter of its FMU, typed (no String: a master may drop it) and inside its FMU's range, the cells'
+    parameter sets accepted by their FMUs, the packed scenario valid, a positive step and stop time;
+    with ``master`` (``MASTERS``), only FMI versions that master imports.
 
     Raises:
         FmuError: the first problem, naming the package, the component and the variable.
@@ -357,10 +387,19 @@ def check_ssp(path: Path, folder: Path) -> Package:
     from pyssp_standard.ssd import SSD
 
     path = Path(path)
+    if master is not None and master not in MASTERS:
+        raise FmuError(f"--master {master!r}: not one of {', '.join(MASTERS)}")
     if not path.is_file():
         raise FmuError(f"{path}: no such SSP package")
     try:
         with zipfile.ZipFile(path) as z:
+            for name in z.namelist():  # before anything is written: an entry must stay inside the package
+                parts = Path(name).parts
+                if name.startswith(("/", "\\")) or Path(name).is_absolute() or ".." in parts or ":" in name:
+                    raise FmuError(
+                        f"{path}: the entry {name!r} lies outside the package (an absolute path or '..'): "
+                        "a master that extracts it writes outside its folder"
+                    )
             z.extractall(folder)
     except zipfile.BadZipFile as exc:
         raise FmuError(f"{path}: not a readable SSP package (a zip archive): {exc}") from None
@@ -372,6 +411,7 @@ def check_ssp(path: Path, folder: Path) -> Package:
         raise FmuError(f"{path}: {exc}") from None
     ssd = SSD(folder / SSD_NAME, mode="r")
     comps: dict[str, Path] = {}
+    parameter_values: dict[str, dict[str, object]] = {}
     variables: dict[str, dict[str, str]] = {}
     types: dict[str, dict[str, str]] = {}
     inside = folder.resolve()
@@ -408,15 +448,28 @@ def check_ssp(path: Path, folder: Path) -> Package:
                     f"{path}: component {comp.name}: connector {k.name!r} is declared {declared}, but the FMU's "
                     f"variable is {actual}"
                 )
+        if master is not None and md.fmiVersion.split(".")[0] not in MASTERS[master]:
+            raise FmuError(
+                f"{path}: component {comp.name}: {comp.source} is FMI {md.fmiVersion}, which {master} does not "
+                f"import (FMI {' and '.join(v + '.0' for v in MASTERS[master])} only): export it with FMI 2.0 "
+                "cell FMUs (builtin:<Model>)"
+            )
+        by_name = {v.name: v for v in md.modelVariables}
+        values: dict[str, object] = {}
         for b in comp.parameter_bindings or []:
             ssv_path = folder / (b.source or "")
             if not ssv_path.is_file():
                 raise FmuError(f"{path}: component {comp.name}: its parameter set {b.source!r} is not in the package")
-            for name in _ssv_names(ssv_path):
+            for name, kind, value in _ssv_values(ssv_path):
                 if variables[comp.name].get(name) != "parameter":
                     raise FmuError(
                         f"{path}: {b.source}: {name!r} is not a parameter of component {comp.name} ({fmu.name})"
                     )
+                why = _value_problem(by_name[name], kind, value)
+                if why:
+                    raise FmuError(f"{path}: {b.source}: {name} = {value!r}: {why}")
+                values[name] = value
+        parameter_values[comp.name] = values
     conns, fed = [], {}
     for c in ssd.system.connections:
         ends = ((c.start_element, c.start_connector, "output"), (c.end_element, c.end_connector, "input"))
@@ -435,9 +488,118 @@ def check_ssp(path: Path, folder: Path) -> Package:
             raise FmuError(f"{path}: connections {fed[end]} and {_conn(c)} both feed {end[0]}.{end[1]}")
         fed[end] = _conn(c)
         conns.append((c.start_element, c.start_connector, c.end_element, c.end_connector))
+    declared_inputs = [
+        (comp.name, k.name) for comp in ssd.system.elements for k in (comp.connectors or []) if k.kind == "input"
+    ]
+    for name, fmu in comps.items():  # every input of the mechanics is the robot's: none may be left at its start
+        if load_model_description(fmu).modelName == "BiobotMechanics":
+            declared_inputs += [(name, v) for v, c in variables[name].items() if c == "input"]
+    for end in dict.fromkeys(declared_inputs):
+        if end not in fed:
+            raise FmuError(
+                f"{path}: input {end[0]}.{end[1]} is connected to nothing: the run would hold its start value "
+                "throughout; connect it"
+            )
     step = _osp_step(folder / SSD_NAME)
-    stop = ssd.default_experiment.stop_time if ssd.default_experiment is not None else None
+    if step is not None and not (step > 0 and step < float("inf")):
+        raise FmuError(f"{path}: the communication step (FixedStepAlgorithm baseStepSize) is {step!r}: it must be > 0")
+    de = ssd.default_experiment
+    stop = de.stop_time if de is not None else None
+    start = (de.start_time or 0.0) if de is not None else 0.0
+    if stop is not None and not stop > start:
+        raise FmuError(f"{path}: the default experiment stops at {stop!r} s, not after its start ({start!r} s)")
+    for name, fmu in comps.items():
+        if load_model_description(fmu).modelName == "BiobotMechanics":
+            _check_packed_scenario(path, name, fmu, parameter_values.get(name, {}))
+        else:
+            _check_initialisation(path, name, fmu, parameter_values.get(name, {}))
     return Package(folder, comps, conns, step, stop)
+
+
+def _ssv_values(path: Path) -> list[tuple[str, str, object]]:
+    """(name, SSV type, value) of each parameter of an SSV file (Real values as floats, NaN included)."""
+    from lxml import etree as ET
+
+    out = []
+    for p in ET.parse(str(path)).getroot().xpath("//*[local-name()='Parameter']"):
+        typed = next((c for c in p if isinstance(c.tag, str)), None)
+        if typed is None:
+            continue
+        kind = ET.QName(typed).localname
+        raw = typed.get("value")
+        if kind in ("Real", "Float64", "Float32"):
+            value: object = float(raw) if raw is not None else None
+        elif kind in ("Integer", "Int32"):
+            value = int(raw) if raw is not None else None
+        elif kind == "Boolean":
+            value = raw in ("true", "1")
+        else:
+            value = raw
+        out.append((p.get("name"), kind, value))
+    return out
+
+
+def _value_problem(variable, kind: str, value) -> str | None:
+    """Why ``value`` (of SSV type ``kind``) cannot go to the FMU's ``variable`` (None: it can)."""
+    import math
+
+    if kind == "String":
+        return (
+            "a String parameter: a master may never hand it to the FMU (OMSimulator applies Boolean, Integer "
+            "and Real values only), so a package carries none"
+        )
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return "not a finite number"
+        low, high = getattr(variable, "min", None), getattr(variable, "max", None)
+        if low is not None and value < float(low):
+            return f"below the FMU's minimum {float(low):g} for {variable.name}"
+        if high is not None and value > float(high):
+            return f"above the FMU's maximum {float(high):g} for {variable.name}"
+    return None
+
+
+def _check_initialisation(path: Path, name: str, fmu: Path, values: dict[str, object]) -> None:
+    """The component's FMU instantiated and initialised with its parameter set, as a master would: a
+    value the FMU itself refuses (T_ref < 0) is named here, not in the master's log."""
+    from ..fmi.instance import FmuInstance
+
+    try:
+        with FmuInstance(fmu, f"{name}_check") as inst:
+            inst.initialize(0.0, values)
+    except FmuError as exc:  # one line: what the FMU's own log says is wrong, else its error
+        said = [
+            ln.split("] ", 1)[1]
+            for ln in str(exc).splitlines()
+            if ln.strip().startswith("FMU log: [Error]") and "] fmi" not in ln
+        ]
+        why = "; ".join(said) or str(exc).splitlines()[0]
+        raise FmuError(f"{path}: component {name}: its parameter set is refused by {fmu.name}: {why}") from None
+
+
+def _check_packed_scenario(path: Path, name: str, fmu: Path, values: dict[str, object]) -> None:
+    """The scenario the mechanics FMU will read (its resources' scenario.json, or a scenario_json value)
+    with the typed parameters over it, validated as the FMU validates it."""
+    from pydantic import ValidationError
+
+    from ..cosim.scenario import describe_problem
+    from .mechanics_model import settings_from
+    from .mechanics_slave import PACKED_SCENARIO
+
+    text = str(values.get("scenario_json") or "")
+    if not text.strip():
+        with zipfile.ZipFile(fmu) as z:
+            inner = f"resources/{PACKED_SCENARIO}"
+            text = z.read(inner).decode() if inner in z.namelist() else ""
+    overrides = {k: v for k, v in values.items() if "." in k}
+    where = f"{path}: component {name}: its scenario"
+    try:
+        settings_from(text, overrides)
+    except json.JSONDecodeError as exc:
+        raise FmuError(f"{where} is not JSON: {exc}") from None
+    except ValidationError as exc:
+        problems = [p for err in exc.errors() for p in describe_problem(err, where)]
+        raise FmuError(problems[0] + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else "")) from None
 
 
 def _ssp_type(fmi_type: str | None) -> str | None:
@@ -457,12 +619,6 @@ def _a(word: str) -> str:
 
 def _conn(c) -> str:
     return f"{c.start_element}.{c.start_connector} -> {c.end_element}.{c.end_connector}"
-
-
-def _ssv_names(path: Path) -> list[str]:
-    from pyssp_standard.ssv import SSV
-
-    return [p["name"] for p in SSV(path, mode="r").parameters]
 
 
 def _osp_step(ssd_path: Path) -> float | None:

@@ -1,0 +1,161 @@
+"""An SSP package any SSP 1.0 master runs right without help (issue 28): nothing the run depends on in a
+String parameter (the scenario travels in the package's copy of the mechanics FMU), and ``check-ssp``
+refusing what a master would choke on or run wrong without a word: a step of 0 or less, a packed
+scenario the validator refuses, zip entries outside the package, an input left unconnected, parameter
+values outside their FMU's range or refused by it, String parameters, FMI 3.0 components for a master
+that takes FMI 2.0 only. Each case passed check-ssp before."""
+
+from __future__ import annotations
+
+import json
+import re
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from biobot_cosim.cli import main
+from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.errors import FmuError
+from biobot_cosim.paths import PAPER_SCENARIOS
+from biobot_cosim.system.ssp import check_ssp, export_ssp
+
+VS = PAPER_SCENARIOS["VS"]
+
+
+@pytest.fixture(scope="module")
+def package(land_fmus, tmp_path_factory):
+    from biobot_cosim.system.build import build_mechanics_fmus
+
+    build_mechanics_fmus()
+    sc = load_checked(VS, ["simulation.duration_s=0.2", 'controller.gain_source="local"'])
+    return sc, export_ssp(sc, tmp_path_factory.mktemp("ssp") / "robot.ssp").path
+
+
+def _rewrite(ssp: Path, out: Path, edits: dict | None = None, extra: dict | None = None) -> Path:
+    """A copy of the package with ``edits`` ({entry: function(bytes) -> bytes}) and ``extra`` entries."""
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(out, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if edits and item.filename in edits:
+                data = edits[item.filename](data)
+            dst.writestr(item, data)
+        for name, data in (extra or {}).items():
+            dst.writestr(zipfile.ZipInfo(name), data)
+    return out
+
+
+def _inner_fmu_with(scenario_json: str):
+    """An edit of the package's mechanics FMU: its packed scenario replaced."""
+
+    def edit(fmu_bytes: bytes) -> bytes:
+        import io
+
+        out = io.BytesIO()
+        with zipfile.ZipFile(io.BytesIO(fmu_bytes)) as src, zipfile.ZipFile(out, "w") as dst:
+            for item in src.infolist():
+                data = src.read(item)
+                dst.writestr(item, scenario_json.encode() if item.filename == "resources/scenario.json" else data)
+        return out.getvalue()
+
+    return edit
+
+
+def test_the_package_carries_no_string_and_its_mechanics_fmu_the_scenario(package):
+    sc, ssp = package
+    with zipfile.ZipFile(ssp) as z:
+        ssvs = {n: z.read(n).decode() for n in z.namelist() if n.endswith(".ssv")}
+        inner = z.read("resources/BiobotMechanics.fmu")
+    assert len(ssvs) == 9
+    assert not any("<ssv:String" in text for text in ssvs.values())  # OMSimulator would drop each
+    import io
+
+    with zipfile.ZipFile(io.BytesIO(inner)) as fmu:
+        packed = json.loads(fmu.read("resources/scenario.json"))
+    assert packed == sc.settings.model_dump(mode="json")  # every key, the Strings among them
+    assert packed["controller"]["gain_source"] == "local"  # a String key that was a String parameter before
+
+
+@pytest.mark.parametrize(
+    ("edits", "extra", "message"),
+    [
+        (
+            {"SystemStructure.ssd": lambda b: b.replace(b'baseStepSize="0.002"', b'baseStepSize="0.0"')},
+            None,
+            r"the communication step \(FixedStepAlgorithm baseStepSize\) is 0.0: it must be > 0",
+        ),
+        (
+            {"SystemStructure.ssd": lambda b: b.replace(b'baseStepSize="0.002"', b'baseStepSize="-1.0"')},
+            None,
+            r"baseStepSize\) is -1.0: it must be > 0",
+        ),
+        (
+            {"SystemStructure.ssd": lambda b: re.sub(rb'stopTime="[^"]*"', b'stopTime="-60.0"', b)},
+            None,
+            r"the default experiment stops at -60.0 s, not after its start",
+        ),
+        (
+            {"resources/BiobotMechanics.fmu": _inner_fmu_with("{not json")},
+            None,
+            r"component mechanics: its scenario is not JSON",
+        ),
+        (
+            {"resources/BiobotMechanics.fmu": _inner_fmu_with('{"simulation": {"duration_s": -60}}')},
+            None,
+            r"component mechanics: its scenario: simulation.duration_s: value -60 is out of range \(must be > 0\)",
+        ),
+        (None, {"../evil.txt": b"x"}, r"the entry '../evil.txt' lies outside the package"),
+        (None, {"/abs.txt": b"x"}, r"the entry '/abs.txt' lies outside the package"),
+        (
+            {
+                "SystemStructure.ssd": lambda b: re.sub(
+                    rb'\s*<ssd:Connection startElement="R_J4" startConnector="tau"[^>]*/>', b"", b
+                )
+            },
+            None,
+            r"input mechanics.R_J4_tau_Nm is connected to nothing: the run would hold its start value",
+        ),
+        (
+            {"resources/L_J1.ssv": lambda b: b.replace(b'<ssv:Real value="9.2"/>', b'<ssv:Real value="NaN"/>')},
+            None,
+            r"resources/L_J1.ssv: T_ref = nan: not a finite number",
+        ),
+        (
+            {"resources/L_J1.ssv": lambda b: b.replace(b'<ssv:Real value="9.2"/>', b'<ssv:Real value="-5"/>')},
+            None,
+            r"component L_J1: its parameter set is refused by LandCardiomyocyte.fmu: "
+            r"invalid parameter T_ref = -5: must be >= 0$",
+        ),
+        (
+            {
+                "resources/mechanics.ssv": lambda b: b.replace(
+                    b"</ssv:Parameters>",
+                    b'<ssv:Parameter name="controller.gain_source"><ssv:String value="difference"/></ssv:Parameter>'
+                    b"</ssv:Parameters>",
+                )
+            },
+            None,
+            r"mechanics.ssv: controller.gain_source = 'difference': a String parameter: a master may never hand it",
+        ),
+    ],
+)
+def test_check_ssp_refuses_what_a_master_would_choke_on(package, tmp_path, edits, extra, message):
+    broken = _rewrite(package[1], tmp_path / "broken.ssp", edits, extra)
+    with pytest.raises(FmuError, match=message):
+        check_ssp(broken, tmp_path / "x")
+    assert not (tmp_path / "evil.txt").exists() and not Path("/abs.txt").exists()  # nothing written outside
+
+
+def test_check_ssp_for_a_master_refuses_fmi_versions_it_cannot_import(land_fmus, package, tmp_path, capsys):
+    scenario = tmp_path / "fmi3.toml"
+    scenario.write_text(f'extends = "{VS}"\nname = "fmi3"\n[cell]\nfmu = "builtin:fmi3/LandCardiomyocyte"\n')
+    ssp = tmp_path / "fmi3.ssp"
+    assert main(["export-ssp", str(scenario), "-o", str(ssp)]) == 0
+    capsys.readouterr()
+    assert main(["check-ssp", str(ssp)]) == 0  # OMSimulator takes FMI 3.0
+    assert main(["check-ssp", str(ssp), "--master", "omsimulator"]) == 0
+    capsys.readouterr()
+    assert main(["check-ssp", str(ssp), "--master", "libcosim"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "LandCardiomyocyte.fmu is FMI 3.0, which libcosim does not import" in err[0]
+    assert main(["check-ssp", str(package[1]), "--master", "libcosim"]) == 0  # the FMI 2.0 package is fine
