@@ -1,4 +1,4 @@
-"""Published cell models in (biobot_cosim/cells/importer.py, `biobot-cosim fmu import`): the project's
+"""Published cell models in (biobot_cosim/cells/importer/, `biobot-cosim fmu import`): the project's
 CellML 2.0 Land 2017 reproduces the built-in LandCardiomyocyte, an electrophysiology model joined to
 Land 2017 drives the robot, and every bad input is one clear message with nothing half-built left."""
 

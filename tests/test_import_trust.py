@@ -250,7 +250,7 @@ def test_unit_cycles_are_named_in_every_cellml_version(
     tmp_path, guarded, monkeypatch, capsys, version, units, local, cycle, where
 ):
     # found before libCellML's validator runs (it would crash this process) and Myokit reads the file
-    monkeypatch.setattr(importer, "_validate_cellml2", _must_not_run)
+    monkeypatch.setattr(importer.read, "validate_cellml2", _must_not_run)
     model = _cyclic(tmp_path, f"cyc{version}.cellml", version, units, local)
     assert main(["fmu", "import", str(model), "-o", str(tmp_path / "out")]) == 2
     start = cycle.split(" -> ")[0]
@@ -262,9 +262,9 @@ def test_units_of_units_without_a_cycle_pass_the_check(tmp_path):
     # a chain and a diamond (mM of uM twice over) are no cycle; the project's own CellML files pass
     chain = '<units name="a"><unit units="b"/><unit units="c"/></units><units name="b"><unit units="c"/></units>'
     chain += '<units name="c"><unit units="metre"/></units><units name="uM"><unit units="a"/></units>'
-    importer._check_units_network(_cyclic(tmp_path, "chain.cellml", units=chain))
-    importer._check_units_network(importer.CONTRACTIONS["builtin:Land2017"])
-    importer._check_units_network(EP_MODEL)
+    importer.check_units_network(_cyclic(tmp_path, "chain.cellml", units=chain))
+    importer.check_units_network(importer.CONTRACTIONS["builtin:Land2017"])
+    importer.check_units_network(EP_MODEL)
 
 
 def test_a_cellml_file_that_is_not_xml_is_one_line(tmp_path, guarded, capsys):
@@ -391,7 +391,7 @@ def test_a_folder_that_no_import_wrote_is_not_replaced(tmp_path, decay, guarded,
 
 
 def test_an_earlier_imports_folder_may_be_replaced(stateless):
-    assert importer._earlier_import_problem(stateless.folder) is None
+    assert importer.earlier_import_problem(stateless.folder) is None
 
 
 @pytest.mark.parametrize("what", ["fmi2 file", "fmu folder", "foreign cmake", "in the sources"])
@@ -460,9 +460,12 @@ def test_a_role_mapped_twice_and_empty_options_are_refused(tmp_path, decay, guar
 
 def test_rush_larsen_on_a_model_without_gates_is_said(tmp_path, decay, monkeypatch):
     seen = {}
-    monkeypatch.setattr(importer, "_import_into", lambda prep, *a: seen.setdefault("notes", prep.notes))
-    importer.import_model(decay, solver="rush-larsen", output_dir=tmp_path / "out")
-    assert any("no gating variables: every state advances by forward Euler" in n for n in seen["notes"])
+    prepare = importer.prepare
+    monkeypatch.setattr(importer, "prepare", lambda *a: seen.setdefault("prep", prepare(*a)))
+    monkeypatch.setattr(fmu_build, "build", lambda *a, **k: (_ for _ in ()).throw(FmuError("stop here")))
+    with pytest.raises(FmuError, match="stop here"):
+        importer.import_model(decay, solver="rush-larsen", output_dir=tmp_path / "out")
+    assert any("no gating variables: every state advances by forward Euler" in n for n in seen["prep"].notes)
 
 
 # -- 7. fmu info, fmu check and fmu build -----------------------------------------------------------------

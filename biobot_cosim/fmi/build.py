@@ -447,7 +447,7 @@ def build(
         sources: the folder with ``CMakeLists.txt``, ``framework/`` and the models (default ``fmus/``;
             tests build modified copies elsewhere).
         model_dirs: model -> its folder, for models that live outside ``sources`` (the imported ones,
-            ``cells/importer.py``); built with the framework of ``sources``.
+            ``cells/importer/``); built with the framework of ``sources``.
 
     Returns:
         ``{(model, fmi_version): path_to_fmu}``.
