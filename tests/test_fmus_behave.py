@@ -132,3 +132,8 @@ def test_every_output_is_declared_without_direct_feedthrough(fmus, name):
     outputs = [v for v in root.iter() if v.get("causality") == "output"]
     assert len(unknowns) == len(outputs) >= 6
     assert all(u.get("dependencies") == "" for u in unknowns)  # no input acts within the step
+    # nor at initialisation (without this list OMSimulator saw a loop of size 32 there)
+    refs = {u.get("index") or u.get("valueReference") for u in unknowns}
+    initial = structure.findall("InitialUnknowns/Unknown") + structure.findall("InitialUnknown")
+    initial_outputs = [u for u in initial if (u.get("index") or u.get("valueReference")) in refs]
+    assert len(initial_outputs) == len(outputs) and all(u.get("dependencies") == "" for u in initial_outputs)

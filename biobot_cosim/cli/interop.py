@@ -28,7 +28,16 @@ def _cmd_interop_system(args) -> int:
 
 def _cmd_interop(args) -> int:
     if args.system:
+        unused = [o for o, v in (("--model", args.model), ("--fmu2", args.fmu2), ("--fmu3", args.fmu3)) if v]
+        if unused:
+            from ..errors import BiobotError
+
+            raise BiobotError(
+                f"{', '.join(unused)}: {'goes' if len(unused) == 1 else 'go'} with the cell-model comparison "
+                "(interop without --system); --system compares the whole robot of its scenario"
+            )
         return _cmd_interop_system(args)
+    args.model = args.model or MODELS[0]
     if args.duration is not None:
         from ..errors import BiobotError
 
@@ -74,9 +83,8 @@ def add_commands(sub) -> None:
     )
     p.add_argument(
         "--model",
-        default="LandCardiomyocyte",
         choices=MODELS,
-        help="the cell model (its FMUs from fmus/ and its Modelica twin in modelica/)",
+        help="the cell model (its FMUs from fmus/ and its Modelica twin in modelica/; default LandCardiomyocyte)",
     )
     p.add_argument("--fmu2", help="FMI 2.0 FMU, a path or builtin:<Model> (default: the built one of --model)")
     p.add_argument("--fmu3", help="FMI 3.0 FMU, a path or builtin:fmi3/<Model> (default: the built one of --model)")

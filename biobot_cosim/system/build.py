@@ -48,13 +48,29 @@ from biobot_cosim.system.mechanics_fmu import BiobotMechanics  # noqa: F401
 
 def outputs_without_feedthrough(root) -> None:
     """Mark every output in the model description ``root`` (an ElementTree element, FMI 2.0 or 3.0) as
-    depending on no input (``dependencies=""``): what the Python FMUs' outputs are (the mechanics' and
-    the robot's come from their state after the last step; an input counts from the next step on). A
-    master then sees no algebraic loop through them (pythonfmu writes no dependencies: all inputs)."""
+    depending on no input (``dependencies=""``), during the run and at initialisation: what the Python
+    FMUs' outputs are (the mechanics' and the robot's come from their state after the last step, or the
+    start state; an input counts from the next step on). A master then sees no algebraic loop through
+    them (pythonfmu writes no dependencies: all inputs)."""
+    from xml.etree.ElementTree import SubElement
+
     structure = root.find("ModelStructure")
     if structure is None:
         return
-    for unknown in [*structure.findall("Outputs/Unknown"), *structure.findall("Output")]:
+    outputs = structure.findall("Outputs/Unknown")
+    if outputs and structure.find("InitialUnknowns") is None:  # FMI 2.0: pythonfmu lists none
+        # at initialisation too the outputs follow from the parameters and the start state alone (without
+        # this list a master assumes they depend on every input there: OMSimulator saw a loop of 32)
+        initial = SubElement(structure, "InitialUnknowns")
+        for unknown in outputs:
+            SubElement(initial, "Unknown", attrib={"index": unknown.get("index")})
+    output_refs = {u.get("valueReference") for u in structure.findall("Output")}
+    for unknown in [
+        *outputs,
+        *structure.findall("InitialUnknowns/Unknown"),
+        *structure.findall("Output"),
+        *(u for u in structure.findall("InitialUnknown") if u.get("valueReference") in output_refs),
+    ]:
         unknown.set("dependencies", "")
 
 
