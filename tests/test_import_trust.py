@@ -168,10 +168,15 @@ def test_the_conforms_line_is_printed_only_for_an_fmu_that_is_there(stateless, m
 
 
 def test_a_model_without_states_becomes_a_working_fmu(stateless):
-    # it used to generate C that did not compile (arrays of length 0); it has one constant placeholder state
+    # it used to generate C that did not compile (arrays of length 0), then had a constant placeholder state;
+    # now it has no state, and its FMI 2.0 model description no empty <Derivatives> (the schema refuses one)
+    from fmpy.validation import validate_fmu
+
     assert check_fmu(stateless.fmus[2], load_binary=True) == [] == check_fmu(stateless.fmus[3], load_binary=True)
-    names = {v.name for v in load_model_description(stateless.fmus[3]).modelVariables}
-    assert importer.PLACEHOLDER_STATE in names
+    for fmu in stateless.fmus.values():
+        md = load_model_description(fmu)
+        assert md.derivatives == [] and not [v for v in md.modelVariables if v.causality == "local"], fmu
+        assert validate_fmu(str(fmu)) == [], fmu
     assert any("no states: there is nothing to pre-pace" in n for n in stateless.notes)
     for interface in ("co-simulation", "model-exchange"):
         with FmuInstance(stateless.fmus[3], "s", ["lambda", "dlambda_dt"], ["T_active"], interface=interface) as f:

@@ -289,13 +289,17 @@ def render_fmi2(table: ModelTable) -> str:
     body.append("  </ModelVariables>")
     outputs = [index[v.name] for v in listed if v.kind == "output"]
     derivatives = [index[v.name] for v in listed if v.kind == "derivative"]
-    body += ["  <ModelStructure>", "    <Outputs>"]
-    body += [f'      <Unknown index="{i}"/>' for i in outputs]
-    body += ["    </Outputs>", "    <Derivatives>"]
-    body += [f'      <Unknown index="{i}"/>' for i in derivatives]
-    body += ["    </Derivatives>", "    <InitialUnknowns>"]
-    body += [f'      <Unknown index="{i}"/>' for i in sorted(outputs + derivatives)]
-    body += ["    </InitialUnknowns>", "  </ModelStructure>", "</fmiModelDescription>", ""]
+    body.append("  <ModelStructure>")
+    # each list only where it has an entry: FMI 2.0's schema refuses an empty one (a model without states
+    # has no <Derivatives>)
+    for element, indices in (
+        ("Outputs", outputs),
+        ("Derivatives", derivatives),
+        ("InitialUnknowns", sorted(outputs + derivatives)),
+    ):
+        if indices:
+            body += [f"    <{element}>", *(f'      <Unknown index="{i}"/>' for i in indices), f"    </{element}>"]
+    body += ["  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(head + body)
 
 

@@ -36,7 +36,7 @@ from .build import (
 )
 from .c_code import render_model_c
 from .common import Exposed, ImportFailure, ImportResult, Prepared
-from .model_folder import GENERATED, MODEL_FILES, PLACEHOLDER_STATE, render_variables
+from .model_folder import GENERATED, MODEL_FILES, render_variables
 from .options import KEYWORDS, NAME_MAX, default_name, name_problem
 from .pacing import MAX_PERIOD_S
 from .prepace import FREE_LIMIT_S, LIMIT_CYCLE_SAMPLES, MAX_IMPORT_STEPS, WARN_IMPORT_STEPS
@@ -70,7 +70,6 @@ __all__ = [
     "MODEL_FILES",
     "NAME_MAX",
     "OUTPUT_FOLDERS",
-    "PLACEHOLDER_STATE",
     "PROJECT_FMUS",
     "ROLE_GUESSES",
     "ROLE_UNITS",

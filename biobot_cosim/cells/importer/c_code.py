@@ -165,10 +165,6 @@ def _equations(prep: Prepared, index: dict) -> list[str]:
                 body.append(f"    const double {_cname(var)} = P({e.name}){scale};")
             else:
                 body.append(f"    const double {_cname(var)} = {w.ex(eq.rhs)};")
-    if not index:  # the placeholder state of model_folder.render_variables: constant
-        from .model_folder import PLACEHOLDER_STATE
-
-        body.append(f"    dx[0] = 0.0; /* {PLACEHOLDER_STATE}: the model has no states */")
     return body
 
 
@@ -231,7 +227,7 @@ def render_model_c(prep: Prepared, name: str, cycle: list | None = None, period:
     return Template(TEMPLATE.read_text()).substitute(
         name=name,
         source=prep.source.name,
-        n_x=max(len(states), 1),
+        n_x=len(states),
         is_rl=", ".join("1" if x.qname() in prep.rl else "0" for x in states) or "0",
         state_factor=", ".join(_c(e.factor) for e in prep.states) or "1.0",
         time_factor=_c(prep.time_factor),
