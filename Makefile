@@ -59,10 +59,10 @@ fmus: $(STAMP) $(IMPORTED) ## the FMUs (cells, mechanics, the imported CellML mo
 	$(PY) -m biobot_cosim fmu build
 	$(PY) -m biobot_cosim compile
 
-build/imported/fmi2/Land2017.fmu: biobot_cosim/cells/models/Land2017.cellml biobot_cosim/cells/importer.py $(STAMP)
+build/imported/fmi2/Land2017.fmu: biobot_cosim/cells/models/Land2017.cellml $(wildcard biobot_cosim/cells/importer/*.py) biobot_cosim/cells/importer/model.c.template biobot_cosim/fmi/build.py $(STAMP)
 	$(PY) -m biobot_cosim fmu import biobot_cosim/cells/models/Land2017.cellml
 
-build/imported/fmi2/beeler_reuter_1977_Land2017.fmu: scenarios/cells/models/beeler_reuter_1977.cellml biobot_cosim/cells/importer.py $(STAMP)
+build/imported/fmi2/beeler_reuter_1977_Land2017.fmu: scenarios/cells/models/beeler_reuter_1977.cellml $(wildcard biobot_cosim/cells/importer/*.py) biobot_cosim/cells/importer/model.c.template biobot_cosim/fmi/build.py $(STAMP)
 	$(PY) -m biobot_cosim fmu import scenarios/cells/models/beeler_reuter_1977.cellml --contraction builtin:Land2017 --period 1.5 --prepace-beats 10
 
 # The packages: the versions locked in $(LOCK) (what the docs' figures were measured with), installed by

@@ -80,14 +80,20 @@ def test_the_package_carries_no_string_and_its_mechanics_fmu_the_scenario(packag
     ("edits", "extra", "message"),
     [
         (
-            {"SystemStructure.ssd": lambda b: b.replace(b'baseStepSize="0.002"', b'baseStepSize="0.0"')},
+            {"SystemStructure.ssd": lambda b: re.sub(rb'([sS]tepSize)="0.002"', rb'\1="0.0"', b)},
             None,
-            r"the communication step \(FixedStepAlgorithm baseStepSize\) is 0.0: it must be > 0",
+            r"the communication step is 0.0 s: it must be > 0",
         ),
         (
-            {"SystemStructure.ssd": lambda b: b.replace(b'baseStepSize="0.002"', b'baseStepSize="-1.0"')},
+            {"SystemStructure.ssd": lambda b: re.sub(rb'([sS]tepSize)="0.002"', rb'\1="-1.0"', b)},
             None,
-            r"baseStepSize\) is -1.0: it must be > 0",
+            r"the communication step is -1.0 s: it must be > 0",
+        ),
+        (
+            {"SystemStructure.ssd": lambda b: b.replace(b'baseStepSize="0.002"', b'baseStepSize="0.001"')},
+            None,
+            r"the step for libcosim \(FixedStepAlgorithm baseStepSize 0.001\) and for OMSimulator \(FixedStepMaster "
+            r"stepSize 0.002\) differ: one package, one step",
         ),
         (
             {"SystemStructure.ssd": lambda b: re.sub(rb'stopTime="[^"]*"', b'stopTime="-60.0"', b)},
@@ -159,3 +165,50 @@ def test_check_ssp_for_a_master_refuses_fmi_versions_it_cannot_import(land_fmus,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "LandCardiomyocyte.fmu is FMI 3.0, which libcosim does not import" in err[0]
     assert main(["check-ssp", str(package[1]), "--master", "libcosim"]) == 0  # the FMI 2.0 package is fine
+
+
+# -- the package in OMSimulator (skipped where its Python package is not importable) ------------------
+def _oms_missing() -> str | None:
+    from biobot_cosim.system.interop import omsimulator_missing
+
+    return omsimulator_missing()
+
+
+def test_interop_names_a_missing_master_before_anything_is_written(land_fmus, tmp_path, capsys, monkeypatch):
+    from biobot_cosim.system import interop
+
+    monkeypatch.setattr(interop, "omsimulator_missing", lambda: "OMSimulator's Python package is not importable")
+    out = tmp_path / "io"
+    assert main(["interop", "--system", str(VS), "--master", "omsimulator", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: omsimulator: OMSimulator's Python package is not importable"] and not out.exists()
+    assert main(["interop", "--master", "libcosim"]) == 2  # --master without --system: refused, not ignored
+    assert "--master goes with --system" in capsys.readouterr().err
+    assert main(["interop", "--system", str(VS), "--model", "HillTwitch"]) == 2
+    assert "--model: goes with the cell-model comparison" in capsys.readouterr().err
+
+
+def test_the_running_sum_clock_is_omsimulators(land_fmus):
+    from biobot_cosim.system.interop import libcosim_clock, running_sum_clock
+
+    clock = running_sum_clock(2e-3, 5000)
+    t, h = clock(4999)
+    assert t != 4999 * 2e-3 and abs(t - 4999 * 2e-3) < 1e-12  # a sum of doubles: off k dt by rounding
+    assert t + h == 5000 * 2e-3  # its last step ends at the stop time exactly (the master cuts it there)
+    t, h = libcosim_clock(2e-3)(4999)
+    assert t == 4999 * 2_000_000 / 1e9 and h == 5000 * 2_000_000 / 1e9 - t
+
+
+@pytest.mark.skipif(_oms_missing() is not None, reason="OMSimulator's Python package is not importable")
+def test_omsimulator_runs_the_package_as_the_native_master_on_its_clock(land_fmus, tmp_path):
+    from biobot_cosim.system.interop import compare_system
+
+    result = compare_system(VS, tmp_path / "io", duration_s=0.2, master="omsimulator")
+    rows = {(r["master"], r["quantity"]): r for r in result.table}
+    for label in ("FMI 2.0", "FMI 3.0"):  # both packages run, the step read from the package alone
+        name = f"OMSimulator (SSP, {label})"
+        for q in ("rod_end", "rod_max", "heading_rad", "lambda", "tau"):
+            same = rows[(f"{name} vs native on its clock", q)]
+            assert same["difference"] == 0.0 and same["within"]  # the whole difference is the clock
+            assert rows[(name, q)]["difference"] < 1e-5  # on k dt: the clock's rounding, grown by the contact
+    assert result.ok and (tmp_path / "io" / "VS_fmi3.ssp").is_file()

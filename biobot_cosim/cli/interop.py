@@ -14,7 +14,9 @@ def _cmd_interop_system(args) -> int:
     out = Path(args.output or "results/interop-system")
     from ..api.runs import scenario_file
 
-    result = compare_system(scenario_file(args.system), out, args.duration, args.overwrite)  # a file or paper:VS
+    result = compare_system(  # a file or paper:VS
+        scenario_file(args.system), out, args.duration, args.overwrite, args.master or "libcosim"
+    )
     width = max(len(r["master"]) for r in result.table)
     for r in result.table:
         limit = "" if r["limit"] is None else f"  limit {r['limit']:g}  {'ok' if r['within'] else 'BEYOND'}"
@@ -22,7 +24,7 @@ def _cmd_interop_system(args) -> int:
     for p in result.written:
         print(f"wrote {p}")
     if not result.ok:
-        print("libcosim and the native Jacobi run disagree beyond the limit", flush=True)
+        print("a master and the native Jacobi run disagree beyond the limit", flush=True)
     return 0 if result.ok else 1
 
 
@@ -37,6 +39,10 @@ def _cmd_interop(args) -> int:
                 "(interop without --system); --system compares the whole robot of its scenario"
             )
         return _cmd_interop_system(args)
+    if args.master is not None:
+        from ..errors import BiobotError
+
+        raise BiobotError("--master goes with --system SCENARIO (the whole robot in another FMI master)")
     args.model = args.model or MODELS[0]
     if args.duration is not None:
         from ..errors import BiobotError
@@ -91,11 +97,17 @@ def add_commands(sub) -> None:
     p.add_argument(
         "--system",
         metavar="SCENARIO",
-        help="instead: the whole robot exported as SSP, run in libcosim against the native Jacobi master",
+        help="instead: the whole robot exported as SSP, run in another master (--master) against the native one",
     )
     p.add_argument("--duration", type=float, help="with --system: the simulated time [s] (default: the scenario's)")
     p.add_argument(
         "--overwrite", action="store_true", help="replace an earlier comparison's files in -o (else refused)"
+    )
+    p.add_argument(
+        "--master",
+        choices=("libcosim", "omsimulator", "all"),
+        help="with --system: the FMI master(s) to run the package in (default libcosim; omsimulator needs its "
+        "Python package, docs/interop.md)",
     )
     p.set_defaults(func=_cmd_interop)
     p = sub.add_parser("demo", help="one ventricular joint for 3 s: peak tension and a plot")

@@ -73,6 +73,11 @@ class CoSimulation:
         self._progress_every = max(1, int(round(0.1 / self.dt_comm)))  # progress: every 0.1 s of simulated time
         self.steering, self.events = steering_and_events(scenario)
         self.stop_requested = False
+        # the time and step the cell FMUs are handed at communication point k: k * dt_comm_s and dt_comm_s,
+        # or another master's clock (system.interop: libcosim's nanoseconds, OMSimulator's running sum),
+        # to show that a difference between two masters is that clock and nothing else
+        self.cell_clock = None  # None, or a callable k -> (t_k [s], h_k [s])
+        self._k = 0
         self.gui = gui  # show each recorded state in PyBullet's window, in real time
         self.mech = None
         self.cells = None
@@ -158,6 +163,7 @@ class CoSimulation:
     def sample(self, k: int) -> None:
         """The state at t_k: events due, the arm gains, the film stretch (and the cells' next inputs)."""
         self.t_s = k * self.dt_comm
+        self._k = k
         mech = self.mech
         self.arm_gains[:] = gains_at(self.t_s, self.steering, self.events, mech, self.anterior_legs)
         self.cells.prepare(self.stretch_of, mech.joint_angles_rad, mech.joint_rates_rad_s, self.arm_gains)
@@ -188,10 +194,10 @@ class CoSimulation:
 
     def step(self) -> None:
         """From t_k (after ``sample``) to t_k+1: the cells, then the mechanics."""
-        t = self.t_s
+        t, h = (self.t_s, self.dt_comm) if self.cell_clock is None else self.cell_clock(self._k)
         tau_k = self.cells.tau_Nm.copy()
         c0 = time.perf_counter()
-        bad = self.cells.exchange(t, self.dt_comm)
+        bad = self.cells.exchange(t, h)
         c1 = time.perf_counter()
         if bad >= 0:
             raise SimulationError(

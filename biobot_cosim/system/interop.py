@@ -66,12 +66,15 @@ def matching_overrides(scenario: Scenario, duration_s: float | None) -> list[str
     return out
 
 
-def run_native(scenario: Scenario) -> Trace:
-    """The orchestrator on ``scenario``, every communication point recorded."""
+def run_native(scenario: Scenario, clock=None) -> Trace:
+    """The orchestrator on ``scenario``, every communication point recorded; ``clock`` (k -> t_k, h_k):
+    the time and step the cell FMUs are handed, another master's (``libcosim_clock``,
+    ``running_sum_clock``), or None: k * dt and dt."""
     dt = scenario.simulation.dt_comm_s
     sc = load_checked(scenario.path, [*scenario.overrides, f"output.interval_s={dt!r}"])
     t0 = time.perf_counter()
     with CoSimulation(sc) as cs:
+        cs.cell_clock = clock
         t1 = time.perf_counter()
         result = cs.run()
     if not result.complete:
@@ -141,6 +144,103 @@ def _libcosim_run(
     return {"data": out, "wall_s": wall, "startup_s": t1 - t0}
 
 
+def omsimulator_missing() -> str | None:
+    """Why OMSimulator cannot run here (None: its Python package imports, with its library)."""
+    try:
+        from OMSimulator import Capi  # noqa: F401
+    except Exception as exc:  # noqa: BLE001 - an import error, or the library failing to load
+        return (
+            f"OMSimulator's Python package is not importable ({type(exc).__name__}: {exc}); it builds from "
+            "its public source (docs/interop.md, 'OMSimulator'): put its lib/<arch> folder on PYTHONPATH"
+        )
+    return None
+
+
+def _omsimulator_run(ssp: str, n_steps: int, torque_scale: list[float], torque_outputs: list[str]) -> dict:
+    """The package through OMSimulator (in the child process): its library's SSP import (the path its
+    command-line tool takes, which reads the package's step from the system's oms annotation), one
+    master step at a time, every value read after each; plain arrays back, with the master's clock."""
+    import ctypes
+    import tempfile
+
+    from OMSimulator import Capi
+
+    lib = Capi.obj
+    lib.oms_importFile.argtypes = [ctypes.c_char_p, ctypes.POINTER(ctypes.c_char_p)]
+    lib.oms_getReal.argtypes = [ctypes.c_char_p, ctypes.POINTER(ctypes.c_double)]
+    lib.oms_getTime.argtypes = [ctypes.c_char_p, ctypes.POINTER(ctypes.c_double)]
+    lib.oms_getFixedStepSize.argtypes = [ctypes.c_char_p, ctypes.POINTER(ctypes.c_double)]
+    lib.oms_setLoggingLevel(0)
+    lib.oms_setTempDirectory(tempfile.mkdtemp(prefix="biobot_oms_").encode())
+    t0 = time.perf_counter()
+    name = ctypes.c_char_p()
+    if lib.oms_importFile(ssp.encode(), ctypes.byref(name)) != 0:
+        raise RuntimeError("OMSimulator: the package did not import")
+    model = name.value
+    system = model + b"." + model  # the package's system has the scenario's name, as the model
+    step = ctypes.c_double()
+    lib.oms_getFixedStepSize(system, ctypes.byref(step))
+    lib.oms_setResultFile(model, b"", 0)
+    if lib.oms_instantiate(model) != 0 or lib.oms_initialize(model) != 0:
+        raise RuntimeError("OMSimulator: instantiation or initialisation failed")
+    mech = [b"rod_x_m", b"rod_y_m", b"heading_rad"] + [f"{j}_lambda".encode() for j in JOINT_IDS]
+    crefs = [system + b"." + MECHANICS.encode() + b"." + v for v in mech]
+    crefs += [system + f".{j}.{torque}".encode() for j, torque in zip(JOINT_IDS, torque_outputs, strict=True)]
+    value, now = ctypes.c_double(), ctypes.c_double()
+    out, clock = np.zeros((n_steps, len(crefs))), np.zeros(n_steps)
+    t1 = time.perf_counter()
+    for k in range(n_steps):
+        if lib.oms_doStep(model) != 0:
+            raise RuntimeError(f"OMSimulator: step {k + 1} failed")
+        lib.oms_getTime(model, ctypes.byref(now))
+        clock[k] = now.value
+        for i, c in enumerate(crefs):
+            lib.oms_getReal(c, ctypes.byref(value))
+            out[k, i] = value.value
+    wall = time.perf_counter() - t1
+    lib.oms_terminate(model)
+    lib.oms_delete(model)
+    out[:, 11:] *= np.asarray(torque_scale)
+    return {"data": out, "clock": clock, "step_s": step.value, "wall_s": wall, "startup_s": t1 - t0}
+
+
+def run_omsimulator(ssp: Path, step_s: float, n_steps: int, export) -> Trace:
+    """The SSP package through OMSimulator, in a child process; refused where its step is not the
+    package's, or where it stopped before the end (it would say only 'info' and report success)."""
+    missing = omsimulator_missing()
+    if missing:
+        raise FmuError(f"OMSimulator: {missing}")
+    try:
+        got = in_child_process(
+            _omsimulator_run, str(ssp), n_steps, list(export.torque_scale), list(export.torque_outputs)
+        )
+    except RuntimeError as exc:
+        raise SimulationError(f"{exc}") from None
+    if abs(got["step_s"] - step_s) > 1e-12 * step_s:
+        raise SimulationError(f"OMSimulator: it steps {got['step_s']!r} s, not the package's {step_s!r} s")
+    reached = got["clock"][-1]
+    if abs(reached - n_steps * step_s) > 1e-9 * step_s * n_steps:
+        raise SimulationError(f"OMSimulator: it stopped at t = {reached:.6g} s, not {n_steps * step_s:.6g} s")
+    d = got["data"]
+    return Trace(got["clock"], d[:, :2], d[:, 2], d[:, 3:11], d[:, 11:], got["wall_s"], got["startup_s"])
+
+
+def libcosim_clock(step_s: float):
+    """libcosim's clock for the cells (k -> t_k, h_k): integer nanoseconds, handed over as doubles."""
+    ns = int(round(step_s * 1e9))
+    return lambda k: (k * ns / 1e9, (k + 1) * ns / 1e9 - k * ns / 1e9)
+
+
+def running_sum_clock(step_s: float, n_steps: int):
+    """OMSimulator's clock for the cells (k -> t_k, h_k): t_k+1 = t_k + h summed in doubles and cut at
+    the stop time n * h (its fixed-step master's doStep), each FMU stepped from its own t_k by
+    t_k+1 - t_k."""
+    stop, t = n_steps * step_s, [0.0]
+    for _ in range(n_steps):
+        t.append(min(t[-1] + step_s, stop))
+    return lambda k: (t[k], t[k + 1] - t[k])
+
+
 def run_libcosim(ssp: Path, step_s: float, n_steps: int, export, observe: bool = True) -> Trace:
     """The SSP package through libcosim, in a child process (a pythonfmu binary may abort a process as
     it unloads). ``export``: what ``export_ssp`` returned (each joint's connected torque output and
@@ -194,54 +294,106 @@ class SystemComparison:
     traces: dict[str, Trace]
 
 
+MASTER_CHOICES = ("libcosim", "omsimulator", "all")
+
+
+def fmi3_twin(scenario: Scenario) -> Scenario | None:
+    """The scenario with the FMI 3.0 builds of its cell FMUs (``builtin:fmi3/<Model>``), for a package all
+    FMI 3.0; None where a cell FMU has none (a file of the user's, an arm or joint of its own)."""
+    cell = scenario.cell
+    own = [j for j in type(cell.joints).model_fields if getattr(getattr(cell.joints, j), "fmu", None)]
+    if cell.left_fmu or cell.right_fmu or own or not cell.fmu.startswith("builtin:") or "fmi3/" in cell.fmu:
+        return None
+    return scenario.reread([f'cell.fmu="builtin:fmi3/{cell.fmu.removeprefix("builtin:")}"'])
+
+
 def compare_system(
-    scenario_path: Path, out_dir: Path, duration_s: float | None = None, overwrite: bool = False
+    scenario_path: Path,
+    out_dir: Path,
+    duration_s: float | None = None,
+    overwrite: bool = False,
+    master: str = "libcosim",
 ) -> SystemComparison:
-    """Export, run in libcosim and natively, compare, write the table and figure (into a new or empty
-    ``out_dir``, or with ``overwrite`` over an earlier comparison's files).
+    """Export, run in ``master`` (libcosim, omsimulator or all) and natively, compare, write the table and
+    figure (into a new or empty ``out_dir``, or with ``overwrite`` over an earlier comparison's files).
+
+    Each master's run is compared with the native Jacobi run on its own clock (k * dt, the limit 1e-6)
+    and on that master's clock (libcosim's nanoseconds, OMSimulator's running sum: the difference that
+    remains is the clock's, to the bit). OMSimulator runs the FMI 2.0 package and, where the cells have
+    FMI 3.0 builds, the package with every FMU FMI 3.0.
 
     Raises:
         ScenarioError: the scenario does not load or does not export; FmuError: a missing build or
         master, a broken package; OutputError: ``out_dir`` cannot be written, or holds files and not
-        ``overwrite``; SimulationError: the native or the libcosim run failed.
+        ``overwrite``; SimulationError: the native or a master's run failed.
     """
+    if master not in MASTER_CHOICES:
+        raise FmuError(f"--master {master!r}: not one of {', '.join(MASTER_CHOICES)}")
+    masters = ["libcosim", "omsimulator"] if master == "all" else [master]
+    for m in masters:  # before anything is written or run: a master that is not here is said at once
+        missing = libcosim_missing() if m == "libcosim" else omsimulator_missing()
+        if missing:
+            raise FmuError(f"{m}: {missing}")
     refuse_to_replace(out_dir, "interop folder", overwrite)
     out_dir = make_output_dir(out_dir, "interop folder")
     base = load(scenario_path, [f"simulation.duration_s={duration_s!r}"] if duration_s else None)  # its steps
     matching = matching_overrides(base, duration_s)
     jacobi = load_checked(scenario_path, matching)
-    missing = libcosim_missing()
-    if missing:
-        raise FmuError(f"libcosim: {missing}")
-    ssp = out_dir / f"{jacobi.name}.ssp"
-    export = export_ssp(jacobi, ssp, overwrite=True)  # the folder was checked above
+    sim = jacobi.simulation
+    packages = [("FMI 2.0", jacobi, 2)]
+    if "omsimulator" in masters:
+        twin = fmi3_twin(jacobi)
+        if twin is not None:
+            packages.append(("FMI 3.0", twin, 3))
+    exported = {}
     import tempfile
 
-    with tempfile.TemporaryDirectory(prefix="biobot_ssp_check_") as tmp:
-        package = check_ssp(ssp, Path(tmp))
-        refuse_fmi3(package)
-    sim = jacobi.simulation
+    for label, sc, version in packages:
+        ssp = out_dir / f"{jacobi.name}{'' if version == 2 else '_fmi3'}.ssp"
+        export = export_ssp(sc, ssp, overwrite=True, fmi_version=version)  # the folder was checked above
+        with tempfile.TemporaryDirectory(prefix="biobot_ssp_check_") as tmp:
+            check_ssp(ssp, Path(tmp))
+        exported[label] = (ssp, export)
     native = run_native(jacobi)
-    gauss = run_native(jacobi.reread(["simulation.master=gauss-seidel"]))  # the native default beside it
-    lib = run_libcosim(ssp, sim.dt_comm_s, sim.n_comm, export)
-    traces = {"native Jacobi": native, "libcosim (SSP)": lib, "native Gauss-Seidel": gauss}
+    traces = {"native Jacobi": native}
+    runs = []  # (name, trace, the native run on that master's clock)
+    if "libcosim" in masters:
+        ssp, export = exported["FMI 2.0"]
+        with tempfile.TemporaryDirectory(prefix="biobot_ssp_check_") as tmp:
+            refuse_fmi3(check_ssp(ssp, Path(tmp)))
+        lib = run_libcosim(ssp, sim.dt_comm_s, sim.n_comm, export)
+        runs.append(("libcosim (SSP)", lib, run_native(jacobi, libcosim_clock(sim.dt_comm_s))))
+    if "omsimulator" in masters:
+        on_its_clock = run_native(jacobi, running_sum_clock(sim.dt_comm_s, sim.n_comm))
+        for label, (ssp, export) in exported.items():
+            oms = run_omsimulator(ssp, sim.dt_comm_s, sim.n_comm, export)
+            runs.append((f"OMSimulator (SSP, {label})", oms, on_its_clock))
     rows = []
-    for name, other in (("libcosim (SSP)", lib), ("native Gauss-Seidel", gauss)):
-        d = differences(native, other)
-        for q, value in d.items():
-            limit = LIMIT if name.startswith("libcosim") else None  # heading: 1e-6 rad
-            rows.append(
-                {
-                    "master": name,
-                    "quantity": q,
-                    "difference": value,
-                    "limit": limit,
-                    "within": None if limit is None else bool(value <= limit),
-                }
-            )
+    for name, other, same_clock in runs:
+        traces[name] = other
+        # the limit: against the native run on the master's own clock (the whole difference that can be
+        # the package's); libcosim keeps today's limit on the plain clock too (its nanoseconds are that close)
+        plain_limit = LIMIT if name.startswith("libcosim") else None
+        for reference, limit in ((native, plain_limit), (same_clock, LIMIT)):
+            for q, value in differences(reference, other).items():
+                rows.append(
+                    {
+                        "master": name if reference is native else f"{name} vs native on its clock",
+                        "quantity": q,
+                        "difference": value,
+                        "limit": limit,
+                        "within": None if limit is None else bool(value <= limit),
+                    }
+                )
+    gauss = run_native(jacobi.reread(["simulation.master=gauss-seidel"]))  # the native default beside them
+    traces["native Gauss-Seidel"] = gauss
+    rows += [
+        {"master": "native Gauss-Seidel", "quantity": q, "difference": v, "limit": None, "within": None}
+        for q, v in differences(native, gauss).items()
+    ]
     ok = all(r["within"] for r in rows if r["within"] is not None)
     written = _write(rows, traces, out_dir, jacobi)
-    return SystemComparison(rows, written + [ssp], ok, traces)
+    return SystemComparison(rows, written + [p for p, _ in exported.values()], ok, traces)
 
 
 _MEANING = {
@@ -277,19 +429,24 @@ def _write(rows, traces, out_dir: Path, scenario: Scenario) -> list[Path]:
         ok = "" if r["within"] is None else ("yes" if r["within"] else "NO")
         limit = "" if r["limit"] is None else f"{r['limit']:g}"
         lines.append(f"| {r['master']} | {_MEANING[r['quantity']]} | {r['difference']:.3g} | {limit} | {ok} |")
+    n = len(traces["native Jacobi"].t)
+    lines += ["", "| run | wall per step [us] | start-up [s] |", "|---|---|---|"]
+    lines += [f"| {name} | {tr.wall_s / max(n, 1) * 1e6:.0f} | {tr.startup_s:.2f} |" for name, tr in traces.items()]
     md_path.write_text("\n".join(lines) + "\n")
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
     native = traces["native Jacobi"]
     travelled = np.linalg.norm(native.rod[-1] - native.rod[0]) or 1.0
     planar = np.abs(native.rod[:, 1] - native.rod[0, 1]).max() > 0.01 * travelled  # a turning run: its path
-    for (name, tr), style, colour in zip(traces.items(), ["-", "--", ":"], ["C0", "C1", "C2"], strict=True):
+    styles = ["-", "--", ":", "-.", (0, (1, 3))]
+    for k, (name, tr) in enumerate(traces.items()):
+        style, colour = styles[k % len(styles)], f"C{k}"
         if planar:
-            a.plot(tr.rod[:, 0] * 1e3, tr.rod[:, 1] * 1e3, style, color=colour, label=name)
+            a.plot(tr.rod[:, 0] * 1e3, tr.rod[:, 1] * 1e3, linestyle=style, color=colour, label=name)
         else:
-            a.plot(tr.t, tr.rod[:, 0] * 1e3, style, color=colour, label=name)
+            a.plot(tr.t, tr.rod[:, 0] * 1e3, linestyle=style, color=colour, label=name)
         if tr is not native:
             err = np.linalg.norm(tr.rod - native.rod, axis=1)
-            b.semilogy(tr.t, np.maximum(err, 1e-18), style, color=colour, label=f"{name} - native Jacobi")
+            b.semilogy(tr.t, np.maximum(err, 1e-18), linestyle=style, color=colour, label=f"{name} - native Jacobi")
     a.set_xlabel("rod x [mm]" if planar else "t [s]")
     a.set_ylabel("rod y [mm]" if planar else "rod x [mm]")
     a.set_title("rod path" if planar else "rod position along the heading")

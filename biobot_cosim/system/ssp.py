@@ -177,8 +177,11 @@ def _connector(name: str, kind: str, vtype: str = "Real"):
     return Connector(name=name, kind=kind, type_=TypeReal(None) if vtype == "Real" else TypeString())
 
 
-def export_ssp(scenario: Scenario, out: Path, build_dir: Path = BUILD_DIR, overwrite: bool = False) -> Export:
-    """Write ``scenario`` as an SSP package at ``out`` (a file already there only with ``overwrite``).
+def export_ssp(
+    scenario: Scenario, out: Path, build_dir: Path = BUILD_DIR, overwrite: bool = False, fmi_version: int = 2
+) -> Export:
+    """Write ``scenario`` as an SSP package at ``out`` (a file already there only with ``overwrite``), with
+    the mechanics FMU of FMI ``fmi_version`` (2 or 3; the cells are the scenario's FMUs).
 
     Raises:
         ScenarioError: a key the package cannot express (``export_problems``), each named.
@@ -191,7 +194,9 @@ def export_ssp(scenario: Scenario, out: Path, build_dir: Path = BUILD_DIR, overw
     problems = export_problems(scenario)
     if problems:
         raise ScenarioError(problems)
-    mech_fmu = mechanics_fmu_path(build_dir)
+    if fmi_version not in (2, 3):
+        raise FmuError(f"fmi_version {fmi_version!r}: the mechanics FMU is FMI 2 or 3")
+    mech_fmu = mechanics_fmu_path(build_dir, fmi_version)
     if not mech_fmu.is_file():
         raise FmuError(f"the mechanics FMU is not built ({mech_fmu}): run `biobot-cosim fmu build`")
     refuse_to_replace(out, "SSP package", overwrite)
@@ -264,6 +269,7 @@ def export_ssp(scenario: Scenario, out: Path, build_dir: Path = BUILD_DIR, overw
         _ssv(res / f"{MECHANICS}.ssv", MECHANICS, mech_values)
         mech.parameter_bindings = [ParameterBinding(source=f"resources/{MECHANICS}.ssv")]
         system.elements.append(mech)
+        system.annotations.add_annotation(_oms_step_annotation(Annotation, scenario.simulation.dt_comm_s))
         system.connections = [
             Connection(start_element=a, start_connector=b, end_element=c, end_connector=d) for a, b, c, d in connections
         ]
@@ -323,6 +329,22 @@ def _osp_step_annotation(Annotation, step_s: float):
     )
     algo = ET.SubElement(elem, f"{{{ns}}}Algorithm")
     ET.SubElement(algo, f"{{{ns}}}FixedStepAlgorithm", baseStepSize=repr(step_s))
+    return Annotation(elem)
+
+
+OMS_NAMESPACE = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+
+
+def _oms_step_annotation(Annotation, step_s: float):
+    """The communication step where OMSimulator reads it: its vendor annotation of the system, a fixed-step
+    master algorithm ("oms-ma"). OMSimulator reads no osp:FixedStepAlgorithm, and without this it steps
+    1 ms (the mechanics then refuses the step and OMSimulator stops at 0.001 s, saying only 'info')."""
+    from lxml import etree as ET
+
+    elem = ET.Element("{http://ssp-standard.org/SSP1/SystemStructureCommon}Annotation", type="org.openmodelica")
+    oms = ET.SubElement(elem, f"{{{OMS_NAMESPACE}}}Annotations", nsmap={"oms": OMS_NAMESPACE})
+    info = ET.SubElement(oms, f"{{{OMS_NAMESPACE}}}SimulationInformation")
+    ET.SubElement(info, f"{{{OMS_NAMESPACE}}}FixedStepMaster", description="oms-ma", stepSize=repr(step_s))
     return Annotation(elem)
 
 
@@ -502,7 +524,7 @@ def check_ssp(path: Path, folder: Path, master: str | None = None) -> Package:
             )
     step = _osp_step(folder / SSD_NAME)
     if step is not None and not (step > 0 and step < float("inf")):
-        raise FmuError(f"{path}: the communication step (FixedStepAlgorithm baseStepSize) is {step!r}: it must be > 0")
+        raise FmuError(f"{path}: the communication step is {step!r} s: it must be > 0")
     de = ssd.default_experiment
     stop = de.stop_time if de is not None else None
     start = (de.start_time or 0.0) if de is not None else 0.0
@@ -622,10 +644,20 @@ def _conn(c) -> str:
 
 
 def _osp_step(ssd_path: Path) -> float | None:
+    """The package's communication step: libcosim's annotation (and OMSimulator's, which must say the
+    same: two masters stepping one package differently would be two runs)."""
     from lxml import etree as ET
 
-    found = ET.parse(str(ssd_path)).getroot().xpath("//*[local-name()='FixedStepAlgorithm']/@baseStepSize")
-    return float(found[0]) if found else None
+    root = ET.parse(str(ssd_path)).getroot()
+    osp = root.xpath("//*[local-name()='FixedStepAlgorithm']/@baseStepSize")
+    oms = root.xpath("//*[local-name()='FixedStepMaster']/@stepSize")
+    steps = {float(v) for v in osp + oms}
+    if len(steps) > 1:
+        raise FmuError(
+            f"{ssd_path.name}: the step for libcosim (FixedStepAlgorithm baseStepSize {', '.join(osp)}) and for "
+            f"OMSimulator (FixedStepMaster stepSize {', '.join(oms)}) differ: one package, one step"
+        )
+    return steps.pop() if steps else None
 
 
 def fmi_versions(package: Package) -> dict[str, str]:
