@@ -212,3 +212,28 @@ def test_omsimulator_runs_the_package_as_the_native_master_on_its_clock(land_fmu
             assert same["difference"] == 0.0 and same["within"]  # the whole difference is the clock
             assert rows[(name, q)]["difference"] < 1e-5  # on k dt: the clock's rounding, grown by the contact
     assert result.ok and (tmp_path / "io" / "VS_fmi3.ssp").is_file()
+
+
+@pytest.mark.slow
+def test_ctrl_c_while_libcosim_runs_stops_interop_with_130_and_writes_nothing(land_fmus, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "io"
+    cmd = [sys.executable, "-m", "biobot_cosim", "interop", "--system", str(VS), "--duration", "30", "-o", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:  # the libcosim run's child process
+        if children.exists() and children.read_text().strip():
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "interop ended before libcosim ran"
+    time.sleep(1.0)
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole process group
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
+    assert not (out / "system_VS.md").exists()  # no table of a run that did not finish
