@@ -214,9 +214,10 @@ def build_mechanics_fmus(build_dir: Path = BUILD_DIR) -> tuple[dict[int, Path], 
 
 
 def write_completed_fmu(built: Path, target: Path) -> None:
-    """Copy the FMU pythonfmu built to ``target``, its description completed: pythonfmu lists the
-    outputs but not the initial unknowns FMI 2.0 asks for (every output calculated at
-    initialisation), which fmpy's validation reports."""
+    """Copy the FMU pythonfmu (or pythonfmu3) built to ``target``, its description completed
+    (``outputs_without_feedthrough``): pythonfmu lists the outputs but not the initial unknowns FMI 2.0
+    asks for (every output calculated at initialisation), which fmpy's validation reports, nor any
+    output's dependencies."""
     import xml.etree.ElementTree as ET
 
     with zipfile.ZipFile(built) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as dst:
@@ -224,13 +225,7 @@ def write_completed_fmu(built: Path, target: Path) -> None:
             data = src.read(item)
             if item.filename == "modelDescription.xml":
                 root = ET.fromstring(data)
-                structure = root.find("ModelStructure")
-                outputs = structure.find("Outputs") if structure is not None else None
-                if outputs is not None and structure.find("InitialUnknowns") is None:
-                    initial = ET.Element("InitialUnknowns")
-                    for unknown in outputs.findall("Unknown"):
-                        ET.SubElement(initial, "Unknown", index=unknown.get("index"))
-                    structure.insert(list(structure).index(outputs) + 1, initial)
+                outputs_without_feedthrough(root)
                 data = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
             dst.writestr(item, data)
 

@@ -13,7 +13,7 @@ from pydantic import ValidationError
 
 from biobot_cosim.errors import BiobotError
 from biobot_cosim.mechanics.robot import JOINT_IDS
-from biobot_cosim.system.build import outputs_without_feedthrough, package_version, refuse_start_time
+from biobot_cosim.system.build import package_version, refuse_start_time
 from biobot_cosim.system.mechanics_model import MechanicsModel, scalar_keys, settings_from
 
 MODEL_NAME = "BiobotMechanics"
@@ -85,13 +85,6 @@ class MechanicsSlave:
             ),
             nested=False,
         )
-
-    def to_xml(self, model_options=None):
-        """The wrapper's model description, every output declared without direct feedthrough (they are
-        the state after the last step: the torque inputs act from the next step on)."""
-        root = super().to_xml(model_options if model_options is not None else {})
-        outputs_without_feedthrough(root)
-        return root
 
     def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
         """tStart other than 0 is refused (an error status and its message), never shifted silently."""

@@ -24,7 +24,7 @@ from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variabili
 from pythonfmu.enums import Fmi2Status
 
 from biobot_cosim.errors import BiobotError
-from biobot_cosim.system.build import outputs_without_feedthrough, package_version, refuse_start_time
+from biobot_cosim.system.build import package_version, refuse_start_time
 
 MODEL_NAME = "BiobotRobot"
 SETTINGS_FILE = "robot_scenario.json"
@@ -124,13 +124,6 @@ class BiobotRobot(Fmi2Slave):
     def _outputs(self) -> np.ndarray:
         self._start()
         return self._out
-
-    def to_xml(self, model_options=None):
-        """pythonfmu's model description, every output declared without direct feedthrough (the gain
-        inputs act from the next communication step on, as the orchestrator's Jacobi master has them)."""
-        root = super().to_xml(model_options if model_options is not None else {})
-        outputs_without_feedthrough(root)
-        return root
 
     def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
         """tStart other than 0 is refused (an error status and its message), never shifted silently."""
