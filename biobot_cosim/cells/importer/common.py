@@ -50,3 +50,22 @@ class ImportResult:
     roles: dict[str, str]  # role -> model variable
     notes: list[str] = field(default_factory=list)
     beat: dict = field(default_factory=dict)  # figures of the last pre-paced beat
+
+
+# the variables the generated table always has (their start, unit, description): no model variable may
+# take their names
+GENERATED = {
+    "tau_sign": (1.0, "1", "Torque sign of this joint (+1 for J1, J2; -1 for J3, J4)"),
+    "A_film": (1e-7, "m2", "Thin-film cross-sectional area"),
+    "moment_arm": (5e-4, "m", "Moment arm of the film about the joint"),
+    "gamma_exp": (1.0, "1", "Exponent of alpha in the torque law"),
+}
+
+
+def table_names(paced: bool) -> set:
+    """The FMU names the generated table gives its own variables."""
+    taken = set(GENERATED) | {"lambda", "dlambda_dt", "gain", "tau", "T_active", "Ca", "alpha", "V_m"}
+    taken |= {"dt_internal_max", "solver"}
+    if paced:
+        taken |= {"T_period", "phase_offset", "stim_duration", "stim_level"}
+    return taken

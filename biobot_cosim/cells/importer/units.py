@@ -14,8 +14,7 @@ import math
 
 from ...fmi.units import UNITS
 from ..interface import ROLE_BY_NAME
-from .common import Exposed, ImportFailure
-from .model_folder import table_names
+from .common import Exposed, ImportFailure, table_names
 
 
 def _myokit_unit(table_unit: str):
