@@ -5,7 +5,9 @@ many times a second; the co-simulation's Python loop then runs about 16 % slower
 process (benchmarks/bench_study.py). So each worker hands its points, one at a time, to one helper
 process of its own, started on the first point and kept for the worker's life: the worker's thread
 waits on a pipe (without the GIL) while the helper computes. The helper leaves when the pipe closes,
-that is when the worker does.
+that is when the worker does; and, when the worker dies or is stopped while a point runs, within half a
+second, its point abandoned (closed in order) and nothing printed: a study stopped, or a worker killed,
+leaves no helper computing a point whose row can no longer be delivered.
 
 Protocol: each message is an 8-byte length and a pickle, on the helper's stdin and on a copy of its
 stdout taken before stdout is pointed at stderr (PyBullet and FMUs print to stdout).
@@ -15,10 +17,12 @@ from __future__ import annotations
 
 import os
 import pickle
+import signal
 import struct
 import subprocess
 import sys
 import threading
+import time
 
 _HEADER = struct.Struct("<Q")
 
@@ -40,19 +44,49 @@ def _receive(stream):
     return pickle.loads(data)
 
 
-def serve() -> None:
-    """The helper's main loop: (scenario, signals) in, a row out, until stdin closes."""
-    from .runner import run_point
+class _Orphaned(BaseException):
+    """The worker that started this helper is gone (a BaseException: the point's own error handling,
+    which records every Exception as a failed run, lets it through)."""
 
+
+def _stop_when_orphaned(parent: int, every_s: float = 0.5) -> None:
+    """Raise ``_Orphaned`` in the main thread once this process's parent is not ``parent``, the worker
+    that started it (it died or was stopped, and the helper was handed to another parent; perhaps before
+    this helper got here); a thread of its own, awake twice a second."""
+    import _thread
+
+    def on_signal(signum, frame):
+        raise _Orphaned
+
+    signal.signal(signal.SIGTERM, on_signal)  # how the watch reaches the main thread (and a plain kill)
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(every_s)
+        _thread.interrupt_main(signal.SIGTERM)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def serve(parent: int | None = None) -> None:
+    """The helper's main loop: (scenario, signals) in, a row out, until stdin closes or ``parent`` (the
+    worker's process id) is gone."""
     replies = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # what the libraries print goes to stderr
     requests = sys.stdin.buffer
-    while True:
-        try:
-            scenario, signals = _receive(requests)
-        except EOFError:
-            return
-        _send(replies, run_point(scenario, signals))
+    try:
+        if os.name == "posix" and parent is not None:  # elsewhere a dead parent's id stays
+            _stop_when_orphaned(parent)
+        from .runner import run_point
+
+        while True:
+            try:
+                scenario, signals = _receive(requests)
+            except EOFError:
+                return
+            _send(replies, run_point(scenario, signals))
+    except (_Orphaned, BrokenPipeError, ConnectionError):  # the worker is gone: nobody to reply to
+        return
 
 
 class PointProcess:
@@ -65,7 +99,7 @@ class PointProcess:
     def _start(self) -> subprocess.Popen:
         if self._proc is None or self._proc.poll() is not None:
             self._proc = subprocess.Popen(
-                [sys.executable, "-c", "from biobot_cosim.studies.point_process import serve; serve()"],
+                [sys.executable, "-c", f"from biobot_cosim.studies.point_process import serve; serve({os.getpid()})"],
                 stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE,
             )

@@ -3,16 +3,22 @@
 Owns the plan (every point on every base scenario, each scenario validated and its cell models
 checked before anything is submitted, every problem listed), the task a worker runs (one
 co-simulation in memory, its metrics flattened into one row, failures caught and recorded), the
-client (an embedded ``distributed.LocalCluster`` on this machine, or a running scheduler) and the
-loop that submits what is not done yet, records each run as it finishes and cancels the rest on an
-interrupt.
+client (an embedded ``distributed.LocalCluster`` on this machine, refused from a script's unguarded
+top level, and shut down without noise; or a running scheduler) and the loop that submits what is not
+done yet, records each run as it finishes (gathered in the background: the loop only looks, so Ctrl-C
+and SIGTERM stop it at once), says and bounds a wait for workers when the cluster has none (the
+last one left, the scheduler gone), and cancels the rest on an interrupt or at the end of that wait.
 """
 
 from __future__ import annotations
 
+import ast
+import asyncio
 import contextlib
+import contextvars
 import fnmatch
 import logging
+import math
 import os
 import sys
 import time
@@ -35,6 +41,8 @@ from .study_file import Study
 from .table import StudyTable
 
 MAX_RUNS = 20_000  # a study plans at most this many runs unless asked (--max-runs): planning costs ~5 ms a run
+WORKERS_TIMEOUT_S = 60.0  # how long a study waits for a worker when its cluster has none (at the start or later)
+WORKERS_TIMEOUT_ENV = "BIOBOT_COSIM_WORKERS_TIMEOUT_S"  # sets it for the command line
 
 
 class StudyInterrupted(BiobotError):
@@ -42,7 +50,8 @@ class StudyInterrupted(BiobotError):
 
 
 class ClusterError(BiobotError):
-    """The Dask scheduler cannot be reached or used, or the workers asked for cannot be had."""
+    """The Dask scheduler cannot be reached or used, or the workers asked for cannot be had (also: no
+    worker for the whole wait during a study, or the scheduler lost; what finished is then kept)."""
 
 
 @dataclass(frozen=True)
@@ -272,6 +281,8 @@ def scheduler_problem(address: str) -> str | None:
     """Why ``address`` is not a Dask scheduler's address (``tcp://host:port``), or None."""
     from urllib.parse import urlsplit
 
+    if not isinstance(address, str):
+        return f"--scheduler {address!r}: give the scheduler's address as a string, tcp://HOST:PORT"
     parts = urlsplit(address)
     if parts.scheme not in ("tcp", "tls") or not parts.hostname:
         return f"--scheduler {address!r}: not a scheduler address; give tcp://HOST:PORT (e.g. tcp://127.0.0.1:8786)"
@@ -290,6 +301,11 @@ def worker_count(workers: int | None, todo: int, say: Callable[[str], None] | No
     """The embedded cluster's process workers: ``workers`` (>= 1; default one per core), at most one per
     core and one per run to do; an adjustment is said."""
     cores = os.cpu_count() or 1
+    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool)):
+        raise ClusterError(
+            f"--workers {workers!r}: a whole number of 1 or more, not a {type(workers).__name__} "
+            f"(default: one per core, {cores} here)"
+        )
     if workers is not None and workers < 1:
         raise ClusterError(f"--workers {workers}: give 1 or more (default: one per core, {cores} here)")
     n = workers or cores
@@ -300,9 +316,170 @@ def worker_count(workers: int | None, todo: int, say: Callable[[str], None] | No
     return max(1, min(n, todo))
 
 
-def _probe(address: str, timeout_s: float) -> str | None:
+_WORKERS_TIMEOUT: contextvars.ContextVar[float | None] = contextvars.ContextVar("workers_timeout_s", default=None)
+
+
+def timeout_problem(value, name: str = "workers_timeout_s=") -> str | None:
+    """Why ``value`` is no usable wait for workers, in seconds (a finite number above 0), or None."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return f"{name}{value!r}: a number of seconds above 0, not a {type(value).__name__}"
+    if not math.isfinite(value) or value <= 0:
+        return f"{name}{value!r}: a number of seconds above 0 (a finite one)"
+    return None
+
+
+def default_workers_timeout_s() -> float:
+    """How long a study waits for a worker when its cluster has none: ``workers_timeout(...)``'s value
+    where one is set (``bc.study(workers_timeout_s=...)``), else the ``BIOBOT_COSIM_WORKERS_TIMEOUT_S``
+    environment variable (the command line's setting), else 60 s.
+
+    Raises:
+        ClusterError: the environment variable is not a number of seconds above 0.
+    """
+    value = _WORKERS_TIMEOUT.get()
+    if value is not None:
+        return float(value)
+    text = os.environ.get(WORKERS_TIMEOUT_ENV, "").strip()
+    if not text:
+        return WORKERS_TIMEOUT_S
+    try:
+        seconds = float(text)
+    except ValueError:
+        seconds = text
+    why = timeout_problem(seconds, f"{WORKERS_TIMEOUT_ENV}=")
+    if why:
+        raise ClusterError(why)
+    return seconds
+
+
+@contextlib.contextmanager
+def workers_timeout(seconds: float | None):
+    """The wait for workers (``workers_timeout_s``) of the studies run inside (None: the default)."""
+    token = _WORKERS_TIMEOUT.set(seconds)
+    try:
+        yield
+    finally:
+        _WORKERS_TIMEOUT.reset(token)
+
+
+def _rerun_main_file() -> Path | None:
+    """The script that multiprocessing's spawn (how Dask starts its worker processes) runs again in
+    every process it starts, or None: the rule of ``multiprocessing.spawn.get_preparation_data`` and
+    ``_fixup_main_*`` (a module run with ``-m`` is run again unless it is a package's ``__main__``; a
+    script is, unless it is IPython's launcher; an interactive session or ``-c`` has nothing to run)."""
+    main = sys.modules.get("__main__")
+    name = getattr(getattr(main, "__spec__", None), "name", None)
+    if name is not None and (name == "__main__" or name.endswith(".__main__")):
+        return None
+    file = getattr(main, "__file__", None)
+    if not isinstance(file, str) or Path(file).stem == "ipython":
+        return None
+    return Path(file)
+
+
+def _guards(test: ast.expr) -> str | None:
+    """Which branch of ``if test:`` runs only in the script's own process: "body" for
+    ``__name__ == "__main__"`` (alone or in an ``and``), "orelse" for ``__name__ != "__main__"``."""
+    if isinstance(test, ast.BoolOp) and isinstance(test.op, ast.And):
+        return "body" if any(_guards(v) == "body" for v in test.values) else None
+    if isinstance(test, ast.Compare) and len(test.ops) == 1:
+        sides = [test.left, test.comparators[0]]
+        names = any(isinstance(x, ast.Name) and x.id == "__name__" for x in sides)
+        main = any(isinstance(x, ast.Constant) and x.value == "__main__" for x in sides)
+        if names and main:
+            return {ast.Eq: "body", ast.NotEq: "orelse"}.get(type(test.ops[0]))
+        listed = isinstance(test.comparators[0], ast.Tuple | ast.List | ast.Set) and any(
+            isinstance(x, ast.Constant) and x.value == "__main__" for x in test.comparators[0].elts
+        )
+        if isinstance(test.left, ast.Name) and test.left.id == "__name__" and listed:  # __name__ in ("__main__",)
+            return {ast.In: "body", ast.NotIn: "orelse"}.get(type(test.ops[0]))
+    return None
+
+
+def _guarded(statements: list[ast.stmt], line: int) -> bool:
+    """Whether ``line`` lies, among ``statements``, inside an ``if __name__ == "__main__":`` branch."""
+    for node in statements:
+        if not node.lineno <= line <= (node.end_lineno or node.lineno):
+            continue
+        if isinstance(node, ast.If):
+            branch = _guards(node.test)
+            inside_body = any(s.lineno <= line <= (s.end_lineno or s.lineno) for s in node.body)
+            if branch == ("body" if inside_body else "orelse") and line > node.test.end_lineno:
+                return True
+        for field in ("body", "orelse", "finalbody", "handlers"):
+            children = getattr(node, field, None)
+            if isinstance(children, list) and children and _guarded(children, line):
+                return True
+        for case in getattr(node, "cases", []) or []:  # match statements
+            if _guarded(case.body, line):
+                return True
+    return False
+
+
+def main_guard_problem(caller: str = "bc.study") -> str | None:
+    """Why starting the embedded cluster here would start the study again in every worker process, or
+    None: Dask starts its workers with multiprocessing's spawn, which runs the ``__main__`` script again in
+    each; a call of ``caller`` from the script's top level, outside ``if __name__ == "__main__":``, would
+    run there too (a traceback per worker). Found from the script's text at the line its top level is
+    running (a call inside a function counts where the function was called from the top level)."""
+    main = sys.modules.get("__main__")
+    file = _rerun_main_file()
+    if file is None or main is None:
+        return None
+    frame, line = sys._getframe(1), None
+    while frame is not None:  # the script's own top level: the outermost of its frames
+        if frame.f_globals is main.__dict__ and frame.f_code.co_name == "<module>":
+            line = frame.f_lineno
+        frame = frame.f_back
+    if line is None:
+        return None
+    try:
+        tree = ast.parse(file.read_bytes(), str(file))
+    except (OSError, SyntaxError, ValueError):
+        return None
+    if _guarded(tree.body, line):
+        return None
+    return (
+        f"{file}:{line}: {caller} starts Dask worker processes, and each runs this script again, which would "
+        f'start the study again there: call it under `if __name__ == "__main__":` (or pass scheduler= a '
+        "running Dask scheduler)"
+    )
+
+
+def in_worker_start() -> bool:
+    """Whether this is a process that multiprocessing's spawn is starting, running the parent's script
+    again (as ``__mp_main__``) at its top level: a study called there is one ``main_guard_problem``
+    missed (a guard it does not know), and must not start."""
+    frame = sys._getframe(1)
+    while frame is not None:
+        if frame.f_code.co_name == "<module>" and frame.f_globals.get("__name__") == "__mp_main__":
+            return True
+        frame = frame.f_back
+    return False
+
+
+def refuse_unguarded_start(caller: str = "bc.study") -> None:
+    """Refuse to start an embedded cluster from unguarded top-level code (``main_guard_problem``): a
+    ``ClusterError`` in the script's process; in a worker process being started (spawn running the script
+    again), one line on stderr and the process leaves (SystemExit: no traceback per worker).
+
+    Raises:
+        ClusterError: the call is not under ``if __name__ == "__main__":``.
+    """
+    if in_worker_start():
+        raise SystemExit(
+            f"error: {caller} was called in a Dask worker process as it started (multiprocessing runs the "
+            f'script again in each): call it under `if __name__ == "__main__":`'
+        )
+    why = main_guard_problem(caller)
+    if why:
+        raise ClusterError(why)
+
+
+def _probe(address: str, timeout_s: float, say: Callable[[str], None] | None = None) -> str | None:
     """Ask whatever listens at ``address`` who it is, in an event loop of its own (a server that never
-    answers is abandoned cleanly at ``timeout_s``): None if a Dask scheduler answered, else why not."""
+    answers is abandoned cleanly at ``timeout_s``): None if a Dask scheduler answered, else why not. An
+    answer slower than 2 s is waited for with a word (``say``)."""
     import asyncio
     import threading
 
@@ -326,6 +503,9 @@ def _probe(address: str, timeout_s: float) -> str | None:
 
     thread = threading.Thread(target=run, daemon=True)  # the caller may be inside a running loop (a notebook)
     thread.start()
+    thread.join(min(2.0, timeout_s))
+    if thread.is_alive() and say:
+        say(f"{address}: no answer yet; waiting up to {timeout_s:g} s for the scheduler to answer (Ctrl-C stops)")
     thread.join(3 * timeout_s + 5)
     reply = box.get("reply")
     if isinstance(reply, dict) and reply.get("type") == "Scheduler":
@@ -339,7 +519,7 @@ def _probe(address: str, timeout_s: float) -> str | None:
     return f"something listens there but no Dask scheduler answered within {timeout_s:g} s ({why})"
 
 
-def _connect(address: str, timeout_s: float):
+def _connect(address: str, timeout_s: float, say: Callable[[str], None] | None = None):
     """A Client of the scheduler at ``address`` (or ClusterError, within about ``timeout_s``): a closed
     port, a server that is not a scheduler (which may never answer), a scheduler that does not answer."""
     import socket
@@ -354,7 +534,7 @@ def _connect(address: str, timeout_s: float):
         raise ClusterError(
             f"--scheduler {address}: cannot connect ({exc.strerror or exc}); is `dask scheduler` running there?"
         ) from None
-    why = _probe(address, timeout_s)
+    why = _probe(address, timeout_s, say)
     if why:
         raise ClusterError(f"--scheduler {address}: {why}")
     try:
@@ -367,7 +547,9 @@ def _connect(address: str, timeout_s: float):
 def _ignoring_sigint():
     """SIGINT ignored while the embedded cluster starts its processes, which inherit it: a Ctrl-C to the
     process group then reaches only this process, which stops the study and closes the cluster (no
-    tracebacks from the workers, their nannies or the point processes)."""
+    tracebacks from the workers, their nannies or the point processes). (Blocking it instead, to keep a
+    Ctrl-C of the start for afterwards, does not reach them: distributed starts them from threads of its
+    own, whose signal mask is not this thread's.)"""
     import signal
     import threading
 
@@ -386,38 +568,49 @@ def dask_client(
     scheduler: str | None = None,
     workers: int | None = None,
     timeout_s: float = 20.0,
-    workers_timeout_s: float = 60.0,
+    workers_timeout_s: float | None = None,
     say: Callable[[str], None] | None = None,
 ):
     """A Dask client: of a running scheduler (``tcp://host:8786``), or of an embedded LocalCluster on
-    this machine (``workers`` process workers, listening on 127.0.0.1), shut down at the end.
+    this machine (``workers`` process workers, listening on 127.0.0.1), shut down at the end (the
+    client, then the cluster: its workers retired before its scheduler closes, without distributed's
+    notes of the comms that closed meanwhile). A scheduler without workers is waited on for
+    ``workers_timeout_s`` (default ``default_workers_timeout_s()``), said with ``say``.
 
     Raises:
-        ClusterError: the address is not a scheduler's, or none answers there within ``timeout_s``.
+        ClusterError: the address is not a scheduler's, none answers there within ``timeout_s``, no worker
+            joins it within ``workers_timeout_s``; the embedded cluster asked for from a script's top level
+            outside ``if __name__ == "__main__":`` (its worker processes would run the script again).
     """
     import dask
     from distributed import Client, LocalCluster
 
+    wait_s = workers_timeout_s if workers_timeout_s is not None else default_workers_timeout_s()
     if scheduler:
         why = scheduler_problem(scheduler)
         if why:
             raise ClusterError(why)
-        client = _connect(scheduler, timeout_s)
+        client = _connect(scheduler, timeout_s, say)
         try:
             if not client.scheduler_info().get("workers"):
                 if say:
-                    say(f"{scheduler}: the scheduler has no workers yet; waiting up to {workers_timeout_s:g} s for one")
+                    say(
+                        f"{scheduler}: the scheduler has no workers yet; waiting up to {wait_s:g} s for one "
+                        "(Ctrl-C stops)"
+                    )
                 try:
-                    client.wait_for_workers(1, timeout=workers_timeout_s)
+                    client.wait_for_workers(1, timeout=wait_s)
                 except TimeoutError:
                     raise ClusterError(
-                        f"--scheduler {scheduler}: no worker joined the scheduler within {workers_timeout_s:g} s; "
+                        f"--scheduler {scheduler}: no worker joined the scheduler within {wait_s:g} s; "
                         f"start some: dask worker {scheduler} --nthreads 1"
                     ) from None
             yield client
         finally:
-            client.close()
+            with _closed_comms_quiet(), contextlib.suppress(Exception):  # a scheduler gone: a short wait
+                client.close(timeout=10)
         return
+    refuse_unguarded_start("a study on the embedded cluster")
     try:
         import bokeh  # noqa: F401 - the dashboard needs it
 
@@ -425,21 +618,92 @@ def dask_client(
     except ImportError:
         dashboard = None
     dask.config.set({"distributed.worker.profile.enabled": False, "distributed.nanny.pre-spawn-environ": {}})
-    with _ignoring_sigint():
-        cluster = LocalCluster(
-            n_workers=workers or os.cpu_count() or 1,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=dashboard,
-            silence_logs=logging.ERROR,  # the workers' warnings (a cancelled task, ...) are not the user's
-        )
-    client = Client(cluster)
+    cluster = client = None
     try:
+        with _ignoring_sigint():
+            try:
+                cluster = LocalCluster(
+                    n_workers=workers or os.cpu_count() or 1,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=dashboard,
+                    silence_logs=logging.ERROR,  # the workers' warnings (a cancelled task, ...) are not the user's
+                )
+            except (OSError, RuntimeError, TimeoutError) as exc:  # a worker process that died as it started, ...
+                why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                raise ClusterError(
+                    f"the embedded LocalCluster did not start ({why}); what its worker processes said is above"
+                ) from None
+        client = Client(cluster)
         yield client
+    finally:  # also after a SIGTERM (a KeyboardInterrupt) as the client was made
+        if cluster is not None:
+            _close_embedded(client, cluster)
+
+
+def _is_closed_comm(record: logging.LogRecord) -> bool:
+    """Whether ``record`` is distributed's (or tornado's) note of a comm that closed: a worker's heartbeat
+    to a scheduler that is closing, a stream cut as its peer left."""
+    if not record.name.startswith(("distributed", "tornado", "asyncio")):
+        return False
+    exc = record.exc_info[1] if record.exc_info else None
+    if isinstance(exc, OSError | asyncio.CancelledError):  # CommClosedError, StreamClosedError, a reconnection
+        return True  # the close cancelled
+    text = record.getMessage()
+    return any(w in text for w in ("CommClosedError", "StreamClosedError", "Stream is closed", "Connection reset"))
+
+
+class _ClosedComms(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not _is_closed_comm(record)
+
+
+def _log_handlers() -> list[logging.Handler]:
+    """The handlers of the root logger and of distributed's and tornado's loggers."""
+    handlers = list(logging.getLogger().handlers)
+    for name, logger in list(logging.Logger.manager.loggerDict.items()):
+        if isinstance(logger, logging.Logger) and name.startswith(("distributed", "tornado", "asyncio")):
+            handlers += [h for h in logger.handlers if h not in handlers]
+    return handlers
+
+
+def quiet_closed_comms() -> None:
+    """From now on, in this process, no note of a comm that closed (``_is_closed_comm``): run on the
+    embedded cluster's workers as it shuts down (they end with it)."""
+    for h in _log_handlers():
+        if not any(isinstance(f, _ClosedComms) for f in h.filters):
+            h.addFilter(_ClosedComms())
+
+
+@contextlib.contextmanager
+def _closed_comms_quiet():
+    """No note of a comm that closed in this process while inside (the scheduler and the nannies of the
+    embedded cluster live here); the handlers as they were afterwards."""
+    added = []
+    for h in _log_handlers():
+        f = _ClosedComms()
+        h.addFilter(f)
+        added.append((h, f))
+    try:
+        yield
     finally:
-        client.close()
-        cluster.close()
+        for h, f in added:
+            h.removeFilter(f)
+
+
+def _close_embedded(client, cluster) -> None:
+    """Shut the embedded cluster down in order: its workers told to keep the closed comms of the shutdown to
+    themselves, the client (if one was made) closed, then the cluster (which retires its workers before it
+    closes the scheduler), each bounded; nothing said of the comms that close meanwhile."""
+    with _closed_comms_quiet():
+        if client is not None:
+            with contextlib.suppress(Exception):
+                client.run(quiet_closed_comms, on_error="ignore")
+            with contextlib.suppress(Exception):
+                client.close(timeout=10)
+        with contextlib.suppress(Exception):
+            cluster.close(timeout=30)
 
 
 class Progress:
@@ -472,6 +736,15 @@ class Progress:
                 flush=True,
             )
 
+    def note(self, text: str) -> None:
+        """One line for the user (above the bar on a terminal); nothing when quiet."""
+        if self.quiet:
+            return
+        if self.bar is not None:
+            self.bar.write(text, file=self.stream)
+        else:
+            print(text, file=self.stream, flush=True)
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
@@ -491,11 +764,16 @@ def execute(
     run asked for (also those done before), in the order of ``runs``.
 
     A scenario that several points share (same hash) runs once, and each of those points gets its row.
-    ``client`` may be None when nothing is left to run.
+    ``client`` may be None when nothing is left to run. The results are gathered in the background (the
+    wait here only looks, so Ctrl-C and SIGTERM stop it at once, whatever the cluster does); a cluster
+    left without workers is said (``progress.note``) and waited on for ``default_workers_timeout_s()``.
 
     Raises:
         StudyInterrupted: on KeyboardInterrupt (SIGINT, or SIGTERM turned into it by the caller): the
             pending runs are cancelled, the finished ones are in the table.
+        ClusterError: no worker for the wait (the last one left, or the scheduler stopped answering), or
+            the connection to the scheduler lost: the pending runs are cancelled, the finished ones are in
+            the table.
     """
     runs = list(runs)
     done = table.done()
@@ -515,8 +793,7 @@ def execute(
             todo.setdefault(r.hash, []).append(r)
     if not todo:
         return [rows[(r.point, r.name)] for r in runs]
-    from distributed import as_completed
-
+    watch = _WorkerWatch(client, progress)  # its wait read (and checked) before anything is submitted
     stop = _StopFlag()
     futures = {
         # a key of its own per submission: a key the scheduler is still forgetting (a cancelled or
@@ -527,18 +804,10 @@ def execute(
     pending = set(futures)
     try:
         with stop:
-            for future in _as_they_finish(as_completed(futures), stop):
+            for future, result in _as_they_finish(futures, pending, stop, watch):
                 group = futures[future]
                 pending.discard(future)
-                try:
-                    result = future.result()
-                except Exception as exc:  # noqa: BLE001 - the worker died or the task could not run: run again next time
-                    result = {
-                        "status": "lost",
-                        "message": f"{type(exc).__name__}: {exc}",
-                        "worker": None,
-                        "wall_s": None,
-                    }
+                result = _result_row(result)
                 series = result.pop("_timeseries", None)
                 if series is not None and timeseries_dir is not None:
                     timeseries_dir.mkdir(parents=True, exist_ok=True)
@@ -550,13 +819,125 @@ def execute(
                 if progress is not None:
                     progress.update(result["status"], len(pending), rows=len(group))
     except KeyboardInterrupt:
-        client.cancel(list(pending))
+        _cancel(client, pending)
         table.write()
         raise StudyInterrupted(
             f"interrupted: {len(rows)} of {len(runs)} runs are done and kept in {table.folder}; "
             "run the same command again to run the rest"
         ) from None
+    except _NoWorkers as exc:
+        _cancel(client, pending)
+        table.write()
+        if exc.scheduler_lost:
+            then = "start the scheduler and its workers again"
+        else:
+            then = "start a worker" + (f" (dask worker {watch.address} --nthreads 1)" if watch.address else "")
+        raise ClusterError(
+            f"{exc}; {len(rows)} of {len(runs)} runs are done and kept in {table.folder}; "
+            f"{then} and run the same command again to run the rest"
+        ) from None
     return [rows[(r.point, r.name)] for r in runs if (r.point, r.name) in rows]
+
+
+def _result_row(result) -> dict:
+    """A worker's row, or the row of a run that came back as an error or cancelled (``as_completed``'s
+    ``(type, exception, traceback)`` or exception): status ``lost``, run again next time."""
+    if isinstance(result, dict):
+        return result
+    exc = result[1] if isinstance(result, tuple) and len(result) == 3 else result
+    return {"status": "lost", "message": f"{type(exc).__name__}: {exc}", "worker": None, "wall_s": None}
+
+
+def _cancel(client, futures) -> None:
+    """Cancel ``futures``, without waiting on a scheduler that does not answer."""
+    with contextlib.suppress(Exception):
+        client.cancel(list(futures))
+
+
+class _NoWorkers(Exception):
+    """The cluster had no worker (or no scheduler) for the whole wait, or the connection to the scheduler
+    was lost (``scheduler_lost``): why, naming it."""
+
+    def __init__(self, text: str, scheduler_lost: bool = False):
+        super().__init__(text)
+        self.scheduler_lost = scheduler_lost
+
+
+def _live_workers(client, timeout_s: float = 5.0) -> int | None:
+    """The number of workers the client's scheduler has, or None when it does not answer (within
+    ``timeout_s``: the wait stays one that Ctrl-C ends)."""
+    if getattr(client, "status", "running") != "running":
+        return None
+    try:
+        info = client.sync(client.scheduler.identity, n_workers=0, callback_timeout=timeout_s)
+    except Exception:  # noqa: BLE001 - a scheduler gone, a comm closed: no answer
+        return None
+    return int(info.get("n_workers", len(info.get("workers", {}))))
+
+
+class _WorkerWatch:
+    """Looks, every ``every_s`` while runs are pending, whether the cluster still has workers. None left
+    (the last one died or was stopped) or a scheduler that stopped answering is said at once, with the
+    wait; a worker that joins ends the wait (and is said); a wait of ``default_workers_timeout_s()``
+    raises ``_NoWorkers``, as does a client whose connection to the scheduler closed for good."""
+
+    def __init__(self, client, progress: Progress | None, every_s: float = 1.0):
+        self.client, self.progress, self.every_s = client, progress, every_s
+        self.timeout_s = default_workers_timeout_s()
+        embedded = getattr(client, "cluster", None) is not None
+        address = getattr(getattr(client, "scheduler", None), "address", None)
+        self.address = None if embedded else address
+        self.where = "the embedded LocalCluster" if embedded else str(address)
+        self.since: float | None = None  # when the workers were found gone
+        self._last = time.monotonic()
+        self._odd: dict = {}  # pending futures that ended (error, cancelled) but were not handed over
+
+    def note(self, text: str) -> None:
+        if self.progress is not None:
+            self.progress.note(text)
+        else:
+            print(text, file=sys.stderr, flush=True)
+
+    def look(self, pending: set) -> list:
+        """Check the cluster (at most every ``every_s``); the pending futures that ended without being handed
+        over (a result that could not be gathered), as (future, exception) to record."""
+        now = time.monotonic()
+        if now - self._last < self.every_s:
+            return []
+        self._last = now
+        if getattr(self.client, "status", "running") in ("closing", "closed"):
+            raise self.lost()
+        n = _live_workers(self.client)
+        if n:
+            if self.since is not None:
+                self.note(f"{self._said(f'has {n} worker(s) again')}; going on")
+            self.since = None
+        elif self.since is None:
+            self.since = now
+            what = "does not answer" if n is None else "has no workers (the last one left)"
+            self.note(
+                f"{self._said(what)}; waiting up to {self.timeout_s:g} s for "
+                f"{'it' if n is None else 'one'} (Ctrl-C stops the study, keeping what finished)"
+            )
+        elif now - self.since > self.timeout_s:
+            what = "did not answer" if n is None else "had no workers (the last one left)"
+            raise _NoWorkers(self._named(f"{what} for {self.timeout_s:g} s"), scheduler_lost=n is None)
+        ended = {f for f in pending if getattr(f, "status", None) in ("error", "cancelled")}
+        stray = [f for f in ended if self._odd.get(f, 0) >= 2]  # the background gather gave up on them
+        self._odd = {f: self._odd.get(f, 0) + 1 for f in ended}
+        return [(f, RuntimeError(f"the run ended as {f.status} and its result could not be had")) for f in stray]
+
+    def lost(self) -> _NoWorkers:
+        """The client lost its connection to the scheduler (which cancels every pending run)."""
+        return _NoWorkers(self._named("was lost: the connection to it closed"), scheduler_lost=True)
+
+    def _said(self, what: str) -> str:
+        """A note's start: ``tcp://HOST:PORT: the scheduler <what>``, or the embedded cluster's."""
+        return f"{self.address}: the scheduler {what}" if self.address else f"{self.where} {what}"
+
+    def _named(self, what: str) -> str:
+        """An error's start, naming the scheduler as the command line's option does."""
+        return f"--scheduler {self.address}: the scheduler {what}" if self.address else f"{self.where} {what}"
 
 
 class _StopFlag:
@@ -587,16 +968,25 @@ class _StopFlag:
             signal.signal(s, h)
 
 
-def _as_they_finish(finished, stop: _StopFlag, poll_s: float = 0.1):
-    """The futures of ``finished`` (a distributed ``as_completed``) as they finish; KeyboardInterrupt
-    once ``stop`` is set."""
-    while not finished.is_empty():
+def _as_they_finish(futures, pending: set, stop: _StopFlag, watch: _WorkerWatch, poll_s: float = 0.1):
+    """(future, result) of each of ``pending`` as it finishes, its result gathered in the background
+    (``as_completed(with_results=True)``: nothing here blocks on a worker, so a result whose worker died
+    before it was fetched waits without holding up the signals); KeyboardInterrupt once ``stop`` is set;
+    the cluster watched while nothing comes (``watch``)."""
+    from distributed import as_completed
+
+    finished = as_completed(futures, with_results=True, raise_errors=False)
+    while pending:
         if stop.set:
             raise KeyboardInterrupt
-        batch = finished.next_batch(block=False)
+        batch = finished.next_batch(block=False) or watch.look(pending)
         if not batch:
             time.sleep(poll_s)
-        yield from batch
+        for future, result in batch:
+            if future in pending:
+                if not isinstance(result, dict) and watch.client.status != "running":
+                    raise watch.lost()  # cancelled by the lost connection: not a row, the run runs again
+                yield future, result
     if stop.set:
         raise KeyboardInterrupt
 
