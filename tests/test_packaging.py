@@ -117,3 +117,25 @@ def test_the_environment_is_the_lock(tmp_path):
     for requirement in named:
         name = re.sub(r"[-_.]+", "-", re.split(r"[\[<>=!~ ;]", requirement, maxsplit=1)[0]).lower()
         assert name in pins, f"{requirement}: not in the lock (make lock)"
+
+
+def test_the_cycle_contract_fails_on_a_circle(tmp_path):
+    """The acyclic_siblings contract of pyproject.toml, applied to a package with one circle
+    (a -> b -> a), is broken: `lint-imports` would fail CI on a circle in biobot_cosim."""
+    import tomllib
+
+    pkg = tmp_path / "circled"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from circled import b  # noqa\n")
+    (pkg / "b.py").write_text("def f():\n    from circled import a  # noqa: a lazy import counts too\n")
+    ours = tomllib.loads((CHECKOUT_DIR / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
+    (cycle,) = [c for c in ours if c["type"] == "acyclic_siblings"]
+    (tmp_path / ".importlinter").write_text(
+        "[importlinter]\nroot_package = circled\n\n[importlinter:contract:cycles]\n"
+        f"name = {cycle['name']}\ntype = acyclic_siblings\nancestors = circled\n"
+    )
+    lint = Path(sys.executable).parent / "lint-imports"
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    done = subprocess.run([str(lint), "--no-cache"], cwd=tmp_path, capture_output=True, text=True, env=env)
+    assert done.returncode == 1 and "BROKEN" in done.stdout and "circled" in done.stdout

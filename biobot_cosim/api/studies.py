@@ -185,7 +185,7 @@ def study(
     from ..cosim.scenario import override_strings
     from ..errors import ScenarioError
     from ..studies.runner import ClusterError, StudyInterrupted, refuse_unguarded_start, workers_timeout
-    from ..studies.study import run_study
+    from ..studies.study import planned_in_folder, run_study
     from ..studies.study_file import API_WORDS, Study
     from ..studies.table import read_study_rows
 
@@ -230,7 +230,7 @@ def study(
             done, planned = _finished_runs(folder)
             keep = done > 0
             raise type(exc)(_stopped_in_temporary(exc, folder, done, planned)) from None
-        table, note = read_study_rows(summary.folder)
+        table, note = read_study_rows(summary.folder, planned_in_folder(summary.folder))
         if {"point", "scenario"}.issubset(table.columns):
             table = table.sort_values(["point", "scenario"], kind="stable").reset_index(drop=True)
         table.attrs = {

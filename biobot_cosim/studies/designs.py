@@ -95,7 +95,7 @@ def planned_values(study) -> dict | None:
     journal row of each run must hold (``table.foreign_reason``)."""
     from ..cosim.scenario import load
     from ..errors import ScenarioError
-    from .runner import common_overrides
+    from .study_file import common_overrides
 
     if study.design.kind == "calibrate":
         return None

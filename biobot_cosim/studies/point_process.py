@@ -15,6 +15,7 @@ stdout taken before stdout is pointed at stderr (PyBullet and FMUs print to stdo
 
 from __future__ import annotations
 
+import fnmatch
 import os
 import pickle
 import signal
@@ -23,6 +24,11 @@ import subprocess
 import sys
 import threading
 import time
+import traceback
+
+from ..cosim.scenario import Scenario
+from ..errors import BiobotError
+from ..results.metrics import flatten
 
 _HEADER = struct.Struct("<Q")
 
@@ -77,7 +83,6 @@ def serve(parent: int | None = None) -> None:
     try:
         if os.name == "posix" and parent is not None:  # elsewhere a dead parent's id stays
             _stop_when_orphaned(parent)
-        from .runner import run_point
 
         while True:
             try:
@@ -122,3 +127,31 @@ def run_in_point_process(scenario, signals: list[str]) -> dict:
 
 if __name__ == "__main__":
     serve()
+
+
+def run_point(scenario: Scenario, signals: list[str]) -> dict:
+    """One co-simulation, in memory, in this process: its flattened metrics, status and timing (and the
+    kept signals). A failure of the run is a row with status ``failed`` and the message; nothing is
+    raised, so one bad point never stops a study."""
+    from ..cosim.orchestrator import CoSimulation
+
+    t0 = time.perf_counter()
+    row = {}
+    try:
+        with CoSimulation(scenario) as cs:
+            result = cs.run(keep_rows=bool(signals))
+        row.update(
+            status="complete" if result.complete else "failed",
+            message=result.message,
+            **{f"metric.{k}": v for k, v in flatten(result.metrics).items()},
+        )
+        if signals:
+            keep = [c for c in result.columns if c == "t_s" or any(fnmatch.fnmatchcase(c, p) for p in signals)]
+            idx = [result.columns.index(c) for c in keep]
+            row["_timeseries"] = {c: result.data[:, i] for c, i in zip(keep, idx, strict=True)}
+    except BiobotError as exc:
+        row.update(status="failed", message=str(exc))
+    except Exception as exc:  # noqa: BLE001 - a bug in one point must not stop the study: recorded with its trace
+        row.update(status="failed", message=f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}")
+    row["wall_s"] = time.perf_counter() - t0
+    return row

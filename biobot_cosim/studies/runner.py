@@ -22,7 +22,6 @@ import math
 import os
 import sys
 import time
-import traceback
 import uuid
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -35,10 +34,12 @@ from ..cosim.recorder import signal_names
 from ..cosim.scenario import Scenario, load
 from ..errors import BiobotError, ScenarioError
 from ..mechanics.robot import build_layout
-from ..results.metrics import flatten, metric_names
+from ..results.metrics import metric_names
 from .designs import design_size
-from .study_file import Study
+from .point_process import run_in_point_process, run_point
+from .study_file import Study, common_overrides  # noqa: F401 - common_overrides: re-exported
 from .table import StudyTable
+from .targets import target_problems
 
 MAX_RUNS = 20_000  # a study plans at most this many runs unless asked (--max-runs): planning costs ~5 ms a run
 WORKERS_TIMEOUT_S = 60.0  # how long a study waits for a worker when its cluster has none (at the start or later)
@@ -81,19 +82,6 @@ class Bases:
     scenarios: dict[str, Scenario]  # by the reference in the study file
     common: list[str]
     labels: list[str]  # where each of ``common`` comes from
-
-
-def common_overrides(study: Study) -> tuple[list[str], list[str]]:
-    """The overrides of every run and where each comes from: the file's ``set``, its ``duration_s``,
-    then ``--set`` (last: the command line wins)."""
-    common = list(study.own_set)
-    labels = [study.override_origin(i) for i in range(len(common))]
-    if study.settings.duration_s is not None:
-        common.append(f"simulation.duration_s={study.settings.duration_s!r}")
-        labels.append(f"{study.path}: duration_s")
-    common += study.overrides
-    labels += ["--set"] * len(study.overrides)
-    return common, labels
 
 
 def check_study(study: Study, max_runs: int | None = MAX_RUNS) -> Bases:
@@ -157,8 +145,6 @@ def check_study(study: Study, max_runs: int | None = MAX_RUNS) -> Bases:
                     f"of these scenarios (e.g. {', '.join(sorted(known)[:4])}; docs/studies.md)"
                 )
     if design.kind == "calibrate":
-        from .calibrate import target_problems
-
         problems += target_problems(study, set(by_name), metrics)
     if problems:
         raise ScenarioError(list(dict.fromkeys(problems)))
@@ -234,42 +220,12 @@ def _this_worker() -> str | None:
     return str(w.name)
 
 
-def run_point(scenario: Scenario, signals: list[str]) -> dict:
-    """One co-simulation, in memory, in this process: its flattened metrics, status and timing (and the
-    kept signals). A failure of the run is a row with status ``failed`` and the message; nothing is
-    raised, so one bad point never stops a study."""
-    from ..cosim.orchestrator import CoSimulation
-
-    t0 = time.perf_counter()
-    row = {}
-    try:
-        with CoSimulation(scenario) as cs:
-            result = cs.run(keep_rows=bool(signals))
-        row.update(
-            status="complete" if result.complete else "failed",
-            message=result.message,
-            **{f"metric.{k}": v for k, v in flatten(result.metrics).items()},
-        )
-        if signals:
-            keep = [c for c in result.columns if c == "t_s" or any(fnmatch.fnmatchcase(c, p) for p in signals)]
-            idx = [result.columns.index(c) for c in keep]
-            row["_timeseries"] = {c: result.data[:, i] for c, i in zip(keep, idx, strict=True)}
-    except BiobotError as exc:
-        row.update(status="failed", message=str(exc))
-    except Exception as exc:  # noqa: BLE001 - a bug in one point must not stop the study: recorded with its trace
-        row.update(status="failed", message=f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}")
-    row["wall_s"] = time.perf_counter() - t0
-    return row
-
-
 def run_on_worker(scenario: Scenario, signals: list[str]) -> dict:
     """The task of one point: on a Dask worker, in the worker's point process (point_process); anywhere
     else in this process. The row says which worker ran it."""
     worker = _this_worker()
     if worker is None:
         return {"worker": f"local-{os.getpid()}", **run_point(scenario, signals)}
-    from .point_process import run_in_point_process
-
     try:
         row = run_in_point_process(scenario, signals)
     except EOFError as exc:

@@ -24,7 +24,7 @@ from ..fmi.instance import keep_extracted
 from ..paths import ensure_writable_dir
 from ..results.store import FolderLock
 from .calibrate import CalibrationResult, calibrate
-from .designs import design_points
+from .designs import design_points, planned_values
 from .runner import (
     MAX_RUNS,
     Bases,
@@ -398,3 +398,12 @@ def _summary(folder, runs, rows, done_before, dashboard, started) -> StudySummar
     complete = sum(r["status"] == "complete" for r in rows)
     reused = sum(r.hash in done_before for r in runs)
     return StudySummary(folder, len(runs), complete, len(rows) - complete, reused, dashboard, None, started)
+
+
+def planned_in_folder(folder: Path) -> dict | None:
+    """``designs.planned_values`` of the study in ``folder`` (None: it cannot be read: the journal's stamps
+    alone say which lines are its), what ``table.read_study_rows`` checks each line against."""
+    try:
+        return planned_values(load_study_folder(folder)[0])
+    except OutputError:
+        return None

@@ -383,3 +383,16 @@ def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: s
     if problems:
         raise ScenarioError(problems)
     return study
+
+
+def common_overrides(study: Study) -> tuple[list[str], list[str]]:
+    """The overrides of every run and where each comes from: the file's ``set``, its ``duration_s``,
+    then ``--set`` (last: the command line wins)."""
+    common = list(study.own_set)
+    labels = [study.override_origin(i) for i in range(len(common))]
+    if study.settings.duration_s is not None:
+        common.append(f"simulation.duration_s={study.settings.duration_s!r}")
+        labels.append(f"{study.path}: duration_s")
+    common += study.overrides
+    labels += ["--set"] * len(study.overrides)
+    return common, labels

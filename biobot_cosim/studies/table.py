@@ -240,21 +240,10 @@ def foreign_note(foreign: list[tuple[dict, str]]) -> str:
     return f"{len(foreign)} line(s) of {JOURNAL} are not this study's ({first}{more}): not taken"
 
 
-def _planned(folder: Path) -> dict | None:
-    """``designs.planned_values`` of the study in ``folder`` (None: it cannot be read: stamps only)."""
-    from .designs import planned_values
-    from .study import load_study_folder
-
-    try:
-        return planned_values(load_study_folder(folder)[0])
-    except OutputError:
-        return None
-
-
 def read_study_rows(folder: Path, expected: dict | None = None) -> tuple[pd.DataFrame, str]:
     """A study folder's table for reading (``study-report``, ``bc.study``): from the journal, which a
     killed study leaves ahead of results.parquet, else from results.parquet. Lines of another study, or
-    of no planned point (``expected``, by default the folder's study's: ``foreign_reason``), are not
+    of no planned point (``expected``: ``study.planned_in_folder``; None: the stamps alone), are not
     taken. Returns (table, note):
     the note says where the rows came from when that is not the plain table, or what was damaged or
     left out."""
@@ -263,8 +252,6 @@ def read_study_rows(folder: Path, expected: dict | None = None) -> tuple[pd.Data
         rows, damaged = read_journal(folder / JOURNAL)
     except OSError as exc:
         raise OutputError(f"{folder / JOURNAL}: the study's journal cannot be read: {exc.strerror or exc}") from None
-    if expected is None and rows:
-        expected = _planned(folder)
     rows, foreign = split_rows(rows, folder_stamp(folder), expected)
     notes = [f"{damaged} damaged line(s) of {JOURNAL} skipped"] if damaged else []
     notes += [foreign_note(foreign)] if foreign else []
