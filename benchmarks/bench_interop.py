@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.paths import PAPER_SCENARIOS
 from biobot_cosim.system.build import build_mechanics_fmu
@@ -41,7 +41,7 @@ def native(sc) -> tuple[float, float]:
 COLD_NATIVE = """
 import time, sys
 t0 = time.perf_counter()
-from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.cosim.orchestrator import CoSimulation
 sc = load_checked(sys.argv[1], sys.argv[2:])
 with CoSimulation(sc) as cs:

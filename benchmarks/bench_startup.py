@@ -67,7 +67,7 @@ def split_of_a_short_run() -> dict:
     code = f"""
 import json, time
 t0 = time.perf_counter()
-from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.cosim.orchestrator import CoSimulation
 t1 = time.perf_counter()
 sc = load_checked({VS!r}, ["simulation.duration_s=0.01"])

@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.paths import PAPER_SCENARIOS
 from biobot_cosim.studies.runner import dask_client

@@ -14,11 +14,11 @@ import itertools
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.paths import PAPER_SCENARIOS
+from biobot_cosim.results.metrics import flatten
 from biobot_cosim.studies.calibrate import objective, resolve_terms
-from biobot_cosim.studies.runner import flatten
 from biobot_cosim.studies.study_file import load_study
 
 SIGNS = ("common", "per-joint")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor
 
-from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.paths import PAPER_SCENARIOS
 

@@ -17,7 +17,7 @@ import pytest
 from biobot_cosim.cells import importer
 from biobot_cosim.cells.interface import check_fmu
 from biobot_cosim.cosim import scenario
-from biobot_cosim.cosim.coupling import check_cell_models
+from biobot_cosim.cosim.checks import check_cell_models
 from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.fmi import build as fmu_build
 from biobot_cosim.fmi.description import load_model_description

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from biobot_cosim.cosim import scenario
-from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.errors import ScenarioError
 from biobot_cosim.fmi import build as fmu_build
@@ -48,7 +48,7 @@ def test_an_fmu_file_replaced_since_the_last_check_is_checked_again(hill_fmu, la
     import os
     import shutil
 
-    from biobot_cosim.cosim.coupling import check_cell_models
+    from biobot_cosim.cosim.checks import check_cell_models
 
     fmu = tmp_path / "cell.fmu"
     shutil.copyfile(land_fmus[2], fmu)

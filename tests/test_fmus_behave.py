@@ -104,7 +104,7 @@ def test_a_step_within_rounding_of_zero_or_of_the_grid_is_taken(fmus, tmp_path):
     )
     assert done.returncode == 0, done.stderr[-2000:]
     assert float(done.stdout.strip()) != 0.02  # the running sum is off the grid: the case of the test
-    from biobot_cosim.cosim.coupling import load_checked
+    from biobot_cosim.cosim.checks import load_checked
     from biobot_cosim.system.mechanics_model import MechanicsModel
 
     model = MechanicsModel(load_checked(VS).settings, [5e-4] * 8, [1.0] * 8)

@@ -89,7 +89,7 @@ def test_the_papers_definitions_of_speed_power_heading_rate_and_lateral_displace
 def test_absolute_work_is_integrated_per_joint_inside_the_steps(land_fmus):
     # sum_j |tau_j omega_j| >= |sum_j tau_j omega_j|, so absolute >= 2 positive - net, with equality
     # only if all joints always work with one sign; the travelling wave makes them differ
-    from biobot_cosim.cosim.coupling import load_checked
+    from biobot_cosim.cosim.checks import load_checked
     from biobot_cosim.cosim.orchestrator import CoSimulation
     from biobot_cosim.paths import PAPER_SCENARIOS
 
@@ -117,7 +117,7 @@ def test_the_stretch_signs():
 @pytest.fixture(scope="module")
 def every_step_vs(land_fmus):
     """VS for 7 s (the window t >= 5 s holds one whole beat), a row written at every communication point."""
-    from biobot_cosim.cosim.coupling import load_checked
+    from biobot_cosim.cosim.checks import load_checked
     from biobot_cosim.cosim.orchestrator import CoSimulation
     from biobot_cosim.paths import PAPER_SCENARIOS
 
@@ -134,10 +134,10 @@ def every_step_vs(land_fmus):
 def test_the_metrics_do_not_depend_on_how_often_rows_are_written(every_step_vs):
     # issue 18: output.interval_s = 0.5 s made the peak torque 100x smaller; every metric must be the
     # same whatever the interval, since the metrics see every communication point
-    from biobot_cosim.cosim.coupling import load_checked
+    from biobot_cosim.cosim.checks import load_checked
     from biobot_cosim.cosim.orchestrator import CoSimulation
     from biobot_cosim.paths import PAPER_SCENARIOS
-    from biobot_cosim.studies.runner import flatten
+    from biobot_cosim.results.metrics import flatten
 
     r, *_ = every_step_vs
     sc = load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=7", "output.interval_s=0.5"])
@@ -153,11 +153,11 @@ def test_the_metrics_do_not_depend_on_how_often_rows_are_written(every_step_vs):
 def test_a_run_that_keeps_no_rows_builds_none_and_has_the_same_metrics(every_step_vs, monkeypatch):
     # a study's point without signals keeps no rows: none is built (the recorder is about a quarter of
     # a run), and its metrics are those of the run that kept a row at every communication point
-    from biobot_cosim.cosim.coupling import load_checked
+    from biobot_cosim.cosim.checks import load_checked
     from biobot_cosim.cosim.orchestrator import CoSimulation
     from biobot_cosim.cosim.recorder import Recorder
     from biobot_cosim.paths import PAPER_SCENARIOS
-    from biobot_cosim.studies.runner import flatten
+    from biobot_cosim.results.metrics import flatten
 
     r, *_ = every_step_vs
     built = []
@@ -186,8 +186,7 @@ def test_the_streamed_metrics_equal_the_definitions_on_every_sample(every_step_v
     lags = phase_lags(t, [col[f"L_J{i}_alpha"] for i in range(1, 5)], ctx.period_s, t0)
     assert m["phase_lags_L_s"] == pytest.approx(lags, rel=1e-12, nan_ok=True)
     # chunk boundaries change nothing: the same rows pushed one at a time through 7-row chunks
-    from biobot_cosim.results.metrics import MetricsStream, metric_columns
-    from biobot_cosim.studies.runner import flatten
+    from biobot_cosim.results.metrics import MetricsStream, flatten, metric_columns
 
     cols = metric_columns(r.columns)
     idx = [r.columns.index(c) for c in cols]
@@ -208,7 +207,7 @@ def test_the_compact_metric_row_is_the_recorders_row(every_step_vs):
 
 def test_a_run_shorter_than_the_window_says_so(land_fmus):
     # issue 18: a 0.002 s run silently moved the metrics' start to 0 and reported a speed
-    from biobot_cosim.cosim.coupling import load_checked
+    from biobot_cosim.cosim.checks import load_checked
     from biobot_cosim.cosim.orchestrator import CoSimulation
     from biobot_cosim.paths import PAPER_SCENARIOS
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.paths import PAPER_SCENARIOS, SCENARIOS_DIR
 from biobot_cosim.results.metrics import navigation

@@ -3,7 +3,7 @@
 import pytest
 
 from biobot_cosim.cosim import scenario
-from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.errors import ScenarioError
 from biobot_cosim.paths import PAPER_SCENARIOS
 

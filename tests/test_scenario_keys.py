@@ -4,7 +4,7 @@ nonsense, each now a problem that names the file and the key."""
 import pytest
 
 from biobot_cosim.cosim import scenario
-from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.errors import ScenarioError
 from biobot_cosim.paths import PAPER_SCENARIOS
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from biobot_cosim.cli import main
-from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.errors import FmuError
 from biobot_cosim.paths import PAPER_SCENARIOS
 from biobot_cosim.system.ssp import check_ssp, export_ssp

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from biobot_cosim.cli import main
-from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.errors import FmuError, ScenarioError
 from biobot_cosim.fmi import build as fmu_build

@@ -41,12 +41,12 @@ def scenario_file(reference: str | os.PathLike) -> Path:
 def checked_scenario(reference: str | os.PathLike, overrides: list[str] | None = None):
     """A scenario that can run, from a file or packaged name and ``section.key=value`` overrides: read,
     validated and its cell models checked against their FMUs, every problem listed with the messages of
-    ``biobot-cosim check`` (``coupling.load_checked``).
+    ``biobot-cosim check`` (``checks.load_checked``).
 
     Raises:
         ScenarioError: every problem found.
     """
-    from ..cosim.coupling import load_checked
+    from ..cosim.checks import load_checked
 
     return load_checked(scenario_file(reference), overrides)
 
@@ -79,7 +79,7 @@ def load_scenario(path: str | os.PathLike, set: Mapping[str, object] | None = No
 
 def _prepare(scenario, set, duration_s):
     """The checked scenario a run takes, with ``set`` then ``duration_s`` applied."""
-    from ..cosim.coupling import check_cell_models
+    from ..cosim.checks import check_cell_models
     from ..cosim.scenario import Scenario, blame_overrides, override_strings
     from ..errors import ScenarioError
 

@@ -1,18 +1,14 @@
 """The coupling of cells and joints: which FMU drives each joint, how the exchanged values
 convert, and the film stretch a joint angle means.
 
-Owns the check of a scenario's cell models against their FMUs (interface, parameter names,
-presets: every problem listed), the eight FMU instances of a run (``CellBank``: instantiated,
-parameterised, exchanged in one native batch call where it can, closed together), the
-conversions between interface and FMU units, and ``FilmStretch`` (joint angle and rate ->
-lambda and dlambda/dt).
+Owns the eight FMU instances of a run (``CellBank``: instantiated, parameterised, exchanged in one
+native batch call where it can, closed together), the conversions between interface and FMU
+units, and ``FilmStretch`` (joint angle and rate -> lambda and dlambda/dt): what happens during a
+run. The checks of a scenario's cell models before a run are ``cosim.checks``.
 """
 
 from __future__ import annotations
 
-import hashlib
-import re
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,131 +17,15 @@ import numpy as np
 from ..cells.interface import CellBinding, bind
 from ..cells.presets import PRESETS
 from ..compiled import njit
-from ..errors import FmuError, ScenarioError
+from ..errors import FmuError
 from ..fmi.batch import BatchExchange
 from ..fmi.description import load_model_description
 from ..fmi.instance import FmuInstance
 from ..mechanics.robot import JOINT_NAMES, SIDES
-from .scenario import Scenario, blame_overrides, load
+from .scenario import Scenario
 
 ARM_KEYS = {"L": "left", "R": "right"}
 EXTRA_OUTPUTS = ("alpha", "Ca", "T_active")  # recorded where the FMU has them (interface units 1, uM, kPa)
-
-
-def _fmu_or_problem(scenario: Scenario, side: str, joint: str) -> tuple[Path | None, str, str | None]:
-    ref, key = scenario.fmu_reference(side, joint)
-    try:
-        path = scenario.fmu_path_for(side, joint)
-    except FmuError as exc:
-        return None, key, str(exc)
-    if not path.exists():
-        hint = (
-            "run `biobot-cosim fmu build` (or `make fmus`) to build the project's FMUs"
-            if ref.startswith("builtin:")
-            else "check the path (relative paths are taken from the scenario file that sets them)"
-        )
-        return None, key, f"FMU not found: {path}; {hint}"
-    return path, key, None
-
-
-_CHECKED: dict[tuple, list[str]] = {}  # check_cell_models' findings, by scenario and FMU file versions
-
-
-def check_cell_models(scenario: Scenario) -> list[str]:
-    """Every problem of the scenario's cell models: FMUs that are missing or miss the interface,
-    parameters an FMU lacks, presets that set what an FMU lacks. Empty: the cells can run.
-
-    Found once a process for a scenario (its file and its settings as they are now) and the versions
-    of its FMU files (inode, size, modification and change times): ``run`` checks before it reports,
-    and the run checks again (about 15 ms, two FMU instances initialised)."""
-    versions = []
-    for side in SIDES:
-        for joint in JOINT_NAMES:
-            fmu = _fmu_or_problem(scenario, side, joint)[0]
-            st = fmu.stat() if fmu is not None else None
-            versions.append((str(fmu), st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns) if st else None)
-    settings = hashlib.sha256(scenario.settings.model_dump_json().encode()).digest()
-    key = (str(scenario.path), settings, tuple(versions))
-    if key not in _CHECKED:
-        if len(_CHECKED) >= 64:  # a study plans thousands of scenarios: keep the latest few
-            del _CHECKED[next(iter(_CHECKED))]
-        _CHECKED[key] = _cell_model_problems(scenario)
-    return list(_CHECKED[key])
-
-
-def _cell_model_problems(scenario: Scenario) -> list[str]:
-    where, cell = str(scenario.path), scenario.cell
-    problems: list[str] = []
-    checked: dict[Path, list[str]] = {}
-    notes: list[str] = []
-    for side in SIDES:
-        for joint in JOINT_NAMES:
-            jid = f"{side}_{joint}"
-            fmu, key, missing = _fmu_or_problem(scenario, side, joint)
-            if missing:
-                problems.append(f"{where}: {key}: {missing}")
-                continue
-            if fmu not in checked:
-                checked[fmu] = bind(fmu, cell.mapping, cell.torque_from_tension)[1]
-                problems += [f"{where}: {key} ({fmu}): {p}" for p in checked[fmu]]
-            if checked[fmu]:
-                continue
-            variables = {v.name: v for v in load_model_description(fmu).modelVariables}
-            names = set(variables)
-            own = getattr(cell.joints, jid)
-            sources = [
-                ("parameters", cell.parameters, f"arm {side}"),
-                (f"{ARM_KEYS[side]}_parameters", getattr(cell, f"{ARM_KEYS[side]}_parameters"), f"arm {side}"),
-                (f"joints.{jid}.parameters", own.parameters if own else {}, f"joint {jid}"),
-            ]
-            for source, given, whose in sources:
-                problems += [
-                    f"{where}: cell.{source}.{name}: the FMU {fmu.name} has no variable {name!r} ({whose})"
-                    for name in given
-                    if name not in names
-                ]
-                problems += [
-                    f"{where}: cell.{source}.{name}: {why} ({whose})"
-                    for name, value in given.items()
-                    if name in names and (why := value_type_problem(variables[name], value, fmu.name))
-                ]
-            preset = scenario.preset_for(side, joint)
-            absent = absent_preset_keys(scenario, side, joint)
-            if not any(name in names for name in PRESETS[preset]):  # a preset for another kind of model
-                problems += [
-                    f"{where}: cell.preset: {preset!r} sets {name!r}, which {fmu.name} does not have "
-                    '(use preset = "none")'
-                    for name in absent
-                ]
-            elif absent:  # an imported model lacks the prescribed transient's keys: noted, not applied
-                notes.append(
-                    f"{where}: cell.preset {preset!r} sets {', '.join(absent)}, which {fmu.name} does not have: "
-                    "not applied (its own values hold)"
-                )
-    for note in dict.fromkeys(notes):  # one line for all joints that share it
-        warnings.warn(note, stacklevel=1)  # one place: said once per process as well
-    problems = list(dict.fromkeys(problems))  # a shared parameter missing in one FMU: said once
-    return merge_arms(problems or _initialisation_problems(scenario))  # a problem of both arms: one line
-
-
-_NUMBER_TYPES = ("Real", "Float64", "Float32")
-_WHOLE_TYPES = ("Integer", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Enumeration")
-
-
-def value_type_problem(variable, value, fmu_name: str) -> str | None:
-    """Why ``value`` cannot be the start value of the FMU's ``variable`` (None: it can): a boolean is not
-    a number, a number is not a boolean, a whole-number variable takes no fraction."""
-    kind = variable.type
-    shown = "true" if value is True else "false" if value is False else repr(value)
-    if kind in _NUMBER_TYPES + _WHOLE_TYPES and isinstance(value, bool):
-        return f"expected a number, got {shown} ({variable.name} is a {kind} variable of {fmu_name})"
-    if kind in _WHOLE_TYPES and isinstance(value, float) and not value.is_integer():
-        return f"expected a whole number, got {shown} ({variable.name} is an {kind} variable of {fmu_name})"
-    if kind == "Boolean" and not isinstance(value, bool):
-        return f"expected true or false, got {shown} ({variable.name} is a Boolean variable of {fmu_name})"
-    if kind == "String":
-        return f"{variable.name} is a String variable of {fmu_name}: scenario parameters are numbers or booleans"
-    return None
 
 
 def absent_preset_keys(scenario: Scenario, side: str, joint: str) -> list[str]:
@@ -162,72 +42,6 @@ def absent_preset_keys(scenario: Scenario, side: str, joint: str) -> list[str]:
         | set(own.parameters if own else {})
     )
     return [n for n in preset if n not in names and n not in given]
-
-
-def _key_setting(scenario: Scenario, side: str, joint: str, name: str) -> str:
-    """The scenario key that gives joint ``side_joint`` its parameter ``name``."""
-    cell, jid = scenario.cell, f"{side}_{joint}"
-    own = getattr(cell.joints, jid)
-    if own is not None and name in own.parameters:
-        return f"cell.joints.{jid}.parameters.{name}"
-    arm = f"{ARM_KEYS[side]}_parameters"
-    if name in getattr(cell, arm):
-        return f"cell.{arm}.{name}"
-    if name in cell.parameters:
-        return f"cell.parameters.{name}"
-    if name in PRESETS[scenario.preset_for(side, joint)]:
-        return f"cell.preset ({scenario.preset_for(side, joint)!r} sets {name})"
-    return f"cell (the FMU's {name})"
-
-
-def _initialisation_problems(scenario: Scenario) -> list[str]:
-    """Every joint's FMU instantiated and initialised with its parameters, as a run would: what the FMU
-    itself refuses (its parameter checks), named by the scenario key that set the value."""
-    where, problems = str(scenario.path), []
-    seen: set = set()
-    for side in SIDES:
-        for i, joint in enumerate(JOINT_NAMES):
-            fmu = scenario.fmu_path_for(side, joint)
-            key = (fmu, tuple(sorted(scenario.cell_parameters(side, joint).items())))
-            if key in seen:  # the same FMU with the same parameters: the same answer
-                continue
-            seen.add(key)
-            binding, _ = bind(fmu, scenario.cell.mapping, scenario.cell.torque_from_tension)
-            try:
-                _open_joint(scenario, side, i, binding).fmu.close()
-            except FmuError as exc:
-                bad = re.findall(r"invalid parameter (\w+) = ([^:]+): ([^\n]+)", str(exc))
-                if bad:
-                    problems += [
-                        f"{where}: {_key_setting(scenario, side, joint, n)}: {n} = {v} is refused by "
-                        f"{fmu.name}: {why.strip()}"
-                        for n, v, why in bad
-                    ]
-                else:
-                    problems.append(f"{where}: cell: {side}_{joint}'s FMU {fmu.name} does not initialise: {exc}")
-    return list(dict.fromkeys(problems))
-
-
-def load_checked(path: str | Path, overrides: list[str] | None = None) -> Scenario:
-    """A scenario that can run: ``scenario.load`` and ``check_cell_models``; ``ScenarioError`` lists
-    every problem of either (one that both arms share once; one of a key ``--set`` gave names it)."""
-    sc = load(path, overrides)
-    problems = check_cell_models(sc)
-    if problems:  # the cell-model checks name the file by its resolved path
-        raise ScenarioError(blame_overrides(problems, str(sc.path), overrides or []))
-    return sc
-
-
-def merge_arms(problems: list[str]) -> list[str]:
-    """One line for a problem that the FMU checks report once per arm (``... (arm L)``, ``... (arm R)``)."""
-    arms: dict[str, list[str]] = {}
-    for p in problems:
-        m = re.match(r"(.*) \(arm ([LR])\)$", p)
-        text, arm = (m.group(1), m.group(2)) if m else (p, None)
-        arms.setdefault(text, [])
-        if arm:
-            arms[text].append(arm)
-    return [f"{t} (arm{'s' if len(a) > 1 else ''} {', '.join(a)})" if a else t for t, a in arms.items()]
 
 
 @dataclass
@@ -258,7 +72,7 @@ def joint_start_values(scenario: Scenario, side: str, index: int, binding: CellB
     return values
 
 
-def _open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding) -> CellJoint:
+def open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding) -> CellJoint:
     """One joint's FMU instance, parameterised and initialised, with its conversions."""
     cell = scenario.cell
     jname = JOINT_NAMES[index]
@@ -328,7 +142,7 @@ class CellBank:
                         if problems:
                             raise FmuError(f"{fmu} does not meet the interface", problems)
                         bindings[fmu] = binding
-                    self.joints.append(_open_joint(scenario, side, i, bindings[fmu]))
+                    self.joints.append(open_joint(scenario, side, i, bindings[fmu]))
         except BaseException:
             self.close()
             raise

@@ -14,7 +14,7 @@ import time
 PROBE = """
 import json, sys
 from biobot_cosim import compiled
-from biobot_cosim.cosim.coupling import load_checked
+from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.paths import PAPER_SCENARIOS
 with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=%r"])) as cs:
@@ -48,7 +48,7 @@ def compile_kernels(force: bool = False) -> dict:
     why it cannot be built (or None), the seconds taken and the check's findings."""
     from .. import compiled
     from ..paths import PAPER_SCENARIOS
-    from .coupling import load_checked
+    from .checks import load_checked
     from .orchestrator import CoSimulation  # imports every module whose functions carry an AOT signature
 
     t0 = time.perf_counter()

@@ -21,7 +21,8 @@ import numpy as np
 from ..errors import BiobotError, OutputError, ScenarioError, SimulationError
 from ..results import store
 from ..results.metrics import MetricsContext, MetricsStream, metric_columns
-from .coupling import CellBank, check_cell_models, gather_metric_row
+from .checks import check_cell_models
+from .coupling import CellBank, gather_metric_row
 from .master import MASTERS
 from .recorder import Recorder
 from .robot_parts import anterior_legs, film_stretch, gains_at, make_mechanics, steering_and_events

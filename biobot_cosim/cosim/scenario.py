@@ -5,7 +5,7 @@ merging, ``--set key=value`` overrides, relative FMU paths (against the file tha
 an override's against the working folder), and validation against the schema that lists every
 problem (unknown key, wrong type, out-of-range value, broken cross-key rule) with the file and
 key path, before anything runs. It returns a validated ``Scenario``; it reads no FMU and runs
-nothing (``coupling.check_cell_models`` checks the FMUs).
+nothing (``checks.check_cell_models`` checks the FMUs).
 """
 
 from __future__ import annotations

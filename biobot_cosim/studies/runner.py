@@ -29,7 +29,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..cosim.coupling import check_cell_models
+from ..cosim.checks import check_cell_models
 from ..cosim.recorder import signal_names
 from ..cosim.scenario import Scenario, load
 from ..errors import BiobotError, ScenarioError

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cosim.coupling import load_checked
+from ..cosim.checks import load_checked
 from ..cosim.orchestrator import CoSimulation
 from ..cosim.scenario import Scenario, load
 from ..errors import FmuError, SimulationError

@@ -12,7 +12,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from ..cosim.coupling import check_cell_models
+from ..cosim.checks import check_cell_models
 from ..cosim.scenario import Scenario
 from ..errors import FmuError, OutputError, ScenarioError
 from ..mechanics.robot import JOINT_IDS
