@@ -129,6 +129,7 @@ def _on_first_update(monkeypatch, action):
 
 
 # -- 1. a cluster without workers (or without its scheduler) is said, bounded, and stoppable ----------
+@pytest.mark.slow  # a scheduler and workers of its own, killed: 4-13 s (make test-slow)
 def test_a_study_whose_only_worker_dies_says_so_ends_after_the_wait_and_stops_on_sigterm(
     land_fmus, tmp_path, cluster, monkeypatch, capfd
 ):
@@ -179,6 +180,7 @@ def test_a_study_whose_only_worker_dies_says_so_ends_after_the_wait_and_stops_on
     assert len([r for r in _journal(out) if r["status"] == "complete"]) > len(done)
 
 
+@pytest.mark.slow  # a scheduler and workers of its own, killed: 4-13 s (make test-slow)
 def test_a_study_whose_scheduler_dies_is_one_error_and_records_no_lost_runs(
     land_fmus, tmp_path, cluster, monkeypatch, capfd
 ):
@@ -444,6 +446,7 @@ def test_a_temporary_folder_without_finished_runs_is_removed_and_not_named(tmp_p
 
 
 # -- 6. a point process whose worker dies stops its point ---------------------------------------------
+@pytest.mark.slow  # a scheduler and workers of its own, killed: 4-13 s (make test-slow)
 def test_a_point_process_stops_its_point_when_its_worker_dies(land_fmus, tmp_path):
     # a stand-in for a worker: it hands its point process a long run (about 25 s) and says the helper's
     # pid; killed, its helper must not go on computing a row nobody will read
