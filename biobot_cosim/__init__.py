@@ -34,6 +34,8 @@ __all__ = [
     "OutputError",
     "FmuError",
     "SimulationError",
+    "ClusterError",
+    "StudyInterrupted",
     "__version__",
 ]
 _ERRORS = ("BiobotError", "ScenarioError", "OutputError", "FmuError", "SimulationError")

@@ -11,7 +11,11 @@ from __future__ import annotations
 
 
 class BiobotError(Exception):
-    """Base class of all errors raised by biobot-cosim."""
+    """Base class of all errors raised by biobot-cosim. ``exit_status``: what the command line exits
+    with: 2, bad input (nothing started), or 1, work that started did not finish (a failed run, a
+    study whose cluster was lost)."""
+
+    exit_status = 2
 
 
 class ScenarioError(BiobotError):
@@ -37,6 +41,8 @@ class FmuError(BiobotError):
 
 class SimulationError(BiobotError):
     """A run failed at time ``t_s`` in ``participant``; ``last_values`` holds what was known."""
+
+    exit_status = 1
 
     def __init__(
         self, message: str, t_s: float | None = None, participant: str | None = None, last_values: dict | None = None

@@ -279,3 +279,20 @@ def test_api_arguments_of_the_wrong_type_are_named(land_fmus, tmp_path):
         with pytest.raises(kind, match=message):
             call()
     assert not (tmp_path / "f.gif").exists()
+
+
+def test_a_study_whose_cluster_was_lost_is_exit_1_not_bad_input(monkeypatch, tmp_path, capsys):
+    from biobot_cosim.studies import study
+    from biobot_cosim.studies.runner import ClusterError
+
+    def lost(*args, **kwargs):
+        exc = ClusterError("--scheduler tcp://127.0.0.1:1: the scheduler was lost; 1 of 6 runs are done and kept")
+        exc.exit_status = 1  # as runner.execute raises it once runs have started
+        raise exc
+
+    monkeypatch.setattr(study, "run_study", lost)
+    (tmp_path / "s.toml").write_text("")
+    assert main(["study", str(tmp_path / "s.toml"), "-o", str(tmp_path / "out")]) == 1
+    assert "the scheduler was lost" in _one_error_line(capsys.readouterr().err)
+    monkeypatch.setattr(study, "run_study", lambda *a, **k: (_ for _ in ()).throw(ClusterError("--workers 0: bad")))
+    assert main(["study", str(tmp_path / "s.toml"), "-o", str(tmp_path / "out")]) == 2  # bad input stays 2

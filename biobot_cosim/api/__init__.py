@@ -1,5 +1,6 @@
 """The public Python API, re-exported from the package's top level (``import biobot_cosim as bc``):
-``run``, ``load``, ``Result``, ``load_scenario``, ``Scenario``, ``study`` and ``compare``. The command
+``run``, ``load``, ``Result``, ``load_scenario``, ``Scenario``, ``study`` and ``compare`` (and the errors a
+study adds, ``ClusterError`` and ``StudyInterrupted``). The command
 line is its client: ``biobot-cosim run`` takes ``execute``, the path ``run`` takes.
 
 Each name is imported on first use, so that ``import biobot_cosim`` stays light."""
@@ -19,7 +20,7 @@ _WHERE = {
     "study": "studies",
 }
 
-__all__ = ["run", "load", "Result", "load_scenario", "Scenario", "study", "compare"]
+__all__ = ["run", "load", "Result", "load_scenario", "Scenario", "study", "compare", "ClusterError", "StudyInterrupted"]
 
 
 def __getattr__(name: str):
@@ -27,6 +28,10 @@ def __getattr__(name: str):
         from ..cosim.scenario import Scenario
 
         return Scenario
+    if name in ("ClusterError", "StudyInterrupted"):  # what bc.study raises besides the scenario's errors
+        from ..studies import runner
+
+        return getattr(runner, name)
     if name in _WHERE:
         value = globals()[name] = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
         return value
@@ -34,4 +39,4 @@ def __getattr__(name: str):
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *_WHERE, "Scenario"})
+    return sorted({*globals(), *_WHERE, "Scenario", "ClusterError", "StudyInterrupted"})

@@ -15,7 +15,7 @@ import signal
 import sys
 import warnings
 
-from ..errors import BiobotError, ScenarioError, SimulationError
+from ..errors import BiobotError, ScenarioError
 from . import film, fmu, interop, run, study, system
 
 COMMAND_GROUPS = (fmu, run, film, study, interop, system)
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
             print("\n".join(f"error: {p}" for p in problems), file=sys.stderr)
         else:
             print(f"error: {exc}", file=sys.stderr)
-        return 1 if isinstance(exc, SimulationError) else 2  # a run that failed is no bad input
+        return exc.exit_status  # 2: bad input; 1: work that started did not finish (a failed run, a lost cluster)
     except KeyboardInterrupt:  # a command without its own handling (run, study and animate have theirs)
         print(f"interrupted: {args.command} stopped", file=sys.stderr)
         return 130

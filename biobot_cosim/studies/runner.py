@@ -788,10 +788,12 @@ def execute(
             then = "start the scheduler and its workers again"
         else:
             then = "start a worker" + (f" (dask worker {watch.address} --nthreads 1)" if watch.address else "")
-        raise ClusterError(
+        lost = ClusterError(
             f"{exc}; {len(rows)} of {len(runs)} runs are done and kept in {table.folder}; "
             f"{then} and run the same command again to run the rest"
-        ) from None
+        )
+        lost.exit_status = 1  # the study had started: no bad input
+        raise lost from None
     return [rows[(r.point, r.name)] for r in runs if (r.point, r.name) in rows]
 
 
