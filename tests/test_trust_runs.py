@@ -296,3 +296,17 @@ def test_a_study_whose_cluster_was_lost_is_exit_1_not_bad_input(monkeypatch, tmp
     assert "the scheduler was lost" in _one_error_line(capsys.readouterr().err)
     monkeypatch.setattr(study, "run_study", lambda *a, **k: (_ for _ in ()).throw(ClusterError("--workers 0: bad")))
     assert main(["study", str(tmp_path / "s.toml"), "-o", str(tmp_path / "out")]) == 2  # bad input stays 2
+
+
+def test_a_tilde_is_the_home_folder_for_a_scenario_and_a_study_too(land_fmus, tmp_path, monkeypatch):
+    from helpers import grid_study_text
+
+    home = tmp_path / "home"
+    home.mkdir()
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.chdir(tmp_path)
+    (home / "mine.toml").write_text(f'extends = "{VS}"\nname = "mine"\n')
+    assert bc.run("~/mine.toml", duration_s=0.2).name == "mine"
+    (home / "s.toml").write_text(grid_study_text("tilde", "[9.2]", duration_s=0.2))
+    table = bc.study("~/s.toml", output="~/study", workers=1, quiet=True)
+    assert len(table) == 1 and (home / "study" / "results.parquet").is_file() and not (tmp_path / "~").exists()

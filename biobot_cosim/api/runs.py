@@ -35,7 +35,7 @@ def scenario_file(reference: str | os.PathLike) -> Path:
         from ..studies.study_file import scenario_path
 
         return scenario_path(reference, Path.cwd())
-    return Path(reference)
+    return Path(reference).expanduser()  # "~/my.toml": the home folder's, as in a shell
 
 
 def checked_scenario(reference: str | os.PathLike, overrides: list[str] | None = None):

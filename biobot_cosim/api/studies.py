@@ -204,8 +204,8 @@ def study(
             source.write_text(_study_text(path_or_object))
             base_dir = Path.cwd()  # its relative paths are the working folder's (its file is temporary)
         else:
-            source, base_dir = Path(path_or_object), None
-        folder = Path(output) if output is not None else tmp / "out"
+            source, base_dir = Path(path_or_object).expanduser(), None
+        folder = Path(output).expanduser() if output is not None else tmp / "out"  # "~/x": the home folder's
         try:
             with workers_timeout(workers_timeout_s):
                 summary = run_study(
