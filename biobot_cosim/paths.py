@@ -65,9 +65,34 @@ def native_library(name: str, build_dir: Path | None = None) -> Path:
 
 
 # -- can the user's output go there? -------------------------------------------------------------
+NAME_MAX_BYTES = 255  # a name's longest on the file systems this runs on (ext4, xfs, tmpfs, overlay)
+PATH_MAX_BYTES = 4095
+
+
+def path_name_problem(path: str | Path) -> str | None:
+    """Why ``path`` can name no file at all (None: it can): empty, a NUL byte, a name longer than the
+    file system takes (the system calls would raise ENAMETOOLONG or ValueError deep inside a command)."""
+    text = str(path)
+    if not text:
+        return "an empty path names no file or folder"
+    if "\0" in text:
+        return "the path holds a NUL byte"
+    for part in Path(text).parts:
+        size = len(os.fsencode(part))
+        if size > NAME_MAX_BYTES:
+            return f"the name {part[:24]}... is {size} bytes long: file systems take at most {NAME_MAX_BYTES}"
+    if len(os.fsencode(text)) > PATH_MAX_BYTES:
+        return f"the path is {len(os.fsencode(text))} bytes long: at most {PATH_MAX_BYTES}"
+    return None
+
+
 def writable_dir_problem(path: str | Path) -> str | None:
     """Why a folder at ``path`` could not be created (with its parents) and written, without creating
-    anything, or None: a file of that name or above it, no permission, a read-only file system."""
+    anything, or None: a name no file system takes, a file of that name or above it, no permission, a
+    read-only file system."""
+    why = path_name_problem(path)
+    if why:
+        return why
     path = Path(path)
     if path.exists() and not path.is_dir():
         return "a file of that name exists"
@@ -94,6 +119,9 @@ def writable_dir_problem(path: str | Path) -> str | None:
 def writable_file_problem(path: str | Path) -> str | None:
     """Why file ``path`` could not be written (its missing folders created), without creating
     anything, or None."""
+    why = path_name_problem(path)
+    if why:
+        return why
     path = Path(path)
     if path.is_dir():
         return "a folder of that name exists"

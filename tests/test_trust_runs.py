@@ -310,3 +310,102 @@ def test_a_tilde_is_the_home_folder_for_a_scenario_and_a_study_too(land_fmus, tm
     (home / "s.toml").write_text(grid_study_text("tilde", "[9.2]", duration_s=0.2))
     table = bc.study("~/s.toml", output="~/study", workers=1, quiet=True)
     assert len(table) == 1 and (home / "study" / "results.parquet").is_file() and not (tmp_path / "~").exists()
+
+
+# -- a second probe's cases -------------------------------------------------------------------------------
+def test_saving_a_loaded_result_onto_its_own_folder_keeps_its_rows(land_fmus, tmp_path):
+    out = bc.run("paper:VS", duration_s=0.2, output=tmp_path / "VS").folder
+    before = bc.load(out).timeseries
+    bc.load(out).save(out, overwrite=True)
+    after = bc.load(out).timeseries
+    assert len(after) == len(before) > 10 and list(after.columns) == list(before.columns)
+
+
+def test_a_study_variable_may_not_vary_the_runs_name_nor_have_a_name_too_long(land_fmus, tmp_path, capsys):
+    from helpers import grid_study_text
+
+    named = tmp_path / "named.toml"
+    named.write_text(grid_study_text("named", '["X1", "X2"]').replace('key = "cell.parameters.T_ref"', 'key = "name"'))
+    assert main(["study", str(named), "-o", str(tmp_path / "o1")]) == 2
+    assert "key 'name': a run's name is its identity" in capsys.readouterr().err
+    long = tmp_path / "long.toml"
+    long.write_text(grid_study_text("long", "[9.2]").replace('name = "T_ref_kPa"', f'name = "{"v" * 300}"'))
+    assert main(["study", str(long), "-o", str(tmp_path / "o2")]) == 2
+    assert "a variable's name is a column and a figure's file name" in capsys.readouterr().err
+    bom = tmp_path / "bom.toml"  # a byte-order mark, as in a scenario file, is no key
+    bom.write_bytes(b"\xef\xbb\xbf" + grid_study_text("bom", "[9.2]").encode())
+    assert main(["check", str(bom)]) == 2  # a study file given to check: recognised as one
+    assert "this is a study file" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("where", ["output", "load"])
+def test_a_name_no_file_system_takes_is_one_clear_error(land_fmus, tmp_path, where):
+    long = str(tmp_path / ("a" * 300))
+    with pytest.raises(OutputError, match=r"is 300 bytes long: file systems take at most 255"):
+        if where == "output":
+            bc.run("paper:VS", duration_s=0.2, output=long)
+        else:
+            bc.load(long)
+    with pytest.raises((OutputError, ScenarioError), match="NUL byte"):
+        bc.run("paper:VS", duration_s=0.2, output="a\0b") if where == "output" else bc.load("a\0b")
+
+
+def test_the_cli_says_a_name_too_long_in_one_line(land_fmus, tmp_path, capsys):
+    long = str(tmp_path / ("a" * 300))
+    assert main(["run", str(VS), "-o", long, "--set", "simulation.duration_s=0.2"]) == 2
+    assert "300 bytes long" in _one_error_line(capsys.readouterr().err)
+    assert main(["report", long]) == 2
+    assert _one_error_line(capsys.readouterr().err)
+
+
+def test_a_report_folder_holds_one_report(land_fmus, tmp_path, capsys):
+    a = bc.run("paper:VS", duration_s=0.3, output=tmp_path / "a" / "VS").folder
+    b = bc.run("paper:VS", duration_s=0.3, set={"output.signals": ["rod_*"]}, output=tmp_path / "b" / "VS").folder
+    rep = tmp_path / "rep"
+    assert main(["report", str(a), "-o", str(rep)]) == 0
+    first = {p.name for p in rep.glob("*.png")}
+    assert "workloop_J1.png" in first
+    assert main(["report", str(b), "-o", str(rep)]) == 0  # a run without the joints' signals: fewer figures
+    second = {p.name for p in rep.glob("*.png")}
+    assert "workloop_J1.png" not in second and second < first  # none of the earlier report's stays beside it
+
+
+def test_a_film_does_not_replace_a_file_silently(land_fmus, tmp_path, capsys):
+    r = bc.run("paper:VS", duration_s=0.2, output=tmp_path / "VS")
+    keep = tmp_path / "keep.gif"
+    keep.write_text("precious")
+    with pytest.raises(OutputError, match="keep.gif: a file of that name exists; pass overwrite=True to replace it"):
+        r.film(keep)
+    assert main(["animate", str(r.folder), "-o", str(keep)]) == 2
+    assert "use --overwrite" not in capsys.readouterr().err  # the CLI names its own option
+    assert keep.read_text() == "precious"
+
+
+def test_a_run_folder_is_new_empty_or_a_runs_own(land_fmus, tmp_path):
+    with pytest.raises(OutputError, match=r"output='': names no folder"):
+        bc.run("paper:VS", duration_s=0.2, output="")
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match=r"holds files that are not a run's \(notes.txt\)"):
+        bc.run("paper:VS", duration_s=0.2, output=mine, overwrite=True)
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
+    with pytest.raises(ScenarioError, match="an empty scenario name"):
+        bc.run("")
+
+
+def test_the_api_speaks_its_words_in_a_race_for_a_folder_and_in_load_scenario(land_fmus, tmp_path, monkeypatch):
+    import numpy as np
+
+    from biobot_cosim.api import runs
+    from biobot_cosim.results.store import FolderLock
+
+    out = tmp_path / "raced"
+    monkeypatch.setattr(runs, "_prepare", runs._prepare)  # unchanged: the check before the run passes
+    with FolderLock(out, "another thread's run"):  # taken between the check and the run's own lock
+        monkeypatch.setattr("biobot_cosim.results.store.output_dir_problem", lambda *a, **k: None)
+        with pytest.raises(OutputError, match="wait for it or give another folder$"):
+            bc.run("paper:VS", duration_s=0.2, output=out)
+    with pytest.raises(ScenarioError, match=r"set\['robot.bogus'\]"):
+        bc.load_scenario("paper:VS", set={"robot.bogus": 1})
+    assert bc.run("paper:VS", duration_s=np.int64(1)).complete  # a NumPy number is a number

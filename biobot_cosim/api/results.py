@@ -41,6 +41,11 @@ def path_argument(value, where: str) -> Path:
     import os
 
     if isinstance(value, str | os.PathLike) and not isinstance(value, bytes):
+        from ..paths import path_name_problem
+
+        why = path_name_problem(value)
+        if why:
+            raise OutputError(f"{where}: {why}")
         return Path(value).expanduser()
     raise TypeError(f"{where} must be a folder path (a str or pathlib.Path), not {type(value).__name__}")
 
@@ -176,8 +181,8 @@ class Result:
         from ..results import store
 
         folder = path_argument(folder, "Result.save: folder")
+        df = self.timeseries  # read before the folder is cleared: it may be this result's own
         with store.RunFolder(folder, overwrite, f"Result.save of {self.name}", words=store.API_WORDS):
-            df = self.timeseries
             writer = store.TimeSeriesWriter(folder / "timeseries.csv", [df.index.name or "t_s", *df.columns])
             data = np.column_stack([df.index.to_numpy(dtype=float), df.to_numpy(dtype=float)])
             for row in data:
@@ -237,13 +242,19 @@ class Result:
             return report.write_figures([record], out)
 
     def film(
-        self, path: str | Path | None = None, *, speed: float | None = None, fps: float | None = None, colour_by="force"
+        self,
+        path: str | Path | None = None,
+        *,
+        speed: float | None = None,
+        fps: float | None = None,
+        colour_by="force",
+        overwrite: bool = False,
     ):
         """Render a film of this run (MP4 or GIF, by the suffix of ``path``; default ``<folder>/film.mp4``,
         which an in-memory result has not: give ``path``); the file, as a Path.
 
         ``speed``: simulated seconds per second of film (default 2.5: a 1.5 s beat on 12 frames); ``fps``:
-        frames per second (default 20); ``colour_by``:
+        frames per second (default 20); a file already at ``path`` only with ``overwrite``; ``colour_by``:
         ``force`` or ``slip`` (the legs' colours). As ``biobot-cosim animate``.
 
         Raises:
@@ -263,6 +274,8 @@ class Result:
                 speed=speed,
                 fps=fps,
                 colour_by=colour_by,
+                overwrite=overwrite,
+                words="pass overwrite=True",
             )
         return made.path
 

@@ -31,6 +31,10 @@ def scenario_file(reference: str | os.PathLike) -> Path:
     Raises:
         ScenarioError: ``paper:`` with a name that is not one of the four.
     """
+    if isinstance(reference, str) and not reference.strip():
+        from ..errors import ScenarioError
+
+        raise ScenarioError("an empty scenario name: give a scenario file or a packaged name ('paper:VS')")
     if isinstance(reference, str) and reference.startswith(PACKAGED_PREFIXES):
         from ..studies.study_file import scenario_path
 
@@ -69,12 +73,18 @@ def load_scenario(path: str | os.PathLike, set: Mapping[str, object] | None = No
             a cell model that does not fit its FMU: every problem, with the messages the CLI prints.
     """
     from ..cosim.scenario import override_strings
+    from ..errors import ScenarioError
 
     if not isinstance(path, str | os.PathLike):
         raise TypeError(
             f"load_scenario: path must be a scenario file or a packaged name ('paper:VS'), not {type(path).__name__}"
         )
-    return checked_scenario(path, override_strings(set or {}, origin="set"))
+    changes = override_strings(set or {}, origin="set")
+    try:
+        return checked_scenario(path, changes)
+    except ScenarioError as exc:  # the problems of set= named as the API's argument
+        words = {f"--set {c!r}": f"set[{c.split('=', 1)[0]!r}]" for c in changes}
+        raise ScenarioError([_in_words(p, words) for p in exc.problems]) from None
 
 
 def _prepare(scenario, set, duration_s):
@@ -86,8 +96,12 @@ def _prepare(scenario, set, duration_s):
     changes = override_strings(set or {}, origin="set")
     words = {f"--set {c!r}": f"set[{c.split('=', 1)[0]!r}]" for c in changes}  # the API's words for them
     if duration_s is not None:
-        if isinstance(duration_s, bool) or not isinstance(duration_s, int | float):
+        import numbers
+
+        if isinstance(duration_s, bool) or not isinstance(duration_s, numbers.Real):  # NumPy's too
             raise ScenarioError(f"run: duration_s must be a number of seconds, not {duration_s!r}")
+        if not isinstance(duration_s, int | float):  # a NumPy number: its Python value (TOML has no NumPy)
+            duration_s = float(duration_s)
         (extra,) = override_strings({"simulation.duration_s": duration_s})
         words[f"--set {extra!r}"] = f"duration_s={duration_s!r}"
         changes.append(extra)
@@ -148,6 +162,7 @@ def execute(
     progress: Callable[[float], None] | None = None,
     gui: bool = False,
     holder: str = "",
+    words: dict | None = None,
 ) -> Result:
     """Run a checked scenario in this process: the one path from a scenario to a ``Result`` (``run``
     and ``biobot-cosim run`` take it).
@@ -165,6 +180,7 @@ def execute(
         progress: called with the simulated time [s] every 0.1 s of it.
         gui: show the run in PyBullet's window.
         holder: who holds the folder's lock (named to a second writer).
+        words: how a folder's problem says to go on (``results.store.CLI_WORDS``, the default, or ``API_WORDS``).
 
     Raises:
         ScenarioError: the cell models do not fit their FMUs.
@@ -177,7 +193,7 @@ def execute(
     on_step = (lambda k, n: progress(k * dt)) if progress is not None else None
     folder = Path(out_dir).expanduser().absolute() if out_dir is not None else None
     with _RUN_LOCK, CoSimulation(scenario, folder, on_step, gui=gui) as cs:
-        outcome = cs.run(overwrite=overwrite, holder=holder, keep_rows=folder is None)
+        outcome = cs.run(overwrite=overwrite, holder=holder, keep_rows=folder is None, words=words)
         metadata = cs.metadata(outcome)
     return in_memory(outcome, metadata, scenario)
 
@@ -231,6 +247,8 @@ def run(
 
     if output is not None and not isinstance(output, str | os.PathLike):
         raise TypeError(f"run: output must be None or a folder path, not {type(output).__name__}")
+    if isinstance(output, str) and not output.strip():
+        raise OutputError("output='': names no folder (None keeps the run in memory only)")
     if not isinstance(overwrite, bool):
         raise TypeError(f"run: overwrite must be True or False, not {overwrite!r}")
     sc = _prepare(scenario, set, duration_s)
@@ -245,7 +263,7 @@ def run(
         holder = f"biobot_cosim.run({sc.name!r}) in pid {os.getpid()}" + (
             f" ({Path(sys.argv[0]).name})" if sys.argv and sys.argv[0] else ""
         )
-        result = execute(sc, output, overwrite=overwrite, progress=update, holder=holder)
+        result = execute(sc, output, overwrite=overwrite, progress=update, holder=holder, words=API_WORDS)
         complete = result.complete
     finally:
         close(complete)

@@ -54,6 +54,22 @@ def main(argv: list[str] | None = None) -> int:
         else:
             print(f"error: {exc}", file=sys.stderr)
         return exc.exit_status  # 2: bad input; 1: work that started did not finish (a failed run, a lost cluster)
+    except (OSError, ValueError) as exc:  # a path no check caught (a name too long, a NUL byte): one line
+        if isinstance(exc, ValueError) and "null byte" not in str(exc):
+            raise
+        import errno
+
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"error: {where}{getattr(exc, 'strerror', None) or exc}", file=sys.stderr)
+        bad_input = isinstance(exc, ValueError) or exc.errno in (
+            errno.ENAMETOOLONG,
+            errno.ENOENT,
+            errno.ENOTDIR,
+            errno.EISDIR,
+            errno.EACCES,
+            errno.EPERM,
+        )
+        return 2 if bad_input else 1
     except KeyboardInterrupt:  # a command without its own handling (run, study and animate have theirs)
         print(f"interrupted: {args.command} stopped", file=sys.stderr)
         return 130

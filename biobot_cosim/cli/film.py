@@ -22,7 +22,13 @@ def cmd_animate(args) -> int:
 
     try:  # SIGTERM arrives as KeyboardInterrupt, as Ctrl-C does (cli.main)
         made = film.render(
-            args.result, args.output, speed=args.speed, fps=args.fps, colour_by=args.colour_by, progress=progress
+            args.result,
+            args.output,
+            speed=args.speed,
+            fps=args.fps,
+            colour_by=args.colour_by,
+            progress=progress,
+            overwrite=args.overwrite,
         )
     except KeyboardInterrupt:
         if bar is not None:
@@ -56,4 +62,5 @@ def add_commands(sub) -> None:
         "--colour-by", choices=("force", "slip"), default="force", help="leg colours: normal force or stick/slip"
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--overwrite", action="store_true", help="replace the -o file if it exists (else refused)")
     p.set_defaults(func=cmd_animate)

@@ -215,7 +215,9 @@ class CoSimulation:
         self._timings["mechanics_s"] += time.perf_counter() - c1
 
     # -- the run ----------------------------------------------------------------------------------
-    def run(self, overwrite: bool = False, holder: str = "", keep_rows: bool = True) -> RunResult:
+    def run(
+        self, overwrite: bool = False, holder: str = "", keep_rows: bool = True, words: dict | None = None
+    ) -> RunResult:
         """Run to the end (or to a failure or a stop request) and write the results.
 
         With an output folder, the folder is locked for the run (``holder`` names the run to a second
@@ -233,7 +235,7 @@ class CoSimulation:
         cols = self.recorder.columns
         writer = folder = None
         if self.out_dir is not None:
-            folder = store.RunFolder(self.out_dir, overwrite, holder)
+            folder = store.RunFolder(self.out_dir, overwrite, holder, words)  # words: the caller's (API, CLI)
             try:
                 self._write_metadata(None)
                 keep = store.select_signals(cols, self.scenario.output.signals)

@@ -269,9 +269,14 @@ def _resolve_fmu_paths(data: dict, folder: Path) -> None:
 
 
 def _read(path: Path, chain: tuple[Path, ...]) -> tuple[dict, list[Path], str]:
+    from ..paths import path_name_problem
+
+    why = path_name_problem(path) if not chain else None
+    if why:
+        raise ScenarioError(f"{path}: not a scenario file: {why}")
     try:
         path = path.resolve()
-    except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before Python 3.13)
+    except (RuntimeError, OSError, ValueError) as exc:  # a symlink loop (RuntimeError before Python 3.13)
         where = f"{chain[-1]}: extends: {path}" if chain else str(path)
         raise ScenarioError(f"{where}: cannot be read: {exc}") from None
     if path in chain:

@@ -343,8 +343,12 @@ def render(
     fps: float | None = None,
     colour_by: str = "force",
     progress: Callable[[int, int], None] | None = None,
+    overwrite: bool = True,
+    words: str = "--overwrite",
 ) -> Film:
-    """Render the run in ``folder`` to ``out_file`` (default: ``<folder>/film.mp4``).
+    """Render the run in ``folder`` to ``out_file`` (default: ``<folder>/film.mp4``); a file already at
+    ``out_file`` only with ``overwrite`` (``words``: how the refusal names that option). The default
+    file, the run's own film, is always replaced.
 
     ``speed``: simulated seconds per second of film (None: ``SPEED``); ``fps``: frames per second of
     film (None: ``FPS``). One frame
@@ -362,6 +366,8 @@ def render(
     out = Path(out_file) if out_file is not None else folder / "film.mp4"
     if out.suffix.lower() not in FORMATS:
         raise OutputError(f"{out}: a film is .mp4 or .gif")
+    if out_file is not None and not overwrite and out.exists():
+        raise OutputError(f"{out}: a file of that name exists; {words} to replace it, or give another name")
     ensure_writable_file(out, "film")
     for name, value in (("speed", speed), ("fps", fps)):
         if isinstance(value, bool) or not isinstance(value, int | float):

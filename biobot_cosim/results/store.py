@@ -174,6 +174,13 @@ def output_dir_problem(path: Path, overwrite: bool, words: dict | None = None) -
     holder = lock_holder(path) if path.is_dir() else None
     if holder:
         return f"{path}: output folder is in use by a running run ({holder}); wait for it or {words['other']}"
+    others = foreign_entries(path) if path.is_dir() else []
+    if others:  # a run's files beside a user's would be a mix that no reader can tell apart
+        shown = ", ".join(others[:3]) + (f" and {len(others) - 3} more" if len(others) > 3 else "")
+        return (
+            f"{path}: output folder holds files that are not a run's ({shown}): a run goes into a new or empty "
+            f"folder, or its own; {words['other']}"
+        )
     state = folder_state(path) if path.is_dir() else "empty"
     if state != "empty" and not overwrite:
         what = {
@@ -185,6 +192,17 @@ def output_dir_problem(path: Path, overwrite: bool, words: dict | None = None) -
         }[state]
         return f"{path}: output folder already holds {what}; {words['overwrite']}"
     return None
+
+
+# what a run's folder may hold besides RESULT_FILES: its lock, its film (animate's default), a file
+# being renamed into place
+RUN_FOLDER_EXTRAS = (LOCK, "film.mp4", "film.gif")
+
+
+def foreign_entries(path: Path) -> list[str]:
+    """The names in folder ``path`` that no run writes (a user's notes, another tool's output), sorted."""
+    own = set(RESULT_FILES) | set(RUN_FOLDER_EXTRAS)
+    return sorted(p.name for p in path.iterdir() if p.name not in own and not p.name.endswith(".tmp"))
 
 
 class FolderLock:

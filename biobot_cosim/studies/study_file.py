@@ -78,8 +78,19 @@ class Variable(BaseModel):
 
     @model_validator(mode="after")
     def _one_target(self):
+        if not self.name.strip() or len(self.name) > 64 or re.search(r"[/\\\x00-\x1f]", self.name):
+            raise ValueError(
+                f"name {self.name[:40]!r}: a variable's name is a column and a figure's file name: 1 to 64 "
+                "characters, no slash or control character"
+            )
         if (self.key is None) == (self.keys is None):
             raise ValueError(f"{self.name}: give either key or keys")
+        identity = [k for k in self.key_paths() if k.strip() in ("name", "extends")]
+        if identity:
+            raise ValueError(
+                f"{self.name}: key {identity[0]!r}: a run's name is its identity (its base scenario's, a column "
+                "of the table); vary a setting, not the name"
+            )
         if self.keys is not None and not self.keys:
             raise ValueError(f"{self.name}.keys: empty: name at least one key and its factor")
         if self.range is not None:
@@ -323,7 +334,7 @@ def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: s
         if not overrides and isinstance(record.get("cli_set"), list):
             overrides = [str(o) for o in record["cli_set"]]
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = path.read_bytes().decode("utf-8").removeprefix("\ufeff")  # a byte-order mark is no key
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read the study file: {exc.strerror}") from exc
     except UnicodeDecodeError as exc:
