@@ -301,8 +301,11 @@ def test_a_study_whose_cluster_was_lost_is_exit_1_not_bad_input(monkeypatch, tmp
 def test_a_tilde_is_the_home_folder_for_a_scenario_and_a_study_too(land_fmus, tmp_path, monkeypatch):
     from helpers import grid_study_text
 
+    from biobot_cosim.paths import CACHE_DIR
+
     home = tmp_path / "home"
     home.mkdir()
+    monkeypatch.setenv("BIOBOT_COSIM_CACHE_DIR", str(CACHE_DIR))  # the workers keep the compiled kernels
     monkeypatch.setenv("HOME", str(home))
     monkeypatch.chdir(tmp_path)
     (home / "mine.toml").write_text(f'extends = "{VS}"\nname = "mine"\n')
