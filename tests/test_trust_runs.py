@@ -412,3 +412,18 @@ def test_the_api_speaks_its_words_in_a_race_for_a_folder_and_in_load_scenario(la
     with pytest.raises(ScenarioError, match=r"set\['robot.bogus'\]"):
         bc.load_scenario("paper:VS", set={"robot.bogus": 1})
     assert bc.run("paper:VS", duration_s=np.int64(1)).complete  # a NumPy number is a number
+
+
+def test_odd_names_are_said_for_what_they_are(land_fmus, tmp_path, capsys):
+    assert main(["study", str(VS)]) == 2  # a scenario given to study: said, as run says of a study file
+    assert "this is a scenario file" in _one_error_line(capsys.readouterr().err)
+    assert main(["run", "packaged:../../etc/passwd"]) == 2
+    assert "names a file outside the packaged scenarios" in _one_error_line(capsys.readouterr().err)
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    assert main(["animate", str(afile)]) == 2
+    assert "is a file, not a run's result folder" in _one_error_line(capsys.readouterr().err)
+    assert main(["check", str(VS), "--set", 'cell.fmu=""']) == 2
+    assert "cell.fmu: empty: name an FMU file" in capsys.readouterr().out
+    assert main(["fmu", "check", ""]) == 2
+    assert capsys.readouterr().out.startswith("'': empty: name an .fmu file")

@@ -60,6 +60,8 @@ def _unusable(reference: str, path: Path) -> str | None:
 
 def _shown(reference: str, path: Path) -> str:
     """An FMU as the user named it, with its file where that was a ``builtin:`` name."""
+    if not reference.strip():
+        return repr(reference)  # '' rather than nothing at all
     return reference if str(path) == reference else f"{reference} ({path})"
 
 

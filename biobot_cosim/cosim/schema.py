@@ -244,6 +244,8 @@ class Cell(BaseModel):
     def _signs(self):
         if any(s not in (1.0, -1.0) for s in self.tau_sign):
             raise ValueError(f"tau_sign: {list(self.tau_sign)} must be +1 or -1 for each joint")
+        if not self.fmu.strip():
+            raise ValueError("fmu: empty: name an FMU file (relative to the scenario file) or builtin:<Model>")
         return self
 
 

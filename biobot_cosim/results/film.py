@@ -361,6 +361,8 @@ def render(
             written (checked before any frame is drawn).
     """
     folder = Path(folder)
+    if folder.is_file():
+        raise OutputError(f"{folder}: is a file, not a run's result folder (give the folder that holds timeseries.csv)")
     speed = SPEED if speed is None else speed
     fps = FPS if fps is None else fps
     out = Path(out_file) if out_file is not None else folder / "film.mp4"

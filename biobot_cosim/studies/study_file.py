@@ -216,7 +216,10 @@ def scenario_path(reference: str, study_dir: Path) -> Path:
             raise ScenarioError(f"{reference!r}: the paper conditions are {', '.join(PAPER_SCENARIOS)}")
         return PAPER_SCENARIOS[name]
     if reference.startswith("packaged:"):
-        return SCENARIOS_DIR / reference.split(":", 1)[1]
+        path = (SCENARIOS_DIR / reference.split(":", 1)[1]).resolve()
+        if SCENARIOS_DIR.resolve() not in path.parents:  # '../../etc/passwd' is no packaged scenario
+            raise ScenarioError(f"{reference!r}: names a file outside the packaged scenarios ({SCENARIOS_DIR})")
+        return path
     path = Path(reference)
     return path if path.is_absolute() else (study_dir / path).resolve()
 
@@ -343,6 +346,12 @@ def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: s
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: TOML syntax error: {exc}") from exc
+    scenario_sections = {"extends", "simulation", "robot", "friction", "cell", "environment", "controller", "output"}
+    if "design" not in data and "scenarios" not in data and scenario_sections & set(data):
+        raise ScenarioError(
+            f"{path}: this is a scenario file (it has {', '.join(sorted(scenario_sections & set(data)))} and no "
+            "[design] or scenarios): run it with `biobot-cosim run`, or name it in a study's scenarios"
+        )
     try:
         settings = StudySettings.model_validate(data)
     except ValidationError as exc:
