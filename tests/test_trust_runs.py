@@ -427,3 +427,30 @@ def test_odd_names_are_said_for_what_they_are(land_fmus, tmp_path, capsys):
     assert "cell.fmu: empty: name an FMU file" in capsys.readouterr().out
     assert main(["fmu", "check", ""]) == 2
     assert capsys.readouterr().out.startswith("'': empty: name an .fmu file")
+
+
+def test_a_study_whose_design_names_a_file_replaced_at_its_path_is_refused_on_rerun(land_fmus, tmp_path, capsys):
+    import zipfile
+
+    from helpers import grid_study_text
+
+    src = fmu_build.fmu_path("LandCardiomyocyte", 2)
+    fmus = [tmp_path / "a.fmu", tmp_path / "b.fmu"]
+    for f in fmus:
+        shutil.copy(src, f)
+    values = "[" + ", ".join(f'"{f}"' for f in fmus) + "]"
+    study = tmp_path / "per_point.toml"
+    study.write_text(
+        grid_study_text("per_point", values, duration_s=0.1)
+        .replace('name = "T_ref_kPa"', 'name = "cell_fmu"')
+        .replace('key = "cell.parameters.T_ref"', 'key = "cell.fmu"')
+    )
+    out = tmp_path / "out"
+    assert main(["study", str(study), "-o", str(out), "--workers", "1"]) == 0
+    with zipfile.ZipFile(src) as z, zipfile.ZipFile(fmus[1], "w", zipfile.ZIP_STORED) as w:  # same model, new bytes
+        for item in z.infolist():
+            w.writestr(item.filename, z.read(item))
+    capsys.readouterr()
+    assert main(["study", str(study), "-o", str(out), "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "a different set of files its design's values name (an FMU or grid file replaced at its path)" in err

@@ -206,6 +206,11 @@ def _is_event_loc(loc: tuple) -> bool:
 _DIGESTS: dict[tuple, str] = {}  # a file's SHA-256 by its identity and version (a study plans thousands)
 
 
+def input_file_digest(path: str) -> str:
+    """The SHA-256 of a file a scenario names ("missing" where there is none), as its hash counts it."""
+    return _file_digest(path)
+
+
 def _file_digest(path: str) -> str:
     """The SHA-256 of a file's bytes ("missing" if there is none: the checks say so)."""
     try:

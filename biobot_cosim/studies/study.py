@@ -68,8 +68,13 @@ def fingerprint(study: Study, bases: Bases) -> dict[str, str]:
         return hashlib.sha256(json.dumps(value, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     settings = study.settings
+    design = settings.design.model_dump(mode="json")
+    named = _design_files(design)
     return {
-        "design": digest(settings.design.model_dump(mode="json")),
+        "design": digest(design),
+        # the files the design's values name (a cell FMU per point): one replaced at its path is another
+        # input too (the part only where there are some: a folder of a study that names none keeps its print)
+        **({"design_files": digest(named)} if named else {}),
         # the base files themselves (and the files they extend), and the files they name (FMUs, grids:
         # one re-imported at the same path is another input); the overrides are parts of their own
         "scenarios": digest(
@@ -86,8 +91,29 @@ def fingerprint(study: Study, bases: Bases) -> dict[str, str]:
     }
 
 
+def _design_files(value) -> list[list[str]]:
+    """(file, SHA-256) of every string in a study's design that names an existing file, as a point's
+    override resolves it (from the working folder): a cell FMU or a grid file a variable takes."""
+    from ..cosim.scenario import input_file_digest
+
+    found: list[list[str]] = []
+    if isinstance(value, dict):
+        for v in value.values():
+            found += _design_files(v)
+    elif isinstance(value, list):
+        for v in value:
+            found += _design_files(v)
+    elif isinstance(value, str) and value and not value.startswith("builtin:") and len(value) < 4096:
+        path = Path(value).expanduser()
+        if "\0" not in value and path.is_file():
+            resolved = str(path.resolve())
+            found.append([resolved, input_file_digest(resolved)])
+    return found
+
+
 _PARTS = {
     "design": "design (its variables, values, ranges, samples or seed)",
+    "design_files": "set of files its design's values name (an FMU or grid file replaced at its path)",
     "scenarios": "set of base scenarios (their files, the files they extend, or the FMU and grid files they "
     "name were edited or changed)",
     "set": "set of overrides (set in the file, or --set)",
