@@ -48,7 +48,7 @@ docs: $(STAMP) ## refresh the docs: the key reference, the API reference (docs/a
 		&& mkdir -p docs/figures && cp results/navigate/report/navigation.png docs/figures/navigation.png; \
 	else echo "docs: no results/navigate (run make navigate first): docs/navigation.md left as it is"; fi
 	@if [ -f results/interop-system/system_VS.png ]; then cp results/interop-system/system_VS.png docs/figures/interop_system_VS.png; \
-	else echo "docs: no results/interop-system (run biobot-cosim interop --system scenarios/paper/VS.toml --duration 10): its figure left as it is"; fi
+	else echo "docs: no results/interop-system (run biobot-cosim interop --system scenarios/paper/VS.toml --duration 10 --master all -o results/interop-system, OMSimulator on PYTHONPATH; docs/interop.md): its figure left as it is"; fi
 
 bench: fmus
 	$(PY) benchmarks/run_all.py

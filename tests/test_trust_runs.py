@@ -454,3 +454,49 @@ def test_a_study_whose_design_names_a_file_replaced_at_its_path_is_refused_on_re
     assert main(["study", str(study), "-o", str(out), "--workers", "1"]) == 2
     err = capsys.readouterr().err
     assert "a different set of files its design's values name (an FMU or grid file replaced at its path)" in err
+
+
+# -- a review's cases ----------------------------------------------------------------------------------
+def test_a_row_after_a_long_gap_reaches_the_disk_at_once(tmp_path):
+    path = tmp_path / "timeseries.csv"
+    writer = store.TimeSeriesWriter(path, ["t_s", "x_m"], chunk_rows=500, flush_every_s=0.05)
+    time.sleep(0.1)  # a slow run: the first row comes after the bound
+    writer.append(np.array([0.0, 1.0]))
+    assert path.read_text().splitlines() == ["t_s,x_m", "0,1"]  # not held until a next row
+    writer.close()
+
+
+def test_a_report_without_films_keeps_the_films_of_the_last_one(land_fmus, tmp_path, monkeypatch):
+    from biobot_cosim.results import report
+
+    run = bc.run("paper:VS", duration_s=0.3, output=tmp_path / "VS").folder
+
+    def fake_films(runs, out, speed=None, fps=None):  # a film is seconds to render: its file stands for it
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "VS.mp4").write_text("a film")
+        return [out / "VS.mp4"]
+
+    monkeypatch.setattr(report, "write_films", fake_films)
+    rep = tmp_path / "rep"
+    report.write_report([run], rep, films=True)  # make paper
+    report.write_report([run], rep, films=False)  # make docs: the tables again, no films
+    assert (rep / "films" / "VS.mp4").read_text() == "a film"
+    assert "films/VS.mp4" in (rep / report.REPORT_MANIFEST).read_text().splitlines()  # still the report's
+
+
+def test_the_same_files_elsewhere_give_the_same_hash(land_fmus, tmp_path):
+    hashes = []
+    for where in ("a", "b"):
+        folder = tmp_path / where
+        folder.mkdir()
+        shutil.copy(fmu_build.fmu_path("LandCardiomyocyte", 2), folder / "cell.fmu")
+        (folder / "sc.toml").write_text(f'extends = "{VS}"\nname = "moved"\n[cell]\nfmu = "cell.fmu"\n')
+        hashes.append(scenario_mod.load(folder / "sc.toml").hash)
+    assert hashes[0] == hashes[1]  # a checkout moved elsewhere keeps its hashes (and its studies resume)
+
+
+def test_a_runs_own_folder_may_hold_its_figures_and_a_killed_films_part(land_fmus, tmp_path):
+    r = bc.run("paper:VS", duration_s=0.2, output=tmp_path / "VS")
+    r.figures(r.folder)
+    (r.folder / "film.mp4.partial.mp4").write_text("a killed animate's")
+    assert bc.run("paper:VS", duration_s=0.2, output=r.folder, overwrite=True).complete

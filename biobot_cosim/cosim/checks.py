@@ -32,7 +32,8 @@ def _fmu_or_problem(scenario: Scenario, side: str, joint: str) -> tuple[Path | N
         hint = (
             "run `biobot-cosim fmu build` (or `make fmus`) to build the project's FMUs"
             if ref.startswith("builtin:")
-            else "check the path (relative paths are taken from the scenario file that sets them)"
+            else "check the path (relative paths are taken from the scenario file that sets them, or, in an "
+            "override, from the working folder)"
         )
         return None, key, f"FMU not found: {path}; {hint}"
     return path, key, None

@@ -53,7 +53,8 @@ class Scenario:
         overrides: the ``section.key=value`` overrides applied, in order.
         inputs: the files the settings name by path (cell FMUs, grid files), each with the SHA-256
             of its bytes when read ("missing" where there is none): ``hash`` (16 hex digits) is of
-            ``text`` and these, so that a file replaced at the same path is another scenario.
+            ``text`` and these digests, so that a file replaced at the same path is another scenario
+            (and the same files elsewhere, a checkout moved, the same one).
 
     ``with_`` returns an edited copy, validated again.
     """
@@ -70,7 +71,9 @@ class Scenario:
     def hash(self) -> str:
         text = self.text
         if self.inputs:  # a scenario that names no file keeps the hash of its text alone
-            text += "\n# ---- inputs\n" + "\n".join(f"{path} {digest}" for path, digest in self.inputs)
+            # the files' bytes, not where they lie (the text says which key names which file): a checkout
+            # moved elsewhere keeps its hashes, and its studies resume
+            text += "\n# ---- inputs\n" + "\n".join(digest for _, digest in self.inputs)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def with_(self, changes: Mapping[str, object] | None = None, /, **keys) -> Scenario:
@@ -106,7 +109,10 @@ class Scenario:
             ScenarioError: the files changed (both hashes named) or cannot be read.
         """
         fresh = load(self.path, list(self.overrides))
-        if fresh.hash != self.hash:
+        # a scenario rebuilt from a folder written before the hash covered the named files (no inputs):
+        # its text is what it can be checked by
+        old_record = not self.inputs and fresh.inputs and fresh.text == self.text
+        if fresh.hash != self.hash and not old_record:
             raise ScenarioError(
                 f"{self.path}: its files changed since this scenario was read (hash {self.hash}, now "
                 f"{fresh.hash}): an edit of it would mix the two; read the file again (load_scenario)"

@@ -261,7 +261,7 @@ def write_report(folders: list[Path], out: Path, films: bool = False) -> list[Pa
         raise OutputError("; ".join(repeated))
     out = make_output_dir(out, "report folder")
     runs = load_runs(folders)
-    _remove_earlier_report(out)  # a figure of the last report's runs must not stand beside this one's
+    kept = _remove_earlier_report(out, films)  # a figure of the last report's runs must not stand beside these
     table, lines = comparison_tables(runs)
     joints, joint_lines = joint_tables(runs)
     table.to_csv(out / "comparison.csv", index=False)
@@ -275,24 +275,32 @@ def write_report(folders: list[Path], out: Path, films: bool = False) -> list[Pa
     written += write_figures([r for r in runs if r.series is not None and len(r.series) > 1], out)
     if films:
         written += write_films([r for r in runs if r.series is not None and len(r.series) > 1], out / "films")
-    (out / REPORT_MANIFEST).write_text("".join(f"{p.relative_to(out).as_posix()}\n" for p in written))
+    listed = [p.relative_to(out).as_posix() for p in written] + [k for k in kept if (out / k).is_file()]
+    (out / REPORT_MANIFEST).write_text("".join(f"{name}\n" for name in dict.fromkeys(listed)))
     return written
 
 
 REPORT_MANIFEST = ".report-files"  # what the last report into a folder wrote, one relative path a line
 
 
-def _remove_earlier_report(out: Path) -> None:
+def _remove_earlier_report(out: Path, films: bool) -> list[str]:
     """The files the last report wrote into ``out`` (its manifest), removed: a report folder holds one
-    report, and nothing else in it is touched."""
+    report, and nothing else in it is touched. Its films stay where this report makes none (``make docs``
+    refreshes the tables of ``make paper``'s report): their names, to list again. The manifest itself is
+    replaced only when the new report is written."""
     manifest = out / REPORT_MANIFEST
     if not manifest.is_file():
-        return
+        return []
+    kept = []
     for line in manifest.read_text().splitlines():
         target = (out / line).resolve()
-        if line and out.resolve() in target.parents and target.is_file():
-            target.unlink()
-    manifest.unlink()
+        if not line or out.resolve() not in target.parents or not target.is_file():
+            continue
+        if not films and line.startswith("films/"):
+            kept.append(line)
+            continue
+        target.unlink()
+    return kept
 
 
 def write_films(runs: list[RunRecord], out: Path, speed: float | None = None, fps: float | None = None) -> list[Path]:

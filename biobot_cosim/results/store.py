@@ -174,8 +174,9 @@ def output_dir_problem(path: Path, overwrite: bool, words: dict | None = None) -
     holder = lock_holder(path) if path.is_dir() else None
     if holder:
         return f"{path}: output folder is in use by a running run ({holder}); wait for it or {words['other']}"
-    others = foreign_entries(path) if path.is_dir() else []
-    if others:  # a run's files beside a user's would be a mix that no reader can tell apart
+    holds_a_run = path.is_dir() and any((path / name).exists() for name in RESULT_FILES)
+    others = foreign_entries(path) if path.is_dir() and not holds_a_run else []
+    if others:  # a run's files among a user's would be a mix (a run's own folder may hold its figures too)
         shown = ", ".join(others[:3]) + (f" and {len(others) - 3} more" if len(others) > 3 else "")
         return (
             f"{path}: output folder holds files that are not a run's ({shown}): a run goes into a new or empty "
@@ -202,7 +203,11 @@ RUN_FOLDER_EXTRAS = (LOCK, "film.mp4", "film.gif")
 def foreign_entries(path: Path) -> list[str]:
     """The names in folder ``path`` that no run writes (a user's notes, another tool's output), sorted."""
     own = set(RESULT_FILES) | set(RUN_FOLDER_EXTRAS)
-    return sorted(p.name for p in path.iterdir() if p.name not in own and not p.name.endswith(".tmp"))
+    return sorted(
+        p.name
+        for p in path.iterdir()
+        if p.name not in own and not p.name.endswith(".tmp") and ".partial." not in p.name
+    )
 
 
 class FolderLock:
@@ -321,9 +326,10 @@ class RowBlocks:
 
 class TimeSeriesWriter:
     """Appends rows to ``timeseries.csv`` in chunks (flushed), holding no more than one chunk in memory:
-    a chunk goes to the disk when it has ``chunk_rows`` rows or its first row is ``flush_every_s`` of wall
-    time old, whichever comes first, so that a killed run loses at most that much (the header is on the
-    disk before the first row). ``keep`` (column indices) limits what goes to the file."""
+    the pending rows go to the disk when they are ``chunk_rows`` or a row comes ``flush_every_s`` of wall
+    time or more after the last write, whichever comes first, so that a killed run loses at most the rows
+    recorded in the last ``flush_every_s`` (the header is on the disk before the first row). ``keep``
+    (column indices) limits what goes to the file."""
 
     def __init__(
         self,
@@ -343,14 +349,11 @@ class TimeSeriesWriter:
         self._fh = path.open("w")
         self._fh.write(",".join(columns[i] for i in self.keep) + "\n")
         self._fh.flush()
-        self._due = math.inf  # the wall time by which the pending rows go to the disk
+        self._flushed_at = time.monotonic()  # the wall time of the last write to the disk
 
     def append(self, row: np.ndarray) -> None:
         self._pending.append(row)
-        n = len(self._pending)
-        if n == 1:
-            self._due = time.monotonic() + self.flush_every_s
-        if n >= self.chunk_rows or time.monotonic() >= self._due:
+        if len(self._pending) >= self.chunk_rows or time.monotonic() - self._flushed_at >= self.flush_every_s:
             self.flush()
 
     def flush(self) -> None:
@@ -358,6 +361,7 @@ class TimeSeriesWriter:
             block = self._pending.array()[:, self.keep]
             np.savetxt(self._fh, block, delimiter=",", fmt="%.9g")
             self._fh.flush()
+            self._flushed_at = time.monotonic()
             self.rows_written += len(block)
             self._pending.clear()
 

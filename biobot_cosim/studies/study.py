@@ -80,7 +80,7 @@ def fingerprint(study: Study, bases: Bases) -> dict[str, str]:
         "scenarios": digest(
             {
                 ref: [hashlib.sha256(p.read_bytes()).hexdigest() for p in sc.sources]
-                + ([list(pair) for pair in sc.inputs] if sc.inputs else [])
+                + [digest for _, digest in sc.inputs]  # the bytes of the files they name, not their place
                 for ref, sc in bases.scenarios.items()
             }
         ),
@@ -91,23 +91,26 @@ def fingerprint(study: Study, bases: Bases) -> dict[str, str]:
     }
 
 
-def _design_files(value) -> list[list[str]]:
-    """(file, SHA-256) of every string in a study's design that names an existing file, as a point's
-    override resolves it (from the working folder): a cell FMU or a grid file a variable takes."""
+def _design_files(design: dict) -> list[list[str]]:
+    """(file, SHA-256) of each file a design variable's values name: the values of a variable whose key
+    is a file's (``cell.fmu``, ``cell.left_fmu``, ``cell.joints.<joint>.fmu``, ``environment.grid_file``),
+    resolved as a point's override resolves them (from the working folder)."""
     from ..cosim.scenario import input_file_digest
 
+    def is_file_key(key: str) -> bool:
+        return key.strip().endswith(("fmu", "grid_file"))
+
     found: list[list[str]] = []
-    if isinstance(value, dict):
-        for v in value.values():
-            found += _design_files(v)
-    elif isinstance(value, list):
-        for v in value:
-            found += _design_files(v)
-    elif isinstance(value, str) and value and not value.startswith("builtin:") and len(value) < 4096:
-        path = Path(value).expanduser()
-        if "\0" not in value and path.is_file():
-            resolved = str(path.resolve())
-            found.append([resolved, input_file_digest(resolved)])
+    for variable in design.get("variables") or []:
+        keys = [variable.get("key")] if variable.get("key") else list(variable.get("keys") or {})
+        if not any(isinstance(k, str) and is_file_key(k) for k in keys):
+            continue
+        name = variable.get("name")
+        values = list(variable.get("values") or []) + [p.get(name) for p in design.get("points") or []]
+        for value in values:
+            if isinstance(value, str) and value and not value.startswith("builtin:") and "\0" not in value:
+                resolved = str(Path(value).resolve())
+                found.append([resolved, input_file_digest(resolved)])
     return found
 
 
@@ -219,11 +222,12 @@ def prepare_folder(
             name = meta.get("name")
             if name != study.name:
                 raise OutputError(f"{folder}: holds the results of study {name!r}, not {study.name!r}; use another -o")
-            changed = [p for p, v in prints.items() if meta["fingerprint"].get(p) != v]
+            earlier = meta["fingerprint"]
+            changed = [p for p in dict.fromkeys([*prints, *earlier]) if earlier.get(p) != prints.get(p)]
             if changed:
                 raise OutputError(
                     f"{folder}: holds the results of study {study.name!r} run with a different "
-                    f"{'; a different '.join(_PARTS[p] for p in changed)}: one table must not mix two designs; "
+                    f"{'; a different '.join(_PARTS.get(p, p) for p in changed)}: one table must not mix two designs; "
                     "use another -o for this one (or delete the folder to start again)"
                 )
         copy.write_text(study.text)

@@ -171,7 +171,15 @@ def _omsimulator_run(ssp: str, n_steps: int, torque_scale: list[float], torque_o
     lib.oms_getTime.argtypes = [ctypes.c_char_p, ctypes.POINTER(ctypes.c_double)]
     lib.oms_getFixedStepSize.argtypes = [ctypes.c_char_p, ctypes.POINTER(ctypes.c_double)]
     lib.oms_setLoggingLevel(0)
-    lib.oms_setTempDirectory(tempfile.mkdtemp(prefix="biobot_oms_").encode())
+    with tempfile.TemporaryDirectory(prefix="biobot_oms_") as tmp:  # where OMSimulator unpacks the FMUs
+        lib.oms_setTempDirectory(tmp.encode())
+        return _omsimulator_steps(lib, ssp, n_steps, torque_scale, torque_outputs)
+
+
+def _omsimulator_steps(lib, ssp: str, n_steps: int, torque_scale: list[float], torque_outputs: list[str]) -> dict:
+    """``_omsimulator_run`` inside its temporary folder: import, step, read, free."""
+    import ctypes
+
     t0 = time.perf_counter()
     name = ctypes.c_char_p()
     if lib.oms_importFile(ssp.encode(), ctypes.byref(name)) != 0:
