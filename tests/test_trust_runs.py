@@ -500,3 +500,12 @@ def test_a_runs_own_folder_may_hold_its_figures_and_a_killed_films_part(land_fmu
     r.figures(r.folder)
     (r.folder / "film.mp4.partial.mp4").write_text("a killed animate's")
     assert bc.run("paper:VS", duration_s=0.2, output=r.folder, overwrite=True).complete
+
+
+def test_one_key_set_twice_on_a_command_line_is_refused(capsys):
+    args = ["check", str(VS), "--set", "simulation.duration_s=1", "--set", "simulation.duration_s=2"]
+    assert main(args) == 2
+    assert _one_error_line(capsys.readouterr().err) == (
+        "error: --set 'simulation.duration_s=2': simulation.duration_s is already set by "
+        "--set 'simulation.duration_s=1' on this command line"
+    )

@@ -46,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     old_term = _sigterm_as_interrupt()
     try:
+        _refuse_a_key_set_twice(getattr(args, "set", None))
         return int(args.func(args) or 0)
     except BiobotError as exc:
         problems = getattr(exc, "problems", None)
@@ -79,6 +80,19 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
+
+
+def _refuse_a_key_set_twice(items: list[str] | None) -> None:
+    """Two ``--set`` of one key on one command line: refused (which was meant?), as a study's ``set``
+    refuses it; a later override of a file's key is what ``--set`` is for."""
+    seen: dict[str, str] = {}
+    for item in items or []:
+        key = item.split("=", 1)[0].strip() if "=" in item else None
+        if key is None:
+            continue
+        if key in seen:
+            raise BiobotError(f"--set {item!r}: {key} is already set by --set {seen[key]!r} on this command line")
+        seen[key] = item
 
 
 def _raise_interrupt(signum, frame) -> None:
