@@ -509,3 +509,17 @@ def test_one_key_set_twice_on_a_command_line_is_refused(capsys):
         "error: --set 'simulation.duration_s=2': simulation.duration_s is already set by "
         "--set 'simulation.duration_s=1' on this command line"
     )
+
+
+def test_a_study_report_without_rows_names_its_base_scenarios(land_fmus, tmp_path, capsys):
+    from helpers import grid_study_text
+
+    study = tmp_path / "s.toml"
+    study.write_text(grid_study_text("norows", "[9.2]", duration_s=0.1))
+    out = tmp_path / "out"
+    assert main(["study", str(study), "-o", str(out), "--workers", "1"]) == 0
+    (out / "points.jsonl").write_text("")  # as a study killed before its first run finished leaves it
+    (out / "results.parquet").unlink()
+    assert main(["study-report", str(out)]) == 0
+    summary = (out / "report" / "summary.md").read_text()
+    assert "base scenarios: paper:VS." in summary and "0 of 1 planned" in summary

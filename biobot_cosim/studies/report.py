@@ -147,6 +147,14 @@ def _rows(table: pd.DataFrame, most: int) -> list[str]:
     return out
 
 
+def _base_names(study, frame) -> str:
+    """The study's base scenarios: the table's where it has rows, else the study file's (a study killed
+    before any run finished has them too)."""
+    if len(frame):
+        return ", ".join(sorted(frame.scenario.unique()))
+    return ", ".join(study.settings.scenarios) or "-"
+
+
 def write_study_report(folder: Path, out: Path | None = None, notes: list[str] | None = None) -> list[Path]:
     """Figures (PNG) and summary.md of the study in ``folder``; returns the files written. ``notes``: a
     list that gets the one-line notes a reader must see (a partial report of a running study, flagged
@@ -190,8 +198,7 @@ def write_study_report(folder: Path, out: Path | None = None, notes: list[str] |
         "",
         study.settings.description,
         "",
-        f"Design: {design.kind} over {', '.join(names)}; base scenarios: "
-        f"{', '.join(sorted(frame.scenario.unique())) if len(frame) else '-'}.",
+        f"Design: {design.kind} over {', '.join(names)}; base scenarios: {_base_names(study, frame)}.",
         f"Runs{' so far' if holder else ''}: {len(frame)}{f' of {planned} planned' if planned is not None else ''} "
         f"({int((frame.status == 'complete').sum()) if len(frame) else 0} complete, "
         f"{int((frame.status != 'complete').sum()) if len(frame) else 0} failed or lost)" + state,
