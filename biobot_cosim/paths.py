@@ -206,3 +206,48 @@ def write_text_file(path: str | Path, text: str, what: str = "output file") -> P
     except OSError as exc:
         raise OutputError(f"{path}: {what} cannot be written: {exc.strerror or exc}") from None
     return path
+
+
+class LockHeld(Exception):
+    """``HolderLock``: another process holds the lock; ``who`` is what it wrote in the file."""
+
+    def __init__(self, who: str):
+        super().__init__(who)
+        self.who = who
+
+
+class HolderLock:
+    """An exclusive, non-blocking lock (flock) on the file ``path`` that names its holder to a second
+    taker: the one mechanism of the result folders' ``.lock`` (results.store.FolderLock) and the
+    importer's ``.import.lock``. ``remove``: the file goes when the lock is released.
+
+    Raises:
+        OSError: the file cannot be opened.
+        LockHeld: another process holds it (``who``: the holder it named).
+    """
+
+    def __init__(self, path: Path, holder: str, remove: bool = False):
+        import fcntl
+
+        self.path, self._remove = Path(path), remove
+        self._fh = self.path.open("a+")
+        try:
+            fcntl.flock(self._fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._fh.seek(0)
+            who = self._fh.read().strip() or "another process"
+            self._fh.close()
+            raise LockHeld(who) from None
+        self._fh.seek(0)
+        self._fh.truncate()
+        self._fh.write(holder + "\n")
+        self._fh.flush()
+
+    def close(self) -> None:
+        import fcntl
+
+        if not self._fh.closed:
+            fcntl.flock(self._fh, fcntl.LOCK_UN)
+            self._fh.close()
+            if self._remove:
+                self.path.unlink(missing_ok=True)

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import OutputError
-from ..paths import writable_dir_problem
+from ..paths import HolderLock, LockHeld, writable_dir_problem
 
 
 def read_timeseries(path: Path):
@@ -229,28 +229,18 @@ class FolderLock:
         words = words or CLI_WORDS
         try:
             self.path.mkdir(parents=True, exist_ok=True)
-            self._lock = (self.path / LOCK).open("a+")
+            self._lock = HolderLock(
+                self.path / LOCK, f"pid {os.getpid()} on {platform.node()}: {holder or 'biobot-cosim'}", remove=True
+            )
         except OSError as exc:
             raise OutputError(f"{self.path}: {what} cannot be written: {exc.strerror}") from exc
-        try:
-            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            self._lock.seek(0)
-            who = self._lock.read().strip() or "another process"
-            self._lock.close()
+        except LockHeld as held:
             raise OutputError(
-                f"{self.path}: {what} is in use by {user} ({who}); wait for it or {words['other']}"
+                f"{self.path}: {what} is in use by {user} ({held.who}); wait for it or {words['other']}"
             ) from None
-        self._lock.seek(0)
-        self._lock.truncate()
-        self._lock.write(f"pid {os.getpid()} on {platform.node()}: {holder or 'biobot-cosim'}\n")
-        self._lock.flush()
 
     def close(self) -> None:
-        if not self._lock.closed:
-            fcntl.flock(self._lock, fcntl.LOCK_UN)
-            self._lock.close()
-            (self.path / LOCK).unlink(missing_ok=True)
+        self._lock.close()
 
     def __enter__(self) -> FolderLock:
         return self

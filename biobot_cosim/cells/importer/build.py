@@ -19,7 +19,7 @@ from pathlib import Path
 
 from ...errors import OutputError
 from ...fmi import build as fmu_build
-from ...paths import BUILD_DIR, FMU_SOURCES
+from ...paths import BUILD_DIR, FMU_SOURCES, HolderLock, LockHeld
 from ..interface import check_fmu
 from .common import ImportFailure
 from .model_folder import GENERATED_MARK, MODEL_FILES
@@ -105,33 +105,18 @@ class ImportLock:
     one folder share its cmake/ and generated/ folders and its build.log."""
 
     def __init__(self, out_dir: Path, path: Path):
-        import fcntl
-
         try:
-            self._fh = (out_dir / LOCK_FILE).open("a+")
+            self._lock = HolderLock(out_dir / LOCK_FILE, f"pid {os.getpid()}: fmu import {path}")
         except OSError as exc:
             raise ImportFailure(f"{path}: -o {out_dir}: {LOCK_FILE} cannot be opened: {exc.strerror or exc}") from None
-        try:
-            fcntl.flock(self._fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            self._fh.seek(0)
-            who = self._fh.read().strip() or "another process"
-            self._fh.close()
+        except LockHeld as held:
             raise ImportFailure(
-                f"{path}: -o {out_dir}: another import is building in this folder ({who}); wait for it or "
+                f"{path}: -o {out_dir}: another import is building in this folder ({held.who}); wait for it or "
                 "choose another -o"
             ) from None
-        self._fh.seek(0)
-        self._fh.truncate()
-        self._fh.write(f"pid {os.getpid()}: fmu import {path}\n")
-        self._fh.flush()
 
     def close(self) -> None:
-        import fcntl
-
-        if not self._fh.closed:
-            fcntl.flock(self._fh, fcntl.LOCK_UN)
-            self._fh.close()
+        self._lock.close()
 
 
 def recover_killed_import(out_dir: Path, name: str) -> list[str]:
