@@ -72,7 +72,7 @@ def load_scenario(path: str | os.PathLike, set: Mapping[str, object] | None = No
         ScenarioError: a missing or unreadable file, an unknown key, a wrong type, a value out of range,
             a cell model that does not fit its FMU: every problem, with the messages the CLI prints.
     """
-    from ..cosim.scenario import override_strings
+    from ..cosim.scenario import override_strings, overrides_in_api_words
     from ..errors import ScenarioError
 
     if not isinstance(path, str | os.PathLike):
@@ -83,18 +83,17 @@ def load_scenario(path: str | os.PathLike, set: Mapping[str, object] | None = No
     try:
         return checked_scenario(path, changes)
     except ScenarioError as exc:  # the problems of set= named as the API's argument
-        words = {f"--set {c!r}": f"set[{c.split('=', 1)[0]!r}]" for c in changes}
-        raise ScenarioError([_in_words(p, words) for p in exc.problems]) from None
+        raise ScenarioError([overrides_in_api_words(p, changes) for p in exc.problems]) from None
 
 
 def _prepare(scenario, set, duration_s):
     """The checked scenario a run takes, with ``set`` then ``duration_s`` applied."""
     from ..cosim.checks import check_cell_models
-    from ..cosim.scenario import Scenario, blame_overrides, override_strings
+    from ..cosim.scenario import Scenario, blame_overrides, override_strings, overrides_in_api_words
     from ..errors import ScenarioError
 
     changes = override_strings(set or {}, origin="set")
-    words = {f"--set {c!r}": f"set[{c.split('=', 1)[0]!r}]" for c in changes}  # the API's words for them
+    named = {}  # overrides the API takes under an argument of its own
     if duration_s is not None:
         import numbers
 
@@ -103,7 +102,7 @@ def _prepare(scenario, set, duration_s):
         if not isinstance(duration_s, int | float):  # a NumPy number: its Python value (TOML has no NumPy)
             duration_s = float(duration_s)
         (extra,) = override_strings({"simulation.duration_s": duration_s})
-        words[f"--set {extra!r}"] = f"duration_s={duration_s!r}"
+        named[extra] = f"duration_s={duration_s!r}"
         changes.append(extra)
     if not isinstance(scenario, str | os.PathLike | Scenario):
         raise TypeError(
@@ -120,13 +119,7 @@ def _prepare(scenario, set, duration_s):
             raise ScenarioError(blame_overrides(problems, str(sc.path), list(sc.overrides)))
         return sc
     except ScenarioError as exc:  # the problems of set= and duration_s= named as the API's arguments
-        raise ScenarioError([_in_words(p, words) for p in exc.problems]) from None
-
-
-def _in_words(problem: str, words: dict[str, str]) -> str:
-    for cli, api in words.items():
-        problem = problem.replace(cli, api)
-    return problem
+        raise ScenarioError([overrides_in_api_words(p, changes, named) for p in exc.problems]) from None
 
 
 def _progress_callback(progress, duration_s: float):

@@ -360,6 +360,17 @@ def override_strings(changes: Mapping[str, object], origin: str = "--set") -> li
     return out
 
 
+def overrides_in_api_words(text: str, items, named: Mapping[str, str] | None = None) -> str:
+    """``text`` (a message that names overrides as ``--set 'key=value'``) in the Python API's words: each
+    of ``items`` (``section.key=value``) as ``set['key']``, or as ``named[item]`` where the API took it
+    under an argument of its own (``duration_s=5.0``). A longer item first: no partial replacement."""
+    named = named or {}
+    for item in sorted(items, key=len, reverse=True):
+        api = named.get(item, f"set[{item.split('=', 1)[0].strip()!r}]")
+        text = text.replace(f"--set {item!r}", api).replace(f"--set {item}", api)
+    return text
+
+
 def _split_override(item: str) -> tuple[list[str], object]:
     """(the key path, the value) of ``section.key=value``.
 

@@ -19,7 +19,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..cosim.scenario import describe_problem, toml_literal
+from ..cosim.scenario import describe_problem, overrides_in_api_words, toml_literal
 from ..cosim.schema import check_name
 from ..errors import ScenarioError
 from ..paths import PAPER_SCENARIOS, SCENARIOS_DIR
@@ -237,9 +237,7 @@ class Words:
         ``overrides``: the ``set`` items as given (``section.key=value``); ``scheduler``: its address."""
         if not self.api:
             return text
-        for item in sorted(overrides, key=len, reverse=True):  # a longer item first: no partial replacement
-            key = item.split("=", 1)[0].strip()
-            text = text.replace(f"--set {item!r}", f"set[{key!r}]").replace(f"--set {item}", f"set[{key!r}]")
+        text = overrides_in_api_words(text, overrides)
         if scheduler is not None:
             for form in (repr(scheduler), scheduler):
                 text = text.replace(f"--scheduler {form}", f"scheduler={scheduler!r}")
