@@ -128,17 +128,14 @@ _PARTS = {
 
 def read_meta(folder: Path) -> dict | None:
     """The folder's study.json (None: an older folder without one, or none at all)."""
+    from ..results.store import read_json_object
+
     path = Path(folder) / META
-    if not path.exists():
-        return None
-    try:
-        meta = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise OutputError(
-            f"{path}: cannot be read ({exc.strerror if isinstance(exc, OSError) else exc}); use another -o"
-        ) from None
-    if not isinstance(meta, dict):
+    meta, why = read_json_object(path)
+    if why and "JSON object" in why:
         raise OutputError(f"{path}: not a study's record (a JSON table was expected); use another -o")
+    if why:
+        raise OutputError(f"{path}: {why}; use another -o")
     return meta
 
 
