@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from biobot_cosim.cosim.controller import arm_gains
+from biobot_cosim.controllers.laws import difference_gains as arm_gains
 from biobot_cosim.environment.oxygen import LinearField
 from biobot_cosim.results.metrics import cov_percent, heading_rate, mean_speed, phase_lags, strides
 

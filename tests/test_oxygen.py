@@ -6,7 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from biobot_cosim.cosim.controller import Steering, arm_gains, local_gains
+from biobot_cosim.controllers.laws import difference_gains as arm_gains
+from biobot_cosim.controllers.laws import local_gains
+from biobot_cosim.cosim.controller import Steering
 from biobot_cosim.cosim.schema import Controller
 from biobot_cosim.environment.oxygen import (
     GridField,

@@ -73,7 +73,7 @@ def test_the_package_carries_no_string_and_its_mechanics_fmu_the_scenario(packag
     with zipfile.ZipFile(io.BytesIO(inner)) as fmu:
         packed = json.loads(fmu.read("resources/scenario.json"))
     assert packed == sc.settings.model_dump(mode="json")  # every key, the Strings among them
-    assert packed["controller"]["gain_source"] == "local"  # a String key that was a String parameter before
+    assert packed["controller"]["law"] == "local"  # a String key that was a String parameter before
 
 
 @pytest.mark.parametrize(
@@ -136,12 +136,12 @@ def test_the_package_carries_no_string_and_its_mechanics_fmu_the_scenario(packag
             {
                 "resources/mechanics.ssv": lambda b: b.replace(
                     b"</ssv:Parameters>",
-                    b'<ssv:Parameter name="controller.gain_source"><ssv:String value="difference"/></ssv:Parameter>'
+                    b'<ssv:Parameter name="controller.law"><ssv:String value="difference"/></ssv:Parameter>'
                     b"</ssv:Parameters>",
                 )
             },
             None,
-            r"mechanics.ssv: controller.gain_source = 'difference': a String parameter: a master may never hand it",
+            r"mechanics.ssv: controller.law = 'difference': a String parameter: a master may never hand it",
         ),
     ],
 )

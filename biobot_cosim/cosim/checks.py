@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..cells.interface import bind
 from ..cells.presets import PRESETS
+from ..controllers import make_controller
 from ..errors import FmuError, ScenarioError
 from ..fmi.description import load_model_description
 from ..mechanics.robot import JOINT_NAMES, SIDES
@@ -61,7 +62,20 @@ def check_cell_models(scenario: Scenario) -> list[str]:
         if len(_CHECKED) >= 64:  # a study plans thousands of scenarios: keep the latest few
             del _CHECKED[next(iter(_CHECKED))]
         _CHECKED[key] = _cell_model_problems(scenario)
-    return list(_CHECKED[key])
+    return list(_CHECKED[key]) + controller_problems(scenario)
+
+
+def controller_problems(scenario: Scenario) -> list[str]:
+    """A user's controller class that does not load or cannot be made with its parameters (named by
+    its key, before any work); the built-in laws need no check."""
+    c = scenario.settings.controller
+    if c.law != "python":
+        return []
+    try:
+        make_controller(c, scenario.environment.O2_ref)
+    except ScenarioError as exc:
+        return [f"{scenario.path}: {p}" for p in exc.problems]
+    return []
 
 
 def _cell_model_problems(scenario: Scenario) -> list[str]:

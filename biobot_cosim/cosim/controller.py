@@ -1,65 +1,118 @@
-"""The oxygen steering controller (paper Eqs 14-15) during a run.
+"""The steering controller during a run: ``Steering`` samples the O2 field at the controller's
+sensors, calls the controller at its rate, checks its commands and applies the cells' own hypoxia.
 
-The law on the two anterior legs' O2 samples (``arm_gains``), the alternative where each arm's
-cells weaken with the O2 at their own anterior leg (``local_gains``), and ``Steering``, which
-applies them and recomputes the gains only when the legs have moved (a kinematics refresh) or a
-parameter has changed (an event). The field itself is ``environment.oxygen``.
+The controllers themselves (the interface, the built-in laws, a user's class) are the
+``controllers`` layer; the field is ``environment.oxygen``. The paper's law is stateless, so it is
+called only when the O2 it sees has changed (a kinematics refresh, or a parameter change by an
+event): the same gains, to the bit, as calling it at every step.
 """
 
 from __future__ import annotations
 
+import math
+import time
+
 import numpy as np
 from pydantic import ValidationError
 
+from ..controllers import ControllerInfo, Observation, checked_commands, controller_name, make_controller
 from ..environment.oxygen import OutsideFieldError, OxygenSettings, field_from
-from ..errors import SimulationError
+from ..errors import BiobotError, SimulationError
 from .schema import Controller
 
 
-def arm_gains(
-    o2_left: float, o2_right: float, k_p: float, deadband: float, gain_min: float, gain_max: float
-) -> tuple[float, float]:
-    """(g_L, g_R): delta = O2_R - O2_L (0 inside the deadband), g = clip(1 -/+ k_p delta)."""
-    delta = o2_right - o2_left
-    if abs(delta) < deadband:
-        delta = 0.0
-    g_l = min(max(1 - k_p * delta, gain_min), gain_max)
-    g_r = min(max(1 + k_p * delta, gain_min), gain_max)
-    return g_l, g_r
-
-
-def local_gains(
-    o2_left: float, o2_right: float, O2_ref: float, gain_min: float, gain_max: float
-) -> tuple[float, float]:
-    """(g_L, g_R) with each arm's force following the O2 at its own anterior leg: g = clip(O2 / O2_ref)."""
-    scale = 1.0 / O2_ref if O2_ref > 0 else 0.0
-    return tuple(min(max(o2 * scale, gain_min), gain_max) for o2 in (o2_left, o2_right))
+def hypoxia_factor(o2: float, drop: float, O2_normoxic: float, O2_hypoxic: float) -> float:
+    """The share of its force an arm's cells give at ``o2``: 1 at or above ``O2_normoxic``, 1 - drop at or
+    below ``O2_hypoxic``, linear between (docs/modelling-choices.md: hypoxia acting on the cells)."""
+    if drop <= 0.0:
+        return 1.0
+    span = O2_normoxic - O2_hypoxic
+    x = (O2_normoxic - o2) / span if span > 0 else float(o2 < O2_normoxic)
+    return 1.0 - drop * min(max(x, 0.0), 1.0)
 
 
 class Steering:
-    """The controller during a run: the arm gains from the anterior legs' positions.
+    """The controller during a run: the arm gains at each communication point.
 
     Args:
-        controller: the law's parameters.
+        controller: the ``[controller]`` settings.
         environment: the O2 field (its file, for a grid, already checked by the scenario).
         start_heading_rad: the robot's heading at t = 0 (the frame of a linear field).
+        beat_clocks: each arm's (period [s], phase offset [s]) of its beats (L, R).
+        dt_comm_s: the communication step.
+        hypoxia: (drop, O2_normoxic, O2_hypoxic) of the cells' own response to O2 (drop 0: none).
     """
 
-    def __init__(self, controller: Controller, environment: OxygenSettings, start_heading_rad: float = 0.0):
+    def __init__(
+        self,
+        controller: Controller,
+        environment: OxygenSettings,
+        start_heading_rad: float = 0.0,
+        beat_clocks=((1.5, 0.0), (1.5, 0.0)),
+        dt_comm_s: float = 0.01,
+        hypoxia: tuple[float, float, float] = (0.0, 1.0, 0.5),
+    ):
         self.controller = controller
         self.environment = environment
         self.start_heading_rad = start_heading_rad  # a linear field's axes follow it
         self.field = field_from(environment, start_heading_rad)
+        self.beat_clocks = tuple((float(T), float(off)) for T, off in beat_clocks)
+        self.dt_comm_s = dt_comm_s
+        self.hypoxia = tuple(float(v) for v in hypoxia)
         self._key = None
         self._value = (1.0, 1.0)
         self._o2_key = None
         self._o2 = None
+        self._arm_key = None
+        self._arm_factor = (1.0, 1.0)
         self._version = 0  # bumped whenever a parameter changes
+        self._last_call_s = None
+        self._last_beat = None
+        self.timings = {"controller_s": 0.0, "controller_calls": 0}
+        self._make_law()
+
+    # -- the controller ---------------------------------------------------------------------------
+    def _make_law(self) -> None:
+        c = self.controller
+        self.name = controller_name(c)
+        self.law = make_controller(c, self.environment.O2_ref)  # ScenarioError: a class that cannot be made
+        self.stateless = bool(getattr(self.law, "stateless", False))
+        self.rate = c.effective_rate()
+        self.sensors_m = np.asarray(c.sensors_m, dtype=float).reshape(-1, 2) if c.sensors_m else None
+        reset = getattr(self.law, "reset", None)
+        if callable(reset):
+            info = ControllerInfo(
+                sensors_m=self.sensors_m if self.sensors_m is not None else np.full((2, 2), np.nan),
+                beat_period_s=tuple(T for T, _ in self.beat_clocks),
+                dt_comm_s=self.dt_comm_s,
+                rate=self.rate,
+                gain_max=c.gain_max,
+                gain_min=c.gain_min,
+            )
+            self._call(reset, 0.0, info)
+        self._last_call_s = None
+        self._last_beat = None
+        self._key = None
+
+    def _call(self, fn, t_s: float, arg):
+        try:
+            return fn(arg)
+        except BiobotError:
+            raise
+        except Exception as exc:  # the controller's own error, in one line that names it and the time
+            what = getattr(fn, "__name__", "call")
+            raise SimulationError(
+                f"controller {self.name} raised in {what}: {type(exc).__name__}: {exc}",
+                t_s=t_s,
+                participant=f"controller {self.name}",
+            ) from None
 
     def set(self, section: str, key: str, value, t_s: float | None = None) -> None:
         """Change a controller or environment key (an event); a field that cannot be built (a grid
         file that does not load) ends the run, naming the event's time and key."""
         model = self.controller if section == "controller" else self.environment
+        if section == "controller" and key == "gain_source":  # law's old name
+            key = "law"
         try:
             new = type(model).model_validate({**model.model_dump(), key: value})
             field = field_from(new, self.start_heading_rad) if section == "environment" else self.field
@@ -69,40 +122,109 @@ class Steering:
         except ValueError as exc:  # a grid file that does not load
             raise SimulationError(f"event {section}.{key} = {value!r}: {exc}", t_s=t_s, participant="events") from None
         if section == "controller":
+            old = self.controller
             self.controller = new
+            if (new.law, new.python, new.parameters, new.sensors_m) != (
+                old.law,
+                old.python,
+                old.parameters,
+                old.sensors_m,
+            ):
+                self._make_law()  # another controller: a new one, its memory empty
+            else:
+                if hasattr(self.law, "c"):
+                    self.law.c = new  # a built-in law's parameters; its memory kept
+                self.rate = new.effective_rate()
         else:
             self.environment, self.field = new, field
+            if hasattr(self.law, "O2_ref"):
+                self.law.O2_ref = new.O2_ref
         self._version += 1
 
-    def gains(self, t_s: float, anterior_legs_m, legs_version: int) -> tuple[float, float]:
-        """(g_L, g_R) at t_s; ``anterior_legs_m`` (left, right) changes only when ``legs_version`` does
-        and is called only then."""
+    # -- at a communication point -----------------------------------------------------------------
+    def gains(self, t_s: float, anterior_legs_m, legs_version: int, pose=None, arm_legs_m=None) -> tuple[float, float]:
+        """(g_L, g_R) at t_s: the controller's command times the cells' own hypoxia factor.
+
+        ``anterior_legs_m`` (left, right leg positions), ``pose`` (rod position, heading) and
+        ``arm_legs_m`` (each arm's leg positions) are callables, called only when ``legs_version``
+        (a kinematics refresh) has changed."""
+        g = self._command(t_s, anterior_legs_m, legs_version, pose)
+        if self.hypoxia[0] > 0.0:
+            f = self._arm_hypoxia(t_s, arm_legs_m, legs_version)
+            return g[0] * f[0], g[1] * f[1]
+        return g
+
+    def _command(self, t_s, anterior_legs_m, legs_version, pose):
         c = self.controller
         if not c.enabled or t_s < c.t_enable_s:
             return 1.0, 1.0
-        key = self._sample_key(legs_version)
-        if key != self._key:
-            o2 = self.o2(t_s, anterior_legs_m, legs_version)
+        if self.stateless:
+            key = self._sample_key(legs_version)
+            if key == self._key:
+                return self._value
             self._key = key
-            if c.gain_source == "local":
-                self._value = local_gains(o2[0], o2[1], self.environment.O2_ref, c.gain_min, c.gain_max)
-            else:
-                self._value = arm_gains(o2[0], o2[1], c.k_p, c.deadband, c.gain_min, c.gain_max)
+        elif self.rate == "beat":
+            beat = self.beats(t_s)[0][0]
+            if beat == self._last_beat:
+                return self._value
+            self._last_beat = beat
+        o2 = self.o2(t_s, anterior_legs_m, legs_version, pose)
+        beat, phase = self.beats(t_s)
+        dt = 0.0 if self._last_call_s is None else t_s - self._last_call_s
+        self._last_call_s = t_s
+        obs = Observation(t_s=t_s, o2=o2, beat=beat, beat_phase=phase, dt_s=dt)
+        w0 = time.perf_counter()
+        value = self._call(self.law.step, t_s, obs)
+        self.timings["controller_s"] += time.perf_counter() - w0
+        self.timings["controller_calls"] += 1
+        self._value = checked_commands(self.name, t_s, value, c.gain_max)
         return self._value
+
+    def beats(self, t_s: float) -> tuple[tuple[int, int], tuple[float, float]]:
+        """Each arm's beats begun by t_s and its phase in the current one."""
+        counts, phases = [], []
+        for T, off in self.beat_clocks:
+            x = (t_s - off) / T
+            n = math.floor(x + 1e-9)
+            counts.append(n + 1 if x >= -1e-9 else 0)
+            phases.append(min(max(x - n, 0.0), 1.0 - 1e-12))
+        return (counts[0], counts[1]), (phases[0], phases[1])
 
     def _sample_key(self, legs_version: int) -> tuple[int, int]:
         # a uniform field has the same O2 wherever the legs are: sampled once per parameter change
         return (0 if getattr(self.field, "uniform", False) else legs_version, self._version)
 
-    def o2(self, t_s: float, anterior_legs_m, legs_version: int) -> np.ndarray:
-        """The O2 at the left and right anterior leg (what the gains come from), sampled once per
-        change of the legs (``legs_version``; ``anterior_legs_m`` is called only then) or of a
-        parameter, whether the controller is on or not (the mechanics FMU outputs it)."""
+    def o2(self, t_s: float, anterior_legs_m, legs_version: int, pose=None) -> np.ndarray:
+        """The O2 at the sensors (by default the left and right anterior leg), sampled once per change of
+        the legs (``legs_version``; the callables are called only then) or of a parameter, whether the
+        controller is on or not (the mechanics FMU outputs it)."""
         key = self._sample_key(legs_version)
         if key != self._o2_key:
-            try:
-                self._o2 = np.asarray(self.field.value(np.asarray(anterior_legs_m())[:, :2]), dtype=float)
-            except OutsideFieldError as exc:
-                raise SimulationError(f"O2 field: {exc}", t_s=t_s, participant="environment") from None
+            if self.sensors_m is None or pose is None:
+                points = np.asarray(anterior_legs_m())[:, :2]
+            else:
+                points = self.sensor_positions_m(*pose())
+            self._o2 = self._sample(points, t_s)
             self._o2_key = key
         return self._o2
+
+    def sensor_positions_m(self, rod_m, heading_rad: float) -> np.ndarray:
+        """The sensors' world positions (n, 2) for the rod midpoint ``rod_m`` and the heading."""
+        c, s = math.cos(heading_rad), math.sin(heading_rad)
+        p = self.sensors_m
+        return np.column_stack((rod_m[0] + c * p[:, 0] - s * p[:, 1], rod_m[1] + s * p[:, 0] + c * p[:, 1]))
+
+    def _sample(self, points: np.ndarray, t_s: float) -> np.ndarray:
+        try:
+            return np.asarray(self.field.value(points), dtype=float)
+        except OutsideFieldError as exc:
+            raise SimulationError(f"O2 field: {exc}", t_s=t_s, participant="environment") from None
+
+    def _arm_hypoxia(self, t_s, arm_legs_m, legs_version):
+        key = self._sample_key(legs_version)
+        if key != self._arm_key and arm_legs_m is not None:
+            o2 = self._sample(np.asarray(arm_legs_m())[:, :2], t_s)  # (2,): each arm's legs' mean position
+            self._arm_o2 = o2
+            self._arm_factor = tuple(hypoxia_factor(float(v), *self.hypoxia) for v in o2)
+            self._arm_key = key
+        return self._arm_factor

@@ -60,13 +60,16 @@ class CellJoint:
 
 def joint_start_values(scenario: Scenario, side: str, index: int, binding: CellBinding) -> dict[str, float]:
     """The FMU parameter values of joint ``index`` of arm ``side``: the preset's and the scenario's,
-    the phase offset x_i / v_C and the torque sign, in the FMU's names and units (what a run sets;
-    the SSP export writes the same)."""
+    the phase offset (the scenario's, plus the wave's x_i / v_C) and the torque sign, in the FMU's names
+    and units (what a run sets; the SSP export writes the same)."""
     cell = scenario.cell
     values = dict(scenario.cell_parameters(side, JOINT_NAMES[index]))
     for name in absent_preset_keys(scenario, side, JOINT_NAMES[index]):  # noted by check_cell_models
         del values[name]
-    values[binding.name("phase_offset")] = cell.joint_x_m[index] / cell.wave_speed_m_s * binding.factor("phase_offset")
+    # the arm's (or joint's) own phase_offset, set as a parameter (per-arm pacing), plus the wave's x_i / v_C
+    own_offset = values.get(binding.name("phase_offset"), 0.0)
+    wave = cell.joint_x_m[index] / cell.wave_speed_m_s * binding.factor("phase_offset")
+    values[binding.name("phase_offset")] = wave + own_offset if own_offset else wave
     if binding.name("tau_sign"):
         values[binding.name("tau_sign")] = float(cell.tau_sign[index]) * binding.factor("tau_sign")
     return values

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..controllers.python_class import source_file as controller_source_file
 from ..errors import BiobotError, OutputError, ScenarioError, SimulationError
 from ..results import store
 from ..results.metrics import MetricsContext, MetricsStream, metric_columns
@@ -260,12 +261,15 @@ class CoSimulation:
         k = 0
         raised = None
         try:
+            arrive = self._arrival_test()
             for k in range(self.n_comm + 1):
                 self.sample(k)
-                self._metric_row(metrics.slot())
+                slot = metrics.slot()
+                self._metric_row(slot)
                 metrics.commit()
                 stopping = self.stop_requested  # read once: a stopped run's last state is recorded too
-                if k % self.decimation == 0 or k == self.n_comm or stopping:  # the end state always
+                arrived = arrive is not None and arrive(slot)
+                if k % self.decimation == 0 or k == self.n_comm or stopping or arrived:  # the end state always
                     if record is not None:  # a study's point keeps no rows: about 10 % of its run
                         record(self.recorder.row(self))
                     if self.gui:
@@ -273,12 +277,15 @@ class CoSimulation:
                         time.sleep(max(0.0, self.t_s - (time.perf_counter() - wall0)))
                 if k == self.n_comm:
                     break
+                if arrived:  # simulation.stop_at_target: the run ends here, complete
+                    message = f"complete: the target reached at t = {self.t_s:.6g} s (simulation.stop_at_target)"
+                    break
                 if stopping:
                     raise Stop()
                 self.step()
                 if self.progress and k % self._progress_every == 0:
                     self.progress(k, self.n_comm)
-            complete, message = True, "complete"
+            complete, message = True, message or "complete"
         except (Stop, KeyboardInterrupt):  # a KeyboardInterrupt the handler did not catch (a progress callback's)
             message = f"stopped by signal at t = {k * self.dt_comm:.6g} s"
         except BiobotError as exc:
@@ -308,6 +315,20 @@ class CoSimulation:
             raise raised
         return result
 
+    def _arrival_test(self):
+        """With ``simulation.stop_at_target`` and a target: a test of a metric row (is the rod midpoint
+        within the target's radius?); else None."""
+        env = self.scenario.environment
+        if not self.scenario.simulation.stop_at_target or env.target_m is None:
+            return None
+        ix, iy = self.metric_columns.index("rod_x_m"), self.metric_columns.index("rod_y_m")
+        (tx, ty), radius = env.target_m, env.target_radius_m
+
+        def arrived(row) -> bool:  # as the navigation metrics test it (results.metrics)
+            return bool(np.hypot(row[ix] - tx, row[iy] - ty) <= radius)
+
+        return arrived
+
     def finish(
         self, data: np.ndarray, complete: bool, message: str, wall_s: float, metrics_stream: MetricsStream
     ) -> RunResult:
@@ -318,6 +339,7 @@ class CoSimulation:
             "wall_s": wall_s,
             **t,
             "orchestration_s": wall_s - t["fmu_s"] - t["mechanics_s"],
+            **self.steering.timings,  # the controller's calls: their number and their time
             **({f"mechanics_{k}": v for k, v in self.mech.timings_s.items()} if self.mech else {}),
         }
         try:
@@ -355,6 +377,7 @@ class CoSimulation:
             "metrics_context": self.metrics_context().as_dict(),
             "settings": sc.settings.model_dump(mode="json"),  # the scenario as it ran (films read it)
             "duration_s": self.scenario.simulation.duration_s,
+            "controller": self.controller_record(),
         }
         if result is None:
             meta.update(
@@ -374,6 +397,17 @@ class CoSimulation:
                 events_applied=self.events.applied,
             )
         return meta
+
+    def controller_record(self) -> dict:
+        """The controller as metadata.json records it: its law or class, its rate, and for a user's class
+        the source file and its SHA-256 (also in input_files and the scenario hash)."""
+        c = self.scenario.settings.controller
+        out = {"law": c.law, "name": self.steering.name, "rate": self.steering.rate}
+        if c.law == "python":
+            inputs = dict(self.scenario.inputs)
+            source = controller_source_file(c.python)
+            out.update(source_file=source, source_sha256=inputs.get(str(source)) if source else None)
+        return out
 
     def _install_signal_handlers(self):
         def handler(signum, frame):

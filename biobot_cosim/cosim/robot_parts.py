@@ -53,13 +53,49 @@ def anterior_legs(mech: Mechanics) -> list[int]:
     return [next(k for k, leg in enumerate(legs) if leg.side == s and leg.corner and leg.anterior) for s in SIDES]
 
 
+def beat_clocks(settings) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Each arm's (beat period [s], phase offset of its J1 [s]): its T_period and phase_offset parameters
+    (the preset's, the cell's, the arm's) and the wave's x_1 / v_C; 1.5 s without a T_period."""
+    cell = settings.cell
+    out = []
+    for side in SIDES:
+        params = dict(cell.parameters)
+        params.update(cell.left_parameters if side == "L" else cell.right_parameters)
+        T = params.get("T_period", 1.5)
+        off = params.get("phase_offset", 0.0) + cell.joint_x_m[0] / cell.wave_speed_m_s
+        out.append((float(T) if T and T > 0 else 1.5, float(off)))
+    return tuple(out)
+
+
 def steering_and_events(settings) -> tuple[Steering, EventQueue]:
     """The O2 controller (at the start heading) and the scenario's events."""
     heading = math.radians(settings.simulation.start_heading_deg)
-    return Steering(settings.controller, settings.environment, heading), EventQueue(settings.events)
+    cell = settings.cell
+    steering = Steering(
+        settings.controller,
+        settings.environment,
+        heading,
+        beat_clocks=beat_clocks(settings),
+        dt_comm_s=settings.simulation.dt_comm_s,
+        hypoxia=(cell.hypoxia_force_drop, cell.hypoxia_O2_normoxic, cell.hypoxia_O2_hypoxic),
+    )
+    return steering, EventQueue(settings.events)
+
+
+def arm_leg_centres_m(mech: Mechanics) -> np.ndarray:
+    """(2, 3): the mean position of each arm's legs (L, R), where the cells' own hypoxia is read."""
+    legs = mech.layout.legs
+    pos = mech.leg_positions_m
+    return np.array([pos[[k for k, leg in enumerate(legs) if leg.side == s]].mean(axis=0) for s in SIDES])
 
 
 def gains_at(t_s: float, steering: Steering, events: EventQueue, mech: Mechanics, legs: list[int]) -> np.ndarray:
     """The arms' gains at t_s, after the events due then (which may change the controller or field)."""
     events.apply_due(t_s, lambda section, key, value: steering.set(section, key, value, t_s))
-    return steering.gains(t_s, lambda: mech.leg_positions_m[legs], mech.kinematics_version)
+    return steering.gains(
+        t_s,
+        lambda: mech.leg_positions_m[legs],
+        mech.kinematics_version,
+        pose=lambda: (mech.rod_position_m, mech.heading),
+        arm_legs_m=lambda: arm_leg_centres_m(mech),
+    )

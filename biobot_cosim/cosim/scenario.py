@@ -26,6 +26,8 @@ import numpy as np
 from pydantic import ValidationError
 
 from ..cells.presets import PRESETS
+from ..controllers.python_class import is_file_spec
+from ..controllers.python_class import source_file as controller_source_file
 from ..environment import oxygen
 from ..errors import ScenarioError
 from ..fmi.build import fmu_file, is_builtin
@@ -247,6 +249,10 @@ def named_files(settings: ScenarioSettings) -> list[str]:
     if env.kind == "grid" and env.grid_file:
         files.append(env.grid_file)
     files += [ev.value for ev in settings.events if ev.set == "environment.grid_file" and isinstance(ev.value, str)]
+    if settings.controller.law == "python":  # the user's controller code (a file, or an importable module's)
+        source = controller_source_file(settings.controller.python)
+        if source:
+            files.append(source)
     return sorted(dict.fromkeys(str(f) for f in files))
 
 
@@ -264,6 +270,11 @@ def _resolve_fmu_paths(data: dict, folder: Path) -> None:
         is_grid = isinstance(event, dict) and event.get("set") == "environment.grid_file"
         if is_grid and isinstance(event.get("value"), str):
             event["value"] = str((folder / event["value"]).resolve())
+    ctl = data.get("controller")
+    if isinstance(ctl, dict) and isinstance(ctl.get("python"), str) and ":" in ctl["python"]:
+        where, _, name = ctl["python"].rpartition(":")
+        if is_file_spec(where) and not Path(where).is_absolute():
+            ctl["python"] = f"{(folder / where).resolve()}:{name}"
     cell = data.get("cell")
     if not isinstance(cell, dict):
         return

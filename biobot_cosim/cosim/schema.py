@@ -25,6 +25,7 @@ from pydantic import (
 )
 
 from ..cells.presets import PRESETS
+from ..controllers.settings import ControllerSettings
 from ..environment.oxygen import OxygenSettings
 from ..mechanics.force_laws import FrictionParameters
 from ..mechanics.robot import JOINT_IDS, RobotParameters
@@ -100,6 +101,13 @@ class Simulation(BaseModel):
     )
     dt_physics_s: float = Field(
         2e-3, ge=1e-7, le=1.0, description="physics step of the mechanics (dt_comm_s must be a whole multiple)"
+    )
+    stop_at_target: bool = Field(
+        False,
+        description=(
+            "end the run (complete) at the communication point where the rod midpoint first comes within "
+            "environment.target_radius_m of the target (a navigation benchmark needs no more)"
+        ),
     )
     master: Literal["jacobi", "gauss-seidel"] = Field(
         "gauss-seidel",
@@ -235,6 +243,19 @@ class Cell(BaseModel):
     me_max_step_s: float = Field(
         1e-4, gt=0, le=1.0, description="model exchange: the longest RK4 step the orchestrator takes"
     )
+    hypoxia_force_drop: float = Field(
+        0.0,
+        ge=0,
+        le=1.0,
+        description=(
+            "the share of an arm's force its cells lose in hypoxia (0: none; docs/modelling-choices.md); "
+            "every controller's command is multiplied by 1 - drop x the arm's hypoxia"
+        ),
+    )
+    hypoxia_O2_normoxic: float = Field(1.0, ge=0, le=1e6, description="O2 at and above which the cells give full force")
+    hypoxia_O2_hypoxic: float = Field(
+        0.2, ge=0, le=1e6, description="O2 at and below which they lose hypoxia_force_drop (linear between)"
+    )
     A_film_m2: float = Field(1e-7, gt=0, le=1.0, description="film cross-section, for torque_from_tension")
     moment_arm_m: float = Field(
         5e-4, gt=0, le=1.0, description="film moment arm d (used where the FMU has no moment_arm of its own)"
@@ -252,32 +273,7 @@ class Cell(BaseModel):
 Environment = OxygenSettings  # the [environment] section: the O2 field and the target
 
 
-class Controller(BaseModel):
-    """The O2 steering law (paper Eqs 14-15) on the two anterior legs' samples."""
-
-    model_config = CONFIG
-
-    enabled: bool = Field(True, description="steer (else both gains stay 1)")
-    k_p: float = Field(3.0, ge=0, le=1e6, description="proportional gain on delta = O2_R - O2_L")
-    deadband: float = Field(0.005, ge=0, le=1e6, description="|delta| below this counts as 0")
-    gain_min: float = Field(0.3, ge=0, le=10.0, description="lowest arm gain")
-    gain_max: float = Field(1.0, gt=0, le=10.0, description="highest arm gain")
-    t_enable_s: float = Field(1.0, ge=0, description="steering starts at this time")
-    gain_source: Literal["difference", "local"] = Field(
-        "difference",
-        description=(
-            "difference: the paper's law on O2_R - O2_L; local: each arm's gain is its anterior leg's "
-            "O2 / O2_ref (cells weakened by their own hypoxia), clipped to [gain_min, gain_max]"
-        ),
-    )
-
-    @model_validator(mode="after")
-    def _gain_order(self):
-        if self.gain_min > self.gain_max:
-            raise ValueError(
-                f"gain_min: {self.gain_min} is greater than gain_max = {self.gain_max} (steering would do nothing)"
-            )
-        return self
+Controller = ControllerSettings  # the [controller] section: controllers.settings
 
 
 class Output(BaseModel):
@@ -364,9 +360,9 @@ class ScenarioSettings(BaseModel):
 
     @model_validator(mode="after")
     def _local_gains_need_a_reference(self):
-        if self.controller.gain_source == "local" and self.environment.O2_ref <= 0:
+        if self.controller.law == "local" and self.environment.O2_ref <= 0:
             raise ValueError(
-                "controller.gain_source: 'local' divides the legs' O2 by environment.O2_ref, which is 0 "
+                "controller.law: 'local' divides the legs' O2 by environment.O2_ref, which is 0 "
                 "(both arms would sit at gain_min)"
             )
         return self

@@ -11,6 +11,12 @@ the rod midpoint starts at the origin), O2 normalised (1 = the reference level):
 - ``grid``: values on a regular grid read from a CSV or NPY file (rows along y from y_min,
   columns along x from x_min) spanning ``grid_x_m`` x ``grid_y_m``, bilinear between the nodes;
   a point outside the extent is an error that names the point and the extent.
+- ``tissue``: a hypoxic core in tissue, in mmHg (docs/navigation.md): pO2 rises linearly from
+  ``pO2_core_mmHg`` (a tumour's median, about 10 mmHg) at the centre to ``pO2_normal_mmHg`` (normal
+  tissue's median, about 46 mmHg) at ``radius_m`` and stays there; plus, optionally, Gaussian noise of
+  ``noise_mmHg`` (its standard deviation) correlated over ``noise_correlation_m`` (about the O2 diffusion
+  distance, 100-150 um), seeded by ``noise_seed``. O2 is normalised by ``pO2_normal_mmHg``: 1 is normal
+  tissue (so ``O2_ref`` must be 1).
 
 ``OxygenSettings`` are the ``[environment]`` keys; ``field_from`` builds the field they describe.
 """
@@ -27,7 +33,8 @@ import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
 CONFIG = ConfigDict(strict=True, allow_inf_nan=False, extra="forbid")
-KINDS = ("linear", "radial", "grid")
+KINDS = ("linear", "radial", "grid", "tissue")
+NOISE_TILE_NODES = 512  # the noise of a tissue field: a periodic tile of 512 x 512 nodes, 4 per correlation length
 # [min, max] from a TOML array (strict mode takes tuples only)
 Span = Annotated[tuple[float, float], BeforeValidator(lambda v: tuple(v) if isinstance(v, list) else v)]
 
@@ -41,7 +48,9 @@ class OxygenSettings(BaseModel):
 
     model_config = CONFIG
 
-    kind: Literal["linear", "radial", "grid"] = Field("linear", description="the field's kind: linear, radial, grid")
+    kind: Literal["linear", "radial", "grid", "tissue"] = Field(
+        "linear", description="the field's kind: linear, radial, grid, tissue"
+    )
     O2_ref: float = Field(
         1.0, ge=0, le=1e6, description="linear: O2 at the origin; radial: O2 at and beyond radius_m [1, normalised]"
     )
@@ -56,6 +65,15 @@ class OxygenSettings(BaseModel):
     )
     grid_x_m: Span | None = Field(None, description="grid: [x_min, x_max] of the first/last column")
     grid_y_m: Span | None = Field(None, description="grid: [y_min, y_max] of the first/last row")
+    pO2_normal_mmHg: float = Field(
+        46.0, gt=0, le=800.0, description="tissue: pO2 of normal tissue, at and beyond radius_m (O2 = 1) [mmHg]"
+    )
+    pO2_core_mmHg: float = Field(10.0, ge=0, le=800.0, description="tissue: pO2 at the core's centre [mmHg]")
+    noise_mmHg: float = Field(0.0, ge=0, le=800.0, description="tissue: standard deviation of the spatial noise [mmHg]")
+    noise_correlation_m: float = Field(
+        140e-6, ge=1e-6, le=0.01, description="tissue: the noise's correlation length (Gaussian kernel sigma)"
+    )
+    noise_seed: int = Field(0, ge=0, le=2**31 - 1, description="tissue: the noise's seed")
     target_x_m: float | None = Field(None, ge=-10.0, le=10.0, description="navigation target, world x (unset: none)")
     target_y_m: float | None = Field(None, ge=-10.0, le=10.0, description="navigation target, world y")
     target_radius_m: float = Field(
@@ -74,6 +92,16 @@ class OxygenSettings(BaseModel):
             span = getattr(self, key)
             if span is not None and not span[0] < span[1]:
                 raise ValueError(f"{key}: {list(span)} must be [min, max] with min < max")
+        if self.kind == "tissue":
+            if self.pO2_core_mmHg > self.pO2_normal_mmHg:
+                raise ValueError(
+                    f"pO2_core_mmHg: {self.pO2_core_mmHg} is above pO2_normal_mmHg = {self.pO2_normal_mmHg} "
+                    "(a core must be hypoxic)"
+                )
+            if self.O2_ref != 1.0:
+                raise ValueError(
+                    f"O2_ref: {self.O2_ref}: a tissue field is normalised by pO2_normal_mmHg, O2_ref must be 1"
+                )
         if (self.target_x_m is None) != (self.target_y_m is None):
             raise ValueError("target_x_m: set target_x_m and target_y_m together")
         return self
@@ -171,6 +199,74 @@ class GridField:
         return np.stack([gx, gy], axis=1)
 
 
+@dataclass(frozen=True)
+class TissueField:
+    """A hypoxic core in tissue (``kind = "tissue"``), normalised by the normal tissue's pO2."""
+
+    pO2_normal_mmHg: float
+    pO2_core_mmHg: float
+    centre_m: tuple[float, float]
+    radius_m: float
+    noise_mmHg: float = 0.0
+    noise_correlation_m: float = 140e-6
+    noise_seed: int = 0
+
+    def __post_init__(self):
+        core = RadialField(1.0, self.pO2_core_mmHg / self.pO2_normal_mmHg, self.centre_m, self.radius_m)
+        object.__setattr__(self, "_core", core)
+        noise = None
+        if self.noise_mmHg > 0:
+            noise = noise_tile(self.noise_correlation_m, self.noise_seed) * (self.noise_mmHg / self.pO2_normal_mmHg)
+        object.__setattr__(self, "_noise", noise)
+
+    @property
+    def tile_m(self) -> float:
+        """The side of the noise's periodic tile [m]."""
+        return NOISE_TILE_NODES * self.noise_correlation_m / 4
+
+    def _noise_at(self, xy) -> np.ndarray:
+        n, h = NOISE_TILE_NODES, self.noise_correlation_m / 4
+        fx, fy = xy[:, 0] / h, xy[:, 1] / h
+        i, j = np.floor(fx).astype(np.int64), np.floor(fy).astype(np.int64)
+        u, w = fx - i, fy - j
+        i0, j0, i1, j1 = i % n, j % n, (i + 1) % n, (j + 1) % n
+        v = self._noise
+        return (1 - w) * ((1 - u) * v[j0, i0] + u * v[j0, i1]) + w * ((1 - u) * v[j1, i0] + u * v[j1, i1])
+
+    def value(self, xy_m) -> np.ndarray:
+        xy = np.atleast_2d(xy_m)
+        o2 = self._core.value(xy)
+        if self._noise is not None:
+            o2 = np.maximum(o2 + self._noise_at(xy), 0.0)
+        return o2
+
+    def gradient(self, xy_m) -> np.ndarray:
+        """The core's gradient (the noise's is left out: it is what a sensor cannot average away)."""
+        return self._core.gradient(xy_m)
+
+
+_TILES: dict[tuple[float, int], np.ndarray] = {}
+
+
+def noise_tile(correlation_m: float, seed: int) -> np.ndarray:
+    """A periodic tile of Gaussian noise, standard deviation 1, correlated by a Gaussian kernel of standard
+    deviation ``correlation_m`` (white noise filtered in Fourier space), on NOISE_TILE_NODES^2 nodes spaced a
+    quarter of the correlation length; seeded, and kept per process (a study's runs share it)."""
+    key = (float(correlation_m), int(seed))
+    if key not in _TILES:
+        n, h = NOISE_TILE_NODES, correlation_m / 4
+        white = np.random.default_rng(seed).standard_normal((n, n))
+        k = 2 * np.pi * np.fft.fftfreq(n, d=h)
+        kx, ky = np.meshgrid(k, k)
+        kernel = np.exp(-0.5 * (kx**2 + ky**2) * correlation_m**2)
+        tile = np.fft.ifft2(np.fft.fft2(white) * kernel).real
+        tile = (tile - tile.mean()) / tile.std()
+        if len(_TILES) >= 8:
+            del _TILES[next(iter(_TILES))]
+        _TILES[key] = tile
+    return _TILES[key]
+
+
 def load_grid(path: str | Path) -> np.ndarray:
     """The O2 values of a grid file (CSV: comma-separated numbers; NPY), checked.
 
@@ -212,6 +308,16 @@ def field_from(settings: OxygenSettings, start_heading_rad: float = 0.0):
     if settings.kind == "radial":
         centre = (settings.centre_x_m, settings.centre_y_m)
         return RadialField(settings.O2_ref, settings.O2_min, centre, settings.radius_m)
+    if settings.kind == "tissue":
+        return TissueField(
+            settings.pO2_normal_mmHg,
+            settings.pO2_core_mmHg,
+            (settings.centre_x_m, settings.centre_y_m),
+            settings.radius_m,
+            settings.noise_mmHg,
+            settings.noise_correlation_m,
+            settings.noise_seed,
+        )
     values = load_grid(settings.grid_file)
     return GridField(values, tuple(settings.grid_x_m), tuple(settings.grid_y_m), source=str(settings.grid_file))
 

@@ -15,6 +15,7 @@ the arms, ``<leg>_<axis>_m``, ``<leg>_Fn_N`` and ``<leg>_v_fwd_m_s`` for the leg
 
 from __future__ import annotations
 
+import contextlib
 import math
 import warnings
 from collections.abc import Callable
@@ -442,10 +443,18 @@ def _write_mp4(out: Path, drawer: FrameDrawer, rows, fps, progress) -> None:
             tmp, fps=fps, codec="libx264", quality=7, macro_block_size=16, ffmpeg_log_level="error"
         )
         try:
-            for k, i in enumerate(rows):
-                writer.append_data(drawer.draw(int(i)))
-                if progress:
-                    progress(k + 1, len(rows))
+            with _interrupts_between_frames() as interrupted:
+                for k, i in enumerate(rows):
+                    try:
+                        writer.append_data(drawer.draw(int(i)))
+                    except Exception:  # ffmpeg got the Ctrl-C too and is gone: the interrupt, not its pipe
+                        if interrupted():
+                            raise KeyboardInterrupt from None
+                        raise
+                    if interrupted():  # Ctrl-C: taken between frames, never inside matplotlib's drawing
+                        raise KeyboardInterrupt
+                    if progress:
+                        progress(k + 1, len(rows))
         except BaseException:
             _close_quietly(writer)
             raise
@@ -454,6 +463,26 @@ def _write_mp4(out: Path, drawer: FrameDrawer, rows, fps, progress) -> None:
     except BaseException:  # interrupted (Ctrl-C) or failed: no partial file is left behind
         tmp.unlink(missing_ok=True)
         raise
+
+
+@contextlib.contextmanager
+def _interrupts_between_frames():
+    """SIGINT (and SIGTERM) held while a frame is drawn: a KeyboardInterrupt raised inside matplotlib's
+    renderer can surface as another error ("Invalid bounding box", exit 1); it is raised after the frame.
+    Yields a callable: has a signal come? (Outside the main thread signals stay as they are.)"""
+    import signal
+    import threading
+
+    came: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
+    old = {s: signal.signal(s, lambda signum, frame: came.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield lambda: bool(came)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def _close_quietly(writer) -> None:

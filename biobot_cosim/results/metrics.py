@@ -56,6 +56,12 @@ def strides(t, x, y, period_s, t_start_s) -> np.ndarray:
     return np.hypot(np.diff(px), np.diff(py))
 
 
+def turning_radius_mm(speed_m_s: float, rate_deg_s: float) -> float:
+    """The radius [mm] of a steady turn at ``speed_m_s`` and ``rate_deg_s`` (NaN without a turn)."""
+    rate = abs(math.radians(rate_deg_s))
+    return float(speed_m_s / rate * 1e3) if rate > 1e-12 and math.isfinite(speed_m_s) else float("nan")
+
+
 def cov_percent(v) -> float:
     v = np.asarray(v)
     return float(100 * np.std(v) / np.mean(v)) if len(v) > 1 and np.mean(v) != 0 else float("nan")
@@ -374,6 +380,7 @@ class MetricsStream:
             "final_heading_deg": final_heading,
             "heading_rate_deg_s": final_heading / duration if duration > 0 else float("nan"),
             "fitted_heading_rate_deg_s": float(np.degrees(-fitted)),
+            "turning_radius_mm": turning_radius_mm(windowed, float(np.degrees(-fitted))),
             "lateral_displacement_mm": float(np.sin(np.radians(final_heading)) * distance * 1e3),
             "lateral_deviation_mm": (dx * np.sin(h0) - dy * np.cos(h0)) * 1e3,
             "mean_dt_s": duration / (self.n - 1) if self.n > 1 else float("nan"),
@@ -431,6 +438,9 @@ class MetricsStream:
             marks = np.vstack([marks, [[x1, y1]]])  # the path ends at the end of the run
         path = float(np.sum(np.hypot(np.diff(marks[:, 0]), np.diff(marks[:, 1])))) if len(marks) > 1 else 0.0
         chord = float(np.hypot(marks[-1, 0] - marks[0, 0], marks[-1, 1] - marks[0, 1])) if len(marks) else 0.0
+        tx, ty = self.context.target_m
+        d_end = float(np.hypot(marks[-1, 0] - tx, marks[-1, 1] - ty)) if len(marks) else nav["start"]
+        t_end = nav["arrival"] if math.isfinite(nav["arrival"]) else float(self.last[self._i["t_s"]])
         return {
             "time_to_target_s": nav["arrival"],
             "start_distance_mm": nav["start"] * 1e3,
@@ -441,6 +451,9 @@ class MetricsStream:
             if nav["err_n"]
             else float("nan"),
             "final_heading_error_deg": float(np.degrees(nav["last_err"])),
+            **_progress_metrics(
+                path, nav["start"], d_end, nav["arrival"], t_end - nav["t_first"], self.context.target_radius_m
+            ),
         }
 
 
@@ -482,6 +495,8 @@ def compute_metrics(columns: list[str], data: np.ndarray, context: MetricsContex
       part and itself. cost_of_transport = power / (weight x speed).
     - heading_rate_deg_s: final heading / time (the paper: 0.107 deg/s = 6.4 deg / 60 s);
       fitted_heading_rate_deg_s: the least-squares slope over t >= t_start.
+    - turning_radius_mm: windowed speed / |fitted heading rate| (the steady turn's radius; NaN where it
+      does not turn; the chord for the arc: within 1 % for a turn of up to 28 deg in the window);
     - lateral_displacement_mm: sin(final heading) x distance (the paper: 0.184 mm = sin 6.4 deg x
       1.653 mm); lateral_deviation_mm: the measured displacement to the right.
     - peaks (torque, stress, strain) over t >= t_start; phase lags: the median delay between adjacent
@@ -503,7 +518,8 @@ def navigation(t, x, y, heading, target_m, radius_m, period_s) -> dict:
       beat, a few um back and forth, is not progress);
     - heading errors: the angle from the body's heading to the target's direction (positive: the
       target to the left), its mean magnitude until arrival (else over the whole run) and its value
-      at the end (behind the robot, +-180, once it has passed the target).
+      at the end (behind the robot, +-180, once it has passed the target);
+    - chemotactic_index, final_distance_mm, time_ratio: ``_progress_metrics``.
     """
     d = np.hypot(x - target_m[0], y - target_m[1])
     inside = np.flatnonzero(d <= radius_m)
@@ -517,6 +533,7 @@ def navigation(t, x, y, heading, target_m, radius_m, period_s) -> dict:
     bearing = np.arctan2(target_m[1] - y, target_m[0] - x)
     error = (bearing - heading + np.pi) % (2 * np.pi) - np.pi
     m = t <= t_end + 1e-12
+    d_end = float(np.hypot(px[-1] - target_m[0], py[-1] - target_m[1]))
     return {
         "time_to_target_s": arrival,
         "start_distance_mm": float(d[0] * 1e3),
@@ -525,6 +542,24 @@ def navigation(t, x, y, heading, target_m, radius_m, period_s) -> dict:
         "path_ratio": path / chord if chord > 0 else float("nan"),
         "mean_abs_heading_error_deg": float(np.degrees(np.mean(np.abs(error[m])))) if m.any() else float("nan"),
         "final_heading_error_deg": float(np.degrees(error[-1])),
+        **_progress_metrics(path, float(d[0]), d_end, arrival, t_end - float(t[0]), radius_m),
+    }
+
+
+def _progress_metrics(
+    path_m: float, d_start_m: float, d_end_m: float, arrival_s: float, span_s: float, radius_m: float
+):
+    """The benchmark's progress metrics (docs/navigation.md), from the path once per beat up to arrival (else the
+    end): chemotactic_index = (start distance - end distance) / path length (1: straight at the target, 0:
+    no net progress, < 0: away; for a core the gradient points at it); final_distance_mm at the path's end;
+    time_ratio = time to target / the straight-line time to the target's edge at the run's own mean speed
+    (path / time): the same as the path over the straight distance to the edge."""
+    speed = path_m / span_s if span_s > 0 else float("nan")
+    straight_s = (d_start_m - radius_m) / speed if speed > 0 else float("nan")
+    return {
+        "chemotactic_index": (d_start_m - d_end_m) / path_m if path_m > 0 else float("nan"),
+        "final_distance_mm": d_end_m * 1e3,
+        "time_ratio": arrival_s / straight_s if math.isfinite(arrival_s) and straight_s > 0 else float("nan"),
     }
 
 
@@ -536,7 +571,9 @@ def _reasons(metrics: dict, n_strides: int) -> dict[str, str]:
         "cost_of_transport": "the robot did not move",
         "anterior_posterior_torque_ratio": "no torque at the posterior joints",
         "time_to_target_s": "the target was not reached",
+        "time_ratio": "the target was not reached",
         "path_ratio": "the robot did not move",
+        "chemotactic_index": "the robot did not move",
     }
     out = {}
     for key, value in metrics.items():

@@ -129,6 +129,34 @@ if __name__ == "__main__":
     serve()
 
 
+def input_files_differ(scenario: Scenario) -> str:
+    """Why this process cannot run ``scenario`` as it was planned ("" if it can): a file it names (a cell
+    FMU, a grid, a controller's Python code) is missing here or is another version (its SHA-256). A study
+    ships no files to its workers: a remote worker needs them at the same paths."""
+    from ..cosim.scenario import input_file_digest
+
+    for path, digest in scenario.inputs:
+        here = input_file_digest(path)
+        if here != digest:
+            what = "is missing"
+            if here != "missing":
+                what = f"is another version (SHA-256 {here[:12]}, planned {digest[:12]})"
+            return (
+                f"{path} {what} in this worker's process (pid {os.getpid()}): a study ships no files to its "
+                "workers; copy the file to the same path on every worker's machine (a controller: install it as "
+                "a module there and name it module:Class)"
+            )
+    return ""
+
+
+def digests_here(paths: list[str]) -> dict[str, str]:
+    """The SHA-256 of each file in this process ("missing" where there is none): what a study asks each
+    worker before it submits, so that a worker without a scenario's files is said before any run."""
+    from ..cosim.scenario import input_file_digest
+
+    return {p: input_file_digest(p) for p in paths}
+
+
 def run_point(scenario: Scenario, signals: list[str]) -> dict:
     """One co-simulation, in memory, in this process: its flattened metrics, status and timing (and the
     kept signals). A failure of the run is a row with status ``failed`` and the message; nothing is
@@ -137,6 +165,9 @@ def run_point(scenario: Scenario, signals: list[str]) -> dict:
 
     t0 = time.perf_counter()
     row = {}
+    differs = input_files_differ(scenario)
+    if differs:  # a worker on another machine, or a file edited since the study was planned
+        return {"status": "failed", "message": differs, "wall_s": time.perf_counter() - t0}
     try:
         with CoSimulation(scenario) as cs:
             result = cs.run(keep_rows=bool(signals))

@@ -161,6 +161,7 @@ def write_study_report(folder: Path, out: Path | None = None, notes: list[str] |
     Sobol indices, a calibration that scored no candidate)."""
     from .calibrate import no_score_message
     from .designs import planned_values
+    from .navigation import report_lines as navigation_lines
     from .study import load_study_folder
     from .table import read_study_rows, write_table
 
@@ -323,6 +324,7 @@ def write_study_report(folder: Path, out: Path | None = None, notes: list[str] |
             f"| {m[len('miss.') :]} | {100 * best[m]:+.1f} % |" for m in misses
         ]
         lines.append("")
+    lines += navigation_lines(frame, study, folder, out, plt, _save, written)  # a navigation benchmark's
     if len(frame) and plots and design.kind != "sobol":
         cols = ["point", "scenario", *[f"var.{n}" for n in names], *[f"metric.{m}" for m in plots], "status"]
         head = frame[cols].sort_values(["scenario", "point"])

@@ -36,7 +36,7 @@ from ..errors import BiobotError, ScenarioError
 from ..mechanics.robot import build_layout
 from ..results.metrics import metric_names
 from .designs import design_size
-from .point_process import run_in_point_process, run_point
+from .point_process import digests_here, run_in_point_process, run_point
 from .study_file import Study, common_overrides  # noqa: F401 - common_overrides: re-exported
 from .table import StudyTable
 from .targets import target_problems
@@ -749,6 +749,7 @@ def execute(
             todo.setdefault(r.hash, []).append(r)
     if not todo:
         return [rows[(r.point, r.name)] for r in runs]
+    _refuse_workers_without_the_inputs(client, todo)
     watch = _WorkerWatch(client, progress)  # its wait read (and checked) before anything is submitted
     stop = _StopFlag()
     futures = {
@@ -795,6 +796,31 @@ def execute(
         lost.exit_status = 1  # the study had started: no bad input
         raise lost from None
     return [rows[(r.point, r.name)] for r in runs if (r.point, r.name) in rows]
+
+
+def _refuse_workers_without_the_inputs(client, todo: dict[str, list[PlannedRun]]) -> None:
+    """A ScenarioError, before any run, where a worker lacks a file the scenarios name (a cell FMU, a grid, a
+    controller's Python code) or holds another version: a study ships no files. Workers that join later
+    are checked by each point (``point_process.input_files_differ``)."""
+    files: dict[str, str] = {}
+    for group in todo.values():
+        files.update(dict(group[0].scenario.inputs))
+    if not files:
+        return
+    try:
+        seen = client.run(digests_here, sorted(files))
+    except Exception:  # noqa: BLE001 - no answer now: each point checks its files itself
+        return
+    problems = [
+        f"{path}: {'missing' if here == 'missing' else 'another version'} on worker {worker}: a study ships no "
+        "files to its workers; copy it to the same path on every worker's machine (a controller: install it as "
+        "a module there and name it module:Class)"
+        for worker, digests in sorted(seen.items())
+        for path, here in sorted(digests.items())
+        if here != files[path]
+    ]
+    if problems:
+        raise ScenarioError(problems)
 
 
 def _result_row(result) -> dict:

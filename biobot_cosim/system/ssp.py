@@ -78,11 +78,21 @@ def grid_problems(scenario: Scenario, why: str) -> list[str]:
     return out
 
 
+def python_controller_problems(scenario: Scenario, why: str) -> list[str]:
+    """A user's Python controller class (a file, or a module of this machine) cannot travel into an
+    exported FMU or package: the key, and ``why``."""
+    c = scenario.settings.controller
+    if c.law != "python":
+        return []
+    return [f"{scenario.path}: controller.python: {c.python} cannot be exported: {why}; use a built-in law"]
+
+
 def export_problems(scenario: Scenario) -> list[str]:
     """Why the scenario cannot become an SSP package, each naming its key (empty: it can)."""
     where = str(scenario.path)
     cell = scenario.cell
     problems = grid_problems(scenario, "the mechanics FMU reads no file from the package")
+    problems += python_controller_problems(scenario, "the package's mechanics FMU carries no Python code of the user's")
     if cell.torque_from_tension:
         problems.append(
             f"{where}: cell.torque_from_tension: true cannot be exported: the orchestrator makes the torque "

@@ -1,0 +1,67 @@
+"""The lever table of docs/navigation.md ("The turning bound of each lever"): the smallest steady turning
+radius of each lever and the forward speed at it, for the ventricular and the atrial robot, at the
+calibrated friction.v_reg_lat_m_s and at half and twice it, from the four lever studies' tables.
+
+Run the studies first (about 10 minutes on two cores), then this:
+    for s in turning_gain turning_pacing turning_wave turning_robot; do
+        .venv/bin/biobot-cosim study studies/$s.toml; done
+    .venv/bin/python studies/turning_table.py            (prints the markdown table)
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parent.parent / "results" / "studies"
+V_REG = {0.5: 4.395e-5, 1.0: 8.79e-5, 2.0: 1.758e-4}
+ROBOTS = {"ventricular": ("VG", "VS"), "atrial": ("AG", "AS")}
+
+# (row label, study, the variables' values) - each row one setting of a lever, v_reg_lat_m_s left free
+ROWS = [
+    ("the paper's controller (k_p 3: the weak arm at 0.55)", "turning_gain", {"gain_min": 0.55, "gain_max": 1.0}),
+    ("force gain: the weak arm at 0.3 (the paper's floor)", "turning_gain", {"gain_min": 0.3, "gain_max": 1.0}),
+    ("force gain: the weak arm off (0)", "turning_gain", {"gain_min": 0.0, "gain_max": 1.0}),
+    ("force gain: weak arm off, strong arm at 2 (a bound)", "turning_gain", {"gain_min": 0.0, "gain_max": 2.0}),
+    ("pacing: left arm every 0.5 s, right every 1.5 s", "turning_pacing", {"T_period_L_s": 0.5, "gain_min": 1.0}),
+    ("pacing: left every 0.75 s and the right arm off", "turning_pacing", {"T_period_L_s": 0.75, "gain_min": 0.0}),
+    ("pacing site: the right arm's wave reversed", "turning_wave", {"reversed": 1.0}),
+    ("robot: legs' sideways friction mu_lat 0.2, weak arm off", "turning_robot", {"mu_lat": 0.2}),
+    ("robot: legs' sideways friction mu_lat 0.1, weak arm off", "turning_robot", {"mu_lat": 0.1}),
+]
+
+
+def table() -> str:
+    frames = {}
+    for study in sorted({r[1] for r in ROWS}):
+        path = ROOT / study / "results.parquet"
+        if not path.exists():
+            sys.exit(f"{path}: missing; run .venv/bin/biobot-cosim study studies/{study}.toml first")
+        frames[study] = pd.read_parquet(path)
+    head = "| lever | " + " | ".join(
+        f"{robot}: radius (mm) at v_reg x0.5 / x1 / x2 | speed at x1 (um/s)" for robot in ROBOTS
+    )
+    lines = [head + " |", "|---" * (1 + 2 * len(ROBOTS)) + "|"]
+    for label, study, values in ROWS:
+        d = frames[study]
+        for name, value in values.items():
+            d = d[(d[f"var.{name}"] - value).abs() < 1e-12]
+        cells = []
+        for bases in ROBOTS.values():
+            mine = d[d.scenario.isin(bases)]
+            radius, speed = [], ""
+            for factor, v in V_REG.items():
+                row = mine[(mine["var.v_reg_lat_m_s"] - v).abs() < 1e-12]
+                r = float(row["metric.turning_radius_mm"].iloc[0]) if len(row) else float("nan")
+                radius.append(f"{r:.3g}")
+                if factor == 1.0 and len(row):
+                    speed = f"{float(row['metric.windowed_speed_um_s'].iloc[0]):.3g}"
+            cells += [" / ".join(radius), speed]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(table())

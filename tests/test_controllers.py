@@ -1,0 +1,271 @@
+"""The controllers layer (docs/controller-interface.md): the built-in laws with memory, a user's Python
+class named in a scenario, the check of every command, the cells' own hypoxia and per-arm pacing."""
+
+import hashlib
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import biobot_cosim as bc
+from biobot_cosim.controllers import Observation, checked_commands
+from biobot_cosim.controllers.laws import Bilateral, Temporal
+from biobot_cosim.controllers.settings import ControllerSettings
+from biobot_cosim.cosim import scenario
+from biobot_cosim.cosim.controller import Steering, hypoxia_factor
+from biobot_cosim.environment.oxygen import OxygenSettings
+from biobot_cosim.errors import ScenarioError, SimulationError
+from biobot_cosim.paths import CHECKOUT_DIR as REPO_ROOT
+from biobot_cosim.paths import PAPER_SCENARIOS
+
+EXAMPLE = REPO_ROOT / "examples" / "controllers" / "silence_weak_arm.py"
+
+
+def obs(o2, t=0.0, dt=1.5):
+    return Observation(t_s=t, o2=np.asarray(o2, dtype=float), dt_s=dt)
+
+
+def test_the_temporal_law_runs_while_the_o2_falls_fast_and_turns_otherwise():
+    law = Temporal(ControllerSettings(law="temporal", gain_min=0.3, run_fraction=0.5, turn_side="right"))
+    assert law.step(obs([1.0])) == (1.0, 1.0)  # the first beat: nothing to compare with
+    assert law.step(obs([0.99])) == (1.0, 1.0)  # falling 0.01 a beat: the fastest so far, run
+    assert law.step(obs([0.986])) == (1.0, 0.3)  # falling 0.004 < 0.5 x 0.01: turn right (the right arm weak)
+    assert law.step(obs([0.99])) == (1.0, 0.3)  # rising: turn
+    # the remembered fastest fall decays over memory_beats (20): after 60 slow beats 0.004 is fast enough
+    for _ in range(60):
+        law.step(obs([0.99]))
+    law.step(obs([0.994]))
+    assert law.step(obs([0.99])) == (1.0, 1.0)
+    law.reset(None)
+    assert law.previous is None and law.fastest_fall == 0.0
+
+
+def test_the_bilateral_law_latches_a_full_turn_until_delta_changes_sign():
+    c = ControllerSettings(law="bilateral", hysteresis=0.01, gain_min=0.2, deadband=0.0)
+    law = Bilateral(c)
+    assert law.step(obs([1.0, 1.005])) == (1.0, 1.0)  # within the hysteresis: straight
+    assert law.step(obs([1.0, 1.02])) == (0.2, 1.0)  # beyond it: the left arm at its floor
+    assert law.step(obs([1.0, 1.001])) == (0.2, 1.0)  # still latched while delta > 0
+    assert law.step(obs([1.0, 0.999])) == (1.0, 1.0)  # delta changed sign: released
+    # integral action: a steady delta of 0.01 for 10 s at k_i 0.5 /s adds 0.05
+    law = Bilateral(ControllerSettings(law="bilateral", k_p=0.0, k_i_per_s=0.5, deadband=0.0))
+    for _ in range(10):
+        g = law.step(obs([1.0, 1.01], dt=1.0))
+    assert g == pytest.approx((0.95, 1.0)) and law.integral == pytest.approx(0.05)
+
+
+def test_the_bilateral_tie_break_turns_when_the_o2_rises_with_the_sides_alike():
+    c = ControllerSettings(law="bilateral", hysteresis=0.01, turn_when_rising=True, gain_min=0.0, deadband=0.0)
+    law = Bilateral(c)
+
+    def at(beat, o2):
+        return law.step(Observation(t_s=1.5 * beat, o2=np.asarray(o2), beat=(beat, beat), dt_s=0.002))
+
+    assert at(1, [0.80, 0.80]) == (1.0, 1.0)  # the first beat: nothing to compare with
+    assert at(1, [0.81, 0.81]) == (1.0, 1.0)  # within a beat the comparison waits for the next beat
+    assert at(2, [0.79, 0.79]) == (1.0, 1.0)  # falling from beat to beat: straight on
+    assert at(3, [0.80, 0.80]) == (1.0, 0.0)  # rising: a full turn to the right (turn_side)
+    assert at(3, [0.80, 0.795]) == (1.0, 0.0)  # the core now on the right: latched while delta < 0
+    assert at(4, [0.79, 0.791]) == (1.0, 1.0)  # delta changed sign and the O2 falls: released
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ((float("nan"), 1.0), "gain_L = nan"),
+        ((1.0, 1.5), "gain_R = 1.5, outside [0, gain_max = 1]"),
+        ((-0.1, 1.0), "gain_L = -0.1, outside"),
+        ((1.0,), "expected (gain_L, gain_R)"),
+        ("fast", "expected (gain_L, gain_R)"),
+    ],
+)
+def test_every_command_is_checked(value, message):
+    with pytest.raises(SimulationError, match=r"controller mine") as err:
+        checked_commands("mine", 12.5, value, 1.0)
+    assert message in str(err.value) and "t = 12.5 s" in str(err.value)
+
+
+def test_the_schema_refuses_what_a_law_cannot_use():
+    with pytest.raises(ValueError, match="law = 'python' needs controller.python"):
+        ControllerSettings(law="python")
+    with pytest.raises(ValueError, match="the difference law needs two sensors"):
+        ControllerSettings(sensors_m=[[1e-3, 0.0]])
+    with pytest.raises(ValueError, match="disagree"):
+        ControllerSettings(gain_source="local", law="temporal")
+    assert ControllerSettings(gain_source="local").law == "local"  # the old name still works
+    assert ControllerSettings(law="temporal").effective_rate() == "beat"
+    assert ControllerSettings().effective_rate() == "step"
+
+
+def test_custom_sensors_sit_in_the_robot_frame():
+    c = ControllerSettings(law="temporal", sensors_m=[[2e-3, 1e-3]], t_enable_s=0.0)
+    env = OxygenSettings(kind="radial", O2_min=0.6, centre_x_m=5e-3, centre_y_m=0.0, radius_m=8e-3)
+    st = Steering(c, env)
+    # heading 90 deg: the robot's x is the world's y; the sensor at (2, 1) mm sits at world (-1, 2) mm from the rod
+    p = st.sensor_positions_m(np.array([1e-3, 0.0, 0.0]), math.pi / 2)
+    assert p == pytest.approx(np.array([[0.0, 2e-3]]), abs=1e-12)
+    o2 = st.o2(0.0, None, 1, pose=lambda: (np.array([1e-3, 0.0, 0.0]), math.pi / 2))
+    # the field at the sensor: 0.6 + 0.4 * |(0, 2) - (5, 0)| / 8 mm
+    assert o2 == pytest.approx([0.6 + 0.4 * math.hypot(5.0, 2.0) / 8.0])
+
+
+def test_the_cells_own_hypoxia_multiplies_every_command():
+    assert hypoxia_factor(1.0, 0.3, 1.0, 0.2) == 1.0
+    assert hypoxia_factor(0.6, 0.3, 1.0, 0.2) == pytest.approx(0.85)  # half way: half the drop
+    assert hypoxia_factor(0.1, 0.3, 1.0, 0.2) == pytest.approx(0.7)
+    assert hypoxia_factor(0.1, 0.0, 1.0, 0.2) == 1.0  # off
+    # a run in the radial core field with the steering off: each arm's gain is its own factor, the arm
+    # nearer the core (on the right, the core 45 deg to the right) the weaker, and both below 1
+    r = bc.run(
+        "scenarios/navigate/V_45.toml",
+        duration_s=2.0,
+        set={"controller.enabled": False, "cell.hypoxia_force_drop": 0.3, "cell.hypoxia_O2_hypoxic": 0.6},
+    )
+    g = r.timeseries[["gain_L", "gain_R"]].to_numpy()[-1]
+    # the arms sit about 5 mm from the core, where O2 = 0.6 + 0.4 * 5/8 = 0.85: factor 1 - 0.3 * 0.375 ~ 0.89
+    assert 0.85 < g[1] < g[0] < 0.93
+
+
+@pytest.fixture
+def python_scenario(tmp_path):
+    code = tmp_path / "ctl.py"
+    code.write_text(EXAMPLE.read_text())
+    f = tmp_path / "python.toml"
+    f.write_text(
+        f'extends = "{(REPO_ROOT / "scenarios/navigate/V_45.toml").as_posix()}"\nname = "py"\n'
+        '[simulation]\nduration_s = 4.0\n[controller]\nlaw = "python"\npython = "ctl.py:SilenceWeakArm"\n'
+        'rate = "beat"\nt_enable_s = 0.0\nparameters = { threshold = 0.0 }\n'
+    )
+    return f, code
+
+
+def test_a_python_class_beside_the_scenario_drives_the_run_and_its_code_is_in_the_hash(python_scenario, tmp_path):
+    f, code = python_scenario
+    r = bc.run(f, output=tmp_path / "out")
+    assert r.complete
+    g = r.timeseries[["gain_L", "gain_R"]].to_numpy()
+    assert (g == 0.0).any()  # an arm silenced: the class's command, not the paper law's (floor 0.3)
+    meta = json.loads((tmp_path / "out" / "metadata.json").read_text())
+    digest = hashlib.sha256(code.read_bytes()).hexdigest()
+    assert meta["controller"]["source_sha256"] == digest and meta["input_files"][str(code.resolve())] == digest
+    assert meta["timings_s"]["controller_calls"] == 3  # once per beat of 1.5 s over 4 s: t = 0, 1.5, 3
+    before = scenario.load(f).hash
+    code.write_text(code.read_text() + "\n# edited\n")
+    assert scenario.load(f).hash != before  # an edit to the class is another scenario
+
+
+BAD = {
+    "raises": (
+        "def step(self, obs):\n        raise RuntimeError('sensor lost')",
+        "raised in step: RuntimeError: sensor lost",
+    ),
+    "nan": ("def step(self, obs):\n        return (float('nan'), 1.0)", "returned gain_L = nan"),
+    "range": ("def step(self, obs):\n        return (1.0, 3.0)", "returned gain_R = 3, outside [0, gain_max = 1]"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_a_bad_controller_ends_the_run_in_one_line_and_keeps_the_rows(case, tmp_path):
+    body, message = BAD[case]
+    (tmp_path / "bad.py").write_text("class Bad:\n    " + body + "\n")
+    (tmp_path / "bad.toml").write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n[simulation]\nduration_s = 3.0\n'
+        '[controller]\nlaw = "python"\npython = "bad.py:Bad"\nt_enable_s = 1.0\n'
+    )
+    r = bc.run(tmp_path / "bad.toml", output=tmp_path / "out")
+    assert (
+        not r.complete
+        and message in r.message
+        and "controller bad.py:Bad" in r.message.replace(str(tmp_path) + "/", "")
+    )
+    assert "t = 1 s" in r.message and "\n" not in r.message
+    # the rows up to the failure (at the communication point t = 1 s, before its row) are kept
+    assert len(r.timeseries) == 100 and r.timeseries.index[-1] == pytest.approx(0.99)
+    meta = json.loads((tmp_path / "out" / "metadata.json").read_text())
+    assert meta["status"] == "incomplete" and message in meta["message"]
+
+
+@pytest.mark.parametrize(
+    "code, message",
+    [
+        ("import no_such_module_here\n", "the module does not import: ModuleNotFoundError"),
+        ("class Other:\n    pass\n", "has no class Bad"),
+        ("class Bad:\n    pass\n", "Bad has no step(obs) method"),
+        (
+            "class Bad:\n    def __init__(self):\n        pass\n    def step(self, obs):\n        return 1, 1\n",
+            "Bad(k=1) failed",
+        ),
+    ],
+)
+def test_a_controller_that_does_not_load_is_refused_before_any_work(code, message, tmp_path):
+    (tmp_path / "bad.py").write_text(code)
+    (tmp_path / "bad.toml").write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n'
+        '[controller]\nlaw = "python"\npython = "bad.py:Bad"\nparameters = { k = 1 }\n'
+    )
+    with pytest.raises(ScenarioError, match="controller.python") as err:
+        bc.run(tmp_path / "bad.toml", output=tmp_path / "out")
+    assert message in str(err.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_cli_names_a_controller_that_does_not_load_in_one_line(tmp_path):
+    (tmp_path / "bad.toml").write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n'
+        '[controller]\nlaw = "python"\npython = "nowhere.py:Bad"\n'
+    )
+    res = subprocess.run(
+        [sys.executable, "-m", "biobot_cosim", "run", str(tmp_path / "bad.toml"), "-o", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 2
+    lines = [line for line in res.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "controller.python" in lines[0] and "no such file" in lines[0]
+
+
+def test_export_ssp_refuses_a_python_controller(python_scenario, tmp_path):
+    from biobot_cosim.system.ssp import export_problems
+
+    f, _ = python_scenario
+    problems = export_problems(scenario.load(f))
+    assert any("controller.python" in p and "cannot be exported" in p for p in problems)
+
+
+def test_an_arms_own_phase_offset_adds_to_the_wave(land_fmus):
+    from biobot_cosim.cells.interface import bind
+    from biobot_cosim.cosim.coupling import joint_start_values
+
+    sc = scenario.load(PAPER_SCENARIOS["VS"], ["cell.right_parameters.phase_offset=0.75"])
+    binding = bind(sc.fmu_path_for("R", "J2"))[0]
+    right = joint_start_values(sc, "R", 1, binding)["phase_offset"]
+    left = joint_start_values(sc, "L", 1, binding)["phase_offset"]
+    # J2 at 1 mm: the wave's 1 mm / v_C, plus the arm's 0.75 s (it was overwritten by the wave before)
+    assert right - left == pytest.approx(0.75, abs=1e-12) and left == pytest.approx(1e-3 / sc.cell.wave_speed_m_s)
+
+
+def test_a_worker_without_the_controllers_code_or_with_another_version_is_refused(python_scenario):
+    from biobot_cosim.studies.point_process import input_files_differ, run_point
+    from biobot_cosim.studies.runner import _refuse_workers_without_the_inputs
+
+    f, code = python_scenario
+    sc = scenario.load(f)
+    assert input_files_differ(sc) == ""
+    code.write_text(code.read_text() + "\n# edited after the study was planned\n")
+    why = input_files_differ(sc)
+    assert str(code.resolve()) in why and "another version" in why and "ships no files" in why
+    row = run_point(sc, [])
+    assert row["status"] == "failed" and row["message"] == why  # the point says so; it does not run other code
+
+    class Client:  # a scheduler whose one worker lacks the file
+        def run(self, fn, paths):
+            return {"tcp://10.0.0.2:4000": {p: "missing" for p in paths}}
+
+    class Planned:
+        scenario = sc
+
+    with pytest.raises(ScenarioError, match=r"missing on worker tcp://10.0.0.2:4000: a study ships no files"):
+        _refuse_workers_without_the_inputs(Client(), {"h": [Planned()]})

@@ -1,0 +1,54 @@
+"""The Gymnasium environment biobot_cosim/Navigate-v0 (biobot_cosim.gym, docs/controller-interface.md):
+Gymnasium's own checker, seeding, the reward as progress, the end at the target, and that importing the
+package does not import Gymnasium."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+import biobot_cosim.gym  # noqa: E402,F401 - registers the environment
+
+
+def test_the_environment_passes_gymnasiums_checker(land_fmus):
+    env = gym.make("biobot_cosim/Navigate-v0", duration_s=6.0)
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+def test_a_seed_gives_the_same_episode_and_the_reward_is_the_progress(land_fmus):
+    env = gym.make("biobot_cosim/Navigate-v0", duration_s=6.0).unwrapped
+    first = env.reset(seed=7)
+    again = env.reset(seed=7)
+    assert np.array_equal(first[0], again[0]) and first[1]["heading_rad"] == again[1]["heading_rad"]
+    rewards, d0 = [], first[1]["distance_mm"]
+    for _ in range(4):  # 4 beats of 1.5 s: the episode's 6 s, then truncated
+        obs, r, terminated, truncated, info = env.step(np.array([1.0, 0.3], dtype=np.float32))
+        rewards.append(r)
+    assert info["t_s"] == pytest.approx(6.0) and truncated and not terminated
+    assert sum(rewards) == pytest.approx(d0 - info["distance_mm"], abs=1e-9)  # reward: mm gained on the target
+    assert obs.dtype == np.float32 and obs.shape == (2,) and np.all(obs > 0.6) and np.all(obs < 1.0)
+    env.close()
+
+
+def test_an_episode_ends_at_the_target(land_fmus):
+    # the core 5 mm ahead with a target radius of 4.95 mm: reached after about 50 um, in 2 beats at 43 um/s
+    env = gym.make("biobot_cosim/Navigate-v0", set={"environment.target_radius_m": 4.95e-3}).unwrapped
+    env.reset(seed=0, options={"start_heading_deg": 0.0})
+    beats, terminated = 0, False
+    while not terminated and beats < 5:
+        obs, r, terminated, truncated, info = env.step([1.0, 1.0])
+        beats += 1
+    assert terminated and not truncated and info["distance_mm"] <= 4.95 and beats <= 3
+    env.close()
+
+
+def test_importing_the_package_does_not_import_gymnasium():
+    code = "import sys, biobot_cosim as bc; bc.run; print('gymnasium' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
