@@ -13,9 +13,11 @@ paper: fmus ## the main job: the paper's four conditions -> results/ only (table
 	$(PY) -m biobot_cosim run scenarios/paper/AS.toml scenarios/paper/VS.toml scenarios/paper/AG.toml scenarios/paper/VG.toml -o results/paper --jobs 2 --overwrite
 	$(PY) -m biobot_cosim report $(PAPER_RUNS) -o results/paper/report --films
 
-navigate: fmus ## the navigation cases -> results/navigate/ only, trajectories and table
-	$(PY) -m biobot_cosim run scenarios/navigate/[AV]_*.toml -o results/navigate --jobs 2 --overwrite
+navigate: fmus ## the navigation cases and the navigation benchmark (paper's controller, designed robot) -> results/navigate/ only
+	$(PY) -m biobot_cosim run $(foreach c,A_0 A_45 A_90 V_0 V_45 V_90,scenarios/navigate/$(c).toml) -o results/navigate --jobs 2 --overwrite
 	$(PY) -m biobot_cosim report results/navigate/nav_* -o results/navigate/report
+	$(PY) -m biobot_cosim study studies/navigate_paper.toml -o results/navigate/benchmark_paper --report
+	$(PY) -m biobot_cosim study studies/navigate_designed.toml -o results/navigate/benchmark_designed --report
 
 demo: fmus ## one ventricular joint for 3 s: peak tension and a plot
 	$(PY) -m biobot_cosim demo -o results/demo
@@ -47,6 +49,9 @@ docs: $(STAMP) ## refresh the docs: the key reference, the API reference (docs/a
 		$(PY) -m biobot_cosim report results/navigate/nav_* -o results/navigate/report --docs docs/navigation.md --docs-table navigation \
 		&& mkdir -p docs/figures && cp results/navigate/report/navigation.png docs/figures/navigation.png; \
 	else echo "docs: no results/navigate (run make navigate first): docs/navigation.md left as it is"; fi
+	@if [ -f results/navigate/benchmark_designed/report/navigation.csv ] && [ -f results/navigate/benchmark_paper/report/navigation.csv ]; then \
+		$(PY) -m biobot_cosim.studies.navigation_docs docs/navigation.md results/navigate/benchmark_paper results/navigate/benchmark_designed; \
+	else echo "docs: no navigation benchmark (run make navigate first): its table and fans in docs/navigation.md left as they are"; fi
 	@if [ -f results/interop-system/system_VS.png ]; then cp results/interop-system/system_VS.png docs/figures/interop_system_VS.png; \
 	else echo "docs: no results/interop-system (run biobot-cosim interop --system scenarios/paper/VS.toml --duration 10 --master all -o results/interop-system, OMSimulator on PYTHONPATH; docs/interop.md): its figure left as it is"; fi
 

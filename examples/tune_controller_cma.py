@@ -49,6 +49,7 @@ def main(generations: int = 5) -> int:
     start = [math.log(3.0), 0.3]  # the paper's k_p = 3 and gain_min = 0.3
     paper = distance_left_mm(env, start)
     es = cma.CMAEvolutionStrategy(start, 0.8, {"popsize": 6, "seed": 1, "bounds": [[-2, 0.0], [7, 1.0]], "verbose": -9})
+    es.inject([start])  # the paper's parameters among the first candidates: the best found is no worse
     for g in range(generations):
         xs = es.ask()
         es.tell(xs, [distance_left_mm(env, x) for x in xs])

@@ -5,7 +5,7 @@
 cmake_minimum_required(VERSION 3.16)
 project(biobot_cell_fmus C)
 
-set(MODELS "LandCardiomyocyte;HillTwitch" CACHE STRING "models to build (folders under fmus/)")
+set(MODELS "LandCardiomyocyte;HillTwitch;DifferenceController" CACHE STRING "models to build (folders under fmus/)")
 set(GEN_DIR "${CMAKE_BINARY_DIR}/generated" CACHE PATH "generated headers, one folder per model")
 set(FMI_HEADERS_DIR "" CACHE PATH "folder holding fmi2Functions.h and fmi3Functions.h (fmpy ships them)")
 

@@ -269,3 +269,103 @@ def test_a_worker_without_the_controllers_code_or_with_another_version_is_refuse
 
     with pytest.raises(ScenarioError, match=r"missing on worker tcp://10.0.0.2:4000: a study ships no files"):
         _refuse_workers_without_the_inputs(Client(), {"h": [Planned()]})
+
+
+@pytest.mark.parametrize("fmu", ["builtin:DifferenceController", "builtin:fmi3/DifferenceController"])
+def test_the_controller_fmu_steers_as_the_built_in_law_to_the_bit(fmu, land_fmus):
+    a = bc.run("scenarios/navigate/V_45.toml", duration_s=3.0)
+    b = bc.run("scenarios/navigate/V_45.toml", duration_s=3.0, set={"controller.law": "fmu", "controller.fmu": fmu})
+    assert b.complete and np.array_equal(a.timeseries.to_numpy(), b.timeseries.to_numpy())
+    assert b.timings_s["controller_calls"] > 900  # every step from t_enable_s = 1 s: not the built-in's cache
+
+
+def test_a_cell_fmu_is_no_controller_fmu_and_is_refused_before_any_work(tmp_path, land_fmus):
+    from biobot_cosim.controllers.fmu import controller_fmu_problems
+    from biobot_cosim.fmi.build import fmu_file
+
+    problems = controller_fmu_problems(fmu_file("builtin:LandCardiomyocyte"))
+    assert (
+        "input O2_L is missing (the O2 at a sensor)" in problems
+        and "output gain_R is missing (an arm's gain)" in problems
+    )
+    with pytest.raises(ScenarioError, match=r"controller.fmu: builtin:LandCardiomyocyte: input O2_L is missing"):
+        bc.run(PAPER_SCENARIOS["VS"], set={"controller.law": "fmu", "controller.fmu": "builtin:LandCardiomyocyte"})
+    with pytest.raises(ScenarioError, match=r"controller.parameters.k_i: the FMU has no parameter k_i"):
+        bc.run(
+            PAPER_SCENARIOS["VS"],
+            set={
+                "controller.law": "fmu",
+                "controller.fmu": "builtin:DifferenceController",
+                "controller.parameters": {"k_i": 1.0},
+            },
+        )
+    res = subprocess.run(
+        [sys.executable, "-m", "biobot_cosim", "fmu", "check", "--controller", "builtin:HillTwitch"],
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 1 and "output gain_L is missing" in res.stdout
+
+
+def test_export_ssp_carries_a_controller_fmu_as_a_component_of_its_own(tmp_path, land_fmus):
+    import zipfile
+
+    from biobot_cosim.cosim.checks import load_checked
+    from biobot_cosim.system.ssp import export_ssp
+
+    sc = load_checked(
+        REPO_ROOT / "scenarios/navigate/V_45.toml",
+        ['controller.law="fmu"', 'controller.fmu="builtin:DifferenceController"'],
+    )
+    export = export_ssp(sc, tmp_path / "p.ssp")
+    assert "controller" in export.fmus
+    with zipfile.ZipFile(tmp_path / "p.ssp") as z:
+        ssd = z.read("SystemStructure.ssd").decode()
+        packed = json.loads(
+            zipfile.ZipFile(
+                __import__("io").BytesIO(z.read(next(n for n in z.namelist() if "BiobotMechanics" in n)))
+            ).read("resources/scenario.json")
+        )
+    # the cells take the controller's gains; the mechanics hands it the anterior legs' O2 and steers no more itself
+    assert 'startElement="controller" startConnector="gain_L" endElement="L_J1"' in ssd
+    assert 'startElement="mechanics" startConnector="O2_R" endElement="controller" endConnector="O2_R"' in ssd
+    assert packed["controller"]["enabled"] is False
+
+
+def test_a_controller_fmu_in_libcosim_is_the_native_law_one_step_late(tmp_path, land_fmus):
+    # docs/interop.md: a fixed-step master hands a component's outputs on at the next step; measured here,
+    # to the bit, and the delay's own effect (benchmarks/controller_fmu_delay.py gives it over 10 s)
+    from biobot_cosim.cosim.checks import load_checked
+    from biobot_cosim.system.interop import (
+        differences,
+        libcosim_clock,
+        libcosim_missing,
+        matching_overrides,
+        run_libcosim,
+        run_native,
+    )
+    from biobot_cosim.system.ssp import export_ssp
+
+    if libcosim_missing():
+        pytest.skip(libcosim_missing())
+    v45 = REPO_ROOT / "scenarios/navigate/V_45.toml"
+    matching = matching_overrides(load_checked(v45, ["simulation.duration_s=2.0"]), 2.0)
+    fmu = load_checked(v45, matching + ['controller.law="fmu"', 'controller.fmu="builtin:DifferenceController"'])
+    sim = fmu.simulation
+    export = export_ssp(fmu, tmp_path / "p.ssp")
+    lib = run_libcosim(tmp_path / "p.ssp", sim.dt_comm_s, sim.n_comm, export)
+    delayed = load_checked(
+        v45,
+        matching
+        + [
+            'controller.law="python"',
+            f'controller.python="{(REPO_ROOT / "benchmarks/delayed_difference.py").as_posix()}:DelayedDifference"',
+            'controller.rate="step"',
+            "controller.t_enable_s=0.0",
+        ],
+    )
+    clock = libcosim_clock(sim.dt_comm_s)
+    late = differences(run_native(delayed, clock), lib)
+    assert max(late.values()) == 0.0  # the package is the law one step late, to the bit
+    on_time = differences(run_native(fmu, clock), lib)
+    assert on_time["tau"] > 1e-4  # not the law on time (6e-4 here): its step at t_enable_s (1 s) comes one step late

@@ -52,3 +52,14 @@ def test_importing_the_package_does_not_import_gymnasium():
     code = "import sys, biobot_cosim as bc; bc.run; print('gymnasium' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+@pytest.mark.slow
+def test_the_cma_example_runs_and_does_not_do_worse_than_the_papers_parameters(land_fmus):
+    # examples/tune_controller_cma.py with one generation (6 candidates, 12 episodes of 60 s; about 1 minute)
+    example = __import__("pathlib").Path(__file__).parent.parent / "examples" / "tune_controller_cma.py"
+    out = subprocess.run([sys.executable, str(example), "1"], capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-2000:]
+    last = out.stdout.strip().splitlines()[-1]
+    paper, tuned = (float(w) for w in __import__("re").findall(r"([0-9.]+) mm", last))
+    assert tuned <= paper + 1e-9  # CMA-ES keeps the best it saw, the start (the paper's) among them or better

@@ -98,6 +98,7 @@ def _cmd_info(args) -> int:
 
 def _cmd_check(args) -> int:
     from ..cells.interface import check_fmu
+    from ..controllers.fmu import check_controller_fmu
     from ..errors import FmuError
     from ..fmi.build import fmu_file
     from .run import summary_line
@@ -114,7 +115,10 @@ def _cmd_check(args) -> int:
                 print(f"{_shown(reference, path)}: {why}")
                 failed, unusable = failed + 1, unusable + 1
                 continue
-            problems = check_fmu(path, strict=args.strict, load_binary=True)
+            if args.controller:
+                problems = check_controller_fmu(path, args.sensors)
+            else:
+                problems = check_fmu(path, strict=args.strict, load_binary=True)
         if problems:
             failed += 1
             print(f"{_shown(reference, path)}: {len(problems)} problem(s)")
@@ -122,7 +126,8 @@ def _cmd_check(args) -> int:
                 print(f"  - {p}")
         else:
             strict = " (strict)" if args.strict else ""
-            print(f"{_shown(reference, path)}: conforms to the cell-model interface{strict}")
+            what = "the controller interface" if args.controller else "the cell-model interface"
+            print(f"{_shown(reference, path)}: conforms to {what}{strict}")
     if len(args.paths) > 1:
         print(summary_line(failed, len(args.paths), "FMUs", "do not conform", "conform"))
     return 2 if unusable else 1 if failed else 0
@@ -178,6 +183,14 @@ def add_commands(sub) -> None:
     p = fsub.add_parser("check", help="check FMUs against the cell-model interface (exit 1 on problems)")
     p.add_argument("paths", nargs="+", help=".fmu files or project FMUs' names (builtin:HillTwitch, ...)")
     p.add_argument("--strict", action="store_true", help="require the full LandCardiomyocyte contract")
+    p.add_argument(
+        "--controller",
+        action="store_true",
+        help="check against the controller interface instead (O2 inputs, gain_L and gain_R outputs)",
+    )
+    p.add_argument(
+        "--sensors", type=int, default=0, metavar="N", help="with --controller: N sensors (inputs O2_1..O2_N)"
+    )
     p.set_defaults(func=_cmd_check)
     p = fsub.add_parser(
         "import", help="turn a CellML or Myokit (.mmt) cell model into cell FMUs (FMI 2.0, 3.0); docs/cell-import.md"

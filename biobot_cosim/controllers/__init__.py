@@ -19,11 +19,16 @@ def make_controller(settings: ControllerSettings, O2_ref: float = 1.0):
         from .python_class import instantiate
 
         return instantiate(settings.python, dict(settings.parameters))
+    if settings.law == "fmu":
+        from .fmu import FmuController, shared_parameters
+
+        params = {**shared_parameters(settings), **settings.parameters}
+        return FmuController(settings.fmu, params, len(settings.sensors_m))
     return BUILT_IN[settings.law](settings, O2_ref)
 
 
 def controller_name(settings: ControllerSettings) -> str:
-    return settings.python if settings.law == "python" else settings.law
+    return {"python": settings.python, "fmu": settings.fmu}.get(settings.law, settings.law)
 
 
 __all__ = [

@@ -13,7 +13,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
 CONFIG = ConfigDict(strict=True, allow_inf_nan=False, extra="forbid")
-LAWS = ("difference", "local", "temporal", "bilateral", "python")
+LAWS = ("difference", "local", "temporal", "bilateral", "python", "fmu")
 MAX_SENSORS = 16
 
 
@@ -49,7 +49,8 @@ class ControllerSettings(BaseModel):
         description=(
             "difference: the paper's law on O2_R - O2_L; local: each arm's gain its own sensor's O2 / O2_ref; "
             "temporal: one sensor, O2 compared over successive beats (run while it falls fast, else turn); "
-            "bilateral: O2_R - O2_L with integral action and hysteresis; python: the class controller.python"
+            "bilateral: O2_R - O2_L with integral action and hysteresis; python: the class controller.python; "
+            "fmu: the controller FMU controller.fmu"
         ),
     )
     gain_source: Literal["difference", "local"] | None = Field(
@@ -117,8 +118,16 @@ class ControllerSettings(BaseModel):
             "its code runs in the simulation, as an FMU's does"
         ),
     )
+    fmu: str = Field(
+        "",
+        description=(
+            "fmu: the controller FMU (a path, relative to the scenario, or builtin:DifferenceController); "
+            "O2 inputs O2_L, O2_R (or O2_1..O2_n for sensors_m), outputs gain_L, gain_R"
+        ),
+    )
     parameters: dict[str, Annotated[Any, BeforeValidator(_parameter)]] = Field(
-        default_factory=dict, description="python: keyword arguments of the class"
+        default_factory=dict,
+        description="python: keyword arguments of the class; fmu: parameters of the FMU, by name",
     )
 
     @model_validator(mode="before")
@@ -143,8 +152,12 @@ class ControllerSettings(BaseModel):
             raise ValueError("python: law = 'python' needs controller.python = 'module:Class' or 'file.py:Class'")
         if self.python and self.law != "python":
             raise ValueError(f"python: set, but law = {self.law!r} (set law = 'python' to use it)")
-        if self.parameters and self.law != "python":
-            raise ValueError("parameters: only a python controller takes parameters")
+        if self.parameters and self.law not in ("python", "fmu"):
+            raise ValueError("parameters: only a python or fmu controller takes parameters")
+        if self.law == "fmu" and not self.fmu:
+            raise ValueError("fmu: law = 'fmu' needs controller.fmu = 'file.fmu' or 'builtin:DifferenceController'")
+        if self.fmu and self.law != "fmu":
+            raise ValueError(f"fmu: set, but law = {self.law!r} (set law = 'fmu' to use it)")
         if self.law == "difference" and len(self.sensors_m) not in (0, 2):
             raise ValueError(
                 f"sensors_m: the difference law needs two sensors (left, right), got {len(self.sensors_m)}"

@@ -94,6 +94,12 @@ class Steering:
         self._last_beat = None
         self._key = None
 
+    def close(self) -> None:
+        """Free what the controller holds (a controller FMU's instance)."""
+        close = getattr(self.law, "close", None)
+        if callable(close):
+            close()
+
     def _call(self, fn, t_s: float, arg):
         try:
             return fn(arg)
@@ -124,12 +130,9 @@ class Steering:
         if section == "controller":
             old = self.controller
             self.controller = new
-            if (new.law, new.python, new.parameters, new.sensors_m) != (
-                old.law,
-                old.python,
-                old.parameters,
-                old.sensors_m,
-            ):
+            same = (new.law, new.python, new.fmu, new.parameters, new.sensors_m)
+            if same != (old.law, old.python, old.fmu, old.parameters, old.sensors_m):
+                self.close()
                 self._make_law()  # another controller: a new one, its memory empty
             else:
                 if hasattr(self.law, "c"):

@@ -107,6 +107,8 @@ class CoSimulation:
             raise
 
     def close(self) -> None:
+        if getattr(self, "steering", None) is not None:
+            self.steering.close()
         if self.cells is not None:
             self.cells.close()
             self.cells = None

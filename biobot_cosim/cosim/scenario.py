@@ -253,6 +253,8 @@ def named_files(settings: ScenarioSettings) -> list[str]:
         source = controller_source_file(settings.controller.python)
         if source:
             files.append(source)
+    if settings.controller.law == "fmu" and not is_builtin(settings.controller.fmu):  # a controller FMU
+        files.append(settings.controller.fmu)
     return sorted(dict.fromkeys(str(f) for f in files))
 
 
@@ -271,6 +273,9 @@ def _resolve_fmu_paths(data: dict, folder: Path) -> None:
         if is_grid and isinstance(event.get("value"), str):
             event["value"] = str((folder / event["value"]).resolve())
     ctl = data.get("controller")
+    if isinstance(ctl, dict) and isinstance(ctl.get("fmu"), str) and ctl["fmu"] and not is_builtin(ctl["fmu"]):
+        if not Path(ctl["fmu"]).is_absolute():
+            ctl["fmu"] = str((folder / ctl["fmu"]).resolve())
     if isinstance(ctl, dict) and isinstance(ctl.get("python"), str) and ":" in ctl["python"]:
         where, _, name = ctl["python"].rpartition(":")
         if is_file_spec(where) and not Path(where).is_absolute():

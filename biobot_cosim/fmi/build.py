@@ -35,7 +35,9 @@ def quoteattr(text: str) -> str:
 
 BUILD_DIR = FMU_BUILD_DIR
 NATIVE_SOURCES = Path(__file__).resolve().parent / "native"
-MODELS = ("LandCardiomyocyte", "HillTwitch")
+MODELS = ("LandCardiomyocyte", "HillTwitch")  # the cell models
+CONTROLLER_MODELS = ("DifferenceController",)  # the controller FMUs (docs/controller-interface.md)
+PROJECT_MODELS = MODELS + CONTROLLER_MODELS
 FMI_VERSIONS = (2, 3)
 INTEGER_VR_BASE = 1000
 BUILTIN_PREFIX = "builtin:"
@@ -370,15 +372,15 @@ def builtin_fmu(reference: str, build_dir: Path = BUILD_DIR) -> Path:
     """The built FMU that ``builtin:<Model>`` (FMI 2.0) or ``builtin:fmi<2|3>/<Model>`` names.
 
     Raises:
-        FmuError: the model is not one of ``MODELS``, or the FMI version is not 2 or 3.
+        FmuError: the model is not one of ``PROJECT_MODELS``, or the FMI version is not 2 or 3.
     """
     name = reference[len(BUILTIN_PREFIX) :]
     version_part, _, model = name.rpartition("/")
     version = {"": 2, "fmi2": 2, "fmi3": 3}.get(version_part)
-    if version is None or model not in MODELS:
+    if version is None or model not in PROJECT_MODELS:
         raise FmuError(
             f"{reference!r} names no project FMU (known: "
-            + ", ".join(f"{BUILTIN_PREFIX}{m}, {BUILTIN_PREFIX}fmi3/{m}" for m in MODELS)
+            + ", ".join(f"{BUILTIN_PREFIX}{m}, {BUILTIN_PREFIX}fmi3/{m}" for m in PROJECT_MODELS)
             + ")"
         )
     return fmu_path(model, version, build_dir)
@@ -438,7 +440,7 @@ def _cmake() -> str:
 
 
 def build(
-    models: tuple[str, ...] = MODELS,
+    models: tuple[str, ...] = PROJECT_MODELS,
     build_dir: Path = BUILD_DIR,
     sources: Path = FMU_SOURCES,
     model_dirs: dict[str, Path] | None = None,

@@ -128,6 +128,8 @@ class MechanicsModel:
         self.sample(k * dt_s if abs(k * dt_s - t_next) < 1e-9 * dt_s else t_next)
 
     def close(self) -> None:
+        if getattr(self, "steering", None) is not None:
+            self.steering.close()
         if self.mech is not None:
             self.mech.close()
             self.mech = None

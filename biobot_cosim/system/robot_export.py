@@ -50,6 +50,11 @@ def export_robot_fmu(scenario: Scenario, out: Path, overwrite: bool = False) -> 
         scenario, "the robot FMU would read the file from this machine's disk"
     )
     problems += python_controller_problems(scenario, "the robot FMU would run code from this machine's disk")
+    if scenario.settings.controller.law == "fmu":
+        problems.append(
+            f"{scenario.path}: controller.fmu: a controller FMU cannot be carried inside the robot FMU (an FMU in an "
+            "FMU); export an SSP package instead (export-ssp: the controller is a component of its own)"
+        )
     if problems:
         raise ScenarioError(problems)
     out = Path(out)

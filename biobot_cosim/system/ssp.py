@@ -38,7 +38,7 @@ from ..cells.interface import bind
 from ..cosim.coupling import CellBank, joint_start_values
 from ..cosim.scenario import Scenario
 from ..errors import FmuError, OutputError, ScenarioError
-from ..fmi.build import BUILD_DIR
+from ..fmi.build import BUILD_DIR, fmu_file
 from ..fmi.description import load_model_description
 from ..mechanics.robot import JOINT_IDS, JOINT_NAMES, SIDES
 from ..paths import ensure_writable_file, refuse_to_replace
@@ -87,12 +87,49 @@ def python_controller_problems(scenario: Scenario, why: str) -> list[str]:
     return [f"{scenario.path}: controller.python: {c.python} cannot be exported: {why}; use a built-in law"]
 
 
+CONTROLLER = "controller"  # the component of a controller FMU (controller.law = "fmu")
+
+
+def controller_fmu_problems_in_package(scenario: Scenario) -> list[str]:
+    """What keeps a controller FMU from being a component of its own in the package: sensors other than
+    the anterior legs (the mechanics FMU outputs O2_L and O2_R only), the cells' own hypoxia (the mechanics
+    FMU applies it to its own gains, which the cells then do not take), an events switch of the law."""
+    c, where = scenario.settings.controller, str(scenario.path)
+    if c.law != "fmu":
+        return []
+    out = []
+    if c.sensors_m:
+        out.append(
+            f"{where}: controller.sensors_m: a controller FMU in a package reads the mechanics FMU's O2_L and O2_R "
+            "(the anterior legs) only; leave sensors_m empty"
+        )
+    if scenario.cell.hypoxia_force_drop > 0:
+        out.append(
+            f"{where}: cell.hypoxia_force_drop: with a controller FMU the cells take its gains, without the cells' "
+            "own hypoxia (applied in the mechanics FMU); set it to 0 to export"
+        )
+    if any(ev.set.startswith("controller.") for ev in scenario.settings.events):
+        out.append(f"{where}: events: an event that sets a controller key cannot reach a controller FMU in a package")
+    return out
+
+
+def _mechanics_settings(scenario: Scenario):
+    """The settings the package's mechanics FMU runs: the scenario's, its own steering off where a controller
+    FMU is a component of its own (its gains then go to the cells; the mechanics still outputs O2_L, O2_R)."""
+    settings = scenario.settings
+    if settings.controller.law != "fmu":
+        return settings
+    off = settings.controller.model_copy(update={"enabled": False, "law": "difference", "fmu": "", "parameters": {}})
+    return settings.model_copy(update={"controller": off})
+
+
 def export_problems(scenario: Scenario) -> list[str]:
     """Why the scenario cannot become an SSP package, each naming its key (empty: it can)."""
     where = str(scenario.path)
     cell = scenario.cell
     problems = grid_problems(scenario, "the mechanics FMU reads no file from the package")
     problems += python_controller_problems(scenario, "the package's mechanics FMU carries no Python code of the user's")
+    problems += controller_fmu_problems_in_package(scenario)
     if cell.torque_from_tension:
         problems.append(
             f"{where}: cell.torque_from_tension: true cannot be exported: the orchestrator makes the torque "
@@ -223,13 +260,16 @@ def export_ssp(
         torque_outputs: dict[str, str] = {}
     finally:
         bank.close()
-    names = _resource_names(list(fmus.values()) + [mech_fmu])
+    ctl = scenario.settings.controller
+    ctl_fmu = fmu_file(ctl.fmu) if ctl.law == "fmu" else None
+    names = _resource_names(list(fmus.values()) + [mech_fmu] + ([ctl_fmu] if ctl_fmu else []))
+    mech_settings = _mechanics_settings(scenario)
 
     with tempfile.TemporaryDirectory(prefix="biobot_ssp_", dir=out.parent) as tmp:
         root = Path(tmp) / "pkg"
         res = root / "resources"
         res.mkdir(parents=True)
-        settings_json = json.dumps(scenario.settings.model_dump(mode="json"))
+        settings_json = json.dumps(mech_settings.model_dump(mode="json"))
         for p, name in names.items():
             if p == mech_fmu:  # the package's own copy, the scenario in its resources
                 _with_packed_scenario(p, res / name, settings_json)
@@ -257,9 +297,21 @@ def export_ssp(
                 connections += [
                     (MECHANICS, f"{jid}_lambda", jid, inputs["lambda"]),
                     (MECHANICS, f"{jid}_dlambda_dt", jid, inputs["dlambda_dt"]),
-                    (MECHANICS, f"gain_{side}", jid, inputs["gain"]),
+                    (CONTROLLER if ctl_fmu else MECHANICS, f"gain_{side}", jid, inputs["gain"]),
                     (jid, torque, MECHANICS, f"{jid}_tau_Nm"),
                 ]
+        if ctl_fmu is not None:  # the controller FMU: the anterior legs' O2 in, the arms' gains out
+            from ..controllers.fmu import OUTPUTS, input_names, shared_parameters
+
+            comp = Component()
+            comp.name, comp.component_type, comp.source = CONTROLLER, FMU_TYPE, f"resources/{names[ctl_fmu]}"
+            comp.connectors = [_connector(n, "input") for n in input_names(0)] + [
+                _connector(n, "output") for n in OUTPUTS
+            ]
+            _ssv(res / f"{CONTROLLER}.ssv", CONTROLLER, {**shared_parameters(ctl), **ctl.parameters})
+            comp.parameter_bindings = [ParameterBinding(source=f"resources/{CONTROLLER}.ssv")]
+            system.elements.append(comp)
+            connections += [(MECHANICS, n, CONTROLLER, n) for n in input_names(0)]
         mech = Component()
         mech.name, mech.component_type, mech.source = MECHANICS, FMU_TYPE, f"resources/{names[mech_fmu]}"
         outputs = sorted({c[1] for c in connections if c[0] == MECHANICS})
@@ -272,7 +324,7 @@ def export_ssp(
         for name, kind in scalar_keys().items():
             section, key = name.split(".", 1)
             if kind is not str:
-                mech_values[name] = getattr(getattr(scenario.settings, section), key)
+                mech_values[name] = getattr(getattr(mech_settings, section), key)
         for k, jid in enumerate(JOINT_IDS):
             mech_values[f"{jid}_moment_arm_m"] = float(moment_arm[k])
             mech_values[f"{jid}_torque_scale"] = float(torque_scale[k])
@@ -302,7 +354,7 @@ def export_ssp(
             tmp_zip.replace(out)  # complete, or not there
         except OSError as exc:
             raise OutputError(f"{out}: cannot write the package: {exc.strerror or exc}") from exc
-    comps = {j: fmus[j] for j in JOINT_IDS} | {MECHANICS: mech_fmu}
+    comps = {j: fmus[j] for j in JOINT_IDS} | {MECHANICS: mech_fmu} | ({CONTROLLER: ctl_fmu} if ctl_fmu else {})
     return Export(
         out,
         comps,

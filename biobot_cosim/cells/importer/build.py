@@ -29,7 +29,7 @@ DEFAULT_OUTPUT_DIR = BUILD_DIR / "imported"
 # generated headers; `fmu build`'s native helper): a model folder of that name would replace one
 OUTPUT_FOLDERS = ("fmi2", "fmi3", "cmake", "generated", "native")
 # the project's own FMUs, built into the same fmi2/ and fmi3/ folders (system/build.py: the mechanics)
-PROJECT_FMUS = (*fmu_build.MODELS, "BiobotMechanics")
+PROJECT_FMUS = (*fmu_build.PROJECT_MODELS, "BiobotMechanics")
 LOCK_FILE = ".import.lock"
 
 
