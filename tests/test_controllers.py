@@ -258,7 +258,7 @@ def test_a_worker_without_the_controllers_code_or_with_another_version_is_refuse
     why = input_files_differ(sc)
     assert str(code.resolve()) in why and "another version" in why and "ships no files" in why
     row = run_point(sc, [])
-    assert row["status"] == "failed" and row["message"] == why  # the point says so; it does not run other code
+    assert row["status"] == "lost" and row["message"] == why  # said, not run with other code; run again next time
 
     class Client:  # a scheduler whose one worker lacks the file
         def run(self, fn, paths):
@@ -369,3 +369,32 @@ def test_a_controller_fmu_in_libcosim_is_the_native_law_one_step_late(tmp_path, 
     assert max(late.values()) == 0.0  # the package is the law one step late, to the bit
     on_time = differences(run_native(fmu, clock), lib)
     assert on_time["tau"] > 1e-4  # not the law on time (6e-4 here): its step at t_enable_s (1 s) comes one step late
+
+
+def test_the_rate_holds_for_every_law_and_an_event_reaches_an_fmu_controller(land_fmus, tmp_path):
+    beat = bc.run("scenarios/navigate/V_45.toml", duration_s=10.0, set={"controller.rate": "beat"})
+    # once a beat from t_enable_s = 1 s: at 1 s (in the first beat), then at each beat's start 1.5, 3, ..., 9 s:
+    # seven calls, not the 1,500 refreshes of the default rate
+    assert beat.timings_s["controller_calls"] == 7
+    (tmp_path / "ev.toml").write_text(
+        f'extends = "{(REPO_ROOT / "scenarios/navigate/V_45.toml").as_posix()}"\nname = "ev"\n'
+        '[simulation]\nduration_s = 3.0\n[controller]\nlaw = "fmu"\nfmu = "builtin:DifferenceController"\n'
+        '[[events]]\nt_s = 2.0\nset = "controller.k_p"\nvalue = 0.0\n'
+    )
+    g = bc.run(tmp_path / "ev.toml").timeseries[["gain_L", "gain_R"]]
+    assert (g.loc[1.5].to_numpy() < 1.0).any() and (g.loc[2.5].to_numpy() == 1.0).all()  # k_p 0: no steering
+
+
+def test_check_refuses_a_controller_fmu_before_any_work(tmp_path):
+    (tmp_path / "bad.toml").write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n'
+        '[controller]\nlaw = "fmu"\nfmu = "nowhere.fmu"\n'
+    )
+    res = subprocess.run(
+        [sys.executable, "-m", "biobot_cosim", "check", str(tmp_path / "bad.toml")], capture_output=True, text=True
+    )
+    assert res.returncode == 2 and "controller.fmu" in res.stdout + res.stderr
+    with pytest.raises(ScenarioError, match="stop_at_target: there is no target"):
+        bc.load_scenario(PAPER_SCENARIOS["VS"], {"simulation.stop_at_target": True})
+    with pytest.raises(ScenarioError, match="turn_when_rising: the tie-break latches a turn"):
+        bc.load_scenario(PAPER_SCENARIOS["VS"], {"controller.law": "bilateral", "controller.turn_when_rising": True})

@@ -36,6 +36,26 @@ def test_a_seed_gives_the_same_episode_and_the_reward_is_the_progress(land_fmus)
     env.close()
 
 
+def test_an_action_holds_from_the_start_of_its_step(land_fmus):
+    env = gym.make("biobot_cosim/Navigate-v0", duration_s=6.0).unwrapped
+    env.reset(seed=0, options={"start_heading_deg": 90.0})
+    seen = []
+    cs = env._cs
+    step = cs.step
+
+    def watched():  # the gains the cells get at every communication step
+        seen.append(tuple(cs.arm_gains))
+        step()
+
+    cs.step = watched
+    env.step([1.0, 0.0])
+    first = list(seen)
+    seen.clear()
+    env.step([0.0, 1.0])
+    assert set(first) == {(1.0, 0.0)} and set(seen) == {(0.0, 1.0)}  # each action at once, the whole beat
+    env.close()
+
+
 def test_an_episode_ends_at_the_target(land_fmus):
     # the core 5 mm ahead with a target radius of 4.95 mm: reached after about 50 um, in 2 beats at 43 um/s
     env = gym.make("biobot_cosim/Navigate-v0", set={"environment.target_radius_m": 4.95e-3}).unwrapped

@@ -97,6 +97,7 @@ class NavigateEnv(gym.Env):
             raise ValueError(f"Navigate-v0: action {a.tolist()} is not finite")
         self._law.command = tuple(np.clip(a, 0.0, self.gain_max))
         cs = self._cs
+        cs.steering.call_again()  # the new command from this communication point on, whatever the rate
         cs.sample(self._k)  # the gains at this communication point: the new command (events are applied once)
         end = min(self._k + self.steps_per_action, self.n_comm)
         while self._k < end:

@@ -92,8 +92,9 @@ class ControllerSettings(BaseModel):
     turn_when_rising: bool = Field(
         False,
         description=(
-            "bilateral: also turn fully (to turn_side) when the sensors' mean O2 rose over the last beat while "
-            "their difference is inside the hysteresis (the core straight behind: a temporal tie-break)"
+            "bilateral: also latch a full turn (to turn_side) when the sensors' mean O2 rose over the last beat "
+            "while their difference is inside the hysteresis (the core straight behind: a temporal tie-break); "
+            "kept, as any latch, until delta changes sign"
         ),
     )
     run_fraction: float = Field(
@@ -154,6 +155,8 @@ class ControllerSettings(BaseModel):
             raise ValueError(f"python: set, but law = {self.law!r} (set law = 'python' to use it)")
         if self.parameters and self.law not in ("python", "fmu"):
             raise ValueError("parameters: only a python or fmu controller takes parameters")
+        if self.turn_when_rising and self.law == "bilateral" and self.hysteresis <= 0:
+            raise ValueError("turn_when_rising: the tie-break latches a turn, so it needs hysteresis > 0")
         if self.law == "fmu" and not self.fmu:
             raise ValueError("fmu: law = 'fmu' needs controller.fmu = 'file.fmu' or 'builtin:DifferenceController'")
         if self.fmu and self.law != "fmu":

@@ -66,15 +66,20 @@ def check_cell_models(scenario: Scenario) -> list[str]:
 
 
 def controller_problems(scenario: Scenario) -> list[str]:
-    """A user's controller class that does not load or cannot be made with its parameters (named by
-    its key, before any work); the built-in laws need no check."""
+    """A user's controller class that does not load or cannot be made with its parameters, or a controller
+    FMU that misses the interface (named by its key, before any work); the built-in laws need no check."""
     c = scenario.settings.controller
-    if c.law != "python":
+    if c.law not in ("python", "fmu"):
         return []
     try:
-        make_controller(c, scenario.environment.O2_ref)
+        law = make_controller(c, scenario.environment.O2_ref)
     except ScenarioError as exc:
         return [f"{scenario.path}: {p}" for p in exc.problems]
+    except FmuError as exc:  # a builtin: name of no project FMU
+        return [f"{scenario.path}: controller.fmu: {exc}"]
+    close = getattr(law, "close", None)
+    if c.law == "fmu" and callable(close):
+        close()
     return []
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from ..controllers import ControllerInfo, Observation, checked_commands, controller_name, make_controller
+from ..controllers.laws import BUILT_IN
 from ..environment.oxygen import OutsideFieldError, OxygenSettings, field_from
 from ..errors import BiobotError, SimulationError
 from .schema import Controller
@@ -72,10 +73,15 @@ class Steering:
         self._make_law()
 
     # -- the controller ---------------------------------------------------------------------------
-    def _make_law(self) -> None:
+    def _make_law(self, t_s: float = 0.0) -> None:
         c = self.controller
         self.name = controller_name(c)
-        self.law = make_controller(c, self.environment.O2_ref)  # ScenarioError: a class that cannot be made
+        try:
+            self.law = make_controller(c, self.environment.O2_ref)  # a class or FMU that cannot be made
+        except BiobotError as exc:
+            if t_s <= 0.0:
+                raise
+            raise SimulationError(f"event: {exc}", t_s=t_s, participant="events") from None
         self.stateless = bool(getattr(self.law, "stateless", False))
         self.rate = c.effective_rate()
         self.sensors_m = np.asarray(c.sensors_m, dtype=float).reshape(-1, 2) if c.sensors_m else None
@@ -89,10 +95,16 @@ class Steering:
                 gain_max=c.gain_max,
                 gain_min=c.gain_min,
             )
-            self._call(reset, 0.0, info)
+            self._call(reset, t_s, info)
         self._last_call_s = None
         self._last_beat = None
         self._key = None
+
+    def call_again(self) -> None:
+        """The next communication point calls the controller whatever its rate (its command changed from
+        outside: the Gymnasium environment)."""
+        self._key = None
+        self._last_beat = None
 
     def close(self) -> None:
         """Free what the controller holds (a controller FMU's instance)."""
@@ -131,13 +143,16 @@ class Steering:
             old = self.controller
             self.controller = new
             same = (new.law, new.python, new.fmu, new.parameters, new.sensors_m)
-            if same != (old.law, old.python, old.fmu, old.parameters, old.sensors_m):
+            built_in = new.law in BUILT_IN and isinstance(self.law, BUILT_IN[new.law])
+            if same != (old.law, old.python, old.fmu, old.parameters, old.sensors_m) or not built_in:
+                # another controller, or a key of a class's or an FMU's (its constructor's or parameters'):
+                # a new one, its memory empty
                 self.close()
-                self._make_law()  # another controller: a new one, its memory empty
+                self._make_law(t_s)
             else:
-                if hasattr(self.law, "c"):
-                    self.law.c = new  # a built-in law's parameters; its memory kept
+                self.law.c = new  # a built-in law's parameters; its memory kept
                 self.rate = new.effective_rate()
+                self._key = None
         else:
             self.environment, self.field = new, field
             if hasattr(self.law, "O2_ref"):
@@ -161,16 +176,16 @@ class Steering:
         c = self.controller
         if not c.enabled or t_s < c.t_enable_s:
             return 1.0, 1.0
-        if self.stateless:
-            key = self._sample_key(legs_version)
-            if key == self._key:
-                return self._value
-            self._key = key
-        elif self.rate == "beat":
+        if self.rate == "beat":  # once a beat of the left arm, whatever the law
             beat = self.beats(t_s)[0][0]
             if beat == self._last_beat:
                 return self._value
             self._last_beat = beat
+        elif self.stateless:  # every step, but the same O2 gives the same command: only when it changed
+            key = self._sample_key(legs_version)
+            if key == self._key:
+                return self._value
+            self._key = key
         o2 = self.o2(t_s, anterior_legs_m, legs_version, pose)
         beat, phase = self.beats(t_s)
         dt = 0.0 if self._last_call_s is None else t_s - self._last_call_s

@@ -403,7 +403,7 @@ class CoSimulation:
     def controller_record(self) -> dict:
         """The controller as metadata.json records it: its law or class, its rate, and for a user's class
         the source file and its SHA-256 (also in input_files and the scenario hash)."""
-        c = self.scenario.settings.controller
+        c = self.steering.controller  # as the run ended (an event may have changed it)
         out = {"law": c.law, "name": self.steering.name, "rate": self.steering.rate}
         if c.law == "python":
             inputs = dict(self.scenario.inputs)

@@ -255,6 +255,13 @@ def named_files(settings: ScenarioSettings) -> list[str]:
             files.append(source)
     if settings.controller.law == "fmu" and not is_builtin(settings.controller.fmu):  # a controller FMU
         files.append(settings.controller.fmu)
+    for ev in settings.events:  # a controller file an event switches to
+        if ev.set == "controller.fmu" and isinstance(ev.value, str) and ev.value and not is_builtin(ev.value):
+            files.append(ev.value)
+        if ev.set == "controller.python" and isinstance(ev.value, str) and ev.value:
+            source = controller_source_file(ev.value)
+            if source:
+                files.append(source)
     return sorted(dict.fromkeys(str(f) for f in files))
 
 
@@ -272,6 +279,14 @@ def _resolve_fmu_paths(data: dict, folder: Path) -> None:
         is_grid = isinstance(event, dict) and event.get("set") == "environment.grid_file"
         if is_grid and isinstance(event.get("value"), str):
             event["value"] = str((folder / event["value"]).resolve())
+        value = event.get("value") if isinstance(event, dict) else None
+        if isinstance(event, dict) and event.get("set") == "controller.fmu" and isinstance(value, str) and value:
+            if not is_builtin(value) and not Path(value).is_absolute():
+                event["value"] = str((folder / value).resolve())
+        if isinstance(event, dict) and event.get("set") == "controller.python" and isinstance(value, str):
+            where, sep, name = value.rpartition(":")
+            if sep and is_file_spec(where) and not Path(where).is_absolute():
+                event["value"] = f"{(folder / where).resolve()}:{name}"
     ctl = data.get("controller")
     if isinstance(ctl, dict) and isinstance(ctl.get("fmu"), str) and ctl["fmu"] and not is_builtin(ctl["fmu"]):
         if not Path(ctl["fmu"]).is_absolute():

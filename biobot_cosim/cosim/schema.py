@@ -359,6 +359,14 @@ class ScenarioSettings(BaseModel):
         return self
 
     @model_validator(mode="after")
+    def _stop_at_a_target(self):
+        if self.simulation.stop_at_target and self.environment.target_m is None:
+            raise ValueError(
+                "simulation.stop_at_target: there is no target to stop at (set environment.target_x_m and target_y_m)"
+            )
+        return self
+
+    @model_validator(mode="after")
     def _local_gains_need_a_reference(self):
         if self.controller.law == "local" and self.environment.O2_ref <= 0:
             raise ValueError(

@@ -132,7 +132,8 @@ if __name__ == "__main__":
 def input_files_differ(scenario: Scenario) -> str:
     """Why this process cannot run ``scenario`` as it was planned ("" if it can): a file it names (a cell
     FMU, a grid, a controller's Python code) is missing here or is another version (its SHA-256). A study
-    ships no files to its workers: a remote worker needs them at the same paths."""
+    ships no files to its workers: a remote worker needs them at the same paths. Such a point's row is
+    "lost": the next run of the study runs it again."""
     from ..cosim.scenario import input_file_digest
 
     for path, digest in scenario.inputs:
@@ -143,8 +144,7 @@ def input_files_differ(scenario: Scenario) -> str:
                 what = f"is another version (SHA-256 {here[:12]}, planned {digest[:12]})"
             return (
                 f"{path} {what} in this worker's process (pid {os.getpid()}): a study ships no files to its "
-                "workers; copy the file to the same path on every worker's machine (a controller: install it as "
-                "a module there and name it module:Class)"
+                "workers; copy the file to the same path on every worker's machine, then run the study again"
             )
     return ""
 
@@ -167,7 +167,7 @@ def run_point(scenario: Scenario, signals: list[str]) -> dict:
     row = {}
     differs = input_files_differ(scenario)
     if differs:  # a worker on another machine, or a file edited since the study was planned
-        return {"status": "failed", "message": differs, "wall_s": time.perf_counter() - t0}
+        return {"status": "lost", "message": differs, "wall_s": time.perf_counter() - t0}  # run again once there
     try:
         with CoSimulation(scenario) as cs:
             result = cs.run(keep_rows=bool(signals))

@@ -813,8 +813,7 @@ def _refuse_workers_without_the_inputs(client, todo: dict[str, list[PlannedRun]]
         return
     problems = [
         f"{path}: {'missing' if here == 'missing' else 'another version'} on worker {worker}: a study ships no "
-        "files to its workers; copy it to the same path on every worker's machine (a controller: install it as "
-        "a module there and name it module:Class)"
+        "files to its workers; copy it to the same path on every worker's machine"
         for worker, digests in sorted(seen.items())
         for path, here in sorted(digests.items())
         if here != files[path]

@@ -95,14 +95,14 @@ def controller_fmu_problems_in_package(scenario: Scenario) -> list[str]:
     the anterior legs (the mechanics FMU outputs O2_L and O2_R only), the cells' own hypoxia (the mechanics
     FMU applies it to its own gains, which the cells then do not take), an events switch of the law."""
     c, where = scenario.settings.controller, str(scenario.path)
-    if c.law != "fmu":
-        return []
     out = []
-    if c.sensors_m:
+    if c.sensors_m:  # the mechanics FMU outputs two O2 samples, O2_L and O2_R
         out.append(
-            f"{where}: controller.sensors_m: a controller FMU in a package reads the mechanics FMU's O2_L and O2_R "
-            "(the anterior legs) only; leave sensors_m empty"
+            f"{where}: controller.sensors_m: the package's mechanics FMU outputs the O2 at the anterior legs "
+            "(O2_L, O2_R) only; leave sensors_m empty to export"
         )
+    if c.law != "fmu":
+        return out
     if scenario.cell.hypoxia_force_drop > 0:
         out.append(
             f"{where}: cell.hypoxia_force_drop: with a controller FMU the cells take its gains, without the cells' "
