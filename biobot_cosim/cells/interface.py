@@ -157,12 +157,11 @@ def check_fmu(
     binary broken)."""
     problems = bind(path, mapping, torque_from_tension, strict)[1]
     if load_binary and not any("not an FMU" in p or "not found" in p for p in problems):
-        from ..fmi.instance import FmuInstance
+        from ..fmi.instance import binary_problem
 
-        try:
-            FmuInstance(path, "check").close()
-        except FmuError as exc:
-            problems.append(f"the binary cannot be loaded and instantiated: {exc}")
+        why = binary_problem(path)
+        if why:
+            problems.append(why)
     return problems
 
 

@@ -78,12 +78,11 @@ def check_controller_fmu(path: str | Path, n_sensors: int = 0) -> list[str]:
     """``controller_fmu_problems``, and then whether its binary loads and instantiates."""
     problems = controller_fmu_problems(path, n_sensors)
     if not problems:
-        from ..fmi.instance import FmuInstance
+        from ..fmi.instance import binary_problem
 
-        try:
-            FmuInstance(path, "check").close()
-        except FmuError as exc:
-            problems.append(f"the binary cannot be loaded and instantiated: {exc}")
+        why = binary_problem(path)
+        if why:
+            problems.append(why)
     return problems
 
 

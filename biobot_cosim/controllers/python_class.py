@@ -34,8 +34,9 @@ def is_file_spec(where: str) -> bool:
 
 
 def source_file(spec: str) -> str | None:
-    """The file that holds the class of ``spec`` (a file spec: the file; a module: its source file, if
-    it can be found without importing it), or None."""
+    """The file that holds the class of ``spec`` (a file spec: the file; a module: its source file as
+    ``importlib.util.find_spec`` finds it: the module itself is not run, its parent packages are imported),
+    or None."""
     where, _ = split_spec(spec)
     if is_file_spec(where):
         return where

@@ -176,18 +176,19 @@ class Steering:
         c = self.controller
         if not c.enabled or t_s < c.t_enable_s:
             return 1.0, 1.0
+        clock = None
         if self.rate == "beat":  # once a beat of the left arm, whatever the law
-            beat = self.beats(t_s)[0][0]
-            if beat == self._last_beat:
+            clock = self.beats(t_s)
+            if clock[0][0] == self._last_beat:
                 return self._value
-            self._last_beat = beat
+            self._last_beat = clock[0][0]
         elif self.stateless:  # every step, but the same O2 gives the same command: only when it changed
             key = self._sample_key(legs_version)
             if key == self._key:
                 return self._value
             self._key = key
         o2 = self.o2(t_s, anterior_legs_m, legs_version, pose)
-        beat, phase = self.beats(t_s)
+        beat, phase = clock if clock is not None else self.beats(t_s)
         dt = 0.0 if self._last_call_s is None else t_s - self._last_call_s
         self._last_call_s = t_s
         obs = Observation(t_s=t_s, o2=o2, beat=beat, beat_phase=phase, dt_s=dt)

@@ -157,6 +157,12 @@ class RadialField:
         return slope[:, None] * unit
 
 
+def bilinear(v: np.ndarray, i0, i1, j0, j1, u, w) -> np.ndarray:
+    """Values of the node table ``v`` (rows j, columns i) between columns i0, i1 and rows j0, j1 at the
+    fractions u (along i) and w (along j)."""
+    return (1 - w) * ((1 - u) * v[j0, i0] + u * v[j0, i1]) + w * ((1 - u) * v[j1, i0] + u * v[j1, i1])
+
+
 @dataclass(frozen=True)
 class GridField:
     values: np.ndarray  # (ny, nx)
@@ -183,10 +189,7 @@ class GridField:
 
     def value(self, xy_m) -> np.ndarray:
         i, j, u, w = self._cells(xy_m)
-        v = self.values
-        lower = (1 - u) * v[j, i] + u * v[j, i + 1]
-        upper = (1 - u) * v[j + 1, i] + u * v[j + 1, i + 1]
-        return (1 - w) * lower + w * upper
+        return bilinear(self.values, i, i + 1, j, j + 1, u, w)
 
     def gradient(self, xy_m) -> np.ndarray:
         i, j, u, w = self._cells(xy_m)
@@ -229,9 +232,7 @@ class TissueField:
         fx, fy = xy[:, 0] / h, xy[:, 1] / h
         i, j = np.floor(fx).astype(np.int64), np.floor(fy).astype(np.int64)
         u, w = fx - i, fy - j
-        i0, j0, i1, j1 = i % n, j % n, (i + 1) % n, (j + 1) % n
-        v = self._noise
-        return (1 - w) * ((1 - u) * v[j0, i0] + u * v[j0, i1]) + w * ((1 - u) * v[j1, i0] + u * v[j1, i1])
+        return bilinear(self._noise, i % n, (i + 1) % n, j % n, (j + 1) % n, u, w)  # the tile repeats
 
     def value(self, xy_m) -> np.ndarray:
         xy = np.atleast_2d(xy_m)

@@ -354,3 +354,13 @@ class FmuInstance:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def binary_problem(path: str | Path) -> str | None:
+    """Why the FMU's binary cannot be loaded and instantiated (None: it can); the check ``fmu check`` adds
+    to the description's, for cell and controller FMUs alike."""
+    try:
+        FmuInstance(path, "check").close()
+    except FmuError as exc:
+        return f"the binary cannot be loaded and instantiated: {exc}"
+    return None
