@@ -3,7 +3,7 @@ radius of each lever and the forward speed at it, for the ventricular and the at
 calibrated friction.v_reg_lat_m_s and at half and twice it, from the four lever studies' tables.
 
 Run the studies first (about 10 minutes on two cores), then this:
-    for s in turning_gain turning_pacing turning_wave turning_robot; do
+    for s in turning_gain turning_pacing turning_runtime_pacing turning_wave turning_robot; do
         .venv/bin/biobot-cosim study studies/$s.toml; done
     .venv/bin/python studies/turning_table.py            (prints the markdown table)
 """
@@ -27,6 +27,12 @@ ROWS = [
     ("force gain: weak arm off, strong arm at 2 (a bound)", "turning_gain", {"gain_min": 0.0, "gain_max": 2.0}),
     ("pacing: left arm every 0.5 s, right every 1.5 s", "turning_pacing", {"T_period_L_s": 0.5, "gain_min": 1.0}),
     ("pacing: left every 0.75 s and the right arm off", "turning_pacing", {"T_period_L_s": 0.75, "gain_min": 0.0}),
+    (
+        "pacing at run time (pace_arms.py): normoxic arm every 0.75 s, hypoxic every 3 s",
+        "turning_runtime_pacing",
+        {"weak_gain": 1.0},
+    ),
+    ("pacing at run time (pace_arms.py), the hypoxic arm off", "turning_runtime_pacing", {"weak_gain": 0.0}),
     ("pacing site: the right arm's wave reversed", "turning_wave", {"reversed": 1.0}),
     ("robot: legs' sideways friction mu_lat 0.2, weak arm off", "turning_robot", {"mu_lat": 0.2}),
     ("robot: legs' sideways friction mu_lat 0.1, weak arm off", "turning_robot", {"mu_lat": 0.1}),

@@ -415,3 +415,24 @@ def test_a_mapping_file_with_an_unknown_key_is_named(tmp_path):
     mapping = _write(tmp_path, "map.toml", 'rolez = {tension = "land.T_active"}\n')
     with pytest.raises(importer.ImportFailure, match=r"map\.toml: rolez: unknown key \(known: roles\)"):
         importer.read_mapping_file(mapping)
+
+
+def test_an_imported_paced_model_follows_the_masters_stimuli(ep_import):
+    # an imported model paced by its own stimulus gains the stimulus inputs; under controller.pacing at its
+    # own period it runs as on its own clock (rounding of the beat time aside), so the master's pacing
+    # reaches published cell models as it does the built-in ones
+    from biobot_cosim.cells.interface import bind
+
+    binding = bind(ep_import.fmus[2])[0]
+    assert all(binding.name(r) for r in ("pace_source", "t_stim", "t_stim_prev"))
+    sets = {"simulation.duration_s": 1.7, "cell.fmu": str(ep_import.fmus[2])}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the preset's transient keys the model lacks: noted elsewhere
+        import biobot_cosim as bc
+
+        own = bc.run(PAPER_SCENARIOS["VS"], set=sets)
+        paced = bc.run(PAPER_SCENARIOS["VS"], set={**sets, "controller.pacing": True})
+    tau = [c for c in own.timeseries.columns if c.endswith("_tau_Nm")]
+    a, b = own.timeseries[tau].to_numpy(), paced.timeseries[tau].to_numpy()
+    assert paced.metadata["controller"]["pacing"]["stimuli"] == 2  # each arm's beat at 1.5 s
+    assert np.abs(a - b).max() <= 1e-7 * np.abs(a).max()

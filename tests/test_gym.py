@@ -56,6 +56,21 @@ def test_an_action_holds_from_the_start_of_its_step(land_fmus):
     env.close()
 
 
+def test_with_pacing_the_action_sets_each_arms_beat_period(land_fmus):
+    # Navigate-v0 with pacing=True: the action is (gain_L, gain_R, period_L_s, period_R_s); the master's pacer
+    # takes the periods (clipped to controller.period_min_s .. period_max_s) and the gains go to the cells
+    env = gym.make("biobot_cosim/Navigate-v0", duration_s=6.0, pacing=True).unwrapped
+    check_env(env, skip_render_check=True)
+    env.reset(seed=0, options={"start_heading_deg": 90.0})
+    assert env.action_space.shape == (4,) and env.action_space.low[2] == pytest.approx(0.33)
+    env.step(np.array([1.0, 0.5, 0.75, 9.0], dtype=np.float32))
+    pacer = env._cs.pacer
+    assert pacer.period_s == pytest.approx([0.75, 6.0]) and tuple(env._cs.arm_gains) == (1.0, 0.5)
+    # the left arm's beats at 0, 0.75 and 1.5 s: the step ends sampling t = 1.5 s, which fires the beat due then
+    assert pacer.count[0] == 3 and pacer.history[0][-3:] == pytest.approx([0.0, 0.75, 1.5])
+    env.close()
+
+
 def test_an_episode_ends_at_the_target(land_fmus):
     # the core 5 mm ahead with a target radius of 4.95 mm: reached after about 50 um, in 2 beats at 43 um/s
     env = gym.make("biobot_cosim/Navigate-v0", set={"environment.target_radius_m": 4.95e-3}).unwrapped

@@ -3,7 +3,8 @@ orchestrator itself (``cosim.orchestrator.CoSimulation``: no second simulator).
 
 ``reset(seed)`` places the robot at a start heading (drawn evenly over 360 deg, or ``options``'
 ``start_heading_deg``) in the scenario's field; ``step(action)`` holds the action as the two arms'
-gains for one beat (or ``step_s``) and advances the run; the observation is what a controller sees
+gains (with ``pacing``: the gains and the arms' beat periods [s]) for one beat (or ``step_s``) and
+advances the run; the observation is what a controller sees
 (the O2 at its sensors); the reward is the progress towards the target over the step [mm]. An episode
 ends (``terminated``) when the rod midpoint is within the target's radius, and is truncated at the
 scenario's duration. Registered as ``biobot_cosim/Navigate-v0`` by ``import biobot_cosim.gym``.
@@ -32,6 +33,8 @@ class NavigateEnv(gym.Env):
         set: overrides, as ``bc.run``'s ``set``.
         step_s: the time one step advances [s]; default one beat (``T_period``, 1.5 s).
         duration_s: the episode's length [s] (default the scenario's).
+        pacing: the master paces the cells (``controller.pacing``) and the action is (gain_L, gain_R,
+            period_L_s, period_R_s), the periods within ``controller.period_min_s`` .. ``period_max_s``.
     """
 
     metadata = {"render_modes": []}
@@ -42,8 +45,12 @@ class NavigateEnv(gym.Env):
         set: dict | None = None,
         step_s: float | None = None,
         duration_s: float | None = None,
+        pacing: bool = False,
     ):
         changes = dict(set or {})
+        self.pacing = bool(pacing)
+        if self.pacing:
+            changes["controller.pacing"] = True
         changes.update(
             {
                 "controller.law": "python",
@@ -61,7 +68,12 @@ class NavigateEnv(gym.Env):
         c = self.base.settings.controller
         n_sensors = len(c.sensors_m) or 2
         self.gain_max = c.gain_max
-        self.action_space = gym.spaces.Box(0.0, np.float32(c.gain_max), shape=(2,), dtype=np.float32)
+        low, high = [0.0, 0.0], [c.gain_max, c.gain_max]
+        if self.pacing:  # and each arm's beat period [s]
+            low += [c.period_min_s] * 2
+            high += [c.period_max_s] * 2
+        self.period_range_s = (c.period_min_s, c.period_max_s)
+        self.action_space = gym.spaces.Box(np.float32(low), np.float32(high), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-10.0, 10.0, shape=(n_sensors,), dtype=np.float32)
         dt = self.base.simulation.dt_comm_s
         period = float(self.base.cell_parameters("L").get("T_period", 1.5))
@@ -92,10 +104,18 @@ class NavigateEnv(gym.Env):
         return self._observation(), self._info()
 
     def step(self, action):
-        a = np.asarray(action, dtype=float).reshape(2)
+        a = np.asarray(action, dtype=float).reshape(self.action_space.shape)
         if not np.all(np.isfinite(a)):
             raise ValueError(f"Navigate-v0: action {a.tolist()} is not finite")
-        self._law.command = tuple(np.clip(a, 0.0, self.gain_max))
+        gains = tuple(float(g) for g in np.clip(a[:2], 0.0, self.gain_max))
+        if self.pacing:
+            lo, hi = self.period_range_s
+            periods = [float(v) for v in np.clip(a[2:], lo, hi)]
+            self._law.command = dict(
+                zip(("gain_L", "gain_R", "period_L_s", "period_R_s"), gains + tuple(periods), strict=True)
+            )
+        else:
+            self._law.command = gains
         cs = self._cs
         cs.steering.call_again()  # the new command from this communication point on, whatever the rate
         cs.sample(self._k)  # the gains at this communication point: the new command (events are applied once)

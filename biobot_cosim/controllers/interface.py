@@ -6,16 +6,21 @@ A controller is an object with
 - ``reset(info: ControllerInfo) -> None`` (optional): called once before the run, and again by a
   Gymnasium ``reset``; a controller with memory clears it here;
 - ``step(obs: Observation) -> (gain_L, gain_R)``: called at the controller's rate (every
-  communication step, or once per beat), from ``controller.t_enable_s`` on.
+  communication step, or once per beat), from ``controller.t_enable_s`` on. With ``controller.pacing``
+  it may return a mapping instead: ``{"gain_L": .., "gain_R": .., "period_L_s": .., "period_R_s": ..}``,
+  each period optional (absent: the arm keeps its period): the arm's next beat comes that long after
+  its last one (at once if that time has passed).
 
-The master checks every command (``checked_commands``): two finite numbers in [0, gain_max]. Anything
-else, or an exception from the controller, ends the run with one line naming the controller, the time
-and the value (the rows computed so far are kept; metadata.json says how the run ended).
+The master checks every command (``checked_command_set``): gains two finite numbers in [0, gain_max],
+periods finite numbers in [period_min_s, period_max_s]. Anything else, or an exception from the
+controller, ends the run with one line naming the controller, the time and the value (the rows
+computed so far are kept; metadata.json says how the run ended).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,6 +43,10 @@ class ControllerInfo:
         rate: "step" or "beat": how often ``step`` is called.
         gain_max: the highest gain a command may hold (``controller.gain_max``).
         gain_min: ``controller.gain_min`` (a law's floor; a command may go down to 0).
+        pacing: ``controller.pacing``: a command may set each arm's beat period (``period_L_s``,
+            ``period_R_s``), and ``beat`` / ``beat_phase`` count the master's stimuli.
+        period_range_s: (``controller.period_min_s``, ``controller.period_max_s``): the periods a command
+            may hold [s].
     """
 
     sensors_m: np.ndarray
@@ -46,6 +55,8 @@ class ControllerInfo:
     rate: str
     gain_max: float
     gain_min: float
+    pacing: bool = False
+    period_range_s: tuple[float, float] = (0.33, 6.0)
 
 
 @dataclass
@@ -93,6 +104,54 @@ def checked_commands(name: str, t_s: float, value, gain_max: float) -> tuple[flo
                 participant=f"controller {name}",
             )
     return pair
+
+
+GAIN_KEYS = ("gain_L", "gain_R")
+PERIOD_KEYS = ("period_L_s", "period_R_s")
+
+
+def checked_command_set(
+    name: str, t_s: float, value, gain_max: float, period_range: tuple[float, float] | None = None
+) -> tuple[tuple[float, float], tuple[float | None, float | None] | None]:
+    """((gain_L, gain_R), (period_L_s, period_R_s) or None) from what a controller returned: a pair of
+    gains, or a mapping of gains and (with pacing: ``period_range`` = (period_min_s, period_max_s)) beat
+    periods, a period None where the mapping has none. A SimulationError names the controller, the time
+    and the value of anything else."""
+    if not isinstance(value, Mapping):
+        return checked_commands(name, t_s, value, gain_max), None
+
+    def fail(why: str):
+        raise SimulationError(f"controller {name} {why}", t_s=t_s, participant=f"controller {name}")
+
+    unknown = sorted(str(k) for k in value if k not in GAIN_KEYS + PERIOD_KEYS)
+    if unknown:
+        fail(f"returned the key {unknown[0]!r}; a command holds {', '.join(GAIN_KEYS + PERIOD_KEYS)}")
+    missing = [k for k in GAIN_KEYS if k not in value]
+    if missing:
+        fail(f"returned {_short(dict(value))} without {missing[0]}")
+    gains = checked_commands(name, t_s, tuple(value[k] for k in GAIN_KEYS), gain_max)
+    given = [k for k in PERIOD_KEYS if k in value and value[k] is not None]
+    if not given:
+        return gains, None
+    if period_range is None:
+        fail(f"returned {given[0]} = {_short(value[given[0]])}, but controller.pacing is off (set it to pace the arms)")
+    lo, hi = period_range
+    periods = []
+    for k in PERIOD_KEYS:
+        v = value.get(k)
+        if v is None:
+            periods.append(None)
+            continue
+        try:
+            p = float(v)
+        except (TypeError, ValueError):
+            fail(f"returned {k} = {_short(v)}; expected a number of seconds")
+        if not math.isfinite(p):
+            fail(f"returned {k} = {p}")
+        if not lo <= p <= hi:
+            fail(f"returned {k} = {p:.6g} s, outside [period_min_s = {lo:g}, period_max_s = {hi:g}]")
+        periods.append(p)
+    return gains, (periods[0], periods[1])
 
 
 def _short(value) -> str:

@@ -63,6 +63,20 @@ class ControllerSettings(BaseModel):
         1.0, gt=0, le=10.0, description="highest arm gain (every law's ceiling; a user controller's too)"
     )
     t_enable_s: float = Field(1.0, ge=0, description="steering starts at this time")
+    pacing: bool = Field(
+        False,
+        description=(
+            "the master paces the cells: each arm beats when the master stimulates it (the cells' t_stim input), "
+            "every T_period until the controller commands another period (period_L_s, period_R_s); needs cell "
+            "FMUs with the stimulus inputs (docs/cell-model-interface.md)"
+        ),
+    )
+    period_min_s: float = Field(
+        0.33, gt=0, le=60.0, description="pacing: the shortest beat period a command may hold [s] (3 Hz)"
+    )
+    period_max_s: float = Field(
+        6.0, gt=0, le=600.0, description="pacing: the longest beat period a command may hold [s] (a skipped beat)"
+    )
     rate: Literal["auto", "step", "beat"] = Field(
         "auto",
         description=(
@@ -149,6 +163,8 @@ class ControllerSettings(BaseModel):
             raise ValueError(
                 f"gain_min: {self.gain_min} is greater than gain_max = {self.gain_max} (steering would do nothing)"
             )
+        if self.period_min_s > self.period_max_s:
+            raise ValueError(f"period_min_s: {self.period_min_s} is greater than period_max_s = {self.period_max_s}")
         if self.law == "python" and not self.python:
             raise ValueError("python: law = 'python' needs controller.python = 'module:Class' or 'file.py:Class'")
         if self.python and self.law != "python":

@@ -19,7 +19,7 @@ from ..controllers import make_controller
 from ..errors import FmuError, ScenarioError
 from ..fmi.description import load_model_description
 from ..mechanics.robot import JOINT_NAMES, SIDES
-from .coupling import ARM_KEYS, absent_preset_keys, open_joint
+from .coupling import ARM_KEYS, PACE_ROLES, absent_preset_keys, open_joint
 from .scenario import Scenario, blame_overrides, load
 
 
@@ -100,6 +100,16 @@ def _cell_model_problems(scenario: Scenario) -> list[str]:
                 problems += [f"{where}: {key} ({fmu}): {p}" for p in checked[fmu]]
             if checked[fmu]:
                 continue
+            if scenario.controller.pacing:
+                binding = bind(fmu, cell.mapping, cell.torque_from_tension)[0]
+                lacks = [r for r in PACE_ROLES if not binding.name(r)]
+                if lacks:
+                    problems.append(
+                        f"{where}: controller.pacing: {key} ({fmu.name}) has no {', '.join(lacks)} (the stimulus "
+                        "inputs of the cell-model interface): a cell FMU built before them, or an imported model "
+                        "that is not paced, beats only on its own clock (rebuild it, or set controller.pacing = false)"
+                    )
+                    continue
             variables = {v.name: v for v in load_model_description(fmu).modelVariables}
             names = set(variables)
             own = getattr(cell.joints, jid)

@@ -15,7 +15,8 @@ import time
 import numpy as np
 from pydantic import ValidationError
 
-from ..controllers import ControllerInfo, Observation, checked_commands, controller_name, make_controller
+from ..controllers import ControllerInfo, Observation, controller_name, make_controller
+from ..controllers.interface import checked_command_set
 from ..controllers.laws import BUILT_IN
 from ..environment.oxygen import OutsideFieldError, OxygenSettings, field_from
 from ..errors import BiobotError, SimulationError
@@ -70,6 +71,7 @@ class Steering:
         self._last_call_s = None
         self._last_beat = None
         self.timings = {"controller_s": 0.0, "controller_calls": 0}
+        self.pacer = None  # controller.pacing: the master's stimuli (attach_pacer), which a command may pace
         self._make_law()
 
     # -- the controller ---------------------------------------------------------------------------
@@ -94,11 +96,18 @@ class Steering:
                 rate=self.rate,
                 gain_max=c.gain_max,
                 gain_min=c.gain_min,
+                pacing=c.pacing,
+                period_range_s=(c.period_min_s, c.period_max_s),
             )
             self._call(reset, t_s, info)
         self._last_call_s = None
         self._last_beat = None
         self._key = None
+
+    def attach_pacer(self, pacer) -> None:
+        """The master's pacing (``cosim.pacing.Pacer``): the beats a controller sees are its stimuli, and a
+        command's periods go to it."""
+        self.pacer = pacer
 
     def call_again(self) -> None:
         """The next communication point calls the controller whatever its rate (its command changed from
@@ -131,6 +140,13 @@ class Steering:
         model = self.controller if section == "controller" else self.environment
         if section == "controller" and key == "gain_source":  # law's old name
             key = "law"
+        if section == "controller" and key == "pacing" and bool(value) != self.controller.pacing:
+            raise SimulationError(
+                f"event controller.pacing = {value!r}: pacing is set for the whole run (the cells start on the "
+                "master's stimuli or on their own clocks)",
+                t_s=t_s,
+                participant="events",
+            )
         try:
             new = type(model).model_validate({**model.model_dump(), key: value})
             field = field_from(new, self.start_heading_rad) if section == "environment" else self.field
@@ -196,11 +212,17 @@ class Steering:
         value = self._call(self.law.step, t_s, obs)
         self.timings["controller_s"] += time.perf_counter() - w0
         self.timings["controller_calls"] += 1
-        self._value = checked_commands(self.name, t_s, value, c.gain_max)
+        periods_range = (c.period_min_s, c.period_max_s) if self.pacer is not None else None
+        self._value, periods = checked_command_set(self.name, t_s, value, c.gain_max, periods_range)
+        if periods is not None:
+            self.pacer.command(periods)
         return self._value
 
     def beats(self, t_s: float) -> tuple[tuple[int, int], tuple[float, float]]:
-        """Each arm's beats begun by t_s and its phase in the current one."""
+        """Each arm's beats begun by t_s and its phase in the current one (the master's stimuli, where it
+        paces the cells)."""
+        if self.pacer is not None:
+            return self.pacer.beats(t_s)
         counts, phases = [], []
         for T, off in self.beat_clocks:
             x = (t_s - off) / T

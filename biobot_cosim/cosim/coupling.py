@@ -9,6 +9,7 @@ run. The checks of a scenario's cell models before a run are ``cosim.checks``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,6 +57,34 @@ class CellJoint:
     extra_columns: np.ndarray  # output column of alpha, Ca, T_active (-1: the FMU has none)
     extra_scales: np.ndarray  # FMU units -> [1], [uM], [kPa]
     moment_arm_m: float
+    clock_s: tuple[float, float] = (1.5, 0.0)  # its own (T_period, phase_offset) [s], the pacer's start
+    stim_column: int = -1  # with controller.pacing: the input column of t_stim (t_stim_prev the next)
+    stim_factor: float = 1.0  # [s] -> the FMU's unit of t_stim
+
+
+PACE_ROLES = ("pace_source", "t_stim", "t_stim_prev")  # what controller.pacing needs of a cell FMU
+
+
+def own_clock_s(values: dict, binding: CellBinding, start_of) -> tuple[float, float]:
+    """A joint's own (T_period, phase_offset) [s]: the values a run sets, else the FMU's start values
+    (``start_of(name)``), 1.5 s and 0 without either."""
+    out = []
+    for role, default in (("T_period", 1.5), ("phase_offset", 0.0)):
+        name = binding.name(role) or role
+        v = values.get(name)
+        if v is None:
+            v = start_of(name)
+        out.append(float(v) / (binding.factor(role) if binding.name(role) else 1.0) if v is not None else default)
+    return out[0], out[1]
+
+
+def first_stimuli_s(T_s: float, offset_s: float) -> tuple[float, float]:
+    """(t_stim, t_stim_prev) at t = 0 of a joint paced every T_s from offset_s: its own clock's latest beat
+    at or before 0 and the one before (what the cell's own clock would be in)."""
+    last = offset_s - math.ceil(offset_s / T_s - 1e-12) * T_s if offset_s > 0 else offset_s
+    while last > 0:
+        last -= T_s
+    return last, last - T_s
 
 
 def joint_start_values(scenario: Scenario, side: str, index: int, binding: CellBinding) -> dict[str, float]:
@@ -80,14 +109,23 @@ def open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding) 
     cell = scenario.cell
     jname = JOINT_NAMES[index]
     names = ["lambda", "dlambda_dt"] + (["gain"] if binding.name("gain") else [])
+    pacing = scenario.controller.pacing and all(binding.name(r) for r in PACE_ROLES)
+    stim_column = len(names) if pacing else -1
     inst = FmuInstance(
         scenario.fmu_path_for(side, jname),
         f"{side}_{jname}",
-        inputs=[binding.name(r) for r in names],
+        inputs=[binding.name(r) for r in names + (["t_stim", "t_stim_prev"] if pacing else [])],
         interface=cell.fmi_interface,
         me_max_step_s=cell.me_max_step_s,
     )
     try:
+        values = joint_start_values(scenario, side, index, binding)
+        clock = own_clock_s(values, binding, lambda n: _start(inst, n))
+        if pacing:  # the master's stimuli from the start, where the joint's own clock would be at t = 0
+            f = binding.factor("t_stim")
+            first, before = first_stimuli_s(*clock)
+            values[binding.name("pace_source")] = 1
+            values[binding.name("t_stim")], values[binding.name("t_stim_prev")] = first * f, before * f
         torque_role = "T_active" if binding.torque_from_tension else "tau"
         outputs = [binding.name(torque_role)]
         columns, scales = [], []
@@ -101,7 +139,7 @@ def open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding) 
                 columns.append(-1)
             scales.append(1.0 / binding.factor(role) if binding.name(role) else np.nan)
         inst.configure_exchange(inst.input_names, outputs)
-        inst.initialize(0.0, joint_start_values(scenario, side, index, binding))
+        inst.initialize(0.0, values)
         sign = float(cell.tau_sign[index])
         # the film's moment arm: the FMU's own, else the scenario's (the paper's d = half the thickness)
         arm = inst.get(["moment_arm"])["moment_arm"] if "moment_arm" in inst.variables else cell.moment_arm_m
@@ -119,10 +157,21 @@ def open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding) 
             np.array(columns),
             np.array(scales),
             arm,
+            clock,
+            stim_column,
+            binding.factor("t_stim") if pacing else 1.0,
         )
     except BaseException:
         inst.close()
         raise
+
+
+def _start(inst: FmuInstance, name: str) -> float | None:
+    v = inst.variables.get(name)
+    try:
+        return float(v.start) if v is not None and v.start is not None else None
+    except (TypeError, ValueError):
+        return None
 
 
 class CellBank:
@@ -158,10 +207,20 @@ class CellBank:
         self.extra_columns = np.array([j.extra_columns for j in self.joints])
         self.extra_scales = np.array([j.extra_scales for j in self.joints])
         self.moment_arm_m = np.array([j.moment_arm_m for j in self.joints])
+        # the master's pacing: each joint's own clock (the pacer's start) and where its stimulus inputs go
+        self.clocks_s = np.array([j.clock_s for j in self.joints])
+        self.paced = bool(self.joints) and all(j.stim_column >= 0 for j in self.joints)
+        self._stim_rows = np.arange(n)
+        self._stim_cols = np.array([j.stim_column for j in self.joints])
+        self._stim_factors = np.array([j.stim_factor for j in self.joints])
+        # the compiled input kernel writes the gain column (2) of every row: a joint whose t_stim sits there
+        # (an FMU without a gain input) has its stimulus written again after it, at every step
+        self._restim = self.paced and bool(np.any(self._stim_cols == 2))
+        self._stim = None
         self.batch = BatchExchange.for_instances([j.fmu for j in self.joints])
         # the values of one exchange: inputs (in FMU units), outputs, and in interface units the stretch,
         # its rate, the torques and activations
-        width_in = 3 if np.any(self.gain_in_fmu) else 2
+        width_in = max(len(j.fmu.input_names) for j in self.joints)
         width_out = max(len(j.fmu.output_names) for j in self.joints)
         self._inputs = self.batch.inputs if self.batch is not None else np.zeros((n, width_in))
         self._outputs = np.zeros((n, width_out))
@@ -199,6 +258,19 @@ class CellBank:
             self.stretch,
             self.rate,
         )
+        if self._restim and self._stim is not None:
+            self._write_stimuli()
+
+    def set_stimuli(self, t_stim_s: np.ndarray, t_stim_prev_s: np.ndarray) -> None:
+        """The master's stimuli (controller.pacing): each joint's latest stimulus time and the one before
+        [s], the cells' t_stim and t_stim_prev inputs from the next exchange on."""
+        self._stim = (np.asarray(t_stim_s, dtype=float), np.asarray(t_stim_prev_s, dtype=float))
+        self._write_stimuli()
+
+    def _write_stimuli(self) -> None:
+        t_stim, t_prev = self._stim
+        self._inputs[self._stim_rows, self._stim_cols] = t_stim * self._stim_factors
+        self._inputs[self._stim_rows, self._stim_cols + 1] = t_prev * self._stim_factors
 
     def exchange(self, t_s: float, dt_s: float) -> int:
         """Step every FMU from t_s by dt_s with the prepared inputs; their torques [N.m] and activations
@@ -209,7 +281,7 @@ class CellBank:
         else:
             out = self._outputs
             for i, j in enumerate(self.joints):
-                got = j.fmu.exchange(t_s, dt_s, self._inputs[i, : len(j.in_factors)])
+                got = j.fmu.exchange(t_s, dt_s, self._inputs[i, : len(j.fmu.input_names)])
                 out[i, : len(got)] = got
         return _cell_outputs(out, self._torque_scale, self.extra_columns, self.extra_scales, self.tau_Nm, self.extras)
 

@@ -25,6 +25,7 @@ from ..results.metrics import MetricsContext, MetricsStream, metric_columns
 from .checks import check_cell_models
 from .coupling import CellBank, gather_metric_row
 from .master import MASTERS
+from .pacing import Pacer
 from .recorder import Recorder
 from .robot_parts import anterior_legs, film_stretch, gains_at, make_mechanics, steering_and_events
 from .scenario import Scenario
@@ -86,6 +87,13 @@ class CoSimulation:
         try:  # whatever fails from here closes what was opened (the FMU instances, PyBullet)
             self.mech = make_mechanics(scenario, gui)
             self.cells = CellBank(scenario)
+            self.pacer = None
+            if scenario.controller.pacing:  # the master stimulates the cells (check_cell_models saw the inputs)
+                if not self.cells.paced:
+                    raise ScenarioError([f"{scenario.path}: controller.pacing: a cell FMU has no stimulus inputs"])
+                self.pacer = Pacer(self.cells.clocks_s, scenario.controller.period_min_s)
+                self.steering.attach_pacer(self.pacer)
+                self.cells.set_stimuli(self.pacer.t_stim_s, self.pacer.t_stim_prev_s)
             self.stretch_of = film_stretch(scenario, self.cells.moment_arm_m)
             self.anterior_legs = anterior_legs(self.mech)
             legs = self.mech.layout.legs
@@ -170,6 +178,9 @@ class CoSimulation:
         self._k = k
         mech = self.mech
         self.arm_gains[:] = gains_at(self.t_s, self.steering, self.events, mech, self.anterior_legs)
+        pacer = self.pacer
+        if pacer is not None and pacer.advance(self.t_s, self.dt_comm):  # the stimuli due in this step
+            self.cells.set_stimuli(pacer.t_stim_s, pacer.t_stim_prev_s)
         self.cells.prepare(self.stretch_of, mech.joint_angles_rad, mech.joint_rates_rad_s, self.arm_gains)
 
     @property
@@ -405,6 +416,8 @@ class CoSimulation:
         the source file and its SHA-256 (also in input_files and the scenario hash)."""
         c = self.steering.controller  # as the run ended (an event may have changed it)
         out = {"law": c.law, "name": self.steering.name, "rate": self.steering.rate}
+        if self.pacer is not None:  # the master's pacing: the stimuli fired and each arm's period at the end
+            out["pacing"] = {"stimuli": self.pacer.stimuli, "period_s": list(self.pacer.period_s)}
         if c.law == "python":
             inputs = dict(self.scenario.inputs)
             source = controller_source_file(c.python)

@@ -19,7 +19,7 @@ from ..mechanics.robot import JOINT_IDS
 from ..paths import ensure_writable_file, refuse_to_replace
 from .build import SLAVE_PRELUDE, pythonfmu_missing, wrapper_imports_undone, write_completed_fmu
 from .robot_fmu import MODEL_NAME, SETTINGS_FILE
-from .ssp import grid_problems, python_controller_problems
+from .ssp import grid_problems, pacing_problems, python_controller_problems
 
 _SCRIPT = (
     '''"""The biobot-cosim robot FMU: the class lives in the installed package (pip install biobot-cosim)."""
@@ -50,6 +50,7 @@ def export_robot_fmu(scenario: Scenario, out: Path, overwrite: bool = False) -> 
         scenario, "the robot FMU would read the file from this machine's disk"
     )
     problems += python_controller_problems(scenario, "the robot FMU would run code from this machine's disk")
+    problems += pacing_problems(scenario, "the robot FMU's cells run on their own clocks")
     if scenario.settings.controller.law == "fmu":
         problems.append(
             f"{scenario.path}: controller.fmu: a controller FMU cannot be carried inside the robot FMU (an FMU in an "

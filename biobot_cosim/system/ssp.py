@@ -87,6 +87,13 @@ def python_controller_problems(scenario: Scenario, why: str) -> list[str]:
     return [f"{scenario.path}: controller.python: {c.python} cannot be exported: {why}; use a built-in law"]
 
 
+def pacing_problems(scenario: Scenario, why: str) -> list[str]:
+    """The master's pacing (controller.pacing) lives in the orchestrator (cosim.pacing): it cannot be exported."""
+    if not scenario.settings.controller.pacing:
+        return []
+    return [f"{scenario.path}: controller.pacing: true cannot be exported: {why}; set it to false"]
+
+
 CONTROLLER = "controller"  # the component of a controller FMU (controller.law = "fmu")
 
 
@@ -130,6 +137,7 @@ def export_problems(scenario: Scenario) -> list[str]:
     problems = grid_problems(scenario, "the mechanics FMU reads no file from the package")
     problems += python_controller_problems(scenario, "the package's mechanics FMU carries no Python code of the user's")
     problems += controller_fmu_problems_in_package(scenario)
+    problems += pacing_problems(scenario, "the stimuli are fired by this tool's orchestrator, which no package holds")
     if cell.torque_from_tension:
         problems.append(
             f"{where}: cell.torque_from_tension: true cannot be exported: the orchestrator makes the torque "

@@ -4,14 +4,13 @@
 #include "cosim_framework.h"
 
 #define P(name) (m->d.r[VR_##name])
+#define PACE_SOURCE (m->d.i[VR_pace_source - INTEGER_VR_BASE])
 
 /* The twitch u(t) = (t/t_peak) exp(1 - t/t_peak) of the current beat (peak 1 at t_peak). */
 static double twitch(const ModelInstance *m, double t)
 {
-    double t_local = fmod(t - P(phase_offset), P(T_period));
-    if (t_local < 0.0) {
-        t_local += P(T_period);
-    }
+    /* the time since this beat's start: the joint's own clock, or the master's stimulus */
+    double t_local = fw_beat_time(t, PACE_SOURCE, P(T_period), P(phase_offset), P(t_stim), P(t_stim_prev));
     return t_local / P(t_peak) * exp(1.0 - t_local / P(t_peak));
 }
 
@@ -50,6 +49,10 @@ int model_validate(ModelInstance *m)
     FW_CHECK(P(k_hill) > 0.0, k_hill, "must be > 0");
     FW_CHECK(P(tau_fv) > 0.0, tau_fv, "must be > 0");
     FW_CHECK(P(dt_internal_max) > 0.0, dt_internal_max, "must be > 0");
+    if (PACE_SOURCE != 0 && PACE_SOURCE != 1) {
+        fw_log(m, FW_ERROR, "logStatusError", "invalid parameter pace_source = %d: must be 0 or 1", (int)PACE_SOURCE);
+        problems++;
+    }
     return problems;
 }
 
@@ -106,6 +109,10 @@ void model_derivatives(ModelInstance *m, double dx[])
 double model_next_event_time(const ModelInstance *m)
 {
     const double t = m->d.time, T = P(T_period), eps = 1e-12 * fmax(1.0, fabs(t));
-    double next = P(phase_offset) + (floor((t - P(phase_offset)) / T) + 1.0) * T;
+    double next;
+    if (PACE_SOURCE == 1) { /* the master's stimulus */
+        return fw_next_stimulus_event(t, P(t_stim), 0.0);
+    }
+    next = P(phase_offset) + (floor((t - P(phase_offset)) / T) + 1.0) * T;
     return next > t + eps ? next : next + T;
 }

@@ -11,6 +11,7 @@
 
 #define P(name) (m->d.r[VR_##name])
 #define CA_SOURCE (m->d.i[VR_ca_source - INTEGER_VR_BASE])
+#define PACE_SOURCE (m->d.i[VR_pace_source - INTEGER_VR_BASE])
 
 enum { X_CaTRPN, X_B, X_W, X_S, X_zeta_w, X_zeta_s, N_X };
 _Static_assert(N_X == N_STATES, "the six Land states are the table's continuous states");
@@ -36,10 +37,8 @@ static void derived_constants(const ModelInstance *m, Derived *k)
 /* Normalised activation alpha(t) of the prescribed transient. */
 static double activation(const ModelInstance *m, double t)
 {
-    double t_local = fmod(t - P(phase_offset), P(T_period));
-    if (t_local < 0.0) {
-        t_local += P(T_period);
-    }
+    /* the time since this beat's start: the joint's own clock, or the master's stimulus */
+    double t_local = fw_beat_time(t, PACE_SOURCE, P(T_period), P(phase_offset), P(t_stim), P(t_stim_prev));
     if (t_local <= P(tau_ttp)) {
         return 0.5 * (1.0 - cos(M_PI * t_local / P(tau_ttp)));
     }
@@ -152,6 +151,10 @@ int model_validate(ModelInstance *m)
         Derived k;
         derived_constants(m, &k);
         FW_CHECK(k.k_wu > 0.0, k_ws, "gives k_wu = k_uw (1/r_w - 1) - k_ws <= 0");
+    }
+    if (PACE_SOURCE != 0 && PACE_SOURCE != 1) {
+        fw_log(m, FW_ERROR, "logStatusError", "invalid parameter pace_source = %d: must be 0 or 1", (int)PACE_SOURCE);
+        problems++;
     }
     if (CA_SOURCE != 0 && CA_SOURCE != 1) {
         fw_log(m, FW_ERROR, "logStatusError", "invalid parameter ca_source = %d: must be 0 or 1", (int)CA_SOURCE);
@@ -298,6 +301,9 @@ double model_next_event_time(const ModelInstance *m)
     double beat;
     if (CA_SOURCE == 1) {
         return INFINITY; /* the external Ca2+ changes only at communication points */
+    }
+    if (PACE_SOURCE == 1) { /* the master's stimulus, and the peak tau_ttp after it */
+        return fw_next_stimulus_event(t, P(t_stim), P(tau_ttp));
     }
     beat = P(phase_offset) + floor((t - P(phase_offset)) / T) * T;
     if (beat + P(tau_ttp) > t + eps) {

@@ -77,6 +77,17 @@ void fw_log(ModelInstance *m, FwStatus status, const char *category, const char 
         }                                                                                               \
     } while (0)
 
+/* The master's pacing (the cell-model interface's pace_source, t_stim, t_stim_prev; docs/cell-model-interface.md).
+ * The time since the beat that holds at t began: with pace_source 0 the joint's own clock (beats at
+ * phase_offset + k T_period), with 1 the master's stimuli (t_stim the latest it fired, which may fall inside
+ * the step, t_stim_prev the one before). FW_NO_BEAT where no stimulus has come yet. */
+#define FW_NO_BEAT 1e30
+double fw_beat_time(double t, int pace_source, double T_period, double phase_offset, double t_stim,
+                    double t_stim_prev);
+/* The next time event of the master's stimuli after t: t_stim, or t_stim + kink (a kink of the transient at
+ * that time after the stimulus, 0 for none), or INFINITY. */
+double fw_next_stimulus_event(double t, double t_stim, double kink);
+
 /* Start values of all variables into m->d. */
 void fw_set_start_values(ModelInstance *m);
 

@@ -22,13 +22,11 @@ TEMPLATE = Path(__file__).with_name("model.c.template")
 # pace_at(): the stimulus at t, for a paced model and for one that is not
 PACE_AT = """
 /* The pacing: a stimulus of level stim_level for stim_duration at the start of each beat; beats start
- * at phase_offset + k T_period. */
+ * at phase_offset + k T_period (pace_source 0) or when the master fires one (pace_source 1: t_stim). */
+#define PACE_SOURCE (m->d.i[VR_pace_source - INTEGER_VR_BASE])
 static double pace_at(const ModelInstance *m, double t)
 {
-    double t_local = fmod(t - P(phase_offset), P(T_period));
-    if (t_local < 0.0) {
-        t_local += P(T_period);
-    }
+    double t_local = fw_beat_time(t, PACE_SOURCE, P(T_period), P(phase_offset), P(t_stim), P(t_stim_prev));
     return t_local < P(stim_duration) ? P(stim_level) : 0.0;
 }
 """
@@ -51,6 +49,9 @@ ALPHA = """    {
 NO_ALPHA = "    alpha = 1.0;"
 # model_next_event_time(): the stimulus' edges
 NEXT_EVENT = """    const double t = m->d.time, T = P(T_period), eps = 1e-12 * fmax(1.0, fabs(t));
+    if (PACE_SOURCE == 1) {
+        return fw_next_stimulus_event(t, P(t_stim), P(stim_duration));
+    }
     const double beat = P(phase_offset) + floor((t - P(phase_offset)) / T) * T;
     if (beat + P(stim_duration) > t + eps) {
         return beat + P(stim_duration);
@@ -212,6 +213,11 @@ def _checks(prep: Prepared) -> list[str]:
         checks += [
             'FW_CHECK(P(stim_duration) > 0.0, stim_duration, "must be > 0");',
             'FW_CHECK(P(T_period) > P(stim_duration), T_period, "must be > stim_duration");',
+            "if (PACE_SOURCE != 0 && PACE_SOURCE != 1) {",
+            '        fw_log(m, FW_ERROR, "logStatusError", "invalid parameter pace_source = %d: must be 0 or 1",',
+            "               (int)PACE_SOURCE);",
+            "        problems++;",
+            "    }",
         ]
     if "calcium" in prep.roles:
         checks.append('FW_CHECK(P(Ca_systolic) >= P(Ca_diastolic), Ca_systolic, "must be >= Ca_diastolic");')

@@ -67,5 +67,5 @@ def table_names(paced: bool) -> set:
     taken = set(GENERATED) | {"lambda", "dlambda_dt", "gain", "tau", "T_active", "Ca", "alpha", "V_m"}
     taken |= {"dt_internal_max", "solver"}
     if paced:
-        taken |= {"T_period", "phase_offset", "stim_duration", "stim_level"}
+        taken |= {"T_period", "phase_offset", "stim_duration", "stim_level", "pace_source", "t_stim", "t_stim_prev"}
     return taken

@@ -106,6 +106,26 @@ def render_variables(
                 "Stimulus level (multiplies the model's stimulus amplitude)",
             )
         )
+        out.append(
+            row(
+                "pace_source",
+                "parameter",
+                0,
+                "1",
+                "Pacing: 0 = the joint's own clock (T_period, phase_offset), 1 = the master's stimuli (t_stim)",
+                "integer",
+            )
+        )
+        out.append(
+            row(
+                "t_stim",
+                "input",
+                -1e9,
+                "s",
+                "Time of the latest stimulus the master fired (pace_source = 1; it may fall inside the coming step)",
+            )
+        )
+        out.append(row("t_stim_prev", "input", -1e9, "s", "Time of the stimulus before t_stim (pace_source = 1)"))
     elif not any(e.name == "phase_offset" for e in prep.parameters):
         if free_cycle_s:
             out.append(
