@@ -124,3 +124,31 @@ def test_the_robot_runs_on_the_fmi2_model_exchange_interface(land_fmus):
     x_cs, x_me = runs["co-simulation"]["rod_x_m"], runs["model-exchange"]["rod_x_m"]
     assert np.max(np.abs(runs["co-simulation"]["L_J1_tau_Nm"])) > 1e-8  # the cells do pull
     assert np.max(np.abs(x_me - x_cs)) <= 1e-9 * max(np.max(np.abs(x_cs)), 1e-6)
+
+
+def test_a_stimulus_the_master_fires_is_a_time_event_under_model_exchange(land_fmus):
+    # controller.pacing under model exchange: a new t_stim set at a communication point (here inside the
+    # first 1 ms step, at 0.37 ms) is an event at that point, which brings the stimulus' time event (and
+    # the peak's, 80 ms later) forward: the same trace as the joint's own clock at that phase, the same events
+    path = fmu_build.fmu_path("LandCardiomyocyte", 2)
+    s, prev = 0.00037, 0.00037 - 1.5
+
+    def trace(params, stim):
+        with FmuInstance(
+            path,
+            "m",
+            inputs=["lambda", "dlambda_dt", "t_stim", "t_stim_prev"],
+            outputs=["T_active"],
+            interface="model-exchange",
+        ) as f:
+            f.integrator.event_inputs = ("t_stim", "t_stim_prev")
+            f.initialize(0.0, params)
+            out = np.array([f.exchange(k * 1e-3, 1e-3, [1.0, 0.0, *stim])[0] for k in range(200)])
+            return out, dict(f.me_events)
+
+    own, own_events = trace({"phase_offset": s}, (-1e9, -1e9))
+    paced, paced_events = trace({"pace_source": 1, "t_stim_prev": prev}, (s, prev))
+    # without the event at the input's change the stimulus was missed (0 time events, measured)
+    assert own_events["time"] == 2 and paced_events["time"] == 2  # 0.37 ms and 80.37 ms
+    # measured 4.4e-9 of the peak apart, against 1.3e-6 between this model-exchange trace and co-simulation
+    assert np.max(np.abs(paced - own)) <= 1e-7 * np.max(np.abs(own))

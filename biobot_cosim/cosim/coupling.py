@@ -118,6 +118,8 @@ def open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding) 
         interface=cell.fmi_interface,
         me_max_step_s=cell.me_max_step_s,
     )
+    if pacing and inst.integrator is not None:  # model exchange: a new stimulus moves the next time event
+        inst.integrator.event_inputs = (binding.name("t_stim"), binding.name("t_stim_prev"))
     try:
         values = joint_start_values(scenario, side, index, binding)
         clock = own_clock_s(values, binding, lambda n: _start(inst, n))

@@ -46,6 +46,9 @@ class ModelExchangeIntegrator:
         self.events = {"time": 0, "state": 0, "step": 0}
         self._next_event_s = np.inf
         self._z_before = np.zeros(0)
+        # inputs whose change is an event (the master's stimulus times: a new one moves the next time event)
+        self.event_inputs: tuple[str, ...] = ()
+        self._event_input_values = None
 
     def start(self, t_s: float) -> None:
         """After initialisation (event mode): settle the discrete states, enter continuous time."""
@@ -105,6 +108,19 @@ class ModelExchangeIntegrator:
                 lo = mid
         return hi, self._rk4(t, x, hi)
 
+    def _inputs_event(self, t_s: float, x: np.ndarray) -> np.ndarray:
+        """An event at t_s where an event input changed (its new value may bring a time event forward)."""
+        names = list(self.owner.input_names)
+        now = np.array([self.owner.reals.inputs[names.index(n)] for n in self.event_inputs])
+        if self._event_input_values is not None and np.array_equal(now, self._event_input_values):
+            return x
+        self._event_input_values = now
+        self.fmu.enterEventMode()
+        self._handle_event(t_s)
+        self.fmu.enterContinuousTimeMode()
+        self.fmu.getContinuousStates(self._x, self._nx)
+        return np.array(self._x[: self._nx])
+
     def exchange(self, t_s: float, dt_s: float) -> np.ndarray:
         """With the owner's inputs held, integrate from t_s to t_s + dt_s; the outputs there."""
         owner, fmu = self.owner, self.fmu
@@ -114,6 +130,8 @@ class ModelExchangeIntegrator:
         t, x = t_s, np.array(self._x[: self._nx])
         try:
             owner.check(0, owner.reals.set_inputs(), t_s, dt_s)
+            if self.event_inputs:
+                x = self._inputs_event(t_s, x)
             while t < t_end - tol:
                 h = min(h_nom, t_end - t)
                 time_event = self._next_event_s <= t + h + tol
