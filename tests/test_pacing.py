@@ -32,8 +32,9 @@ def _runs(base, seconds, extra=()):
         (PAPER_SCENARIOS["VG"], {}),
         (PAPER_SCENARIOS["AS"], {"cell.fmu": "builtin:fmi3/LandCardiomyocyte"}),
         (REPO_ROOT / "scenarios" / "hill_twitch.toml", {}),
+        (PAPER_SCENARIOS["VG"], {"cell.left_parameters.phase_offset": -2.0}),  # measured 3e-8
     ],
-    ids=["land-fmi2-VG", "land-fmi3-AS", "hilltwitch"],
+    ids=["land-fmi2-VG", "land-fmi3-AS", "hilltwitch", "negative-phase"],
 )
 def test_the_masters_stimuli_at_the_cells_own_period_are_their_own_clock(land_fmus, base, cell):
     # the pacer fires each joint where its own clock would start a beat (wave delay and phase included):
@@ -216,3 +217,23 @@ def test_the_example_class_paces_the_normoxic_arm_faster_and_turns_tighter(tmp_p
     paper = bc.run(nav, set={"simulation.duration_s": 20.0})
     assert paced.metadata["controller"]["pacing"]["period_s"] in ([0.75, 3.0], [3.0, 0.75])
     assert paced.metrics["heading_rate_deg_s"] > 2.0 * paper.metrics["heading_rate_deg_s"]
+
+
+def test_the_pacer_starts_where_the_own_clock_is_for_any_phase_and_keeps_enough_stimuli():
+    from biobot_cosim.cosim.controller import Steering
+    from biobot_cosim.cosim.coupling import first_stimuli_s
+
+    # a negative phase: the latest beat at or before 0 of a clock with phase -2 s and period 1.5 s is -0.5 s
+    assert first_stimuli_s(1.5, -2.0) == pytest.approx((-0.5, -2.0))
+    assert first_stimuli_s(1.5, 0.0) == (0.0, -1.5) and first_stimuli_s(1.5, 0.4) == pytest.approx((-1.1, -2.6))
+    for off in (-2.0, -0.5, 0.0, 0.3):  # the beats counted at t = 0 are the own clock's (Steering.beats)
+        p = Pacer(np.array([[1.5, off]] * 8), 0.33)
+        own = Steering.__new__(Steering)
+        own.pacer, own.beat_clocks = None, ((1.5, off), (1.5, off))
+        assert p.beats(0.0)[0] == own.beats(0.0)[0]
+    # a joint 2.6 s behind its J1 on a 0.5 s clock (closer than period_min_s): it still gets its stimuli
+    p = Pacer(np.array([[0.5, 0.0], [0.5, 2.6]] + [[0.5, 0.0]] * 6), period_min_s=1.0)
+    assert p.t_stim_s[1] == pytest.approx(-0.4)  # the J1 beat of -3.0 s reached J2 at -0.4 s
+    for k in range(300):
+        p.advance(k * 0.01, 0.01)
+    assert p.t_stim_s[1] == pytest.approx(2.6) and p.t_stim_prev_s[1] == pytest.approx(2.1)

@@ -34,7 +34,9 @@ class NavigateEnv(gym.Env):
         step_s: the time one step advances [s]; default one beat (``T_period``, 1.5 s).
         duration_s: the episode's length [s] (default the scenario's).
         pacing: the master paces the cells (``controller.pacing``) and the action is (gain_L, gain_R,
-            period_L_s, period_R_s), the periods within ``controller.period_min_s`` .. ``period_max_s``.
+            period_L_s, period_R_s), the periods within ``controller.period_min_s`` .. ``period_max_s``
+            (a step still lasts ``step_s`` or the cells' own period: an arm paced faster beats more
+            than once a step).
     """
 
     metadata = {"render_modes": []}

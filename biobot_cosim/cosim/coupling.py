@@ -81,7 +81,7 @@ def own_clock_s(values: dict, binding: CellBinding, start_of) -> tuple[float, fl
 def first_stimuli_s(T_s: float, offset_s: float) -> tuple[float, float]:
     """(t_stim, t_stim_prev) at t = 0 of a joint paced every T_s from offset_s: its own clock's latest beat
     at or before 0 and the one before (what the cell's own clock would be in)."""
-    last = offset_s - math.ceil(offset_s / T_s - 1e-12) * T_s if offset_s > 0 else offset_s
+    last = offset_s - math.ceil(offset_s / T_s - 1e-12) * T_s  # any sign of offset_s
     while last > 0:
         last -= T_s
     return last, last - T_s

@@ -59,13 +59,17 @@ class Pacer:
                         "arm's J1 first and its joints after it (the conduction wave)"
                     )
                 self.delays_s[a, i] = max(d, 0.0)
-        # the stimuli kept per arm: each joint's latest two, however many of its arm's a delay spans
-        self.keep = int(math.ceil(float(self.delays_s.max()) / period_min_s)) + 3
+        # the stimuli kept per arm: each joint's latest two, however many of its arm's a delay spans (at the
+        # shortest spacing the stimuli can have: the cells' own period or a command's; command() keeps more)
+        self.max_delay_s = float(self.delays_s.max())
+        self.keep = self._kept(min(period_min_s, *self.period_s))
         for a in range(len(SIDES)):
             T, off = clocks_s[a, 0]
             first, _ = first_stimuli_s(float(T), float(off))
             self.history.append([first - (self.keep - 1 - k) * T for k in range(self.keep)])
-            self.count[a] = 1 if first >= -1e-9 else 0  # beats begun at t >= 0, as the arm's own clock counts
+            # the beats begun by t = 0, counted as the arm's own clock counts them (from its phase offset on)
+            x = -float(off) / float(T)
+            self.count[a] = math.floor(x + 1e-9) + 1 if x >= -1e-9 else 0
         if problems:
             raise ScenarioError(problems)
         self.next_s = [h[-1] + p for h, p in zip(self.history, self.period_s, strict=True)]
@@ -75,12 +79,16 @@ class Pacer:
         self.stimuli = 0  # stimuli fired by the master (per arm; for the record)
         self._joint_inputs(0.0)
 
+    def _kept(self, spacing_s: float) -> int:
+        return int(math.ceil(self.max_delay_s / spacing_s)) + 3
+
     def command(self, periods_s) -> None:
         """Each arm's period from now on (None: kept): its next beat comes that long after its last."""
         for a, p in enumerate(periods_s):
             if p is not None:
                 self.period_s[a] = float(p)
                 self.next_s[a] = self.history[a][-1] + float(p)
+                self.keep = max(self.keep, self._kept(float(p)))  # a shorter spacing: keep more of them
 
     def advance(self, t_s: float, dt_s: float) -> bool:
         """Fire the stimuli due by the end of the step from t_s (a command whose beat is past fires at t_s);
@@ -90,7 +98,7 @@ class Pacer:
         for a in range(len(SIDES)):
             while self.next_s[a] <= end:
                 s = max(self.next_s[a], t_s)
-                self.history[a] = self.history[a][1:] + [s]
+                self.history[a] = self.history[a][len(self.history[a]) + 1 - self.keep :] + [s]
                 self.count[a] += 1
                 self.stimuli += 1
                 self.next_s[a] = s + self.period_s[a]
