@@ -28,3 +28,33 @@ values = {values}
 def grid_study_text(name: str, values: str, scenarios: str = '["paper:VS"]', duration_s: float = 0.6, extra: str = ""):
     """A one-variable grid study over T_ref (the study tests' shared file; ``values`` and ``scenarios`` in TOML)."""
     return GRID_STUDY.format(name=name, values=values, scenarios=scenarios, duration_s=duration_s, extra=extra)
+
+
+def assert_a_bad_controller_ends_the_run(tmp_path, class_code: str, message: str, controller: str, duration_s: float):
+    """Run paper VS with the class in ``class_code`` (bad.py:Bad, from t_enable 1 s, ``controller``: more
+    [controller] lines) into tmp_path/out and check what a bad controller must give: the run ends in one
+    line that names the controller, the time and ``message``; the rows to t = 0.99 s are kept; metadata.json
+    says incomplete with that line."""
+    import json
+
+    import pytest
+
+    import biobot_cosim as bc
+    from biobot_cosim.paths import PAPER_SCENARIOS
+
+    (tmp_path / "bad.py").write_text(class_code)
+    (tmp_path / "bad.toml").write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n[simulation]\nduration_s = {duration_s!r}\n'
+        f'[controller]\nlaw = "python"\npython = "bad.py:Bad"\nt_enable_s = 1.0\n{controller}'
+    )
+    r = bc.run(tmp_path / "bad.toml", output=tmp_path / "out")
+    assert (
+        not r.complete
+        and message in r.message
+        and "controller bad.py:Bad" in r.message.replace(str(tmp_path) + "/", "")
+    )
+    assert "t = 1 s" in r.message and "\n" not in r.message
+    # the rows up to the failure (at the communication point t = 1 s, before its row) are kept
+    assert len(r.timeseries) == 100 and r.timeseries.index[-1] == pytest.approx(0.99)
+    meta = json.loads((tmp_path / "out" / "metadata.json").read_text())
+    assert meta["status"] == "incomplete" and message in meta["message"]

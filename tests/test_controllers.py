@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import assert_a_bad_controller_ends_the_run
 
 import biobot_cosim as bc
 from biobot_cosim.controllers import Observation, checked_commands
@@ -170,22 +171,7 @@ BAD = {
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_a_bad_controller_ends_the_run_in_one_line_and_keeps_the_rows(case, tmp_path):
     body, message = BAD[case]
-    (tmp_path / "bad.py").write_text("class Bad:\n    " + body + "\n")
-    (tmp_path / "bad.toml").write_text(
-        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n[simulation]\nduration_s = 3.0\n'
-        '[controller]\nlaw = "python"\npython = "bad.py:Bad"\nt_enable_s = 1.0\n'
-    )
-    r = bc.run(tmp_path / "bad.toml", output=tmp_path / "out")
-    assert (
-        not r.complete
-        and message in r.message
-        and "controller bad.py:Bad" in r.message.replace(str(tmp_path) + "/", "")
-    )
-    assert "t = 1 s" in r.message and "\n" not in r.message
-    # the rows up to the failure (at the communication point t = 1 s, before its row) are kept
-    assert len(r.timeseries) == 100 and r.timeseries.index[-1] == pytest.approx(0.99)
-    meta = json.loads((tmp_path / "out" / "metadata.json").read_text())
-    assert meta["status"] == "incomplete" and message in meta["message"]
+    assert_a_bad_controller_ends_the_run(tmp_path, "class Bad:\n    " + body + "\n", message, "", 3.0)
 
 
 @pytest.mark.parametrize(
@@ -245,6 +231,19 @@ def test_an_arms_own_phase_offset_adds_to_the_wave(land_fmus):
     left = joint_start_values(sc, "L", 1, binding)["phase_offset"]
     # J2 at 1 mm: the wave's 1 mm / v_C, plus the arm's 0.75 s (it was overwritten by the wave before)
     assert right - left == pytest.approx(0.75, abs=1e-12) and left == pytest.approx(1e-3 / sc.cell.wave_speed_m_s)
+
+
+def test_the_controllers_beat_is_the_arms_first_joints_own_clock(land_fmus):
+    from biobot_cosim.cosim.orchestrator import CoSimulation
+
+    # a phase set on L_J1 alone (cell.joints): the controller's left beat follows that joint's cells (it was
+    # the arm's parameters, which left the joint's own out); the right arm keeps the wave's x_1 / v_C
+    sc = scenario.load(PAPER_SCENARIOS["VS"], ["cell.joints.L_J1.parameters.phase_offset=0.5"])
+    wave = sc.cell.joint_x_m[0] / sc.cell.wave_speed_m_s
+    with CoSimulation(sc) as cs:
+        (T_L, off_L), (T_R, off_R) = cs.steering.beat_clocks
+        assert (T_L, T_R) == (1.5, 1.5) and off_L == pytest.approx(0.5 + wave) and off_R == wave
+        assert cs.steering.beats(0.4 + wave)[0] == (0, 1)  # the left arm's first beat comes at 0.5 s + the wave
 
 
 def test_a_worker_without_the_controllers_code_or_with_another_version_is_refused(python_scenario):

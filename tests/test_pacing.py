@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import assert_a_bad_controller_ends_the_run
 
 import biobot_cosim as bc
 from biobot_cosim.cosim import scenario
@@ -153,22 +154,9 @@ BAD = {
 @pytest.mark.parametrize("case", sorted(BAD) + ["off"])
 def test_a_bad_period_command_ends_the_run_in_one_line_and_keeps_the_rows(case, tmp_path):
     body, message = BAD.get(case, ("{'gain_L': 1.0, 'gain_R': 1.0, 'period_L_s': 1.0}", "controller.pacing is off"))
-    (tmp_path / "bad.py").write_text(f"class Bad:\n    def step(self, obs):\n        return {body}\n")
+    code = f"class Bad:\n    def step(self, obs):\n        return {body}\n"
     pacing = "false" if case == "off" else "true"
-    (tmp_path / "bad.toml").write_text(
-        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n[simulation]\nduration_s = 2.0\n'
-        f'[controller]\nlaw = "python"\npython = "bad.py:Bad"\nt_enable_s = 1.0\npacing = {pacing}\n'
-    )
-    r = bc.run(tmp_path / "bad.toml", output=tmp_path / "out")
-    assert (
-        not r.complete
-        and message in r.message
-        and "controller bad.py:Bad" in r.message.replace(str(tmp_path) + "/", "")
-    )
-    assert "t = 1 s" in r.message and "\n" not in r.message
-    assert len(r.timeseries) == 100  # the rows to t = 0.99 s are kept
-    meta = json.loads((tmp_path / "out" / "metadata.json").read_text())
-    assert meta["status"] == "incomplete" and message in meta["message"]
+    assert_a_bad_controller_ends_the_run(tmp_path, code, message, f"pacing = {pacing}\n", 2.0)
 
 
 def test_pacing_a_cell_fmu_without_the_stimulus_inputs_is_refused_before_any_work(land_fmus, tmp_path):

@@ -30,14 +30,22 @@ def _clip(g: float, lo: float, hi: float) -> float:
     return min(max(g, lo), hi)
 
 
+def sensed_delta(o2_left: float, o2_right: float, deadband: float) -> float:
+    """delta = O2_R - O2_L, 0 inside the deadband."""
+    delta = o2_right - o2_left
+    return 0.0 if abs(delta) < deadband else delta
+
+
+def opposed_gains(u: float, gain_min: float, gain_max: float) -> tuple[float, float]:
+    """(g_L, g_R) = clip(1 - u), clip(1 + u): a turning command u shared out between the arms."""
+    return _clip(1 - u, gain_min, gain_max), _clip(1 + u, gain_min, gain_max)
+
+
 def difference_gains(
     o2_left: float, o2_right: float, k_p: float, deadband: float, gain_min: float, gain_max: float
 ) -> tuple[float, float]:
     """(g_L, g_R): delta = O2_R - O2_L (0 inside the deadband), g = clip(1 -/+ k_p delta)."""
-    delta = o2_right - o2_left
-    if abs(delta) < deadband:
-        delta = 0.0
-    return _clip(1 - k_p * delta, gain_min, gain_max), _clip(1 + k_p * delta, gain_min, gain_max)
+    return opposed_gains(k_p * sensed_delta(o2_left, o2_right, deadband), gain_min, gain_max)
 
 
 def local_gains(
@@ -120,9 +128,7 @@ class Bilateral:
 
     def step(self, obs: Observation) -> tuple[float, float]:
         c = self.c
-        delta = obs.o2[1] - obs.o2[0]
-        if abs(delta) < c.deadband:
-            delta = 0.0
+        delta = sensed_delta(obs.o2[0], obs.o2[1], c.deadband)
         lim = c.integral_limit
         self.integral = _clip(self.integral + c.k_i_per_s * delta * obs.dt_s, -lim, lim)
         if c.turn_when_rising and obs.beat[0] != self.beat:  # once a beat: the temporal tie-break
@@ -139,7 +145,7 @@ class Bilateral:
             u = self.turn * (c.gain_max + 1.0) + self.integral  # a latched turn saturates both arms
         else:
             u = c.k_p * delta + self.integral
-        return _clip(1 - u, c.gain_min, c.gain_max), _clip(1 + u, c.gain_min, c.gain_max)
+        return opposed_gains(u, c.gain_min, c.gain_max)
 
 
 BUILT_IN = {law.name: law for law in (Difference, Local, Temporal, Bilateral)}

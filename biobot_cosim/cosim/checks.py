@@ -86,7 +86,7 @@ def controller_problems(scenario: Scenario) -> list[str]:
 def _cell_model_problems(scenario: Scenario) -> list[str]:
     where, cell = str(scenario.path), scenario.cell
     problems: list[str] = []
-    checked: dict[Path, list[str]] = {}
+    checked: dict[Path, tuple] = {}  # FMU -> (binding, problems)
     notes: list[str] = []
     for side in SIDES:
         for joint in JOINT_NAMES:
@@ -96,12 +96,12 @@ def _cell_model_problems(scenario: Scenario) -> list[str]:
                 problems.append(f"{where}: {key}: {missing}")
                 continue
             if fmu not in checked:
-                checked[fmu] = bind(fmu, cell.mapping, cell.torque_from_tension)[1]
-                problems += [f"{where}: {key} ({fmu}): {p}" for p in checked[fmu]]
-            if checked[fmu]:
+                checked[fmu] = bind(fmu, cell.mapping, cell.torque_from_tension)
+                problems += [f"{where}: {key} ({fmu}): {p}" for p in checked[fmu][1]]
+            binding, missed = checked[fmu]
+            if missed:
                 continue
             if scenario.controller.pacing:
-                binding = bind(fmu, cell.mapping, cell.torque_from_tension)[0]
                 lacks = [r for r in PACE_ROLES if not binding.name(r)]
                 if lacks:
                     problems.append(

@@ -22,9 +22,13 @@ class EventQueue:
         self._pending = sorted(events, key=lambda e: e.t_s)
         self.applied: list[dict] = []
 
+    def due(self, t_s: float) -> bool:
+        """Is an event due at or before t_s? (A communication point asks; most have none.)"""
+        return bool(self._pending) and self._pending[0].t_s <= t_s + 1e-12
+
     def apply_due(self, t_s: float, apply: Callable[[str, str, object], None]) -> None:
         """Call ``apply(section, key, value)`` for every event due at or before t_s."""
-        while self._pending and self._pending[0].t_s <= t_s + 1e-12:
+        while self.due(t_s):
             ev = self._pending.pop(0)
             section, key = ev.set.split(".")
             apply(section, key, ev.value)

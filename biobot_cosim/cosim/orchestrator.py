@@ -27,7 +27,7 @@ from .coupling import CellBank, gather_metric_row
 from .master import MASTERS
 from .pacing import Pacer
 from .recorder import Recorder
-from .robot_parts import anterior_legs, film_stretch, gains_at, make_mechanics, steering_and_events
+from .robot_parts import Sensing, anterior_legs, film_stretch, gains_at, make_mechanics, steering_and_events
 from .scenario import Scenario
 
 
@@ -74,7 +74,7 @@ class CoSimulation:
         self.linear_torque = sim.torque_hold == "linear"
         self.decimation = max(1, int(round(scenario.output.interval_s / self.dt_comm)))
         self._progress_every = max(1, int(round(0.1 / self.dt_comm)))  # progress: every 0.1 s of simulated time
-        self.steering, self.events = steering_and_events(scenario)
+        self.steering = self.events = None  # made once the cells are: their clocks are the controller's beats
         self.stop_requested = False
         # the time and step the cell FMUs are handed at communication point k: k * dt_comm_s and dt_comm_s,
         # or another master's clock (system.interop: libcosim's nanoseconds, OMSimulator's running sum),
@@ -87,6 +87,10 @@ class CoSimulation:
         try:  # whatever fails from here closes what was opened (the FMU instances, PyBullet)
             self.mech = make_mechanics(scenario, gui)
             self.cells = CellBank(scenario)
+            # each arm's beat as its J1's cells keep it (their T_period and phase_offset, the FMU's own where
+            # the scenario sets none): what a controller called once a beat counts
+            j1 = self.cells.clocks_s[[0, len(self.cells.clocks_s) // 2]]
+            self.steering, self.events = steering_and_events(scenario, tuple(map(tuple, j1)))
             self.pacer = None
             if scenario.controller.pacing:  # the master stimulates the cells (check_cell_models saw the inputs)
                 if not self.cells.paced:
@@ -96,6 +100,7 @@ class CoSimulation:
                 self.cells.set_stimuli(self.pacer.t_stim_s, self.pacer.t_stim_prev_s)
             self.stretch_of = film_stretch(scenario, self.cells.moment_arm_m)
             self.anterior_legs = anterior_legs(self.mech)
+            self.sensing = Sensing(self.mech, self.anterior_legs)
             legs = self.mech.layout.legs
             self.recorder = Recorder(self.mech.layout)
             # the metrics see every communication point (not only the written rows): a compact row of
@@ -177,7 +182,7 @@ class CoSimulation:
         self.t_s = k * self.dt_comm
         self._k = k
         mech = self.mech
-        self.arm_gains[:] = gains_at(self.t_s, self.steering, self.events, mech, self.anterior_legs)
+        self.arm_gains[:] = gains_at(self.t_s, self.steering, self.events, self.sensing)
         pacer = self.pacer
         if pacer is not None and pacer.advance(self.t_s, self.dt_comm):  # the stimuli due in this step
             self.cells.set_stimuli(pacer.t_stim_s, pacer.t_stim_prev_s)
@@ -274,7 +279,8 @@ class CoSimulation:
         k = 0
         raised = None
         try:
-            arrive = self._arrival_test()
+            # simulation.stop_at_target: the metrics' own arrival test of each communication point's row
+            arrive = metrics.at_target if self.scenario.simulation.stop_at_target else None
             for k in range(self.n_comm + 1):
                 self.sample(k)
                 slot = metrics.slot()
@@ -327,20 +333,6 @@ class CoSimulation:
         if raised is not None:
             raise raised
         return result
-
-    def _arrival_test(self):
-        """With ``simulation.stop_at_target`` and a target: a test of a metric row (is the rod midpoint
-        within the target's radius?); else None."""
-        env = self.scenario.environment
-        if not self.scenario.simulation.stop_at_target or env.target_m is None:
-            return None
-        ix, iy = self.metric_columns.index("rod_x_m"), self.metric_columns.index("rod_y_m")
-        (tx, ty), radius = env.target_m, env.target_radius_m
-
-        def arrived(row) -> bool:  # as the navigation metrics test it (results.metrics)
-            return bool(np.hypot(row[ix] - tx, row[iy] - ty) <= radius)
-
-        return arrived
 
     def finish(
         self, data: np.ndarray, complete: bool, message: str, wall_s: float, metrics_stream: MetricsStream

@@ -54,8 +54,9 @@ def anterior_legs(mech: Mechanics) -> list[int]:
 
 
 def beat_clocks(settings) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Each arm's (beat period [s], phase offset of its J1 [s]): its T_period and phase_offset parameters
-    (the preset's, the cell's, the arm's) and the wave's x_1 / v_C; 1.5 s without a T_period."""
+    """Each arm's (beat period [s], phase offset of its J1 [s]) from the settings alone (the mechanics FMU,
+    which holds no cells): its T_period and phase_offset parameters (the preset's, the cell's, the arm's)
+    and the wave's x_1 / v_C; 1.5 s without a T_period. A run takes its cells' own (``CellBank.clocks_s``)."""
     cell = settings.cell
     out = []
     for side in SIDES:
@@ -67,15 +68,16 @@ def beat_clocks(settings) -> tuple[tuple[float, float], tuple[float, float]]:
     return tuple(out)
 
 
-def steering_and_events(settings) -> tuple[Steering, EventQueue]:
-    """The O2 controller (at the start heading) and the scenario's events."""
+def steering_and_events(settings, clocks=None) -> tuple[Steering, EventQueue]:
+    """The O2 controller (at the start heading) and the scenario's events; ``clocks``: each arm's (period,
+    phase offset) [s] of its beats (default ``beat_clocks``: the scenario's, where no cells are at hand)."""
     heading = math.radians(settings.simulation.start_heading_deg)
     cell = settings.cell
     steering = Steering(
         settings.controller,
         settings.environment,
         heading,
-        beat_clocks=beat_clocks(settings),
+        beat_clocks=beat_clocks(settings) if clocks is None else clocks,
         dt_comm_s=settings.simulation.dt_comm_s,
         hypoxia=(cell.hypoxia_force_drop, cell.hypoxia_O2_normoxic, cell.hypoxia_O2_hypoxic),
     )
@@ -89,13 +91,25 @@ def arm_leg_centres_m(mech: Mechanics) -> np.ndarray:
     return np.array([pos[[k for k, leg in enumerate(legs) if leg.side == s]].mean(axis=0) for s in SIDES])
 
 
-def gains_at(t_s: float, steering: Steering, events: EventQueue, mech: Mechanics, legs: list[int]) -> np.ndarray:
+class Sensing:
+    """What the steering reads of the mechanics, as the callables ``Steering.gains`` takes: made once a run
+    (a communication point calls them only where the kinematics changed)."""
+
+    def __init__(self, mech: Mechanics, legs: list[int]):
+        self.mech = mech
+        self.anterior_legs_m = lambda: mech.leg_positions_m[legs]  # the anterior corner legs (L, R)
+        self.pose = lambda: (mech.rod_position_m, mech.heading)
+        self.arm_legs_m = lambda: arm_leg_centres_m(mech)
+
+
+def gains_at(t_s: float, steering: Steering, events: EventQueue, sensing: Sensing) -> np.ndarray:
     """The arms' gains at t_s, after the events due then (which may change the controller or field)."""
-    events.apply_due(t_s, lambda section, key, value: steering.set(section, key, value, t_s))
+    if events.due(t_s):
+        events.apply_due(t_s, lambda section, key, value: steering.set(section, key, value, t_s))
     return steering.gains(
         t_s,
-        lambda: mech.leg_positions_m[legs],
-        mech.kinematics_version,
-        pose=lambda: (mech.rod_position_m, mech.heading),
-        arm_legs_m=lambda: arm_leg_centres_m(mech),
+        sensing.anterior_legs_m,
+        sensing.mech.kinematics_version,
+        pose=sensing.pose,
+        arm_legs_m=sensing.arm_legs_m,
     )

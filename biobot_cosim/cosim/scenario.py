@@ -215,12 +215,8 @@ _DIGESTS: dict[tuple, str] = {}  # a file's SHA-256 by its identity and version 
 
 
 def input_file_digest(path: str) -> str:
-    """The SHA-256 of a file a scenario names ("missing" where there is none), as its hash counts it."""
-    return _file_digest(path)
-
-
-def _file_digest(path: str) -> str:
-    """The SHA-256 of a file's bytes ("missing" if there is none: the checks say so)."""
+    """The SHA-256 of a file a scenario names, as its hash counts it ("missing" if there is none: the
+    checks say so)."""
     try:
         st = os.stat(path)
     except OSError:
@@ -249,25 +245,46 @@ def named_files(settings: ScenarioSettings) -> list[str]:
     if env.kind == "grid" and env.grid_file:
         files.append(env.grid_file)
     files += [ev.value for ev in settings.events if ev.set == "environment.grid_file" and isinstance(ev.value, str)]
-    if settings.controller.law == "python":  # the user's controller code (a file, or an importable module's)
-        source = controller_source_file(settings.controller.python)
-        if source:
-            files.append(source)
-    if settings.controller.law == "fmu" and not is_builtin(settings.controller.fmu):  # a controller FMU
-        files.append(settings.controller.fmu)
-    for ev in settings.events:  # a controller file an event switches to
-        if ev.set == "controller.fmu" and isinstance(ev.value, str) and ev.value and not is_builtin(ev.value):
-            files.append(ev.value)
-        if ev.set == "controller.python" and isinstance(ev.value, str) and ev.value:
-            source = controller_source_file(ev.value)
-            if source:
-                files.append(source)
+    c = settings.controller
+    # the user's controller code (a file, or an importable module's) or FMU, and any an event switches to
+    named = [("python", c.python)] if c.law == "python" else [("fmu", c.fmu)] if c.law == "fmu" else []
+    named += [(ev.set.split(".", 1)[1], ev.value) for ev in settings.events if ev.set in _CONTROLLER_FILE_KEYS]
+    for key, value in named:
+        file = _controller_file(key, value)
+        if file:
+            files.append(file)
     return sorted(dict.fromkeys(str(f) for f in files))
+
+
+_CONTROLLER_FILE_KEYS = ("controller.python", "controller.fmu")
+
+
+def _controller_file(key: str, value) -> str | None:
+    """The file ``controller.<key>`` = value names (python: the class's source; fmu: an FMU that is no
+    project FMU), or None."""
+    if not isinstance(value, str) or not value:
+        return None
+    if key == "python":
+        return controller_source_file(value)
+    return None if is_builtin(value) else value
+
+
+def _resolved_controller_value(key: str, value, folder: Path):
+    """``controller.<key>`` = value with a relative file taken from ``folder`` (python: 'file.py:Class';
+    fmu: a path that is no project FMU); anything else as it is."""
+    if not isinstance(value, str) or not value:
+        return value
+    if key == "fmu":
+        return value if is_builtin(value) or Path(value).is_absolute() else str((folder / value).resolve())
+    where, sep, name = value.rpartition(":")
+    if sep and is_file_spec(where) and not Path(where).is_absolute():
+        return f"{(folder / where).resolve()}:{name}"
+    return value
 
 
 def input_digests(settings: ScenarioSettings) -> tuple[tuple[str, str], ...]:
     """(file, SHA-256) of each file the settings name (``named_files``)."""
-    return tuple((f, _file_digest(f)) for f in named_files(settings))
+    return tuple((f, input_file_digest(f)) for f in named_files(settings))
 
 
 def _resolve_fmu_paths(data: dict, folder: Path) -> None:
@@ -279,22 +296,13 @@ def _resolve_fmu_paths(data: dict, folder: Path) -> None:
         is_grid = isinstance(event, dict) and event.get("set") == "environment.grid_file"
         if is_grid and isinstance(event.get("value"), str):
             event["value"] = str((folder / event["value"]).resolve())
-        value = event.get("value") if isinstance(event, dict) else None
-        if isinstance(event, dict) and event.get("set") == "controller.fmu" and isinstance(value, str) and value:
-            if not is_builtin(value) and not Path(value).is_absolute():
-                event["value"] = str((folder / value).resolve())
-        if isinstance(event, dict) and event.get("set") == "controller.python" and isinstance(value, str):
-            where, sep, name = value.rpartition(":")
-            if sep and is_file_spec(where) and not Path(where).is_absolute():
-                event["value"] = f"{(folder / where).resolve()}:{name}"
+        if isinstance(event, dict) and event.get("set") in _CONTROLLER_FILE_KEYS and "value" in event:
+            event["value"] = _resolved_controller_value(event["set"].split(".", 1)[1], event["value"], folder)
     ctl = data.get("controller")
-    if isinstance(ctl, dict) and isinstance(ctl.get("fmu"), str) and ctl["fmu"] and not is_builtin(ctl["fmu"]):
-        if not Path(ctl["fmu"]).is_absolute():
-            ctl["fmu"] = str((folder / ctl["fmu"]).resolve())
-    if isinstance(ctl, dict) and isinstance(ctl.get("python"), str) and ":" in ctl["python"]:
-        where, _, name = ctl["python"].rpartition(":")
-        if is_file_spec(where) and not Path(where).is_absolute():
-            ctl["python"] = f"{(folder / where).resolve()}:{name}"
+    if isinstance(ctl, dict):
+        for key in ("fmu", "python"):
+            if key in ctl:
+                ctl[key] = _resolved_controller_value(key, ctl[key], folder)
     cell = data.get("cell")
     if not isinstance(cell, dict):
         return

@@ -56,6 +56,12 @@ def strides(t, x, y, period_s, t_start_s) -> np.ndarray:
     return np.hypot(np.diff(px), np.diff(py))
 
 
+def within_target(distance_m, radius_m):
+    """Arrived: the rod midpoint within the target's radius (the one test of the navigation metrics and of
+    ``simulation.stop_at_target``)."""
+    return distance_m <= radius_m
+
+
 def turning_radius_mm(speed_m_s: float, rate_deg_s: float) -> float:
     """The radius [mm] of a steady turn at ``speed_m_s`` and ``rate_deg_s`` (NaN without a turn)."""
     rate = abs(math.radians(rate_deg_s))
@@ -206,6 +212,15 @@ class MetricsStream:
             self._fold(self._buf)
             self._n_buf = 0
 
+    def at_target(self, row: np.ndarray) -> bool:
+        """Is the rod midpoint of the metric row ``row`` within the target's radius (a context without a
+        target: never)?"""
+        if self.context.target_m is None:
+            return False
+        tx, ty = self.context.target_m
+        d = np.hypot(row[self._i["rod_x_m"]] - tx, row[self._i["rod_y_m"]] - ty)
+        return bool(within_target(d, self.context.target_radius_m))
+
     def push(self, row: np.ndarray) -> None:
         """One communication point (the metric columns' values)."""
         self.slot()[:] = row
@@ -301,7 +316,7 @@ class MetricsStream:
             nav["start"] = float(dist[0])
             nav["t_first"] = float(t[0])
         arrived_before = math.isfinite(nav["arrival"])
-        inside = np.flatnonzero(dist <= self.context.target_radius_m)
+        inside = np.flatnonzero(within_target(dist, self.context.target_radius_m))
         i = int(np.argmin(dist))
         if dist[i] < nav["closest"]:
             nav["closest"], nav["closest_t"] = float(dist[i]), float(t[i])
@@ -522,7 +537,7 @@ def navigation(t, x, y, heading, target_m, radius_m, period_s) -> dict:
     - chemotactic_index, final_distance_mm, time_ratio: ``_progress_metrics``.
     """
     d = np.hypot(x - target_m[0], y - target_m[1])
-    inside = np.flatnonzero(d <= radius_m)
+    inside = np.flatnonzero(within_target(d, radius_m))
     arrival = float(t[inside[0]]) if len(inside) else float("nan")
     i_close = int(np.argmin(d))
     t_end = arrival if len(inside) else float(t[-1])

@@ -38,18 +38,29 @@ def _quantiles(values: pd.Series) -> tuple[float, float, float]:
     return float(q[0]), float(q[1]), float(q[2])
 
 
+def _groups(frame: pd.DataFrame, study):
+    """(the names of the variables other than the heading, an iterator of (key, rows): one group per base
+    scenario and setting of those variables, key = (scenario, *their values))."""
+    heading = heading_variable(study)
+    names = [v.name for v in study.design.variables if v.name != heading]
+    columns = [f"var.{n}" for n in names]
+    groups = (
+        (key if isinstance(key, tuple) else (key,), g)
+        for key, g in frame.groupby(["scenario", *columns], dropna=False, sort=True)
+    )
+    return names, groups
+
+
 def summary_rows(frame: pd.DataFrame, study) -> pd.DataFrame:
     """One row per base scenario and setting of the variables other than the heading: the benchmark's
     figures. A run that failed counts as not arrived (and is counted in ``failed``)."""
-    heading = heading_variable(study)
-    others = [f"var.{v.name}" for v in study.design.variables if v.name != heading]
+    names, groups = _groups(frame, study)
     out = []
-    for key, g in frame.groupby(["scenario", *others], dropna=False, sort=True):
-        key = key if isinstance(key, tuple) else (key,)
+    for key, g in groups:
         t = g.get("metric.time_to_target_s", pd.Series(dtype=float)).astype(float)
         arrived = g[(g.status == "complete") & np.isfinite(t)]
         q25, q50, q75 = _quantiles(arrived["metric.time_to_target_s"])
-        row = {"scenario": key[0], **{o[len("var.") :]: k for o, k in zip(others, key[1:], strict=True)}}
+        row = {"scenario": key[0], **dict(zip(names, key[1:], strict=True))}
         row.update(
             runs=len(g),
             failed=int((g.status != "complete").sum()),
@@ -85,7 +96,7 @@ def report_lines(frame: pd.DataFrame, study, folder: Path, out: Path, plt, save,
     rows.to_csv(out / "navigation.csv", index=False)
     written.append(out / "navigation.csv")
     extra = [c for c in rows.columns if c not in _FIXED]
-    cols = ["scenario", *extra[: len(extra)], *_FIXED[1:]]
+    cols = ["scenario", *extra, *_FIXED[1:]]
     heads = {
         "arrival_rate": "arrival rate",
         "time_to_target_median_s": "time to target, median (s)",
@@ -113,7 +124,7 @@ def report_lines(frame: pd.DataFrame, study, folder: Path, out: Path, plt, save,
         ]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
-    _fans(frame, study, folder, out, plt, save, written, heading)
+    _fans(frame, study, folder, out, plt, save, written)
     return lines
 
 
@@ -149,16 +160,15 @@ def _base_environments(study) -> dict[str, object]:
     return out
 
 
-def _fans(frame, study, folder: Path, out: Path, plt, save, written, heading: str) -> None:
+def _fans(frame, study, folder: Path, out: Path, plt, save, written) -> None:
     series = Path(folder) / "timeseries"
     if not series.is_dir():
         return
     from ..environment.oxygen import field_image
 
     envs = _base_environments(study)
-    others = [f"var.{v.name}" for v in study.design.variables if v.name != heading]
-    for key, g in frame.groupby(["scenario", *others], dropna=False, sort=True):
-        key = key if isinstance(key, tuple) else (key,)
+    names, groups = _groups(frame, study)
+    for key, g in groups:
         paths = [(series / f"{h}.parquet", t) for h, t in zip(g.hash, g["metric.time_to_target_s"], strict=True)]
         paths = [(p, t) for p, t in paths if p.exists()]
         if not paths:
@@ -184,8 +194,8 @@ def _fans(frame, study, folder: Path, out: Path, plt, save, written, heading: st
         ax.set_aspect("equal")
         ax.set_xlabel("x (mm)")
         ax.set_ylabel("y (mm)")
-        label = ", ".join([str(key[0]), *(f"{o[len('var.') :]} {k:g}" for o, k in zip(others, key[1:], strict=True))])
+        label = ", ".join([str(key[0]), *(f"{n} {k:g}" for n, k in zip(names, key[1:], strict=True))])
         arrived = sum(1 for _, t in paths if isinstance(t, float) and math.isfinite(t))
         ax.set_title(f"{label}: {arrived} of {len(paths)} arrive (green)")
-        name = "_".join([str(key[0]), *(f"{o[len('var.') :]}{k:g}" for o, k in zip(others, key[1:], strict=True))])
+        name = "_".join([str(key[0]), *(f"{n}{k:g}" for n, k in zip(names, key[1:], strict=True))])
         save(fig, out / f"navigation_fan_{name}.png", written)

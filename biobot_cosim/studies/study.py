@@ -96,6 +96,7 @@ def _design_files(design: dict) -> list[list[str]]:
     is a file's (``cell.fmu``, ``cell.left_fmu``, ``cell.joints.<joint>.fmu``, ``environment.grid_file``),
     resolved as a point's override resolves them (from the working folder)."""
     from ..cosim.scenario import input_file_digest
+    from ..fmi.build import is_builtin
 
     def is_file_key(key: str) -> bool:
         return key.strip().endswith(("fmu", "grid_file"))
@@ -108,7 +109,7 @@ def _design_files(design: dict) -> list[list[str]]:
         name = variable.get("name")
         values = list(variable.get("values") or []) + [p.get(name) for p in design.get("points") or []]
         for value in values:
-            if isinstance(value, str) and value and not value.startswith("builtin:") and "\0" not in value:
+            if isinstance(value, str) and value and not is_builtin(value) and "\0" not in value:
                 resolved = str(Path(value).resolve())
                 found.append([resolved, input_file_digest(resolved)])
     return found

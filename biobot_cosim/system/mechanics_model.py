@@ -24,7 +24,14 @@ import json
 import numpy as np
 
 from biobot_cosim.cosim.master import MASTERS
-from biobot_cosim.cosim.robot_parts import anterior_legs, film_stretch, gains_at, make_mechanics, steering_and_events
+from biobot_cosim.cosim.robot_parts import (
+    Sensing,
+    anterior_legs,
+    film_stretch,
+    gains_at,
+    make_mechanics,
+    steering_and_events,
+)
 from biobot_cosim.cosim.schema import ScenarioSettings
 from biobot_cosim.mechanics.robot import JOINT_IDS
 
@@ -79,6 +86,7 @@ class MechanicsModel:
             self.torque_scale = np.asarray(torque_scale, dtype=float)
             self.steering, self.events = steering_and_events(settings)
             self.anterior_legs = anterior_legs(self.mech)
+            self.sensing = Sensing(self.mech, self.anterior_legs)
             self.tau_prev = np.zeros(len(JOINT_IDS))
             self.sample(0.0)
         except BaseException:
@@ -92,7 +100,7 @@ class MechanicsModel:
         """The outputs at t_s: events due, the arm gains, the stretch and its rate (``CoSimulation.sample``)."""
         mech = self.mech
         self.t_s = t_s
-        self.gains = gains_at(t_s, self.steering, self.events, mech, self.anterior_legs)
+        self.gains = gains_at(t_s, self.steering, self.events, self.sensing)
         self.angles = mech.joint_angles_rad
         self.stretch, self.rate = self.stretch_of(self.angles, mech.joint_rates_rad_s)
 

@@ -37,11 +37,8 @@ class _OuterGains:
     def __init__(self, inner, outer: np.ndarray):
         self.inner, self.outer = inner, outer
 
-    def __getattr__(self, name):  # the rest (its O2 samples, timings, name) is the scenario's steering
+    def __getattr__(self, name):  # the rest (set, its O2 samples, timings, name) is the scenario's steering
         return getattr(self.inner, name)
-
-    def set(self, *args, **kwargs):
-        return self.inner.set(*args, **kwargs)
 
     def gains(self, t_s, anterior_legs_m, legs_version, **where):
         g = self.inner.gains(t_s, anterior_legs_m, legs_version, **where)
