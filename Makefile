@@ -25,10 +25,10 @@ demo: fmus ## one ventricular joint for 3 s: peak tension and a plot
 test: fmus lint ## lint, the layer check and the default (quick) test suite, on every core (pytest-xdist)
 	@# Python's own bytecode cache on, whatever the caller's PYTHONDONTWRITEBYTECODE (some containers set it):
 	@# the hundreds of processes the tests start would each compile the package from source (12 s of 76)
-	PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q -n auto --dist loadfile --durations=5
+	PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q -n auto --dist loadfile --durations=10
 
 test-slow: fmus ## the long studies and checks (marked slow), on every core
-	PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q -n auto --dist loadfile -m slow
+	PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q -n auto --dist loadfile -m slow --durations=10
 
 lint: $(STAMP) ## ruff (lint and format) and the layer contracts of pyproject.toml
 	.venv/bin/ruff check .

@@ -137,3 +137,139 @@ def test_every_output_is_declared_without_direct_feedthrough(fmus, name):
     initial = structure.findall("InitialUnknowns/Unknown") + structure.findall("InitialUnknown")
     initial_outputs = [u for u in initial if (u.get("index") or u.get("valueReference")) in refs]
     assert len(initial_outputs) == len(outputs) and all(u.get("dependencies") == "" for u in initial_outputs)
+
+
+def test_an_exception_leaving_a_callback_takes_the_reference_the_runtime_releases_twice():
+    """pythonfmu's runtime releases the class, the instance and its log queue once when a callback raises
+    and once more when the instance is freed: the guard takes one reference to each as the exception leaves
+    (and none when the callback returns, or when an inner callback's exception is caught inside)."""
+    from pythonfmu import Fmi2Slave
+
+    from biobot_cosim.system.wrapper_safety import WrapperSafe
+
+    class Refusing(WrapperSafe, Fmi2Slave):
+        def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+            if start_time:
+                raise ValueError("tStart")
+
+        def do_step(self, current_time, step_size):
+            try:
+                self.setup_experiment(1.0)  # an inner callback's exception, caught inside: no reference
+            except ValueError:
+                pass
+            return True
+
+    slave = Refusing(instance_name="r", resources=None)
+    held = (Refusing, slave, slave.log_queue)
+    counts = [sys.getrefcount(o) for o in held]
+    slave.setup_experiment(0.0)
+    assert slave.do_step(0.0, 0.002) is True
+    assert [sys.getrefcount(o) for o in held] == counts  # calls that return take nothing
+    try:
+        slave.setup_experiment(10.0)
+        raise AssertionError("tStart = 10 s was taken")
+    except ValueError:
+        pass  # the traceback (which holds the instance) is gone after this block
+    after = [sys.getrefcount(o) for o in held]  # counted as `counts` was (a zip's tuples would add one)
+    assert [a - c for a, c in zip(after, counts, strict=True)] == [1, 1, 1]
+    for cls in (Refusing,):  # every callback the runtime calls is wrapped, once
+        assert cls.get_real._wrapper_safe and cls.setup_experiment.__wrapped__.__name__ == "setup_experiment"
+
+
+@pytest.mark.parametrize("name", ["mechanics2", "mechanics3", "robot"])
+def test_the_projects_fmu_classes_guard_every_callback(name):
+    from biobot_cosim.system.wrapper_safety import CALLBACKS
+
+    if name == "mechanics2":
+        from biobot_cosim.system.mechanics_fmu import BiobotMechanics as cls
+    elif name == "mechanics3":
+        from biobot_cosim.system.mechanics_fmu3 import BiobotMechanics as cls
+    else:
+        from biobot_cosim.system.robot_fmu import BiobotRobot as cls
+    present = [n for n in CALLBACKS if hasattr(cls, n)]
+    assert len(present) >= 10 and all(getattr(getattr(cls, n), "_wrapper_safe", False) for n in present)
+    inner = getattr(cls.do_step, "__wrapped__", None)
+    assert inner is not None and not getattr(inner, "_wrapper_safe", False)  # wrapped once, not twice
+
+
+@pytest.mark.slow
+def test_refused_starts_of_both_mechanics_fmus_in_one_process_never_corrupt_the_heap(fmus, tmp_path):
+    """The loop that found it: a plain fmpy script refusing tStart = 10 s in the FMI 2.0 and then the FMI 3.0
+    mechanics FMU aborted ("corrupted double-linked list", status 134) in 2 of 20 runs with both cores busy
+    before the guard, 0 of 40 after. It catches the fault only by chance (0 of 24 in one rerun without the
+    guard): the deterministic check is `test_a_refused_start_leaves_the_instance_alive_until_the_master_frees_it`.
+    24 runs here, each core loaded by a spinning process."""
+    script = tmp_path / "refuse_both.py"
+    script.write_text(
+        textwrap.dedent(
+            f"""
+            from fmpy import simulate_fmu
+            for fmu in ({str(fmus["mechanics2"])!r}, {str(fmus["mechanics3"])!r}):
+                try:
+                    simulate_fmu(fmu, start_time=10.0, stop_time=10.02, step_size=0.002, output_interval=0.002)
+                    print("@ ran")
+                except Exception as exc:
+                    print("@ refused", type(exc).__name__)
+            """
+        )
+    )
+    spin = "import time\nt = time.time()\nwhile time.time() - t < 300: pass"
+    spinners = [subprocess.Popen([sys.executable, "-c", spin]) for _ in range(2)]
+    try:
+        codes = []
+        for _ in range(24):
+            done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+            codes.append(done.returncode)
+            said = [line.split()[1:] for line in done.stdout.splitlines() if line.startswith("@ ")]  # not the FMU's log
+            assert said == [["refused", "FMICallException"]] * 2, (done.returncode, done.stderr[-1000:])
+        assert codes == [0] * 24, codes
+    finally:
+        for p in spinners:
+            p.kill()
+            p.wait()
+
+
+def test_a_refused_start_leaves_the_instance_alive_until_the_master_frees_it(fmus, tmp_path):
+    """The deterministic face of the heap corruption: without the guard, pythonfmu's runtime freed the FMI 2.0
+    mechanics instance when it refused tStart = 10 s (0 alive after the refusal), and freed it again at
+    fmi2FreeInstance. With it, the instance lives until the master frees it, and is freed then (no leak)."""
+    done = _script(
+        tmp_path,
+        f"""
+        import gc, os
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
+
+        def alive():
+            gc.collect()
+            return sum(type(o).__name__ == "BiobotMechanics" for o in gc.get_objects())
+
+        for path in ({str(fmus["mechanics2"])!r}, {str(fmus["mechanics3"])!r}):
+            md = read_model_description(path)
+            cls = FMU2Slave if md.fmiVersion.startswith("2") else FMU3Slave
+            fmu = cls(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="m")
+            fmu.instantiate()
+            counts = [alive()]
+            try:
+                if cls is FMU2Slave:
+                    fmu.setupExperiment(startTime=10.0)
+                else:
+                    fmu.enterInitializationMode(startTime=10.0)
+                fmu.exitInitializationMode()
+                fmu.doStep(10.0, 0.002)
+                print("@ ran")
+            except Exception as exc:
+                counts.append(alive())
+                fmu.freeInstance()
+                counts.append(alive())
+                print("@", md.fmiVersion[0], type(exc).__name__, *counts)
+        os._exit(0)  # pythonfmu3's own exit-time fault (docs/cell-model-interface.md) is not this one
+        """,
+    )
+    said = [line.split()[1:] for line in done.stdout.splitlines() if line.startswith("@ ")]
+    assert said == [["2", "FMICallException", "1", "1", "0"], ["3", "FMICallException", "1", "1", "0"]], (
+        done.returncode,
+        done.stderr[-800:],
+    )

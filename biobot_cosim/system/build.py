@@ -23,7 +23,14 @@ from ..fmi.build import BUILD_DIR, fmu_path
 from ..paths import make_output_dir
 
 MECHANICS_MODEL = "BiobotMechanics"
-_SOURCES = ("mechanics_fmu.py", "mechanics_fmu3.py", "mechanics_slave.py", "mechanics_model.py", "build.py")
+_SOURCES = (
+    "mechanics_fmu.py",
+    "mechanics_fmu3.py",
+    "mechanics_slave.py",
+    "mechanics_model.py",
+    "wrapper_safety.py",
+    "build.py",
+)
 # The first lines of every pythonfmu script the project writes. pythonfmu 0.7's binary runs the script
 # again for each instance, in the module's namespace, and then releases that namespace once: a
 # reference it never took (PyModule_GetDict's is borrowed). A second instance in one process found the

@@ -15,6 +15,7 @@ from biobot_cosim.errors import BiobotError
 from biobot_cosim.mechanics.robot import JOINT_IDS
 from biobot_cosim.system.build import package_version, refuse_start_time
 from biobot_cosim.system.mechanics_model import MechanicsModel, scalar_keys, settings_from
+from biobot_cosim.system.wrapper_safety import WrapperSafe
 
 MODEL_NAME = "BiobotMechanics"
 # the scenario an SSP package packs into its copy of the mechanics FMU (resources/): the settings every
@@ -47,7 +48,7 @@ def output_names() -> list[str]:
     ]
 
 
-class MechanicsSlave:
+class MechanicsSlave(WrapperSafe):
     """The wrapper-independent part of the mechanics FMU (a mixin before the wrapper's slave class),
     with the FMI life cycle both wrappers share. A wrapper sets the class attributes below to its FMI
     version's variable classes (by Python type), causalities, variabilities and error status, and

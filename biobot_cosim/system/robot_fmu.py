@@ -25,6 +25,7 @@ from pythonfmu.enums import Fmi2Status
 
 from biobot_cosim.errors import BiobotError
 from biobot_cosim.system.build import package_version, refuse_start_time
+from biobot_cosim.system.wrapper_safety import WrapperSafe
 
 MODEL_NAME = "BiobotRobot"
 SETTINGS_FILE = "robot_scenario.json"
@@ -49,7 +50,7 @@ def _load_settings(resources: Path) -> dict:
     return json.loads((resources / SETTINGS_FILE).read_text())
 
 
-class BiobotRobot(Fmi2Slave):
+class BiobotRobot(WrapperSafe, Fmi2Slave):
     author = "biobot-cosim"
     version = package_version()
     _DESCRIPTION = (
