@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from biobot_cosim.system.isolation import in_child_process  # noqa: F401 - the tests' import of it
 
-# in_child_process: for code that loads FMUs made by pythonfmu or pythonfmu3, whose binaries crash now
-# and then while a process exits (status 134), after all the work is done; the child leaves with
-# os._exit, which keeps that out of the test session.
+# in_child_process: for code that loads FMUs made by pythonfmu or pythonfmu3 together with libcosim, or
+# that may crash for other reasons: the child leaves with os._exit and a crash stays out of the test
+# session (the runtime's own exit fault is fixed: biobot_cosim/fmi/runtime_exit.py)
 
 
 GRID_STUDY = """

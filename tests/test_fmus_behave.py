@@ -6,6 +6,9 @@ no algebraic loop through the mechanics."""
 
 from __future__ import annotations
 
+import os
+import re
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -192,41 +195,91 @@ def test_the_projects_fmu_classes_guard_every_callback(name):
     assert inner is not None and not getattr(inner, "_wrapper_safe", False)  # wrapped once, not twice
 
 
-@pytest.mark.slow
-def test_refused_starts_of_both_mechanics_fmus_in_one_process_never_corrupt_the_heap(fmus, tmp_path):
-    """The loop that found it: a plain fmpy script refusing tStart = 10 s in the FMI 2.0 and then the FMI 3.0
-    mechanics FMU aborted ("corrupted double-linked list", status 134) in 2 of 20 runs with both cores busy
-    before the guard, 0 of 40 after. It catches the fault only by chance (0 of 24 in one rerun without the
-    guard): the deterministic check is `test_a_refused_start_leaves_the_instance_alive_until_the_master_frees_it`.
-    24 runs here, each core loaded by a spinning process."""
-    script = tmp_path / "refuse_both.py"
-    script.write_text(
-        textwrap.dedent(
-            f"""
-            from fmpy import simulate_fmu
-            for fmu in ({str(fmus["mechanics2"])!r}, {str(fmus["mechanics3"])!r}):
-                try:
-                    simulate_fmu(fmu, start_time=10.0, stop_time=10.02, step_size=0.002, output_interval=0.002)
-                    print("@ ran")
-                except Exception as exc:
-                    print("@ refused", type(exc).__name__)
-            """
-        )
+def _user_script_loading_every_python_fmu(fmus, python_fmu, with_reset: bool) -> str:
+    """A user's script: each of the project's Python FMUs refused (tStart = 10 s) and run through fmpy, and a
+    pythonfmu3 cell FMU of the user's run by the project's own master; it prints the runtime binaries the
+    process has loaded and those whose exit reset is registered. ``with_reset=False``: the registration
+    switched off first (the state before the fix, for the control)."""
+    off = (
+        ""
+        if with_reset
+        else """
+        import biobot_cosim.fmi.instance, biobot_cosim.system.wrapper_safety
+        biobot_cosim.fmi.instance.release_runtime_at_exit = lambda d: []
+        biobot_cosim.system.wrapper_safety.release_runtime_at_exit = lambda d: []
+        """
     )
-    spin = "import time\nt = time.time()\nwhile time.time() - t < 300: pass"
-    spinners = [subprocess.Popen([sys.executable, "-c", spin]) for _ in range(2)]
-    try:
-        codes = []
-        for _ in range(24):
-            done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
-            codes.append(done.returncode)
-            said = [line.split()[1:] for line in done.stdout.splitlines() if line.startswith("@ ")]  # not the FMU's log
-            assert said == [["refused", "FMICallException"]] * 2, (done.returncode, done.stderr[-1000:])
-        assert codes == [0] * 24, codes
-    finally:
-        for p in spinners:
-            p.kill()
-            p.wait()
+    return (
+        off
+        + f"""
+        from fmpy import simulate_fmu
+        from biobot_cosim.fmi.instance import FmuInstance
+        from biobot_cosim.fmi.runtime_exit import RELEASED_AT_EXIT
+        for fmu in {[str(fmus[n]) for n in ("mechanics2", "mechanics3", "robot")]!r}:
+            try:
+                simulate_fmu(fmu, start_time=10.0, stop_time=10.02, step_size=0.002, output_interval=0.002)
+            except Exception as exc:
+                print("@ refused", type(exc).__name__)
+            end = simulate_fmu(fmu, stop_time=0.004, step_size=0.002, output_interval=0.002)["rod_x_m"][-1]
+            print("@ ran", end != 0.0)
+        with FmuInstance({str(python_fmu)!r}, "cell", outputs=["tau"]) as cell:
+            pass
+        loaded = set()  # every FMU binary mapped (all of them pythonfmu's here), its folder deleted or not
+        for line in open("/proc/self/maps"):
+            path = line.split(maxsplit=5)[-1].strip().removesuffix(" (deleted)")
+            if "/binaries/" in path and path.endswith(".so"):
+                loaded.add(path)
+        print("@ runtimes", len(loaded), len(set(RELEASED_AT_EXIT) & loaded))
+        """
+    )
+
+
+@pytest.fixture(scope="module")
+def python_cell_fmu(python_fmu_builder):
+    return python_fmu_builder("PyTwitch")
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="the exit handler is registered where dlopen has RTLD_NOLOAD")
+def test_every_loaded_pythonfmu_runtime_resets_its_state_before_the_static_destructors(fmus, python_cell_fmu, tmp_path):
+    """pythonfmu's runtime resets a static pointer in a destructor function that runs after the pointer's own
+    destructor freed it (heap corruption at exit, status 134): every runtime binary the process loaded, from
+    our FMUs in a user's fmpy script and from a user's pythonfmu3 FMU in our master, has its reset registered
+    to run first, and the script exits 0."""
+    done = _script(tmp_path, _user_script_loading_every_python_fmu(fmus, python_cell_fmu, with_reset=True))
+    assert done.returncode == 0, done.stderr[-2000:]
+    said = [line.split()[1:] for line in done.stdout.splitlines() if line.startswith("@ ")]
+    assert said[:6] == [["refused", "FMICallException"], ["ran", "True"]] * 3, said
+    # 3 FMUs extracted twice each (simulate_fmu unpacks per call) and the cell FMU: 7 binaries, all registered
+    assert said[6] == ["runtimes", "7", "7"], said
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed (apt-get install valgrind)")
+def test_under_valgrind_no_pythonfmu_runtime_touches_freed_memory_at_exit(fmus, python_cell_fmu, tmp_path):
+    """The memory error itself, seen by valgrind: with the registration switched off (the control), the
+    runtime's exit reset reads a freed block ("Invalid read ... finalizePythonInterpreter", the abort that
+    failed `make test` at random); with it, no access to freed memory from any pythonfmu binary."""
+    reports = {}
+    for with_reset in (False, True):
+        script = tmp_path / f"user_{with_reset}.py"
+        script.write_text(textwrap.dedent(_user_script_loading_every_python_fmu(fmus, python_cell_fmu, with_reset)))
+        done = subprocess.run(
+            ["valgrind", "--error-limit=no", "--num-callers=12", sys.executable, str(script)],
+            capture_output=True,
+            text=True,
+            timeout=600,
+            env={**os.environ, "PYTHONMALLOC": "malloc"},
+        )
+        reports[with_reset] = [
+            b
+            for b in re.split(r"==\d+== \n", done.stderr)
+            if re.search(r"Invalid (read|write|free)", b) and ("finalizePythonInterpreter" in b or "/binaries/" in b)
+        ]
+        counts = re.search(r"@ runtimes (\d+) (\d+)", done.stdout)  # valgrind's maps leave deleted files out
+        assert counts and int(counts[1]) >= 3, (done.stdout, done.stderr[-2000:])
+        assert int(counts[2]) == (int(counts[1]) if with_reset else 0), done.stdout
+    assert any("finalizePythonInterpreter" in b for b in reports[False]), "the control found no fault"
+    assert reports[True] == [], reports[True][:2]
 
 
 def test_a_refused_start_leaves_the_instance_alive_until_the_master_frees_it(fmus, tmp_path):
@@ -265,9 +318,9 @@ def test_a_refused_start_leaves_the_instance_alive_until_the_master_frees_it(fmu
                 fmu.freeInstance()
                 counts.append(alive())
                 print("@", md.fmiVersion[0], type(exc).__name__, *counts)
-        os._exit(0)  # pythonfmu3's own exit-time fault (docs/cell-model-interface.md) is not this one
         """,
     )
+    assert done.returncode == 0, done.stderr[-2000:]
     said = [line.split()[1:] for line in done.stdout.splitlines() if line.startswith("@ ")]
     assert said == [["2", "FMICallException", "1", "1", "0"], ["3", "FMICallException", "1", "1", "0"]], (
         done.returncode,

@@ -30,6 +30,7 @@ from ..errors import FmuError
 from .co_simulation import CoSimulationStep
 from .description import instantiation_token, load_model_description
 from .model_exchange import ModelExchangeIntegrator
+from .runtime_exit import release_runtime_at_exit
 from .value_access import RealExchange, status_name, typed_accessors
 
 INTERFACES = ("auto", "co-simulation", "model-exchange")
@@ -194,6 +195,7 @@ class FmuInstance:
                 else:
                     self.fmpy_instance = (FMU3Slave if use_cs else FMU3Model)(**kwargs)
                     self.fmpy_instance.instantiate(loggingOn=logging_on, logMessage=self._log3)
+                release_runtime_at_exit(self._unzip_dir)  # a pythonfmu binary's reset at exit (runtime_exit)
         except FmuError:
             self._cleanup()
             raise

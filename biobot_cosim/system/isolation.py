@@ -1,9 +1,9 @@
-"""Work in a child process: for code that loads a pythonfmu binary.
+"""Work in a child process: for code that loads FMUs in another master (libcosim) or may crash.
 
-A pythonfmu binary unloaded after pybullet and numba have run can corrupt the heap as the process
-exits (status 134, seen under fmpy). The child does the work, sends its result back and leaves
-with ``os._exit``, without the finalisers: the user never sees that status, and a failure inside
-is still raised here.
+A master that aborts (libcosim on a package it refuses, status 134) takes only the child with it.
+The child does the work, sends its result back and leaves with ``os._exit``, without the
+finalisers, and a failure inside is still raised here. (pythonfmu's runtime also corrupted the heap
+as a process exited; that is fixed where the FMUs are instantiated: ``biobot_cosim.fmi.runtime_exit``.)
 """
 
 from __future__ import annotations

@@ -5,20 +5,25 @@ refusing tStart, ``exit_initialization_mode`` refusing a parameter, a getter bef
 built), the runtime's ``handle_py_exception`` releases its three references (the slave class, the
 instance, the instance's log queue) and turns the exception into an FMI error; the instance's
 destructor (``fmi2FreeInstance``) releases the same three again, without checking. The instance was
-freed at the first release, so the second one writes into freed memory: glibc aborted the process
-with "corrupted double-linked list" once another FMU had reused that memory (2 of 20 plain fmpy
-scripts that load the FMI 2.0 and the FMI 3.0 mechanics FMUs with tStart = 10 s, both cores busy).
+freed at the first release, so the second one writes into freed memory, in every master that frees
+an instance after a refused call (ours, libcosim, OMSimulator; fmpy's ``simulate_fmu`` frees none).
 
 ``WrapperSafe`` wraps every callback the runtime calls: when an exception leaves the outermost one
 (the one the runtime called), it takes one extra reference to each of the three first, so the two
 releases are balanced. A callback that returns never touches a count. The instance then lives until
 the master frees it, as the runtime expects (its later calls, ``terminate`` included, find it alive).
+
+``WrapperSafe.__init__`` also registers the runtime library's exit reset (``biobot_cosim.fmi.runtime_exit``:
+the same runtime writes into freed memory as the process exits), whatever master loaded the FMU.
 """
 
 from __future__ import annotations
 
 import ctypes
 import functools
+from pathlib import Path
+
+from ..fmi.runtime_exit import release_runtime_at_exit
 
 # what the runtime calls by name (PyObject_CallMethod on the instance), FMI 2.0 and 3.0
 CALLBACKS = (
@@ -77,7 +82,14 @@ def _guarded(fn):
 
 
 class WrapperSafe:
-    """A base (before the wrapper's slave class) whose subclasses' runtime callbacks are wrapped."""
+    """A base (before the wrapper's slave class) whose subclasses' runtime callbacks are wrapped, and
+    whose runtime library resets its Python state before the C++ static destructors run at exit."""
+
+    def __init__(self, **kwargs):
+        resources = kwargs.get("resources")
+        if resources:  # the FMU's resources folder: its binaries are beside it
+            release_runtime_at_exit(Path(str(resources).removeprefix("file://")).parent)
+        super().__init__(**kwargs)
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
