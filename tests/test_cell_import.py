@@ -248,6 +248,7 @@ def test_the_ep_fmu_drives_the_robot_as_the_ventricular_scenario(ep_import, tmp_
     assert 0 < metrics["power_uW"] < 10
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_a_myokit_model_with_a_protocol_is_paced_by_it(tmp_path):
     # myokit's example.mmt (Luo-Rudy 1991) is paced by its [[protocol]]: 0.5 ms every 1000 ms, in ms
     import myokit

@@ -32,6 +32,7 @@ def short_run(land_fmus, tmp_path_factory):
     return out / "VG"
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_a_gif_and_an_mp4_have_the_frames_and_size_asked_for(short_run, tmp_path, capsys):
     # 1.5 s at speed 1 and 10 frames per second: a frame every 0.1 s, t = 0 .. 1.5: 16 frames
     assert main(["animate", str(short_run), "-o", str(tmp_path / "f.gif"), "--speed", "1", "--fps", "10", "-q"]) == 0
@@ -159,6 +160,7 @@ def test_the_side_view_multiplies_every_segment_angle_and_keeps_its_length(short
     np.testing.assert_allclose(0.5 * (z2[2] + z2[3]), 0.5 * (z[2] + z[3]), atol=1e-12)
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_the_report_films_every_run_on_parallel_processes(short_run, tmp_path):
     # `report --films` (make paper) renders one film per run, one process per core: each file whole
     import shutil

@@ -29,6 +29,7 @@ def _outputs(nb, kind: str):
     return [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == kind]
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_the_notebook_runs_in_under_a_minute_and_writes_nothing(executed):
     nb, wall_s, cwd = executed
     assert wall_s < 60, f"the notebook took {wall_s:.0f} s"
@@ -38,6 +39,7 @@ def test_the_notebook_runs_in_under_a_minute_and_writes_nothing(executed):
     assert len(figures) == 2  # the displacement / joints figure and the study's speed over T_ref
 
 
+@pytest.mark.slow  # shares the module's expensive fixture with the slow tests above
 def test_the_notebook_finds_what_the_paper_and_the_model_say(executed):
     nb = executed[0]
     last = [o for o in _outputs(nb, "stream") if o.name == "stdout"][-1].text

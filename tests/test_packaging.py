@@ -39,6 +39,7 @@ def _tracked(folder: str) -> list[str]:
     return [f for f in files if not f.endswith((".gitignore",))]
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_the_wheel_carries_every_data_file(installed):
     _, names = installed
     for folder in DATA_FOLDERS:
@@ -57,6 +58,7 @@ def _installed_command(site: Path, *args: str, build_dir: Path) -> subprocess.Co
     )
 
 
+@pytest.mark.slow  # shares the module's expensive fixture with the slow tests above
 def test_the_installed_package_finds_its_scenarios_and_fmus(installed, land_fmus):
     site, _ = installed
     code = (
@@ -74,6 +76,7 @@ def test_the_installed_package_finds_its_scenarios_and_fmus(installed, land_fmus
     assert "OK (VS" in result.stdout
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_the_installed_package_builds_its_fmus_from_package_data(installed, tmp_path):
     site, _ = installed
     result = _installed_command(site, "fmu", "build", build_dir=tmp_path)

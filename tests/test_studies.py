@@ -136,6 +136,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_a_study_runs_on_a_separately_started_scheduler_and_worker(land_fmus, tmp_path):
     dask = str(Path(sys.executable).parent / "dask")
     port = _free_port()
@@ -200,6 +201,7 @@ def test_the_journal_keeps_what_finished_when_the_table_was_not_written(land_fmu
     assert again.reused == 3 and len(pd.read_parquet(out / "results.parquet")) == 3
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_ctrl_c_keeps_what_finished_and_a_rerun_resumes(land_fmus, tmp_path, client):
     # SIGINT to the whole process group, as Ctrl-C in a terminal: the finished runs stay in the table,
     # the command says how to resume and exits 130; the rerun runs only the rest

@@ -218,6 +218,7 @@ def _wait_for(condition, timeout_s: float) -> None:
         time.sleep(0.1)
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_a_scheduler_slow_to_answer_is_waited_on_with_a_word():
     class Silent(BaseHTTPRequestHandler):
         def do_GET(self):  # noqa: N802 - the http.server API
@@ -258,6 +259,7 @@ def test_the_wait_for_workers_is_set_by_the_api_or_the_environment(monkeypatch):
 
 
 # -- 2. a quiet study prints nothing, its cluster's shutdown included ---------------------------------
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_a_quiet_study_prints_nothing(land_fmus, capfd):
     table = bc.study(_grid([9.2, 12.0], duration_s=0.3), workers=2, quiet=True)
     assert list(table.status) == ["complete", "complete"]
@@ -404,6 +406,7 @@ def test_the_runners_own_checks_refuse_the_wrong_types():
 
 
 # -- 5. an interrupted study in a temporary folder ----------------------------------------------------
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_an_interrupted_study_in_a_temporary_folder_keeps_it_and_says_where(land_fmus, tmp_path, monkeypatch):
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # this test's temporary folders, to look at
 

@@ -34,6 +34,7 @@ def _journal(out: Path) -> list[dict]:
 
 
 # -- results that can be trusted ------------------------------------------------------------------
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_relative_base_paths_resolve_from_the_study_file_in_the_report_and_a_rerun(land_fmus, tmp_path, client):
     studies = tmp_path / "studies"
     rel = os.path.relpath(PAPER_SCENARIOS["VS"], studies)
@@ -261,6 +262,7 @@ def test_a_scheduler_that_cannot_be_used_is_a_clear_error(address):
     assert time.perf_counter() - t0 < 10
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_a_server_that_is_no_scheduler_is_an_error_within_the_timeout():
     server = ThreadingHTTPServer(("127.0.0.1", 0), _Http)
     server.daemon_threads = True  # shutdown does not wait for the connection the client leaves open

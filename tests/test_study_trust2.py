@@ -52,6 +52,7 @@ def cli_client(client, monkeypatch):
 
 
 # -- 1. a journal line must prove it is this study's and this point's ---------------------------------
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_a_journal_line_of_another_study_or_point_is_never_taken(land_fmus, tmp_path, client):
     out, other = tmp_path / "out", tmp_path / "other"
     f = _study(tmp_path)

@@ -301,6 +301,7 @@ def project_fmus(mechanics_fmu, tmp_path_factory):
     return built + [robot]
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_every_project_fmu_passes_fmpy_validation_and_fmutool(project_fmus):
     names = {p.name for p in project_fmus}
     assert {"LandCardiomyocyte.fmu", "HillTwitch.fmu", "BiobotMechanics.fmu", "robot.fmu"} <= names

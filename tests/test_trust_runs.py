@@ -298,6 +298,7 @@ def test_a_study_whose_cluster_was_lost_is_exit_1_not_bad_input(monkeypatch, tmp
     assert main(["study", str(tmp_path / "s.toml"), "-o", str(tmp_path / "out")]) == 2  # bad input stays 2
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_a_tilde_is_the_home_folder_for_a_scenario_and_a_study_too(land_fmus, tmp_path, monkeypatch):
     from helpers import grid_study_text
 
@@ -429,6 +430,7 @@ def test_odd_names_are_said_for_what_they_are(land_fmus, tmp_path, capsys):
     assert capsys.readouterr().out.startswith("'': empty: name an .fmu file")
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
 def test_a_study_whose_design_names_a_file_replaced_at_its_path_is_refused_on_rerun(land_fmus, tmp_path, capsys):
     import zipfile
 
