@@ -18,7 +18,7 @@ from pathlib import Path
 from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.cosim.orchestrator import CoSimulation
 from biobot_cosim.paths import PAPER_SCENARIOS
-from biobot_cosim.studies.runner import dask_client
+from biobot_cosim.studies.cluster import dask_client
 from biobot_cosim.studies.study import run_study
 
 STUDY = """

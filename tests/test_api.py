@@ -23,6 +23,7 @@ from biobot_cosim.cli import main
 from biobot_cosim.cosim import scenario as scenario_mod
 from biobot_cosim.errors import OutputError, ScenarioError
 from biobot_cosim.paths import PAPER_SCENARIOS
+from biobot_cosim.toml_text import toml_literal
 
 VS = PAPER_SCENARIOS["VS"]
 
@@ -134,7 +135,7 @@ _values = st.recursive(
 @given(_values)
 @settings(max_examples=200, deadline=None)
 def test_toml_literal_reads_back_as_the_value(value):
-    assert tomllib.loads(f"v = {scenario_mod.toml_literal(value)}")["v"] == value
+    assert tomllib.loads(f"v = {toml_literal(value)}")["v"] == value
 
 
 def test_with_edits_a_copy_validated_as_set_is(land_fmus):

@@ -214,7 +214,7 @@ def test_the_cli_names_a_controller_that_does_not_load_in_one_line(tmp_path):
 
 
 def test_export_ssp_refuses_a_python_controller(python_scenario, tmp_path):
-    from biobot_cosim.system.ssp import export_problems
+    from biobot_cosim.system.ssp_problems import export_problems
 
     f, _ = python_scenario
     problems = export_problems(scenario.load(f))

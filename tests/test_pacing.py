@@ -173,7 +173,7 @@ def test_pacing_a_cell_fmu_without_the_stimulus_inputs_is_refused_before_any_wor
 
 def test_an_event_cannot_switch_pacing_and_export_refuses_it(tmp_path):
     from biobot_cosim.system.robot_export import export_robot_fmu
-    from biobot_cosim.system.ssp import export_problems
+    from biobot_cosim.system.ssp_problems import export_problems
 
     (tmp_path / "ev.toml").write_text(
         f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "ev"\n[simulation]\nduration_s = 1.0\n'

@@ -18,7 +18,8 @@ from biobot_cosim.cli import main
 from biobot_cosim.cosim.checks import load_checked
 from biobot_cosim.errors import FmuError
 from biobot_cosim.paths import PAPER_SCENARIOS
-from biobot_cosim.system.ssp import check_ssp, export_ssp
+from biobot_cosim.system.ssp import export_ssp
+from biobot_cosim.system.ssp_check import check_ssp
 
 VS = PAPER_SCENARIOS["VS"]
 

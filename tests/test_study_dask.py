@@ -24,8 +24,10 @@ import pytest
 
 import biobot_cosim as bc
 from biobot_cosim.errors import BiobotError, OutputError, ScenarioError
+from biobot_cosim.studies import cluster as study_cluster
 from biobot_cosim.studies import runner
-from biobot_cosim.studies.runner import ClusterError, StudyInterrupted
+from biobot_cosim.studies.cluster import ClusterError
+from biobot_cosim.studies.runner import StudyInterrupted
 
 DASK = str(Path(sys.executable).parent / "dask")
 
@@ -161,7 +163,7 @@ def test_a_study_whose_only_worker_dies_says_so_ends_after_the_wait_and_stops_on
             + ["--scheduler", cluster.address],
             stdout=subprocess.DEVNULL,
             stderr=stderr,
-            env={**os.environ, runner.WORKERS_TIMEOUT_ENV: "60"},
+            env={**os.environ, study_cluster.WORKERS_TIMEOUT_ENV: "60"},
         )
         try:
             before = len(_journal(out))
@@ -234,7 +236,7 @@ def test_a_scheduler_slow_to_answer_is_waited_on_with_a_word():
     notes: list[str] = []
     try:
         with pytest.raises(ClusterError, match="no Dask scheduler answered within 3 s"):
-            with runner.dask_client(f"tcp://127.0.0.1:{server.server_port}", timeout_s=3, say=notes.append):
+            with study_cluster.dask_client(f"tcp://127.0.0.1:{server.server_port}", timeout_s=3, say=notes.append):
                 pass
     finally:
         server.shutdown()
@@ -245,17 +247,17 @@ def test_a_scheduler_slow_to_answer_is_waited_on_with_a_word():
 
 
 def test_the_wait_for_workers_is_set_by_the_api_or_the_environment(monkeypatch):
-    monkeypatch.delenv(runner.WORKERS_TIMEOUT_ENV, raising=False)
-    assert runner.default_workers_timeout_s() == 60.0
-    monkeypatch.setenv(runner.WORKERS_TIMEOUT_ENV, "7.5")
-    assert runner.default_workers_timeout_s() == 7.5
-    with runner.workers_timeout(3):
-        assert runner.default_workers_timeout_s() == 3.0
-    assert runner.default_workers_timeout_s() == 7.5
+    monkeypatch.delenv(study_cluster.WORKERS_TIMEOUT_ENV, raising=False)
+    assert study_cluster.default_workers_timeout_s() == 60.0
+    monkeypatch.setenv(study_cluster.WORKERS_TIMEOUT_ENV, "7.5")
+    assert study_cluster.default_workers_timeout_s() == 7.5
+    with study_cluster.workers_timeout(3):
+        assert study_cluster.default_workers_timeout_s() == 3.0
+    assert study_cluster.default_workers_timeout_s() == 7.5
     for bad in ("abc", "0", "-1", "inf"):
-        monkeypatch.setenv(runner.WORKERS_TIMEOUT_ENV, bad)
-        with pytest.raises(ClusterError, match=rf"{runner.WORKERS_TIMEOUT_ENV}="):
-            runner.default_workers_timeout_s()
+        monkeypatch.setenv(study_cluster.WORKERS_TIMEOUT_ENV, bad)
+        with pytest.raises(ClusterError, match=rf"{study_cluster.WORKERS_TIMEOUT_ENV}="):
+            study_cluster.default_workers_timeout_s()
 
 
 # -- 2. a quiet study prints nothing, its cluster's shutdown included ---------------------------------
@@ -276,12 +278,12 @@ def test_the_notes_of_closed_comms_are_kept_out_only_during_the_close():
 
     closed = record("distributed.worker", CommClosedError("in <TCP>: Stream is closed"))
     other = record("distributed.worker", ValueError("a real problem"), "Compute failed")
-    assert runner._is_closed_comm(closed) and not runner._is_closed_comm(other)
-    assert not runner._is_closed_comm(record("biobot", CommClosedError("x")))  # only distributed's own
+    assert study_cluster._is_closed_comm(closed) and not study_cluster._is_closed_comm(other)
+    assert not study_cluster._is_closed_comm(record("biobot", CommClosedError("x")))  # only distributed's own
     handler = logging.StreamHandler()
     logging.getLogger("distributed").addHandler(handler)
     try:
-        with runner._closed_comms_quiet():
+        with study_cluster._closed_comms_quiet():
             assert not handler.filter(closed) and handler.filter(other)
         assert handler.filter(closed)  # after the close, as before
     finally:
@@ -302,7 +304,7 @@ def test_a_script_without_its_main_guard_is_refused_in_one_line(tmp_path):
     assert done.returncode == 1 and "ran" not in done.stdout
     lines = done.stderr.strip().splitlines()
     assert lines[-1] == (
-        f"biobot_cosim.studies.runner.ClusterError: {script}:3: bc.study starts Dask worker processes, and each "
+        f"biobot_cosim.studies.cluster.ClusterError: {script}:3: bc.study starts Dask worker processes, and each "
         "runs this script again, which would start the study again there: call it under "
         '`if __name__ == "__main__":` (or pass scheduler= a running Dask scheduler)'
     ), done.stderr
@@ -314,7 +316,7 @@ def test_a_script_without_its_main_guard_is_refused_in_one_line(tmp_path):
 def test_the_guard_is_found_where_the_scripts_top_level_is(tmp_path):
     script = tmp_path / "guards.py"
     script.write_text(
-        "from biobot_cosim.studies.runner import main_guard_problem\n"
+        "from biobot_cosim.studies.main_guard import main_guard_problem\n"
         "def check(label):\n"
         "    print(label, 'refused' if main_guard_problem() else 'ok')\n"
         "def main():\n"
@@ -351,7 +353,7 @@ def test_the_guard_is_found_where_the_scripts_top_level_is(tmp_path):
     ]
     # python -c and a package's __main__ are not run again by the workers: no check there
     inline = subprocess.run(
-        [sys.executable, "-c", "from biobot_cosim.studies.runner import main_guard_problem as m; print(m())"],
+        [sys.executable, "-c", "from biobot_cosim.studies.main_guard import main_guard_problem as m; print(m())"],
         capture_output=True,
         text=True,
         timeout=60,
@@ -401,8 +403,10 @@ def test_a_study_of_the_wrong_kind_is_one_line(study):
 
 def test_the_runners_own_checks_refuse_the_wrong_types():
     with pytest.raises(ClusterError, match=r"^--workers '2': a whole number of 1 or more, not a str"):
-        runner.worker_count("2", 4)
-    assert runner.scheduler_problem(8786).startswith("--scheduler 8786: give the scheduler's address as a string")
+        study_cluster.worker_count("2", 4)
+    assert study_cluster.scheduler_problem(8786).startswith(
+        "--scheduler 8786: give the scheduler's address as a string"
+    )
 
 
 # -- 5. an interrupted study in a temporary folder ----------------------------------------------------
@@ -500,5 +504,5 @@ def test_an_embedded_cluster_that_cannot_start_is_one_error(monkeypatch):
 
     monkeypatch.setattr(distributed, "LocalCluster", broken)
     with pytest.raises(ClusterError, match=r"^the embedded LocalCluster did not start \(Nanny failed to start.\)"):
-        with runner.dask_client(workers=1):
+        with study_cluster.dask_client(workers=1):
             pass

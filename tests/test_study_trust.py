@@ -17,8 +17,9 @@ from biobot_cosim.cli import main
 from biobot_cosim.errors import OutputError, ScenarioError
 from biobot_cosim.paths import PAPER_SCENARIOS, SCENARIOS_DIR
 from biobot_cosim.results.store import FolderLock
+from biobot_cosim.studies.cluster import ClusterError, dask_client, worker_count
 from biobot_cosim.studies.report import write_study_report
-from biobot_cosim.studies.runner import ClusterError, Progress, dask_client, worker_count
+from biobot_cosim.studies.runner import Progress
 from biobot_cosim.studies.study import run_study
 
 
@@ -329,7 +330,7 @@ def test_the_report_of_an_interrupted_or_killed_study(land_fmus, tmp_path, clien
 # -- a second probe of the same classes ------------------------------------------------------------
 def test_any_variable_name_plans(tmp_path):
     from biobot_cosim.studies.designs import design_points
-    from biobot_cosim.studies.runner import check_study, plan_runs
+    from biobot_cosim.studies.plan import check_study, plan_runs
     from biobot_cosim.studies.study_file import load_study
 
     f = _study(tmp_path)
@@ -363,7 +364,7 @@ def test_design_keys_that_do_not_apply_are_refused(tmp_path, line, message):
 
 
 def test_overrides_conflicts_and_the_command_line_winning(tmp_path):
-    from biobot_cosim.studies.runner import check_study
+    from biobot_cosim.studies.plan import check_study
     from biobot_cosim.studies.study_file import load_study
 
     f = _study(tmp_path)  # duration_s = 0.05 in the file; --set wins
@@ -504,7 +505,7 @@ def test_a_film_of_too_many_frames_is_refused_before_they_are_made(land_fmus, tm
 def test_a_rerun_loads_and_validates_only_the_points_left(land_fmus, tmp_path, client, monkeypatch):
     # a rerun of a study of thousands of points must not validate again what its journal holds as
     # done (27 ms a point): of four points, two cut from the journal are the only ones loaded again
-    from biobot_cosim.studies import runner
+    from biobot_cosim.studies import plan
 
     f = _study(tmp_path, values="[4.0, 6.0, 9.2, 12.0]")
     out = tmp_path / "out"
@@ -515,8 +516,8 @@ def test_a_rerun_loads_and_validates_only_the_points_left(land_fmus, tmp_path, c
     journal.write_text("\n".join(kept) + "\n")
     (out / "results.parquet").unlink()
     loaded = []
-    real_load = runner.load
-    monkeypatch.setattr(runner, "load", lambda path, o=None, lab=None: loaded.append(o) or real_load(path, o, lab))
+    real_load = plan.load
+    monkeypatch.setattr(plan, "load", lambda path, o=None, lab=None: loaded.append(o) or real_load(path, o, lab))
     again = run_study(f, out, client=client)
     assert (again.runs, again.complete, again.reused) == (4, 4, 2)
     # check_study loads the base once per variable; plan_runs then only the points 1 and 3

@@ -24,7 +24,8 @@ from biobot_cosim.fmi import build as fmu_build
 from biobot_cosim.fmi.validation import fmpy_problems, fmutool_check, fmutool_check_all, fmutool_command
 from biobot_cosim.paths import PAPER_SCENARIOS
 from biobot_cosim.system.isolation import in_child_process
-from biobot_cosim.system.ssp import check_ssp, export_ssp
+from biobot_cosim.system.ssp import export_ssp
+from biobot_cosim.system.ssp_check import check_ssp
 
 VS = PAPER_SCENARIOS["VS"]
 VG = PAPER_SCENARIOS["VG"]

@@ -283,7 +283,7 @@ def test_api_arguments_of_the_wrong_type_are_named(land_fmus, tmp_path):
 
 def test_a_study_whose_cluster_was_lost_is_exit_1_not_bad_input(monkeypatch, tmp_path, capsys):
     from biobot_cosim.studies import study
-    from biobot_cosim.studies.runner import ClusterError
+    from biobot_cosim.studies.cluster import ClusterError
 
     def lost(*args, **kwargs):
         exc = ClusterError("--scheduler tcp://127.0.0.1:1: the scheduler was lost; 1 of 6 runs are done and kept")

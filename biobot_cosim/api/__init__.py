@@ -28,10 +28,14 @@ def __getattr__(name: str):
         from ..cosim.scenario import Scenario
 
         return Scenario
-    if name in ("ClusterError", "StudyInterrupted"):  # what bc.study raises besides the scenario's errors
-        from ..studies import runner
+    if name == "ClusterError":  # what bc.study raises besides the scenario's errors
+        from ..studies.cluster import ClusterError
 
-        return getattr(runner, name)
+        return ClusterError
+    if name == "StudyInterrupted":
+        from ..studies.runner import StudyInterrupted
+
+        return StudyInterrupted
     if name in _WHERE:
         value = globals()[name] = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
         return value

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import OutputError
+from ..words import API_WORDS
 
 _STOPPED = re.compile(r"^stopped by signal at t = (\S+) s")
 FIGURES = ("displacement", "trajectory", "heading", "speed", "strides", "joints", "workloop", "calcium", "tension")
@@ -182,7 +183,7 @@ class Result:
 
         folder = path_argument(folder, "Result.save: folder")
         df = self.timeseries  # read before the folder is cleared: it may be this result's own
-        with store.RunFolder(folder, overwrite, f"Result.save of {self.name}", words=store.API_WORDS):
+        with store.RunFolder(folder, overwrite, f"Result.save of {self.name}", words=API_WORDS):
             writer = store.TimeSeriesWriter(folder / "timeseries.csv", [df.index.name or "t_s", *df.columns])
             data = np.column_stack([df.index.to_numpy(dtype=float), df.to_numpy(dtype=float)])
             for row in data:
@@ -275,7 +276,7 @@ class Result:
                 fps=fps,
                 colour_by=colour_by,
                 overwrite=overwrite,
-                words="pass overwrite=True",
+                words=API_WORDS,
             )
         return made.path
 

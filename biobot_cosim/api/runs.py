@@ -72,8 +72,9 @@ def load_scenario(path: str | os.PathLike, set: Mapping[str, object] | None = No
         ScenarioError: a missing or unreadable file, an unknown key, a wrong type, a value out of range,
             a cell model that does not fit its FMU: every problem, with the messages the CLI prints.
     """
-    from ..cosim.scenario import override_strings, overrides_in_api_words
+    from ..cosim.overrides import override_strings
     from ..errors import ScenarioError
+    from ..words import overrides_in_api_words
 
     if not isinstance(path, str | os.PathLike):
         raise TypeError(
@@ -89,8 +90,10 @@ def load_scenario(path: str | os.PathLike, set: Mapping[str, object] | None = No
 def _prepare(scenario, set, duration_s):
     """The checked scenario a run takes, with ``set`` then ``duration_s`` applied."""
     from ..cosim.checks import check_cell_models
-    from ..cosim.scenario import Scenario, blame_overrides, override_strings, overrides_in_api_words
+    from ..cosim.overrides import blame_overrides, override_strings
+    from ..cosim.scenario import Scenario
     from ..errors import ScenarioError
+    from ..words import overrides_in_api_words
 
     changes = override_strings(set or {}, origin="set")
     named = {}  # overrides the API takes under an argument of its own
@@ -173,7 +176,7 @@ def execute(
         progress: called with the simulated time [s] every 0.1 s of it.
         gui: show the run in PyBullet's window.
         holder: who holds the folder's lock (named to a second writer).
-        words: how a folder's problem says to go on (``results.store.CLI_WORDS``, the default, or ``API_WORDS``).
+        words: how a folder's problem says to go on (``words.CLI_WORDS``, the default, or ``API_WORDS``).
 
     Raises:
         ScenarioError: the cell models do not fit their FMUs.
@@ -236,7 +239,8 @@ def run(
         OutputError: ``output`` holds results (and not ``overwrite``), is in use or cannot be written.
         FmuError: an FMU fails to instantiate or initialise.
     """
-    from ..results.store import API_WORDS, output_dir_problem
+    from ..results.store import output_dir_problem
+    from ..words import API_WORDS
 
     if output is not None and not isinstance(output, str | os.PathLike):
         raise TypeError(f"run: output must be None or a folder path, not {type(output).__name__}")

@@ -31,9 +31,10 @@ def _check_arguments(path_or_object, scheduler, workers, output, set, retry_fail
     """Every argument of ``study`` checked before anything starts: the first wrong one raised, one line
     naming it as the API does (``workers=``, not ``--workers``)."""
     from ..errors import BiobotError, OutputError, ScenarioError
-    from ..studies.runner import ClusterError, scheduler_problem, timeout_problem
-    from ..studies.study_file import API_WORDS, Study
+    from ..studies.cluster import ClusterError, scheduler_problem, timeout_problem
+    from ..studies.study_file import Study
     from ..toml_text import toml_literal
+    from ..words import API_WORDS
 
     def kind(value) -> str:  # "a str", "an int"
         name = type(value).__name__
@@ -182,12 +183,14 @@ def study(
     """
     import shutil
 
-    from ..cosim.scenario import override_strings
+    from ..cosim.overrides import override_strings
     from ..errors import ScenarioError
-    from ..studies.runner import ClusterError, StudyInterrupted, refuse_unguarded_start, workers_timeout
+    from ..studies.cluster import ClusterError, refuse_unguarded_start, workers_timeout
+    from ..studies.runner import StudyInterrupted
     from ..studies.study import planned_in_folder, run_study
-    from ..studies.study_file import API_WORDS, Study
+    from ..studies.study_file import Study
     from ..studies.table import read_study_rows
+    from ..words import API_WORDS
 
     _check_arguments(path_or_object, scheduler, workers, output, set, retry_failed, quiet, workers_timeout_s)
     if scheduler is None:

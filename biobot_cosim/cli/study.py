@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-MAX_RUNS = 20_000  # = studies.runner.MAX_RUNS (not imported here: --help answers without the study code)
+MAX_RUNS = 20_000  # = studies.plan.MAX_RUNS (not imported here: --help answers without the study code)
 
 
 def _cmd_study(args) -> int:

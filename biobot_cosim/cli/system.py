@@ -30,7 +30,7 @@ def _cmd_export_fmu(args) -> int:
 def _cmd_check_ssp(args) -> int:
     import tempfile
 
-    from ..system.ssp import check_ssp
+    from ..system.ssp_check import check_ssp
 
     with tempfile.TemporaryDirectory(prefix="biobot_ssp_check_") as tmp:
         package = check_ssp(Path(args.package), Path(tmp), master=args.master)

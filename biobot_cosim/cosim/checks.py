@@ -20,7 +20,8 @@ from ..errors import FmuError, ScenarioError
 from ..fmi.description import load_model_description
 from ..mechanics.robot import JOINT_NAMES, SIDES
 from .coupling import ARM_KEYS, PACE_ROLES, absent_preset_keys, open_joint
-from .scenario import Scenario, blame_overrides, load
+from .overrides import blame_overrides
+from .scenario import Scenario, load
 
 
 def _fmu_or_problem(scenario: Scenario, side: str, joint: str) -> tuple[Path | None, str, str | None]:

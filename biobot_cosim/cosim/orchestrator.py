@@ -22,6 +22,7 @@ from ..controllers.python_class import source_file as controller_source_file
 from ..errors import BiobotError, OutputError, ScenarioError, SimulationError
 from ..results import store
 from ..results.metrics import MetricsContext, MetricsStream, metric_columns
+from ..words import Words
 from .checks import check_cell_models
 from .coupling import CellBank, gather_metric_row
 from .master import MASTERS
@@ -235,7 +236,7 @@ class CoSimulation:
 
     # -- the run ----------------------------------------------------------------------------------
     def run(
-        self, overwrite: bool = False, holder: str = "", keep_rows: bool = True, words: dict | None = None
+        self, overwrite: bool = False, holder: str = "", keep_rows: bool = True, words: Words | None = None
     ) -> RunResult:
         """Run to the end (or to a failure or a stop request) and write the results.
 

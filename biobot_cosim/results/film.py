@@ -27,6 +27,7 @@ import numpy as np
 from ..environment.oxygen import field_image
 from ..errors import OutputError
 from ..paths import ensure_writable_file
+from ..words import CLI_WORDS, Words
 from .store import folder_state, read_json_object, read_timeseries
 
 ARM_POINTS = ("rear_tip", "J1", "J2", "J3", "J4", "front_tip")
@@ -345,7 +346,7 @@ def render(
     colour_by: str = "force",
     progress: Callable[[int, int], None] | None = None,
     overwrite: bool = True,
-    words: str = "--overwrite",
+    words: Words = CLI_WORDS,
 ) -> Film:
     """Render the run in ``folder`` to ``out_file`` (default: ``<folder>/film.mp4``); a file already at
     ``out_file`` only with ``overwrite`` (``words``: how the refusal names that option). The default
@@ -370,7 +371,9 @@ def render(
     if out.suffix.lower() not in FORMATS:
         raise OutputError(f"{out}: a film is .mp4 or .gif")
     if out_file is not None and not overwrite and out.exists():
-        raise OutputError(f"{out}: a file of that name exists; {words} to replace it, or give another name")
+        raise OutputError(
+            f"{out}: a file of that name exists; {words.overwrite_option} to replace it, or give another name"
+        )
     ensure_writable_file(out, "film")
     for name, value in (("speed", speed), ("fps", fps)):
         if isinstance(value, bool) or not isinstance(value, int | float):

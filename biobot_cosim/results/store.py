@@ -24,6 +24,7 @@ import numpy as np
 
 from ..errors import OutputError
 from ..paths import HolderLock, LockHeld, writable_dir_problem
+from ..words import CLI_WORDS, Words
 
 
 def read_timeseries(path: Path):
@@ -158,13 +159,7 @@ def folder_state(path: Path) -> str:
     return "complete" if data.get("complete") else "incomplete"
 
 
-# How a message tells the reader to go on, in the words of the layer that called: the command line's
-# options, or the Python API's arguments
-CLI_WORDS = {"overwrite": "use --overwrite to replace them", "other": "use another -o"}
-API_WORDS = {"overwrite": "pass overwrite=True to replace them", "other": "give another folder"}
-
-
-def output_dir_problem(path: Path, overwrite: bool, words: dict | None = None) -> str | None:
+def output_dir_problem(path: Path, overwrite: bool, words: Words | None = None) -> str | None:
     """Why results cannot go to ``path`` (without creating anything), or None; ``words``: ``CLI_WORDS``
     (the default) or ``API_WORDS``."""
     words = words or CLI_WORDS
@@ -173,14 +168,14 @@ def output_dir_problem(path: Path, overwrite: bool, words: dict | None = None) -
         return f"{path}: output folder cannot be written: {why}"
     holder = lock_holder(path) if path.is_dir() else None
     if holder:
-        return f"{path}: output folder is in use by a running run ({holder}); wait for it or {words['other']}"
+        return f"{path}: output folder is in use by a running run ({holder}); wait for it or {words.other}"
     holds_a_run = path.is_dir() and any((path / name).exists() for name in RESULT_FILES)
     others = foreign_entries(path) if path.is_dir() and not holds_a_run else []
     if others:  # a run's files among a user's would be a mix (a run's own folder may hold its figures too)
         shown = ", ".join(others[:3]) + (f" and {len(others) - 3} more" if len(others) > 3 else "")
         return (
             f"{path}: output folder holds files that are not a run's ({shown}): a run goes into a new or empty "
-            f"folder, or its own; {words['other']}"
+            f"folder, or its own; {words.other}"
         )
     state = folder_state(path) if path.is_dir() else "empty"
     if state != "empty" and not overwrite:
@@ -191,7 +186,7 @@ def output_dir_problem(path: Path, overwrite: bool, words: dict | None = None) -
             "no metadata": "results without metadata (a crashed run?)",
             "unreadable metadata": f"results whose metadata.json {read_json_object(path / 'metadata.json')[1]}",
         }[state]
-        return f"{path}: output folder already holds {what}; {words['overwrite']}"
+        return f"{path}: output folder already holds {what}; {words.overwrite}"
     return None
 
 
@@ -223,7 +218,7 @@ class FolderLock:
         holder: str = "",
         what: str = "output folder",
         user: str = "a running run",
-        words: dict | None = None,
+        words: Words | None = None,
     ):
         self.path = Path(path)
         words = words or CLI_WORDS
@@ -236,7 +231,7 @@ class FolderLock:
             raise OutputError(f"{self.path}: {what} cannot be written: {exc.strerror}") from exc
         except LockHeld as held:
             raise OutputError(
-                f"{self.path}: {what} is in use by {user} ({held.who}); wait for it or {words['other']}"
+                f"{self.path}: {what} is in use by {user} ({held.who}); wait for it or {words.other}"
             ) from None
 
     def close(self) -> None:
@@ -262,7 +257,7 @@ class RunFolder:
         OutputError: the folder holds results and not ``overwrite``, is locked, or cannot be written.
     """
 
-    def __init__(self, path: Path, overwrite: bool, holder: str = "", words: dict | None = None):
+    def __init__(self, path: Path, overwrite: bool, holder: str = "", words: Words | None = None):
         self.path = Path(path)
         problem = output_dir_problem(self.path, overwrite, words)
         if problem:

@@ -17,7 +17,8 @@ import numpy as np
 import pandas as pd
 
 from .designs import population_factor, unit_to_values
-from .runner import Progress, execute, plan_runs
+from .plan import plan_runs
+from .runner import Progress, execute
 from .study_file import Study
 from .table import StudyTable
 from .targets import Term, resolve_terms

@@ -134,7 +134,7 @@ def input_files_differ(scenario: Scenario) -> str:
     FMU, a grid, a controller's Python code) is missing here or is another version (its SHA-256). A study
     ships no files to its workers: a remote worker needs them at the same paths. Such a point's row is
     "lost": the next run of the study runs it again."""
-    from ..cosim.scenario import input_file_digest
+    from ..cosim.scenario_files import input_file_digest
 
     for path, digest in scenario.inputs:
         here = input_file_digest(path)
@@ -152,7 +152,7 @@ def input_files_differ(scenario: Scenario) -> str:
 def digests_here(paths: list[str]) -> dict[str, str]:
     """The SHA-256 of each file in this process ("missing" where there is none): what a study asks each
     worker before it submits, so that a worker without a scenario's files is said before any run."""
-    from ..cosim.scenario import input_file_digest
+    from ..cosim.scenario_files import input_file_digest
 
     return {p: input_file_digest(p) for p in paths}
 

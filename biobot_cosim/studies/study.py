@@ -23,22 +23,13 @@ from ..errors import OutputError, ScenarioError
 from ..fmi.instance import keep_extracted
 from ..paths import ensure_writable_dir
 from ..results.store import FolderLock
+from ..words import CLI_WORDS, Words
 from .calibrate import CalibrationResult, calibrate
+from .cluster import ClusterError, dask_client, scheduler_problem, worker_count
 from .designs import design_points, planned_values
-from .runner import (
-    MAX_RUNS,
-    Bases,
-    ClusterError,
-    Progress,
-    StudyInterrupted,
-    check_study,
-    dask_client,
-    execute,
-    plan_runs,
-    scheduler_problem,
-    worker_count,
-)
-from .study_file import CLI_WORDS, Study, Words, load_study
+from .plan import MAX_RUNS, Bases, check_study, plan_runs
+from .runner import Progress, StudyInterrupted, execute
+from .study_file import Study, load_study
 from .table import DONE, JOURNAL, STAMP, StudyTable, foreign_note, latest_rows, read_journal, split_rows, study_stamp
 
 META = "study.json"
@@ -95,7 +86,7 @@ def _design_files(design: dict) -> list[list[str]]:
     """(file, SHA-256) of each file a design variable's values name: the values of a variable whose key
     is a file's (``cell.fmu``, ``cell.left_fmu``, ``cell.joints.<joint>.fmu``, ``environment.grid_file``),
     resolved as a point's override resolves them (from the working folder)."""
-    from ..cosim.scenario import input_file_digest
+    from ..cosim.scenario_files import input_file_digest
     from ..fmi.build import is_builtin
 
     def is_file_key(key: str) -> bool:
@@ -272,7 +263,7 @@ def run_study(
     callable for one-line notes (the plan's size, adjustments), default stderr. ``base_dir``: where the
     study's relative scenario paths start (default: the study file's folder; a study folder's kept
     study.toml: as when it ran, and ``out_dir`` defaults to that folder). ``words``: how the caller names
-    these options in the messages (``study_file.CLI_WORDS``: ``-o``, ``--set``; ``API_WORDS``: ``output=``,
+    these options in the messages (``words.CLI_WORDS``: ``-o``, ``--set``; ``API_WORDS``: ``output=``,
     ``set=``).
 
     Raises:

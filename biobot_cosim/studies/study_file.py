@@ -13,16 +13,16 @@ import hashlib
 import json
 import re
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..cosim.scenario import describe_problem, overrides_in_api_words, toml_literal
+from ..cosim.scenario_validation import describe_problem
 from ..cosim.schema import check_name
 from ..errors import ScenarioError
 from ..paths import PAPER_SCENARIOS, SCENARIOS_DIR
+from ..toml_text import toml_literal
 
 CONFIG = ConfigDict(strict=True, allow_inf_nan=False, extra="forbid")
 DESIGNS = ("grid", "list", "lhs", "sobol", "calibrate")
@@ -222,44 +222,6 @@ def scenario_path(reference: str, study_dir: Path) -> Path:
         return path
     path = Path(reference)
     return path if path.is_absolute() else (study_dir / path).resolve()
-
-
-@dataclass(frozen=True)
-class Words:
-    """How the caller of a study names its options, for the studies layer's messages: the command line's
-    flags (``-o``, ``--set``; the layer's own spelling, so ``reword`` leaves them) or the Python API's
-    arguments (``output=``, ``set=``), which ``reword`` puts in their place."""
-
-    api: bool = False
-
-    def reword(self, text: str, overrides: list[str] | tuple = (), scheduler: str | None = None) -> str:
-        """``text`` (a message of the studies layer, in the command line's words) in this caller's words.
-        ``overrides``: the ``set`` items as given (``section.key=value``); ``scheduler``: its address."""
-        if not self.api:
-            return text
-        text = overrides_in_api_words(text, overrides)
-        if scheduler is not None:
-            for form in (repr(scheduler), scheduler):
-                text = text.replace(f"--scheduler {form}", f"scheduler={scheduler!r}")
-        for cli, api in _API_WORDS:
-            text = re.sub(cli, api, text)
-        return text
-
-
-_API_WORDS = [  # (the command line's words, the API's), as regular expressions, in this order
-    (r"use another -o\b", "pass another output="),
-    (r"\(give the folder a study wrote, -o\)", "(give the folder a study wrote, output=)"),
-    (r"run the same command again", "call study() again with the same arguments"),
-    (r"--workers (-?\d+)", r"workers=\1"),
-    (r"--max-runs (-?\d+)", r"max_runs=\1"),
-    (r"--max-runs N", "max_runs=N"),
-    (r"--retry-failed", "retry_failed=True"),
-    (r"--scheduler\b", "scheduler="),
-    (r"--workers\b", "workers="),
-    (r"--set\b", "set="),
-]
-CLI_WORDS = Words()
-API_WORDS = Words(api=True)
 
 
 def kept_copy_record(path: Path) -> dict | None:

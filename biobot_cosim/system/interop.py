@@ -29,7 +29,8 @@ from ..errors import FmuError, SimulationError
 from ..mechanics.robot import JOINT_IDS
 from ..paths import make_output_dir, refuse_to_replace
 from .isolation import in_child_process
-from .ssp import MECHANICS, check_ssp, export_ssp, fmi_versions
+from .ssp import MECHANICS, export_ssp
+from .ssp_check import check_ssp, fmi_versions
 
 # the agreement asked of libcosim against the native Jacobi run (issue 19): the rod position
 # relative to the distance travelled, each joint's stretch and torque relative to its peak

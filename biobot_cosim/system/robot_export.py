@@ -19,7 +19,7 @@ from ..mechanics.robot import JOINT_IDS
 from ..paths import ensure_writable_file, refuse_to_replace
 from .build import SLAVE_PRELUDE, pythonfmu_missing, wrapper_imports_undone, write_completed_fmu
 from .robot_fmu import MODEL_NAME, SETTINGS_FILE
-from .ssp import grid_problems, pacing_problems, python_controller_problems
+from .ssp_problems import grid_problems, pacing_problems, python_controller_problems
 
 _SCRIPT = (
     '''"""The biobot-cosim robot FMU: the class lives in the installed package (pip install biobot-cosim)."""
