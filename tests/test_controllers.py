@@ -4,6 +4,7 @@ class named in a scenario, the check of every command, the cells' own hypoxia an
 import hashlib
 import json
 import math
+import re
 import subprocess
 import sys
 
@@ -81,12 +82,35 @@ def test_the_bilateral_tie_break_turns_when_the_o2_rises_with_the_sides_alike():
         ((-0.1, 1.0), "gain_L = -0.1, outside"),
         ((1.0,), "expected (gain_L, gain_R)"),
         ("fast", "expected (gain_L, gain_R)"),
+        # issue 36: a string is iterated, a set has no order, a bool or a string is no number
+        ("10", "returned '10'; expected (gain_L, gain_R), two real numbers"),
+        ({1.0, 0.25}, "expected (gain_L, gain_R), two real numbers"),
+        ((True, False), "returned (True, False); expected"),
+        (("1", "0.5"), "returned ('1', '0.5'); expected"),
+        ((1 + 0j, 1.0), "expected (gain_L, gain_R), two real numbers"),
+        # the value as it is: 1.0000000000000002 is not "1, outside [0, gain_max = 1]"
+        ((1.0000000000000002, 1.0), "gain_L = 1.0000000000000002, outside [0, gain_max = 1]"),
     ],
 )
 def test_every_command_is_checked(value, message):
     with pytest.raises(SimulationError, match=r"controller mine") as err:
         checked_commands("mine", 12.5, value, 1.0)
     assert message in str(err.value) and "t = 12.5 s" in str(err.value)
+
+
+def test_commands_of_real_numbers_are_taken_in_any_of_the_documented_forms():
+    from biobot_cosim.controllers.interface import checked_command_set
+
+    for value in ((1, 0), [1.0, 0.0], np.array([1.0, 0.0]), (np.float32(1.0), np.int64(0))):
+        assert checked_commands("mine", 1.0, value, 1.0) == (1.0, 0.0)
+    assert checked_command_set("mine", 1.0, {"gain_L": 1.0, "gain_R": 0.5}, 1.0) == ((1.0, 0.5), None)
+    with pytest.raises(SimulationError, match=r"returned gain_L = '1'; expected a real number"):
+        checked_command_set("mine", 1.0, {"gain_L": "1", "gain_R": "0.5"}, 1.0)
+    for period, shown in ((True, "True"), ("0.75", "'0.75'"), (0.75 + 0j, "(0.75+0j)")):
+        with pytest.raises(SimulationError, match=rf"returned period_L_s = {re.escape(shown)}; expected a number"):
+            checked_command_set("mine", 1.0, {"gain_L": 1.0, "gain_R": 1.0, "period_L_s": period}, 1.0, (0.33, 6.0))
+    taken = checked_command_set("mine", 1.0, {"gain_L": 1.0, "gain_R": 1.0, "period_L_s": 1}, 1.0, (0.33, 6.0))
+    assert taken == ((1.0, 1.0), (1.0, None))  # an int is a number of seconds
 
 
 def test_the_schema_refuses_what_a_law_cannot_use():
@@ -156,6 +180,73 @@ def test_a_python_class_beside_the_scenario_drives_the_run_and_its_code_is_in_th
     before = scenario.load(f).hash
     code.write_text(code.read_text() + "\n# edited\n")
     assert scenario.load(f).hash != before  # an edit to the class is another scenario
+
+
+STATEFUL = """
+import helper
+
+CALLS = []  # module state: it must not carry from one run to the next
+
+
+class Counting:
+    def reset(self, info):
+        info.sensors_m[:] = 0.0  # the controller's own copy: the run's sensors stay where they are
+
+    def step(self, obs):
+        CALLS.append(obs.t_s)
+        helper.SEEN.append(obs.t_s)
+        seen = float(obs.o2[0])
+        obs.o2[0] = -123.0  # its own copy: the next call sees the field again
+        assert seen > 0, seen
+        turn = len(CALLS) > 2 or len(helper.SEEN) > 2
+        return (1.0, 0.0) if turn else (1.0, 1.0)
+"""
+
+
+@pytest.fixture
+def stateful_scenario(tmp_path):
+    (tmp_path / "helper.py").write_text("SEEN = []\n")
+    (tmp_path / "ctl.py").write_text(STATEFUL)
+    f = tmp_path / "stateful.toml"
+    f.write_text(
+        f'extends = "{(REPO_ROOT / "scenarios/navigate/V_45.toml").as_posix()}"\nname = "stateful"\n'
+        '[simulation]\nduration_s = 6.0\n[controller]\nlaw = "python"\npython = "ctl.py:Counting"\n'
+        'rate = "beat"\nt_enable_s = 0.0\nsensors_m = [[1e-3, 1e-3], [1e-3, -1e-3]]\n'
+    )
+    return f
+
+
+def test_every_run_starts_from_the_controllers_code_as_written(stateful_scenario):
+    # issue 36: a module-level list persisted across runs (final headings 0.1038, then 0.1836 for the same
+    # scenario); a helper beside the file too. Four beats of 1.5 s: calls at 0, 1.5, 3, 4.5 s, the third turns
+    ends = [bc.run(stateful_scenario).metrics["final_heading_deg"] for _ in range(3)]
+    assert ends[0] == ends[1] == ends[2]  # the same run, to the bit, each time
+    assert abs(ends[0]) > 0.01  # and it did turn after its second call: the comparison is of something
+
+
+def test_a_helper_beside_the_controller_is_in_the_scenarios_hash(stateful_scenario, tmp_path):
+    # issue 36: a helper edited between an interrupted study and its resume mixed both versions in the table
+    from biobot_cosim.controllers.python_class import helper_files
+
+    assert helper_files(tmp_path / "ctl.py") == [str((tmp_path / "helper.py").resolve())]  # not numpy, not itself
+    sc = scenario.load(stateful_scenario)
+    assert str((tmp_path / "helper.py").resolve()) in dict(sc.inputs)
+    (tmp_path / "helper.py").write_text("SEEN = []  # edited\n")
+    assert scenario.load(stateful_scenario).hash != sc.hash
+
+
+def test_what_a_controller_is_handed_is_its_own(stateful_scenario, tmp_path):
+    # the same gains from a controller that writes into nothing it is handed: the same run, to the bit
+    clean = STATEFUL.replace("        info.sensors_m[:] = 0.0", "        pass").replace(
+        "        obs.o2[0] = -123.0", "        pass"
+    )
+    (tmp_path / "clean.py").write_text(clean)
+    text = stateful_scenario.read_text().replace("ctl.py:Counting", "clean.py:Counting")
+    (tmp_path / "clean.toml").write_text(text)
+    a, b = bc.run(stateful_scenario), bc.run(tmp_path / "clean.toml")
+    assert a.complete and b.complete
+    assert a.timeseries["rod_x_m"].iloc[-1] == b.timeseries["rod_x_m"].iloc[-1]
+    assert a.metrics["final_heading_deg"] == b.metrics["final_heading_deg"]
 
 
 BAD = {

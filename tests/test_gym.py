@@ -83,6 +83,118 @@ def test_an_episode_ends_at_the_target(land_fmus):
     env.close()
 
 
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"step_s": 0}, "step_s = 0: a number of seconds above 0"),
+        ({"step_s": -1}, "step_s = -1: a number of seconds above 0"),
+        ({"step_s": float("nan")}, "step_s = nan: a number of seconds above 0"),
+        ({"step_s": float("inf")}, "step_s = inf: a number of seconds above 0"),
+        ({"step_s": True}, "step_s = True: a number of seconds above 0"),
+        ({"step_s": 1e-9}, "step_s = 1e-09: a whole number of communication steps"),
+        ({"step_s": 0.003}, "step_s = 0.003: a whole number of communication steps (simulation.dt_comm_s = 0.002 s)"),
+        ({"duration_s": True}, "duration_s = True: a number of seconds above 0"),
+        ({"duration_s": "6"}, "duration_s = '6': a number of seconds above 0"),
+        ({"pacing": "no"}, "pacing = 'no': True or False"),
+        ({"render_mode": "human"}, "render_mode = 'human': this environment renders nothing"),
+    ],
+)
+def test_bad_arguments_are_refused_in_one_line_before_any_work(kwargs, message):
+    # issue 36: step_s=0 meant one beat, -1 and 1e-9 one 2 ms step, 0.003 4 ms, True a 1 s episode, "no" pacing on
+    with pytest.raises(ValueError) as err:
+        gym.make("biobot_cosim/Navigate-v0", **kwargs)
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_the_environment_takes_a_loaded_scenario_and_a_whole_number_of_steps(land_fmus):
+    import biobot_cosim as bc
+
+    sc = bc.load_scenario("packaged:navigate/V_0.toml", {"simulation.duration_s": 0.02})
+    env = gym.make("biobot_cosim/Navigate-v0", scenario=sc, step_s=0.004, render_mode=None).unwrapped
+    env.reset(seed=0, options={"start_heading_deg": 720.0})
+    assert env.steps_per_action == 2 and env.render_mode is None
+    _, _, _, _, info = env.step([1.0, 1.0])
+    assert info["t_s"] == pytest.approx(0.004) and info["start_heading_deg"] == 0.0  # 720 deg: said as 0
+    env.close()
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"start_heading_deg": float("nan")}, "start_heading_deg = nan: a finite number of degrees"),
+        ({"start_heading_deg": float("inf")}, "start_heading_deg = inf: a finite number of degrees"),
+        ({"start_heading_deg": "abc"}, "start_heading_deg = 'abc': a finite number of degrees"),
+        ({"start_heading_deg": True}, "start_heading_deg = True: a finite number of degrees"),
+        ({"start_heading": 90.0}, "reset option 'start_heading' is not one of start_heading_deg"),
+        ([("start_heading_deg", 90.0)], "reset options = [('start_heading_deg', 90.0)]: a dict"),
+    ],
+)
+def test_bad_reset_options_are_refused_naming_the_option(land_fmus, options, message):
+    env = gym.make("biobot_cosim/Navigate-v0", duration_s=0.02).unwrapped
+    with pytest.raises(ValueError) as err:
+        env.reset(seed=0, options=options)
+    assert message in str(err.value) and "--set" not in str(err.value)
+    env.close()
+
+
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        ([True, False], "action [True, False]: 2 real numbers (gain_L, gain_R)"),
+        (["1", "0.5"], "action ['1', '0.5']: 2 real numbers"),
+        ({"gain_L": 1.0, "gain_R": 1.0}, "action {'gain_L': 1.0, 'gain_R': 1.0}: 2 real numbers"),
+        ([1 + 0j, 1.0], "action [(1+0j), 1.0]: 2 real numbers"),
+        ([1.0, 1.0, 1.0], "action of shape (3,): 2 real numbers (gain_L, gain_R)"),
+        ([float("nan"), 1.0], "action [nan, 1.0] is not finite"),
+    ],
+)
+def test_actions_that_are_not_the_spaces_real_numbers_are_refused(land_fmus, action, message):
+    env = gym.make("biobot_cosim/Navigate-v0", duration_s=0.02, step_s=0.002).unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError) as err:
+        env.step(action)
+    assert message in str(err.value)
+    env.step([1.0, 1.0])  # a refused action changes nothing: the episode goes on
+    env.close()
+
+
+def test_a_step_after_the_end_a_close_or_an_interrupt_says_call_reset(land_fmus):
+    import pickle
+
+    env = gym.make("biobot_cosim/Navigate-v0", duration_s=0.004, step_s=0.002).unwrapped
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before the first step\(\); call reset\(\)"):
+        env.step([1.0, 1.0])
+    env.reset(seed=0)
+    env.step([1.0, 1.0])
+    *_, truncated, _ = env.step([1.0, 1.0])
+    assert truncated
+    with pytest.raises(RuntimeError, match=r"the episode ended \(truncated at t = 0.004 s\); call reset"):
+        env.step([1.0, 1.0])
+    obs, _ = env.reset(seed=0)
+    obs[:] = -123.0  # the observation is the agent's copy
+    assert np.all(env.reset(seed=0)[0] > 0)
+    cs = env._cs
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    cs.step = interrupted
+    with pytest.raises(KeyboardInterrupt):
+        env.step([1.0, 1.0])
+    with pytest.raises(RuntimeError, match=r"the last step was stopped at t = 0 s, inside a communication step; call"):
+        env.step([1.0, 1.0])
+    env.reset(seed=0)
+    env.step([1.0, 1.0])  # usable again after reset
+    env._cs.steering._o2 = np.array([12.0, 0.5])  # a field above the observation space: clipped, with a word
+    with pytest.warns(UserWarning, match=r"the O2 at the sensors is \[12.0, 0.5\] at t = 0.002 s, outside"):
+        assert env._observation().tolist() == [10.0, 0.5]
+    with pytest.raises(TypeError, match="Navigate-v0 cannot be pickled"):
+        pickle.dumps(env)
+    env.close()
+    with pytest.raises(RuntimeError, match=r"the environment is closed; call reset\(\)"):
+        env.step([1.0, 1.0])
+
+
 def test_importing_the_package_does_not_import_gymnasium():
     code = "import sys, biobot_cosim as bc; bc.run; print('gymnasium' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

@@ -13,15 +13,21 @@ scenario's duration. Registered as ``biobot_cosim/Navigate-v0`` by ``import biob
 from __future__ import annotations
 
 import math
+import warnings
+from collections.abc import Mapping
 
 import gymnasium as gym
 import numpy as np
 
+from ..controllers.interface import real_number
 from ..cosim.orchestrator import CoSimulation
+from ..cosim.scenario import Scenario
 from .runs import load_scenario
 
 DEFAULT_SCENARIO = "packaged:navigate/V_0.toml"
 EXTERNAL = "biobot_cosim.controllers.external:External"
+RESET_OPTIONS = ("start_heading_deg",)  # what reset(options=...) takes
+O2_BOUND = 10.0  # the observation space: normalised O2 within +-10 (a value outside is clipped, with a warning)
 
 
 class NavigateEnv(gym.Env):
@@ -43,12 +49,25 @@ class NavigateEnv(gym.Env):
 
     def __init__(
         self,
-        scenario: str = DEFAULT_SCENARIO,
+        scenario=DEFAULT_SCENARIO,
         set: dict | None = None,
         step_s: float | None = None,
         duration_s: float | None = None,
         pacing: bool = False,
+        render_mode: str | None = None,
     ):
+        if render_mode is not None:
+            raise ValueError(
+                f"Navigate-v0: render_mode = {render_mode!r}: this environment renders nothing (render_modes = []); "
+                "run the scenario with bc.run(..., output=...) and film it with biobot-cosim animate"
+            )
+        self.render_mode = None
+        if not isinstance(pacing, bool | np.bool_):
+            raise ValueError(f"Navigate-v0: pacing = {pacing!r}: True or False")
+        for name, value in (("step_s", step_s), ("duration_s", duration_s)):
+            x = None if value is None else real_number(value)
+            if value is not None and (x is None or not math.isfinite(x) or x <= 0):
+                raise ValueError(f"Navigate-v0: {name} = {value!r}: a number of seconds above 0 (or None: the default)")
         changes = dict(set or {})
         self.pacing = bool(pacing)
         if self.pacing:
@@ -63,7 +82,10 @@ class NavigateEnv(gym.Env):
         )
         if duration_s is not None:
             changes["simulation.duration_s"] = float(duration_s)
-        self.base = load_scenario(scenario, changes)
+        if isinstance(scenario, Scenario):  # a loaded scenario, as bc.run takes one
+            self.base = scenario.with_(changes)
+        else:
+            self.base = load_scenario(scenario, changes)
         env = self.base.environment
         if env.target_x_m is None or env.target_y_m is None:
             raise ValueError(f"{scenario}: Navigate-v0 needs environment.target_x_m and target_y_m")
@@ -76,10 +98,19 @@ class NavigateEnv(gym.Env):
             high += [c.period_max_s] * 2
         self.period_range_s = (c.period_min_s, c.period_max_s)
         self.action_space = gym.spaces.Box(np.float32(low), np.float32(high), dtype=np.float32)
-        self.observation_space = gym.spaces.Box(-10.0, 10.0, shape=(n_sensors,), dtype=np.float32)
+        # the O2 as the controller sees it (normalised: 1 is environment.O2_ref); a value outside is clipped,
+        # with a warning
+        self.observation_space = gym.spaces.Box(-O2_BOUND, O2_BOUND, shape=(n_sensors,), dtype=np.float32)
         dt = self.base.simulation.dt_comm_s
         period = float(self.base.cell_parameters("L").get("T_period", 1.5))
-        self.steps_per_action = max(1, int(round((step_s or period) / dt)))
+        steps = (float(step_s) if step_s is not None else period) / dt
+        if step_s is not None and (steps < 1 - 1e-9 or abs(steps - round(steps)) > 1e-6 * max(1.0, steps)):
+            raise ValueError(
+                f"Navigate-v0: step_s = {step_s!r}: a whole number of communication steps (simulation.dt_comm_s = "
+                f"{dt:g} s), e.g. {dt:g} or {max(1, round(steps)) * dt:g}"
+            )
+        self.steps_per_action = max(1, int(round(steps)))
+        self._ended: str | None = "call reset() before the first step()"  # why step() cannot go on
         self.n_comm = self.base.simulation.n_comm
         self.target_m = np.array([env.target_x_m, env.target_y_m])
         self.target_radius_m = env.target_radius_m
@@ -93,22 +124,36 @@ class NavigateEnv(gym.Env):
         return self._scenarios[key]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"Navigate-v0: reset options = {options!r}: a dict, e.g. {{'start_heading_deg': 90.0}}")
+        unknown = sorted(str(k) for k in (options or {}) if k not in RESET_OPTIONS)
+        if unknown:
+            raise ValueError(f"Navigate-v0: reset option {unknown[0]!r} is not one of {', '.join(RESET_OPTIONS)}")
         heading = (options or {}).get("start_heading_deg")
+        if heading is not None:
+            x = real_number(heading)
+            if x is None or not math.isfinite(x):
+                raise ValueError(
+                    f"Navigate-v0: reset option start_heading_deg = {heading!r}: a finite number of degrees"
+                )
+            heading = x
+        super().reset(seed=seed)
         if heading is None:
             heading = float(self.np_random.uniform(0.0, 360.0))
         self.close()
-        self._cs = CoSimulation(self._scenario_at(float(heading)))
+        self._start_heading_deg = float(heading) % 360.0
+        self._cs = CoSimulation(self._scenario_at(self._start_heading_deg))
         self._law = self._cs.steering.law
         self._k = 0
         self._cs.sample(0)
         self._distance_m = self._distance()
+        self._ended = None
         return self._observation(), self._info()
 
     def step(self, action):
-        a = np.asarray(action, dtype=float).reshape(self.action_space.shape)
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"Navigate-v0: action {a.tolist()} is not finite")
+        if self._ended is not None or self._cs is None:
+            raise RuntimeError(f"Navigate-v0: {self._ended or 'the environment is closed'}; call reset()")
+        a = self._checked_action(action)
         gains = tuple(float(g) for g in np.clip(a[:2], 0.0, self.gain_max))
         if self.pacing:
             lo, hi = self.period_range_s
@@ -122,14 +167,35 @@ class NavigateEnv(gym.Env):
         cs.steering.call_again()  # the new command from this communication point on, whatever the rate
         cs.sample(self._k)  # the gains at this communication point: the new command (events are applied once)
         end = min(self._k + self.steps_per_action, self.n_comm)
-        while self._k < end:
-            cs.step()
-            self._k += 1
-            cs.sample(self._k)
+        try:
+            while self._k < end:
+                cs.step()
+                self._k += 1
+                cs.sample(self._k)
+        except BaseException:  # Ctrl-C or a failure inside a step: the run's state is no step's end
+            self._ended = f"the last step was stopped at t = {cs.t_s:.6g} s, inside a communication step"
+            raise
         before, self._distance_m = self._distance_m, self._distance()
         terminated = bool(self._distance_m <= self.target_radius_m)
         truncated = bool(self._k >= self.n_comm and not terminated)
+        if terminated or truncated:
+            self._ended = f"the episode ended ({'terminated' if terminated else 'truncated'} at t = {cs.t_s:.6g} s)"
         return self._observation(), float((before - self._distance_m) * 1e3), terminated, truncated, self._info()
+
+    def _checked_action(self, action) -> np.ndarray:
+        """The action as an array of the action space's shape, or a ValueError: real numbers only (no
+        bool, string, complex number or mapping), as many as the space holds, finite."""
+        shape = self.action_space.shape
+        names = "(gain_L, gain_R, period_L_s, period_R_s)" if self.pacing else "(gain_L, gain_R)"
+        a = None if isinstance(action, Mapping | str | bytes) else np.asarray(action)
+        if a is None or a.dtype.kind not in "iuf":
+            raise ValueError(f"Navigate-v0: action {action!r}: {shape[0]} real numbers {names}")
+        if a.size != shape[0] or a.ndim > 1 and a.shape != shape:
+            raise ValueError(f"Navigate-v0: action of shape {a.shape}: {shape[0]} real numbers {names}")
+        a = a.astype(float).reshape(shape)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"Navigate-v0: action {a.tolist()} is not finite")
+        return a
 
     def _distance(self) -> float:
         rod = self._cs.mech.rod_position_m
@@ -142,7 +208,14 @@ class NavigateEnv(gym.Env):
             if steering._o2 is not None
             else [steering.environment.O2_ref] * self.observation_space.shape[0]
         )
-        return np.clip(np.asarray(o2, dtype=np.float32), -10.0, 10.0)
+        seen = np.array(o2, dtype=np.float32)  # a copy: nothing done to it reaches the run
+        if np.any(np.abs(seen) > O2_BOUND):
+            warnings.warn(
+                f"Navigate-v0: the O2 at the sensors is {seen.tolist()} at t = {self._cs.t_s:.6g} s, outside the "
+                f"observation space [-{O2_BOUND:g}, {O2_BOUND:g}] (1 is environment.O2_ref): clipped",
+                stacklevel=3,
+            )
+        return np.clip(seen, -O2_BOUND, O2_BOUND)
 
     def _info(self) -> dict:
         rod = self._cs.mech.rod_position_m
@@ -151,9 +224,17 @@ class NavigateEnv(gym.Env):
             "distance_mm": self._distance_m * 1e3,
             "rod_m": (float(rod[0]), float(rod[1])),
             "heading_rad": float(self._cs.mech.heading),
+            "start_heading_deg": self._start_heading_deg,
         }
+
+    def __reduce__(self):
+        raise TypeError(
+            "Navigate-v0 cannot be pickled (it holds FMU instances and a PyBullet world); make a new one in each "
+            "process with gym.make(...) and the same arguments"
+        )
 
     def close(self):
         if self._cs is not None:
             self._cs.close()
             self._cs = None
+        self._ended = "the environment is closed"

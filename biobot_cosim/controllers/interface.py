@@ -11,9 +11,10 @@ A controller is an object with
   each period optional (absent: the arm keeps its period): the arm's next beat comes that long after
   its last one (at once if that time has passed).
 
-The master checks every command (``checked_command_set``): gains two finite numbers in [0, gain_max],
-periods finite numbers in [period_min_s, period_max_s]. Anything else, or an exception from the
-controller, ends the run with one line naming the controller, the time and the value (the rows
+The master checks every command (``checked_command_set``): gains two finite real numbers in [0,
+gain_max] (a tuple, a list or an array of two; a mapping with pacing), periods finite real numbers in
+[period_min_s, period_max_s]; a bool, a string, a set or a complex number is none. Anything else,
+or an exception from the controller, ends the run with one line naming the controller, the time and the value (the rows
 computed so far are kept; metadata.json says how the run ended).
 """
 
@@ -79,16 +80,34 @@ class Observation:
     extra: dict = field(default_factory=dict)
 
 
+def real_number(value) -> float | None:
+    """``value`` as a float if it is a real number (an int, a float, a numpy integer or floating scalar,
+    or a 0-d array of one), else None: a bool, a string, a complex number are no command."""
+    if isinstance(value, bool | np.bool_):
+        return None
+    if isinstance(value, int | float | np.integer | np.floating):
+        return float(value)
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf":
+        return float(value)
+    return None
+
+
+def number_text(x: float) -> str:
+    """``x`` as short as it reads back the same (3, 0.25, 1.0000000000000002): a message never rounds a
+    value to one that satisfies the bound it breaks."""
+    short = f"{x:g}"
+    return short if float(short) == x else repr(float(x))
+
+
 def checked_commands(name: str, t_s: float, value, gain_max: float) -> tuple[float, float]:
     """(gain_L, gain_R) from what a controller returned, or a SimulationError naming the controller,
-    the time and the value: two finite numbers in [0, gain_max]."""
-    try:
-        pair = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        pair = None
-    if pair is None or len(pair) != 2:
+    the time and the value: a pair (a tuple, a list or a 1-d array of two) of finite real numbers in
+    [0, gain_max]. A string, a set (no order), a bool or a complex number is no command."""
+    ordered = isinstance(value, list | tuple) or (isinstance(value, np.ndarray) and value.ndim == 1)
+    pair = tuple(real_number(v) for v in value) if ordered else None
+    if pair is None or len(pair) != 2 or None in pair:
         raise SimulationError(
-            f"controller {name} returned {_short(value)}; expected (gain_L, gain_R)",
+            f"controller {name} returned {_short(value)}; expected (gain_L, gain_R), two real numbers",
             t_s=t_s,
             participant=f"controller {name}",
         )
@@ -99,7 +118,8 @@ def checked_commands(name: str, t_s: float, value, gain_max: float) -> tuple[flo
             )
         if not 0.0 <= g <= gain_max:
             raise SimulationError(
-                f"controller {name} returned gain_{side} = {g:.6g}, outside [0, gain_max = {gain_max:g}]",
+                f"controller {name} returned gain_{side} = {number_text(g)}, outside [0, gain_max = "
+                f"{number_text(gain_max)}]",
                 t_s=t_s,
                 participant=f"controller {name}",
             )
@@ -129,6 +149,9 @@ def checked_command_set(
     missing = [k for k in GAIN_KEYS if k not in value]
     if missing:
         fail(f"returned {_short(dict(value))} without {missing[0]}")
+    for k in GAIN_KEYS:
+        if real_number(value[k]) is None:
+            fail(f"returned {k} = {_short(value[k])}; expected a real number")
     gains = checked_commands(name, t_s, tuple(value[k] for k in GAIN_KEYS), gain_max)
     given = [k for k in PERIOD_KEYS if k in value and value[k] is not None]
     if not given:
@@ -142,14 +165,16 @@ def checked_command_set(
         if v is None:
             periods.append(None)
             continue
-        try:
-            p = float(v)
-        except (TypeError, ValueError):
-            fail(f"returned {k} = {_short(v)}; expected a number of seconds")
+        p = real_number(v)
+        if p is None:
+            fail(f"returned {k} = {_short(v)}; expected a number of seconds (a real number, or None)")
         if not math.isfinite(p):
             fail(f"returned {k} = {p}")
         if not lo <= p <= hi:
-            fail(f"returned {k} = {p:.6g} s, outside [period_min_s = {lo:g}, period_max_s = {hi:g}]")
+            fail(
+                f"returned {k} = {number_text(p)} s, outside [period_min_s = {number_text(lo)}, "
+                f"period_max_s = {number_text(hi)}]"
+            )
         periods.append(p)
     return gains, (periods[0], periods[1])
 

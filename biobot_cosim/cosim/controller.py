@@ -90,7 +90,8 @@ class Steering:
         reset = getattr(self.law, "reset", None)
         if callable(reset):
             info = ControllerInfo(
-                sensors_m=self.sensors_m if self.sensors_m is not None else np.full((2, 2), np.nan),
+                # a copy: the steering's own positions stay the run's whatever the controller does to it
+                sensors_m=self.sensors_m.copy() if self.sensors_m is not None else np.full((2, 2), np.nan),
                 beat_period_s=tuple(T for T, _ in self.beat_clocks),
                 dt_comm_s=self.dt_comm_s,
                 rate=self.rate,
@@ -207,7 +208,8 @@ class Steering:
         beat, phase = clock if clock is not None else self.beats(t_s)
         dt = 0.0 if self._last_call_s is None else t_s - self._last_call_s
         self._last_call_s = t_s
-        obs = Observation(t_s=t_s, o2=o2, beat=beat, beat_phase=phase, dt_s=dt)
+        # the controller's own copy of the sample: what it does to obs.o2 never reaches the next call
+        obs = Observation(t_s=t_s, o2=np.array(o2, dtype=float), beat=beat, beat_phase=phase, dt_s=dt)
         w0 = time.perf_counter()
         value = self._call(self.law.step, t_s, obs)
         self.timings["controller_s"] += time.perf_counter() - w0

@@ -8,6 +8,7 @@ import hashlib
 import os
 from pathlib import Path
 
+from ..controllers.python_class import helper_files_cached as controller_helper_files
 from ..controllers.python_class import is_file_spec
 from ..controllers.python_class import source_file as controller_source_file
 from ..fmi.build import is_builtin
@@ -59,6 +60,8 @@ def named_files(settings: ScenarioSettings) -> list[str]:
         file = _controller_file(key, value)
         if file:
             files.append(file)
+            if key == "python" and file.endswith(".py"):  # and the helpers beside it that it imports
+                files += controller_helper_files(file)
     return sorted(dict.fromkeys(str(f) for f in files))
 
 
