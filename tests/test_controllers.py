@@ -397,6 +397,58 @@ def test_a_cell_fmu_is_no_controller_fmu_and_is_refused_before_any_work(tmp_path
     assert res.returncode == 1 and "output gain_L is missing" in res.stdout
 
 
+@pytest.mark.parametrize(
+    "value, toml, why",
+    [
+        ("abc", '"abc"', "controller.parameters.k_p = 'abc': expected a finite real number (k_p is a Real parameter)"),
+        (True, "true", "controller.parameters.k_p = True: expected a finite real number (k_p is a Real parameter)"),
+    ],
+)
+def test_a_controller_fmus_parameters_are_checked_against_its_variables_at_check(tmp_path, land_fmus, value, toml, why):
+    # issue 36: k_p = "abc" passed `check` and failed at 1 s; k_p = true ran with k_p = 1
+    f = tmp_path / "ctl_fmu.toml"
+    f.write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "ctl_fmu"\n[controller]\nlaw = "fmu"\n'
+        f'fmu = "builtin:DifferenceController"\nparameters = {{ k_p = {toml} }}\n'
+    )
+    res = subprocess.run([sys.executable, "-m", "biobot_cosim", "check", str(f)], capture_output=True, text=True)
+    assert res.returncode == 2 and why in res.stdout + res.stderr, res.stdout + res.stderr
+    ok = f.read_text().replace(f"k_p = {toml}", "k_p = 2")
+    f.write_text(ok)
+    assert subprocess.run([sys.executable, "-m", "biobot_cosim", "check", str(f)], capture_output=True).returncode == 0
+
+
+@pytest.mark.parametrize(
+    "args, status, said",
+    [
+        (["--controller", "--sensors", "0"], 2, "--sensors 0: give 1 to 16 sensors"),
+        (["--controller", "--sensors", "-1"], 2, "--sensors -1: give 1 to 16 sensors"),
+        (["--controller", "--sensors", "1000000"], 2, "--sensors 1000000: give 1 to 16 sensors"),
+        (["--sensors", "2"], 2, "--sensors 2: only with --controller"),
+        (["--controller", "--sensors", "2"], 1, "input O2_1 is missing"),
+        (["--controller"], 0, "conforms to the controller interface"),
+    ],
+)
+def test_fmu_check_of_a_controller_takes_a_sensible_number_of_sensors(args, status, said, land_fmus):
+    # issue 36: --sensors 0 and -1 were taken, 1000000 printed 52 MB, --sensors without --controller was ignored
+    res = subprocess.run(
+        [sys.executable, "-m", "biobot_cosim", "fmu", "check", *args, "builtin:DifferenceController"],
+        capture_output=True,
+        text=True,
+    )
+    out = res.stdout + res.stderr
+    assert res.returncode == status and said in out and len(out) < 2000, out[:500]
+
+
+def test_fmu_check_of_a_name_of_no_project_fmu_is_bad_input(land_fmus):
+    res = subprocess.run(
+        [sys.executable, "-m", "biobot_cosim", "fmu", "check", "--controller", "builtin:Nope"],
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 2 and "'builtin:Nope' names no project FMU" in res.stdout  # bad input, as a missing file
+
+
 def test_export_ssp_carries_a_controller_fmu_as_a_component_of_its_own(tmp_path, land_fmus):
     import zipfile
 

@@ -225,3 +225,33 @@ def test_the_pacer_starts_where_the_own_clock_is_for_any_phase_and_keeps_enough_
     for k in range(300):
         p.advance(k * 0.01, 0.01)
     assert p.t_stim_s[1] == pytest.approx(2.6) and p.t_stim_prev_s[1] == pytest.approx(2.1)
+
+
+@pytest.mark.parametrize(
+    "lines, said",
+    [
+        (
+            "[cell.parameters]\nT_period = 8.0\n[controller]\npacing = true\n",
+            "cell.parameters.T_period: T_period = 8 s is outside [controller.period_min_s = 0.33, period_max_s = 6]",
+        ),
+        (
+            "[cell]\nhypoxia_force_drop = 0.3\nhypoxia_O2_normoxic = 0.2\nhypoxia_O2_hypoxic = 0.9\n",
+            "cell.hypoxia_O2_hypoxic: 0.9 is above hypoxia_O2_normoxic = 0.2",
+        ),
+    ],
+)
+def test_settings_that_would_be_ignored_silently_are_refused_at_check(tmp_path, land_fmus, lines, said):
+    # issue 36: a cell period the pacer cannot beat at, and inverted hypoxia thresholds (the hypoxia off)
+    from biobot_cosim.cosim.checks import load_checked
+    from biobot_cosim.errors import ScenarioError
+    from biobot_cosim.paths import PAPER_SCENARIOS
+
+    f = tmp_path / "odd.toml"
+    f.write_text(f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "odd"\n{lines}')
+    with pytest.raises(ScenarioError) as err:
+        load_checked(f)
+    assert said in str(err.value)
+    f.write_text(
+        f.read_text().replace("T_period = 8.0", "T_period = 1.5").replace("O2_hypoxic = 0.9", "O2_hypoxic = 0.2")
+    )
+    load_checked(f)  # inside the range, or equal thresholds (a documented step): taken

@@ -6,6 +6,7 @@ import math
 import re
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -149,3 +150,15 @@ def test_step_combinations(tmp_path, dt_comm, dt_phys, duration):
     assert sim.dt_comm_s >= sim.dt_physics_s > 0 and sim.duration_s > 0
     n = sim.dt_comm_s / sim.dt_physics_s
     assert abs(n - round(n)) <= 1e-9 * n
+    assert sim.n_comm >= 1  # and a run takes at least one step
+
+
+@pytest.mark.parametrize("duration", [1e-300, 1e-4, 0.0019])
+def test_a_run_shorter_than_one_communication_step_is_refused(tmp_path, duration):
+    # issue 36: 1e-300 s ran "complete" with 0 steps (1e-4 was refused, as not a whole number of steps)
+    f = tmp_path / "short.toml"
+    f.write_text(f"[simulation]\nduration_s = {duration!r}\n")
+    with pytest.raises(
+        ScenarioError, match=rf"duration_s: {duration!r} s is shorter than one communication step of 0.002 s"
+    ):
+        scenario.load(f)

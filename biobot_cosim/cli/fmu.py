@@ -99,16 +99,26 @@ def _cmd_info(args) -> int:
 def _cmd_check(args) -> int:
     from ..cells.interface import check_fmu
     from ..controllers.fmu import check_controller_fmu
+    from ..controllers.settings import MAX_SENSORS
     from ..errors import FmuError
     from ..fmi.build import fmu_file
     from .run import summary_line
 
+    if args.sensors is not None and not args.controller:
+        raise FmuError(f"--sensors {args.sensors}: only with --controller (the O2 inputs of a controller FMU)")
+    if args.sensors is not None and not 1 <= args.sensors <= MAX_SENSORS:
+        raise FmuError(
+            f"--sensors {args.sensors}: give 1 to {MAX_SENSORS} sensors (controller.sensors_m holds at most "
+            f"{MAX_SENSORS}), or leave it out for the two anterior legs (inputs O2_L, O2_R)"
+        )
     failed, unusable = 0, 0
     for reference in args.paths:
         try:
             path = fmu_file(reference)
-        except FmuError as exc:  # a builtin: name of no project FMU
-            path, problems = Path(reference), [str(exc)]
+        except FmuError as exc:  # a builtin: name of no project FMU: bad input, as a missing file is
+            print(f"{reference}: {exc}")
+            failed, unusable = failed + 1, unusable + 1
+            continue
         else:
             why = _unusable(reference, path)
             if why:  # bad input (exit 2), not an FMU that misses the interface (exit 1)
@@ -116,7 +126,7 @@ def _cmd_check(args) -> int:
                 failed, unusable = failed + 1, unusable + 1
                 continue
             if args.controller:
-                problems = check_controller_fmu(path, args.sensors)
+                problems = check_controller_fmu(path, args.sensors or 0)
             else:
                 problems = check_fmu(path, strict=args.strict, load_binary=True)
         if problems:
@@ -189,7 +199,11 @@ def add_commands(sub) -> None:
         help="check against the controller interface instead (O2 inputs, gain_L and gain_R outputs)",
     )
     p.add_argument(
-        "--sensors", type=int, default=0, metavar="N", help="with --controller: N sensors (inputs O2_1..O2_N)"
+        "--sensors",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --controller: N sensors, 1 to 16 (inputs O2_1..O2_N; default the two legs, O2_L and O2_R)",
     )
     p.set_defaults(func=_cmd_check)
     p = fsub.add_parser(

@@ -111,6 +111,14 @@ def _cell_model_problems(scenario: Scenario) -> list[str]:
                         "that is not paced, beats only on its own clock (rebuild it, or set controller.pacing = false)"
                     )
                     continue
+                period = scenario.cell_parameters(side, joint).get("T_period")
+                lo, hi = scenario.controller.period_min_s, scenario.controller.period_max_s
+                if isinstance(period, int | float) and not lo <= period <= hi:
+                    problems.append(
+                        f"{where}: {_key_setting(scenario, side, joint, 'T_period')}: T_period = {period:g} s is "
+                        f"outside [controller.period_min_s = {lo:g}, period_max_s = {hi:g}], the periods the "
+                        "pacer beats at (widen that range, or set the cells' period inside it)"
+                    )
             variables = {v.name: v for v in load_model_description(fmu).modelVariables}
             names = set(variables)
             own = getattr(cell.joints, jid)

@@ -148,6 +148,10 @@ class Simulation(BaseModel):
                 f"duration_s: {self.duration_s} s is more than {MAX_COMMUNICATION_STEPS:g} communication "
                 f"steps of {self.dt_comm_s} s"
             )
+        elif n < 1 - 1e-9:  # 1e-300 s is a whole number of steps too: none
+            problems.append(
+                f"duration_s: {self.duration_s} s is shorter than one communication step of {self.dt_comm_s} s"
+            )
         elif abs(n - round(n)) > 1e-9 * max(n, 1):
             problems.append(
                 f"duration_s: {self.duration_s} is not a whole number of communication steps of {self.dt_comm_s} s"
@@ -254,7 +258,13 @@ class Cell(BaseModel):
     )
     hypoxia_O2_normoxic: float = Field(1.0, ge=0, le=1e6, description="O2 at and above which the cells give full force")
     hypoxia_O2_hypoxic: float = Field(
-        0.2, ge=0, le=1e6, description="O2 at and below which they lose hypoxia_force_drop (linear between)"
+        0.2,
+        ge=0,
+        le=1e6,
+        description=(
+            "O2 at and below which they lose hypoxia_force_drop (linear between; at most hypoxia_O2_normoxic: "
+            "equal, a step from full force to the drop at that O2)"
+        ),
     )
     A_film_m2: float = Field(1e-7, gt=0, le=1.0, description="film cross-section, for torque_from_tension")
     moment_arm_m: float = Field(
@@ -267,6 +277,11 @@ class Cell(BaseModel):
             raise ValueError(f"tau_sign: {list(self.tau_sign)} must be +1 or -1 for each joint")
         if not self.fmu.strip():
             raise ValueError("fmu: empty: name an FMU file (relative to the scenario file) or builtin:<Model>")
+        if self.hypoxia_O2_hypoxic > self.hypoxia_O2_normoxic:  # the ramp would switch the hypoxia off
+            raise ValueError(
+                f"hypoxia_O2_hypoxic: {self.hypoxia_O2_hypoxic:g} is above hypoxia_O2_normoxic = "
+                f"{self.hypoxia_O2_normoxic:g}: the force falls from normoxic down to hypoxic (equal: a step there)"
+            )
         return self
 
 
