@@ -381,3 +381,16 @@ def test_a_study_given_as_a_dict_reads_its_paths_from_here_and_is_named_as_a_dic
     text = str(info.value)
     assert text.startswith("study (dict): design.variables[0] (T)") and "biobot-study-" not in text
     assert f"{tmp_path / 'mine.toml'}: " in text and "robot.nope: unknown key" in text
+
+
+def test_a_failed_run_warns_that_its_metrics_are_partial(land_fmus):
+    # issue 36: the paper's friction law at v_reg 1e-4 stalls within a second; bc.run returned a plausible speed
+    # without a word (an interrupted run warned)
+    with pytest.warns(
+        UserWarning,
+        match=r"VS: .*implicit step did not converge.*; the result is partial: its metrics "
+        r"cover the 0\.\d+ s of 2 s it ran",
+    ):
+        r = bc.run("paper:VS", duration_s=2.0, set={"friction.v_reg_m_s": 1e-4})
+    assert not r.complete and r.t_end_s < 1.0
+    assert "implicit step did not converge" in repr(r)  # its repr says so too

@@ -312,7 +312,8 @@ def test_fmu_info_and_check_take_builtin_names(land_fmus, capsys, name):
 
 
 def test_fmu_check_of_an_unknown_builtin_lists_it_and_sums_up(land_fmus, capsys):
-    assert main(["fmu", "check", "builtin:LandCardiomyocyte", "builtin:Nope"]) == 1
+    # a name of no project FMU is bad input (2), as a missing file is (issue 36: it exited 1, "does not conform")
+    assert main(["fmu", "check", "builtin:LandCardiomyocyte", "builtin:Nope"]) == 2
     out, err = capsys.readouterr()
     assert "'builtin:Nope' names no project FMU (known: builtin:LandCardiomyocyte" in out
     assert out.splitlines()[-1] == "1 of 2 FMUs do not conform" and "Traceback" not in err

@@ -249,6 +249,23 @@ def test_what_a_controller_is_handed_is_its_own(stateful_scenario, tmp_path):
     assert a.metrics["final_heading_deg"] == b.metrics["final_heading_deg"]
 
 
+def test_events_that_move_the_target_or_name_a_missing_controller_are_refused_at_check(tmp_path):
+    # issue 36: a moved target passed check, and the run stopped at the old one; a missing class failed at 2 s
+    (tmp_path / "ctl.py").write_text(EXAMPLE.read_text())
+    f = tmp_path / "ev.toml"
+    base = (
+        f'extends = "{(REPO_ROOT / "scenarios/navigate/V_45.toml").as_posix()}"\nname = "ev"\n'
+        '[controller]\nlaw = "python"\npython = "ctl.py:SilenceWeakArm"\nparameters = { threshold = 0.0 }\n'
+    )
+    f.write_text(base + '[[events]]\nt_s = 2.0\nset = "controller.python"\nvalue = "ctl.py:Missing"\n')
+    res = subprocess.run([sys.executable, "-m", "biobot_cosim", "check", str(f)], capture_output=True, text=True)
+    assert res.returncode == 2 and "events[0]: at t = 2 s, controller.python = " in res.stdout, res.stdout
+    assert "has no class Missing" in res.stdout
+    f.write_text(base + '[[events]]\nt_s = 50.0\nset = "environment.target_x_m"\nvalue = 0.01\n')
+    res = subprocess.run([sys.executable, "-m", "biobot_cosim", "check", str(f)], capture_output=True, text=True)
+    assert res.returncode == 2 and "events[0].set: 'environment.target_x_m': the target is the run's" in res.stdout
+
+
 BAD = {
     "raises": (
         "def step(self, obs):\n        raise RuntimeError('sensor lost')",

@@ -48,6 +48,25 @@ def test_an_unreached_target_says_why():
     )
 
 
+def test_a_run_that_starts_inside_the_target_says_so(land_fmus):
+    # issue 36: time_to_target_s 0 with a null_because saying "the target was not reached"
+    sets = ["simulation.duration_s=2", "environment.target_x_m=0.0", "environment.target_y_m=0.0"]
+    m = _run(
+        PAPER_SCENARIOS["VS"], sets + ["environment.target_radius_m=1e-3", "simulation.stop_at_target=true"]
+    ).metrics
+    assert m["time_to_target_s"] == 0.0 and math.isnan(m["time_ratio"])
+    assert m["null_because"]["time_ratio"] == "the run started inside the target"
+    assert "not reached" not in " ".join(m["null_because"].values())
+
+
+def test_the_heading_turned_is_positive_clockwise(land_fmus):
+    # the documented sign of final_heading_deg: the negative of the change of heading_rad (clockwise, to the right)
+    r = _run(PAPER_SCENARIOS["VG"], ["simulation.duration_s=6"])
+    h = r.data[:, r.columns.index("heading_rad")]
+    assert r.metrics["final_heading_deg"] == pytest.approx(-math.degrees(h[-1] - h[0]), rel=1e-12)
+    assert r.metrics["final_heading_deg"] != 0.0
+
+
 def test_the_start_heading_turns_the_run_and_changes_nothing_else(land_fmus):
     a = _run(PAPER_SCENARIOS["VS"], ["simulation.duration_s=3"])
     b = _run(PAPER_SCENARIOS["VS"], ["simulation.duration_s=3", "simulation.start_heading_deg=90"])

@@ -189,12 +189,13 @@ def test_events_are_checked_against_the_scenarios_own_sections(tmp_path):
         f.write_text(base + events)
         return scenario.load(f)
 
-    # a switch to the grid the scenario describes, and a target moved, are accepted
-    sc = load(
-        '[[events]]\nt_s = 2.0\nset = "environment.kind"\nvalue = "grid"\n'
-        '[[events]]\nt_s = 3.0\nset = "environment.target_x_m"\nvalue = 0.006\n'
-    )
-    assert [e.set for e in sc.events] == ["environment.kind", "environment.target_x_m"]
+    # a switch to the grid the scenario describes is accepted
+    sc = load('[[events]]\nt_s = 2.0\nset = "environment.kind"\nvalue = "grid"\n')
+    assert [e.set for e in sc.events] == ["environment.kind"]
+    # a target moved is not (issue 36: the run stopped at the old target and every navigation metric measured
+    # from it, while the scenario said the new one)
+    with pytest.raises(ScenarioError, match=r"events\[0\].set: 'environment.target_x_m': the target is the run's"):
+        load('[[events]]\nt_s = 3.0\nset = "environment.target_x_m"\nvalue = 0.006\n')
     with pytest.raises(
         ScenarioError,
         match=r"events\[0\]: at t = 2.0 s, controller.gain_min = 1.5: gain_min: 1.5 is "

@@ -229,8 +229,8 @@ def run(
         False, ``interrupted`` True and ``message`` says ``interrupted at t = ... s``; a warning says
         so too. Its FMU instances are closed, and a result folder is marked incomplete. (An interrupt
         before the first step, while the FMUs load, raises KeyboardInterrupt: nothing ran.) A run
-        that fails (a non-finite torque, a full disk) also returns, ``message`` saying why; check
-        ``complete``.
+        that fails (a non-finite torque, a stalled implicit step, a full disk) also returns, ``message``
+        saying why, with a warning that its metrics cover only the time it ran; check ``complete``.
 
     Raises:
         ScenarioError: a missing or unreadable file, an unknown key, a wrong type or a value out of
@@ -264,6 +264,10 @@ def run(
         complete = result.complete
     finally:
         close(complete)
-    if result.interrupted:
-        warnings.warn(f"{sc.name}: {result.message}", stacklevel=2)
+    if not result.complete:  # interrupted or failed: its metrics cover only the time it ran
+        warnings.warn(
+            f"{sc.name}: {result.message}; the result is partial: its metrics cover the {result.t_end_s:g} s "
+            f"of {sc.simulation.duration_s:g} s it ran",
+            stacklevel=2,
+        )
     return result

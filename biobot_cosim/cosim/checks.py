@@ -17,6 +17,7 @@ from ..cells.interface import bind
 from ..cells.presets import PRESETS
 from ..controllers import make_controller
 from ..errors import FmuError, ScenarioError
+from ..fmi.build import fmu_file
 from ..fmi.description import load_model_description
 from ..mechanics.robot import JOINT_NAMES, SIDES
 from .coupling import ARM_KEYS, PACE_ROLES, absent_preset_keys, open_joint
@@ -63,7 +64,7 @@ def check_cell_models(scenario: Scenario) -> list[str]:
         if len(_CHECKED) >= 64:  # a study plans thousands of scenarios: keep the latest few
             del _CHECKED[next(iter(_CHECKED))]
         _CHECKED[key] = _cell_model_problems(scenario)
-    return list(_CHECKED[key]) + controller_problems(scenario)
+    return list(_CHECKED[key]) + controller_problems(scenario) + event_controller_problems(scenario)
 
 
 def controller_problems(scenario: Scenario) -> list[str]:
@@ -82,6 +83,29 @@ def controller_problems(scenario: Scenario) -> list[str]:
     if c.law == "fmu" and callable(close):
         close()
     return []
+
+
+def event_controller_problems(scenario: Scenario) -> list[str]:
+    """Every event that switches to a controller class or FMU that does not load, named by its index and
+    time, before any work (as the start's controller is)."""
+    from ..controllers.fmu import controller_fmu_problems
+    from ..controllers.python_class import load_class
+
+    problems = []
+    n_sensors = len(scenario.settings.controller.sensors_m)
+    for k, ev in enumerate(scenario.settings.events):
+        at = f"{scenario.path}: events[{k}]: at t = {ev.t_s:g} s, {ev.set} = {ev.value!r}"
+        if ev.set == "controller.python" and isinstance(ev.value, str) and ev.value:
+            try:
+                load_class(ev.value)
+            except ScenarioError as exc:
+                problems += [f"{at}: {p.removeprefix('controller.python: ')}" for p in exc.problems]
+        elif ev.set == "controller.fmu" and isinstance(ev.value, str) and ev.value:
+            try:
+                problems += [f"{at}: {p}" for p in controller_fmu_problems(fmu_file(ev.value), n_sensors)]
+            except FmuError as exc:
+                problems.append(f"{at}: {exc}")
+    return problems
 
 
 def _cell_model_problems(scenario: Scenario) -> list[str]:

@@ -312,8 +312,13 @@ class Output(BaseModel):
 EVENT_SECTIONS = {"environment": Environment, "controller": Controller}
 
 
+# keys no event may set (what the run's metrics are measured against)
+FIXED_BY_EVENTS = ("environment.target_x_m", "environment.target_y_m", "environment.target_radius_m")
+
+
 class Event(BaseModel):
-    """At t_s, set an environment or controller key to value (``[[events]]``)."""
+    """At t_s, set an environment or controller key to value (``[[events]]``; not the target:
+    ``FIXED_BY_EVENTS``)."""
 
     model_config = CONFIG
 
@@ -328,6 +333,12 @@ class Event(BaseModel):
         if model is None or key not in model.model_fields:
             known = ", ".join(f"{s}.{k}" for s, m in EVENT_SECTIONS.items() for k in m.model_fields)
             raise ValueError(f"set: {self.set!r} is not an environment.* or controller.* key (known: {known})")
+        if self.set in FIXED_BY_EVENTS:  # the run's arrival and every navigation metric measure from it
+            raise ValueError(
+                f"set: {self.set!r}: the target is the run's, fixed from its start (stop_at_target and the "
+                "navigation metrics measure from it): set environment.target_* in the scenario, or move the "
+                "field (environment.centre_x_m, ...) at the event"
+            )
         try:  # the value must be of the key's type and in its range (the rules between keys: below)
             field = model.model_fields[key]
             TypeAdapter(Annotated[field.annotation, field]).validate_python(self.value, strict=True)

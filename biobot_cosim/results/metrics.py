@@ -508,7 +508,10 @@ def compute_metrics(columns: list[str], data: np.ndarray, context: MetricsContex
     - power_uW: mean over t >= t_start of the sum over joints of |tau omega| (the paper's "absolute
       output power"); positive_power_uW and net_power_uW: of the summed joint power, its positive
       part and itself. cost_of_transport = power / (weight x speed).
-    - heading_rate_deg_s: final heading / time (the paper: 0.107 deg/s = 6.4 deg / 60 s);
+    - final_heading_deg: the turn from the start heading at the run's end, positive clockwise seen from
+      above (to the robot's right: the world heading ``heading_rad`` fell; the paper's sign, its VG robot
+      turning away from the weakened arm); heading_rate_deg_s: final heading / time (the paper: 0.107
+      deg/s = 6.4 deg / 60 s);
       fitted_heading_rate_deg_s: the least-squares slope over t >= t_start.
     - turning_radius_mm: windowed speed / |fitted heading rate| (the steady turn's radius; NaN where it
       does not turn; the chord for the arc: within 1 % for a turn of up to 28 deg in the window);
@@ -532,9 +535,11 @@ def navigation(t, x, y, heading, target_m, radius_m, period_s) -> dict:
       arrival (else at the end of the run), from the position once per beat (the stepping within a
       beat, a few um back and forth, is not progress);
     - heading errors: the angle from the body's heading to the target's direction (positive: the
-      target to the left), its mean magnitude until arrival (else over the whole run) and its value
-      at the end (behind the robot, +-180, once it has passed the target);
-    - chemotactic_index, final_distance_mm, time_ratio: ``_progress_metrics``.
+      target to the left), its mean magnitude until arrival (else over the whole run) and, as
+      final_heading_error_deg, its value at the run's last sample (behind the robot, +-180, once it has
+      passed the target; a run that stops at the target ends at its arrival);
+    - chemotactic_index, final_distance_mm (at the path's end: at arrival, else at the run's end; a run
+      that goes on past the target may end elsewhere), time_ratio: ``_progress_metrics``.
     """
     d = np.hypot(x - target_m[0], y - target_m[1])
     inside = np.flatnonzero(within_target(d, radius_m))
@@ -590,6 +595,14 @@ def _reasons(metrics: dict, n_strides: int) -> dict[str, str]:
         "path_ratio": "the robot did not move",
         "chemotactic_index": "the robot did not move",
     }
+    arrival = metrics.get("time_to_target_s")
+    if isinstance(arrival, float) and math.isfinite(arrival) and arrival <= 1e-9:  # runs start at t = 0
+        # it started inside the target: reached at once, no path and no straight-line time to compare
+        known.update(
+            time_ratio="the run started inside the target",
+            path_ratio="the run started inside the target (no path)",
+            chemotactic_index="the run started inside the target (no path)",
+        )
     out = {}
     for key, value in metrics.items():
         values = value if isinstance(value, list) else [value]
