@@ -47,7 +47,8 @@ def assert_a_bad_controller_ends_the_run(tmp_path, class_code: str, message: str
         f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n[simulation]\nduration_s = {duration_s!r}\n'
         f'[controller]\nlaw = "python"\npython = "bad.py:Bad"\nt_enable_s = 1.0\n{controller}'
     )
-    r = bc.run(tmp_path / "bad.toml", output=tmp_path / "out")
+    with pytest.warns(UserWarning, match="the result is partial: its metrics cover the 0.998 s"):  # said, as well
+        r = bc.run(tmp_path / "bad.toml", output=tmp_path / "out")
     assert (
         not r.complete
         and message in r.message

@@ -4,6 +4,7 @@ package does not import Gymnasium."""
 
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -101,7 +102,8 @@ def test_an_episode_ends_at_the_target(land_fmus):
 )
 def test_bad_arguments_are_refused_in_one_line_before_any_work(kwargs, message):
     # issue 36: step_s=0 meant one beat, -1 and 1e-9 one 2 ms step, 0.003 4 ms, True a 1 s episode, "no" pacing on
-    with pytest.raises(ValueError) as err:
+    with pytest.raises(ValueError) as err, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # gym.make's own note of a render mode the env does not list
         gym.make("biobot_cosim/Navigate-v0", **kwargs)
     assert message in str(err.value) and "\n" not in str(err.value)
 

@@ -179,7 +179,8 @@ def test_an_event_cannot_switch_pacing_and_export_refuses_it(tmp_path):
         f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "ev"\n[simulation]\nduration_s = 1.0\n'
         '[[events]]\nt_s = 0.5\nset = "controller.pacing"\nvalue = true\n'
     )
-    r = bc.run(tmp_path / "ev.toml")
+    with pytest.warns(UserWarning, match="the result is partial"):
+        r = bc.run(tmp_path / "ev.toml")
     assert not r.complete and "event controller.pacing = True: pacing is set for the whole run" in r.message
     sc = scenario.load(PAPER_SCENARIOS["VS"], ["controller.pacing=true"])
     assert any("controller.pacing: true cannot be exported" in p for p in export_problems(sc))
