@@ -273,6 +273,21 @@ BAD = {
     ),
     "nan": ("def step(self, obs):\n        return (float('nan'), 1.0)", "returned gain_L = nan"),
     "range": ("def step(self, obs):\n        return (1.0, 3.0)", "returned gain_R = 3, outside [0, gain_max = 1]"),
+    # issue 36: sys.exit(3) made `run` exit 3 with no line; a KeyboardInterrupt of the class's own read as a
+    # signal; a BiobotError of its own did not name the controller
+    "exits": (
+        "def step(self, obs):\n        import sys\n        sys.exit(3)",
+        "raised in step: SystemExit: 3 (a controller cannot stop the process",
+    ),
+    "interrupts": (
+        "def step(self, obs):\n        raise KeyboardInterrupt",
+        "raised in step: KeyboardInterrupt (a controller cannot stop the process",
+    ),
+    "biobot_error": (
+        "def step(self, obs):\n        from biobot_cosim.errors import ScenarioError\n"
+        "        raise ScenarioError('mine')",
+        "raised in step: ScenarioError: mine",
+    ),
 }
 
 
@@ -280,6 +295,30 @@ BAD = {
 def test_a_bad_controller_ends_the_run_in_one_line_and_keeps_the_rows(case, tmp_path):
     body, message = BAD[case]
     assert_a_bad_controller_ends_the_run(tmp_path, "class Bad:\n    " + body + "\n", message, "", 3.0)
+
+
+@pytest.mark.parametrize(
+    "code, message",
+    [
+        ("import sys\nsys.exit(5)\n", "the module does not import: SystemExit: 5"),
+        (
+            "class Bad:\n    def reset(self, info):\n        raise RuntimeError('no calibration')\n"
+            "    def step(self, obs):\n        return 1.0, 1.0\n",
+            "raised in reset: RuntimeError: no calibration",
+        ),
+    ],
+)
+def test_a_controller_that_exits_or_fails_its_reset_is_refused_by_check_in_one_line(code, message, tmp_path):
+    # issue 36: sys.exit(5) at a file's top made `check` exit 5 silently; a reset that raises passed `check`
+    (tmp_path / "bad.py").write_text(code)
+    (tmp_path / "bad.toml").write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n[controller]\nlaw = "python"\n'
+        'python = "bad.py:Bad"\n'
+    )
+    res = subprocess.run(
+        [sys.executable, "-m", "biobot_cosim", "check", str(tmp_path / "bad.toml")], capture_output=True, text=True
+    )
+    assert res.returncode == 2 and message in res.stdout, res.stdout + res.stderr
 
 
 @pytest.mark.parametrize(

@@ -541,3 +541,27 @@ def test_a_bad_value_in_a_list_design_is_one_error_naming_its_key(tmp_path, valu
         run_study(f, tmp_path / "out")
     assert info.value.problems == [f"{f}: design.points[0].T_ref_kPa: {message}"]
     assert not (tmp_path / "out").exists()
+
+
+def test_a_path_in_a_study_files_set_is_the_files_whatever_the_working_folder(tmp_path, monkeypatch, land_fmus):
+    # issue 36: studies/turning_runtime_pacing.toml ran only from the checkout root (its set's class path was
+    # taken from the working folder) and the error blamed design.variables[0]
+    from biobot_cosim.paths import CHECKOUT_DIR
+    from biobot_cosim.studies.plan import check_study
+    from biobot_cosim.studies.study_file import load_study
+
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    (folder / "ctl.py").write_text((CHECKOUT_DIR / "examples/controllers/silence_weak_arm.py").read_text())
+    (folder / "s.toml").write_text(
+        'name = "relpath"\nscenarios = ["paper:VG"]\nduration_s = 0.1\n'
+        "set = ['controller.law=\"python\"', 'controller.python=\"ctl.py:SilenceWeakArm\"']\n"
+        '[design]\nkind = "grid"\n[[design.variables]]\nname = "T"\nkey = "cell.parameters.T_ref"\n'
+        "values = [20.0]\n"
+    )
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    bases = check_study(load_study(folder / "s.toml"))
+    (sc,) = bases.scenarios.values()
+    assert sc.settings.controller.python == f"{(folder / 'ctl.py').resolve()}:SilenceWeakArm"

@@ -138,7 +138,7 @@ def load_class(spec: str) -> type:
                     module = _execute(fresh, package=where.rpartition(".")[0])
         except ScenarioError:
             raise
-        except Exception as exc:  # the user's module failed to import: its own error, in one line
+        except (Exception, SystemExit) as exc:  # the user's module failed to import (or called sys.exit): one line
             raise ScenarioError(
                 f"controller.python: {spec}: the module does not import: {type(exc).__name__}: {exc}"
             ) from None

@@ -16,7 +16,7 @@ from pathlib import Path
 from ..cells.interface import bind
 from ..cells.presets import PRESETS
 from ..controllers import make_controller
-from ..errors import FmuError, ScenarioError
+from ..errors import FmuError, ScenarioError, SimulationError
 from ..fmi.build import fmu_file
 from ..fmi.description import load_model_description
 from ..mechanics.robot import JOINT_NAMES, SIDES
@@ -73,6 +73,17 @@ def controller_problems(scenario: Scenario) -> list[str]:
     c = scenario.settings.controller
     if c.law not in ("python", "fmu"):
         return []
+    if c.law == "python":  # made as a run makes it, its reset(info) called: a reset that raises is refused here
+        from .robot_parts import steering_and_events
+
+        try:
+            steering, _ = steering_and_events(scenario.settings)
+        except ScenarioError as exc:
+            return [f"{scenario.path}: {p}" for p in exc.problems]
+        except SimulationError as exc:
+            return [f"{scenario.path}: controller.python: {str(exc).split(' (t = ')[0]}"]
+        steering.close()
+        return []
     try:
         law = make_controller(c, scenario.environment.O2_ref)
     except ScenarioError as exc:
@@ -80,7 +91,7 @@ def controller_problems(scenario: Scenario) -> list[str]:
     except FmuError as exc:  # a builtin: name of no project FMU
         return [f"{scenario.path}: controller.fmu: {exc}"]
     close = getattr(law, "close", None)
-    if c.law == "fmu" and callable(close):
+    if callable(close):
         close()
     return []
 

@@ -72,6 +72,8 @@ class Steering:
         self._last_beat = None
         self.timings = {"controller_s": 0.0, "controller_calls": 0}
         self.pacer = None  # controller.pacing: the master's stimuli (attach_pacer), which a command may pace
+        # whether a run's handler takes SIGINT and SIGTERM (then a KeyboardInterrupt is the class's own)
+        self.signals_caught = False
         self._make_law()
 
     # -- the controller ---------------------------------------------------------------------------
@@ -125,15 +127,25 @@ class Steering:
     def _call(self, fn, t_s: float, arg):
         try:
             return fn(arg)
-        except BiobotError:
-            raise
-        except Exception as exc:  # the controller's own error, in one line that names it and the time
-            what = getattr(fn, "__name__", "call")
-            raise SimulationError(
-                f"controller {self.name} raised in {what}: {type(exc).__name__}: {exc}",
-                t_s=t_s,
-                participant=f"controller {self.name}",
-            ) from None
+        except SimulationError as exc:
+            if (getattr(exc, "participant", None) or "").startswith("controller"):
+                raise  # already names it
+            self._raised(fn, t_s, exc)
+        except KeyboardInterrupt as exc:
+            if not self.signals_caught:  # no run's handler: a real Ctrl-C, which may land in the controller
+                raise
+            self._raised(fn, t_s, exc)  # the run's handler takes the signals: this one the class raised
+        except (Exception, SystemExit) as exc:  # the controller's own error (a sys.exit too), named, with the time
+            self._raised(fn, t_s, exc)
+
+    def _raised(self, fn, t_s: float, exc: BaseException):
+        what = getattr(fn, "__name__", "call")
+        text = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        if isinstance(exc, SystemExit | KeyboardInterrupt):
+            text += " (a controller cannot stop the process: the run ends, its rows kept)"
+        raise SimulationError(
+            f"controller {self.name} raised in {what}: {text}", t_s=t_s, participant=f"controller {self.name}"
+        ) from None
 
     def set(self, section: str, key: str, value, t_s: float | None = None) -> None:
         """Change a controller or environment key (an event); a field that cannot be built (a grid

@@ -277,6 +277,7 @@ class CoSimulation:
         wall0 = time.perf_counter()
         complete, message = False, ""
         old_handlers = self._install_signal_handlers()
+        self.steering.signals_caught = bool(old_handlers)
         k = 0
         raised = None
         try:
@@ -320,6 +321,7 @@ class CoSimulation:
             message = f"failed at t = {k * self.dt_comm:.6g} s: {type(exc).__name__}: {exc}"
         finally:
             self._restore_signal_handlers(old_handlers)
+            self.steering.signals_caught = False
             if writer:
                 try:
                     writer.close()

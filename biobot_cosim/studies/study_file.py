@@ -18,6 +18,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from ..cosim.overrides import override_with_paths_from
 from ..cosim.scenario_validation import describe_problem
 from ..cosim.schema import check_name
 from ..errors import ScenarioError
@@ -368,7 +369,9 @@ def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: s
 def common_overrides(study: Study) -> tuple[list[str], list[str]]:
     """The overrides of every run and where each comes from: the file's ``set``, its ``duration_s``,
     then ``--set`` (last: the command line wins)."""
-    common = list(study.own_set)
+    # the file's own paths (a controller's class, an FMU, a grid) from its folder, as its scenarios' are;
+    # the command line's --set from the working folder
+    common = [override_with_paths_from(item, study.base_dir) for item in study.own_set]
     labels = [study.override_origin(i) for i in range(len(common))]
     if study.settings.duration_s is not None:
         common.append(f"simulation.duration_s={study.settings.duration_s!r}")
