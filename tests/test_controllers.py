@@ -569,6 +569,38 @@ def test_a_controller_fmu_in_libcosim_is_the_native_law_one_step_late(tmp_path, 
     assert on_time["tau"] > 1e-4  # not the law on time (6e-4 here): its step at t_enable_s (1 s) comes one step late
 
 
+@pytest.mark.slow  # long (a process, a cluster or a build of its own): the slow tier, which CI runs too
+def test_interop_of_a_controller_fmu_says_why_the_masters_differ(tmp_path, land_fmus):
+    # issue 36: interop --system with a controller FMU failed with no hint that the component lags one step
+    from biobot_cosim.system.interop import libcosim_missing
+
+    if libcosim_missing():
+        pytest.skip(libcosim_missing())
+    f = tmp_path / "ctl_fmu.toml"
+    f.write_text(
+        f'extends = "{(REPO_ROOT / "scenarios/navigate/V_45.toml").as_posix()}"\nname = "ctl_fmu"\n'
+        '[controller]\nlaw = "fmu"\nfmu = "builtin:DifferenceController"\n'
+    )
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "biobot_cosim",
+            "interop",
+            "--system",
+            str(f),
+            "--duration",
+            "1.2",
+            "-o",
+            str(tmp_path / "io"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 1 and "disagree beyond the limit" in res.stdout, res.stdout + res.stderr
+    assert "note: the controller FMU is a component of its own in the package" in res.stdout
+
+
 def test_the_rate_holds_for_every_law_and_an_event_reaches_an_fmu_controller(land_fmus, tmp_path):
     beat = bc.run("scenarios/navigate/V_45.toml", duration_s=10.0, set={"controller.rate": "beat"})
     # once a beat from t_enable_s = 1 s: at 1 s (in the first beat), then at each beat's start 1.5, 3, ..., 9 s:

@@ -166,6 +166,22 @@ def test_check_ssp_for_a_master_refuses_fmi_versions_it_cannot_import(land_fmus,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "LandCardiomyocyte.fmu is FMI 3.0, which libcosim does not import" in err[0]
     assert main(["check-ssp", str(package[1]), "--master", "libcosim"]) == 0  # the FMI 2.0 package is fine
+    assert "export it with FMI 2.0 cell FMUs" in err[0]  # the cells' key: the fix it names
+
+
+def test_an_fmi3_controller_refused_for_libcosim_names_the_controllers_key(land_fmus, tmp_path, capsys):
+    # issue 36: the FMI 3.0 controller's refusal advised about cell FMUs
+    scenario = tmp_path / "ctl3.toml"
+    scenario.write_text(
+        f'extends = "{VS}"\nname = "ctl3"\n[controller]\nlaw = "fmu"\nfmu = "builtin:fmi3/DifferenceController"\n'
+    )
+    ssp = tmp_path / "ctl3.ssp"
+    assert main(["export-ssp", str(scenario), "-o", str(ssp)]) == 0
+    capsys.readouterr()
+    assert main(["check-ssp", str(ssp), "--master", "libcosim"]) == 2
+    err = capsys.readouterr().err
+    assert "component controller" in err and "set controller.fmu to an FMI 2.0 controller FMU" in err
+    assert "cell FMUs" not in err
 
 
 # -- the package in OMSimulator (skipped where its Python package is not importable) ------------------
@@ -234,7 +250,27 @@ def test_ctrl_c_while_libcosim_runs_stops_interop_with_130_and_writes_nothing(la
         time.sleep(0.05)
     assert proc.poll() is None, "interop ended before libcosim ran"
     time.sleep(1.0)
+    # the signals the command ignores or blocks (inherited from this process): a Ctrl-C it cannot see
+    status = Path(f"/proc/{proc.pid}/status").read_text()
+    masks = [line for line in status.splitlines() if line.startswith(("SigBlk", "SigIgn"))]
     os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole process group
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
+    out_text, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err, (
+        proc.returncode,
+        masks,
+        out_text[-1500:],
+        err[-1500:],
+    )
     assert not (out / "system_VS.md").exists()  # no table of a run that did not finish
+
+
+def test_an_export_of_a_run_that_stops_at_its_target_says_a_master_runs_on(land_fmus, tmp_path):
+    # issue 36: export-ssp with simulation.stop_at_target exported silently, and a master ran to its stop time
+    from biobot_cosim.cosim.checks import load_checked
+    from biobot_cosim.paths import SCENARIOS_DIR
+
+    sc = load_checked(SCENARIOS_DIR / "navigate" / "designed.toml", ["simulation.duration_s=1"])
+    notes = export_ssp(sc, tmp_path / "d.ssp").notes
+    assert any(n.startswith("simulation.stop_at_target: an SSP has no way to end a run early") for n in notes)
+    plain = load_checked(SCENARIOS_DIR / "navigate" / "designed.toml", ["simulation.stop_at_target=false"])
+    assert not any("stop_at_target" in n for n in export_ssp(plain, tmp_path / "p.ssp").notes)

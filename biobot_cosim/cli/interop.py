@@ -25,6 +25,8 @@ def _cmd_interop_system(args) -> int:
         print(f"wrote {p}")
     if not result.ok:
         print("a master and the native Jacobi run disagree beyond the limit", flush=True)
+        for note in result.notes:
+            print(f"note: {note}", flush=True)
     return 0 if result.ok else 1
 
 

@@ -17,7 +17,7 @@ the comparison starts at t = dt.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -301,6 +301,14 @@ class SystemComparison:
     written: list[Path]
     ok: bool
     traces: dict[str, Trace]
+    notes: list[str] = field(default_factory=list)  # why a difference is expected, where one is
+
+
+CONTROLLER_LAG_NOTE = (
+    "the controller FMU is a component of its own in the package: a fixed-step master hands it the O2 and "
+    "takes its gains one communication step later than the native run, which calls it within the step; the "
+    "difference is that lag (docs/interop.md: with a controller FMU of its own)"
+)
 
 
 MASTER_CHOICES = ("libcosim", "omsimulator", "all")
@@ -402,7 +410,8 @@ def compare_system(
     ]
     ok = all(r["within"] for r in rows if r["within"] is not None)
     written = _write(rows, traces, out_dir, jacobi)
-    return SystemComparison(rows, written + [p for p, _ in exported.values()], ok, traces)
+    notes = [CONTROLLER_LAG_NOTE] if jacobi.settings.controller.law == "fmu" else []
+    return SystemComparison(rows, written + [p for p, _ in exported.values()], ok, traces, notes)
 
 
 _MEANING = {

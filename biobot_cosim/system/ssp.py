@@ -78,6 +78,11 @@ def _notes(scenario: Scenario) -> list[str]:
             f"events: {len(scenario.settings.events)} event(s) carried in the mechanics FMU's scenario; it "
             "applies them (they change only its controller and O2 field)"
         )
+    if sim.stop_at_target and scenario.environment.target_m is not None:
+        notes.append(
+            "simulation.stop_at_target: an SSP has no way to end a run early; a master runs to its stop time "
+            f"({sim.duration_s:g} s), past the arrival that ends the native run"
+        )
     notes.append("output.*: carried in the mechanics FMU's scenario; what a tool records is its own choice")
     return notes
 

@@ -142,10 +142,14 @@ def check_ssp(path: Path, folder: Path, master: str | None = None) -> Package:
                     f"variable is {actual}"
                 )
         if master is not None and md.fmiVersion.split(".")[0] not in MASTERS[master]:
+            # what to change: the component's own key (the controller's FMU, the mechanics' version, the cells')
+            fix = {
+                "controller": "set controller.fmu to an FMI 2.0 controller FMU (builtin:DifferenceController)",
+                "mechanics": "export it with the FMI 2.0 mechanics FMU (export_ssp's fmi_version=2, the default)",
+            }.get(comp.name, "export it with FMI 2.0 cell FMUs (builtin:<Model>)")
             raise FmuError(
                 f"{path}: component {comp.name}: {comp.source} is FMI {md.fmiVersion}, which {master} does not "
-                f"import (FMI {' and '.join(v + '.0' for v in MASTERS[master])} only): export it with FMI 2.0 "
-                "cell FMUs (builtin:<Model>)"
+                f"import (FMI {' and '.join(v + '.0' for v in MASTERS[master])} only): {fix}"
             )
         by_name = {v.name: v for v in md.modelVariables}
         values: dict[str, object] = {}
