@@ -69,3 +69,36 @@ def test_the_progress_metrics_of_a_known_path():
     d0, d1 = math.hypot(5.0, 3.0), math.hypot(5.0, 3.0)  # from (0, 3) to (10, 3): as far as it started
     assert math.isnan(m["time_ratio"]) and m["chemotactic_index"] == pytest.approx((d0 - d1) / 10.0, abs=1e-9)
     assert m["final_distance_mm"] == pytest.approx(d1)
+
+
+def test_an_unfinished_benchmark_says_its_table_is_partial(tmp_path):
+    # issue 36: an interrupted benchmark's navigation.csv had no partial flag, gave arrival rate 1.0 from 2 runs
+    # and left out a base scenario that had no rows yet
+    import pandas as pd
+
+    from biobot_cosim.studies.navigation import summary_rows
+    from biobot_cosim.studies.study_file import load_study
+
+    f = tmp_path / "nav.toml"
+    f.write_text(
+        'name = "nav"\nscenarios = ["paper:VS", "paper:AS"]\nduration_s = 1.0\n'
+        "set = ['environment.target_x_m=0.005', 'environment.target_y_m=0.0']\n"
+        '[design]\nkind = "grid"\n[[design.variables]]\nname = "heading"\nkey = "simulation.start_heading_deg"\n'
+        "values = [0.0, 90.0, 180.0, 270.0]\n"
+    )
+    study = load_study(f)
+    done = pd.DataFrame(
+        {
+            "point": [0, 1],
+            "scenario": ["VS", "VS"],
+            "var.heading": [0.0, 90.0],
+            "status": ["complete", "complete"],
+            "metric.time_to_target_s": [100.0, 120.0],
+            "metric.chemotactic_index": [0.9, 0.8],
+        }
+    )
+    rows = summary_rows(done, study).set_index("scenario")
+    assert rows.loc["VS", "arrival_rate"] == 1.0 and rows.loc["VS", "runs"] == 2  # of what finished ...
+    assert rows.loc["VS", "planned"] == 4 and rows.loc["VS", "partial"]  # ... and said to be partial
+    assert rows.loc["AS", "runs"] == 0 and rows.loc["AS", "planned"] == 4 and rows.loc["AS", "partial"]
+    assert math.isnan(rows.loc["AS", "arrival_rate"])

@@ -51,12 +51,33 @@ def _groups(frame: pd.DataFrame, study):
     return names, groups
 
 
+def _planned_counts(study, names: list[str]) -> dict[tuple, int] | None:
+    """{(base scenario, *values of ``names``): the runs the design plans there} (None: not known, a
+    calibration or bases that cannot be read now)."""
+    from .designs import planned_values
+
+    planned = planned_values(study)
+    if planned is None:
+        return None
+    counts: dict[tuple, int] = {}
+    for (_, base), values in planned.items():
+        key = (base, *(values[n] for n in names))
+        counts[key] = counts.get(key, 0) + 1
+    return counts
+
+
 def summary_rows(frame: pd.DataFrame, study) -> pd.DataFrame:
     """One row per base scenario and setting of the variables other than the heading: the benchmark's
-    figures. A run that failed counts as not arrived (and is counted in ``failed``)."""
+    figures. A run that failed counts as not arrived (and is counted in ``failed``). ``planned``: the runs
+    the design plans in the row, ``partial``: fewer have finished (an interrupted study; a group with
+    none yet is a row of its own, with no rates), so that 2 arrivals of 2 finished runs never read as a
+    rate over the benchmark."""
     names, groups = _groups(frame, study)
+    counts = _planned_counts(study, names)
     out = []
+    seen = set()
     for key, g in groups:
+        seen.add(key)
         t = g.get("metric.time_to_target_s", pd.Series(dtype=float)).astype(float)
         arrived = g[(g.status == "complete") & np.isfinite(t)]
         q25, q50, q75 = _quantiles(arrived["metric.time_to_target_s"])
@@ -76,7 +97,14 @@ def summary_rows(frame: pd.DataFrame, study) -> pd.DataFrame:
             else math.nan,
             closest_approach_median_mm=_quantiles(g.get("metric.closest_approach_mm", pd.Series(dtype=float)))[1],
         )
+        planned = counts.get(key, len(g)) if counts is not None else len(g)
+        row.update(planned=planned, partial=bool(len(g) < planned))
         out.append(row)
+    for key, planned in sorted((counts or {}).items(), key=lambda kv: tuple(map(str, kv[0]))):
+        if key not in seen:  # planned, none finished yet
+            row = {"scenario": key[0], **dict(zip(names, key[1:], strict=True))}
+            row.update(runs=0, failed=0, arrived=0, arrival_rate=math.nan, planned=planned, partial=True)
+            out.append(row)
     return pd.DataFrame(out)
 
 
@@ -96,7 +124,7 @@ def report_lines(frame: pd.DataFrame, study, folder: Path, out: Path, plt, save,
     rows.to_csv(out / "navigation.csv", index=False)
     written.append(out / "navigation.csv")
     extra = [c for c in rows.columns if c not in _FIXED]
-    cols = ["scenario", *extra, *_FIXED[1:]]
+    cols = ["scenario", *extra, *(c for c in _FIXED[1:] if c != "partial")]  # partial: said in the rate
     heads = {
         "arrival_rate": "arrival rate",
         "time_to_target_median_s": "time to target, median (s)",
@@ -118,12 +146,18 @@ def report_lines(frame: pd.DataFrame, study, folder: Path, out: Path, plt, save,
         "|" + "---|" * len(cols),
     ]
     for r in rows.to_dict("records"):
-        cells = [
-            f"{r['arrived']} of {r['runs']} ({100 * r['arrival_rate']:.0f} %)" if c == "arrival_rate" else _fmt(r[c])
-            for c in cols
-        ]
+        rate = "-" if not r["runs"] else f"{r['arrived']} of {r['runs']} ({100 * r['arrival_rate']:.0f} %)"
+        if r["partial"]:
+            rate += f", {r['runs']} of {r['planned']} planned runs finished: partial"
+        cells = [rate if c == "arrival_rate" else _fmt(r[c]) for c in cols]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
+    if rows["partial"].any():
+        lines += [
+            f"Partial: {int(rows['runs'].sum())} of {int(rows['planned'].sum())} planned runs have finished; run the "
+            "study again to finish it (it resumes).",
+            "",
+        ]
     _fans(frame, study, folder, out, plt, save, written)
     return lines
 
@@ -131,6 +165,8 @@ def report_lines(frame: pd.DataFrame, study, folder: Path, out: Path, plt, save,
 _FIXED = [
     "scenario",
     "runs",
+    "planned",
+    "partial",
     "failed",
     "arrived",
     "arrival_rate",
