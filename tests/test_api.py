@@ -238,6 +238,7 @@ def test_the_cli_runs_through_the_api(land_fmus, tmp_path, monkeypatch, capsys):
     assert bc.load(tmp_path / "VS").metrics["t_end_s"] == pytest.approx(0.2)
 
 
+@pytest.mark.slow  # long (a study, a cluster, a film or a process of its own): the slow tier, which CI runs
 def test_a_study_returns_its_table(land_fmus):
     grid = {
         "name": "tref",

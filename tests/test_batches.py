@@ -72,6 +72,7 @@ def test_an_interrupted_batch_saves_the_running_scenarios_and_starts_no_more(lan
     assert "AG: not started" in stdout and not (out / "AG").exists()
 
 
+@pytest.mark.slow  # long (a study, a cluster, a film or a process of its own): the slow tier, which CI runs
 def test_a_second_writer_of_a_folder_is_refused_with_the_holder(land_fmus, tmp_path):
     out = tmp_path / "shared"
     proc = _start_batch(out, names=("VS",))
@@ -164,6 +165,7 @@ def test_a_full_disk_ends_the_run_with_a_message_and_keeps_what_it_can(land_fmus
     assert len((tmp_path / "VS" / "timeseries.csv").read_text().splitlines()) == 501  # the first chunk
 
 
+@pytest.mark.slow  # long (a study, a cluster, a film or a process of its own): the slow tier, which CI runs
 def test_report_keeps_runs_of_one_name_marks_incomplete_and_metadata_less_runs(land_fmus, tmp_path):
     for folder, sets in (("a", ["simulation.duration_s=3"]), ("b", ["simulation.duration_s=2"])):
         sc = scenario.load(PAPER_SCENARIOS["VS"], sets)

@@ -194,6 +194,7 @@ Ca = 0.1 [uM] + 0.225 [uM] * (v + 2)
 """
 
 
+@pytest.mark.slow  # long (a study, a cluster, a film or a process of its own): the slow tier, which CI runs
 def test_a_spontaneously_beating_model_runs_free_with_its_phase_from_its_cycle(tmp_path):
     # no stimulus: the importer finds its own cycle (upstrokes of V_m) and stores it; a joint with
     # phase_offset = 0.2 s starts 0.2 s before its upstroke, i.e. runs as the joint of phase 0 does from

@@ -153,6 +153,7 @@ def test_animate_of_an_unfinished_run_says_so(short_run, tmp_path, capsys, meta,
     assert "3 frames" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # long (a study, a cluster, a film or a process of its own): the slow tier, which CI runs
 def test_ctrl_c_while_rendering_leaves_no_partial_film_and_exits_130(short_run, tmp_path):
     film = tmp_path / "f.mp4"
     partial = tmp_path / "f.mp4.partial.mp4"

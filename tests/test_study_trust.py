@@ -56,6 +56,7 @@ def test_a_study_folder_in_use_is_refused_naming_its_holder(land_fmus, tmp_path)
     assert not (out / "points.jsonl").exists()
 
 
+@pytest.mark.slow  # long (a study, a cluster, a film or a process of its own): the slow tier, which CI runs
 def test_a_rerun_with_another_design_or_set_is_refused_and_says_how_to_go_on(land_fmus, tmp_path, client):
     out = tmp_path / "out"
     f = _study(tmp_path)
@@ -98,6 +99,7 @@ def test_a_base_listed_twice_or_two_bases_of_one_name_are_refused(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow  # long (a study, a cluster, a film or a process of its own): the slow tier, which CI runs
 def test_points_that_share_a_scenario_each_get_their_row(land_fmus, tmp_path, client):
     # a one-variable Sobol design repeats points (Saltelli's AB matrix is B for D = 1): every point must
     # be in the table, or no indices can be computed; the repeated scenarios run once
@@ -416,6 +418,7 @@ def test_the_report_draws_each_metric_a_plots_pattern_matches(land_fmus, tmp_pat
     assert names == ["L_J1.peak_torque_uNm_vs_T_ref_kPa.png", "speed_um_s_vs_T_ref_kPa.png"]
 
 
+@pytest.mark.slow  # long (a study, a cluster, a film or a process of its own): the slow tier, which CI runs
 def test_a_scheduler_without_workers_is_an_error_after_the_wait(tmp_path):
     import socket
     import subprocess

@@ -119,6 +119,7 @@ value = 10.0
 """
 
 
+@pytest.mark.slow  # long (a study, a cluster, a film or a process of its own): the slow tier, which CI runs
 def test_a_calibration_whose_target_is_undefined_says_so_and_still_reports(
     land_fmus, tmp_path, client, cli_client, capsys
 ):

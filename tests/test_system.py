@@ -316,6 +316,7 @@ def test_every_project_fmu_passes_fmpy_validation_and_fmutool(project_fmus):
         assert rc == 0, f"{fmu}: {text[-500:]}"
 
 
+@pytest.mark.slow  # long (a study, a cluster, a film or a process of its own): the slow tier, which CI runs
 def test_the_checks_catch_a_broken_fmu(land_fmus, tmp_path):
     broken = tmp_path / "Broken.fmu"
     shutil.copyfile(land_fmus[2], broken)

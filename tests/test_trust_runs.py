@@ -468,6 +468,7 @@ def test_a_row_after_a_long_gap_reaches_the_disk_at_once(tmp_path):
     writer.close()
 
 
+@pytest.mark.slow  # long (a study, a cluster, a film or a process of its own): the slow tier, which CI runs
 def test_a_report_without_films_keeps_the_films_of_the_last_one(land_fmus, tmp_path, monkeypatch):
     from biobot_cosim.results import report
 
@@ -513,6 +514,7 @@ def test_one_key_set_twice_on_a_command_line_is_refused(capsys):
     )
 
 
+@pytest.mark.slow  # long (a study, a cluster, a film or a process of its own): the slow tier, which CI runs
 def test_a_study_report_without_rows_names_its_base_scenarios(land_fmus, tmp_path, capsys):
     from helpers import grid_study_text
 
