@@ -212,3 +212,43 @@ def test_the_cma_example_runs_and_does_not_do_worse_than_the_papers_parameters(l
     last = out.stdout.strip().splitlines()[-1]
     paper, tuned = (float(w) for w in __import__("re").findall(r"([0-9.]+) mm", last))
     assert tuned <= paper + 1e-9  # CMA-ES keeps the best it saw, the start (the paper's) among them or better
+
+
+def test_the_extracted_folders_of_a_process_that_no_longer_runs_are_swept(tmp_path):
+    # issue 36: SIGTERM left biobot-fmu-* folders in the temporary folder; the next process sweeps them
+    import os
+
+    from biobot_cosim.fmi.instance import sweep_stale_folders
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    gone = tmp_path / f"biobot-fmu-{int(dead.stdout)}-abc"  # a process that ran and ended
+    mine = tmp_path / f"biobot-fmu-{os.getpid()}-def"  # this one's: in use
+    old_style = tmp_path / "biobot-fmu-xyz"  # no process id: whose it is is not known
+    for d in (gone, mine, old_style):
+        (d / "binaries").mkdir(parents=True)
+    assert sweep_stale_folders(str(tmp_path)) == [str(gone)]
+    assert not gone.exists() and mine.exists() and old_style.exists()
+
+
+@pytest.mark.slow  # long (a process of its own): the slow tier, which CI runs too
+def test_an_environment_killed_by_sigterm_leaves_no_urdf_and_its_folders_are_swept(tmp_path, land_fmus):
+    import os
+    import signal
+
+    from biobot_cosim.fmi.instance import sweep_stale_folders
+
+    code = (
+        "import time, gymnasium as gym, biobot_cosim.gym\n"
+        "env = gym.make('biobot_cosim/Navigate-v0', duration_s=1.0).unwrapped\n"
+        "env.reset(seed=0)\nprint('ready', flush=True)\ntime.sleep(120)\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, env={**os.environ, "TMPDIR": str(tmp_path)}
+    )
+    assert proc.stdout.readline().strip() == "ready"
+    proc.send_signal(signal.SIGTERM)  # no time to clean up
+    proc.wait(timeout=30)
+    assert not list(tmp_path.glob("*.urdf"))  # PyBullet read it at once: deleted then
+    left = sorted(tmp_path.glob(f"biobot-fmu-{proc.pid}-*"))
+    assert left  # the killed process's FMU folders, which the next process's first extraction sweeps
+    assert sorted(sweep_stale_folders(str(tmp_path))) == [str(p) for p in left]

@@ -70,7 +70,8 @@ def _extract_locked(path: Path, shared: bool) -> tuple[str, tuple | None]:
         if entry is not None and os.path.isdir(entry[0]):
             entry[1] += 1
             return entry[0], key
-    folder = tempfile.mkdtemp(prefix="biobot-fmu-")
+    _sweep_stale_once()
+    folder = tempfile.mkdtemp(prefix=f"{EXTRACT_PREFIX}{os.getpid()}-")
     try:
         with zipfile.ZipFile(path) as z:
             z.extractall(folder)
@@ -80,6 +81,44 @@ def _extract_locked(path: Path, shared: bool) -> tuple[str, tuple | None]:
     if key is not None:
         _EXTRACTED[key] = [folder, 1]
     return folder, key
+
+
+EXTRACT_PREFIX = "biobot-fmu-"  # + the process id + a random part: whose it is, for the sweep
+_SWEPT = [False]
+
+
+def sweep_stale_folders(root: str | None = None) -> list[str]:
+    """Remove the extracted FMU folders under ``root`` (default the temporary folder) of processes of this
+    user that no longer run (killed by SIGTERM or SIGKILL, which leave no time to clean up); the folders
+    removed. Another user's, a running process's, and a name without a process id are left alone."""
+    root = root or tempfile.gettempdir()
+    removed = []
+    try:
+        entries = list(os.scandir(root))
+    except OSError:
+        return removed
+    for entry in entries:
+        rest = entry.name.removeprefix(EXTRACT_PREFIX)
+        pid_text = rest.split("-", 1)[0]
+        if rest == entry.name or not pid_text.isdigit() or "-" not in rest:
+            continue
+        try:
+            if not entry.is_dir(follow_symlinks=False) or entry.stat().st_uid != os.getuid():
+                continue
+            os.kill(int(pid_text), 0)
+            continue  # it runs (or another user's process has that id)
+        except ProcessLookupError:
+            shutil.rmtree(entry.path, ignore_errors=True)
+            removed.append(entry.path)
+        except OSError:
+            continue
+    return removed
+
+
+def _sweep_stale_once() -> None:
+    if not _SWEPT[0]:
+        _SWEPT[0] = True
+        sweep_stale_folders()
 
 
 def _release(key: tuple | None, folder: str | None) -> None:

@@ -123,7 +123,11 @@ class Mechanics:
         with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as fh:
             fh.write(self.layout.urdf)
             self._urdf_path = fh.name
-        self.body = c.loadURDF(self._urdf_path, useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        try:  # PyBullet reads the file as it loads it: gone at once, nothing left if the process is killed later
+            self.body = c.loadURDF(self._urdf_path, useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        finally:
+            os.unlink(self._urdf_path)
+            self._urdf_path = None
         self.joint_index = {c.getJointInfo(self.body, j)[1].decode(): j for j in range(c.getNumJoints(self.body))}
         self.link_index = {c.getJointInfo(self.body, j)[12].decode(): j for j in range(c.getNumJoints(self.body))}
         self.n_dof = len(self.joint_index)
