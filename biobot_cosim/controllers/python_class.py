@@ -135,7 +135,9 @@ def load_class(spec: str) -> type:
                     module = importlib.import_module(where)  # nothing to execute afresh (a built-in, ...)
                 else:
                     fresh = importlib.util.spec_from_file_location(_fresh_name(where), found.origin)
-                    module = _execute(fresh, package=where.rpartition(".")[0])
+                    # its relative imports resolve where its own would: in itself for a package's __init__
+                    package = where if found.submodule_search_locations is not None else where.rpartition(".")[0]
+                    module = _execute(fresh, package=package)
         except ScenarioError:
             raise
         except (Exception, SystemExit) as exc:  # the user's module failed to import (or called sys.exit): one line
