@@ -266,6 +266,52 @@ def test_events_that_move_the_target_or_name_a_missing_controller_are_refused_at
     assert res.returncode == 2 and "events[0].set: 'environment.target_x_m': the target is the run's" in res.stdout
 
 
+def test_two_controllers_with_helpers_of_one_name_each_get_their_own(tmp_path):
+    # the review of issue 36's fix: c2/ctl.py's `import utils` got c1's utils from sys.modules
+    from biobot_cosim.controllers.python_class import load_class
+
+    classes = []
+    for k in (1, 2):
+        folder = tmp_path / f"c{k}"
+        folder.mkdir()
+        (folder / "utils.py").write_text(f"WHO = {k}\n")
+        (folder / "ctl.py").write_text(
+            "import utils\n\nclass C:\n    who = utils.WHO\n    def step(self, obs):\n"
+            "        import utils as again  # the helper as the last load left it (import helpers at the top)\n"
+            "        return (1.0, float(again.WHO == self.who))\n"
+        )
+        classes.append(load_class(f"{folder / 'ctl.py'}:C"))
+    assert [c.who for c in classes] == [1, 2]
+    assert classes[1]().step(None) == (1.0, 1.0)
+    import biobot_cosim
+
+    assert sys.modules["biobot_cosim"] is biobot_cosim  # the process's own modules are never replaced
+
+
+def test_a_sys_exit_in_a_controllers_constructor_is_one_line_not_the_process_exit(tmp_path):
+    (tmp_path / "bad.py").write_text(
+        "import sys\n\nclass Bad:\n    def __init__(self):\n        sys.exit(0)\n"
+        "    def step(self, obs):\n        return 1.0, 1.0\n"
+    )
+    (tmp_path / "bad.toml").write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n[controller]\nlaw = "python"\n'
+        'python = "bad.py:Bad"\n'
+    )
+    res = subprocess.run(
+        [sys.executable, "-m", "biobot_cosim", "check", str(tmp_path / "bad.toml")], capture_output=True, text=True
+    )
+    assert res.returncode == 2 and "Bad() failed: SystemExit: 0" in res.stdout, res.stdout + res.stderr
+
+
+def test_commands_from_other_array_libraries_are_taken():
+    import fractions
+
+    import pandas as pd
+
+    assert checked_commands("mine", 1.0, pd.Series([1.0, 0.5]), 1.0) == (1.0, 0.5)
+    assert checked_commands("mine", 1.0, (fractions.Fraction(1, 2), np.array(1.0)), 1.0) == (0.5, 1.0)
+
+
 BAD = {
     "raises": (
         "def step(self, obs):\n        raise RuntimeError('sensor lost')",

@@ -112,7 +112,7 @@ def test_the_environment_takes_a_loaded_scenario_and_a_whole_number_of_steps(lan
     import biobot_cosim as bc
 
     sc = bc.load_scenario("packaged:navigate/V_0.toml", {"simulation.duration_s": 0.02})
-    env = gym.make("biobot_cosim/Navigate-v0", scenario=sc, step_s=0.004, render_mode=None).unwrapped
+    env = gym.make("biobot_cosim/Navigate-v0", scenario=sc, step_s=np.float32(0.004), render_mode=None).unwrapped
     env.reset(seed=0, options={"start_heading_deg": 720.0})
     assert env.steps_per_action == 2 and env.render_mode is None
     _, _, _, _, info = env.step([1.0, 1.0])
@@ -218,16 +218,17 @@ def test_the_extracted_folders_of_a_process_that_no_longer_runs_are_swept(tmp_pa
     # issue 36: SIGTERM left biobot-fmu-* folders in the temporary folder; the next process sweeps them
     import os
 
-    from biobot_cosim.fmi.instance import sweep_stale_folders
+    from biobot_cosim.fmi.instance import _host, sweep_stale_folders
 
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
-    gone = tmp_path / f"biobot-fmu-{int(dead.stdout)}-abc"  # a process that ran and ended
-    mine = tmp_path / f"biobot-fmu-{os.getpid()}-def"  # this one's: in use
+    gone = tmp_path / f"biobot-fmu-{int(dead.stdout)}@{_host()}~abc"  # a process here that ran and ended
+    mine = tmp_path / f"biobot-fmu-{os.getpid()}@{_host()}~def"  # this one's: in use
+    other_host = tmp_path / f"biobot-fmu-{int(dead.stdout)}@another-node~ghi"  # a shared /tmp: not ours to judge
     old_style = tmp_path / "biobot-fmu-xyz"  # no process id: whose it is is not known
-    for d in (gone, mine, old_style):
+    for d in (gone, mine, other_host, old_style):
         (d / "binaries").mkdir(parents=True)
     assert sweep_stale_folders(str(tmp_path)) == [str(gone)]
-    assert not gone.exists() and mine.exists() and old_style.exists()
+    assert not gone.exists() and mine.exists() and other_host.exists() and old_style.exists()
 
 
 @pytest.mark.slow  # long (a process of its own): the slow tier, which CI runs too
@@ -249,6 +250,6 @@ def test_an_environment_killed_by_sigterm_leaves_no_urdf_and_its_folders_are_swe
     proc.send_signal(signal.SIGTERM)  # no time to clean up
     proc.wait(timeout=30)
     assert not list(tmp_path.glob("*.urdf"))  # PyBullet read it at once: deleted then
-    left = sorted(tmp_path.glob(f"biobot-fmu-{proc.pid}-*"))
+    left = sorted(tmp_path.glob(f"biobot-fmu-{proc.pid}@*"))
     assert left  # the killed process's FMU folders, which the next process's first extraction sweeps
     assert sorted(sweep_stale_folders(str(tmp_path))) == [str(p) for p in left]

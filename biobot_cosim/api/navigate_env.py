@@ -104,7 +104,7 @@ class NavigateEnv(gym.Env):
         dt = self.base.simulation.dt_comm_s
         period = float(self.base.cell_parameters("L").get("T_period", 1.5))
         steps = (float(step_s) if step_s is not None else period) / dt
-        if step_s is not None and (steps < 1 - 1e-9 or abs(steps - round(steps)) > 1e-6 * max(1.0, steps)):
+        if step_s is not None and (steps < 1 - 1e-6 or abs(steps - round(steps)) > 1e-6 * max(1.0, steps)):
             raise ValueError(
                 f"Navigate-v0: step_s = {step_s!r}: a whole number of communication steps (simulation.dt_comm_s = "
                 f"{dt:g} s), e.g. {dt:g} or {max(1, round(steps)) * dt:g}"

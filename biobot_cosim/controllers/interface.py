@@ -21,6 +21,7 @@ computed so far are kept; metadata.json says how the run ended).
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -81,14 +82,34 @@ class Observation:
 
 
 def real_number(value) -> float | None:
-    """``value`` as a float if it is a real number (an int, a float, a numpy integer or floating scalar,
-    or a 0-d array of one), else None: a bool, a string, a complex number are no command."""
+    """``value`` as a float if it is a real number (an int, a float, a Fraction, a NumPy integer or floating
+    scalar, or a 0-d array of one: a torch or JAX scalar tensor too), else None: a bool, a string, a
+    complex number are no command."""
     if isinstance(value, bool | np.bool_):
         return None
-    if isinstance(value, int | float | np.integer | np.floating):
+    if isinstance(value, numbers.Real):
         return float(value)
-    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf":
-        return float(value)
+    if hasattr(value, "__array__") and not isinstance(value, str | bytes):
+        try:
+            a = np.asarray(value)
+        except Exception:  # noqa: BLE001 - an object that says it is an array but is not
+            return None
+        if a.ndim == 0 and a.dtype.kind in "iuf":
+            return float(a)
+    return None
+
+
+def _ordered_pair(value):
+    """The items of ``value`` if it is an ordered collection (a tuple, a list, a 1-d array: NumPy's, a
+    tensor, a pandas Series), else None (a set has no order; a string, a mapping are no pair)."""
+    if isinstance(value, list | tuple):
+        return list(value)
+    if hasattr(value, "__array__") and not isinstance(value, str | bytes | Mapping):
+        try:
+            a = np.asarray(value)
+        except Exception:  # noqa: BLE001
+            return None
+        return list(a) if a.ndim == 1 else None
     return None
 
 
@@ -103,8 +124,8 @@ def checked_commands(name: str, t_s: float, value, gain_max: float) -> tuple[flo
     """(gain_L, gain_R) from what a controller returned, or a SimulationError naming the controller,
     the time and the value: a pair (a tuple, a list or a 1-d array of two) of finite real numbers in
     [0, gain_max]. A string, a set (no order), a bool or a complex number is no command."""
-    ordered = isinstance(value, list | tuple) or (isinstance(value, np.ndarray) and value.ndim == 1)
-    pair = tuple(real_number(v) for v in value) if ordered else None
+    items = _ordered_pair(value)
+    pair = tuple(real_number(v) for v in items) if items is not None else None
     if pair is None or len(pair) != 2 or None in pair:
         raise SimulationError(
             f"controller {name} returned {_short(value)}; expected (gain_L, gain_R), two real numbers",

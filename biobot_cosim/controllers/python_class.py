@@ -23,7 +23,7 @@ from pathlib import Path
 
 from ..errors import ScenarioError
 
-_LOCK = threading.Lock()
+_LOCK = threading.RLock()  # re-entrant: a controller module may load another while it is imported
 _LOADS = itertools.count()  # each execution of a controller's module gets a name of its own
 
 
@@ -69,6 +69,7 @@ def helper_files(path: str | Path) -> list[str]:
             names.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
             names.add(node.module)
+            names.update(f"{node.module}.{a.name}" for a in node.names)  # from pkg import sub: pkg/sub.py
     found = []
     for name in sorted(names):
         parts = name.split(".")
@@ -94,17 +95,11 @@ def _helper_files_of(path: str, mtime_ns: int, size: int) -> tuple[str, ...]:
     return tuple(helper_files(path))
 
 
-def _loaded_from(files: list[str]) -> list[str]:
-    """The names in ``sys.modules`` of modules loaded from ``files`` (a controller's helpers; never
-    ``__main__``)."""
-    wanted, out = set(files), []
-    for name, module in list(sys.modules.items()):
-        file = getattr(module, "__file__", None)
-        if name != "__main__" and isinstance(file, str):
-            with contextlib.suppress(OSError, ValueError):
-                if str(Path(file).resolve()) in wanted:
-                    out.append(name)
-    return out
+# the helper modules the controllers' executions added to sys.modules (loaded from beside a controller file):
+# dropped before the next execution, so that each imports its own afresh; a module the process had before
+# (the host's own, biobot_cosim's) is never touched
+_HELPERS: set[str] = set()
+_LAST: dict[str, str] = {}  # spec -> the sys.modules name of its last execution (dropped at the next)
 
 
 def load_class(spec: str) -> type:
@@ -119,16 +114,23 @@ def load_class(spec: str) -> type:
                 path = Path(where)
                 if not path.is_file():
                     raise ScenarioError(f"controller.python: {where}: no such file")
-                folder = path.resolve().parent
-                for stale in _loaded_from(helper_files(path)):  # its helpers, imported afresh by this execution
+                folder = str(path.resolve().parent)
+                for stale in _HELPERS & set(sys.modules):  # any controller's helpers: imported afresh below
                     del sys.modules[stale]
+                _HELPERS.clear()
                 loader_spec = importlib.util.spec_from_file_location(_fresh_name(path.stem), path)
-                sys.path.insert(0, str(folder))  # `import helper` finds the file beside it
+                before = set(sys.modules)
+                sys.path.insert(0, folder)  # `import helper` finds the file beside this controller, first
                 try:
-                    module = _execute(loader_spec)
+                    module = _execute(loader_spec, spec)
                 finally:
                     with contextlib.suppress(ValueError):
-                        sys.path.remove(str(folder))
+                        sys.path.remove(folder)
+                beside = set(helper_files(path))
+                for added in set(sys.modules) - before:
+                    file = getattr(sys.modules[added], "__file__", None)
+                    if isinstance(file, str) and str(Path(file).resolve()) in beside:
+                        _HELPERS.add(added)
             else:
                 found = importlib.util.find_spec(where)
                 if found is None or found.origin in (None, "built-in", "frozen") or found.loader is None:
@@ -137,7 +139,7 @@ def load_class(spec: str) -> type:
                     fresh = importlib.util.spec_from_file_location(_fresh_name(where), found.origin)
                     # its relative imports resolve where its own would: in itself for a package's __init__
                     package = where if found.submodule_search_locations is not None else where.rpartition(".")[0]
-                    module = _execute(fresh, package=package)
+                    module = _execute(fresh, spec, package=package)
         except ScenarioError:
             raise
         except (Exception, SystemExit) as exc:  # the user's module failed to import (or called sys.exit): one line
@@ -156,9 +158,10 @@ def _fresh_name(stem: str) -> str:
     return f"_biobot_controller_{next(_LOADS)}_{stem.replace('.', '_')}"
 
 
-def _execute(loader_spec, package: str | None = None):
-    """The module of ``loader_spec``, executed (registered in ``sys.modules`` while it runs, as a
-    dataclass or a pickle needs; the previous execution of the same code is dropped from there)."""
+def _execute(loader_spec, spec: str, package: str | None = None):
+    """The module of ``loader_spec``, executed (registered in ``sys.modules``, as a dataclass or a pickle
+    needs; the previous execution of the same ``spec`` is dropped from there: the class of a controller
+    still running keeps its own module alive)."""
     module = importlib.util.module_from_spec(loader_spec)
     if package is not None:
         module.__package__ = package  # its relative imports resolve in its own package
@@ -168,10 +171,10 @@ def _execute(loader_spec, package: str | None = None):
     except BaseException:
         sys.modules.pop(loader_spec.name, None)
         raise
-    stem = loader_spec.name.split("_", 4)[-1]
-    for old in [n for n in sys.modules if n.startswith("_biobot_controller_") and n.endswith("_" + stem)]:
-        if old != loader_spec.name:
-            del sys.modules[old]  # the class of a running controller keeps its own module alive
+    old = _LAST.get(spec)
+    if old is not None and old != loader_spec.name:
+        sys.modules.pop(old, None)
+    _LAST[spec] = loader_spec.name
     return module
 
 
@@ -180,7 +183,7 @@ def instantiate(spec: str, parameters: dict):
     cls = load_class(spec)
     try:
         return cls(**parameters)
-    except Exception as exc:
+    except (Exception, SystemExit) as exc:  # a sys.exit in __init__ too: one line, never the process's exit
         raise ScenarioError(
             f"controller.python: {spec}({', '.join(f'{k}={v!r}' for k, v in parameters.items())}) failed: "
             f"{type(exc).__name__}: {exc}"

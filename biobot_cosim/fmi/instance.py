@@ -71,7 +71,7 @@ def _extract_locked(path: Path, shared: bool) -> tuple[str, tuple | None]:
             entry[1] += 1
             return entry[0], key
     _sweep_stale_once()
-    folder = tempfile.mkdtemp(prefix=f"{EXTRACT_PREFIX}{os.getpid()}-")
+    folder = tempfile.mkdtemp(prefix=_own_prefix())
     try:
         with zipfile.ZipFile(path) as z:
             z.extractall(folder)
@@ -83,24 +83,37 @@ def _extract_locked(path: Path, shared: bool) -> tuple[str, tuple | None]:
     return folder, key
 
 
-EXTRACT_PREFIX = "biobot-fmu-"  # + the process id + a random part: whose it is, for the sweep
+# an extracted folder's name: the prefix, the process id, "@", the host and a random part: whose it is,
+# for the sweep (a temporary folder shared by containers or cluster nodes holds other hosts' folders)
+EXTRACT_PREFIX = "biobot-fmu-"
 _SWEPT = [False]
 
 
+def _host() -> str:
+    import socket
+
+    return "".join(c if c.isalnum() or c in ".-" else "_" for c in socket.gethostname())[:64] or "host"
+
+
+def _own_prefix() -> str:
+    return f"{EXTRACT_PREFIX}{os.getpid()}@{_host()}~"
+
+
 def sweep_stale_folders(root: str | None = None) -> list[str]:
-    """Remove the extracted FMU folders under ``root`` (default the temporary folder) of processes of this
-    user that no longer run (killed by SIGTERM or SIGKILL, which leave no time to clean up); the folders
-    removed. Another user's, a running process's, and a name without a process id are left alone."""
+    """Remove the extracted FMU folders under ``root`` (default the temporary folder) of this host's
+    processes of this user that no longer run (killed by SIGTERM or SIGKILL, which leave no time to clean
+    up); the folders removed. Another host's or user's, a running process's, and a name without a
+    process id are left alone."""
     root = root or tempfile.gettempdir()
-    removed = []
+    removed, host = [], _host()
     try:
         entries = list(os.scandir(root))
     except OSError:
         return removed
     for entry in entries:
         rest = entry.name.removeprefix(EXTRACT_PREFIX)
-        pid_text = rest.split("-", 1)[0]
-        if rest == entry.name or not pid_text.isdigit() or "-" not in rest:
+        pid_text, at, tail = rest.partition("@")
+        if rest == entry.name or not at or not pid_text.isdigit() or tail.rpartition("~")[0] != host:
             continue
         try:
             if not entry.is_dir(follow_symlinks=False) or entry.stat().st_uid != os.getuid():
@@ -110,7 +123,7 @@ def sweep_stale_folders(root: str | None = None) -> list[str]:
         except ProcessLookupError:
             shutil.rmtree(entry.path, ignore_errors=True)
             removed.append(entry.path)
-        except OSError:
+        except (OSError, OverflowError):
             continue
     return removed
 
