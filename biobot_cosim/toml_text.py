@@ -46,7 +46,8 @@ def toml_literal(value) -> str:
         parts = []
         for k, v in value.items():
             key = str(k)
-            parts.append(f"{key if _BARE_KEY.match(key) else toml_literal(key)} = {toml_literal(v)}")
+            bare = _BARE_KEY.fullmatch(key)  # fullmatch: `$` would let a trailing newline pass ("0\\n")
+            parts.append(f"{key if bare else toml_literal(key)} = {toml_literal(v)}")
         return "{" + ", ".join(parts) + "}"
     if isinstance(value, list | tuple) or (np is not None and isinstance(value, np.ndarray)):
         return "[" + ", ".join(toml_literal(v) for v in value) + "]"

@@ -15,7 +15,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import biobot_cosim as bc
@@ -134,6 +134,7 @@ _values = st.recursive(
 
 @given(_values)
 @settings(max_examples=200, deadline=None)
+@example({"0\n": False})  # a key with a trailing newline passed the bare-key pattern's `$` (found by this test)
 def test_toml_literal_reads_back_as_the_value(value):
     assert tomllib.loads(f"v = {toml_literal(value)}")["v"] == value
 

@@ -179,9 +179,9 @@ def test_an_event_cannot_switch_pacing_and_export_refuses_it(tmp_path):
         f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "ev"\n[simulation]\nduration_s = 1.0\n'
         '[[events]]\nt_s = 0.5\nset = "controller.pacing"\nvalue = true\n'
     )
-    with pytest.warns(UserWarning, match="the result is partial"):
-        r = bc.run(tmp_path / "ev.toml")
-    assert not r.complete and "event controller.pacing = True: pacing is set for the whole run" in r.message
+    # refused before the run (issue 36: it passed check and failed at its time)
+    with pytest.raises(ScenarioError, match=r"controller.pacing = True at t = 0.5 s: pacing is set for the whole run"):
+        bc.run(tmp_path / "ev.toml")
     sc = scenario.load(PAPER_SCENARIOS["VS"], ["controller.pacing=true"])
     assert any("controller.pacing: true cannot be exported" in p for p in export_problems(sc))
     with pytest.raises(ScenarioError, match="controller.pacing: true cannot be exported"):

@@ -162,3 +162,21 @@ def test_a_run_shorter_than_one_communication_step_is_refused(tmp_path, duration
         ScenarioError, match=rf"duration_s: {duration!r} s is shorter than one communication step of 0.002 s"
     ):
         scenario.load(f)
+
+
+def test_a_name_with_a_trailing_newline_is_refused(tmp_path):
+    # the class of the bare-key defect (a regex's `$` matches before a trailing newline): "VS\n" was a valid
+    # scenario name, and a run's folder would have been named with a newline
+    from biobot_cosim.cosim.schema import check_name
+
+    assert check_name("VS") is None and check_name("VS\n") is not None
+    f = tmp_path / "nl.toml"
+    f.write_text('name = "VS\\n"\n')
+    with pytest.raises(ScenarioError, match="name"):
+        scenario.load(f)
+
+
+def test_an_imported_models_name_with_a_trailing_newline_is_refused():
+    from biobot_cosim.cells.importer.options import name_problem
+
+    assert name_problem("beeler") is None and "C identifier" in name_problem("beeler\n")

@@ -376,6 +376,12 @@ class ScenarioSettings(BaseModel):
                     f"{self.simulation.duration_s}): the event would never apply"
                 )
             section, _, key = ev.set.partition(".")
+            if ev.set == "controller.pacing" and bool(ev.value) != self.controller.pacing:
+                raise ValueError(
+                    f"events[{k}].value: controller.pacing = {ev.value!r} at t = {ev.t_s:g} s: pacing is set for "
+                    "the whole run (the cells start on the master's stimuli or on their own clocks); set "
+                    "controller.pacing in the scenario"
+                )
             model = sections[section]
             try:
                 sections[section] = type(model).model_validate({**model.model_dump(), key: ev.value})
@@ -423,7 +429,7 @@ def check_name(name: Any) -> str | None:
     """Why ``name`` cannot be a run's name (a folder name), or None."""
     if not isinstance(name, str):
         return f"expected a string, got {name!r}"
-    if not NAME_PATTERN.match(name) or name in (".", ".."):
+    if not NAME_PATTERN.fullmatch(name) or name in (".", ".."):  # fullmatch: `$` lets "VS\n" pass
         return (
             f"{name!r} is not a usable folder name: 1-100 letters, digits and . _ + -, starting with a letter or digit"
         )

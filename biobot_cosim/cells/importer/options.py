@@ -91,7 +91,7 @@ def name_problem(name: str) -> str | None:
         return "empty: give the FMU's model identifier"
     if len(name) > NAME_MAX:
         return f"longer than {NAME_MAX} characters (the significant length of a C identifier)"
-    if not _NAME.match(name):
+    if not _NAME.fullmatch(name):  # fullmatch: `$` lets a trailing newline pass
         return "must be a C identifier (letters, digits, _; a letter first)"
     if name in KEYWORDS:
         return "a keyword of C or Modelica, not an identifier"
