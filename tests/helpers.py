@@ -9,6 +9,16 @@ from biobot_cosim.system.isolation import in_child_process  # noqa: F401 - the t
 # session (the runtime's own exit fault is fixed: biobot_cosim/fmi/runtime_exit.py)
 
 
+def terminal_signals() -> None:
+    """``preexec_fn`` of a command a test stops with Ctrl-C: SIGINT and SIGQUIT at their defaults, as in a
+    terminal's foreground. A shell's background job (CI may run as one) ignores both, and a child inherits
+    an ignored signal: the command would never see the Ctrl-C (SigIgn 0x...1007 in /proc/<pid>/status)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGQUIT, signal.SIG_DFL)
+
+
 GRID_STUDY = """
 name = "{name}"
 scenarios = {scenarios}

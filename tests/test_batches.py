@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import terminal_signals
 
 from biobot_cosim.cli import main
 from biobot_cosim.cosim import scenario
@@ -36,7 +37,14 @@ def _start_batch(out: Path, names=("VS", "AS", "AG"), duration_s: float = 600.0)
         "--set",
         f"simulation.duration_s={duration_s}",
     ]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    return subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=terminal_signals,
+    )
 
 
 def _wait_running(out: Path, names, timeout_s=60.0) -> None:

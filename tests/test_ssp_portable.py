@@ -13,6 +13,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from helpers import terminal_signals
 
 from biobot_cosim.cli import main
 from biobot_cosim.cosim.checks import load_checked
@@ -241,7 +242,14 @@ def test_ctrl_c_while_libcosim_runs_stops_interop_with_130_and_writes_nothing(la
 
     out = tmp_path / "io"
     cmd = [sys.executable, "-m", "biobot_cosim", "interop", "--system", str(VS), "--duration", "30", "-o", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=terminal_signals,
+    )
     children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:  # the libcosim run's child process
