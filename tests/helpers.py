@@ -9,14 +9,29 @@ from biobot_cosim.system.isolation import in_child_process  # noqa: F401 - the t
 # session (the runtime's own exit fault is fixed: biobot_cosim/fmi/runtime_exit.py)
 
 
-def terminal_signals() -> None:
-    """``preexec_fn`` of a command a test stops with Ctrl-C: SIGINT and SIGQUIT at their defaults, as in a
-    terminal's foreground. A shell's background job (CI may run as one) ignores both, and a child inherits
-    an ignored signal: the command would never see the Ctrl-C (SigIgn 0x...1007 in /proc/<pid>/status)."""
+def _terminal_signals() -> None:
+    """SIGINT and SIGQUIT at their defaults, as in a terminal's foreground. A shell's background job (CI may
+    run as one) ignores both, and a child inherits an ignored signal: the command would never see the
+    Ctrl-C (SigIgn 0x...1007 in /proc/<pid>/status)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     signal.signal(signal.SIGQUIT, signal.SIG_DFL)
+
+
+def start_for_ctrl_c(cmd: list[str]):
+    """``cmd`` started as a test that stops it with Ctrl-C needs: a process group of its own (``os.killpg``
+    reaches it and its children), the signals a terminal's foreground has, its output piped as text."""
+    import subprocess
+
+    return subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=_terminal_signals,
+    )
 
 
 GRID_STUDY = """

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import terminal_signals
+from helpers import start_for_ctrl_c
 
 from biobot_cosim.cli import main
 from biobot_cosim.cosim import scenario
@@ -37,14 +37,7 @@ def _start_batch(out: Path, names=("VS", "AS", "AG"), duration_s: float = 600.0)
         "--set",
         f"simulation.duration_s={duration_s}",
     ]
-    return subprocess.Popen(
-        cmd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-        preexec_fn=terminal_signals,
-    )
+    return start_for_ctrl_c(cmd)
 
 
 def _wait_running(out: Path, names, timeout_s=60.0) -> None:

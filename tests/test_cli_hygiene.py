@@ -14,7 +14,7 @@ import warnings
 
 import numpy as np
 import pytest
-from helpers import terminal_signals
+from helpers import start_for_ctrl_c
 
 from biobot_cosim.cli import main
 from biobot_cosim.cli.run import MAX_JOBS_PER_CORE, batch_jobs
@@ -159,14 +159,7 @@ def test_ctrl_c_while_rendering_leaves_no_partial_film_and_exits_130(short_run, 
     film = tmp_path / "f.mp4"
     partial = tmp_path / "f.mp4.partial.mp4"
     cmd = [sys.executable, "-m", "biobot_cosim", "animate", str(short_run), "-o", str(film), "--speed", "0.0005", "-q"]
-    proc = subprocess.Popen(
-        cmd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-        preexec_fn=terminal_signals,
-    )
+    proc = start_for_ctrl_c(cmd)
     try:
         deadline = time.time() + 60
         while not partial.exists() and proc.poll() is None and time.time() < deadline:

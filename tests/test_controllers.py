@@ -7,6 +7,7 @@ import math
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -258,11 +259,11 @@ def test_events_that_move_the_target_or_name_a_missing_controller_are_refused_at
         '[controller]\nlaw = "python"\npython = "ctl.py:SilenceWeakArm"\nparameters = { threshold = 0.0 }\n'
     )
     f.write_text(base + '[[events]]\nt_s = 2.0\nset = "controller.python"\nvalue = "ctl.py:Missing"\n')
-    res = subprocess.run([sys.executable, "-m", "biobot_cosim", "check", str(f)], capture_output=True, text=True)
+    res = _check(f)
     assert res.returncode == 2 and "events[0]: at t = 2 s, controller.python = " in res.stdout, res.stdout
     assert "has no class Missing" in res.stdout
     f.write_text(base + '[[events]]\nt_s = 50.0\nset = "environment.target_x_m"\nvalue = 0.01\n')
-    res = subprocess.run([sys.executable, "-m", "biobot_cosim", "check", str(f)], capture_output=True, text=True)
+    res = _check(f)
     assert res.returncode == 2 and "events[0].set: 'environment.target_x_m': the target is the run's" in res.stdout
 
 
@@ -289,17 +290,11 @@ def test_two_controllers_with_helpers_of_one_name_each_get_their_own(tmp_path):
 
 
 def test_a_sys_exit_in_a_controllers_constructor_is_one_line_not_the_process_exit(tmp_path):
-    (tmp_path / "bad.py").write_text(
+    code = (
         "import sys\n\nclass Bad:\n    def __init__(self):\n        sys.exit(0)\n"
         "    def step(self, obs):\n        return 1.0, 1.0\n"
     )
-    (tmp_path / "bad.toml").write_text(
-        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n[controller]\nlaw = "python"\n'
-        'python = "bad.py:Bad"\n'
-    )
-    res = subprocess.run(
-        [sys.executable, "-m", "biobot_cosim", "check", str(tmp_path / "bad.toml")], capture_output=True, text=True
-    )
+    res = _check(_bad_controller_scenario(tmp_path, code))
     assert res.returncode == 2 and "Bad() failed: SystemExit: 0" in res.stdout, res.stdout + res.stderr
 
 
@@ -310,6 +305,21 @@ def test_commands_from_other_array_libraries_are_taken():
 
     assert checked_commands("mine", 1.0, pd.Series([1.0, 0.5]), 1.0) == (1.0, 0.5)
     assert checked_commands("mine", 1.0, (fractions.Fraction(1, 2), np.array(1.0)), 1.0) == (0.5, 1.0)
+
+
+def _bad_controller_scenario(tmp_path, code: str, controller_lines: str = "") -> Path:
+    """paper VS with the class ``Bad`` of ``code`` (tmp_path/bad.py) as its controller: tmp_path/bad.toml."""
+    (tmp_path / "bad.py").write_text(code)
+    f = tmp_path / "bad.toml"
+    f.write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n[controller]\nlaw = "python"\n'
+        f'python = "bad.py:Bad"\n{controller_lines}'
+    )
+    return f
+
+
+def _check(path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "biobot_cosim", "check", str(path)], capture_output=True, text=True)
 
 
 BAD = {
@@ -356,14 +366,7 @@ def test_a_bad_controller_ends_the_run_in_one_line_and_keeps_the_rows(case, tmp_
 )
 def test_a_controller_that_exits_or_fails_its_reset_is_refused_by_check_in_one_line(code, message, tmp_path):
     # issue 36: sys.exit(5) at a file's top made `check` exit 5 silently; a reset that raises passed `check`
-    (tmp_path / "bad.py").write_text(code)
-    (tmp_path / "bad.toml").write_text(
-        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n[controller]\nlaw = "python"\n'
-        'python = "bad.py:Bad"\n'
-    )
-    res = subprocess.run(
-        [sys.executable, "-m", "biobot_cosim", "check", str(tmp_path / "bad.toml")], capture_output=True, text=True
-    )
+    res = _check(_bad_controller_scenario(tmp_path, code))
     assert res.returncode == 2 and message in res.stdout, res.stdout + res.stderr
 
 
@@ -380,13 +383,9 @@ def test_a_controller_that_exits_or_fails_its_reset_is_refused_by_check_in_one_l
     ],
 )
 def test_a_controller_that_does_not_load_is_refused_before_any_work(code, message, tmp_path):
-    (tmp_path / "bad.py").write_text(code)
-    (tmp_path / "bad.toml").write_text(
-        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n'
-        '[controller]\nlaw = "python"\npython = "bad.py:Bad"\nparameters = { k = 1 }\n'
-    )
+    f = _bad_controller_scenario(tmp_path, code, "parameters = { k = 1 }\n")
     with pytest.raises(ScenarioError, match="controller.python") as err:
-        bc.run(tmp_path / "bad.toml", output=tmp_path / "out")
+        bc.run(f, output=tmp_path / "out")
     assert message in str(err.value)
     assert not (tmp_path / "out").exists()
 
@@ -513,11 +512,11 @@ def test_a_controller_fmus_parameters_are_checked_against_its_variables_at_check
         f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "ctl_fmu"\n[controller]\nlaw = "fmu"\n'
         f'fmu = "builtin:DifferenceController"\nparameters = {{ k_p = {toml} }}\n'
     )
-    res = subprocess.run([sys.executable, "-m", "biobot_cosim", "check", str(f)], capture_output=True, text=True)
+    res = _check(f)
     assert res.returncode == 2 and why in res.stdout + res.stderr, res.stdout + res.stderr
     ok = f.read_text().replace(f"k_p = {toml}", "k_p = 2")
     f.write_text(ok)
-    assert subprocess.run([sys.executable, "-m", "biobot_cosim", "check", str(f)], capture_output=True).returncode == 0
+    assert _check(f).returncode == 0
 
 
 @pytest.mark.parametrize(

@@ -13,7 +13,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from helpers import terminal_signals
+from helpers import start_for_ctrl_c
 
 from biobot_cosim.cli import main
 from biobot_cosim.cosim.checks import load_checked
@@ -236,20 +236,12 @@ def test_omsimulator_runs_the_package_as_the_native_master_on_its_clock(land_fmu
 def test_ctrl_c_while_libcosim_runs_stops_interop_with_130_and_writes_nothing(land_fmus, tmp_path):
     import os
     import signal
-    import subprocess
     import sys
     import time
 
     out = tmp_path / "io"
     cmd = [sys.executable, "-m", "biobot_cosim", "interop", "--system", str(VS), "--duration", "30", "-o", str(out)]
-    proc = subprocess.Popen(
-        cmd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-        preexec_fn=terminal_signals,
-    )
+    proc = start_for_ctrl_c(cmd)
     children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:  # the libcosim run's child process

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import grid_study_text, terminal_signals
+from helpers import grid_study_text, start_for_ctrl_c
 
 from biobot_cosim.errors import OutputError, ScenarioError
 from biobot_cosim.studies.designs import design_points
@@ -212,14 +212,7 @@ def test_ctrl_c_keeps_what_finished_and_a_rerun_resumes(land_fmus, tmp_path, cli
     f.write_text(f.read_text().replace("duration_s = 0.6", "duration_s = 5.0"))
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "biobot_cosim", "study", str(f), "-o", str(out), "--workers", "1"]
-    proc = subprocess.Popen(
-        cmd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-        preexec_fn=terminal_signals,
-    )
+    proc = start_for_ctrl_c(cmd)
     journal = out / "points.jsonl"
     deadline = time.time() + 90
     while time.time() < deadline and not (journal.exists() and len(journal.read_text().splitlines()) >= 2):

@@ -65,16 +65,6 @@ def controller_fmu_problems_in_package(scenario: Scenario) -> list[str]:
     return out
 
 
-def _mechanics_settings(scenario: Scenario):
-    """The settings the package's mechanics FMU runs: the scenario's, its own steering off where a controller
-    FMU is a component of its own (its gains then go to the cells; the mechanics still outputs O2_L, O2_R)."""
-    settings = scenario.settings
-    if settings.controller.law != "fmu":
-        return settings
-    off = settings.controller.model_copy(update={"enabled": False, "law": "difference", "fmu": "", "parameters": {}})
-    return settings.model_copy(update={"controller": off})
-
-
 def export_problems(scenario: Scenario) -> list[str]:
     """Why the scenario cannot become an SSP package, each naming its key (empty: it can)."""
     where = str(scenario.path)
