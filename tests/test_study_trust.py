@@ -568,3 +568,14 @@ def test_a_path_in_a_study_files_set_is_the_files_whatever_the_working_folder(tm
     bases = check_study(load_study(folder / "s.toml"))
     (sc,) = bases.scenarios.values()
     assert sc.settings.controller.python == f"{(folder / 'ctl.py').resolve()}:SilenceWeakArm"
+
+
+def test_a_study_sets_paths_are_resolved_by_the_scenario_files_rule_in_a_table_too(tmp_path):
+    from biobot_cosim.cosim.overrides import override_with_paths_from
+
+    folder = tmp_path.resolve()
+    assert override_with_paths_from('controller={python="c.py:C"}', folder) == (
+        f'controller={{python = "{folder / "c.py"}:C"}}'
+    )
+    assert override_with_paths_from('cell.fmu="builtin:HillTwitch"', folder) == 'cell.fmu="builtin:HillTwitch"'
+    assert override_with_paths_from("robot.E_Pa=5e4", folder) == "robot.E_Pa=5e4"  # no path: as it is

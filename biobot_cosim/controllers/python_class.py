@@ -126,7 +126,7 @@ def load_class(spec: str) -> type:
                 finally:
                     with contextlib.suppress(ValueError):
                         sys.path.remove(folder)
-                beside = set(helper_files(path))
+                beside = set(helper_files_cached(str(path)))
                 for added in set(sys.modules) - before:
                     file = getattr(sys.modules[added], "__file__", None)
                     if isinstance(file, str) and str(Path(file).resolve()) in beside:

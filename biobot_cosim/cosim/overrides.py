@@ -10,9 +10,8 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from ..errors import ScenarioError
-from ..fmi.build import is_builtin
 from ..toml_text import toml_literal
-from .scenario_files import _resolve_fmu_paths, _resolved_controller_value
+from .scenario_files import _resolve_fmu_paths
 from .scenario_validation import _key_of, _model_at
 
 
@@ -146,24 +145,23 @@ def blame_overrides(
     return out
 
 
-_PATH_KEYS = ("environment.grid_file", "cell.fmu", "cell.left_fmu", "cell.right_fmu")
-
-
 def override_with_paths_from(item: str, folder: Path) -> str:
-    """``section.key=value`` with a relative path in it taken from ``folder`` (a study file's ``set``: its
-    paths are the file's, as its scenarios' are): the controller's class or FMU, a cell FMU, a grid
-    file. Any other item, or one that does not parse (its problem is said where it is applied), as it is."""
+    """``section.key=value`` with the relative paths in it taken from ``folder`` (a study file's ``set``:
+    its paths are the file's, as its scenarios' are), by the rule a scenario file's own keys follow
+    (``_resolve_fmu_paths``: the controller's class or FMU, cell FMUs, grid files, in a table value or
+    an event too). Any other item, or one that does not parse (its problem is said where it is
+    applied), as it is."""
     try:
         parts, value = _split_override(item)
     except ValueError:
         return item
-    key = ".".join(parts)
-    if not isinstance(value, str) or not value:
-        return item
-    if key in ("controller.python", "controller.fmu"):
-        new = _resolved_controller_value(parts[1], value, folder)
-    elif key in _PATH_KEYS or (len(parts) == 4 and parts[:2] == ["cell", "joints"] and parts[3] == "fmu"):
-        new = value if is_builtin(value) or Path(value).is_absolute() else str((folder / value).resolve())
-    else:
-        return item
-    return item if new == value else f"{key}={toml_literal(new)}"
+    data: dict = {}
+    node = data
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+    node[parts[-1]] = copy.deepcopy(value)
+    _resolve_fmu_paths(data, folder)
+    for p in parts[:-1]:
+        data = data[p]
+    new = data[parts[-1]]
+    return item if new == value else f"{'.'.join(parts)}={toml_literal(new)}"
