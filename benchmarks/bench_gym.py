@@ -42,17 +42,46 @@ def run_beat_ms() -> tuple[float, dict]:
     return r.timings_s["wall_s"] / STEPS * 1e3, r.timings_s
 
 
-def main() -> int:
+def controller_call_us(law: dict) -> float:
+    """A controller call's cost in a 20 s run of V_45 [us] (the run's own ``controller_s`` over its calls)."""
+    t = bc.run("packaged:navigate/V_45.toml", duration_s=20.0, set=law).metadata["timings_s"]
+    return t["controller_s"] / max(1, t["controller_calls"]) * 1e6
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    from biobot_cosim.doc_blocks import measured_by, write_block
+    from biobot_cosim.paths import CHECKOUT_DIR
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--docs", action="store_true", help="write the figures into docs/controller-interface.md")
+    args = ap.parse_args(argv)
     env = min(env_step_ms() for _ in range(3))
     run, timings = min((run_beat_ms() for _ in range(3)), key=lambda x: x[0])
     per_call_us = timings["controller_s"] / max(1, timings["controller_calls"]) * 1e6
-    print(
-        f"Navigate-v0 step (one beat): {env:.1f} ms (goal <= {GOAL_MS:g} ms: {'met' if env <= GOAL_MS else 'NOT met'})"
+    lines = [
+        f"- a Navigate-v0 step of one beat: {env:.1f} ms (the median of {STEPS} steps, best of three rounds; the "
+        f"issue's goal was {GOAL_MS:g} ms on its machine)",
+        f"- the same beat in a plain run (`CoSimulation.run`, no rows): {run:.1f} ms; the step costs "
+        f"{env / run:.2f}x the plain run's beat, both measured in this run",
+        f"- the paper's controller: {timings['controller_calls']} calls in {STEPS * 1.5:g} s, "
+        f"{per_call_us:.2f} us a call",
+    ]
+    fmu = min(
+        controller_call_us({"controller.law": "fmu", "controller.fmu": "builtin:DifferenceController"})
+        for _ in range(2)
     )
-    print(f"the same beat in a plain run (CoSimulation.run, no rows): {run:.1f} ms")
-    print(
-        f"the paper's controller: {timings['controller_calls']} calls in {STEPS * 1.5:g} s, {per_call_us:.2f} us a call"
+    law = min(controller_call_us({}) for _ in range(2))
+    lines.append(
+        f'- a call of the DifferenceController FMU (controller.law = "fmu"): {fmu:.1f} us, against {law:.1f} us '
+        f"for the same law built in: {fmu / law:.1f}x, both measured in this run (20 s of V_45, best of two)"
     )
+    print("\n".join(lines))
+    if args.docs:
+        doc = CHECKOUT_DIR / "docs" / "controller-interface.md"
+        write_block(doc, "gym step cost", lines, measured_by("python benchmarks/bench_gym.py --docs"))
+        print(f"wrote {doc}")
     return 0
 
 

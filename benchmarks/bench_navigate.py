@@ -20,7 +20,14 @@ GOAL_S = 75.0
 HEADINGS = [float(h) for h in range(0, 360, 30)]
 
 
-def main() -> int:
+def main(argv=None) -> int:
+    import argparse
+
+    from biobot_cosim.doc_blocks import measured_by, write_block
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--docs", action="store_true", help="write the figures into docs/navigation.md")
+    args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         study = Path(tmp) / "bench_navigate.toml"
         study.write_text(
@@ -37,15 +44,19 @@ def main() -> int:
         again = time.perf_counter() - t1
     arrived = int(table["metric.time_to_target_s"].notna().sum())
     runs = table["wall_s"].astype(float)
-    print(
-        f"designed robot, 12 headings x 600 s (stop at the core): {wall:.1f} s with 2 workers "
-        f"(goal <= {GOAL_S:g} s: {'met' if wall <= GOAL_S else 'NOT met'}); {arrived} of 12 arrived"
-    )
-    print(
-        f"  a run: {runs.min():.1f}-{runs.max():.1f} s ({runs.sum():.0f} s in all); simulated "
-        f"{table['metric.t_end_s'].sum():.0f} s"
-    )
-    print(f"the same study again (a resume, nothing to run): {again:.1f} s")
+    lines = [
+        f"- the designed robot, 12 headings x 600 s (stop at the core), 2 workers: {wall:.1f} s; {arrived} of 12 "
+        f"arrived (the issue's goal was {GOAL_S:g} s on its machine)",
+        f"- a run {runs.min():.1f}-{runs.max():.1f} s, {runs.sum():.0f} s of runs in all for "
+        f"{table['metric.t_end_s'].sum():.0f} s simulated: the study's wall time is {wall / (runs.sum() / 2):.2f}x "
+        "the runs' own time over two workers (the cluster's start and the longest run's tail), in this run",
+        f"- the same study again (a resume, nothing to run): {again:.1f} s",
+    ]
+    print("\n".join(lines))
+    if args.docs:
+        doc = CHECKOUT_DIR / "docs" / "navigation.md"
+        write_block(doc, "navigation benchmark cost", lines, measured_by("python benchmarks/bench_navigate.py --docs"))
+        print(f"wrote {doc}")
     return 0
 
 

@@ -16,7 +16,10 @@ from pathlib import Path
 
 import pandas as pd
 
-BEGIN, END = "<!-- navigation benchmark: begin -->", "<!-- navigation benchmark: end -->"
+from ..doc_blocks import markers, write_block
+
+BLOCK = "navigation benchmark"
+BEGIN, END = markers(BLOCK)
 
 
 def _f(v, digits: int = 3) -> str:
@@ -43,14 +46,9 @@ def table(folders: list[Path]) -> list[str]:
 
 
 def write(doc: Path, folders: list[Path]) -> list[Path]:
-    text = doc.read_text()
-    if BEGIN not in text or END not in text:
-        raise SystemExit(f"{doc}: no {BEGIN} ... {END} markers")
     cmd = "python -m biobot_cosim.studies.navigation_docs " + " ".join(str(p) for p in [doc, *folders])
-    block = [BEGIN, f"Written by `{cmd}` (`make docs`) on {time.strftime('%Y-%m-%d')}; do not edit by hand.", ""]
-    block += table(folders) + ["", END]
-    head, rest = text.split(BEGIN, 1)
-    doc.write_text(head + "\n".join(block) + rest.split(END, 1)[1])
+    header = f"Written by `{cmd}` (`make docs`) on {time.strftime('%Y-%m-%d')}; do not edit by hand."
+    write_block(doc, BLOCK, table(folders), header)
     figures = doc.parent / "figures"
     figures.mkdir(exist_ok=True)
     copied = []

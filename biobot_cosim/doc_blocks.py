@@ -1,0 +1,42 @@
+"""Generated blocks in the committed docs: the lines between ``<!-- NAME: begin -->`` and ``<!-- NAME: end -->``
+replaced by what a command measured, headed by the command, the date and the machine."""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from pathlib import Path
+
+
+def machine() -> str:
+    """This machine in a few words: its cores and CPU model (a timing means little without them)."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{os.cpu_count()} cores, {model}"
+
+
+def markers(name: str) -> tuple[str, str]:
+    return f"<!-- {name}: begin -->", f"<!-- {name}: end -->"
+
+
+def write_block(doc: Path, name: str, lines: list[str], header: str) -> None:
+    """Replace block ``name`` of ``doc`` by ``header`` and ``lines``; SystemExit naming the markers if the doc
+    has none (a block is placed by hand once, then only rewritten)."""
+    begin, end = markers(name)
+    text = doc.read_text()
+    if begin not in text or end not in text:
+        raise SystemExit(f"{doc}: no {begin} ... {end} markers")
+    head, rest = text.split(begin, 1)
+    doc.write_text(head + "\n".join([begin, header, "", *lines, "", end]) + rest.split(end, 1)[1])
+
+
+def measured_by(command: str) -> str:
+    """The header of a block a benchmark writes: the command, the date, the machine."""
+    return f"Written by `{command}` on {time.strftime('%Y-%m-%d')} ({machine()}); do not edit by hand."
