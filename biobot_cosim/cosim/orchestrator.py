@@ -401,6 +401,9 @@ class CoSimulation:
                 complete=result.complete,
                 message=result.message,
                 timings_s=result.timings_s,
+                # implicit steps that had to be split in halves (docs/mechanics.md): a law or eps that needs many
+                # is near the limit of the step it is solved on
+                step_halvings=self.mech.halvings if self.mech else None,
                 t_end_s=float(result.metrics.get("t_end_s", 0.0)),
                 events_applied=self.events.applied,
             )

@@ -140,6 +140,7 @@ def validate(data: dict, where: str) -> tuple[ScenarioSettings | None, list[str]
             for err in exc.errors():
                 problems += describe_problem(err, where, ("events", i))
     data["events"] = good_events
+    problems += _friction_law_problems(data, where)
     settings = None
     reported: set[str] = set()
     for _ in range(20):  # validate; drop what failed; again, until only rules between keys are left
@@ -161,6 +162,19 @@ def validate(data: dict, where: str) -> tuple[ScenarioSettings | None, list[str]
         problems += _field_problems(settings, where)
     problems = list(dict.fromkeys(problems))
     return (settings if not problems else None), problems
+
+
+def _friction_law_problems(data: dict, where: str) -> list[str]:
+    """friction.eps_m_s regularises the coulomb law only: given with the paper's law, it would change
+    nothing (the paper's law keeps v_reg_m_s and v_reg_lat_m_s, which the coulomb law ignores: a paper
+    scenario switched to the coulomb law keeps them, docs/mechanics.md)."""
+    friction = data.get("friction")
+    if not isinstance(friction, dict) or "eps_m_s" not in friction or friction.get("law", "paper") != "paper":
+        return []
+    return [
+        f'{where}: friction.eps_m_s: regularises the coulomb law only (friction.law = "coulomb"); the paper\'s '
+        "law is regularised by friction.v_reg_m_s and friction.v_reg_lat_m_s"
+    ]
 
 
 def _key_of(problem: str, where: str) -> str:

@@ -1,6 +1,7 @@
 """The force elements of the robot that the mechanics integrates implicitly: the legs' penalty
-normal contact, the regularised anisotropic Armstrong-Helouvry friction of the paper (forward
-and lateral), and the joints' springs, dampers and anterior stop.
+normal contact, the friction (one of two laws, ``FrictionParameters.law``: the paper's regularised
+anisotropic Armstrong-Helouvry law, forward and lateral apart, or the coupled maximum-dissipation
+"coulomb" law), and the joints' springs, dampers and anterior stop.
 
 Each law is written once, as a scalar function compiled with numba that returns the force and
 its derivatives (the implicit step and the planar reference call these directly); the public
@@ -12,6 +13,7 @@ No PyBullet here.
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, Field
@@ -20,11 +22,27 @@ from ..compiled import njit
 from .robot import PARAMETER_CONFIG, RobotParameters
 from .units import DAMPING_N_S_M, LENGTH_M, STIFFNESS_N_M, TORQUE_NM
 
+FRICTION_LAWS = ("paper", "coulomb")
+# the coulomb law's default regularising speed: the largest of the convergence check's eps whose
+# speeds and headings are within its error budget of the eps -> 0 limit (benchmarks/friction_limit.py,
+# docs/mechanics.md "The coulomb law")
+EPS_DEFAULT_M_S = 6.25e-7
+
 
 class FrictionParameters(BaseModel):
-    """Coefficients of the friction law (paper Table 2). Speeds in m/s, sigma in N.s/m."""
+    """Coefficients of the friction law (paper Table 2) and which law they enter. Speeds in m/s,
+    sigma in N.s/m."""
 
     model_config = PARAMETER_CONFIG
+
+    law: Literal["paper", "coulomb"] = Field(
+        "paper",
+        description=(
+            "paper: the paper's law (regularised by v_reg_m_s and v_reg_lat_m_s, forward and sideways apart); "
+            "coulomb: one maximum-dissipation law over the asymmetric elliptic friction set, regularised by "
+            "eps_m_s (docs/mechanics.md)"
+        ),
+    )
 
     mu_s_fwd: float = Field(0.15, ge=0, le=100, description="static friction coefficient, forward")
     mu_k_fwd: float = Field(0.10, ge=0, le=100, description="kinetic friction coefficient, forward")
@@ -44,6 +62,15 @@ class FrictionParameters(BaseModel):
     sigma_visc_N_s_m: float = Field(0.01, ge=0, le=1e3, description="viscous friction coefficient")
     v_reg_lat_m_s: float | None = Field(
         None, gt=0, le=1.0, description="regularising speed of the lateral law (the paper gives none); unset: v_reg_m_s"
+    )
+    eps_m_s: float = Field(
+        EPS_DEFAULT_M_S,
+        gt=0,
+        le=1e-3,
+        description=(
+            "coulomb law: the slip speed below which a leg counts as sticking (at most eps in every direction), "
+            "a numerical tolerance whose default a convergence check chose (docs/mechanics.md)"
+        ),
     )
 
     def forward_law_si(self) -> dict[str, float]:
@@ -65,7 +92,9 @@ FWD = 3  # 7 values: mu_s_fwd, mu_k_fwd, mu_s_bwd, mu_k_bwd, v_s, v_reg, sigma
 LAT = 10  # 3 values: mu_lat, v_reg, sigma
 K_J, C_J, K_STOP, STOP_ANGLE = 13, 14, 15, 16  # joint stiffness, damping, stop stiffness and angle
 EXPLICIT_FRICTION = 17  # 1: friction as an explicit force (the fine-step reference)
-N_PARAMS = 18
+COULOMB = 18  # 1: the coulomb law (FWD and LAT hold its coefficients; the regularising speeds are unused)
+EPS_W = 19  # the coulomb law's regularising term c eps (``coulomb_law``)
+N_PARAMS = 20
 
 
 def pack_force_laws(
@@ -92,7 +121,50 @@ def pack_force_laws(
     p[K_J], p[C_J] = k_j, robot.joint_damping_N_m_s_rad / TORQUE_NM
     p[K_STOP], p[STOP_ANGLE] = robot.stop_stiffness_factor * k_j, robot.stop_angle_rad
     p[EXPLICIT_FRICTION] = 1.0 if explicit_friction else 0.0
+    p[COULOMB] = 1.0 if f.law == "coulomb" else 0.0
+    p[EPS_W] = coulomb_scale(f) * f.eps_m_s / LENGTH_M
     return p
+
+
+def coulomb_scale(f: FrictionParameters) -> float:
+    """c of the coulomb law's regularising term c eps: the smallest nonzero kinetic coefficient, so
+    that a leg creeps at most eps in any direction before its force reaches the friction set's
+    boundary (0 when there is no friction at all)."""
+    return min((mu for mu in (f.mu_k_fwd, f.mu_k_bwd, f.mu_lat) if mu > 0), default=0.0)
+
+
+@njit
+def stribeck(speed, mu_s, mu_k, v_s):
+    """The coefficient mu_k + (mu_s - mu_k) exp(-(speed/v_s)^2) at a slip speed (the coulomb law takes it
+    at the start of the step: lagged, so that the implicit step never sees its velocity weakening)."""
+    return mu_k + (mu_s - mu_k) * math.exp(-((speed / v_s) ** 2))
+
+
+@njit
+def coulomb_law(vf, vl, fn, a_fwd, a_bwd, mu_lat, c_eps, sigma):
+    """(F_f, F_l, dF_f/dv_f, dF_f/dv_l, dF_l/dv_l) of a leg slipping at (v_f, v_l) under F_n: the
+    coupled maximum-dissipation law over the friction set {(f_f / a)^2 + (f_l / mu_lat)^2 <= F_n^2},
+    a = a_fwd where f_f < 0 (sliding forward) and a_bwd where f_f > 0: two half-ellipses, a convex set.
+
+    F = -F_n grad sqrt((a v_f)^2 + (mu_lat v_l)^2 + c_eps^2) - sigma v, the gradient of a convex
+    potential (continuously differentiable across v_f = 0, where the two halves meet), so that its
+    slope is symmetric and negative definite. As c_eps -> 0 it is the support function's subgradient:
+    a sliding leg's force lies on the set's boundary, in the direction of maximum dissipation.
+    """
+    a = a_fwd if vf > 0.0 else a_bwd
+    a2, m2 = a * a, mu_lat * mu_lat
+    w2 = a2 * vf * vf + m2 * vl * vl + c_eps * c_eps
+    if w2 <= 0.0:  # no Coulomb friction at all
+        return -sigma * vf, -sigma * vl, -sigma, 0.0, -sigma
+    w = math.sqrt(w2)
+    gf, gl = a2 * vf / w, m2 * vl / w
+    return (
+        -fn * gf - sigma * vf,
+        -fn * gl - sigma * vl,
+        -fn * (a2 - gf * gf) / w - sigma,
+        fn * gf * gl / w,
+        -fn * (m2 - gl * gl) / w - sigma,
+    )
 
 
 @njit
@@ -174,6 +246,18 @@ def _lateral_array(v, f_n, p):
 
 
 @njit
+def _coulomb_array(vf, vl, fn, speed0, p):
+    out = np.empty((5, vf.size))
+    for i in range(vf.size):
+        a_fwd = stribeck(speed0[i], p[0], p[1], p[4])
+        a_bwd = stribeck(speed0[i], p[2], p[3], p[4])
+        r = coulomb_law(vf[i], vl[i], fn[i], a_fwd, a_bwd, p[5], p[6], p[7])
+        for k in range(5):
+            out[k, i] = r[k]
+    return out
+
+
+@njit
 def _normal_array(d, d_dot, p):
     out = np.empty((2, d.size))
     for i in range(d.size):
@@ -205,6 +289,19 @@ def lateral_friction_with_slope(v, f_n, mu_lat, v_reg, sigma):
 def lateral_friction(v, f_n, mu_lat, v_reg, sigma):
     """Sideways friction (see ``lateral_law``)."""
     return lateral_friction_with_slope(v, f_n, mu_lat, v_reg, sigma)[0]
+
+
+def coulomb_friction_with_slope(v_f, v_l, f_n, friction: FrictionParameters, speed0=None):
+    """``coulomb_law`` element-wise for these coefficients, its Stribeck factor at the slip speed
+    ``speed0`` (default: the speed of (v_f, v_l) itself), in SI units:
+    (F_f, F_l, dF_f/dv_f, dF_f/dv_l, dF_l/dv_l)."""
+    f = friction
+    v_f, v_l, f_n = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (v_f, v_l, f_n)))
+    speed = np.hypot(v_f, v_l) if speed0 is None else np.broadcast_to(np.asarray(speed0, dtype=float), v_f.shape)
+    flat = [np.ascontiguousarray(x).ravel() for x in (v_f, v_l, f_n, speed)]
+    law = (f.mu_s_fwd, f.mu_k_fwd, f.mu_s_bwd, f.mu_k_bwd, f.v_s_m_s, f.mu_lat, coulomb_scale(f) * f.eps_m_s)
+    out = _coulomb_array(*flat, np.array([*law, f.sigma_visc_N_s_m]))
+    return tuple(row.reshape(v_f.shape) for row in out)
 
 
 def normal_force_with_slope(d, d_dot, k_c, b, w, dt):

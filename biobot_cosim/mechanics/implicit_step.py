@@ -13,10 +13,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..compiled import njit
+from . import convex_step
 from .dense import matvec
 from .dense import solve as dense_solve
 from .force_laws import (
     B_C,
+    COULOMB,
     EXPLICIT_FRICTION,
     FWD,
     K_C,
@@ -27,6 +29,7 @@ from .force_laws import (
     joint_law,
     lateral_law,
     normal_law,
+    stribeck,
 )
 
 # The arrays a step reads and changes are packed into a few, because each array handed from Python to
@@ -163,7 +166,8 @@ def step(dt, bdf2, x, K, ix, p, tau_fixed, tau_act):
     backward Euler: the end-of-step state is  x' = x_base + h u  (x = q, qd, leg depths) with
     BE: x_base = x, h = dt;  BDF2: x_base = (4 x - x_prev) / 3, h = 2 dt / 3. ``tau_fixed`` holds
     the bias and external forces, ``tau_act`` the actuator torques. With the EXPLICIT_FRICTION
-    flag, friction is a force from the velocities and normal forces at the start of the step.
+    flag (the paper's law only), friction is a force from the velocities and normal forces at the start
+    of the step. The coulomb law (COULOMB flag) is solved by ``convex_step.solve``, the paper's by ``solve``.
     Unconverged, nothing is changed.
     """
     n = K.shape[1]
@@ -186,7 +190,18 @@ def step(dt, bdf2, x, K, ix, p, tau_fixed, tau_act):
     tau = tau_fixed.copy()
     for a in range(n_act):
         tau[act[a]] += tau_act[a]
-    if p[EXPLICIT_FRICTION] > 0.5:
+    coulomb, explicit = p[COULOMB] > 0.5, p[EXPLICIT_FRICTION] > 0.5
+    # the coulomb law's coefficients per leg, lagged (at the start-of-step slip speed, so that the
+    # implicit step never sees the Stribeck drop's negative slope), and the normal force it is held at
+    legs = np.empty((3, n_leg))
+    if coulomb:
+        v = matvec(J, qd)
+        for i in range(n_leg):
+            speed = np.sqrt(v[i] * v[i] + v[n_leg + i] * v[n_leg + i])
+            legs[0, i] = stribeck(speed, p[FWD], p[FWD + 1], p[FWD + 4])
+            legs[1, i] = stribeck(speed, p[FWD + 2], p[FWD + 3], p[FWD + 4])
+            legs[2, i] = leg_fn[i]
+    elif explicit:  # the paper law's fine-step reference
         v = matvec(J, qd)
         for i in range(n_leg):
             ff = forward_law(
@@ -203,7 +218,13 @@ def step(dt, bdf2, x, K, ix, p, tau_fixed, tau_act):
     # cancel, and from there Newton crawls through the saturated tanh (the extrapolation saves about
     # one iteration in six)
     u0 = 2.0 * qd - prev_qd if bdf2 else qd
-    ok, u, fn, norm = solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, p[TOL], int(p[MAX_NEWTON]))
+    tol, max_newton = p[TOL], int(p[MAX_NEWTON])
+    if coulomb:
+        ok, u, fn, norm = convex_step.solve(
+            u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, max_newton, legs
+        )
+    else:
+        ok, u, fn, norm = solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, max_newton)
     if not ok:
         return False, norm
     power = 0.0

@@ -69,7 +69,7 @@ class Mechanics:
         newton_tol_m_s: Newton stops when the leg velocities change less than this.
         max_newton: Newton iterations before a step counts as stalled.
         max_halvings: a stalled step is split in halves, at most this many times.
-        friction_scheme: "implicit", or "explicit" (friction as a force from the start of the step:
+        friction_scheme: "implicit", or "explicit" (the paper's law as a force from the start of the step:
             the fine-step reference of docs/mechanics.md, stable only below about 1e-5 s).
     """
 
@@ -102,6 +102,8 @@ class Mechanics:
         self.max_halvings = int(max_halvings)
         if friction_scheme not in FRICTION_SCHEMES:
             raise ValueError(f"friction_scheme must be one of {', '.join(FRICTION_SCHEMES)}, not {friction_scheme!r}")
+        if friction_scheme == "explicit" and self.friction.law != "paper":
+            raise ValueError("friction_scheme 'explicit' is the paper law's fine-step reference (docs/mechanics.md)")
         self.halvings = 0  # how often a step had to be split (reported in the run metadata)
         self.timings_s = {"kinematics_s": 0.0, "mass_matrix_s": 0.0}  # wall time of the refreshes
         self.layout = build_layout(self.robot)
