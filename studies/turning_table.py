@@ -1,10 +1,14 @@
 """The lever table of docs/navigation.md ("The turning bound of each lever"): the smallest steady turning
-radius of each lever and the forward speed at it, for the ventricular and the atrial robot, at the
-calibrated friction.v_reg_lat_m_s and at half and twice it, from the four lever studies' tables.
+radius of each lever and the forward speed at it, for the ventricular and the atrial robot: under the
+paper's friction law at the calibrated friction.v_reg_lat_m_s and at half and twice it, and under the
+coulomb law (docs/mechanics.md), from the lever studies' tables. The coulomb law does not read
+v_reg_lat_m_s: its three points of each setting must agree to the bit, and the script stops if not.
 
-Run the studies first (about 10 minutes on two cores), then this:
+Run the studies first under both laws (264 runs of 60 s, about 5 minutes on two cores), then this:
     for s in turning_gain turning_pacing turning_runtime_pacing turning_wave turning_robot; do
-        .venv/bin/biobot-cosim study studies/$s.toml; done
+        .venv/bin/biobot-cosim study studies/$s.toml
+        .venv/bin/biobot-cosim study studies/$s.toml --set 'friction.law="coulomb"' -o results/studies/${s}_coulomb
+    done
     .venv/bin/python studies/turning_table.py            (prints the markdown table)
 """
 
@@ -39,21 +43,43 @@ ROWS = [
 ]
 
 
+def _frame(folder: str, command: str) -> pd.DataFrame:
+    path = ROOT / folder / "results.parquet"
+    if not path.exists():
+        sys.exit(f"{path}: missing; run .venv/bin/biobot-cosim {command} first")
+    return pd.read_parquet(path)
+
+
+def _coulomb_cells(d: pd.DataFrame, label: str) -> list[str]:
+    """Per robot: the coulomb law's radius and speed, its three v_reg_lat points required equal."""
+    cells = []
+    for bases in ROBOTS.values():
+        mine = d[d.scenario.isin(bases)]
+        radius = mine["metric.turning_radius_mm"].to_numpy(dtype=float)
+        if len(radius) != len(V_REG) or not (radius == radius[0]).all():
+            sys.exit(f"{label}: the coulomb law's points differ with v_reg_lat_m_s ({radius}): it reads it")
+        cells += [f"{radius[0]:.3g}", f"{float(mine['metric.windowed_speed_um_s'].iloc[0]):.3g}"]
+    return cells
+
+
 def table() -> str:
-    frames = {}
+    frames, coulomb = {}, {}
     for study in sorted({r[1] for r in ROWS}):
-        path = ROOT / study / "results.parquet"
-        if not path.exists():
-            sys.exit(f"{path}: missing; run .venv/bin/biobot-cosim study studies/{study}.toml first")
-        frames[study] = pd.read_parquet(path)
+        frames[study] = _frame(study, f"study studies/{study}.toml")
+        coulomb[study] = _frame(
+            f"{study}_coulomb",
+            f"study studies/{study}.toml --set 'friction.law=\"coulomb\"' -o results/studies/{study}_coulomb",
+        )
     head = "| lever | " + " | ".join(
         f"{robot}: radius (mm) at v_reg x0.5 / x1 / x2 | speed at x1 (um/s)" for robot in ROBOTS
     )
-    lines = [head + " |", "|---" * (1 + 2 * len(ROBOTS)) + "|"]
+    head += " | " + " | ".join(f"{robot}, coulomb law: radius (mm) | speed (um/s)" for robot in ROBOTS)
+    lines = [head + " |", "|---" * (1 + 4 * len(ROBOTS)) + "|"]
     for label, study, values in ROWS:
-        d = frames[study]
+        d, dc = frames[study], coulomb[study]
         for name, value in values.items():
             d = d[(d[f"var.{name}"] - value).abs() < 1e-12]
+            dc = dc[(dc[f"var.{name}"] - value).abs() < 1e-12]
         cells = []
         for bases in ROBOTS.values():
             mine = d[d.scenario.isin(bases)]
@@ -65,6 +91,7 @@ def table() -> str:
                 if factor == 1.0 and len(row):
                     speed = f"{float(row['metric.windowed_speed_um_s'].iloc[0]):.3g}"
             cells += [" / ".join(radius), speed]
+        cells += _coulomb_cells(dc, label)
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -115,3 +115,11 @@ def test_the_robot_pushed_above_its_static_limit_slides_against_kinetic_friction
 def test_the_explicit_friction_reference_is_refused_with_the_coulomb_law():
     with pytest.raises(ValueError, match="explicit.*paper law"):
         Mechanics(friction=P, dt_s=1e-5, kinematics_every=5, friction_scheme="explicit")
+
+
+def test_a_film_colours_a_leg_as_sticking_inside_its_own_laws_band():
+    from biobot_cosim.results.film import slip_band_m_s
+
+    assert slip_band_m_s({}) == 2e-4  # the paper's law: v_reg_m_s
+    assert slip_band_m_s({"law": "coulomb", "eps_m_s": 1e-6}) == 1e-6
+    assert slip_band_m_s({"law": "coulomb"}) == P.eps_m_s

@@ -282,6 +282,32 @@ def test_the_robot_fmu_runs_in_fmpy_and_libcosim_as_the_orchestrator_does(land_f
     assert abs(steered["heading_rad"][-1]) > 1e-4 > abs(r["heading_rad"][-1])
 
 
+def test_the_friction_law_travels_with_the_robot_into_the_ssp_package_and_the_robot_fmu(mechanics_fmu, tmp_path):
+    # issue 37: friction.law and friction.eps_m_s are the robot's, so libcosim (the SSP's mechanics FMU)
+    # and the robot FMU run the coulomb law, at the scenario's eps, as the native master does
+    from biobot_cosim.system.interop import matching_overrides, run_libcosim, run_native
+
+    law = ['friction.law="coulomb"', "friction.eps_m_s=2e-6"]
+    sc = load_checked(VS, [*matching_overrides(load_checked(VS), 0.3), *law])
+    export = export_ssp(sc, tmp_path / "robot.ssp")
+    lib = run_libcosim(tmp_path / "robot.ssp", 2e-3, sc.simulation.n_comm, export)
+    native = run_native(sc)
+    paper = run_native(load_checked(VS, matching_overrides(load_checked(VS), 0.3)))
+    moved = np.abs(native.rod[-1] - native.rod[0]).max()
+    assert moved > 5e-6
+    # the same law: libcosim's clock alone (1e-14 after 1 s, the test above); the paper's law: 2e-6 m apart
+    assert np.abs(lib.rod - native.rod).max() < 1e-9 * moved
+    assert np.abs(paper.rod - native.rod).max() > 1e-3 * moved
+    fmu = tmp_path / "robot.fmu"
+    sets = ["--set", "simulation.duration_s=0.3"] + [a for x in law for a in ("--set", x)]
+    assert main(["export-fmu", str(VS), "-o", str(fmu), *sets]) == 0
+    with CoSimulation(load_checked(VS, ["simulation.duration_s=0.3", *law])) as cs:
+        run = cs.run()
+    x_end = run.data[-1, list(run.columns).index("rod_x_m")]
+    r = in_child_process(_fmpy_run, str(fmu), 0.3, {})
+    assert r["rod_x_m"][-1] == pytest.approx(x_end, rel=1e-12)
+
+
 def test_a_child_that_would_abort_at_exit_still_answers():
     # a pythonfmu binary unloaded at exit can abort the process (status 134): the child leaves with
     # os._exit, so an abort registered for its exit never runs and the answer arrives

@@ -28,13 +28,14 @@ import numpy as np
 from ..compiled import njit
 from .dense import matvec
 from .dense import solve as dense_solve
-from .force_laws import B_C, EPS_W, FWD, K_C, LAT, W_C, coulomb_law, joint_law, normal_law
+from .force_laws import B_C, EPS_W, FWD, K_C, LAT, N_PARAMS, W_C, coulomb_law, joint_law, normal_law
 
-# the normal forces the friction is held at are refreshed when the Newton update is below this many
-# times the velocity tolerance, and count as converged within this fraction of the largest
-# (benchmarks/friction_limit.py: 1e-4 moves a 60 s run's speed by 1e-7 of itself)
+# the normal forces the friction is held at are refreshed once the Newton update is below this many
+# times the velocity tolerance
 REFRESH_FACTOR = 1e3
-FN_RTOL = 1e-4
+# where in the step's parameters (``implicit_step``) the relative tolerance on the held normal forces
+# is: they count as converged within that fraction of the largest (``Mechanics(normal_force_rtol=...)``)
+FN_RTOL = N_PARAMS + 3
 
 
 @njit
@@ -125,7 +126,8 @@ def _dot(a, b):
 @njit
 def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, max_newton, legs):
     """Newton on Phi from u0: (converged, u, F_n, residual norm). Converged when the Newton update
-    moves every leg velocity by less than ``tol`` and the held normal forces are those at u; not
+    moves every leg velocity by less than ``tol`` and the held normal forces are those at u (within
+    ``p[FN_RTOL]`` of the largest); not
     converged after ``max_newton`` iterations (the caller then halves the step)."""
     n, n_leg = M.shape[0], J.shape[0] // 3
     n_act = act.size
@@ -148,7 +150,7 @@ def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, m
             for i in range(n_leg):
                 change = max(change, abs(fn[i] - fn_held[i]))
                 scale = max(scale, fn[i])
-            if change > FN_RTOL * scale:
+            if change > p[FN_RTOL] * scale:
                 gradient(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, legs, True, at_u)
                 continue
             if dv < tol:

@@ -42,8 +42,8 @@ from .force_laws import (
 # forward, lateral, up per leg).
 # The joints ix (int): the actuated coordinates (a), then 1 for each that is an anterior joint (a).
 # The parameters p: the force laws (force_laws.pack_force_laws), then the solver settings below.
-TOL, MAX_NEWTON, TORQUE_TO_SI = N_PARAMS, N_PARAMS + 1, N_PARAMS + 2
-N_STEP_PARAMS = N_PARAMS + 3
+TOL, MAX_NEWTON, TORQUE_TO_SI = N_PARAMS, N_PARAMS + 1, N_PARAMS + 2  # then convex_step.FN_RTOL
+N_STEP_PARAMS = N_PARAMS + 4
 
 
 def state_size(n: int, n_leg: int) -> int:

@@ -71,6 +71,8 @@ class Mechanics:
         max_halvings: a stalled step is split in halves, at most this many times.
         friction_scheme: "implicit", or "explicit" (the paper's law as a force from the start of the step:
             the fine-step reference of docs/mechanics.md, stable only below about 1e-5 s).
+        normal_force_rtol: the coulomb law's solve: the normal forces its friction is held at count as
+            those of the solution within this fraction of the largest (docs/mechanics.md).
     """
 
     def __init__(
@@ -86,6 +88,7 @@ class Mechanics:
         max_newton: int = 30,
         max_halvings: int = 4,
         friction_scheme: str = "implicit",
+        normal_force_rtol: float = 1e-4,
     ):
         self.robot = robot or RobotParameters()
         self.friction = friction or FrictionParameters()
@@ -100,6 +103,7 @@ class Mechanics:
                 f"kinematics_every ({self.kinematics_every})"
             )
         self.max_halvings = int(max_halvings)
+        self.normal_force_rtol = float(normal_force_rtol)
         if friction_scheme not in FRICTION_SCHEMES:
             raise ValueError(f"friction_scheme must be one of {', '.join(FRICTION_SCHEMES)}, not {friction_scheme!r}")
         if friction_scheme == "explicit" and self.friction.law != "paper":
@@ -165,7 +169,8 @@ class Mechanics:
         self._arm_tip_rows = np.array([0, 5, 6, 11])
         self._arm_tip_offsets = np.array([-1.0, 1.0, -1.0, 1.0])[:, None] * (self.robot.segment_length_m / LENGTH_M)
         self._joints_ix = np.concatenate([self._actuated, self._anterior.astype(np.int64)])
-        self._params = np.concatenate([self._params, [self.newton_tol, self.max_newton, TORQUE_NM]])
+        solver = [self.newton_tol, self.max_newton, TORQUE_NM, self.normal_force_rtol]  # implicit_step.TOL, ...
+        self._params = np.concatenate([self._params, solver])
         # the state the compiled step changes in place; q, qd, ... are views into it
         self._x = np.zeros(implicit_step.state_size(self.n_dof, len(legs)))
         for name, view in implicit_step.state_views(self._x, self.n_dof, len(legs)).items():

@@ -41,6 +41,15 @@ FPS = 20.0
 BEND_EXAGGERATION = 10.0  # the side view's segment angles: 3-4 degrees of bending become 30-40
 
 
+def slip_band_m_s(friction: dict) -> float:
+    """The slip speed below which a leg is drawn as sticking: the friction law's own band (the paper's
+    law: v_reg_m_s; the coulomb law: eps_m_s)."""
+    from ..mechanics.force_laws import FrictionParameters
+
+    f = FrictionParameters.model_validate(friction)
+    return f.eps_m_s if f.law == "coulomb" else f.v_reg_m_s
+
+
 @dataclass(frozen=True)
 class Film:
     """A rendered film: where, how many frames, their size and the simulated time of each."""
@@ -272,7 +281,7 @@ class FrameDrawer:
 
         d = self.data
         if self.colour_by == "slip":
-            v_reg = float((self.data.settings.get("friction") or {}).get("v_reg_m_s", 2e-4))
+            v_reg = slip_band_m_s(self.data.settings.get("friction") or {})
             v = d.leg_v_m_s[i]
             cols = np.where(v > v_reg, 0, np.where(v < -v_reg, 1, 2))
             palette = np.array([[0.1, 0.6, 0.1, 1.0], [0.85, 0.1, 0.1, 1.0], [0.3, 0.3, 0.3, 1.0]])
