@@ -14,7 +14,7 @@ its cost beside the paper's law.
    ratios (coulomb / paper) and each law's median wall time.
 
 Run: .venv/bin/python benchmarks/friction_limit.py [--robots] [--docs]   (about 1 minute; --robots 4 more)
---docs writes the tables into docs/mechanics.md.
+--docs writes the tables into docs/mechanics.md and the figure docs/figures/coulomb_convergence.png.
 """
 
 from __future__ import annotations
@@ -62,7 +62,31 @@ def _paper(condition: str, eps_m_s: float) -> dict:
     return _run(load_checked(PAPER_SCENARIOS[condition], [COULOMB, f"friction.eps_m_s={eps_m_s!r}"]))
 
 
-def convergence(pool) -> tuple[list[str], float]:
+def figure(eps: list[float], got: dict, limit: dict, path) -> None:
+    """Each metric's relative distance from its limit against eps, with the budget and the default."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), sharex=True)
+    for ax, metric, title in zip(axes, BUDGET, ("speed", "final heading"), strict=True):
+        for (c, m), value in limit.items():
+            if m == metric:
+                err = [max(abs(got[(c, e)][m] / value - 1.0), 1e-7) for e in eps[:-1]]
+                ax.loglog(eps[:-1], err, "o-", label=c)
+        ax.axhline(BUDGET[metric], color="k", ls="--", lw=0.8, label=f"budget {100 * BUDGET[metric]:g} %")
+        ax.axvline(EPS_DEFAULT_M_S, color="grey", ls=":", lw=0.8, label="default eps")
+        ax.set_xlabel("friction.eps_m_s (m/s)")
+        ax.set_ylabel(f"|{title} / limit - 1|")
+        ax.legend(fontsize=7)
+    fig.suptitle("coulomb law: distance from the eps -> 0 limit (60 s runs)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def convergence(pool, figure_path=None) -> tuple[list[str], float]:
     eps = [EPS_DEFAULT_M_S * s for s in SCALES]
     jobs = {(c, e): pool.submit(_paper, c, e) for e in eps for c in PAPER_SCENARIOS}
     got = {k: j.result() for k, j in jobs.items()}
@@ -119,6 +143,9 @@ def convergence(pool) -> tuple[list[str], float]:
             f"| {'yes' if inside else 'no'} |"
         )
     lines += ["", f"The largest eps within the budget: {chosen:.4g} m/s; the default: {EPS_DEFAULT_M_S:.4g} m/s."]
+    if figure_path is not None:
+        figure(eps, got, limit, figure_path)
+        lines += ["", f"![distance from the limit against eps](figures/{figure_path.name})"]
     return lines, chosen
 
 
@@ -219,7 +246,8 @@ def main(argv=None) -> int:
     command = "python benchmarks/friction_limit.py" + (" --robots" if args.robots else "") + " --docs"
     blocks = {}
     with ProcessPoolExecutor(2) as pool:
-        blocks["coulomb convergence"], chosen = convergence(pool)
+        figure_path = CHECKOUT_DIR / "docs" / "figures" / "coulomb_convergence.png" if args.docs else None
+        blocks["coulomb convergence"], chosen = convergence(pool, figure_path)
         print("\n".join(blocks["coulomb convergence"]), flush=True)
         blocks["coulomb normal-force tolerance"] = normal_force_tolerance(pool)
         print("\n".join(blocks["coulomb normal-force tolerance"]), flush=True)

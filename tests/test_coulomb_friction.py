@@ -123,3 +123,27 @@ def test_a_film_colours_a_leg_as_sticking_inside_its_own_laws_band():
     assert slip_band_m_s({}) == 2e-4  # the paper's law: v_reg_m_s
     assert slip_band_m_s({"law": "coulomb", "eps_m_s": 1e-6}) == 1e-6
     assert slip_band_m_s({"law": "coulomb"}) == P.eps_m_s
+
+
+def test_a_leg_at_the_edge_of_contact_does_not_stall_the_solve():
+    # a point of studies/calibrate_physical.toml (VG, supports 0.86 um up) stalled at t = 2.364 s: the held
+    # normal forces cycled from refresh to refresh and never agreed to 1e-4. The solve now relaxes them and
+    # stops refreshing after MAX_REFRESHES; the run completes
+    from biobot_cosim.cosim.checks import load_checked
+    from biobot_cosim.cosim.orchestrator import CoSimulation
+    from biobot_cosim.paths import PAPER_SCENARIOS
+
+    point = [
+        'cell.stretch_sign="common"',
+        'robot.corner_leg_attachment="outer"',
+        'friction.law="coulomb"',
+        "cell.parameters.gamma_exp=1.0261711661008854",
+        "robot.support_clearance_m=8.635142763766124e-07",
+        "robot.stop_angle_rad=0.2037620847733236",
+        "robot.joint_damping_N_m_s_rad=7.219677082108807e-08",
+        "robot.contact_transition_width_m=3.96649182341518e-06",
+        "simulation.duration_s=2.5",
+    ]
+    with CoSimulation(load_checked(PAPER_SCENARIOS["VG"], point)) as cs:
+        result = cs.run(keep_rows=False)
+    assert result.complete, result.message

@@ -13,8 +13,8 @@ on Phi with an exact line search (phi'(alpha) = du . res(u + alpha du) rises mon
 direction; the step goes to its root) lowers Phi at every iteration: it has no local minimum of a
 residual norm to stall in, the failure of the paper law's solve (docs/mechanics.md). The normal
 forces the friction is held at are those at the Newton iterate once it has nearly converged, and the
-solve ends when they agree with the ones at its solution: the structure of Drake's SAP and of
-MuJoCo's convex contact, with the normal force as the present penalty.
+solve ends when they agree with the ones at its solution (or after ``MAX_REFRESHES`` refreshes): the
+structure of Drake's SAP and of MuJoCo's convex contact, with the normal force as the present penalty.
 
 The line search evaluates only the gradient along the leg velocities (a few hundred operations); the
 Hessian is assembled once per Newton iteration, at the point the search accepts. Same arrays and
@@ -31,8 +31,12 @@ from .dense import solve as dense_solve
 from .force_laws import B_C, EPS_W, FWD, K_C, LAT, N_PARAMS, W_C, coulomb_law, joint_law, normal_law
 
 # the normal forces the friction is held at are refreshed once the Newton update is below this many
-# times the velocity tolerance
+# times the velocity tolerance; from the third refresh on halfway only (a leg at the edge of contact can
+# make the plain update cycle), and at most this many times a step: then the last held forces stand and
+# the convex solve converges with them (a point of studies/calibrate_physical.toml stalled without it:
+# tests/test_coulomb_friction.py)
 REFRESH_FACTOR = 1e3
+MAX_REFRESHES = 4
 # where in the step's parameters (``implicit_step``) the relative tolerance on the held normal forces
 # is: they count as converged within that fraction of the largest (``Mechanics(normal_force_rtol=...)``)
 FN_RTOL = N_PARAMS + 3
@@ -139,6 +143,7 @@ def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, m
     u, trial, jac, w = u0.copy(), np.empty(n), np.empty((n, n)), np.empty(3 * n_leg)
     fn_held = legs[2]
     gradient(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, legs, True, at_u)
+    refreshes = 0
     for _ in range(max_newton):
         res, fn = at_u[0], at_u[1]
         hessian(h, M, J, act, at_u[3], at_u[4], jac)
@@ -150,8 +155,12 @@ def solve(u0, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, tol, m
             for i in range(n_leg):
                 change = max(change, abs(fn[i] - fn_held[i]))
                 scale = max(scale, fn[i])
-            if change > p[FN_RTOL] * scale:
-                gradient(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, legs, True, at_u)
+            if change > p[FN_RTOL] * scale and refreshes < MAX_REFRESHES:
+                omega = 1.0 if refreshes < 2 else 0.5
+                for i in range(n_leg):
+                    fn_held[i] += omega * (fn[i] - fn_held[i])
+                refreshes += 1
+                gradient(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, legs, False, at_u)
                 continue
             if dv < tol:
                 return True, u, fn, np.sqrt(_dot(res, res))
