@@ -112,7 +112,7 @@ def main(argv=None) -> int:
         ]
         for (c, law), job in slips.items():
             r = job.result()
-            what = "|v_f| < v_reg, |v_l| < v_reg_lat" if law == "paper" else "sticking: |v| < eps"
+            what = "abs(v_f) < v_reg, abs(v_l) < v_reg_lat" if law == "paper" else "sticking: speed < eps"
             band.append(
                 f"| {c} | {law} ({what}) | {100 * r['fwd']:.1f} % | {100 * r['lat']:.1f} % | {r['median_um_s']:.1f} | "
                 f"{r['speed_um_s']:.3f} |"

@@ -147,3 +147,16 @@ def test_a_leg_at_the_edge_of_contact_does_not_stall_the_solve():
     with CoSimulation(load_checked(PAPER_SCENARIOS["VG"], point)) as cs:
         result = cs.run(keep_rows=False)
     assert result.complete, result.message
+
+
+def test_the_papers_scenarios_stay_on_its_law_and_the_physical_and_designed_ones_are_on_the_coulomb_law():
+    from biobot_cosim.cosim.checks import load_checked
+    from biobot_cosim.paths import CHECKOUT_DIR, PAPER_SCENARIOS
+
+    for c, path in PAPER_SCENARIOS.items():
+        assert load_checked(path).friction.law == "paper", c
+        physical = load_checked(CHECKOUT_DIR / "scenarios" / "physical" / f"{c}.toml")
+        assert physical.friction.law == "coulomb" and physical.name == c
+    navigate = CHECKOUT_DIR / "scenarios" / "navigate"
+    assert load_checked(navigate / "designed.toml").friction.law == "coulomb"
+    assert load_checked(navigate / "designed_paper_law.toml").friction.law == "paper"

@@ -67,7 +67,9 @@ class Mechanics:
             kinematics_every; they change far more slowly than the contact geometry: docs/numerical-checks.md).
         gui: open PyBullet's GUI instead of DIRECT.
         newton_tol_m_s: Newton stops when the leg velocities change less than this.
-        max_newton: Newton iterations before a step counts as stalled.
+        max_newton: Newton iterations before a step counts as stalled (default: 30 for the paper's
+            law, 100 for the coulomb law, whose count includes the refreshes of its held normal forces
+            and whose hardest steps, a leg landing hard, take 30-60: docs/mechanics.md).
         max_halvings: a stalled step is split in halves, at most this many times.
         friction_scheme: "implicit", or "explicit" (the paper's law as a force from the start of the step:
             the fine-step reference of docs/mechanics.md, stable only below about 1e-5 s).
@@ -85,7 +87,7 @@ class Mechanics:
         mass_matrix_every: int | None = None,
         gui: bool = False,
         newton_tol_m_s: float = 1e-9,
-        max_newton: int = 30,
+        max_newton: int | None = None,
         max_halvings: int = 4,
         friction_scheme: str = "implicit",
         normal_force_rtol: float = 1e-4,
@@ -94,7 +96,7 @@ class Mechanics:
         self.friction = friction or FrictionParameters()
         self.dt_s = float(dt_s)
         self.newton_tol = newton_tol_m_s / LENGTH_M
-        self.max_newton = max_newton
+        self.max_newton = max_newton or (100 if self.friction.law == "coulomb" else 30)
         self.kinematics_every = int(kinematics_every)
         self.mass_matrix_every = int(mass_matrix_every or kinematics_every)
         if self.mass_matrix_every % self.kinematics_every:
