@@ -43,6 +43,10 @@ class NavigateEnv(gym.Env):
             period_L_s, period_R_s), the periods within ``controller.period_min_s`` .. ``period_max_s``
             (a step still lasts ``step_s`` or the cells' own period: an arm paced faster beats more
             than once a step).
+
+    With ``[variability]`` on in the scenario (``variability.seed`` set), every ``reset`` draws a new robot
+    from the environment's random generator (domain randomisation; ``reset(seed=...)`` repeats it) and
+    ``info["robot_seed"]`` says which: the robot of ``variability.seed = robot_seed``.
     """
 
     metadata = {"render_modes": []}
@@ -142,7 +146,12 @@ class NavigateEnv(gym.Env):
             heading = float(self.np_random.uniform(0.0, 360.0))
         self.close()
         self._start_heading_deg = float(heading) % 360.0
-        self._cs = CoSimulation(self._scenario_at(self._start_heading_deg))
+        scenario = self._scenario_at(self._start_heading_deg)
+        self._robot_seed = None
+        if self.base.settings.variability.active:  # domain randomisation: a new robot at every reset
+            self._robot_seed = int(self.np_random.integers(0, 2**31 - 1))
+            scenario = scenario.with_({"variability.seed": self._robot_seed})
+        self._cs = CoSimulation(scenario)
         self._law = self._cs.steering.law
         self._k = 0
         self._cs.sample(0)
@@ -225,6 +234,7 @@ class NavigateEnv(gym.Env):
             "rod_m": (float(rod[0]), float(rod[1])),
             "heading_rad": float(self._cs.mech.heading),
             "start_heading_deg": self._start_heading_deg,
+            **({"robot_seed": self._robot_seed} if self._robot_seed is not None else {}),
         }
 
     def __reduce__(self):

@@ -64,7 +64,43 @@ def check_cell_models(scenario: Scenario) -> list[str]:
         if len(_CHECKED) >= 64:  # a study plans thousands of scenarios: keep the latest few
             del _CHECKED[next(iter(_CHECKED))]
         _CHECKED[key] = _cell_model_problems(scenario)
-    return list(_CHECKED[key]) + controller_problems(scenario) + event_controller_problems(scenario)
+    return (
+        list(_CHECKED[key])
+        + controller_problems(scenario)
+        + event_controller_problems(scenario)
+        + variability_problems(scenario)
+    )
+
+
+def variability_problems(scenario: Scenario) -> list[str]:
+    """A cell parameter ``[variability]`` varies that no joint's parameters set (the preset's or the
+    scenario's: the FMU's own default is not read, so there is nothing to multiply)."""
+    v = scenario.settings.variability
+    if not (v.active and v.cells.enabled):
+        return []
+    named = {f"sigma.{n}": n for n in v.cells.sigma if v.cells.sigma[n] > 0}
+    for joint, values in (v.cells.multipliers or {}).items():
+        named.update({f"multipliers.{joint}.{n}": n for n in values})
+    problems = []
+    for where, name in named.items():
+        joints = [f"{s}_{j}" for s in SIDES for j in JOINT_NAMES if name in _unvaried_parameters(scenario, s, j)]
+        if not joints:
+            problems.append(
+                f"{scenario.path}: variability.cells.{where}: no joint's cell parameters set {name!r} (a preset's or "
+                "cell.parameters'): set it there to vary it (the FMU's own default is not read)"
+            )
+    return problems
+
+
+def _unvaried_parameters(scenario: Scenario, side: str, joint: str) -> set[str]:
+    cell = scenario.cell
+    own = getattr(cell.joints, f"{side}_{joint}")
+    return (
+        set(PRESETS[scenario.preset_for(side, joint)])
+        | set(cell.parameters)
+        | set(getattr(cell, f"{ARM_KEYS[side]}_parameters"))
+        | set(own.parameters if own is not None else {})
+    )
 
 
 def controller_problems(scenario: Scenario) -> list[str]:

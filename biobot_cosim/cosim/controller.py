@@ -43,6 +43,8 @@ class Steering:
         beat_clocks: each arm's (period [s], phase offset [s]) of its beats (L, R).
         dt_comm_s: the communication step.
         hypoxia: (drop, O2_normoxic, O2_hypoxic) of the cells' own response to O2 (drop 0: none).
+        sensor: what the controller reads the O2 through (``variability.SensorModel``; None: the field's
+            values as they are). The field, the mechanics FMU's O2 outputs and the metrics stay exact.
     """
 
     def __init__(
@@ -53,6 +55,7 @@ class Steering:
         beat_clocks=((1.5, 0.0), (1.5, 0.0)),
         dt_comm_s: float = 0.01,
         hypoxia: tuple[float, float, float] = (0.0, 1.0, 0.5),
+        sensor=None,
     ):
         self.controller = controller
         self.environment = environment
@@ -61,6 +64,7 @@ class Steering:
         self.beat_clocks = tuple((float(T), float(off)) for T, off in beat_clocks)
         self.dt_comm_s = dt_comm_s
         self.hypoxia = tuple(float(v) for v in hypoxia)
+        self.sensor = sensor
         self._key = None
         self._value = (1.0, 1.0)
         self._o2_key = None
@@ -86,7 +90,8 @@ class Steering:
             if t_s <= 0.0:
                 raise
             raise SimulationError(f"event: {exc}", t_s=t_s, participant="events") from None
-        self.stateless = bool(getattr(self.law, "stateless", False))
+        # a noisy sensor reads anew at each call: the same field is not the same reading
+        self.stateless = bool(getattr(self.law, "stateless", False)) and self.sensor is None
         self.rate = c.effective_rate()
         self.sensors_m = np.asarray(c.sensors_m, dtype=float).reshape(-1, 2) if c.sensors_m else None
         reset = getattr(self.law, "reset", None)
@@ -221,7 +226,8 @@ class Steering:
         dt = 0.0 if self._last_call_s is None else t_s - self._last_call_s
         self._last_call_s = t_s
         # the controller's own copy of the sample: what it does to obs.o2 never reaches the next call
-        obs = Observation(t_s=t_s, o2=np.array(o2, dtype=float), beat=beat, beat_phase=phase, dt_s=dt)
+        seen = self.sensor.read(t_s, o2) if self.sensor is not None else np.array(o2, dtype=float)
+        obs = Observation(t_s=t_s, o2=seen, beat=beat, beat_phase=phase, dt_s=dt)
         w0 = time.perf_counter()
         value = self._call(self.law.step, t_s, obs)
         self.timings["controller_s"] += time.perf_counter() - w0

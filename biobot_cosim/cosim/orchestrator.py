@@ -387,6 +387,9 @@ class CoSimulation:
             "duration_s": self.scenario.simulation.duration_s,
             "controller": self.controller_record(),
         }
+        if sc.settings.variability.active:  # the drawn robot, and the --set lines that repeat it without the seed
+            drawn = sc.variability_draw
+            meta["variability"] = {**drawn.model_dump(mode="json"), "replay": drawn.as_replay()}
         if result is None:
             meta.update(
                 status="running",

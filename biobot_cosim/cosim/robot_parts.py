@@ -18,6 +18,7 @@ from ..mechanics.world import Mechanics
 from .controller import Steering
 from .coupling import FilmStretch
 from .events import EventQueue
+from .variability import sensor_model
 
 
 def make_mechanics(settings, gui: bool = False) -> Mechanics:
@@ -80,6 +81,7 @@ def steering_and_events(settings, clocks=None) -> tuple[Steering, EventQueue]:
         beat_clocks=beat_clocks(settings) if clocks is None else clocks,
         dt_comm_s=settings.simulation.dt_comm_s,
         hypoxia=(cell.hypoxia_force_drop, cell.hypoxia_O2_normoxic, cell.hypoxia_O2_hypoxic),
+        sensor=sensor_model(settings.variability),
     )
     return steering, EventQueue(settings.events)
 

@@ -120,6 +120,10 @@ class Scenario:
         return self.settings.friction
 
     @property
+    def variability(self):
+        return self.settings.variability
+
+    @property
     def cell(self):
         return self.settings.cell
 
@@ -174,7 +178,22 @@ class Scenario:
         params.update(cell.left_parameters if side == "L" else cell.right_parameters)
         own = self._joint(side, joint)
         params.update(own.parameters if own is not None else {})
+        if joint is not None and self.settings.variability.active:  # the drawn robot's multipliers
+            for name, m in self.variability_draw.cells.get(f"{side}_{joint}", {}).items():
+                if name in params:
+                    params[name] = params[name] * m
         return params
+
+    @property
+    def variability_draw(self):
+        """The values ``[variability]`` draws for this scenario (``variability.draw``; the same every call)."""
+        from .variability import draw
+
+        cached = self.__dict__.get("_variability_draw")
+        if cached is None:
+            cached = draw(self.settings.variability)
+            object.__setattr__(self, "_variability_draw", cached)
+        return cached
 
 
 def _read(path: Path, chain: tuple[Path, ...]) -> tuple[dict, list[Path], str]:

@@ -29,6 +29,7 @@ from ..controllers.settings import ControllerSettings
 from ..environment.oxygen import OxygenSettings
 from ..mechanics.force_laws import FrictionParameters
 from ..mechanics.robot import JOINT_IDS, RobotParameters
+from .variability import VariabilitySettings, check_lag
 
 CONFIG = ConfigDict(strict=True, allow_inf_nan=False, extra="forbid")
 PRESET_NAMES = tuple(PRESETS)
@@ -362,7 +363,18 @@ class ScenarioSettings(BaseModel):
     environment: Environment = Field(default_factory=Environment)
     controller: Controller = Field(default_factory=Controller)
     output: Output = Field(default_factory=Output)
+    variability: VariabilitySettings = Field(
+        default_factory=VariabilitySettings,
+        description="robots that differ: off unless seed is set (docs/variability.md)",
+    )
     events: list[Event] = Field(default_factory=list, description="time-triggered changes (see [[events]])")
+
+    @model_validator(mode="after")
+    def _sensor_lag_fits_the_step(self):
+        why = check_lag(self.variability, self.simulation.dt_comm_s)
+        if why:
+            raise ValueError(why)
+        return self
 
     @model_validator(mode="after")
     def _events_keep_the_rules(self):

@@ -38,7 +38,7 @@ def sobol_problem(variables: list[Variable]) -> dict:
 def design_points(design: Design) -> pd.DataFrame:
     """The table of points (a column per variable, ``point`` = 0, 1, ...) of a grid, list, lhs or sobol design."""
     names = [v.name for v in design.variables]
-    if design.kind == "grid":
+    if design.kind in ("grid", "population"):
         rows = list(itertools.product(*(v.values for v in design.variables)))
         table = pd.DataFrame(rows, columns=names)
     elif design.kind == "list":
@@ -72,7 +72,7 @@ def unit_to_values(unit: np.ndarray, variables: list[Variable]) -> np.ndarray:
 def design_size(design: Design) -> int:
     """How many points the design has (a calibration: at most population x (generations + 1)), counted
     without making them."""
-    if design.kind == "grid":
+    if design.kind in ("grid", "population"):  # a population: a grid whose last variable is its robots' seeds
         return math.prod(len(v.values) for v in design.variables)
     if design.kind == "list":
         return len(design.points)

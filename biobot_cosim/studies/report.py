@@ -206,7 +206,16 @@ def write_study_report(folder: Path, out: Path | None = None, notes: list[str] |
         *([f"Note: {note}."] if note else []),
         "",
     ]
-    if design.kind == "grid" and len(names) == 1:
+    if design.kind == "population":
+        from . import population
+
+        table = population.population_summary(frame, study, plots)
+        table.to_csv(out / "population.csv", index=False)
+        written.append(out / "population.csv")
+        lines += ["## The population", "", *population.summary_lines(table), ""]
+        for metric in plots:
+            population.figure(frame, study, metric, out / f"population_{metric}.png", written)
+    elif design.kind == "grid" and len(names) == 1:
         x = f"var.{names[0]}"
         for metric in plots:
             fig, ax = plt.subplots(figsize=(6, 4))

@@ -16,6 +16,7 @@ import tomllib
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..cosim.overrides import override_with_paths_from
@@ -26,7 +27,8 @@ from ..paths import PAPER_SCENARIOS, SCENARIOS_DIR
 from ..toml_text import toml_literal
 
 CONFIG = ConfigDict(strict=True, allow_inf_nan=False, extra="forbid")
-DESIGNS = ("grid", "list", "lhs", "sobol", "calibrate")
+DESIGNS = ("grid", "list", "lhs", "sobol", "calibrate", "population")
+POPULATION_VARIABLE = "robot_seed"  # a population design's own variable: each robot's variability.seed
 Value = float | int | bool | str
 
 
@@ -123,8 +125,13 @@ class Target(BaseModel):
 class Design(BaseModel):
     model_config = CONFIG
 
-    kind: Literal[DESIGNS] = Field(description="grid, list, lhs, sobol or calibrate")  # type: ignore[valid-type]
-    variables: list[Variable] = Field(min_length=1)
+    kind: Literal[DESIGNS] = Field(  # type: ignore[valid-type]
+        description="grid, list, lhs, sobol, calibrate or population"
+    )
+    variables: list[Variable] = Field(
+        default_factory=list, description="at least one, but for a population (its robots are its variable)"
+    )
+    n: int = Field(16, ge=1, le=100000, description="population: the robots, their seeds drawn from seed")
     points: list[dict[str, Value]] = Field(default_factory=list, description="list: one table per point")
     samples: int = Field(16, ge=1, le=100000, description="lhs: number of points")
     seed: int = Field(1, description="lhs, sobol, calibrate: the random seed")
@@ -139,27 +146,38 @@ class Design(BaseModel):
     @model_validator(mode="after")
     def _fits_the_kind(self):
         problems = []
+        if not self.variables and self.kind != "population":
+            problems.append("variables: a design needs at least one [[design.variables]]")
         names = [v.name for v in self.variables]
         if len(set(names)) != len(names):
             problems.append(f"variables: names repeat ({', '.join(names)})")
         for v in self.variables:
-            if self.kind == "grid" and not v.values:
-                problems.append(f"variables.{v.name}: a grid needs values")
+            if self.kind in ("grid", "population") and not v.values:
+                problems.append(f"variables.{v.name}: a {self.kind} design needs values (a grid of them)")
+            if self.kind == "population" and (v.name == POPULATION_VARIABLE or "variability.seed" in v.key_paths()):
+                problems.append(
+                    f"variables.{v.name}: a population sets variability.seed itself ({POPULATION_VARIABLE})"
+                )
             if self.kind in ("lhs", "sobol", "calibrate") and v.range is None:
                 problems.append(f"variables.{v.name}: a {self.kind} design needs a range")
         given = self.model_fields_set
-        for key, kinds in (("points", ("list",)), ("samples", ("lhs",)), ("base_samples", ("sobol",))):
+        for key, kinds in (
+            ("points", ("list",)),
+            ("samples", ("lhs",)),
+            ("base_samples", ("sobol",)),
+            ("n", ("population",)),
+        ):
             if key in given and self.kind not in kinds:
                 problems.append(f"{key}: a {self.kind} design has no {key} (it is for {' and '.join(kinds)})")
         for key in ("targets", "population", "generations", "tolerance"):
             if key in given and self.kind != "calibrate":
                 problems.append(f"{key}: a {self.kind} design has no {key} (it is for calibrate)")
         if "seed" in given and self.kind in ("grid", "list"):
-            problems.append(f"seed: a {self.kind} design has no seed (it is for lhs, sobol and calibrate)")
+            problems.append(f"seed: a {self.kind} design has no seed (it is for lhs, sobol, calibrate and population)")
         for v in self.variables:
-            if self.kind in ("grid", "list") and ({"range", "log"} & v.model_fields_set):
+            if self.kind in ("grid", "list", "population") and ({"range", "log"} & v.model_fields_set):
                 problems.append(f"variables.{v.name}: a {self.kind} design takes values, not range or log")
-            if self.kind != "grid" and v.values is not None:
+            if self.kind not in ("grid", "population") and v.values is not None:
                 problems.append(
                     f"variables.{v.name}: values are for a grid; a {self.kind} design takes a range"
                     if self.kind != "list"
@@ -185,7 +203,20 @@ class Design(BaseModel):
                 setters[key] = v.name
         if problems:
             raise ValueError("; ".join(problems))
+        if self.kind == "population" and POPULATION_VARIABLE not in names:
+            self.variables.append(population_variable(self.n, self.seed))
         return self
+
+
+def population_variable(n: int, seed: int) -> Variable:
+    """The robots of a population design: n distinct seeds for variability.seed, drawn from the design's seed."""
+    rng = np.random.default_rng(seed)
+    seeds: dict[int, None] = {}  # in the order drawn, each once
+    while len(seeds) < n:
+        for s in rng.integers(0, 2**31 - 1, size=n).tolist():
+            if len(seeds) < n:
+                seeds.setdefault(int(s))
+    return Variable(name=POPULATION_VARIABLE, key="variability.seed", values=list(seeds))
 
 
 class StudySettings(BaseModel):

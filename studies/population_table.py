@@ -1,0 +1,129 @@
+"""The paper's conclusions as distributions (docs/results.md): from studies/population_paper.toml's table, the
+VS/AS speed ratio and the VG/AG heading ratio (of the populations' medians) with 95 % bootstrap intervals
+(robots resampled within each population), and the probability that a random ventricular robot out-crawls a
+random atrial one (over all pairs; its 95 % bootstrap interval), straight and in the gradient.
+
+Run the study first (256 runs of 60 s, about 4 minutes on two cores), then this:
+    .venv/bin/biobot-cosim study studies/population_paper.toml --report
+    .venv/bin/python studies/population_table.py [--docs]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parent.parent
+TABLE = ROOT / "results" / "studies" / "population_paper" / "results.parquet"
+RESAMPLES = 4000
+
+
+def _values(frame: pd.DataFrame, scenario: str, metric: str) -> np.ndarray:
+    g = frame[(frame.scenario == scenario) & (frame.status == "complete")]
+    return g[f"metric.{metric}"].to_numpy(dtype=float)
+
+
+def _boot(a: np.ndarray, b: np.ndarray, stat, rng) -> tuple[float, float, float]:
+    value = stat(a, b)
+    draws = [stat(rng.choice(a, len(a)), rng.choice(b, len(b))) for _ in range(RESAMPLES)]
+    low, high = np.percentile(draws, [2.5, 97.5])
+    return float(value), float(low), float(high)
+
+
+def ratio_of_medians(a, b):
+    return np.median(a) / np.median(b)
+
+
+def p_greater(a, b):
+    """P(A > B) for a random A and a random B (ties count half)."""
+    return float(np.mean(a[:, None] > b[None, :]) + 0.5 * np.mean(a[:, None] == b[None, :]))
+
+
+def table() -> list[str]:
+    if not TABLE.exists():
+        sys.exit(f"{TABLE}: missing; run .venv/bin/biobot-cosim study studies/population_paper.toml first")
+    frame = pd.read_parquet(TABLE)
+    rng = np.random.default_rng(2026)
+    counts = frame.groupby("scenario").size().to_dict()
+    complete = frame[frame.status == "complete"].groupby("scenario").size().to_dict()
+    rows = [
+        (
+            "VS/AS speed (medians)",
+            4.35,
+            _boot(_values(frame, "VS", "speed_um_s"), _values(frame, "AS", "speed_um_s"), ratio_of_medians, rng),
+        ),
+        (
+            "VG/AG speed (medians)",
+            4.57,
+            _boot(_values(frame, "VG", "speed_um_s"), _values(frame, "AG", "speed_um_s"), ratio_of_medians, rng),
+        ),
+        (
+            "VG/AG heading (medians)",
+            2.91,
+            _boot(
+                _values(frame, "VG", "final_heading_deg"),
+                _values(frame, "AG", "final_heading_deg"),
+                ratio_of_medians,
+                rng,
+            ),
+        ),
+        (
+            "P(a VS robot out-crawls an AS one)",
+            None,
+            _boot(_values(frame, "VS", "speed_um_s"), _values(frame, "AS", "speed_um_s"), p_greater, rng),
+        ),
+        (
+            "P(a VG robot out-crawls an AG one)",
+            None,
+            _boot(_values(frame, "VG", "speed_um_s"), _values(frame, "AG", "speed_um_s"), p_greater, rng),
+        ),
+        (
+            "P(a VG robot turns more than an AG one)",
+            None,
+            _boot(_values(frame, "VG", "final_heading_deg"), _values(frame, "AG", "final_heading_deg"), p_greater, rng),
+        ),
+    ]
+    lines = [
+        "Robots: " + ", ".join(f"{s} {complete.get(s, 0)} of {counts[s]} complete" for s in sorted(counts)) + ".",
+        "",
+        "| result | paper | populations (median) | 95 % interval |",
+        "|---|---|---|---|",
+    ]
+    for name, paper, (value, low, high) in rows:
+        lines.append(f"| {name} | {paper if paper is not None else '-'} | {value:.3g} | {low:.3g}-{high:.3g} |")
+    lines += [
+        "",
+        "| condition | speed (um/s): median (25-75 %) | final heading (deg): median (25-75 %) |",
+        "|---|---|---|",
+    ]
+    for s in ("AS", "VS", "AG", "VG"):
+        v, h = _values(frame, s, "speed_um_s"), _values(frame, s, "final_heading_deg")
+        q = lambda x: f"{np.median(x):.3g} ({np.percentile(x, 25):.3g}-{np.percentile(x, 75):.3g})"  # noqa: E731
+        lines.append(f"| {s} | {q(v)} | {q(h)} |")
+    return lines
+
+
+def main(argv=None) -> int:
+    sys.path.insert(0, str(ROOT))
+    from biobot_cosim.doc_blocks import measured_by, write_block
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--docs", action="store_true", help="write the table into docs/results.md")
+    args = ap.parse_args(argv)
+    lines = table()
+    print("\n".join(lines))
+    if args.docs:
+        doc = ROOT / "docs" / "results.md"
+        write_block(
+            doc, "population paper conclusions", lines, measured_by("python studies/population_table.py --docs")
+        )
+        print(f"wrote {doc}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
