@@ -3,8 +3,11 @@ VS/AS speed ratio and the VG/AG heading ratio (of the populations' medians) with
 (robots resampled within each population), and the probability that a random ventricular robot out-crawls a
 random atrial one (over all pairs; its 95 % bootstrap interval), straight and in the gradient.
 
-Run the study first (256 runs of 60 s, about 4 minutes on two cores), then this:
+And from studies/population_width.toml, VS against AS as the cells' variability widens.
+
+Run the studies first (256 runs of 60 s each, about 4 minutes each on two cores), then this:
     .venv/bin/biobot-cosim study studies/population_paper.toml --report
+    .venv/bin/biobot-cosim study studies/population_width.toml --report
     .venv/bin/python studies/population_table.py [--docs]
 """
 
@@ -19,6 +22,7 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parent.parent
 TABLE = ROOT / "results" / "studies" / "population_paper" / "results.parquet"
+WIDTH = ROOT / "results" / "studies" / "population_width" / "results.parquet"
 RESAMPLES = 4000
 
 
@@ -104,6 +108,32 @@ def table() -> list[str]:
         v, h = _values(frame, s, "speed_um_s"), _values(frame, s, "final_heading_deg")
         q = lambda x: f"{np.median(x):.3g} ({np.percentile(x, 25):.3g}-{np.percentile(x, 75):.3g})"  # noqa: E731
         lines.append(f"| {s} | {q(v)} | {q(h)} |")
+    return lines
+
+
+def width_table() -> list[str]:
+    """VS against AS at each sigma of studies/population_width.toml: their median speeds, the ratio and
+    P(a VS robot out-crawls an AS one), each with its 95 % bootstrap interval."""
+    if not WIDTH.exists():
+        sys.exit(f"{WIDTH}: missing; run .venv/bin/biobot-cosim study studies/population_width.toml first")
+    frame = pd.read_parquet(WIDTH)
+    rng = np.random.default_rng(7)
+    lines = [
+        "| log sigma | VS speed, median (25-75 %) | AS speed, median (25-75 %) | VS/AS (medians), 95 % | "
+        "P(VS out-crawls AS), 95 % | complete (VS, AS) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for sigma, g in frame.groupby("var.sigma", sort=True):
+        vs, as_ = _values(g, "VS", "speed_um_s"), _values(g, "AS", "speed_um_s")
+        r, rl, rh = _boot(vs, as_, ratio_of_medians, rng)
+        p, pl, ph = _boot(vs, as_, p_greater, rng)
+        q = lambda x: f"{np.median(x):.3g} ({np.percentile(x, 25):.3g}-{np.percentile(x, 75):.3g})"  # noqa: E731
+        done = g[g.status == "complete"].groupby("scenario").size().to_dict()
+        counts = g.groupby("scenario").size().to_dict()
+        lines.append(
+            f"| {sigma:g} | {q(vs)} | {q(as_)} | {r:.3g} ({rl:.3g}-{rh:.3g}) | {p:.3f} ({pl:.3f}-{ph:.3f}) | "
+            f"{done.get('VS', 0)} of {counts.get('VS', 0)}, {done.get('AS', 0)} of {counts.get('AS', 0)} |"
+        )
     return lines
 
 

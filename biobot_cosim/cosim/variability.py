@@ -96,8 +96,12 @@ class VariabilitySettings(BaseModel):
     model_config = CONFIG
 
     seed: int | None = Field(None, ge=0, description="draws one robot at the levels below; unset: no variability")
-    cells: CellVariability = Field(default_factory=CellVariability)
-    sensors: SensorVariability = Field(default_factory=SensorVariability)
+    cells: CellVariability = Field(
+        default_factory=CellVariability, description="the cells' parameters, per joint (lognormal multipliers)"
+    )
+    sensors: SensorVariability = Field(
+        default_factory=SensorVariability, description="the O2 sensor the controller reads through"
+    )
 
     @property
     def active(self) -> bool:
