@@ -282,6 +282,7 @@ def test_the_robot_fmu_runs_in_fmpy_and_libcosim_as_the_orchestrator_does(land_f
     assert abs(steered["heading_rad"][-1]) > 1e-4 > abs(r["heading_rad"][-1])
 
 
+@pytest.mark.slow  # about 50 s: an SSP package in libcosim, a robot FMU built and run in fmpy
 def test_the_friction_law_travels_with_the_robot_into_the_ssp_package_and_the_robot_fmu(mechanics_fmu, tmp_path):
     # issue 37: friction.law and friction.eps_m_s are the robot's, so libcosim (the SSP's mechanics FMU)
     # and the robot FMU run the coulomb law, at the scenario's eps, as the native master does

@@ -108,9 +108,9 @@ def summary_lines(table: pd.DataFrame) -> list[str]:
     head = (
         "| "
         + " | ".join(k.removeprefix("var.") for k in keys)
-        + " | metric | robots | median | 25-75 % | 95 % interval |"
+        + " | metric | robots | complete | median | 25-75 % | 95 % interval |"
     )
-    lines = [head, "|" + "---|" * (len(keys) + 5)]
+    lines = [head, "|" + "---|" * (len(keys) + 6)]
     for r in table.to_dict("records"):
         spread = (
             f"{r['q25']:.4g}-{r['q75']:.4g}"
@@ -120,7 +120,7 @@ def summary_lines(table: pd.DataFrame) -> list[str]:
         lines.append(
             "| "
             + " | ".join(str(r[k]) for k in keys)
-            + f" | {r['metric']} | {r['robots']} | {r['median']:.4g} | {spread} | "
+            + f" | {r['metric']} | {r['robots']} | {r['n']} | {r['median']:.4g} | {spread} | "
             f"{r['ci_low']:.4g}-{r['ci_high']:.4g} |"
         )
     return lines
