@@ -3,11 +3,14 @@ VS/AS speed ratio and the VG/AG heading ratio (of the populations' medians) with
 (robots resampled within each population), and the probability that a random ventricular robot out-crawls a
 random atrial one (over all pairs; its 95 % bootstrap interval), straight and in the gradient.
 
-And from studies/population_width.toml, VS against AS as the cells' variability widens.
+And from studies/population_width.toml, VS against AS as the cells' variability widens, on the paper's law
+and on the coulomb law (the same study with --set 'friction.law="coulomb"').
 
 Run the studies first (256 runs of 60 s each, about 4 minutes each on two cores), then this:
     .venv/bin/biobot-cosim study studies/population_paper.toml --report
     .venv/bin/biobot-cosim study studies/population_width.toml --report
+    .venv/bin/biobot-cosim study studies/population_width.toml --set 'friction.law="coulomb"' \
+        -o results/studies/population_width_coulomb --report
     .venv/bin/python studies/population_table.py [--docs]
 """
 
@@ -23,6 +26,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 TABLE = ROOT / "results" / "studies" / "population_paper" / "results.parquet"
 WIDTH = ROOT / "results" / "studies" / "population_width" / "results.parquet"
+WIDTH_COULOMB = ROOT / "results" / "studies" / "population_width_coulomb" / "results.parquet"
 RESAMPLES = 4000
 
 
@@ -111,12 +115,12 @@ def table() -> list[str]:
     return lines
 
 
-def width_table() -> list[str]:
+def width_table(path: Path = WIDTH, command: str = "study studies/population_width.toml") -> list[str]:
     """VS against AS at each sigma of studies/population_width.toml: their median speeds, the ratio and
     P(a VS robot out-crawls an AS one), each with its 95 % bootstrap interval."""
-    if not WIDTH.exists():
-        sys.exit(f"{WIDTH}: missing; run .venv/bin/biobot-cosim study studies/population_width.toml first")
-    frame = pd.read_parquet(WIDTH)
+    if not path.exists():
+        sys.exit(f"{path}: missing; run .venv/bin/biobot-cosim {command} first")
+    frame = pd.read_parquet(path)
     rng = np.random.default_rng(7)
     lines = [
         "| log sigma | VS speed, median (25-75 %) | AS speed, median (25-75 %) | VS/AS (medians), 95 % | "
@@ -144,13 +148,19 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--docs", action="store_true", help="write the table into docs/results.md")
     args = ap.parse_args(argv)
-    lines = table()
-    print("\n".join(lines))
+    lines, width = table(), width_table()
+    width_coulomb = width_table(
+        WIDTH_COULOMB,
+        "study studies/population_width.toml --set 'friction.law=\"coulomb\"' "
+        "-o results/studies/population_width_coulomb",
+    )
+    print("\n".join(lines + [""] + width + [""] + width_coulomb))
     if args.docs:
         doc = ROOT / "docs" / "results.md"
-        write_block(
-            doc, "population paper conclusions", lines, measured_by("python studies/population_table.py --docs")
-        )
+        header = measured_by("python studies/population_table.py --docs")
+        write_block(doc, "population paper conclusions", lines, header)
+        write_block(doc, "population width", width, header)
+        write_block(doc, "population width coulomb", width_coulomb, header)
         print(f"wrote {doc}")
     return 0
 

@@ -147,3 +147,27 @@ def test_the_gymnasium_env_draws_a_new_robot_at_each_reset_and_says_which():
         assert "robot_seed" not in plain.reset(seed=4)[1]  # no variability: the one robot
     finally:
         plain.close()
+
+
+@pytest.mark.slow  # a study of its own (an embedded cluster)
+def test_a_population_study_reports_each_metric_over_its_robots(tmp_path):
+    import pandas as pd
+
+    import biobot_cosim as bc
+
+    study = tmp_path / "pop.toml"
+    study.write_text(
+        'name = "pop"\ndescription = "three robots"\nscenarios = ["paper:VS"]\nduration_s = 0.5\n'
+        'plots = ["speed_um_s"]\n[design]\nkind = "population"\nn = 3\nseed = 5\n'
+    )
+    table = bc.study(study, output=tmp_path / "out", workers=1, quiet=True)
+    assert len(table) == 3 and table["var.robot_seed"].nunique() == 3
+    from biobot_cosim.studies.report import write_study_report
+
+    write_study_report(tmp_path / "out")
+    summary = pd.read_csv(tmp_path / "out" / "report" / "population.csv")
+    row = summary[summary.metric == "speed_um_s"].iloc[0]
+    speeds = table["metric.speed_um_s"].to_numpy(dtype=float)
+    assert row["robots"] == 3 and row["median"] == pytest.approx(float(np.median(speeds)), rel=1e-12)
+    assert row["ci_low"] <= row["median"] <= row["ci_high"]
+    assert len(set(speeds)) == 3  # three robots, three speeds
