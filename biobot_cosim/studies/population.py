@@ -126,11 +126,9 @@ def summary_lines(table: pd.DataFrame) -> list[str]:
     return lines
 
 
-def figure(frame: pd.DataFrame, study, metric: str, path, written: list) -> None:
-    """The distribution of ``metric`` over the robots, one box (and its points) per group."""
-    from .report import _plt, _save
-
-    plt = _plt()
+def figure(frame: pd.DataFrame, study, metric: str, path, written: list, plt, save) -> None:
+    """The distribution of ``metric`` over the robots, one box (and its points) per group; drawn with the
+    report's ``plt`` and saved with its ``save``."""
     others = [f"var.{v.name}" for v in study.design.variables if v.name != POPULATION_VARIABLE]
     ok = frame[frame.status == "complete"]
     groups = list(ok.groupby(["scenario", *others], dropna=False, sort=True))
@@ -143,4 +141,4 @@ def figure(frame: pd.DataFrame, study, metric: str, path, written: list) -> None
     ax.set_xticks(range(1, len(groups) + 1), labels, rotation=20)
     ax.set_ylabel(metric)
     ax.set_title(f"{study.name}: {metric} over the robots")
-    _save(fig, path, written)
+    save(fig, path, written)

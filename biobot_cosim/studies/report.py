@@ -214,7 +214,7 @@ def write_study_report(folder: Path, out: Path | None = None, notes: list[str] |
         written.append(out / "population.csv")
         lines += ["## The population", "", *population.summary_lines(table), ""]
         for metric in plots:
-            population.figure(frame, study, metric, out / f"population_{metric}.png", written)
+            population.figure(frame, study, metric, out / f"population_{metric}.png", written, plt, _save)
     elif design.kind == "grid" and len(names) == 1:
         x = f"var.{names[0]}"
         for metric in plots:
