@@ -81,14 +81,20 @@ def population_summary(frame: pd.DataFrame, study, metrics: list[str]) -> pd.Dat
                     "ci_high": high,
                 }
             )
-    if others and "metric.time_to_target_s" in frame:  # and over every setting of the other variables
-        for scenario, g in frame.groupby("scenario", sort=True):
+    from .navigation import heading_variable
+
+    heading = heading_variable(study)
+    if heading is not None and "metric.time_to_target_s" in frame:  # and over every start heading
+        column = f"var.{heading}"
+        rest = [c for c in others if c != column]
+        for key, g in frame.groupby(["scenario", *rest], dropna=False, sort=True):
+            key = key if isinstance(key, tuple) else (key,)
             k = int(g[g.status == "complete"]["metric.time_to_target_s"].notna().sum())
             low, high = wilson_interval(k, len(g))
             rows.append(
                 {
-                    "scenario": scenario,
-                    **{c: "all" for c in others},
+                    **dict(zip(["scenario", *rest], key, strict=True)),
+                    column: "all",
                     "metric": "arrival",
                     "robots": len(g),
                     "n": len(g),
