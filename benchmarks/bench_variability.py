@@ -56,17 +56,14 @@ def population(n: int = 64) -> str:
 
 
 def main(argv=None) -> int:
-    from biobot_cosim.doc_blocks import measured_by, write_block
+    from biobot_cosim.doc_blocks import publish
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--docs", action="store_true", help="write the figures into docs/variability.md")
     args = ap.parse_args(argv)
+    doc = CHECKOUT_DIR / "docs" / "variability.md"
     lines = [one_run(), population()]
-    print("\n".join(lines))
-    if args.docs:
-        doc = CHECKOUT_DIR / "docs" / "variability.md"
-        write_block(doc, "variability cost", lines, measured_by("python benchmarks/bench_variability.py --docs"))
-        print(f"wrote {doc}")
+    publish({"variability cost": lines}, doc, "python benchmarks/bench_variability.py --docs", args.docs)
     return 0
 
 

@@ -40,7 +40,7 @@ def _run(condition: str, dt: float) -> dict:
 
 
 def main(argv=None) -> int:
-    from biobot_cosim.doc_blocks import measured_by, write_block
+    from biobot_cosim.doc_blocks import publish
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--docs", action="store_true", help="write the table into docs/mechanics.md")
@@ -62,11 +62,8 @@ def main(argv=None) -> int:
                 f"| {c} | {dt * 1e3:g} | {r['distance_mm']:.5f} | {r['distance_mm'] / ref['distance_mm'] - 1:+.3%} "
                 f"| {r['heading']:.4f} | {dh} |"
             )
-    print("\n".join(lines))
-    if args.docs:
-        doc = CHECKOUT_DIR / "docs" / "mechanics.md"
-        write_block(doc, "coulomb step size", lines, measured_by("python benchmarks/coulomb_step_size.py --docs"))
-        print(f"wrote {doc}")
+    doc = CHECKOUT_DIR / "docs" / "mechanics.md"
+    publish({"coulomb step size": lines}, doc, "python benchmarks/coulomb_step_size.py --docs", args.docs)
     return 0
 
 

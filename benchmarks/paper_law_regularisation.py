@@ -96,13 +96,12 @@ def _heading(condition: str, scale: float) -> float:
 
 
 def main(argv=None) -> int:
-    from biobot_cosim.doc_blocks import measured_by, write_block
+    from biobot_cosim.doc_blocks import publish
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--docs", action="store_true", help="write the tables into docs/mechanics.md")
     args = ap.parse_args(argv)
     shape = law_table()
-    print("\n".join(shape), flush=True)
     with ProcessPoolExecutor(2) as pool:
         slips = {(c, law): pool.submit(_slip, c, law) for law in ("paper", "coulomb") for c in PAPER_SCENARIOS}
         headings = {(c, s): pool.submit(_heading, c, s) for s in V_REG_LAT_SCALES for c in ("VG", "AG")}
@@ -124,14 +123,9 @@ def main(argv=None) -> int:
         for s in V_REG_LAT_SCALES:
             vg, ag = headings[("VG", s)].result(), headings[("AG", s)].result()
             sweep.append(f"| 1/{1 / s:g} | {vg:.3f} | {ag:.3f} | {vg / s:.2f} | {vg / ag:.2f} |")
-    print("\n".join(band + [""] + sweep))
-    if args.docs:
-        doc = CHECKOUT_DIR / "docs" / "mechanics.md"
-        header = measured_by("python benchmarks/paper_law_regularisation.py --docs")
-        write_block(doc, "friction paper law shape", shape, header)
-        write_block(doc, "friction slip bands", band, header)
-        write_block(doc, "friction lateral regularisation", sweep, header)
-        print(f"wrote {doc}")
+    blocks = {"friction paper law shape": shape, "friction slip bands": band, "friction lateral regularisation": sweep}
+    doc = CHECKOUT_DIR / "docs" / "mechanics.md"
+    publish(blocks, doc, "python benchmarks/paper_law_regularisation.py --docs", args.docs)
     return 0
 
 

@@ -40,3 +40,14 @@ def write_block(doc: Path, name: str, lines: list[str], header: str) -> None:
 def measured_by(command: str) -> str:
     """The header of a block a benchmark writes: the command, the date, the machine."""
     return f"Written by `{command}` on {time.strftime('%Y-%m-%d')} ({machine()}); do not edit by hand."
+
+
+def publish(blocks: dict[str, list[str]], doc: Path, command: str, write: bool) -> None:
+    """What a benchmark or table script ends with: print each block's lines; with ``write`` (its --docs),
+    write each into ``doc`` as the block of that name, headed by ``measured_by(command)``."""
+    print("\n\n".join("\n".join(lines) for lines in blocks.values()))
+    if write:
+        header = measured_by(command)
+        for name, lines in blocks.items():
+            write_block(doc, name, lines, header)
+        print(f"wrote {doc}")

@@ -75,17 +75,13 @@ def table() -> list[str]:
 
 
 def main(argv=None) -> int:
-    from biobot_cosim.doc_blocks import measured_by, write_block
+    from biobot_cosim.doc_blocks import publish
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--docs", action="store_true", help="write the table into docs/results.md")
     args = ap.parse_args(argv)
-    lines = table()
-    print("\n".join(lines))
-    if args.docs:
-        doc = CHECKOUT_DIR / "docs" / "results.md"
-        write_block(doc, "physical friction survival", lines, measured_by("python studies/physical_table.py --docs"))
-        print(f"wrote {doc}")
+    doc = CHECKOUT_DIR / "docs" / "results.md"
+    publish({"physical friction survival": table()}, doc, "python studies/physical_table.py --docs", args.docs)
     return 0
 
 

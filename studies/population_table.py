@@ -143,7 +143,7 @@ def width_table(path: Path = WIDTH, command: str = "study studies/population_wid
 
 def main(argv=None) -> int:
     sys.path.insert(0, str(ROOT))
-    from biobot_cosim.doc_blocks import measured_by, write_block
+    from biobot_cosim.doc_blocks import publish
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--docs", action="store_true", help="write the table into docs/results.md")
@@ -154,14 +154,12 @@ def main(argv=None) -> int:
         "study studies/population_width.toml --set 'friction.law=\"coulomb\"' "
         "-o results/studies/population_width_coulomb",
     )
-    print("\n".join(lines + [""] + width + [""] + width_coulomb))
-    if args.docs:
-        doc = ROOT / "docs" / "results.md"
-        header = measured_by("python studies/population_table.py --docs")
-        write_block(doc, "population paper conclusions", lines, header)
-        write_block(doc, "population width", width, header)
-        write_block(doc, "population width coulomb", width_coulomb, header)
-        print(f"wrote {doc}")
+    blocks = {
+        "population paper conclusions": lines,
+        "population width": width,
+        "population width coulomb": width_coulomb,
+    }
+    publish(blocks, ROOT / "docs" / "results.md", "python studies/population_table.py --docs", args.docs)
     return 0
 
 

@@ -45,17 +45,13 @@ def table() -> list[str]:
 
 def main(argv=None) -> int:
     sys.path.insert(0, str(ROOT))
-    from biobot_cosim.doc_blocks import measured_by, write_block
+    from biobot_cosim.doc_blocks import publish
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--docs", action="store_true", help="write the table into docs/navigation.md")
     args = ap.parse_args(argv)
-    lines = table()
-    print("\n".join(lines))
-    if args.docs:
-        doc = ROOT / "docs" / "navigation.md"
-        write_block(doc, "sensor noise arrival", lines, measured_by("python studies/sensor_noise_table.py --docs"))
-        print(f"wrote {doc}")
+    doc = ROOT / "docs" / "navigation.md"
+    publish({"sensor noise arrival": table()}, doc, "python studies/sensor_noise_table.py --docs", args.docs)
     return 0
 
 

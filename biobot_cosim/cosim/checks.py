@@ -83,24 +83,13 @@ def variability_problems(scenario: Scenario) -> list[str]:
         named.update({f"multipliers.{joint}.{n}": n for n in values})
     problems = []
     for where, name in named.items():
-        joints = [f"{s}_{j}" for s in SIDES for j in JOINT_NAMES if name in _unvaried_parameters(scenario, s, j)]
+        joints = [f"{s}_{j}" for s in SIDES for j in JOINT_NAMES if name in scenario.cell_parameters(s, j, drawn=False)]
         if not joints:
             problems.append(
                 f"{scenario.path}: variability.cells.{where}: no joint's cell parameters set {name!r} (a preset's or "
                 "cell.parameters'): set it there to vary it (the FMU's own default is not read)"
             )
     return problems
-
-
-def _unvaried_parameters(scenario: Scenario, side: str, joint: str) -> set[str]:
-    cell = scenario.cell
-    own = getattr(cell.joints, f"{side}_{joint}")
-    return (
-        set(PRESETS[scenario.preset_for(side, joint)])
-        | set(cell.parameters)
-        | set(getattr(cell, f"{ARM_KEYS[side]}_parameters"))
-        | set(own.parameters if own is not None else {})
-    )
 
 
 def controller_problems(scenario: Scenario) -> list[str]:

@@ -170,15 +170,16 @@ class Scenario:
             or self.cell.preset
         )
 
-    def cell_parameters(self, side: str, joint: str | None = None) -> dict[str, float]:
-        """Preset, then cell.parameters, the arm's and the joint's parameters, later ones winning."""
+    def cell_parameters(self, side: str, joint: str | None = None, drawn: bool = True) -> dict[str, float]:
+        """Preset, then cell.parameters, the arm's and the joint's parameters, later ones winning; with
+        ``drawn`` (and ``[variability]`` on) times the drawn robot's multipliers."""
         cell = self.cell
         params = dict(PRESETS[self.preset_for(side, joint)])
         params.update(cell.parameters)
         params.update(cell.left_parameters if side == "L" else cell.right_parameters)
         own = self._joint(side, joint)
         params.update(own.parameters if own is not None else {})
-        if joint is not None and self.settings.variability.active:  # the drawn robot's multipliers
+        if drawn and joint is not None and self.settings.variability.active:  # the drawn robot's multipliers
             for name, m in self.variability_draw.cells.get(f"{side}_{joint}", {}).items():
                 if name in params:
                     params[name] = params[name] * m

@@ -68,19 +68,7 @@ def population_summary(frame: pd.DataFrame, study, metrics: list[str]) -> pd.Dat
                 }
             )
         if "metric.time_to_target_s" in g:
-            k = int(ok["metric.time_to_target_s"].notna().sum())
-            low, high = wilson_interval(k, len(g))
-            rows.append(
-                {
-                    **base,
-                    "metric": "arrival",
-                    "robots": len(g),
-                    "n": len(g),
-                    "median": k / len(g),
-                    "ci_low": low,
-                    "ci_high": high,
-                }
-            )
+            rows.append(_arrival_row(base, g))
     from .navigation import heading_variable
 
     heading = heading_variable(study)
@@ -89,21 +77,17 @@ def population_summary(frame: pd.DataFrame, study, metrics: list[str]) -> pd.Dat
         rest = [c for c in others if c != column]
         for key, g in frame.groupby(["scenario", *rest], dropna=False, sort=True):
             key = key if isinstance(key, tuple) else (key,)
-            k = int(g[g.status == "complete"]["metric.time_to_target_s"].notna().sum())
-            low, high = wilson_interval(k, len(g))
-            rows.append(
-                {
-                    **dict(zip(["scenario", *rest], key, strict=True)),
-                    column: "all",
-                    "metric": "arrival",
-                    "robots": len(g),
-                    "n": len(g),
-                    "median": k / len(g),
-                    "ci_low": low,
-                    "ci_high": high,
-                }
-            )
+            rows.append(_arrival_row({**dict(zip(["scenario", *rest], key, strict=True)), column: "all"}, g))
     return pd.DataFrame(rows)
+
+
+def _arrival_row(base: dict, runs: pd.DataFrame) -> dict:
+    """The arrival rate of ``runs`` (every planned run counts; a failed one does not arrive), with its
+    Wilson interval, as a row of the summary."""
+    k = int(runs[runs.status == "complete"]["metric.time_to_target_s"].notna().sum())
+    low, high = wilson_interval(k, len(runs))
+    n = len(runs)
+    return {**base, "metric": "arrival", "robots": n, "n": n, "median": k / n, "ci_low": low, "ci_high": high}
 
 
 def summary_lines(table: pd.DataFrame) -> list[str]:
