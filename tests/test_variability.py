@@ -80,7 +80,10 @@ def test_a_drawn_robot_is_recorded_and_repeated_from_its_record_without_the_seed
         (["variability.seed=1", "variability.cells.sigma={T_ref = -0.1}"], r"variability\.cells\.sigma\.T_ref: -0\.1"),
         (["variability.seed=1", "variability.cells.rho_film=1.5"], r"variability\.cells\.rho_film"),
         (["variability.seed=1", "variability.cells.rho_robot=0.9"], r"rho_robot \(0\.9\) and rho_film \(0\.8\)"),
-        (["variability.seed=1", "variability.cells.sigma={Nope = 0.1}"], r"variability\.cells\.sigma\.Nope: no joint"),
+        (
+            ["variability.seed=1", "variability.cells.sigma={Nope = 0.1}"],
+            r"variability\.cells\.sigma\.Nope: the cell FMU LandCardiomyocyte\.fmu has no variable 'Nope'",
+        ),
         (["variability.seed=1", "variability.sensors.lag_s=0.001"], r"variability\.sensors\.lag_s: 0\.001 s is below"),
     ],
 )
@@ -171,3 +174,128 @@ def test_a_population_study_reports_each_metric_over_its_robots(tmp_path):
     assert row["robots"] == 3 and row["median"] == pytest.approx(float(np.median(speeds)), rel=1e-12)
     assert row["ci_low"] <= row["median"] <= row["ci_high"]
     assert len(set(speeds)) == 3  # three robots, three speeds
+
+
+# -- beats, device, the sensor's rate (issue 39's remaining sources) ----------------------------------------
+def test_the_beat_jitter_has_the_documented_white_and_slow_parts():
+    from biobot_cosim.cosim.variability import BeatJitter, BeatVariability
+
+    j = BeatJitter(BeatVariability(jitter_sd=0.02, drift_sd=0.03, drift_beats=20.0), seed=7)
+    logs = np.log([j.factor(0) for _ in range(20000)])
+    # log interval = white (sd 0.02) + AR(1) (sd 0.03, phi = exp(-1/20)): total sd sqrt(0.02^2 + 0.03^2) =
+    # 0.0361, lag-10 autocorrelation 0.03^2 phi^10 / 0.0361^2 = 0.417; with 20000 beats of a process whose
+    # correlation time is 20 beats, about 1000 independent ones: standard errors about 3 % and 0.05
+    assert np.std(logs) == pytest.approx(math.hypot(0.02, 0.03), rel=0.08)
+    r10 = np.corrcoef(logs[:-10], logs[10:])[0, 1]
+    assert r10 == pytest.approx(0.03**2 * math.exp(-10 / 20) / (0.02**2 + 0.03**2), abs=0.08)
+    other = BeatJitter(BeatVariability(jitter_sd=0.02, drift_sd=0.03, drift_beats=20.0), seed=7)
+    assert [other.factor(1) for _ in range(5)] != [other.factor(0) for _ in range(5)]  # one stream per arm
+
+
+def test_a_jittered_run_fires_each_arms_beats_at_its_drawn_intervals():
+    from biobot_cosim.cosim.variability import BeatJitter
+
+    base = ["simulation.duration_s=12.0", "variability.seed=4"]
+    with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], base)) as cs:
+        cs.run(keep_rows=False)
+        d, pacer = cs.scenario.variability_draw, cs.pacer
+        T = 1.5 * d.period_multiplier
+        replay = BeatJitter(cs.scenario.settings.variability.beats, d.jitter_seed)
+        factors = [[replay.factor(a) for _ in range(len(pacer.history[a]) + 20)] for a in (0, 1)]
+        for a in (0, 1):
+            intervals = np.diff(pacer.history[a])
+            # the last stimuli kept: the intervals of beats n-k .. n; each is T times its factor, to the rounding
+            # of a stimulus onto the communication step (it fires at the first step end it falls in): 2 ms
+            n = pacer.count[a]
+            expected = np.array(factors[a][: n - 1])[-len(intervals) :] * T
+            assert np.allclose(intervals, expected, atol=2.1e-3)
+        assert not np.allclose(np.diff(pacer.history[0]), np.diff(pacer.history[1]))  # the arms jitter apart
+
+
+def test_the_period_and_conduction_spread_set_the_cells_clocks():
+    with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], ["simulation.duration_s=0.1", "variability.seed=4"])) as cs:
+        d, sc = cs.scenario.variability_draw, cs.scenario
+        clocks = cs.cells.clocks_s
+        assert np.allclose(clocks[:, 0], 1.5 * d.period_multiplier, rtol=1e-12)  # the FMU's own 1.5 s, times m
+        for a, side in enumerate("LR"):
+            x = np.asarray(sc.cell.joint_x_m)
+            offsets = clocks[4 * a : 4 * a + 4, 1]
+            assert np.allclose(offsets, x / (sc.cell.wave_speed_m_s * d.velocity_multipliers[side]), rtol=1e-12)
+
+
+def test_a_cell_parameter_no_preset_sets_is_varied_on_the_fmus_own_default():
+    over = ["simulation.duration_s=0.1", "variability.seed=2", "variability.cells.sigma={Ca50_ref = 0.2}"]
+    with CoSimulation(load_checked(PAPER_SCENARIOS["VS"], over)) as cs:
+        m = cs.scenario.variability_draw.cells["R_J3"]["Ca50_ref"]
+        inst = cs.cells.joints[6].fmu
+        assert cs.cells.joints[6].name == "R_J3" and m != 1.0
+        assert inst.get(["Ca50_ref"])["Ca50_ref"] == pytest.approx(0.805 * m, rel=1e-12)  # the FMU's start, times m
+
+
+def _short(name, overrides):
+    with CoSimulation(load_checked(PAPER_SCENARIOS[name], ["simulation.duration_s=3.0", *overrides])) as cs:
+        return cs.run(keep_rows=False).metrics
+
+
+def test_a_leg_friction_multiplier_on_every_leg_is_the_coefficients_times_it():
+    from biobot_cosim.mechanics.robot import RobotParameters, build_layout
+
+    legs = [leg.name for leg in build_layout(RobotParameters()).legs]
+    table = "{ " + ", ".join(f"{n} = 1.3" for n in legs) + " }"
+    keys = ("mu_s_fwd", "mu_k_fwd", "mu_s_bwd", "mu_k_bwd", "mu_lat")
+    for law in ("paper", "coulomb"):
+        sc = load_checked(PAPER_SCENARIOS["VS"], [f'friction.law="{law}"'])
+        scaled = [f"friction.{k}={getattr(sc.settings.friction, k) * 1.3!r}" for k in keys]
+        a = _short("VS", [f'friction.law="{law}"', f"variability.device.leg_friction={table}"])
+        b = _short("VS", [f'friction.law="{law}"', *scaled])
+        plain = _short("VS", [f'friction.law="{law}"'])
+        # the same forces up to rounding (m F_n mu against F_n (m mu)); the multiplier itself moves the speed
+        # by far more than that
+        assert a["distance_mm"] == pytest.approx(b["distance_mm"], rel=1e-6), law
+        assert abs(a["distance_mm"] / plain["distance_mm"] - 1) > 1e-3, law
+
+
+def test_an_arm_stiffness_multiplier_on_both_arms_is_the_joint_stiffness_times_it():
+    from biobot_cosim.mechanics.robot import RobotParameters
+
+    k = RobotParameters().k_joint_N_m_rad
+    a = _short("VS", ["variability.device.arm_stiffness={ L = 0.8, R = 0.8 }"])
+    b = _short("VS", [f"robot.joint_stiffness_N_m_rad={k * 0.8!r}"])
+    one = _short("VS", ["variability.device.arm_stiffness={ L = 0.8, R = 1.0 }"])
+    assert a["distance_mm"] == pytest.approx(b["distance_mm"], rel=1e-9)  # the stop scales with it
+    assert abs(one["final_heading_deg"]) > 1e-3  # one softer arm: the robot turns
+
+
+def test_a_noisy_sensor_is_read_at_its_rate_and_the_stateless_law_called_only_then():
+    def calls(over):
+        with CoSimulation(load_checked(PAPER_SCENARIOS["VG"], ["simulation.duration_s=6.0", *over])) as cs:
+            cs.run(keep_rows=False)
+            return cs.steering.timings["controller_calls"]
+
+    plain = calls([])
+    noisy = calls(["variability.seed=3", "variability.sensors.rate_hz=5.0"])
+    # the law is called when the legs' O2 changes (a kinematics refresh) or the sensor takes a reading (5 a
+    # second for 6 s, and one at t = 0): at most 31 calls more than without the sensor, not one a 2 ms step
+    assert plain < 2000 and plain <= noisy <= plain + 31
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (
+            ["variability.device.leg_friction={ L_corner = 1.1 }"],
+            r"variability\.device\.leg_friction: 'L_corner' is not a leg",
+        ),
+        (["variability.beats.velocity_multipliers={ M = 1.1 }"], r"velocity_multipliers: 'M' is not one of L, R"),
+        (["variability.device.arm_stiffness={ L = 0 }"], r"arm_stiffness\.L: 0\.0 must be a finite number > 0"),
+        (
+            ["variability.seed=1", "variability.sensors.rate_hz=1000"],
+            r"rate_hz: 1000 Hz is above the communication rate",
+        ),
+        (["variability.seed=1", "variability.beats.period_sigma=-0.1"], r"variability\.beats\.period_sigma"),
+    ],
+)
+def test_bad_beat_device_and_sensor_input_is_one_clear_line(overrides, message):
+    with pytest.raises(ScenarioError, match=message) as err:
+        load_checked(PAPER_SCENARIOS["VS"], overrides)
+    assert len(err.value.problems) == 1

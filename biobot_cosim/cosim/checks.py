@@ -73,23 +73,52 @@ def check_cell_models(scenario: Scenario) -> list[str]:
 
 
 def variability_problems(scenario: Scenario) -> list[str]:
-    """A cell parameter ``[variability]`` varies that no joint's parameters set (the preset's or the
-    scenario's: the FMU's own default is not read, so there is nothing to multiply)."""
+    """What ``[variability]`` draws that a joint's cell FMU cannot take: a cell parameter that neither the
+    joint's parameters set (the preset's or the scenario's) nor its FMU has, a period spread on an FMU
+    without a ``T_period``, a beat jitter on one without the stimulus inputs (the master's pacer fires the
+    jittered beats)."""
     v = scenario.settings.variability
-    if not (v.active and v.cells.enabled):
+    if not v.active:
         return []
-    named = {f"sigma.{n}": n for n in v.cells.sigma if v.cells.sigma[n] > 0}
-    for joint, values in (v.cells.multipliers or {}).items():
-        named.update({f"multipliers.{joint}.{n}": n for n in values})
+    named = {}
+    if v.cells.enabled:
+        named = {f"cells.sigma.{n}": n for n in v.cells.sigma if v.cells.sigma[n] > 0}
+        for joint, values in (v.cells.multipliers or {}).items():
+            named.update({f"cells.multipliers.{joint}.{n}": n for n in values})
+    drawn = scenario.variability_draw
     problems = []
-    for where, name in named.items():
-        joints = [f"{s}_{j}" for s in SIDES for j in JOINT_NAMES if name in scenario.cell_parameters(s, j, drawn=False)]
-        if not joints:
-            problems.append(
-                f"{scenario.path}: variability.cells.{where}: no joint's cell parameters set {name!r} (a preset's or "
-                "cell.parameters'): set it there to vary it (the FMU's own default is not read)"
-            )
-    return problems
+    unset: dict[tuple[str, str, str], list[str]] = {}  # (key, parameter, FMU) -> the joints it does not reach
+    for side in SIDES:
+        for joint in JOINT_NAMES:
+            fmu, _, missing = _fmu_or_problem(scenario, side, joint)
+            if missing:
+                continue  # named by the cell-model check
+            binding, unbound = bind(fmu, scenario.cell.mapping, scenario.cell.torque_from_tension)
+            if unbound:
+                continue
+            names = {var.name for var in load_model_description(fmu).modelVariables}
+            given = scenario.cell_parameters(side, joint, drawn=False)
+            for where, name in named.items():
+                if name not in given and name not in names:
+                    unset.setdefault((where, name, fmu.name), []).append(f"{side}_{joint}")
+            if drawn.period_multiplier is not None and not (binding.name("T_period") or "T_period" in names):
+                problems.append(
+                    f"{scenario.path}: variability.beats.period_sigma: the cell FMU {fmu.name} has no "
+                    "T_period (a free-running model keeps its own rate): set period_sigma = 0"
+                )
+            lacks = [r for r in PACE_ROLES if not binding.name(r)]
+            if drawn.jitter_seed is not None and lacks and not scenario.controller.pacing:
+                problems.append(
+                    f"{scenario.path}: variability.beats.jitter_sd: the cell FMU {fmu.name} has no "
+                    f"{', '.join(lacks)} (the stimulus inputs the master's pacer fires the jittered beats "
+                    "through): set jitter_sd = 0 and drift_sd = 0"
+                )
+    for (where, name, fmu_name), joints in unset.items():
+        problems.append(
+            f"{scenario.path}: variability.{where}: the cell FMU {fmu_name} has no variable {name!r} and the cell "
+            f"parameters of {', '.join(joints)} do not set it"
+        )
+    return list(dict.fromkeys(problems))  # one line for each, not one per joint of an FMU that lacks it
 
 
 def controller_problems(scenario: Scenario) -> list[str]:

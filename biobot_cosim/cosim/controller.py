@@ -90,8 +90,8 @@ class Steering:
             if t_s <= 0.0:
                 raise
             raise SimulationError(f"event: {exc}", t_s=t_s, participant="events") from None
-        # a noisy sensor reads anew at each call: the same field is not the same reading
-        self.stateless = bool(getattr(self.law, "stateless", False)) and self.sensor is None
+        # a stateless law is called when what it reads changes: the field at the sensors, or the sensor's reading
+        self.stateless = bool(getattr(self.law, "stateless", False))
         self.rate = c.effective_rate()
         self.sensors_m = np.asarray(c.sensors_m, dtype=float).reshape(-1, 2) if c.sensors_m else None
         reset = getattr(self.law, "reset", None)
@@ -218,6 +218,8 @@ class Steering:
             self._last_beat = clock[0][0]
         elif self.stateless:  # every step, but the same O2 gives the same command: only when it changed
             key = self._sample_key(legs_version)
+            if self.sensor is not None:  # and a noisy sensor's reading changes at each of its samples
+                key = (*key, self.sensor.sample_index(t_s))
             if key == self._key:
                 return self._value
             self._key = key
@@ -232,7 +234,7 @@ class Steering:
         value = self._call(self.law.step, t_s, obs)
         self.timings["controller_s"] += time.perf_counter() - w0
         self.timings["controller_calls"] += 1
-        periods_range = (c.period_min_s, c.period_max_s) if self.pacer is not None else None
+        periods_range = (c.period_min_s, c.period_max_s) if self.pacer is not None and c.pacing else None
         self._value, periods = checked_command_set(self.name, t_s, value, c.gain_max, periods_range)
         if periods is not None:
             self.pacer.command(periods)

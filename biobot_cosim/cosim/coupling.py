@@ -87,17 +87,44 @@ def first_stimuli_s(T_s: float, offset_s: float) -> tuple[float, float]:
     return last, last - T_s
 
 
-def joint_start_values(scenario: Scenario, side: str, index: int, binding: CellBinding) -> dict[str, float]:
+def master_paces(scenario: Scenario) -> bool:
+    """Whether the master's pacer fires the cells' stimuli: ``controller.pacing``, or a drawn beat jitter
+    (the cells' own clocks cannot jitter)."""
+    return bool(scenario.controller.pacing) or scenario.variability_draw.jitter_seed is not None
+
+
+def description_start(path: Path):
+    """``start_of(name)`` of an FMU file's start values (the SSP export's, which opens no instance)."""
+    variables = {v.name: v for v in load_model_description(path).modelVariables}
+
+    return lambda name: _start_value(variables.get(name))
+
+
+def joint_start_values(
+    scenario: Scenario, side: str, index: int, binding: CellBinding, start_of=lambda name: None
+) -> dict[str, float]:
     """The FMU parameter values of joint ``index`` of arm ``side``: the preset's and the scenario's,
     the phase offset (the scenario's, plus the wave's x_i / v_C) and the torque sign, in the FMU's names
-    and units (what a run sets; the SSP export writes the same)."""
+    and units (what a run sets; the SSP export writes the same); with ``[variability]``, times the drawn
+    robot's multipliers, on the FMU's own start value (``start_of(name)``) where the scenario sets none."""
     cell = scenario.cell
-    values = dict(scenario.cell_parameters(side, JOINT_NAMES[index]))
-    for name in absent_preset_keys(scenario, side, JOINT_NAMES[index]):  # noted by check_cell_models
+    jname = JOINT_NAMES[index]
+    values = dict(scenario.cell_parameters(side, jname))
+    for name in absent_preset_keys(scenario, side, jname):  # noted by check_cell_models
         del values[name]
+    drawn = scenario.variability_draw
+    if scenario.variability.active:
+        for name, m in drawn.cells.get(f"{side}_{jname}", {}).items():  # multiplied in cell_parameters if set
+            if name not in values and (own := start_of(name)) is not None:
+                values[name] = own * m
+        if drawn.period_multiplier is not None:  # the robot's mean period: on T_period, set or the FMU's own
+            name = binding.name("T_period") or "T_period"
+            base = values.get(name, start_of(name))
+            values[name] = (1.5 * binding.factor("T_period") if base is None else base) * drawn.period_of(side)
     # the arm's (or joint's) own phase_offset, set as a parameter (per-arm pacing), plus the wave's x_i / v_C
     own_offset = values.get(binding.name("phase_offset"), 0.0)
-    wave = cell.joint_x_m[index] / cell.wave_speed_m_s * binding.factor("phase_offset")
+    v_C = cell.wave_speed_m_s * drawn.velocity_of(side)
+    wave = cell.joint_x_m[index] / v_C * binding.factor("phase_offset")
     values[binding.name("phase_offset")] = wave + own_offset if own_offset else wave
     if binding.name("tau_sign"):
         values[binding.name("tau_sign")] = float(cell.tau_sign[index]) * binding.factor("tau_sign")
@@ -109,7 +136,7 @@ def open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding) 
     cell = scenario.cell
     jname = JOINT_NAMES[index]
     names = ["lambda", "dlambda_dt"] + (["gain"] if binding.name("gain") else [])
-    pacing = scenario.controller.pacing and all(binding.name(r) for r in PACE_ROLES)
+    pacing = master_paces(scenario) and all(binding.name(r) for r in PACE_ROLES)
     stim_column = len(names) if pacing else -1
     inst = FmuInstance(
         scenario.fmu_path_for(side, jname),
@@ -121,8 +148,9 @@ def open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding) 
     if pacing and inst.integrator is not None:  # model exchange: a new stimulus moves the next time event
         inst.integrator.event_inputs = (binding.name("t_stim"), binding.name("t_stim_prev"))
     try:
-        values = joint_start_values(scenario, side, index, binding)
-        clock = own_clock_s(values, binding, lambda n: _start(inst, n))
+        start_of = lambda n: _start(inst, n)  # noqa: E731
+        values = joint_start_values(scenario, side, index, binding, start_of)
+        clock = own_clock_s(values, binding, start_of)
         if pacing:  # the master's stimuli from the start, where the joint's own clock would be at t = 0
             f = binding.factor("t_stim")
             first, before = first_stimuli_s(*clock)
@@ -169,7 +197,11 @@ def open_joint(scenario: Scenario, side: str, index: int, binding: CellBinding) 
 
 
 def _start(inst: FmuInstance, name: str) -> float | None:
-    v = inst.variables.get(name)
+    return _start_value(inst.variables.get(name))
+
+
+def _start_value(v) -> float | None:
+    """A model variable's start value as a number (None: it has none, or not a number)."""
     try:
         return float(v.start) if v is not None and v.start is not None else None
     except (TypeError, ValueError):

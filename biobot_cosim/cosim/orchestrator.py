@@ -24,12 +24,13 @@ from ..results import store
 from ..results.metrics import MetricsContext, MetricsStream, metric_columns
 from ..words import Words
 from .checks import check_cell_models
-from .coupling import CellBank, gather_metric_row
+from .coupling import CellBank, gather_metric_row, master_paces
 from .master import MASTERS
 from .pacing import Pacer
 from .recorder import Recorder
 from .robot_parts import Sensing, anterior_legs, film_stretch, gains_at, make_mechanics, steering_and_events
 from .scenario import Scenario
+from .variability import beat_jitter
 
 
 @dataclass
@@ -93,10 +94,11 @@ class CoSimulation:
             j1 = self.cells.clocks_s[[0, len(self.cells.clocks_s) // 2]]
             self.steering, self.events = steering_and_events(scenario, tuple(map(tuple, j1)))
             self.pacer = None
-            if scenario.controller.pacing:  # the master stimulates the cells (check_cell_models saw the inputs)
+            if master_paces(scenario):  # the master stimulates the cells (check_cell_models saw the inputs)
                 if not self.cells.paced:
-                    raise ScenarioError([f"{scenario.path}: controller.pacing: a cell FMU has no stimulus inputs"])
-                self.pacer = Pacer(self.cells.clocks_s, scenario.controller.period_min_s)
+                    key = "controller.pacing" if scenario.controller.pacing else "variability.beats (the jitter)"
+                    raise ScenarioError([f"{scenario.path}: {key}: a cell FMU has no stimulus inputs"])
+                self.pacer = Pacer(self.cells.clocks_s, scenario.controller.period_min_s, beat_jitter(scenario))
                 self.steering.attach_pacer(self.pacer)
                 self.cells.set_stimuli(self.pacer.t_stim_s, self.pacer.t_stim_prev_s)
             self.stretch_of = film_stretch(scenario, self.cells.moment_arm_m)

@@ -28,13 +28,15 @@ class Pacer:
     Args:
         clocks_s: (8, 2) each joint's own (T_period, phase_offset) [s], L_J1..L_J4, R_J1..R_J4.
         period_min_s: the shortest period a command may hold (how many stimuli a joint's delay spans).
+        jitter: each arm's beat-to-beat jitter (``variability.BeatJitter``; None: none): each interval is
+            the arm's period times its next factor, drawn when the beat before it fires.
 
     Raises:
         ScenarioError: an arm whose joints beat at different periods, or a joint that fires before its J1
             (one line each, naming the joint).
     """
 
-    def __init__(self, clocks_s: np.ndarray, period_min_s: float):
+    def __init__(self, clocks_s: np.ndarray, period_min_s: float, jitter=None):
         clocks_s = np.asarray(clocks_s, dtype=float).reshape(len(SIDES), -1, 2)
         n_arm = clocks_s.shape[1]
         problems = []
@@ -72,7 +74,13 @@ class Pacer:
             self.count[a] = math.floor(x + 1e-9) + 1 if x >= -1e-9 else 0
         if problems:
             raise ScenarioError(problems)
-        self.next_s = [h[-1] + p for h, p in zip(self.history, self.period_s, strict=True)]
+        self.jitter = jitter
+        # each arm's pending interval over its period (the jitter's factor; 1 without one)
+        self.factor = [jitter.factor(a) if jitter is not None else 1.0 for a in range(len(SIDES))]
+        self.next_s = [h[-1] + p * f for h, p, f in zip(self.history, self.period_s, self.factor, strict=True)]
+        # the shortest spacing jitter may give: the stimuli kept span the delays at it
+        if jitter is not None:
+            self.keep = self._kept(0.5 * min(period_min_s, *self.period_s))
         self.t_stim_s = np.full(len(SIDES) * n_arm, NONE_YET_S)
         self.t_stim_prev_s = np.full(len(SIDES) * n_arm, NONE_YET_S)
         self._due_s = -math.inf  # the next joint stimulus not yet in the inputs
@@ -87,8 +95,9 @@ class Pacer:
         for a, p in enumerate(periods_s):
             if p is not None:
                 self.period_s[a] = float(p)
-                self.next_s[a] = self.history[a][-1] + float(p)
-                self.keep = max(self.keep, self._kept(float(p)))  # a shorter spacing: keep more of them
+                self.next_s[a] = self.history[a][-1] + float(p) * self.factor[a]
+                # a shorter spacing: keep more of them
+                self.keep = max(self.keep, self._kept(float(p) * (0.5 if self.jitter is not None else 1.0)))
 
     def advance(self, t_s: float, dt_s: float) -> bool:
         """Fire the stimuli due by the end of the step from t_s (a command whose beat is past fires at t_s);
@@ -101,7 +110,9 @@ class Pacer:
                 self.history[a] = self.history[a][len(self.history[a]) + 1 - self.keep :] + [s]
                 self.count[a] += 1
                 self.stimuli += 1
-                self.next_s[a] = s + self.period_s[a]
+                if self.jitter is not None:
+                    self.factor[a] = self.jitter.factor(a)
+                self.next_s[a] = s + self.period_s[a] * self.factor[a]
                 fired = True
         if fired or self._due_s <= end:
             self._joint_inputs(end)

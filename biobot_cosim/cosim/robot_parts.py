@@ -18,12 +18,14 @@ from ..mechanics.world import Mechanics
 from .controller import Steering
 from .coupling import FilmStretch
 from .events import EventQueue
-from .variability import sensor_model
+from .variability import draw_of, sensor_model
 
 
 def make_mechanics(settings, gui: bool = False) -> Mechanics:
-    """The PyBullet world of the scenario's robot and friction, turned to its start heading."""
+    """The PyBullet world of the scenario's robot and friction (times the drawn device's multipliers),
+    turned to its start heading."""
     sim = settings.simulation
+    device = draw_of(settings)
     mech = Mechanics(
         settings.robot,
         settings.friction,
@@ -31,6 +33,8 @@ def make_mechanics(settings, gui: bool = False) -> Mechanics:
         kinematics_every=sim.kinematics_every,
         mass_matrix_every=sim.mass_matrix_every,
         gui=gui,
+        leg_friction_scale=device.leg_friction or None,
+        arm_stiffness_scale=device.arm_stiffness or None,
     )
     try:
         if sim.start_heading_deg:
@@ -57,15 +61,18 @@ def anterior_legs(mech: Mechanics) -> list[int]:
 def beat_clocks(settings) -> tuple[tuple[float, float], tuple[float, float]]:
     """Each arm's (beat period [s], phase offset of its J1 [s]) from the settings alone (the mechanics FMU,
     which holds no cells): its T_period and phase_offset parameters (the preset's, the cell's, the arm's)
-    and the wave's x_1 / v_C; 1.5 s without a T_period. A run takes its cells' own (``CellBank.clocks_s``)."""
+    and the wave's x_1 / v_C, times the drawn beats' multipliers; 1.5 s without a T_period. A run takes its
+    cells' own (``CellBank.clocks_s``)."""
     cell = settings.cell
+    drawn = draw_of(settings)
     out = []
     for side in SIDES:
         params = dict(cell.parameters)
         params.update(cell.left_parameters if side == "L" else cell.right_parameters)
         T = params.get("T_period", 1.5)
-        off = params.get("phase_offset", 0.0) + cell.joint_x_m[0] / cell.wave_speed_m_s
-        out.append((float(T) if T and T > 0 else 1.5, float(off)))
+        T = (float(T) if T and T > 0 else 1.5) * drawn.period_of(side)
+        off = params.get("phase_offset", 0.0) + cell.joint_x_m[0] / (cell.wave_speed_m_s * drawn.velocity_of(side))
+        out.append((T, float(off)))
     return tuple(out)
 
 
@@ -81,7 +88,7 @@ def steering_and_events(settings, clocks=None) -> tuple[Steering, EventQueue]:
         beat_clocks=beat_clocks(settings) if clocks is None else clocks,
         dt_comm_s=settings.simulation.dt_comm_s,
         hypoxia=(cell.hypoxia_force_drop, cell.hypoxia_O2_normoxic, cell.hypoxia_O2_hypoxic),
-        sensor=sensor_model(settings.variability),
+        sensor=sensor_model(settings),
     )
     return steering, EventQueue(settings.events)
 

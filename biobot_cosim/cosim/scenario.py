@@ -188,11 +188,11 @@ class Scenario:
     @property
     def variability_draw(self):
         """The values ``[variability]`` draws for this scenario (``variability.draw``; the same every call)."""
-        from .variability import draw
+        from .variability import draw_of
 
         cached = self.__dict__.get("_variability_draw")
         if cached is None:
-            cached = draw(self.settings.variability)
+            cached = draw_of(self.settings)
             object.__setattr__(self, "_variability_draw", cached)
         return cached
 

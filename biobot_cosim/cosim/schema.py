@@ -28,7 +28,7 @@ from ..cells.presets import PRESETS
 from ..controllers.settings import ControllerSettings
 from ..environment.oxygen import OxygenSettings
 from ..mechanics.force_laws import FrictionParameters
-from ..mechanics.robot import JOINT_IDS, RobotParameters
+from ..mechanics.robot import JOINT_IDS, RobotParameters, build_layout
 from .variability import VariabilitySettings, check_lag
 
 CONFIG = ConfigDict(strict=True, allow_inf_nan=False, extra="forbid")
@@ -374,6 +374,14 @@ class ScenarioSettings(BaseModel):
         why = check_lag(self.variability, self.simulation.dt_comm_s)
         if why:
             raise ValueError(why)
+        given = self.variability.device.leg_friction
+        if given:
+            legs = [leg.name for leg in build_layout(self.robot).legs]
+            unknown = sorted(set(given) - set(legs))
+            if unknown:
+                raise ValueError(
+                    f"variability.device.leg_friction: {unknown[0]!r} is not a leg of this robot ({', '.join(legs)})"
+                )
         return self
 
     @model_validator(mode="after")

@@ -40,6 +40,7 @@ MAX_REFRESHES = 4
 # where in the step's parameters (``implicit_step``) the relative tolerance on the held normal forces
 # is: they count as converged within that fraction of the largest (``Mechanics(normal_force_rtol=...)``)
 FN_RTOL = N_PARAMS + 3
+LEG_SCALE = N_PARAMS + 4  # implicit_step.LEG_SCALE: per leg its friction multiplier, then per joint its stiffness's
 
 
 @njit
@@ -67,13 +68,14 @@ def gradient(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, legs
         fn_out[i] = fn
         if hold_here:
             legs[2, i] = fn
-        ff, fl, a_ff, a_fl, a_ll = coulomb_law(vf, vl, legs[2, i], legs[0, i], legs[1, i], p[LAT], p[EPS_W], p[FWD + 6])
+        fn_f = legs[2, i] * p[LEG_SCALE + i]  # the held normal force times the leg's friction multiplier
+        ff, fl, a_ff, a_fl, a_ll = coulomb_law(vf, vl, fn_f, legs[0, i], legs[1, i], p[LAT], p[EPS_W], p[FWD + 6])
         slopes[0, i], slopes[1, i], slopes[2, i], slopes[3, i] = -dfn_dddot, a_ff, a_fl, a_ll
         for c in range(n):
             res[c] -= h * (ff * J[i, c] + fl * J[n_leg + i, c] + fn * J[2 * n_leg + i, c])
     for j in range(act.size):
         k = act[j]
-        tau, dtau = joint_law(q_act_base[j] + h * u[k], u[k], anterior[j], h, p)
+        tau, dtau = joint_law(q_act_base[j] + h * u[k], u[k], anterior[j], h, p, p[LEG_SCALE + n_leg + j])
         res[k] -= h * tau
         dtau_out[j] = dtau
 

@@ -217,14 +217,16 @@ def normal_law(d, d_dot, k_c, b, w, dt):
 
 
 @njit
-def joint_law(theta, omega, anterior, h, p):
+def joint_law(theta, omega, anterior, h, p, k_scale):
     """(tau, dtau/domega) of a joint's spring, damper and (anterior joints) ventral stop at the
-    angle theta = theta_base + h omega reached at the end of an implicit step of length h."""
-    tau = -p[K_J] * theta - p[C_J] * omega
-    dtau = -p[K_J] * h - p[C_J]
+    angle theta = theta_base + h omega reached at the end of an implicit step of length h; the
+    spring's and the stop's stiffness times ``k_scale`` (its arm's drawn multiplier, 1: none)."""
+    k_j, k_stop = p[K_J] * k_scale, p[K_STOP] * k_scale
+    tau = -k_j * theta - p[C_J] * omega
+    dtau = -k_j * h - p[C_J]
     if anterior and theta < -p[STOP_ANGLE]:
-        tau += p[K_STOP] * (-p[STOP_ANGLE] - theta)
-        dtau -= p[K_STOP] * h
+        tau += k_stop * (-p[STOP_ANGLE] - theta)
+        dtau -= k_stop * h
     return tau, dtau
 
 

@@ -44,6 +44,10 @@ from .force_laws import (
 # The parameters p: the force laws (force_laws.pack_force_laws), then the solver settings below.
 TOL, MAX_NEWTON, TORQUE_TO_SI = N_PARAMS, N_PARAMS + 1, N_PARAMS + 2  # then convex_step.FN_RTOL
 N_STEP_PARAMS = N_PARAMS + 4
+# then per leg its friction multiplier (the drawn device's, 1: none), then per actuated joint its stiffness
+# multiplier: p[LEG_SCALE + i], p[LEG_SCALE + n_leg + j]
+LEG_SCALE = N_STEP_PARAMS
+assert convex_step.LEG_SCALE == LEG_SCALE  # the two solves read one layout
 
 
 def state_size(n: int, n_leg: int) -> int:
@@ -84,14 +88,15 @@ def residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, out,
         for c in range(n):
             A[2 * n_leg + i, c] = dfn * J[2 * n_leg + i, c]
         if not explicit:
+            m = p[LEG_SCALE + i]  # the leg's friction multiplier: its coefficients times m, as its F_n
             ff, dff, dff_dfn = forward_law(
-                vf, fn, p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6]
+                vf, fn * m, p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6]
             )
-            fl, dfl, dfl_dfn = lateral_law(vl, fn, p[LAT], p[LAT + 1], p[LAT + 2])
+            fl, dfl, dfl_dfn = lateral_law(vl, fn * m, p[LAT], p[LAT + 1], p[LAT + 2])
             forces[i] = ff
             forces[n_leg + i] = fl
             # the friction depends on v directly and through F_n(v_z)
-            f_through_fn, l_through_fn = dff_dfn * dfn, dfl_dfn * dfn
+            f_through_fn, l_through_fn = dff_dfn * m * dfn, dfl_dfn * m * dfn
             for c in range(n):
                 A[i, c] = dff * J[i, c] + f_through_fn * J[2 * n_leg + i, c]
                 A[n_leg + i, c] = dfl * J[n_leg + i, c] + l_through_fn * J[2 * n_leg + i, c]
@@ -108,7 +113,7 @@ def residual(u, qd_star, h, M, J, depth_base, q_act_base, act, anterior, p, out,
                 dg[i, c] += jri * A[r, c]
     for j in range(act.size):  # joint springs, dampers and the anterior stop at the end of the step
         k = act[j]
-        tau, dtau = joint_law(q_act_base[j] + h * u[k], u[k], anterior[j], h, p)
+        tau, dtau = joint_law(q_act_base[j] + h * u[k], u[k], anterior[j], h, p, p[LEG_SCALE + n_leg + j])
         g[k] += tau
         dg[k, k] += dtau
     for i in range(n):  # res = M (u - qd*) - h g, jac = M - h dg
@@ -204,10 +209,11 @@ def step(dt, bdf2, x, K, ix, p, tau_fixed, tau_act):
     elif explicit:  # the paper law's fine-step reference
         v = matvec(J, qd)
         for i in range(n_leg):
+            fn_i = leg_fn[i] * p[LEG_SCALE + i]
             ff = forward_law(
-                v[i], leg_fn[i], p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6]
+                v[i], fn_i, p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6]
             )[0]
-            fl = lateral_law(v[n_leg + i], leg_fn[i], p[LAT], p[LAT + 1], p[LAT + 2])[0]
+            fl = lateral_law(v[n_leg + i], fn_i, p[LAT], p[LAT + 1], p[LAT + 2])[0]
             tau += ff * J[i] + fl * J[n_leg + i]
     qd_star = qd_base + h * matvec(M_inv, tau)
     q_act_base = np.empty(n_act)

@@ -155,7 +155,7 @@ def _rhs(t, y, terms, A, masses, inertias, legs, p, g, q_force):
         ff, _, _ = forward_law(v[0], fn, p[FWD], p[FWD + 1], p[FWD + 2], p[FWD + 3], p[FWD + 4], p[FWD + 5], p[FWD + 6])
         rhs += jac[i, 0] * ff + jac[i, 1] * fn
     for j in range(4):  # J3 and J4 (j = 2, 3) are the anterior joints with the stop
-        rhs[3 + j] += joint_law(q[3 + j], qd[3 + j], j >= 2, 0.0, p)[0]
+        rhs[3 + j] += joint_law(q[3 + j], qd[3 + j], j >= 2, 0.0, p, 1.0)[0]
     rhs += q_force
     out[:N_Q] = qd
     out[N_Q:] = np.linalg.solve(M, rhs)

@@ -75,6 +75,9 @@ class Mechanics:
             the fine-step reference of docs/mechanics.md, stable only below about 1e-5 s).
         normal_force_rtol: the coulomb law's solve: the normal forces its friction is held at count as
             those of the solution within this fraction of the largest (docs/mechanics.md).
+        leg_friction_scale: per leg (by name, ``layout.legs``) a multiplier on all its friction coefficients
+            (a drawn device, docs/variability.md); a leg not named: 1.
+        arm_stiffness_scale: per arm ("L", "R") a multiplier on its joints' stiffness and stop stiffness.
     """
 
     def __init__(
@@ -91,6 +94,8 @@ class Mechanics:
         max_halvings: int = 4,
         friction_scheme: str = "implicit",
         normal_force_rtol: float = 1e-4,
+        leg_friction_scale: dict[str, float] | None = None,
+        arm_stiffness_scale: dict[str, float] | None = None,
     ):
         self.robot = robot or RobotParameters()
         self.friction = friction or FrictionParameters()
@@ -113,6 +118,9 @@ class Mechanics:
         self.halvings = 0  # how often a step had to be split (reported in the run metadata)
         self.timings_s = {"kinematics_s": 0.0, "mass_matrix_s": 0.0}  # wall time of the refreshes
         self.layout = build_layout(self.robot)
+        self.leg_friction_scale = self._scales(leg_friction_scale, [leg.name for leg in self.layout.legs], "leg")
+        arms = self._scales(arm_stiffness_scale, list(SIDES), "arm")
+        self.joint_stiffness_scale = np.array([arms[SIDES.index(name[0])] for name in self.layout.joint_names])
         self._params = pack_force_laws(self.robot, self.friction, explicit_friction=friction_scheme == "explicit")
         self._client = connect(gui)
         self._urdf_path = None
@@ -122,6 +130,16 @@ class Mechanics:
             self.close()
             raise
         self.reset()
+
+    @staticmethod
+    def _scales(given: dict[str, float] | None, names: list[str], what: str) -> np.ndarray:
+        unknown = sorted(set(given or {}) - set(names))
+        if unknown:
+            raise ValueError(f"{what} {unknown[0]!r} is not one of this robot's: {', '.join(names)}")
+        out = np.array([float((given or {}).get(n, 1.0)) for n in names])
+        if not np.all(np.isfinite(out) & (out > 0)):
+            raise ValueError(f"a {what} multiplier must be a finite number > 0: {dict(zip(names, out, strict=True))}")
+        return out
 
     # -- set-up ---------------------------------------------------------------------------
     def _build_world(self) -> None:
@@ -172,7 +190,8 @@ class Mechanics:
         self._arm_tip_offsets = np.array([-1.0, 1.0, -1.0, 1.0])[:, None] * (self.robot.segment_length_m / LENGTH_M)
         self._joints_ix = np.concatenate([self._actuated, self._anterior.astype(np.int64)])
         solver = [self.newton_tol, self.max_newton, TORQUE_NM, self.normal_force_rtol]  # implicit_step.TOL, ...
-        self._params = np.concatenate([self._params, solver])
+        # then implicit_step.LEG_SCALE: each leg's friction multiplier, each actuated joint's stiffness multiplier
+        self._params = np.concatenate([self._params, solver, self.leg_friction_scale, self.joint_stiffness_scale])
         # the state the compiled step changes in place; q, qd, ... are views into it
         self._x = np.zeros(implicit_step.state_size(self.n_dof, len(legs)))
         for name, view in implicit_step.state_views(self._x, self.n_dof, len(legs)).items():

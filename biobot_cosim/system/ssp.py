@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..cells.interface import bind
-from ..cosim.coupling import CellBank, joint_start_values
+from ..cosim.coupling import CellBank, description_start, joint_start_values
 from ..cosim.scenario import Scenario
 from ..errors import FmuError, OutputError, ScenarioError
 from ..fmi.build import BUILD_DIR, fmu_file
@@ -195,7 +195,7 @@ def export_ssp(
                 torque_outputs[jid] = torque
                 inputs = {r: binding.name(r) for r in ("lambda", "dlambda_dt", "gain")}
                 comp.connectors = [_connector(n, "input") for n in inputs.values()] + [_connector(torque, "output")]
-                values = joint_start_values(scenario, side, i, binding)
+                values = joint_start_values(scenario, side, i, binding, description_start(fmus[jid]))
                 _ssv(res / f"{jid}.ssv", jid, values)
                 pb = ParameterBinding(source=f"resources/{jid}.ssv")
                 comp.parameter_bindings = [pb]

@@ -36,10 +36,17 @@ def python_controller_problems(scenario: Scenario, why: str) -> list[str]:
 
 
 def pacing_problems(scenario: Scenario, why: str) -> list[str]:
-    """The master's pacing (controller.pacing) lives in the orchestrator (cosim.pacing): it cannot be exported."""
-    if not scenario.settings.controller.pacing:
-        return []
-    return [f"{scenario.path}: controller.pacing: true cannot be exported: {why}; set it to false"]
+    """The master's pacing (controller.pacing, or the beat jitter ``[variability]`` fires through it) lives in
+    the orchestrator (cosim.pacing): it cannot be exported."""
+    out = []
+    if scenario.settings.controller.pacing:
+        out.append(f"{scenario.path}: controller.pacing: true cannot be exported: {why}; set it to false")
+    if scenario.variability_draw.jitter_seed is not None:
+        out.append(
+            f"{scenario.path}: variability.beats: a beat jitter cannot be exported: {why} (the master's pacer fires "
+            "the jittered beats); set variability.beats.jitter_sd = 0 and drift_sd = 0"
+        )
+    return out
 
 
 def controller_fmu_problems_in_package(scenario: Scenario) -> list[str]:
