@@ -1,8 +1,10 @@
-"""The cost of variability (docs/variability.md): a 60 s VS run with and without [variability] (a seed: the cells
-drawn, the O2 sensor model on), five of each alternated in one process (the median of the five ratios); and a
-population of 64 VS robots of 60 s (studies' population design) on an embedded cluster of two workers.
+"""The cost of variability (docs/variability.md): a 60 s VS run with and without [variability], nine of each
+alternated in one process (CPU time; the median of the nine ratios): the machinery on the deterministic
+robot's physics (every source on with zero spread: the pacer fires the beats, the sensor model reads at its
+rate), and a drawn robot (robot 1) whose own physics costs what it costs; and a population of 64 VS robots
+of 60 s (studies' population design) on an embedded cluster of two workers.
 
-Run: .venv/bin/python benchmarks/bench_variability.py [--docs]      (about 2 minutes on two cores)
+Run: .venv/bin/python benchmarks/bench_variability.py [--docs]      (about 3 minutes on two cores)
 """
 
 from __future__ import annotations
@@ -17,24 +19,56 @@ import biobot_cosim as bc
 from biobot_cosim.paths import CHECKOUT_DIR
 
 
-def one_run(repeats: int = 5) -> str:
+# the machinery at work on the deterministic robot's physics: a seed, every source on, each spread 0 but the
+# jitter's (1e-9: the pacer fires the beats, at the cells' own times to the step) and the sensor model reading
+# at its rate with no noise (the law called at each reading, the same gains)
+MACHINERY = [
+    "variability.seed=1",
+    "variability.cells.sigma={}",
+    "variability.beats.period_sigma=0",
+    "variability.beats.velocity_sigma=0",
+    "variability.beats.jitter_sd=1e-9",
+    "variability.beats.drift_sd=0",
+    "variability.sensors.noise_sd=0",
+    "variability.sensors.resolution=0",
+    "variability.device.leg_friction_sigma=0",
+    "variability.device.arm_stiffness_sigma=0",
+]
+
+
+def one_run(repeats: int = 9) -> str:
     from biobot_cosim.cosim.checks import load_checked
     from biobot_cosim.cosim.orchestrator import CoSimulation
     from biobot_cosim.paths import PAPER_SCENARIOS
 
-    walls = {"off": [], "on": []}
-    for k in range(repeats):
-        for name, extra in (("off", []), ("on", [f"variability.seed={k + 1}"])):
-            sc = load_checked(PAPER_SCENARIOS["VS"], extra)
-            t0 = time.perf_counter()
+    cases = {"off": [], "machinery": MACHINERY, "robot 1": ["variability.seed=1"]}
+    walls = {name: [] for name in cases}
+    extra = {}
+    for _ in range(repeats):
+        for name, overrides in cases.items():
+            sc = load_checked(PAPER_SCENARIOS["VS"], overrides)
+            # CPU time of this process (the run is one process): a shared host's stolen time is not counted
+            t0 = time.process_time()
             with CoSimulation(sc) as cs:
-                cs.run(keep_rows=False)
-            walls[name].append(time.perf_counter() - t0)
-    ratios = [b / a for a, b in zip(walls["off"], walls["on"], strict=True)]
+                result = cs.run(keep_rows=False)
+                meta = cs.metadata(result)
+            walls[name].append(time.process_time() - t0)
+            extra[name] = (meta["step_halvings"], meta["timings_s"]["controller_calls"], result.metrics["speed_um_s"])
+    # the pacer's stimuli are the cells' own clock's to rounding (1e-8 of the speed), not to the bit
+    if abs(extra["machinery"][2] / extra["off"][2] - 1) > 1e-6:
+        raise SystemExit("the machinery case is not the deterministic robot: its speed differs")
+    ratios = [b / a for a, b in zip(walls["off"], walls["machinery"], strict=True)]
+    own = [b / a for a, b in zip(walls["off"], walls["robot 1"], strict=True)]
+    med = {name: statistics.median(w) for name, w in walls.items()}
     return (
-        f"- a 60 s VS run, {repeats} of each alternated in one process: without variability "
-        f"{statistics.median(walls['off']):.2f} s, with it {statistics.median(walls['on']):.2f} s (medians); the ratio "
-        f"{statistics.median(ratios):.3f} (median of the {repeats} pairs; {min(ratios):.3f}-{max(ratios):.3f})"
+        f"- the machinery (a 60 s VS run, CPU time, {repeats} of each alternated in one process; every source on with "
+        f"zero spread: the pacer firing the beats, the sensor read at 10 Hz; the speed the same within 1e-6): "
+        f"without variability {med['off']:.2f} s, with it {med['machinery']:.2f} s (medians); the ratio "
+        f"{statistics.median(ratios):.3f} (median of the {repeats} pairs; {min(ratios):.3f}-{max(ratios):.3f}); "
+        f"controller calls {extra['off'][1]} and {extra['machinery'][1]}\n"
+        f"- a drawn robot (robot 1, every source at its default): {med['robot 1']:.2f} s, "
+        f"{statistics.median(own):.3f}x the deterministic robot, its own physics: {extra['robot 1'][0]} step "
+        f"halvings (the deterministic robot {extra['off'][0]}), {extra['robot 1'][2]:.1f} um/s"
     )
 
 

@@ -3,7 +3,7 @@ VS/AS speed ratio and the VG/AG heading ratio (of the populations' medians) with
 (robots resampled within each population), and the probability that a random ventricular robot out-crawls a
 random atrial one (over all pairs; its 95 % bootstrap interval), straight and in the gradient.
 
-And from studies/population_width.toml, VS against AS as the cells' variability widens, on the paper's law
+And from studies/population_width.toml, VS against AS as every source's variability widens, on the paper's law
 and on the coulomb law (the same study with --set 'friction.law="coulomb"').
 
 Run the studies first (256 runs of 60 s each, about 4 minutes each on two cores), then this:
@@ -116,18 +116,18 @@ def table() -> list[str]:
 
 
 def width_table(path: Path = WIDTH, command: str = "study studies/population_width.toml") -> list[str]:
-    """VS against AS at each sigma of studies/population_width.toml: their median speeds, the ratio and
+    """VS against AS at each width of studies/population_width.toml: their median speeds, the ratio and
     P(a VS robot out-crawls an AS one), each with its 95 % bootstrap interval."""
     if not path.exists():
         sys.exit(f"{path}: missing; run .venv/bin/biobot-cosim {command} first")
     frame = pd.read_parquet(path)
     rng = np.random.default_rng(7)
     lines = [
-        "| log sigma | VS speed, median (25-75 %) | AS speed, median (25-75 %) | VS/AS (medians), 95 % | "
+        "| width (x every default spread) | VS speed, median (25-75 %) | AS speed, median (25-75 %) | VS/AS (medians), 95 % | "
         "P(VS out-crawls AS), 95 % | complete (VS, AS) |",
         "|---|---|---|---|---|---|",
     ]
-    for sigma, g in frame.groupby("var.sigma", sort=True):
+    for width, g in frame.groupby("var.width", sort=True):
         vs, as_ = _values(g, "VS", "speed_um_s"), _values(g, "AS", "speed_um_s")
         r, rl, rh = _boot(vs, as_, ratio_of_medians, rng)
         p, pl, ph = _boot(vs, as_, p_greater, rng)
@@ -135,7 +135,7 @@ def width_table(path: Path = WIDTH, command: str = "study studies/population_wid
         done = g[g.status == "complete"].groupby("scenario").size().to_dict()
         counts = g.groupby("scenario").size().to_dict()
         lines.append(
-            f"| {sigma:g} | {q(vs)} | {q(as_)} | {r:.3g} ({rl:.3g}-{rh:.3g}) | {p:.3f} ({pl:.3f}-{ph:.3f}) | "
+            f"| {width:g} | {q(vs)} | {q(as_)} | {r:.3g} ({rl:.3g}-{rh:.3g}) | {p:.3f} ({pl:.3f}-{ph:.3f}) | "
             f"{done.get('VS', 0)} of {counts.get('VS', 0)}, {done.get('AS', 0)} of {counts.get('AS', 0)} |"
         )
     return lines

@@ -111,6 +111,7 @@ class Steering:
         self._last_call_s = None
         self._last_beat = None
         self._key = None
+        self._reading_until_s = math.inf  # a noisy sensor's next reading (none: the field's values)
 
     def attach_pacer(self, pacer) -> None:
         """The master's pacing (``cosim.pacing.Pacer``): the beats a controller sees are its stimuli, and a
@@ -218,11 +219,12 @@ class Steering:
             self._last_beat = clock[0][0]
         elif self.stateless:  # every step, but the same O2 gives the same command: only when it changed
             key = self._sample_key(legs_version)
-            if self.sensor is not None:  # and a noisy sensor's reading changes at each of its samples
-                key = (*key, self.sensor.sample_index(t_s))
-            if key == self._key:
+            # (or a noisy sensor's reading: it takes a new one at each of its samples)
+            if key == self._key and t_s < self._reading_until_s:
                 return self._value
             self._key = key
+            if self.sensor is not None:
+                self._reading_until_s = self.sensor.next_reading_s(t_s)
         o2 = self.o2(t_s, anterior_legs_m, legs_version, pose)
         beat, phase = clock if clock is not None else self.beats(t_s)
         dt = 0.0 if self._last_call_s is None else t_s - self._last_call_s

@@ -98,11 +98,14 @@ class Pacer:
                 self.next_s[a] = self.history[a][-1] + float(p) * self.factor[a]
                 # a shorter spacing: keep more of them
                 self.keep = max(self.keep, self._kept(float(p) * (0.5 if self.jitter is not None else 1.0)))
+        self._soonest_s = min(self._due_s, *self.next_s)
 
     def advance(self, t_s: float, dt_s: float) -> bool:
         """Fire the stimuli due by the end of the step from t_s (a command whose beat is past fires at t_s);
         True if a joint's inputs changed (``t_stim_s``, ``t_stim_prev_s``)."""
         end = t_s + dt_s
+        if end < self._soonest_s:  # nothing due in this step (most steps): one comparison
+            return False
         fired = False
         for a in range(len(SIDES)):
             while self.next_s[a] <= end:
@@ -135,6 +138,7 @@ class Pacer:
                 if later:
                     due = min(due, later[0])
         self._due_s = due
+        self._soonest_s = min(due, *self.next_s)  # the next time advance has anything to do
 
     def beats(self, t_s: float) -> tuple[tuple[int, int], tuple[float, float]]:
         """Each arm's beats begun by t_s (at t >= 0) and its phase in the current one (time since its last

@@ -407,6 +407,10 @@ class SensorModel:
         """The reading that is current at t_s (the k-th: k / rate_hz <= t_s)."""
         return math.floor(t_s * self.rate_hz + 1e-9)
 
+    def next_reading_s(self, t_s: float) -> float:
+        """When the reading after the one current at t_s is taken (``sample_index`` counts it from there)."""
+        return (self.sample_index(t_s) + 1 - 1e-9) / self.rate_hz
+
     def read(self, t_s: float, o2: np.ndarray) -> np.ndarray:
         """The reading at t_s (a copy: the caller's own) of the field's values ``o2`` at the sensors."""
         k = self.sample_index(t_s)
