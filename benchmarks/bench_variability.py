@@ -18,7 +18,6 @@ from pathlib import Path
 import biobot_cosim as bc
 from biobot_cosim.paths import CHECKOUT_DIR
 
-
 # the machinery at work on the deterministic robot's physics: a seed, every source on, each spread 0 but the
 # jitter's (1e-9: the pacer fires the beats, at the cells' own times to the step) and the sensor model reading
 # at its rate with no noise (the law called at each reading, the same gains)

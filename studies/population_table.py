@@ -123,8 +123,8 @@ def width_table(path: Path = WIDTH, command: str = "study studies/population_wid
     frame = pd.read_parquet(path)
     rng = np.random.default_rng(7)
     lines = [
-        "| width (x every default spread) | VS speed, median (25-75 %) | AS speed, median (25-75 %) | VS/AS (medians), 95 % | "
-        "P(VS out-crawls AS), 95 % | complete (VS, AS) |",
+        "| width (x every default spread) | VS speed, median (25-75 %) | AS speed, median (25-75 %) | "
+        "VS/AS (medians), 95 % | P(VS out-crawls AS), 95 % | complete (VS, AS) |",
         "|---|---|---|---|---|---|",
     ]
     for width, g in frame.groupby("var.width", sort=True):
