@@ -264,6 +264,25 @@ def test_ctrl_c_while_libcosim_runs_stops_interop_with_130_and_writes_nothing(la
     assert not (out / "system_VS.md").exists()  # no table of a run that did not finish
 
 
+def test_ctrl_c_during_interops_own_native_run_is_an_interrupt_not_a_failure(land_fmus):
+    # the slow Ctrl-C test above failed at random: when the signal landed in one of interop's native runs (not
+    # in libcosim's child), the run stopped "by signal" and interop reported a failed run (exit 1, not 130)
+    import os
+    import signal
+    import threading
+
+    from biobot_cosim.system.interop import run_native
+
+    sc = load_checked(VS, ["simulation.duration_s=30"])
+    timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_native(sc)
+    finally:
+        timer.cancel()
+
+
 def test_an_export_of_a_run_that_stops_at_its_target_says_a_master_runs_on(land_fmus, tmp_path):
     # issue 36: export-ssp with simulation.stop_at_target exported silently, and a master ran to its stop time
     from biobot_cosim.cosim.checks import load_checked

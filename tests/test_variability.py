@@ -174,6 +174,10 @@ def test_a_population_study_reports_each_metric_over_its_robots(tmp_path):
     assert row["robots"] == 3 and row["median"] == pytest.approx(float(np.median(speeds)), rel=1e-12)
     assert row["ci_low"] <= row["median"] <= row["ci_high"]
     assert len(set(speeds)) == 3  # three robots, three speeds
+    # a study's worker runs the robot bc.run draws from the same seed, to the bit
+    first = table.iloc[0]
+    alone = bc.run("paper:VS", set={"variability.seed": int(first["var.robot_seed"]), "simulation.duration_s": 0.5})
+    assert alone.metrics["speed_um_s"] == float(first["metric.speed_um_s"])
 
 
 # -- beats, device, the sensor's rate (issue 39's remaining sources) ----------------------------------------

@@ -78,6 +78,8 @@ def run_native(scenario: Scenario, clock=None) -> Trace:
         cs.cell_clock = clock
         t1 = time.perf_counter()
         result = cs.run()
+        if cs.stop_requested or result.message.startswith("stopped by signal"):  # Ctrl-C or SIGTERM: interrupted
+            raise KeyboardInterrupt
     if not result.complete:
         raise SimulationError(f"the native run did not finish: {result.message}")
     col = {c: i for i, c in enumerate(result.columns)}
