@@ -256,3 +256,26 @@ def test_settings_that_would_be_ignored_silently_are_refused_at_check(tmp_path, 
         f.read_text().replace("T_period = 8.0", "T_period = 1.5").replace("O2_hypoxic = 0.9", "O2_hypoxic = 0.2")
     )
     load_checked(f)  # inside the range, or equal thresholds (a documented step): taken
+
+
+def test_hilltwitch_paced_fast_stalls_the_papers_law_with_the_reason_and_runs_on_the_coulomb_law():
+    # issue 36: HillTwitch paced by pace_arms.py failed "implicit step did not converge" at 6.9 s with no
+    # why. The arm paced at 0.75 s slides its legs onto the paper law's branch of negative damping (the
+    # blend of docs/mechanics.md): the message says so and names the way out, and the coulomb law runs it
+    hill = {
+        "cell.fmu": "builtin:HillTwitch",
+        "cell.preset": "none",
+        "cell.parameters": {},
+        "controller.law": "python",
+        "controller.python": f"{PACE_ARMS}:PaceArms",
+        "controller.pacing": True,
+        "simulation.duration_s": 8.0,
+    }
+    with pytest.warns(UserWarning):  # a failed run warns (issue 36)
+        stalled = bc.run(PAPER_SCENARIOS["VG"], set=hill)
+    assert (
+        not stalled.complete and "negative damping" in stalled.message and 'friction.law = "coulomb"' in stalled.message
+    )
+    assert 6.0 < stalled.metrics["t_end_s"] < 8.0  # the stall, where the probe found it (6.946 s)
+    coulomb = bc.run(PAPER_SCENARIOS["VG"], set={**hill, "friction.law": "coulomb"})
+    assert coulomb.complete and coulomb.metrics["t_end_s"] == pytest.approx(8.0)

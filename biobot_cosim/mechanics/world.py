@@ -355,8 +355,17 @@ class Mechanics:
             if ok:
                 self._has_prev[0] = 1.0
             elif depth >= self.max_halvings:  # an unconverged step is a wrong step: say so
+                why = ""
+                if (
+                    self.friction.law == "paper"
+                ):  # the stall of its blend (docs/mechanics.md), which the other law lacks
+                    why = (
+                        ": the paper's friction law has a branch of negative damping where a leg slides fast "
+                        '(docs/mechanics.md); friction.law = "coulomb" has none, and a smaller '
+                        "simulation.dt_physics_s may pass it"
+                    )
                 raise SimulationError(
-                    f"implicit step did not converge (dt = {0.5 * dt:.3g} s after {depth} halvings)",
+                    f"implicit step did not converge (dt = {0.5 * dt:.3g} s after {depth} halvings){why}",
                     t_s=self.t_s,
                     participant="mechanics",
                     last_values={"residual": float(norm)},
