@@ -293,3 +293,27 @@ def test_an_export_of_a_run_that_stops_at_its_target_says_a_master_runs_on(land_
     assert any(n.startswith("simulation.stop_at_target: an SSP has no way to end a run early") for n in notes)
     plain = load_checked(SCENARIOS_DIR / "navigate" / "designed.toml", ["simulation.stop_at_target=false"])
     assert not any("stop_at_target" in n for n in export_ssp(plain, tmp_path / "p.ssp").notes)
+
+
+def test_a_controller_enabled_at_t_0_runs_in_libcosim_as_natively(land_fmus, tmp_path):
+    # issue 36: controller.t_enable_s = 0 broke the SSP agreement (film stretch 3.9e-6 apart even on libcosim's
+    # own clock): libcosim hands the cells the gains at t = 0 in their initialisation, so their torque at t = 0
+    # is under them, where the native run took it ungained. Now both take it gained: on libcosim's clock the
+    # two runs agree to the bit, the latch at rate "beat" (the designed robot's law) too
+    from biobot_cosim.paths import SCENARIOS_DIR
+    from biobot_cosim.system.interop import compare_system, libcosim_missing
+
+    if libcosim_missing():
+        pytest.skip(libcosim_missing())
+    for name, body in {
+        "t0": "[controller]\nt_enable_s = 0.0\n",
+        "latch": '[controller]\nt_enable_s = 0.0\nlaw = "bilateral"\nrate = "beat"\nhysteresis = 0.01\n'
+        "deadband = 0.0\ngain_min = 0.0\nturn_when_rising = true\n",
+    }.items():
+        path = tmp_path / f"{name}.toml"
+        path.write_text(f'extends = "{SCENARIOS_DIR / "navigate" / "V_45.toml"}"\n{body}')
+        result = compare_system(path, tmp_path / name, duration_s=1.0)
+        rows = {(r["master"], r["quantity"]): r["difference"] for r in result.table}
+        for q in ("rod_end", "rod_max", "heading_rad", "lambda", "tau"):
+            assert rows[("libcosim (SSP) vs native on its clock", q)] == 0.0, (name, q)
+        assert result.ok, name

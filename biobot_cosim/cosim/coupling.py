@@ -263,7 +263,10 @@ class CellBank:
         self.extras = np.full((n, len(EXTRA_OUTPUTS)), np.nan)  # alpha [1], Ca [uM], T_active [kPa] per joint
         self._gains = np.ones(n)
         self._torque_scale = self.torque_scale * np.where(self.gain_in_fmu, 1.0, self._gains)
-        # the values at the start, as the FMUs give them after initialisation (what t = 0 records)
+        # the values at the start, as the FMUs give them after initialisation (what t = 0 records), under the
+        # gains at t = 0: an FMI master hands the cells those in initialisation, and their torque is the gain
+        # times the ungained one (docs/cell-model-interface.md): prepare scales it by them at its first call
+        self._at_start = True
         for i, j in enumerate(self.joints):
             j.fmu.check(2, j.fmu.reals.get_outputs(), 0.0, 0.0)
             self._outputs[i, : len(j.fmu.reals.outputs)] = j.fmu.reals.outputs
@@ -282,6 +285,9 @@ class CellBank:
             self._gains[:4], self._gains[4:] = arm_gains[0], arm_gains[1]
             # the orchestrator applies the gain where the FMU takes none
             self._torque_scale = self.torque_scale * np.where(self.gain_in_fmu, 1.0, self._gains)
+            if self._at_start:  # a command at t = 0 (controller.t_enable_s = 0): the torque at t = 0 is under it
+                self.tau_Nm *= self._gains
+        self._at_start = False
         _cell_inputs(
             angles_rad,
             rates_rad_s,
