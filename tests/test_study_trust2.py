@@ -308,3 +308,29 @@ def test_a_long_table_in_the_summary_says_how_many_rows_it_leaves_out():
     assert len(lines) == 201 and lines[-1].startswith("| ... 5 more rows: every one is in results.parquet |")
     assert lines[-1].count("|") == 3  # a row of the table's two columns
     assert len(_rows(table.head(3), 200)) == 3  # nothing left out: no such row
+
+
+def test_a_studys_relative_set_path_gives_the_same_run_hashes_wherever_the_study_lies(tmp_path):
+    # issue 36: a study's set naming a file beside it (a controller class) is made absolute from the study's
+    # folder, and the absolute path entered the runs' hashes: the same study moved elsewhere (another checkout)
+    # re-ran everything instead of resuming. The file's bytes decide, not where it lies
+    import shutil
+
+    from biobot_cosim.cosim.overrides import override_with_paths_from
+    from biobot_cosim.cosim.scenario import load
+    from biobot_cosim.paths import PAPER_SCENARIOS
+
+    a = tmp_path / "a"
+    a.mkdir()
+    (a / "ctl.py").write_text("class C:\n    def step(self, obs):\n        return (1.0, 1.0)\n")
+    b = tmp_path / "b"
+    shutil.copytree(a, b)
+
+    def hashed(folder):
+        item = override_with_paths_from('controller.python="ctl.py:C"', folder)
+        assert str(folder) in item  # made absolute from the study's folder
+        return load(PAPER_SCENARIOS["VG"], ['controller.law="python"', item]).hash
+
+    assert hashed(a) == hashed(b)
+    (b / "ctl.py").write_text("class C:\n    def step(self, obs):\n        return (1.0, 0.5)\n")
+    assert hashed(a) != hashed(b)  # another file's bytes: another run

@@ -59,7 +59,10 @@ class Scenario:
         text = self.text
         if self.inputs:  # a scenario that names no file keeps the hash of its text alone
             # the files' bytes, not where they lie (the text says which key names which file): a checkout
-            # moved elsewhere keeps its hashes, and its studies resume
+            # moved elsewhere keeps its hashes, and its studies resume. An absolute path in the text (a
+            # study's set, whose relative paths are made absolute from its folder) is its file's digest
+            for name, digest in sorted(self.inputs, key=lambda item: -len(item[0])):
+                text = text.replace(name, f"<file {digest[:16]}>")
             text += "\n# ---- inputs\n" + "\n".join(digest for _, digest in self.inputs)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
