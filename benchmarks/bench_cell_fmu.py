@@ -1,12 +1,15 @@
 """Cost of one LandCardiomyocyte doStep at 1 ms through the project's wrapper (set inputs,
-doStep, get outputs), per FMI version. Target: below 10 us per call on the 2-core CI machine.
+doStep, get outputs), per FMI version (the figure docs/numerical-checks.md quotes, written there with
+the date and machine by --docs; the issue's target was below 10 us a call).
 
-Run: .venv/bin/python benchmarks/bench_cell_fmu.py
+Run: .venv/bin/python benchmarks/bench_cell_fmu.py [--docs]
 """
 
 from __future__ import annotations
 
+import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -32,14 +35,21 @@ def bench(version: int, n_steps: int = 20000, repeats: int = 5) -> float:
     return best * 1e6
 
 
-def main() -> None:
-    for version in (2, 3):
-        us = bench(version)
-        print(
-            f"LandCardiomyocyte FMI {version}.0: {us:.2f} us per exchange (set 3 inputs + doStep 1 ms + "
-            f"get 2 outputs), best of 5 x 20000; target < 10 us: {'met' if us < 10 else 'NOT met'}"
-        )
+def main(argv=None) -> int:
+    from biobot_cosim.doc_blocks import publish
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--docs", action="store_true", help="write the figures into docs/numerical-checks.md")
+    args = ap.parse_args(argv)
+    us = {version: bench(version) for version in (2, 3)}
+    line = (
+        f"FMI 2.0: {us[2]:.2f} us, FMI 3.0: {us[3]:.2f} us per exchange (set 3 inputs, doStep 1 ms, get 2 "
+        "outputs; best of 5 x 20000)"
+    )
+    doc = Path(__file__).resolve().parents[1] / "docs" / "numerical-checks.md"
+    publish({"cell exchange cost": [line]}, doc, "python benchmarks/bench_cell_fmu.py --docs", args.docs)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

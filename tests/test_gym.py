@@ -210,7 +210,7 @@ def test_the_cma_example_runs_and_does_not_do_worse_than_the_papers_parameters(l
     out = subprocess.run([sys.executable, str(example), "1"], capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr[-2000:]
     last = out.stdout.strip().splitlines()[-1]
-    paper, tuned = (float(w) for w in __import__("re").findall(r"([0-9.]+) mm", last))
+    tuned, paper = (float(w) for w in __import__("re").findall(r"([0-9.]+) mm", last))
     assert tuned <= paper + 1e-9  # CMA-ES keeps the best it saw, the start (the paper's) among them or better
 
 
