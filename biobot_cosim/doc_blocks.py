@@ -26,15 +26,23 @@ def markers(name: str) -> tuple[str, str]:
     return f"<!-- {name}: begin -->", f"<!-- {name}: end -->"
 
 
+def splice(text: str, begin: str, end: str, block: str) -> str | None:
+    """``text`` with what lies from ``begin`` to ``end`` (the markers included) replaced by ``block``; None
+    where ``text`` has not both markers."""
+    if begin not in text or end not in text:
+        return None
+    head, rest = text.split(begin, 1)
+    return head + block + rest.split(end, 1)[1]
+
+
 def write_block(doc: Path, name: str, lines: list[str], header: str) -> None:
     """Replace block ``name`` of ``doc`` by ``header`` and ``lines``; SystemExit naming the markers if the doc
     has none (a block is placed by hand once, then only rewritten)."""
     begin, end = markers(name)
-    text = doc.read_text()
-    if begin not in text or end not in text:
+    text = splice(doc.read_text(), begin, end, "\n".join([begin, header, "", *lines, "", end]))
+    if text is None:
         raise SystemExit(f"{doc}: no {begin} ... {end} markers")
-    head, rest = text.split(begin, 1)
-    doc.write_text(head + "\n".join([begin, header, "", *lines, "", end]) + rest.split(end, 1)[1])
+    doc.write_text(text)
 
 
 def measured_by(command: str) -> str:

@@ -402,3 +402,23 @@ def test_interop_names_the_option_of_an_fmu_it_cannot_find(tmp_path, capsys):
     assert main(["interop", "--fmu3", "builtin:Nope", "-o", str(tmp_path / "out")]) == 2
     assert capsys.readouterr().err.startswith("error: --fmu3: 'builtin:Nope' names no project FMU")
     assert not (tmp_path / "out").exists()
+
+
+def test_report_docs_replaces_its_block_and_keeps_the_rest(tmp_path):
+    # report --docs writes the comparison between its markers (doc_blocks.splice, as the benchmarks' blocks):
+    # the text around them stays, a second write replaces the first, a doc without them gets the block at its end
+    from biobot_cosim.results.report import BEGIN, END, update_docs
+
+    doc, table = tmp_path / "results.md", tmp_path / "comparison.md"
+    doc.write_text(f"# Results\n\nbefore\n\n{BEGIN}\nold\n{END}\n\nafter\n")
+    table.write_text("| a | b |\n|---|---|\n| 1 | 2 |\n")
+    update_docs(doc, table, "biobot-cosim report x")
+    table.write_text("| a | b |\n|---|---|\n| 3 | 4 |\n")
+    update_docs(doc, table, "biobot-cosim report x")
+    text = doc.read_text()
+    assert text.startswith("# Results\n\nbefore\n\n") and text.endswith(f"{END}\n\nafter\n")
+    assert "| 3 | 4 |" in text and "| 1 | 2 |" not in text and "old" not in text and text.count(BEGIN) == 1
+    bare = tmp_path / "bare.md"
+    bare.write_text("# Bare\n")
+    update_docs(bare, table, "biobot-cosim report x")
+    assert bare.read_text().startswith("# Bare\n\n" + BEGIN) and bare.read_text().rstrip().endswith(END)
