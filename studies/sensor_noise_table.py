@@ -1,8 +1,10 @@
-"""The designed robot's arrival against the O2 sensor's noise (docs/navigation.md): from
-studies/population_sensor_noise.toml's table, per noise level the arrival rate over the 12 headings and the
-robots, with its 95 % Wilson interval, and the median time to the core.
+"""The designed robot under variability (docs/navigation.md): from studies/population_navigate.toml's
+table, the arrival over 12 headings x 16 robots with its 95 % Wilson interval, per heading, and the time to
+the core; from studies/population_sensor_noise.toml's, per noise level the arrival rate over the headings
+and the robots, with its Wilson interval, and the median time to the core.
 
-Run the study first, then this:
+Run the studies first, then this:
+    .venv/bin/biobot-cosim study studies/population_navigate.toml --report
     .venv/bin/biobot-cosim study studies/population_sensor_noise.toml --report
     .venv/bin/python studies/sensor_noise_table.py [--docs]
 """
@@ -18,6 +20,32 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parent.parent
 TABLE = ROOT / "results" / "studies" / "population_sensor_noise" / "results.parquet"
+NAVIGATE = ROOT / "results" / "studies" / "population_navigate" / "results.parquet"
+
+
+def navigate_table() -> list[str]:
+    """The arrival of the designed robot over the headings and robots of studies/population_navigate.toml."""
+    from biobot_cosim.studies.population import wilson_interval
+
+    if not NAVIGATE.exists():
+        sys.exit(f"{NAVIGATE}: missing; run .venv/bin/biobot-cosim study studies/population_navigate.toml first")
+    frame = pd.read_parquet(NAVIGATE)
+    t = frame["metric.time_to_target_s"].where(frame.status == "complete")
+    arrived = t.notna()
+    k, n = int(arrived.sum()), len(frame)
+    low, high = wilson_interval(k, n)
+    per = frame.assign(arrived=arrived).groupby("var.start_heading_deg")["arrived"].agg(["sum", "size"])
+    worst = per.loc[per["sum"].idxmin()]
+    wl, wh = wilson_interval(int(worst["sum"]), int(worst["size"]))
+    times = t.dropna()
+    q1, med, q3 = np.percentile(times, [25, 50, 75]) if k else (np.nan,) * 3
+    return [
+        f"- arrived: {k} of {n} ({k / n:.1%}; 95 % Wilson {low:.1%}-{high:.1%}); robots per heading "
+        f"{int(per['size'].min())}-{int(per['size'].max())}, the fewest arrivals from one heading "
+        f"{int(worst['sum'])} of {int(worst['size'])} ({worst.name:g} deg; {wl:.1%}-{wh:.1%})",
+        f"- time to the core: median {med:.1f} s, quartiles {q1:.1f}-{q3:.1f} s, at most {times.max():.1f} s; "
+        f"{int((frame.status != 'complete').sum())} runs did not complete",
+    ]
 
 
 def table() -> list[str]:
@@ -51,7 +79,8 @@ def main(argv=None) -> int:
     ap.add_argument("--docs", action="store_true", help="write the table into docs/navigation.md")
     args = ap.parse_args(argv)
     doc = ROOT / "docs" / "navigation.md"
-    publish({"sensor noise arrival": table()}, doc, "python studies/sensor_noise_table.py --docs", args.docs)
+    blocks = {"population navigate arrival": navigate_table(), "sensor noise arrival": table()}
+    publish(blocks, doc, "python studies/sensor_noise_table.py --docs", args.docs)
     return 0
 
 

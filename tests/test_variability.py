@@ -82,7 +82,7 @@ def test_a_drawn_robot_is_recorded_and_repeated_from_its_record_without_the_seed
         (["variability.seed=1", "variability.cells.rho_robot=0.9"], r"rho_robot \(0\.9\) and rho_film \(0\.8\)"),
         (
             ["variability.seed=1", "variability.cells.sigma={Nope = 0.1}"],
-            r"variability\.cells\.sigma\.Nope: the cell FMU LandCardiomyocyte\.fmu has no variable 'Nope'",
+            r"variability\.cells\.sigma\.Nope: 'Nope' is no variable of the cell FMU LandCardiomyocyte\.fmu",
         ),
         (["variability.seed=1", "variability.sensors.lag_s=0.001"], r"variability\.sensors\.lag_s: 0\.001 s is below"),
     ],
@@ -303,3 +303,38 @@ def test_bad_beat_device_and_sensor_input_is_one_clear_line(overrides, message):
     with pytest.raises(ScenarioError, match=message) as err:
         load_checked(PAPER_SCENARIOS["VS"], overrides)
     assert len(err.value.problems) == 1
+
+
+def test_a_sigma_set_by_name_merges_over_the_defaults_and_zero_leaves_one_out():
+    # a probe: --set variability.cells.sigma.T_ref=0.2 replaced the whole default table, so the robot varied
+    # T_ref alone; now it widens T_ref and keeps the other three
+    one = load_checked(PAPER_SCENARIOS["VS"], ["variability.seed=3", "variability.cells.sigma.T_ref=0.2"])
+    assert set(one.variability_draw.cells["L_J1"]) == {"T_ref", "Ca_systolic", "tau_ttp", "tau_decay"}
+    off = load_checked(PAPER_SCENARIOS["VS"], ["variability.seed=3", "variability.cells.sigma.T_ref=0"])
+    assert set(off.variability_draw.cells["L_J1"]) == {"Ca_systolic", "tau_ttp", "tau_decay"}
+
+
+def test_what_a_multiplier_cannot_scale_is_refused_and_a_default_the_fmu_lacks_is_not_varied(tmp_path):
+    for name in ("tau", "CaTRPN", "lambda"):  # an output, a state, an input of LandCardiomyocyte
+        with pytest.raises(ScenarioError, match=rf"'{name}' is not a real parameter of the cell FMU") as err:
+            load_checked(PAPER_SCENARIOS["VS"], ["variability.seed=3", f"variability.cells.sigma.{name}=0.1"])
+        assert len(err.value.problems) == 1
+    from biobot_cosim.paths import SCENARIOS_DIR
+
+    # HillTwitch has none of the default names (T_ref, ...): a seeded robot varies its beats and device
+    hill = load_checked(SCENARIOS_DIR / "hill_twitch.toml", ["variability.seed=2", "simulation.duration_s=0.1"])
+    with CoSimulation(hill) as cs:
+        assert "T_ref" not in cs.cells.joints[0].fmu.variables
+        assert cs.cells.clocks_s[0, 0] == pytest.approx(1.5 * hill.variability_draw.period_multiplier, rel=1e-12)
+    with pytest.raises(ScenarioError, match=r"multipliers: no 'L_J2': a replay gives every joint's"):
+        load_checked(PAPER_SCENARIOS["VS"], ["variability.cells.multipliers={ L_J1 = { T_ref = 1.2 } }"])
+
+
+def test_a_replayed_jitter_seed_with_no_jitter_is_no_jitter_and_exports(tmp_path):
+    from biobot_cosim.system.ssp import export_ssp
+
+    over = ["variability.beats.jitter_seed=7", "variability.beats.jitter_sd=0", "variability.beats.drift_sd=0"]
+    sc = load_checked(PAPER_SCENARIOS["VS"], over)
+    assert sc.variability_draw.jitter_seed is None
+    export_ssp(sc, tmp_path / "j.ssp")  # the jitter's refusal is for a jitter, not for its seed alone
+    assert (tmp_path / "j.ssp").is_file()

@@ -80,14 +80,20 @@ def variability_problems(scenario: Scenario) -> list[str]:
     v = scenario.settings.variability
     if not v.active:
         return []
-    named = {}
-    if v.cells.enabled:
-        named = {f"cells.sigma.{n}": n for n in v.cells.sigma if v.cells.sigma[n] > 0}
-        for joint, values in (v.cells.multipliers or {}).items():
-            named.update({f"cells.multipliers.{joint}.{n}": n for n in values})
     drawn = scenario.variability_draw
+    # what is drawn of the cells, by the key that names it: the scenario's own names must reach every joint;
+    # a default one (T_ref, ...) that a joint's FMU lacks is not varied there
+    named = {}
+    if drawn.cells:
+        c = v.cells
+        named = {f"cells.sigma.{n}": n for n in c.sigma if c.sigma[n] > 0}
+        for joint, values in (c.multipliers or {}).items():
+            named.update({f"cells.multipliers.{joint}.{n}": n for n in values})
     problems = []
-    unset: dict[tuple[str, str, str], list[str]] = {}  # (key, parameter, FMU) -> the joints it does not reach
+    unset: dict[tuple, list[str]] = {}  # (key, parameter, FMU, a variable of it) -> the joints it does not reach
+    b = v.beats
+    period_key = "period_multiplier" if b.period_multiplier is not None else "period_sigma"
+    jitter_key = "jitter_seed" if b.jitter_seed is not None else "jitter_sd"
     for side in SIDES:
         for joint in JOINT_NAMES:
             fmu, _, missing = _fmu_or_problem(scenario, side, joint)
@@ -96,27 +102,33 @@ def variability_problems(scenario: Scenario) -> list[str]:
             binding, unbound = bind(fmu, scenario.cell.mapping, scenario.cell.torque_from_tension)
             if unbound:
                 continue
-            names = {var.name for var in load_model_description(fmu).modelVariables}
+            variables = load_model_description(fmu).modelVariables
+            names = {var.name for var in variables}
+            # what a multiplier can scale: a real parameter (not an output, a state or an input)
+            scalable = {var.name for var in variables if var.causality == "parameter" and var.type in _NUMBER_TYPES}
             given = scenario.cell_parameters(side, joint, drawn=False)
             for where, name in named.items():
-                if name not in given and name not in names:
-                    unset.setdefault((where, name, fmu.name), []).append(f"{side}_{joint}")
+                if name not in given and name not in scalable:
+                    unset.setdefault((where, name, fmu.name, name in names), []).append(f"{side}_{joint}")
             if drawn.period_multiplier is not None and not (binding.name("T_period") or "T_period" in names):
+                fix = "set period_sigma = 0" if period_key == "period_sigma" else "leave period_multiplier out"
                 problems.append(
-                    f"{scenario.path}: variability.beats.period_sigma: the cell FMU {fmu.name} has no "
-                    "T_period (a free-running model keeps its own rate): set period_sigma = 0"
+                    f"{scenario.path}: variability.beats.{period_key}: the cell FMU {fmu.name} has no "
+                    f"T_period (a free-running model keeps its own rate): {fix}"
                 )
             lacks = [r for r in PACE_ROLES if not binding.name(r)]
             if drawn.jitter_seed is not None and lacks and not scenario.controller.pacing:
                 problems.append(
-                    f"{scenario.path}: variability.beats.jitter_sd: the cell FMU {fmu.name} has no "
+                    f"{scenario.path}: variability.beats.{jitter_key}: the cell FMU {fmu.name} has no "
                     f"{', '.join(lacks)} (the stimulus inputs the master's pacer fires the jittered beats "
-                    "through): set jitter_sd = 0 and drift_sd = 0"
+                    "through): "
+                    + ("set jitter_sd = 0 and drift_sd = 0" if jitter_key == "jitter_sd" else "leave jitter_seed out")
                 )
-    for (where, name, fmu_name), joints in unset.items():
+    for (where, name, fmu_name, is_variable), joints in unset.items():
+        what = "is not a real parameter of" if is_variable else "is no variable of"
         problems.append(
-            f"{scenario.path}: variability.{where}: the cell FMU {fmu_name} has no variable {name!r} and the cell "
-            f"parameters of {', '.join(joints)} do not set it"
+            f"{scenario.path}: variability.{where}: {name!r} {what} the cell FMU {fmu_name}, and the cell "
+            f"parameters of {', '.join(joints)} do not set it: a multiplier scales a real parameter"
         )
     return list(dict.fromkeys(problems))  # one line for each, not one per joint of an FMU that lacks it
 

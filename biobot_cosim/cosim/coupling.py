@@ -201,9 +201,12 @@ def _start(inst: FmuInstance, name: str) -> float | None:
 
 
 def _start_value(v) -> float | None:
-    """A model variable's start value as a number (None: it has none, or not a number)."""
+    """A parameter's start value as a number (None: it has none, is not a number, or the variable is not a
+    parameter: an output's, a state's or an input's start is no value a run sets)."""
+    if v is None or v.causality != "parameter":
+        return None
     try:
-        return float(v.start) if v is not None and v.start is not None else None
+        return float(v.start) if v.start is not None else None
     except (TypeError, ValueError):
         return None
 

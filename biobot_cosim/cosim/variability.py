@@ -56,8 +56,10 @@ class CellVariability(BaseModel):
 
     enabled: bool = Field(True, description="draw the cells' parameters (with variability.seed)")
     sigma: dict[str, float] = Field(
-        default_factory=lambda: dict(CELL_SIGMA_DEFAULT),
-        description="log sigma of each cell parameter's lognormal multiplier (median 1), by the FMU's parameter name",
+        default_factory=dict,
+        description="log sigma of each cell parameter's lognormal multiplier (median 1), by the FMU's parameter "
+        "name, over the defaults (T_ref, Ca_systolic, tau_ttp, tau_decay: 0.1, each where the joint's FMU has "
+        "it); 0: not varied",
     )
     rho_film: float = Field(
         RHO_FILM_DEFAULT,
@@ -77,14 +79,20 @@ class CellVariability(BaseModel):
     @model_validator(mode="after")
     def _valid(self):
         for name, s in self.sigma.items():
-            if not (isinstance(s, float | int) and not isinstance(s, bool)) or not math.isfinite(s) or s < 0:
-                raise ValueError(f"sigma.{name}: {s!r} must be a finite number >= 0")
+            if not (isinstance(s, float | int) and not isinstance(s, bool)) or not math.isfinite(s) or not 0 <= s <= 3:
+                raise ValueError(f"sigma.{name}: {s!r} must be a finite number in [0, 3]")
         if not 0.0 <= self.rho_robot <= self.rho_film <= 1.0:
             raise ValueError(
                 f"rho_robot ({self.rho_robot}) and rho_film ({self.rho_film}) must satisfy 0 <= rho_robot <= "
                 "rho_film <= 1 (joints of one film are at least as alike as the two films)"
             )
         if self.multipliers is not None:
+            missing = sorted(set(JOINT_IDS) - set(self.multipliers))
+            if missing:  # a replay is the whole robot: a joint left out would silently lose its variability
+                raise ValueError(
+                    f"multipliers: no {missing[0]!r}: a replay gives every joint's multipliers "
+                    "(metadata.json's variability.cells)"
+                )
             unknown = sorted(set(self.multipliers) - set(JOINT_IDS))
             if unknown:
                 raise ValueError(f"multipliers: {unknown[0]!r} is not a joint ({', '.join(JOINT_IDS)})")
@@ -93,6 +101,17 @@ class CellVariability(BaseModel):
                     if not math.isfinite(m) or m <= 0:
                         raise ValueError(f"multipliers.{joint}.{name}: {m!r} must be a finite number > 0")
         return self
+
+    @property
+    def sigmas(self) -> dict[str, float]:
+        """The parameters varied and their log sigmas: the defaults, then ``sigma`` (0: left out)."""
+        return {n: s for n, s in {**CELL_SIGMA_DEFAULT, **self.sigma}.items() if s > 0}
+
+    @property
+    def named(self) -> set[str]:
+        """The parameters the scenario itself names (``sigma``, ``multipliers``): each must be one the joints'
+        FMUs or parameters have; a default one an FMU lacks is not varied there."""
+        return {n for n, s in self.sigma.items() if s > 0} | {n for m in (self.multipliers or {}).values() for n in m}
 
 
 class SensorVariability(BaseModel):
@@ -304,9 +323,11 @@ def draw(v: VariabilitySettings, leg_names=()) -> Draw:
     c = v.cells
     if c.enabled and c.multipliers is not None:
         out.cells = {j: dict(m) for j, m in c.multipliers.items()}
-    elif c.enabled and seeded and c.sigma:
+    elif c.enabled and seeded and c.sigmas:
         rng = np.random.default_rng(cells_ss)
-        for name in sorted(c.sigma):  # sorted: the draw does not depend on the order the file lists them
+        sigmas = c.sigmas
+        for name in sorted(sigmas):  # sorted: the draw does not depend on the order the file lists them
+            sigma = sigmas[name]
             z_robot = rng.standard_normal()
             z_arm = rng.standard_normal(2)
             z_joint = rng.standard_normal(len(JOINT_IDS))
@@ -317,7 +338,7 @@ def draw(v: VariabilitySettings, leg_names=()) -> Draw:
                     + math.sqrt(c.rho_film - c.rho_robot) * z_arm[arm]
                     + math.sqrt(1.0 - c.rho_film) * z_joint[k]
                 )
-                out.cells.setdefault(joint, {})[name] = float(math.exp(c.sigma[name] * z))
+                out.cells.setdefault(joint, {})[name] = float(math.exp(sigma * z))
     b = v.beats
     if b.enabled:
         period_ss, velocity_ss, jitter_ss = beats_ss.spawn(3)
@@ -329,7 +350,7 @@ def draw(v: VariabilitySettings, leg_names=()) -> Draw:
             out.velocity_multipliers = dict(b.velocity_multipliers)
         elif seeded and b.velocity_sigma > 0:
             out.velocity_multipliers = _lognormal(np.random.default_rng(velocity_ss), b.velocity_sigma, ARMS)
-        if b.jitter_seed is not None:
+        if b.jitter_seed is not None and b.jitters:  # a replayed seed with the jitter's sizes at 0 is no jitter
             out.jitter_seed = b.jitter_seed
         elif seeded and b.jitters:
             out.jitter_seed = _seed_of(jitter_ss)

@@ -131,10 +131,10 @@ class Design(BaseModel):
     variables: list[Variable] = Field(
         default_factory=list, description="at least one, but for a population (its robots are its variable)"
     )
-    n: int = Field(16, ge=1, le=100000, description="population: the robots, their seeds drawn from seed")
+    n: int = Field(16, ge=1, le=100000, description="population: the robots (default 16), their seeds drawn from seed")
     points: list[dict[str, Value]] = Field(default_factory=list, description="list: one table per point")
     samples: int = Field(16, ge=1, le=100000, description="lhs: number of points")
-    seed: int = Field(1, description="lhs, sobol, calibrate: the random seed")
+    seed: int = Field(1, ge=0, description="lhs, sobol, calibrate, population: the random seed")
     base_samples: int = Field(
         32, ge=2, le=100000, description="sobol: N (SALib); the points are N (D + 2) (first-order and total indices)"
     )
