@@ -98,7 +98,7 @@ def summary_lines(table: pd.DataFrame) -> list[str]:
     head = (
         "| "
         + " | ".join(k.removeprefix("var.") for k in keys)
-        + " | metric | robots | complete | median | 25-75 % | 95 % interval |"
+        + " | metric | robots | complete | median | 25-75 % | median, 95 % interval |"
     )
     lines = [head, "|" + "---|" * (len(keys) + 6)]
     for r in table.to_dict("records"):
