@@ -23,7 +23,7 @@ from biobot_cosim.paths import CHECKOUT_DIR
 # at its rate with no noise (the law called at each reading, the same gains)
 MACHINERY = [
     "variability.seed=1",
-    "variability.cells.sigma={}",
+    "variability.cells.sigma={ T_ref = 0, Ca_systolic = 0, tau_ttp = 0, tau_decay = 0 }",
     "variability.beats.period_sigma=0",
     "variability.beats.velocity_sigma=0",
     "variability.beats.jitter_sd=1e-9",

@@ -221,6 +221,7 @@ def test_the_period_and_conduction_spread_set_the_cells_clocks():
         d, sc = cs.scenario.variability_draw, cs.scenario
         clocks = cs.cells.clocks_s
         assert np.allclose(clocks[:, 0], 1.5 * d.period_multiplier, rtol=1e-12)  # the FMU's own 1.5 s, times m
+        assert cs.metrics_context().period_s == pytest.approx(1.5 * d.period_multiplier, rel=1e-12)  # strides too
         for a, side in enumerate("LR"):
             x = np.asarray(sc.cell.joint_x_m)
             offsets = clocks[4 * a : 4 * a + 4, 1]

@@ -148,7 +148,8 @@ class CoSimulation:
         params, cell = sc.cell_parameters("L"), sc.cell
         return MetricsContext(
             t_start_s=sc.output.metrics_t_start_s,
-            period_s=self._beat_period_s(params),
+            # the beat: a drawn robot's (its mean period multiplier; the jitter spreads its beats around it)
+            period_s=self._beat_period_s(params) * sc.variability_draw.period_of("L"),
             A_film_m2=float(params.get("A_film", cell.A_film_m2)),
             moment_arm_m=float(params.get("moment_arm", cell.moment_arm_m)),
             weight_N=sc.robot.weight_N,
