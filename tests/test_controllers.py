@@ -22,7 +22,7 @@ from biobot_cosim.cosim.controller import Steering, hypoxia_factor
 from biobot_cosim.environment.oxygen import OxygenSettings
 from biobot_cosim.errors import ScenarioError, SimulationError
 from biobot_cosim.paths import CHECKOUT_DIR as REPO_ROOT
-from biobot_cosim.paths import PAPER_SCENARIOS
+from biobot_cosim.paths import PAPER_SCENARIOS, SCENARIOS_DIR
 
 EXAMPLE = REPO_ROOT / "examples" / "controllers" / "silence_weak_arm.py"
 
@@ -91,6 +91,11 @@ def test_the_bilateral_tie_break_turns_when_the_o2_rises_with_the_sides_alike():
         ((1 + 0j, 1.0), "expected (gain_L, gain_R), two real numbers"),
         # the value as it is: 1.0000000000000002 is not "1, outside [0, gain_max = 1]"
         ((1.0000000000000002, 1.0), "gain_L = 1.0000000000000002, outside [0, gain_max = 1]"),
+        # a second probe: numbers beyond any float, a duration, a masked value were taken or crashed the check
+        ((10**400, 1.0), "expected (gain_L, gain_R), two real numbers"),
+        ((__import__("fractions").Fraction(10**400, 3), 1.0), "expected (gain_L, gain_R), two real numbers"),
+        ((np.timedelta64(1, "s"), 1.0), "expected (gain_L, gain_R), two real numbers"),
+        (np.ma.masked_array([0.5, 1.0], mask=[True, False]), "expected (gain_L, gain_R), two real numbers"),
     ],
 )
 def test_every_command_is_checked(value, message):
@@ -673,3 +678,85 @@ def test_check_refuses_a_controller_fmu_before_any_work(tmp_path):
         bc.load_scenario(PAPER_SCENARIOS["VS"], {"simulation.stop_at_target": True})
     with pytest.raises(ScenarioError, match="turn_when_rising: the tie-break latches a turn"):
         bc.load_scenario(PAPER_SCENARIOS["VS"], {"controller.law": "bilateral", "controller.turn_when_rising": True})
+
+
+@pytest.mark.parametrize(
+    ("raising", "message"),
+    [
+        ('raise GeneratorExit("gx")', "raised in step: GeneratorExit: gx"),
+        ("raise Odd()", "raised in step: Odd: (its message cannot be shown)"),
+        ('raise ValueError("two\\nlines")', "raised in step: ValueError: two lines"),
+    ],
+)
+def test_a_controller_raising_anything_in_step_ends_the_run_in_one_line_naming_it(tmp_path, raising, message):
+    # a second probe: GeneratorExit and an exception whose message raises escaped the wrapper (a traceback, no
+    # controller named); a message of several lines was printed as several
+    code = (
+        "class Odd(Exception):\n    def __str__(self):\n        raise TypeError('no str')\n\n\n"
+        f"class Bad:\n    def step(self, obs):\n        {raising}\n"
+    )
+    assert_a_bad_controller_ends_the_run(tmp_path, code, message, "", duration_s=2.0)
+
+
+def test_a_users_class_is_never_written_into_nor_taken_for_stateless(tmp_path):
+    # a second probe: an environment event overwrote a user class's own O2_ref, and a class attribute
+    # stateless = True cut its calls at rate "step" (both are the built-in laws' attributes, undocumented here)
+    (tmp_path / "c.py").write_text(
+        "class C:\n    stateless = True\n    def __init__(self):\n        self.O2_ref = 0.5\n        self.calls = 0\n"
+        "    def step(self, obs):\n        self.calls += 1\n        return (self.O2_ref, 1.0)\n"
+    )
+    (tmp_path / "c.toml").write_text(
+        f'extends = "{(SCENARIOS_DIR / "navigate" / "V_45.toml").as_posix()}"\n[simulation]\nduration_s = 1.0\n'
+        '[controller]\nlaw = "python"\npython = "c.py:C"\nt_enable_s = 0.0\nrate = "step"\n'
+        '[[events]]\nt_s = 0.5\nset = "environment.centre_x_m"\nvalue = 4e-3\n'
+    )
+    from biobot_cosim.cosim.checks import load_checked
+    from biobot_cosim.cosim.orchestrator import CoSimulation
+
+    with CoSimulation(load_checked(tmp_path / "c.toml")) as cs:
+        cs.run(keep_rows=False)
+        law = cs.steering.law
+        assert law.O2_ref == 0.5 and law.calls == 501  # every 2 ms step from t = 0 to 1 s: its rate, not fewer
+        assert cs.steering._value == (0.5, 1.0)  # its own 0.5 after the event too
+
+
+def test_an_event_lowering_gain_max_caps_the_held_command_at_once(tmp_path):
+    # a second probe: at rate "beat" the command held until the next beat stayed above the new gain_max
+    (tmp_path / "g.toml").write_text(
+        f'extends = "{(SCENARIOS_DIR / "navigate" / "V_45.toml").as_posix()}"\n[simulation]\nduration_s = 3.0\n'
+        '[controller]\nrate = "beat"\nt_enable_s = 0.0\n'
+        '[[events]]\nt_s = 2.0\nset = "controller.gain_max"\nvalue = 0.5\n'
+    )
+    r = bc.run(tmp_path / "g.toml")
+    after = r.timeseries.loc[r.timeseries.index >= 2.0 - 1e-9, ["gain_L", "gain_R"]]
+    assert float(after.to_numpy().max()) <= 0.5
+
+
+def test_a_scenario_whose_controller_file_changed_since_it_was_loaded_is_refused(tmp_path):
+    # a second probe: a Scenario loaded, its controller file edited, then bc.run(sc) ran the new code under the
+    # old hash and source digest: two inputs under one identity
+    (tmp_path / "c.py").write_text("class C:\n    def step(self, obs):\n        return (1.0, 1.0)\n")
+    (tmp_path / "c.toml").write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\n[simulation]\nduration_s = 0.2\n'
+        '[controller]\nlaw = "python"\npython = "c.py:C"\nt_enable_s = 0.0\n'
+    )
+    sc = bc.load_scenario(tmp_path / "c.toml")
+    assert bc.run(sc).complete
+    (tmp_path / "c.py").write_text("class C:\n    def step(self, obs):\n        return (1.0, 0.5)\n")
+    with pytest.raises(ScenarioError, match="its files changed since this scenario was read"):
+        bc.run(sc)
+
+
+def test_a_controllers_close_that_raises_is_said_and_the_run_kept(tmp_path):
+    # a second probe: close() raising gave a traceback at check, and a sys.exit(4) in it made run exit 4 silently
+    (tmp_path / "c.py").write_text(
+        "class C:\n    def step(self, obs):\n        return (1.0, 1.0)\n"
+        "    def close(self):\n        raise SystemExit(4)\n"
+    )
+    (tmp_path / "c.toml").write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\n[simulation]\nduration_s = 0.2\n'
+        '[controller]\nlaw = "python"\npython = "c.py:C"\n'
+    )
+    with pytest.warns(UserWarning, match=r"c\.py:C raised in close: SystemExit: 4"):
+        r = bc.run(tmp_path / "c.toml")
+    assert r.complete and r.metrics["t_end_s"] == pytest.approx(0.2)

@@ -253,3 +253,47 @@ def test_an_environment_killed_by_sigterm_leaves_no_urdf_and_its_folders_are_swe
     left = sorted(tmp_path.glob(f"biobot-fmu-{proc.pid}@*"))
     assert left  # the killed process's FMU folders, which the next process's first extraction sweeps
     assert sorted(sweep_stale_folders(str(tmp_path))) == [str(p) for p in left]
+
+
+def test_the_keys_the_agent_owns_and_events_on_the_controller_are_refused_at_make():
+    # a second probe: set={"controller.enabled": False} discarded every action without a word, and an event on
+    # a controller key rebuilt the controller, so the agent's actions went nowhere from then on
+    import gymnasium as gym
+
+    for given in ({"controller.enabled": False}, {"controller": {"rate": "step"}}):
+        with pytest.raises(ValueError, match=r"set\['controller\.(enabled|rate)'\]: the environment sets it"):
+            gym.make("biobot_cosim/Navigate-v0", duration_s=2.0, set=given)
+    events = {"events": [{"t_s": 1.0, "set": "controller.k_p", "value": 2.0}]}
+    with pytest.raises(ValueError, match=r"events\[0\]: controller\.k_p at t = 1 s: in Navigate-v0 the agent is"):
+        gym.make("biobot_cosim/Navigate-v0", duration_s=2.0, set=events)
+
+
+def test_the_observation_is_what_a_controller_reads_through_the_sensor_and_render_returns_none():
+    # a second probe: with [variability.sensors] the observation was the field itself, not the sensor's reading
+    import gymnasium as gym
+
+    env = gym.make(
+        "biobot_cosim/Navigate-v0",
+        duration_s=3.0,
+        set={"variability.seed": 1, "variability.sensors.noise_sd": 0.05},
+    ).unwrapped
+    try:
+        obs, _ = env.reset(seed=1, options={"start_heading_deg": 0.0})
+        field = np.asarray(env._cs.steering._o2, dtype=np.float32)
+        seen = np.asarray(env._law.last_observation.o2, dtype=np.float32)
+        assert np.array_equal(obs, seen) and not np.allclose(obs, field, atol=1e-3)  # noise sd 0.05, not the field
+        assert env.render() is None
+    finally:
+        env.close()
+
+
+def test_the_environment_is_made_under_warnings_as_errors():
+    # a second probe: the controller named by module (the environment's own External) was executed with a
+    # __package__ its spec disagreed with: an ImportWarning at every reset, a failed import under -W error
+    code = (
+        "import gymnasium as gym, biobot_cosim.gym\n"
+        "env = gym.make('biobot_cosim/Navigate-v0', duration_s=1.0)\n"
+        "env.reset(seed=1)\nenv.reset(seed=2)\nenv.close()\nprint('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]

@@ -27,6 +27,8 @@ from .runs import load_scenario
 DEFAULT_SCENARIO = "packaged:navigate/V_0.toml"
 EXTERNAL = "biobot_cosim.controllers.external:External"
 RESET_OPTIONS = ("start_heading_deg",)  # what reset(options=...) takes
+# the keys the environment sets itself: its agent is the controller
+ENV_OWNED = ("controller.law", "controller.python", "controller.enabled", "controller.t_enable_s", "controller.rate")
 O2_BOUND = 10.0  # the observation space: normalised O2 within +-10 (a value outside is clipped, with a warning)
 
 
@@ -73,6 +75,21 @@ class NavigateEnv(gym.Env):
             if value is not None and (x is None or not math.isfinite(x) or x <= 0):
                 raise ValueError(f"Navigate-v0: {name} = {value!r}: a number of seconds above 0 (or None: the default)")
         changes = dict(set or {})
+
+        def keys(prefix, value):  # the key paths a set gives, its tables' too ({"controller": {"enabled": ...}})
+            if isinstance(value, Mapping):
+                return [p for k, v in value.items() for p in keys(f"{prefix}.{k}" if prefix else str(k), v)]
+            return [prefix]
+
+        given = keys("", changes)
+        owned = sorted(
+            k for k in given if any(k == o or k.startswith(o + ".") or o.startswith(k + ".") for o in ENV_OWNED)
+        )
+        if owned:  # the agent is the controller: a key that would take it from the agent is refused
+            raise ValueError(
+                f"Navigate-v0: set[{owned[0]!r}]: the environment sets it (the agent's actions are the commands: "
+                "controller.law, python, enabled, t_enable_s and rate are the environment's; step_s sets the rate)"
+            )
         self.pacing = bool(pacing)
         if self.pacing:
             changes["controller.pacing"] = True
@@ -90,6 +107,12 @@ class NavigateEnv(gym.Env):
             self.base = scenario.with_(changes)
         else:
             self.base = load_scenario(scenario, changes)
+        for k, ev in enumerate(self.base.settings.events):  # an event would rebuild the agent's controller
+            if ev.set.startswith("controller."):
+                raise ValueError(
+                    f"{scenario}: events[{k}]: {ev.set} at t = {ev.t_s:g} s: in Navigate-v0 the agent is the "
+                    "controller, and an event on a controller key would take it from the agent (drop the event)"
+                )
         env = self.base.environment
         if env.target_x_m is None or env.target_y_m is None:
             raise ValueError(f"{scenario}: Navigate-v0 needs environment.target_x_m and target_y_m")
@@ -217,6 +240,8 @@ class NavigateEnv(gym.Env):
             if steering._o2 is not None
             else [steering.environment.O2_ref] * self.observation_space.shape[0]
         )
+        if steering.sensor is not None and steering._o2 is not None:  # [variability.sensors]: the reading
+            o2 = steering.sensor.read(self._cs.t_s, steering._o2)
         seen = np.array(o2, dtype=np.float32)  # a copy: nothing done to it reaches the run
         if np.any(np.abs(seen) > O2_BOUND):
             warnings.warn(
@@ -225,6 +250,10 @@ class NavigateEnv(gym.Env):
                 stacklevel=3,
             )
         return np.clip(seen, -O2_BOUND, O2_BOUND)
+
+    def render(self):
+        """Nothing: this environment renders nothing (``render_mode`` None, Gymnasium's convention)."""
+        return None
 
     def _info(self) -> dict:
         rod = self._cs.mech.rod_position_m

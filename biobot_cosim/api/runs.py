@@ -115,8 +115,9 @@ def _prepare(scenario, set, duration_s):
     try:
         if not isinstance(scenario, Scenario):
             return checked_scenario(scenario, changes)
-        # with changes: the file read again (refused if it changed since), then the changes
-        sc = scenario.reread(changes) if changes else scenario
+        # the files read again (refused if they changed since: a controller file or an FMU edited after the
+        # scenario was loaded would run under the old one's hash), then the changes
+        sc = scenario.reread(changes)
         problems = check_cell_models(sc)
         if problems:
             raise ScenarioError(blame_overrides(problems, str(sc.path), list(sc.overrides)))

@@ -85,17 +85,22 @@ def real_number(value) -> float | None:
     """``value`` as a float if it is a real number (an int, a float, a Fraction, a NumPy integer or floating
     scalar, or a 0-d array of one: a torch or JAX scalar tensor too), else None: a bool, a string, a
     complex number are no command."""
-    if isinstance(value, bool | np.bool_):
+    if isinstance(value, bool | np.bool_ | np.timedelta64 | np.datetime64):  # a duration is no number here
         return None
-    if isinstance(value, numbers.Real):
-        return float(value)
-    if hasattr(value, "__array__") and not isinstance(value, str | bytes):
-        try:
-            a = np.asarray(value)
-        except Exception:  # noqa: BLE001 - an object that says it is an array but is not
-            return None
-        if a.ndim == 0 and a.dtype.kind in "iuf":
-            return float(a)
+    if np.ma.isMaskedArray(value):  # a masked value is a missing one
+        return None
+    try:
+        if isinstance(value, numbers.Real):
+            return float(value)
+        if hasattr(value, "__array__") and not isinstance(value, str | bytes):
+            try:
+                a = np.asarray(value)
+            except Exception:  # noqa: BLE001 - an object that says it is an array but is not
+                return None
+            if a.ndim == 0 and a.dtype.kind in "iuf":
+                return float(a)
+    except OverflowError:  # an integer or a fraction beyond any float (10**400)
+        return None
     return None
 
 
@@ -104,6 +109,12 @@ def _ordered_pair(value):
     tensor, a pandas Series), else None (a set has no order; a string, a mapping are no pair)."""
     if isinstance(value, list | tuple):
         return list(value)
+    if np.ma.isMaskedArray(value):  # its items, the masked ones as no number
+        return (
+            [np.ma.masked if m else v for v, m in zip(value.data, np.ma.getmaskarray(value), strict=True)]
+            if value.ndim == 1
+            else None
+        )
     if hasattr(value, "__array__") and not isinstance(value, str | bytes | Mapping):
         try:
             a = np.asarray(value)
@@ -201,5 +212,5 @@ def checked_command_set(
 
 
 def _short(value) -> str:
-    text = repr(value)
+    text = " ".join(repr(value).split())  # one line, whatever the value's repr spreads over
     return text if len(text) <= 80 else text[:77] + "..."

@@ -136,10 +136,15 @@ def load_class(spec: str) -> type:
                 if found is None or found.origin in (None, "built-in", "frozen") or found.loader is None:
                     module = importlib.import_module(where)  # nothing to execute afresh (a built-in, ...)
                 else:
-                    fresh = importlib.util.spec_from_file_location(_fresh_name(where), found.origin)
-                    # its relative imports resolve where its own would: in itself for a package's __init__
+                    # its relative imports resolve where its own would: in itself for a package's __init__. The
+                    # fresh module is named inside that package, so that its spec's parent is its __package__
+                    # (no ImportWarning, which an interpreter run with -W error turns into a failed import)
                     package = where if found.submodule_search_locations is not None else where.rpartition(".")[0]
-                    module = _execute(fresh, spec, package=package)
+                    leaf = _fresh_name(where.rpartition(".")[2])
+                    fresh = importlib.util.spec_from_file_location(
+                        f"{package}.{leaf}" if package else leaf, found.origin
+                    )
+                    module = _execute(fresh, spec)
         except ScenarioError:
             raise
         except (Exception, SystemExit) as exc:  # the user's module failed to import (or called sys.exit): one line
@@ -158,13 +163,11 @@ def _fresh_name(stem: str) -> str:
     return f"_biobot_controller_{next(_LOADS)}_{stem.replace('.', '_')}"
 
 
-def _execute(loader_spec, spec: str, package: str | None = None):
+def _execute(loader_spec, spec: str):
     """The module of ``loader_spec``, executed (registered in ``sys.modules``, as a dataclass or a pickle
     needs; the previous execution of the same ``spec`` is dropped from there: the class of a controller
     still running keeps its own module alive)."""
     module = importlib.util.module_from_spec(loader_spec)
-    if package is not None:
-        module.__package__ = package  # its relative imports resolve in its own package
     sys.modules[loader_spec.name] = module
     try:
         loader_spec.loader.exec_module(module)

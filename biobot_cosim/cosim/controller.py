@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 
 import numpy as np
 from pydantic import ValidationError
@@ -90,8 +91,10 @@ class Steering:
             if t_s <= 0.0:
                 raise
             raise SimulationError(f"event: {exc}", t_s=t_s, participant="events") from None
-        # a stateless law is called when what it reads changes: the field at the sensors, or the sensor's reading
-        self.stateless = bool(getattr(self.law, "stateless", False))
+        # a stateless law is called when what it reads changes: the field at the sensors, or the sensor's reading.
+        # Only a built-in law is known to be one: a user's class is called at its rate whatever it declares
+        self.builtin = isinstance(self.law, tuple(BUILT_IN.values()))
+        self.stateless = self.builtin and bool(getattr(self.law, "stateless", False))
         self.rate = c.effective_rate()
         self.sensors_m = np.asarray(c.sensors_m, dtype=float).reshape(-1, 2) if c.sensors_m else None
         reset = getattr(self.law, "reset", None)
@@ -128,7 +131,10 @@ class Steering:
         """Free what the controller holds (a controller FMU's instance)."""
         close = getattr(self.law, "close", None)
         if callable(close):
-            close()
+            try:
+                close()
+            except (Exception, SystemExit, GeneratorExit) as exc:  # the run (its rows) is kept: said, not raised
+                warnings.warn(f"controller {self.name} raised in close: {type(exc).__name__}: {exc}", stacklevel=2)
 
     def _call(self, fn, t_s: float, arg):
         try:
@@ -141,12 +147,16 @@ class Steering:
             if not self.signals_caught:  # no run's handler: a real Ctrl-C, which may land in the controller
                 raise
             self._raised(fn, t_s, exc)  # the run's handler takes the signals: this one the class raised
-        except (Exception, SystemExit) as exc:  # the controller's own error (a sys.exit too), named, with the time
+        except (Exception, SystemExit, GeneratorExit) as exc:  # the controller's own error (a sys.exit too), named
             self._raised(fn, t_s, exc)
 
     def _raised(self, fn, t_s: float, exc: BaseException):
         what = getattr(fn, "__name__", "call")
-        text = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        try:
+            said = " ".join(str(exc).split())  # one line, however many its message has
+        except Exception:  # noqa: BLE001 - an exception whose message itself raises
+            said = "(its message cannot be shown)"
+        text = f"{type(exc).__name__}: {said}" if said else type(exc).__name__
         if isinstance(exc, SystemExit | KeyboardInterrupt):
             text += " (a controller cannot stop the process: the run ends, its rows kept)"
         raise SimulationError(
@@ -188,9 +198,11 @@ class Steering:
                 self.law.c = new  # a built-in law's parameters; its memory kept
                 self.rate = new.effective_rate()
                 self._key = None
+                # the command held until the law's next call (a beat away at rate "beat") under the new ceiling
+                self._value = tuple(min(g, new.gain_max) for g in self._value)
         else:
             self.environment, self.field = new, field
-            if hasattr(self.law, "O2_ref"):
+            if self.builtin:  # a built-in law reads O2_ref; a user's class's attributes are its own
                 self.law.O2_ref = new.O2_ref
         self._version += 1
 

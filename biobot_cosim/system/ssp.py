@@ -34,7 +34,7 @@ from ..paths import ensure_writable_file, refuse_to_replace
 from .build import mechanics_fmu_path
 from .mechanics_model import scalar_keys
 from .ssp_check import SSD_NAME, _check_schemas
-from .ssp_problems import export_problems
+from .ssp_problems import export_problems, stop_at_target_note
 
 MECHANICS = "mechanics"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
@@ -78,11 +78,7 @@ def _notes(scenario: Scenario) -> list[str]:
             f"events: {len(scenario.settings.events)} event(s) carried in the mechanics FMU's scenario; it "
             "applies them (they change only its controller and O2 field)"
         )
-    if sim.stop_at_target and scenario.environment.target_m is not None:
-        notes.append(
-            "simulation.stop_at_target: an SSP has no way to end a run early; a master runs to its stop time "
-            f"({sim.duration_s:g} s), past the arrival that ends the native run"
-        )
+    notes += stop_at_target_note(scenario, "an SSP")
     notes.append("output.*: carried in the mechanics FMU's scenario; what a tool records is its own choice")
     return notes
 

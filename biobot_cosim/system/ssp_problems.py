@@ -113,3 +113,14 @@ def export_problems(scenario: Scenario) -> list[str]:
                         f"(factor {binding.factor(role):g}); an exported SSP passes values unconverted"
                     )
     return list(dict.fromkeys(problems))
+
+
+def stop_at_target_note(scenario: Scenario, what: str) -> list[str]:
+    """An exported run cannot end at its target as the native run does (``simulation.stop_at_target``)."""
+    sim = scenario.simulation
+    if not (sim.stop_at_target and scenario.environment.target_m is not None):
+        return []
+    return [
+        f"simulation.stop_at_target: {what} has no way to end a run early; a master runs to its stop time "
+        f"({sim.duration_s:g} s), past the arrival that ends the native run"
+    ]
