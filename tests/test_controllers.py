@@ -760,3 +760,31 @@ def test_a_controllers_close_that_raises_is_said_and_the_run_kept(tmp_path):
     with pytest.warns(UserWarning, match=r"c\.py:C raised in close: SystemExit: 4"):
         r = bc.run(tmp_path / "c.toml")
     assert r.complete and r.metrics["t_end_s"] == pytest.approx(0.2)
+
+
+def test_an_events_controller_parameters_are_checked_at_check_as_the_starts_are(tmp_path):
+    # a second probe: an event's controller.parameters (an unknown keyword, an FMU parameter of the wrong type)
+    # passed check and failed the run at the event's time
+    from biobot_cosim.cosim.checks import load_checked
+
+    (tmp_path / "ctl.py").write_text(
+        "class P:\n    def __init__(self, a=1.0):\n        self.a = a\n"
+        "    def step(self, obs):\n        return (1.0, 1.0)\n"
+    )
+    base = f'extends = "{(SCENARIOS_DIR / "navigate" / "V_45.toml").as_posix()}"\n[simulation]\nduration_s = 2.0\n'
+    event = '[[events]]\nt_s = 0.5\nset = "controller.parameters"\nvalue = {value}\n'
+    cases = {
+        "p": ('[controller]\nlaw = "python"\npython = "ctl.py:P"\n', "{ nosuchkw = 1 }", "unexpected keyword argument"),
+        "f": (
+            '[controller]\nlaw = "fmu"\nfmu = "builtin:DifferenceController"\n',
+            '{ k_p = "abc" }',
+            "controller.parameters.k_p = 'abc': expected a finite real number",
+        ),
+    }
+    for name, (controller, value, message) in cases.items():
+        (tmp_path / f"{name}.toml").write_text(base + controller + event.format(value=value))
+        with pytest.raises(ScenarioError, match=r"events\[0\]: at t = 0\.5 s, controller\.parameters") as err:
+            load_checked(tmp_path / f"{name}.toml")
+        assert len(err.value.problems) == 1 and message in err.value.problems[0], name
+    (tmp_path / "ok.toml").write_text(base + cases["p"][0] + event.format(value="{ a = 0.5 }"))
+    load_checked(tmp_path / "ok.toml")  # a good one passes

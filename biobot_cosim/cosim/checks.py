@@ -182,6 +182,35 @@ def event_controller_problems(scenario: Scenario) -> list[str]:
                 problems += [f"{at}: {p}" for p in controller_fmu_problems(fmu_file(ev.value), n_sensors)]
             except FmuError as exc:
                 problems.append(f"{at}: {exc}")
+    return problems + _event_parameter_problems(scenario)
+
+
+def _event_parameter_problems(scenario: Scenario) -> list[str]:
+    """An event that sets ``controller.parameters`` (or switches the law to a class or an FMU) with values the
+    controller cannot be made with, as the start's are checked: the controller as the events leave it, made."""
+    from pydantic import ValidationError
+
+    c = scenario.settings.controller
+    problems = []
+    for k, ev in sorted(enumerate(scenario.settings.events), key=lambda item: item[1].t_s):
+        section, _, key = ev.set.partition(".")
+        if section != "controller" or key == "pacing":
+            continue
+        try:
+            c = type(c).model_validate({**c.model_dump(), key: ev.value})
+        except ValidationError:
+            continue  # the schema refused it already
+        if key not in ("parameters", "law") or c.law not in ("python", "fmu"):
+            continue
+        at = f"{scenario.path}: events[{k}]: at t = {ev.t_s:g} s, {ev.set} = {ev.value!r}"
+        try:
+            law = make_controller(c, scenario.environment.O2_ref)
+        except (ScenarioError, FmuError) as exc:
+            problems += [f"{at}: {p}" for p in getattr(exc, "problems", None) or [str(exc)]]
+            continue
+        close = getattr(law, "close", None)
+        if callable(close):
+            close()
     return problems
 
 
