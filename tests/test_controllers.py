@@ -788,3 +788,29 @@ def test_an_events_controller_parameters_are_checked_at_check_as_the_starts_are(
         assert len(err.value.problems) == 1 and message in err.value.problems[0], name
     (tmp_path / "ok.toml").write_text(base + cases["p"][0] + event.format(value="{ a = 0.5 }"))
     load_checked(tmp_path / "ok.toml")  # a good one passes
+
+
+@pytest.mark.parametrize(
+    ("where", "message"),
+    [
+        ("reset", "raised in reset: KeyboardInterrupt (a controller cannot stop the process)"),
+        ("init", "failed: KeyboardInterrupt (raised by the class itself)"),
+        ("module", "the module does not import: KeyboardInterrupt (raised by the module itself)"),
+    ],
+)
+def test_a_keyboardinterrupt_a_class_raises_at_check_is_its_error_not_a_ctrl_c(tmp_path, capsys, where, message):
+    # a second probe: raised in reset or __init__ at check, it was taken for Ctrl-C (exit 130, "interrupted")
+    from biobot_cosim.cli import main
+
+    top = "raise KeyboardInterrupt\n" if where == "module" else ""
+    (tmp_path / "k.py").write_text(
+        f"{top}class K:\n    def __init__(self):\n        if {where == 'init'}:\n            raise KeyboardInterrupt\n"
+        f"    def reset(self, info):\n        if {where == 'reset'}:\n            raise KeyboardInterrupt\n"
+        "    def step(self, obs):\n        return (1.0, 1.0)\n"
+    )
+    (tmp_path / "k.toml").write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\n[controller]\nlaw = "python"\npython = "k.py:K"\n'
+    )
+    assert main(["check", str(tmp_path / "k.toml")]) == 2
+    out = capsys.readouterr()
+    assert message in out.out + out.err and "interrupted" not in out.out + out.err

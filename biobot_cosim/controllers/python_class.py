@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import contextvars
 import functools
 import importlib
 import importlib.util
 import itertools
 import os
+import signal
 import sys
 import threading
 from pathlib import Path
@@ -101,6 +103,37 @@ def _helper_files_of(path: str, mtime_ns: int, size: int) -> tuple[str, ...]:
 _HELPERS: set[str] = set()
 _LAST: dict[str, str] = {}  # spec -> the sys.modules name of its last execution (dropped at the next)
 
+# whether a KeyboardInterrupt that a class's code raises is the class's own error: while the run's (or the
+# check's) handler takes SIGINT and SIGTERM, a real Ctrl-C never raises one inside the class
+CLASS_INTERRUPTS = contextvars.ContextVar("biobot_class_interrupts", default=False)
+
+
+@contextlib.contextmanager
+def signals_held():
+    """Ctrl-C (SIGINT, SIGTERM) held while a class is loaded, made and reset outside a run (``check``): a
+    KeyboardInterrupt raised inside is the class's own, named as its error; a real signal stops the command
+    once the class is done (KeyboardInterrupt at the end). Where signals cannot be set (not the main
+    thread), nothing is held."""
+    got: list[int] = []
+
+    def hold(signum, frame):
+        got.append(signum)
+
+    try:
+        old = {s: signal.signal(s, hold) for s in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:  # not in the main thread
+        yield
+        return
+    token = CLASS_INTERRUPTS.set(True)
+    try:
+        yield
+    finally:
+        CLASS_INTERRUPTS.reset(token)
+        for s, handler in old.items():
+            signal.signal(s, handler)
+    if got:
+        raise KeyboardInterrupt
+
 
 def load_class(spec: str) -> type:
     """The class ``spec`` names, from its code as it is now: the module is executed afresh at every call
@@ -147,6 +180,13 @@ def load_class(spec: str) -> type:
                     module = _execute(fresh, spec)
         except ScenarioError:
             raise
+        except KeyboardInterrupt as exc:
+            if not CLASS_INTERRUPTS.get():
+                raise  # a real Ctrl-C
+            raise ScenarioError(
+                f"controller.python: {spec}: the module does not import: {type(exc).__name__} (raised by the "
+                "module itself)"
+            ) from None
         except (Exception, SystemExit) as exc:  # the user's module failed to import (or called sys.exit): one line
             raise ScenarioError(
                 f"controller.python: {spec}: the module does not import: {type(exc).__name__}: {exc}"
@@ -186,6 +226,13 @@ def instantiate(spec: str, parameters: dict):
     cls = load_class(spec)
     try:
         return cls(**parameters)
+    except KeyboardInterrupt:
+        if not CLASS_INTERRUPTS.get():
+            raise  # a real Ctrl-C
+        raise ScenarioError(
+            f"controller.python: {spec}({', '.join(f'{k}={v!r}' for k, v in parameters.items())}) failed: "
+            "KeyboardInterrupt (raised by the class itself)"
+        ) from None
     except (Exception, SystemExit) as exc:  # a sys.exit in __init__ too: one line, never the process's exit
         raise ScenarioError(
             f"controller.python: {spec}({', '.join(f'{k}={v!r}' for k, v in parameters.items())}) failed: "

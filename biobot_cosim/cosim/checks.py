@@ -140,10 +140,12 @@ def controller_problems(scenario: Scenario) -> list[str]:
     if c.law not in ("python", "fmu"):
         return []
     if c.law == "python":  # made as a run makes it, its reset(info) called: a reset that raises is refused here
+        from ..controllers.python_class import signals_held
         from .robot_parts import steering_and_events
 
         try:
-            steering, _ = steering_and_events(scenario.settings)
+            with signals_held():  # a KeyboardInterrupt the class raises is its error, not a Ctrl-C
+                steering, _ = steering_and_events(scenario.settings)
         except ScenarioError as exc:
             return [f"{scenario.path}: {p}" for p in exc.problems]
         except SimulationError as exc:

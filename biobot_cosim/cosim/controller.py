@@ -19,6 +19,7 @@ from pydantic import ValidationError
 from ..controllers import ControllerInfo, Observation, controller_name, make_controller
 from ..controllers.interface import checked_command_set
 from ..controllers.laws import BUILT_IN
+from ..controllers.python_class import CLASS_INTERRUPTS
 from ..environment.oxygen import OutsideFieldError, OxygenSettings, field_from
 from ..errors import BiobotError, SimulationError
 from .schema import Controller
@@ -144,7 +145,7 @@ class Steering:
                 raise  # already names it
             self._raised(fn, t_s, exc)
         except KeyboardInterrupt as exc:
-            if not self.signals_caught:  # no run's handler: a real Ctrl-C, which may land in the controller
+            if not (self.signals_caught or CLASS_INTERRUPTS.get()):  # no handler: a real Ctrl-C, landing here
                 raise
             self._raised(fn, t_s, exc)  # the run's handler takes the signals: this one the class raised
         except (Exception, SystemExit, GeneratorExit) as exc:  # the controller's own error (a sys.exit too), named
@@ -158,7 +159,10 @@ class Steering:
             said = "(its message cannot be shown)"
         text = f"{type(exc).__name__}: {said}" if said else type(exc).__name__
         if isinstance(exc, SystemExit | KeyboardInterrupt):
-            text += " (a controller cannot stop the process: the run ends, its rows kept)"
+            # in a run its rows are kept; at check (signals held, no run) there is nothing to keep
+            text += " (a controller cannot stop the process" + (
+                ": the run ends, its rows kept)" if self.signals_caught else ")"
+            )
         raise SimulationError(
             f"controller {self.name} raised in {what}: {text}", t_s=t_s, participant=f"controller {self.name}"
         ) from None
