@@ -217,3 +217,22 @@ def test_a_run_shorter_than_the_window_says_so(land_fmus):
     assert r.metrics["metrics_t_start_s"] == 0.0
     assert "shorter than output.metrics_t_start_s + one beat (6.5 s)" in r.metrics["window_note"]
     assert "less than one beat" in r.metrics["window_note"]
+
+
+def test_a_run_that_ends_before_the_steady_window_says_so_for_each_windowed_metric(tmp_path):
+    # a second probe: a run arriving at 2 s (stop_at_target) got "the robot did not move" for its cost of
+    # transport and "no torque at the posterior joints", and no window_note
+    import biobot_cosim as bc
+    from biobot_cosim.paths import SCENARIOS_DIR
+
+    (tmp_path / "s.toml").write_text(
+        f'extends = "{(SCENARIOS_DIR / "navigate" / "designed.toml").as_posix()}"\n[simulation]\nduration_s = 20.0\n'
+        "start_heading_deg = 0.0\n[environment]\ntarget_x_m = 1e-4\ntarget_y_m = 0.0\ntarget_radius_m = 5e-5\n"
+    )
+    r = bc.run(tmp_path / "s.toml")
+    end = r.metrics["t_end_s"]
+    assert r.complete and end < 5.0 and r.metrics["distance_mm"] > 0.04  # it arrived, having moved
+    why = r.metrics["null_because"]
+    for key in ("cost_of_transport", "anterior_posterior_torque_ratio", "stride_um", "power_uW"):
+        assert why[key].startswith(f"the run ended at t = {end:g} s, before the steady-state window"), key
+    assert "before the steady-state window" in r.metrics["window_note"]

@@ -358,6 +358,11 @@ class CoSimulation:
                 metrics = metrics_stream.result()
         except (ValueError, IndexError, KeyError, np.linalg.LinAlgError) as exc:  # too little data for some metric
             metrics = {"error": f"metrics not computed: {exc}"}
+        reasons = metrics.get("null_because")
+        if not complete and isinstance(reasons, dict):  # a target missed because the run stopped, not the robot
+            for key in ("time_to_target_s", "time_ratio"):
+                if reasons.get(key) == "the target was not reached":
+                    reasons[key] = f"the target was not reached before the run ended ({message})"
         result = RunResult(self.out_dir, self.recorder.columns, data, complete, message, timings, metrics)
         if self.out_dir is not None:
             try:

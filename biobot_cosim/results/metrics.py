@@ -420,9 +420,15 @@ class MetricsStream:
         )
         if self._nav is not None:
             out.update(self._navigation_result(x1, y1))
-        out["null_because"] = _reasons(out, len(st))
+        before = steady_n < 2  # the run ended before its steady-state window held two samples
+        out["null_because"] = _reasons(out, len(st), float(t_last) if before else None, t0)
         if self.note:
             out["window_note"] = self.note
+        elif before:
+            out["window_note"] = (
+                f"the run ended at t = {float(t_last):g} s, before the steady-state window from "
+                f"output.metrics_t_start_s = {t0:g} s: the windowed metrics are null"
+            )
         return out
 
     def _lags(self, t_last: float) -> list[list[float]]:
@@ -583,8 +589,9 @@ def _progress_metrics(
     }
 
 
-def _reasons(metrics: dict, n_strides: int) -> dict[str, str]:
-    """Why each metric that is not a number is not (metrics.json then holds null for it)."""
+def _reasons(metrics: dict, n_strides: int, ended_s: float | None = None, window_s: float = 0.0) -> dict[str, str]:
+    """Why each metric that is not a number is not (metrics.json then holds null for it); ``ended_s``: the
+    run ended there, before the steady-state window from ``window_s`` (its windowed metrics have no data)."""
     known = {
         "stride_um": "no whole actuation cycle after metrics_t_start_s",
         "stride_cov_percent": "fewer than two strides after metrics_t_start_s",
@@ -603,11 +610,23 @@ def _reasons(metrics: dict, n_strides: int) -> dict[str, str]:
             path_ratio="the run started inside the target (no path)",
             chemotactic_index="the run started inside the target (no path)",
         )
+    if ended_s is not None:  # every metric of the window: not the robot's doing, the run's end
+        early = f"the run ended at t = {ended_s:g} s, before the steady-state window (from {window_s:g} s)"
+        known.update(
+            {
+                k: early
+                for k in ("stride_um", "stride_cov_percent", "cost_of_transport", "anterior_posterior_torque_ratio")
+            }
+        )
+        default = early
+    else:
+        default = "not a finite number"
     out = {}
     for key, value in metrics.items():
         values = value if isinstance(value, list) else [value]
         if any(isinstance(v, float) and not np.isfinite(v) for v in values):
             out[key] = known.get(
-                key, "less than one whole actuation cycle" if key.startswith("phase_lags") else "not a finite number"
+                key,
+                "less than one whole actuation cycle" if key.startswith("phase_lags") and ended_s is None else default,
             )
     return out
