@@ -814,3 +814,19 @@ def test_a_keyboardinterrupt_a_class_raises_at_check_is_its_error_not_a_ctrl_c(t
     assert main(["check", str(tmp_path / "k.toml")]) == 2
     out = capsys.readouterr()
     assert message in out.out + out.err and "interrupted" not in out.out + out.err
+
+
+def test_a_batch_whose_worker_a_run_ends_says_what_stopped_the_runs_in_flight(tmp_path, capsys):
+    # a second probe: a controller calling os._exit in a --jobs 2 batch had both runs printed as "its worker
+    # process was killed", the healthy one too, with no word that the dead worker stopped it
+    from biobot_cosim.cli import main
+
+    (tmp_path / "x.py").write_text("import os\n\n\nclass X:\n    def step(self, obs):\n        os._exit(7)\n")
+    base = f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "{{}}"\n[simulation]\nduration_s = 20.0\n'
+    (tmp_path / "ox.toml").write_text(base.format("ox") + '[controller]\nlaw = "python"\npython = "x.py:X"\n')
+    (tmp_path / "ok.toml").write_text(base.format("ok"))
+    files = [str(tmp_path / "ox.toml"), str(tmp_path / "ok.toml")]
+    code = main(["run", "--jobs", "2", "-q", *files, "-o", str(tmp_path / "o")])
+    out = capsys.readouterr()
+    assert code == 1
+    assert "a worker process of the batch died" in out.out + out.err

@@ -234,8 +234,14 @@ def _run_batch(args, jobs: int, checked: dict) -> tuple[dict, bool]:
                     continue
                 except CancelledError:
                     break
-                except BrokenProcessPool:
-                    outcomes[path] = (Path(path).stem, "abandoned: its worker process was killed", False)
+                except BrokenProcessPool:  # a worker died (killed, or a run ended its process: os._exit, a crash)
+                    # and the pool stopped every run in flight with it: each says so, not only the one that died
+                    outcomes[path] = (
+                        Path(path).stem,
+                        "abandoned: a worker process of the batch died (killed, or a run ended its process), which "
+                        "stops every run then in flight; run this one again (--overwrite replaces its partial folder)",
+                        False,
+                    )
                     break
     finally:
         for sig, handler in old.items():
