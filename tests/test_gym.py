@@ -297,3 +297,17 @@ def test_the_environment_is_made_under_warnings_as_errors():
     )
     out = subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
+
+
+def test_a_set_that_is_no_mapping_is_refused_and_a_heading_a_hair_below_0_is_0():
+    # a second probe: set="abc" or [1] raised a raw ValueError or TypeError; -1e-20 deg was reported as 360
+    import gymnasium as gym
+
+    for given in ("abc", [1]):
+        with pytest.raises(ValueError, match=r"Navigate-v0: set = .*: a dict of key paths to values"):
+            gym.make("biobot_cosim/Navigate-v0", set=given)
+    env = gym.make("biobot_cosim/Navigate-v0", duration_s=1.0).unwrapped
+    try:
+        assert env.reset(seed=1, options={"start_heading_deg": -1e-20})[1]["start_heading_deg"] == 0.0
+    finally:
+        env.close()

@@ -279,3 +279,10 @@ def test_hilltwitch_paced_fast_stalls_the_papers_law_with_the_reason_and_runs_on
     assert 6.0 < stalled.metrics["t_end_s"] < 8.0  # the stall, where the probe found it (6.946 s)
     coulomb = bc.run(PAPER_SCENARIOS["VG"], set={**hill, "friction.law": "coulomb"})
     assert coulomb.complete and coulomb.metrics["t_end_s"] == pytest.approx(8.0)
+
+
+def test_a_shortest_period_below_the_communication_step_is_refused():
+    # a second probe: period_min_s = 1e-4 with 2 ms steps was taken: a 1 ms commanded period fired 2505 stimuli
+    # in 3 s and the run took four times its wall time
+    with pytest.raises(ScenarioError, match=r"controller\.period_min_s: 0\.0001 s is below the communication step"):
+        scenario.load(PAPER_SCENARIOS["VS"], ["controller.pacing=true", "controller.period_min_s=1e-4"])

@@ -74,6 +74,10 @@ class NavigateEnv(gym.Env):
             x = None if value is None else real_number(value)
             if value is not None and (x is None or not math.isfinite(x) or x <= 0):
                 raise ValueError(f"Navigate-v0: {name} = {value!r}: a number of seconds above 0 (or None: the default)")
+        if set is not None and not isinstance(set, Mapping):
+            raise ValueError(
+                f"Navigate-v0: set = {set!r}: a dict of key paths to values, e.g. {{'controller.k_p': 2.0}}"
+            )
         changes = dict(set or {})
 
         def keys(prefix, value):  # the key paths a set gives, its tables' too ({"controller": {"enabled": ...}})
@@ -168,7 +172,8 @@ class NavigateEnv(gym.Env):
         if heading is None:
             heading = float(self.np_random.uniform(0.0, 360.0))
         self.close()
-        self._start_heading_deg = float(heading) % 360.0
+        h = float(heading) % 360.0
+        self._start_heading_deg = 0.0 if h >= 360.0 else h  # -1e-20 % 360 rounds to 360.0: that is 0
         scenario = self._scenario_at(self._start_heading_deg)
         self._robot_seed = None
         if self.base.settings.variability.active:  # domain randomisation: a new robot at every reset

@@ -374,6 +374,12 @@ class ScenarioSettings(BaseModel):
         why = check_lag(self.variability, self.simulation.dt_comm_s)
         if why:
             raise ValueError(why)
+        c, dt = self.controller, self.simulation.dt_comm_s
+        if c.pacing and c.period_min_s < dt * (1 - 1e-9):  # the pacer fires at most one stimulus an arm a step
+            raise ValueError(
+                f"controller.period_min_s: {c.period_min_s:g} s is below the communication step "
+                f"(simulation.dt_comm_s = {dt:g} s): the master paces a beat at most once a step"
+            )
         given = self.variability.device.leg_friction
         if given:
             legs = [leg.name for leg in build_layout(self.robot).legs]
