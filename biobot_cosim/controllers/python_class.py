@@ -180,16 +180,9 @@ def load_class(spec: str) -> type:
                     module = _execute(fresh, spec)
         except ScenarioError:
             raise
-        except KeyboardInterrupt as exc:
-            if not CLASS_INTERRUPTS.get():
-                raise  # a real Ctrl-C
+        except (Exception, SystemExit, KeyboardInterrupt) as exc:  # the module failed to import: one line
             raise ScenarioError(
-                f"controller.python: {spec}: the module does not import: {type(exc).__name__} (raised by the "
-                "module itself)"
-            ) from None
-        except (Exception, SystemExit) as exc:  # the user's module failed to import (or called sys.exit): one line
-            raise ScenarioError(
-                f"controller.python: {spec}: the module does not import: {type(exc).__name__}: {exc}"
+                f"controller.python: {spec}: the module does not import: {_own_error(exc, 'module')}"
             ) from None
         cls = getattr(module, name, None)
         if not isinstance(cls, type):
@@ -226,15 +219,18 @@ def instantiate(spec: str, parameters: dict):
     cls = load_class(spec)
     try:
         return cls(**parameters)
-    except KeyboardInterrupt:
+    except (Exception, SystemExit, KeyboardInterrupt) as exc:  # a sys.exit in __init__ too: never the process's
+        raise ScenarioError(
+            f"controller.python: {spec}({', '.join(f'{k}={v!r}' for k, v in parameters.items())}) failed: "
+            f"{_own_error(exc, 'class')}"
+        ) from None
+
+
+def _own_error(exc: BaseException, whose: str) -> str:
+    """What the user's code raised, as one line; a KeyboardInterrupt is its own only while signals are held
+    (``signals_held``: a real Ctrl-C raises none inside), else it is the real one and is raised again."""
+    if isinstance(exc, KeyboardInterrupt):
         if not CLASS_INTERRUPTS.get():
-            raise  # a real Ctrl-C
-        raise ScenarioError(
-            f"controller.python: {spec}({', '.join(f'{k}={v!r}' for k, v in parameters.items())}) failed: "
-            "KeyboardInterrupt (raised by the class itself)"
-        ) from None
-    except (Exception, SystemExit) as exc:  # a sys.exit in __init__ too: one line, never the process's exit
-        raise ScenarioError(
-            f"controller.python: {spec}({', '.join(f'{k}={v!r}' for k, v in parameters.items())}) failed: "
-            f"{type(exc).__name__}: {exc}"
-        ) from None
+            raise exc
+        return f"KeyboardInterrupt (raised by the {whose} itself)"
+    return f"{type(exc).__name__}: {exc}"
