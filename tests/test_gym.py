@@ -287,6 +287,7 @@ def test_the_observation_is_what_a_controller_reads_through_the_sensor_and_rende
         env.close()
 
 
+@pytest.mark.slow  # a fresh interpreter under -W error
 def test_the_environment_is_made_under_warnings_as_errors():
     # a second probe: the controller named by module (the environment's own External) was executed with a
     # __package__ its spec disagreed with: an ImportWarning at every reset, a failed import under -W error

@@ -258,6 +258,7 @@ def test_settings_that_would_be_ignored_silently_are_refused_at_check(tmp_path, 
     load_checked(f)  # inside the range, or equal thresholds (a documented step): taken
 
 
+@pytest.mark.slow  # two runs of 8 s
 def test_hilltwitch_paced_fast_stalls_the_papers_law_with_the_reason_and_runs_on_the_coulomb_law():
     # issue 36: HillTwitch paced by pace_arms.py failed "implicit step did not converge" at 6.9 s with no
     # why. The arm paced at 0.75 s slides its legs onto the paper law's branch of negative damping (the

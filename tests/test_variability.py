@@ -331,6 +331,7 @@ def test_what_a_multiplier_cannot_scale_is_refused_and_a_default_the_fmu_lacks_i
         load_checked(PAPER_SCENARIOS["VS"], ["variability.cells.multipliers={ L_J1 = { T_ref = 1.2 } }"])
 
 
+@pytest.mark.slow  # an SSP export
 def test_a_replayed_jitter_seed_with_no_jitter_is_no_jitter_and_exports(tmp_path):
     from biobot_cosim.system.ssp import export_ssp
 
