@@ -84,3 +84,15 @@ def assert_a_bad_controller_ends_the_run(tmp_path, class_code: str, message: str
     assert len(r.timeseries) == 100 and r.timeseries.index[-1] == pytest.approx(0.99)
     meta = json.loads((tmp_path / "out" / "metadata.json").read_text())
     assert meta["status"] == "incomplete" and message in meta["message"]
+
+
+def controller_scenario(tmp_path, code: str, base, lines: str = "", stem: str = "c", cls: str = "C", head: str = ""):
+    """``stem``.py holding ``code`` and ``stem``.toml extending ``base`` (a scenario file) with its class ``cls``
+    as the controller; ``head``: top-level lines (name, [simulation] ...) before it, ``lines``: more
+    [controller] lines (and tables after them). Returns the scenario's path."""
+    (tmp_path / f"{stem}.py").write_text(code)
+    path = tmp_path / f"{stem}.toml"
+    path.write_text(
+        f'extends = "{base.as_posix()}"\n{head}[controller]\nlaw = "python"\npython = "{stem}.py:{cls}"\n{lines}'
+    )
+    return path

@@ -3,11 +3,18 @@ every kind named in one line, a user's class left as it is, events capped and ch
 refused, close() said, a KeyboardInterrupt of the class's own at check, a batch whose worker dies."""
 
 import pytest
-from helpers import assert_a_bad_controller_ends_the_run
+from helpers import assert_a_bad_controller_ends_the_run, controller_scenario
 
 import biobot_cosim as bc
 from biobot_cosim.errors import ScenarioError
 from biobot_cosim.paths import PAPER_SCENARIOS, SCENARIOS_DIR
+
+V_45 = SCENARIOS_DIR / "navigate" / "V_45.toml"
+
+
+def class_scenario(tmp_path, class_code: str, base, duration_s: float, more: str = ""):
+    """c.py holding ``class_code`` (class C) and c.toml extending ``base`` with it as the controller."""
+    return controller_scenario(tmp_path, class_code, base, more, head=f"[simulation]\nduration_s = {duration_s!r}\n")
 
 
 @pytest.mark.parametrize(
@@ -31,19 +38,18 @@ def test_a_controller_raising_anything_in_step_ends_the_run_in_one_line_naming_i
 def test_a_users_class_is_never_written_into_nor_taken_for_stateless(tmp_path):
     # a second probe: an environment event overwrote a user class's own O2_ref, and a class attribute
     # stateless = True cut its calls at rate "step" (both are the built-in laws' attributes, undocumented here)
-    (tmp_path / "c.py").write_text(
+    path = class_scenario(
+        tmp_path,
         "class C:\n    stateless = True\n    def __init__(self):\n        self.O2_ref = 0.5\n        self.calls = 0\n"
-        "    def step(self, obs):\n        self.calls += 1\n        return (self.O2_ref, 1.0)\n"
-    )
-    (tmp_path / "c.toml").write_text(
-        f'extends = "{(SCENARIOS_DIR / "navigate" / "V_45.toml").as_posix()}"\n[simulation]\nduration_s = 1.0\n'
-        '[controller]\nlaw = "python"\npython = "c.py:C"\nt_enable_s = 0.0\nrate = "step"\n'
-        '[[events]]\nt_s = 0.5\nset = "environment.centre_x_m"\nvalue = 4e-3\n'
+        "    def step(self, obs):\n        self.calls += 1\n        return (self.O2_ref, 1.0)\n",
+        V_45,
+        1.0,
+        't_enable_s = 0.0\nrate = "step"\n[[events]]\nt_s = 0.5\nset = "environment.centre_x_m"\nvalue = 4e-3\n',
     )
     from biobot_cosim.cosim.checks import load_checked
     from biobot_cosim.cosim.orchestrator import CoSimulation
 
-    with CoSimulation(load_checked(tmp_path / "c.toml")) as cs:
+    with CoSimulation(load_checked(path)) as cs:
         cs.run(keep_rows=False)
         law = cs.steering.law
         assert law.O2_ref == 0.5 and law.calls == 501  # every 2 ms step from t = 0 to 1 s: its rate, not fewer
@@ -53,7 +59,7 @@ def test_a_users_class_is_never_written_into_nor_taken_for_stateless(tmp_path):
 def test_an_event_lowering_gain_max_caps_the_held_command_at_once(tmp_path):
     # a second probe: at rate "beat" the command held until the next beat stayed above the new gain_max
     (tmp_path / "g.toml").write_text(
-        f'extends = "{(SCENARIOS_DIR / "navigate" / "V_45.toml").as_posix()}"\n[simulation]\nduration_s = 3.0\n'
+        f'extends = "{V_45.as_posix()}"\n[simulation]\nduration_s = 3.0\n'
         '[controller]\nrate = "beat"\nt_enable_s = 0.0\n'
         '[[events]]\nt_s = 2.0\nset = "controller.gain_max"\nvalue = 0.5\n'
     )
@@ -65,12 +71,14 @@ def test_an_event_lowering_gain_max_caps_the_held_command_at_once(tmp_path):
 def test_a_scenario_whose_controller_file_changed_since_it_was_loaded_is_refused(tmp_path):
     # a second probe: a Scenario loaded, its controller file edited, then bc.run(sc) ran the new code under the
     # old hash and source digest: two inputs under one identity
-    (tmp_path / "c.py").write_text("class C:\n    def step(self, obs):\n        return (1.0, 1.0)\n")
-    (tmp_path / "c.toml").write_text(
-        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\n[simulation]\nduration_s = 0.2\n'
-        '[controller]\nlaw = "python"\npython = "c.py:C"\nt_enable_s = 0.0\n'
+    path = class_scenario(
+        tmp_path,
+        "class C:\n    def step(self, obs):\n        return (1.0, 1.0)\n",
+        PAPER_SCENARIOS["VS"],
+        0.2,
+        "t_enable_s = 0.0\n",
     )
-    sc = bc.load_scenario(tmp_path / "c.toml")
+    sc = bc.load_scenario(path)
     assert bc.run(sc).complete
     (tmp_path / "c.py").write_text("class C:\n    def step(self, obs):\n        return (1.0, 0.5)\n")
     with pytest.raises(ScenarioError, match="its files changed since this scenario was read"):
@@ -79,16 +87,15 @@ def test_a_scenario_whose_controller_file_changed_since_it_was_loaded_is_refused
 
 def test_a_controllers_close_that_raises_is_said_and_the_run_kept(tmp_path):
     # a second probe: close() raising gave a traceback at check, and a sys.exit(4) in it made run exit 4 silently
-    (tmp_path / "c.py").write_text(
+    path = class_scenario(
+        tmp_path,
         "class C:\n    def step(self, obs):\n        return (1.0, 1.0)\n"
-        "    def close(self):\n        raise SystemExit(4)\n"
-    )
-    (tmp_path / "c.toml").write_text(
-        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\n[simulation]\nduration_s = 0.2\n'
-        '[controller]\nlaw = "python"\npython = "c.py:C"\n'
+        "    def close(self):\n        raise SystemExit(4)\n",
+        PAPER_SCENARIOS["VS"],
+        0.2,
     )
     with pytest.warns(UserWarning, match=r"c\.py:C raised in close: SystemExit: 4"):
-        r = bc.run(tmp_path / "c.toml")
+        r = bc.run(path)
     assert r.complete and r.metrics["t_end_s"] == pytest.approx(0.2)
 
 
@@ -101,7 +108,7 @@ def test_an_events_controller_parameters_are_checked_at_check_as_the_starts_are(
         "class P:\n    def __init__(self, a=1.0):\n        self.a = a\n"
         "    def step(self, obs):\n        return (1.0, 1.0)\n"
     )
-    base = f'extends = "{(SCENARIOS_DIR / "navigate" / "V_45.toml").as_posix()}"\n[simulation]\nduration_s = 2.0\n'
+    base = f'extends = "{V_45.as_posix()}"\n[simulation]\nduration_s = 2.0\n'
     event = '[[events]]\nt_s = 0.5\nset = "controller.parameters"\nvalue = {value}\n'
     cases = {
         "p": ('[controller]\nlaw = "python"\npython = "ctl.py:P"\n', "{ nosuchkw = 1 }", "unexpected keyword argument"),

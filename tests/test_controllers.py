@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_a_bad_controller_ends_the_run
+from helpers import assert_a_bad_controller_ends_the_run, controller_scenario
 
 import biobot_cosim as bc
 from biobot_cosim.controllers import Observation, checked_commands
@@ -314,13 +314,9 @@ def test_commands_from_other_array_libraries_are_taken():
 
 def _bad_controller_scenario(tmp_path, code: str, controller_lines: str = "") -> Path:
     """paper VS with the class ``Bad`` of ``code`` (tmp_path/bad.py) as its controller: tmp_path/bad.toml."""
-    (tmp_path / "bad.py").write_text(code)
-    f = tmp_path / "bad.toml"
-    f.write_text(
-        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\nname = "bad"\n[controller]\nlaw = "python"\n'
-        f'python = "bad.py:Bad"\n{controller_lines}'
+    return controller_scenario(
+        tmp_path, code, PAPER_SCENARIOS["VS"], controller_lines, stem="bad", cls="Bad", head='name = "bad"\n'
     )
-    return f
 
 
 def _check(path) -> subprocess.CompletedProcess:
