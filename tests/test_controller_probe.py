@@ -168,3 +168,16 @@ def test_a_batch_whose_worker_a_run_ends_says_what_stopped_the_runs_in_flight(tm
     out = capsys.readouterr()
     assert code == 1
     assert "a worker process of the batch died" in out.out + out.err
+
+
+def test_a_labelled_series_is_a_mapping_of_its_labels_not_a_pair_by_position():
+    # a second probe: a pandas Series indexed ["R", "L"] was taken by position (gain_L = its "R" value)
+    import pandas as pd
+
+    from biobot_cosim.controllers.interface import checked_command_set
+    from biobot_cosim.errors import SimulationError
+
+    assert checked_command_set("m", 1.0, pd.Series([1.0, 0.5]), 1.0) == ((1.0, 0.5), None)  # 0, 1: a pair
+    assert checked_command_set("m", 1.0, pd.Series({"gain_R": 0.5, "gain_L": 1.0}), 1.0) == ((1.0, 0.5), None)
+    with pytest.raises(SimulationError, match="returned the key 'L'; a command holds gain_L, gain_R"):
+        checked_command_set("m", 1.0, pd.Series([1.0, 0.5], index=["R", "L"]), 1.0)

@@ -168,7 +168,11 @@ def checked_command_set(
     """((gain_L, gain_R), (period_L_s, period_R_s) or None) from what a controller returned: a pair of
     gains, or a mapping of gains and (with pacing: ``period_range`` = (period_min_s, period_max_s)) beat
     periods, a period None where the mapping has none. A SimulationError names the controller, the time
-    and the value of anything else."""
+    and the value of anything else. A labelled vector (a pandas Series whose index is not 0, 1, ...) is a
+    mapping of its labels, not a pair by position."""
+    labels = getattr(value, "index", None)
+    if hasattr(value, "to_dict") and labels is not None and list(labels) != list(range(len(labels))):
+        value = value.to_dict()
     if not isinstance(value, Mapping):
         return checked_commands(name, t_s, value, gain_max), None
 
