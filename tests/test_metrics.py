@@ -236,3 +236,19 @@ def test_a_run_that_ends_before_the_steady_window_says_so_for_each_windowed_metr
     for key in ("cost_of_transport", "anterior_posterior_torque_ratio", "stride_um", "power_uW"):
         assert why[key].startswith(f"the run ended at t = {end:g} s, before the steady-state window"), key
     assert "before the steady-state window" in r.metrics["window_note"]
+
+
+def test_a_run_that_starts_on_the_targets_centre_has_no_heading_error_there(tmp_path):
+    # a second probe: a run starting exactly at the target's centre reported a heading error of -45 deg (the
+    # bearing of a zero vector), mean 45 deg
+    import biobot_cosim as bc
+    from biobot_cosim.paths import SCENARIOS_DIR
+
+    (tmp_path / "c.toml").write_text(
+        f'extends = "{(SCENARIOS_DIR / "navigate" / "V_45.toml").as_posix()}"\n[simulation]\nduration_s = 1.0\n'
+        "[environment]\ntarget_x_m = 0.0\ntarget_y_m = 0.0\n"
+    )
+    m = bc.run(tmp_path / "c.toml").metrics
+    assert m["time_to_target_s"] == 0.0 and m["mean_abs_heading_error_deg"] is None
+    assert "no bearing to the target" in m["null_because"]["mean_abs_heading_error_deg"]
+    assert abs(m["final_heading_error_deg"]) == pytest.approx(180.0, abs=1e-6)  # it crawled on: the target behind

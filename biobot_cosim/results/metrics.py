@@ -320,8 +320,7 @@ class MetricsStream:
         i = int(np.argmin(dist))
         if dist[i] < nav["closest"]:
             nav["closest"], nav["closest_t"] = float(dist[i]), float(t[i])
-        bearing = np.arctan2(ty - y, tx - x)
-        error = (bearing - h + np.pi) % (2 * np.pi) - np.pi
+        error = heading_error(tx - x, ty - y, h)
         nav["last_err"] = float(error[-1])
         if arrived_before:
             return
@@ -330,8 +329,8 @@ class MetricsStream:
             upto = inside[0] + 1
         else:
             upto = len(d)
-        nav["err_sum"] += float(np.abs(error[:upto]).sum())
-        nav["err_n"] += upto
+        nav["err_sum"] += float(np.nansum(np.abs(error[:upto])))
+        nav["err_n"] += int(np.count_nonzero(np.isfinite(error[:upto])))
         # the path once per beat from the start until arrival (else the end)
         end = nav["arrival"] if len(inside) else float(t[-1])
         self._sample_marks(nav["marks"], nav["t_first"], track, end, before_end=bool(len(inside)))
@@ -556,9 +555,8 @@ def navigation(t, x, y, heading, target_m, radius_m, period_s) -> dict:
     px, py = np.interp(marks, t, x), np.interp(marks, t, y)
     path = float(np.sum(np.hypot(np.diff(px), np.diff(py))))
     chord = float(np.hypot(px[-1] - px[0], py[-1] - py[0]))
-    bearing = np.arctan2(target_m[1] - y, target_m[0] - x)
-    error = (bearing - heading + np.pi) % (2 * np.pi) - np.pi
-    m = t <= t_end + 1e-12
+    error = heading_error(target_m[0] - x, target_m[1] - y, heading)
+    m = (t <= t_end + 1e-12) & np.isfinite(error)
     d_end = float(np.hypot(px[-1] - target_m[0], py[-1] - target_m[1]))
     return {
         "time_to_target_s": arrival,
@@ -589,6 +587,14 @@ def _progress_metrics(
     }
 
 
+def heading_error(dx, dy, heading):
+    """The heading's angle from the bearing to the target (+-pi) at each sample; NaN where the robot is on
+    the target's centre (within 1 nm), where no bearing is defined."""
+    dx, dy = np.asarray(dx, dtype=float), np.asarray(dy, dtype=float)
+    error = (np.arctan2(dy, dx) - heading + np.pi) % (2 * np.pi) - np.pi
+    return np.where(np.hypot(dx, dy) > 1e-9, error, np.nan)
+
+
 def _reasons(metrics: dict, n_strides: int, ended_s: float | None = None, window_s: float = 0.0) -> dict[str, str]:
     """Why each metric that is not a number is not (metrics.json then holds null for it); ``ended_s``: the
     run ended there, before the steady-state window from ``window_s`` (its windowed metrics have no data)."""
@@ -601,6 +607,8 @@ def _reasons(metrics: dict, n_strides: int, ended_s: float | None = None, window
         "time_ratio": "the target was not reached",
         "path_ratio": "the robot did not move",
         "chemotactic_index": "the robot did not move",
+        "final_heading_error_deg": "the robot is on the target's centre: no bearing to it",
+        "mean_abs_heading_error_deg": "no bearing to the target up to the arrival: the robot was on its centre",
     }
     arrival = metrics.get("time_to_target_s")
     if isinstance(arrival, float) and math.isfinite(arrival) and arrival <= 1e-9:  # runs start at t = 0
