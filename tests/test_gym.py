@@ -64,7 +64,8 @@ def test_with_pacing_the_action_sets_each_arms_beat_period(land_fmus):
     check_env(env, skip_render_check=True)
     env.reset(seed=0, options={"start_heading_deg": 90.0})
     assert env.action_space.shape == (4,) and env.action_space.low[2] == pytest.approx(0.33)
-    env.step(np.array([1.0, 0.5, 0.75, 9.0], dtype=np.float32))
+    with pytest.warns(UserWarning, match="outside the action space"):  # 9 s: clipped to period_max_s, said
+        env.step(np.array([1.0, 0.5, 0.75, 9.0], dtype=np.float32))
     pacer = env._cs.pacer
     assert pacer.period_s == pytest.approx([0.75, 6.0]) and tuple(env._cs.arm_gains) == (1.0, 0.5)
     # the left arm's beats at 0, 0.75 and 1.5 s: the step ends sampling t = 1.5 s, which fires the beat due then
@@ -310,5 +311,22 @@ def test_a_set_that_is_no_mapping_is_refused_and_a_heading_a_hair_below_0_is_0()
     env = gym.make("biobot_cosim/Navigate-v0", duration_s=1.0).unwrapped
     try:
         assert env.reset(seed=1, options={"start_heading_deg": -1e-20})[1]["start_heading_deg"] == 0.0
+    finally:
+        env.close()
+
+
+def test_an_action_outside_the_space_is_clipped_with_a_warning_once():
+    # a second probe: gains of [-5, 99] were clipped without a word
+    import gymnasium as gym
+
+    env = gym.make("biobot_cosim/Navigate-v0", duration_s=3.0).unwrapped
+    try:
+        env.reset(seed=1, options={"start_heading_deg": 0.0})
+        with pytest.warns(UserWarning, match=r"outside the action space .*: clipped to it \(said once\)"):
+            env.step([-5.0, 99.0])
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            env.step([-5.0, 99.0])  # said once
+        assert tuple(env._law.command) == (0.0, 1.0)
     finally:
         env.close()

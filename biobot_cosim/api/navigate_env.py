@@ -147,6 +147,7 @@ class NavigateEnv(gym.Env):
         self.target_radius_m = env.target_radius_m
         self._cs = None
         self._scenarios: dict[float, object] = {}
+        self._warned_clip = False
 
     def _scenario_at(self, heading_deg: float):
         key = round(heading_deg % 360.0, 9)
@@ -191,6 +192,14 @@ class NavigateEnv(gym.Env):
         if self._ended is not None or self._cs is None:
             raise RuntimeError(f"Navigate-v0: {self._ended or 'the environment is closed'}; call reset()")
         a = self._checked_action(action)
+        space = self.action_space
+        if not self._warned_clip and (np.any(a < space.low) or np.any(a > space.high)):
+            self._warned_clip = True  # once an environment: an agent exploring past the bounds would flood
+            warnings.warn(
+                f"Navigate-v0: action {a.tolist()} at t = {self._cs.t_s:.6g} s is outside the action space "
+                f"[{space.low.tolist()}, {space.high.tolist()}]: clipped to it (said once)",
+                stacklevel=2,
+            )
         gains = tuple(float(g) for g in np.clip(a[:2], 0.0, self.gain_max))
         if self.pacing:
             lo, hi = self.period_range_s
