@@ -7,7 +7,6 @@ Run: .venv/bin/python benchmarks/bench_cell_fmu.py [--docs]
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
 
@@ -36,19 +35,19 @@ def bench(version: int, n_steps: int = 20000, repeats: int = 5) -> float:
 
 
 def main(argv=None) -> int:
-    from biobot_cosim.doc_blocks import publish
+    from biobot_cosim.doc_blocks import docs_main
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--docs", action="store_true", help="write the figures into docs/numerical-checks.md")
-    args = ap.parse_args(argv)
-    us = {version: bench(version) for version in (2, 3)}
-    line = (
-        f"FMI 2.0: {us[2]:.2f} us, FMI 3.0: {us[3]:.2f} us per exchange (set 3 inputs, doStep 1 ms, get 2 "
-        "outputs; best of 5 x 20000)"
-    )
+    def blocks():
+        us = {version: bench(version) for version in (2, 3)}
+        return {
+            "cell exchange cost": [
+                f"FMI 2.0: {us[2]:.2f} us, FMI 3.0: {us[3]:.2f} us per exchange (set 3 inputs, doStep 1 ms, "
+                "get 2 outputs; best of 5 x 20000)"
+            ]
+        }
+
     doc = Path(__file__).resolve().parents[1] / "docs" / "numerical-checks.md"
-    publish({"cell exchange cost": [line]}, doc, "python benchmarks/bench_cell_fmu.py --docs", args.docs)
-    return 0
+    return docs_main(argv, __doc__.splitlines()[0], doc, "python benchmarks/bench_cell_fmu.py --docs", blocks)
 
 
 if __name__ == "__main__":

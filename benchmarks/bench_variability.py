@@ -9,7 +9,6 @@ Run: .venv/bin/python benchmarks/bench_variability.py [--docs]      (about 3 min
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import tempfile
 import time
@@ -89,15 +88,13 @@ def population(n: int = 64) -> str:
 
 
 def main(argv=None) -> int:
-    from biobot_cosim.doc_blocks import publish
+    from biobot_cosim.doc_blocks import docs_main
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--docs", action="store_true", help="write the figures into docs/variability.md")
-    args = ap.parse_args(argv)
     doc = CHECKOUT_DIR / "docs" / "variability.md"
-    lines = [one_run(), population()]
-    publish({"variability cost": lines}, doc, "python benchmarks/bench_variability.py --docs", args.docs)
-    return 0
+    command = "python benchmarks/bench_variability.py --docs"
+    return docs_main(
+        argv, __doc__.splitlines()[0], doc, command, lambda: {"variability cost": [one_run(), population()]}
+    )
 
 
 if __name__ == "__main__":

@@ -59,3 +59,16 @@ def publish(blocks: dict[str, list[str]], doc: Path, command: str, write: bool) 
         for name, lines in blocks.items():
             write_block(doc, name, lines, header)
         print(f"wrote {doc}")
+
+
+def docs_main(argv, description: str, doc: Path, command: str, blocks) -> int:
+    """The whole ``main`` of a script that measures figures and, with ``--docs``, writes them into ``doc``:
+    the arguments parsed first (``--help`` computes nothing), then ``blocks()`` ({name: lines}) computed and
+    published (``publish``)."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--docs", action="store_true", help=f"write the figures into docs/{doc.name}")
+    args = ap.parse_args(argv)
+    publish(blocks(), doc, command, args.docs)
+    return 0

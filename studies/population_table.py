@@ -16,7 +16,6 @@ Run the studies first (256 runs of 60 s each, about 4 minutes each on two cores)
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -143,24 +142,22 @@ def width_table(path: Path = WIDTH, command: str = "study studies/population_wid
 
 def main(argv=None) -> int:
     sys.path.insert(0, str(ROOT))
-    from biobot_cosim.doc_blocks import publish
+    from biobot_cosim.doc_blocks import docs_main
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--docs", action="store_true", help="write the table into docs/results.md")
-    args = ap.parse_args(argv)
-    lines, width = table(), width_table()
-    width_coulomb = width_table(
-        WIDTH_COULOMB,
-        "study studies/population_width.toml --set 'friction.law=\"coulomb\"' "
-        "-o results/studies/population_width_coulomb",
-    )
-    blocks = {
-        "population paper conclusions": lines,
-        "population width": width,
-        "population width coulomb": width_coulomb,
-    }
-    publish(blocks, ROOT / "docs" / "results.md", "python studies/population_table.py --docs", args.docs)
-    return 0
+    def blocks():
+        coulomb = width_table(
+            WIDTH_COULOMB,
+            "study studies/population_width.toml --set 'friction.law=\"coulomb\"' "
+            "-o results/studies/population_width_coulomb",
+        )
+        return {
+            "population paper conclusions": table(),
+            "population width": width_table(),
+            "population width coulomb": coulomb,
+        }
+
+    doc = ROOT / "docs" / "results.md"
+    return docs_main(argv, __doc__.splitlines()[0], doc, "python studies/population_table.py --docs", blocks)
 
 
 if __name__ == "__main__":

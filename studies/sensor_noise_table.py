@@ -11,7 +11,6 @@ Run the studies first, then this:
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -73,15 +72,16 @@ def table() -> list[str]:
 
 def main(argv=None) -> int:
     sys.path.insert(0, str(ROOT))
-    from biobot_cosim.doc_blocks import publish
+    from biobot_cosim.doc_blocks import docs_main
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--docs", action="store_true", help="write the table into docs/navigation.md")
-    args = ap.parse_args(argv)
     doc = ROOT / "docs" / "navigation.md"
-    blocks = {"population navigate arrival": navigate_table(), "sensor noise arrival": table()}
-    publish(blocks, doc, "python studies/sensor_noise_table.py --docs", args.docs)
-    return 0
+    return docs_main(
+        argv,
+        __doc__.splitlines()[0],
+        doc,
+        "python studies/sensor_noise_table.py --docs",
+        lambda: {"population navigate arrival": navigate_table(), "sensor noise arrival": table()},
+    )
 
 
 if __name__ == "__main__":
