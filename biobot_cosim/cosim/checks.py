@@ -94,18 +94,21 @@ def variability_problems(scenario: Scenario) -> list[str]:
     b = v.beats
     period_key = "period_multiplier" if b.period_multiplier is not None else "period_sigma"
     jitter_key = "jitter_seed" if b.jitter_seed is not None else "jitter_sd"
+    seen: dict = {}  # FMU -> (binding, what it misses, its variables' names, the real parameters)
     for side in SIDES:
         for joint in JOINT_NAMES:
             fmu, _, missing = _fmu_or_problem(scenario, side, joint)
             if missing:
                 continue  # named by the cell-model check
-            binding, unbound = bind(fmu, scenario.cell.mapping, scenario.cell.torque_from_tension)
+            if fmu not in seen:  # the joints share their FMUs: each read once
+                binding, unbound = bind(fmu, scenario.cell.mapping, scenario.cell.torque_from_tension)
+                variables = load_model_description(fmu).modelVariables
+                # what a multiplier can scale: a real parameter (not an output, a state or an input)
+                scalable = {v.name for v in variables if v.causality == "parameter" and v.type in _NUMBER_TYPES}
+                seen[fmu] = (binding, unbound, {v.name for v in variables}, scalable)
+            binding, unbound, names, scalable = seen[fmu]
             if unbound:
                 continue
-            variables = load_model_description(fmu).modelVariables
-            names = {var.name for var in variables}
-            # what a multiplier can scale: a real parameter (not an output, a state or an input)
-            scalable = {var.name for var in variables if var.causality == "parameter" and var.type in _NUMBER_TYPES}
             given = scenario.cell_parameters(side, joint, drawn=False)
             for where, name in named.items():
                 if name not in given and name not in scalable:
