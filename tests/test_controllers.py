@@ -75,6 +75,54 @@ def test_the_bilateral_tie_break_turns_when_the_o2_rises_with_the_sides_alike():
     assert at(4, [0.79, 0.791]) == (1.0, 1.0)  # delta changed sign and the O2 falls: released
 
 
+def test_the_bilateral_law_on_front_and_rear_pairs_reads_the_core_under_the_body_as_no_turn():
+    # issue 36: the designed robot turned 22.3 deg off the core from heading 0, because its front legs passed
+    # over the core while the rod still approached it. With the rear pair too, the tie-break reads all four:
+    # front rising by less than the rear falls is no rise (the core between them), both rising is one
+    corners = [[1.5e-3, 1.5e-3], [1.5e-3, -1.5e-3], [-1.5e-3, 1.5e-3], [-1.5e-3, -1.5e-3]]
+    c = ControllerSettings(
+        law="bilateral", hysteresis=0.01, turn_when_rising=True, gain_min=0.0, deadband=0.0, sensors_m=corners
+    )
+    law = Bilateral(c)
+
+    def at(beat, o2):
+        return law.step(Observation(t_s=0.75 * beat, o2=np.asarray(o2), beat=(beat, beat), dt_s=0.002))
+
+    assert at(1, [0.62, 0.62, 0.70, 0.70]) == (1.0, 1.0)
+    assert at(2, [0.63, 0.63, 0.68, 0.68]) == (1.0, 1.0)  # front +0.01, rear -0.02: the core under it, straight
+    assert at(3, [0.65, 0.65, 0.67, 0.67]) == (1.0, 0.0)  # front +0.02, rear -0.01: the mean rose, a turn
+    # delta is the right pair's mean minus the left's: right sensors 0.02 higher on average (front 0.0, rear
+    # 0.04), so delta = +0.02 > the hysteresis: a left turn (the left arm off), although the front pair is equal
+    law = Bilateral(c)
+    assert at(1, [0.70, 0.70, 0.70, 0.74]) == (0.0, 1.0)
+
+
+def test_the_bilateral_law_takes_its_sensors_in_left_right_pairs():
+    for sensors, message in (
+        (
+            [[1e-3, 1e-3], [1e-3, -1e-3], [0.0, 0.0]],
+            "the bilateral law needs its sensors in (left, right) pairs, got 3",
+        ),
+        (
+            [[1e-3, 1e-3], [1e-3, -1e-3], [-1e-3, -1e-3], [-1e-3, 1e-3]],
+            "sensors_m[2], sensors_m[3]: a (left, right) pair, but the left sensor's y_m -0.001 is not greater",
+        ),
+    ):
+        with pytest.raises(ValueError, match=re.escape(message)):
+            ControllerSettings(law="bilateral", sensors_m=sensors)
+
+
+@pytest.mark.slow  # two 33 s runs of the designed robot (about 1.5 s)
+def test_the_designed_robot_aimed_at_the_core_arrives_as_it_does_with_its_controller_off():
+    # issue 36: from heading 0 it took 39.0 s under its controller (a false turn of 22.3 deg) against 32.5 s
+    # with the controller off. Now the same to within a beat (0.75 s): the controller holds straight
+    designed = REPO_ROOT / "scenarios" / "navigate" / "designed.toml"
+    steered = bc.run(designed, set={"simulation.start_heading_deg": 0.0}).metrics
+    straight = bc.run(designed, set={"simulation.start_heading_deg": 0.0, "controller.enabled": False}).metrics
+    assert steered["time_to_target_s"] == pytest.approx(straight["time_to_target_s"], abs=0.75)
+    assert abs(steered["final_heading_deg"]) < 1.0  # it was 22.3 deg
+
+
 @pytest.mark.parametrize(
     "value, message",
     [

@@ -295,7 +295,7 @@ def test_an_export_of_a_run_that_stops_at_its_target_says_a_master_runs_on(land_
     assert not any("stop_at_target" in n for n in export_ssp(plain, tmp_path / "p.ssp").notes)
 
 
-@pytest.mark.slow  # two exports and four runs (about 4 s of the quick tier's 90 s)
+@pytest.mark.slow  # three exports and six runs (about 6 s of the quick tier's 90 s)
 def test_a_controller_enabled_at_t_0_runs_in_libcosim_as_natively(land_fmus, tmp_path):
     # issue 36: controller.t_enable_s = 0 broke the SSP agreement (film stretch 3.9e-6 apart even on libcosim's
     # own clock): libcosim hands the cells the gains at t = 0 in their initialisation, so their torque at t = 0
@@ -310,6 +310,10 @@ def test_a_controller_enabled_at_t_0_runs_in_libcosim_as_natively(land_fmus, tmp
         "t0": "[controller]\nt_enable_s = 0.0\n",
         "latch": '[controller]\nt_enable_s = 0.0\nlaw = "bilateral"\nrate = "beat"\nhysteresis = 0.01\n'
         "deadband = 0.0\ngain_min = 0.0\nturn_when_rising = true\n",
+        # the designed robot's four corner sensors: the law runs inside the mechanics FMU on them
+        "corners": '[controller]\nt_enable_s = 0.0\nlaw = "bilateral"\nrate = "beat"\nhysteresis = 0.01\n'
+        "deadband = 0.0\ngain_min = 0.0\nturn_when_rising = true\n"
+        "sensors_m = [[1.5e-3, 1.5e-3], [1.5e-3, -1.5e-3], [-1.5e-3, 1.5e-3], [-1.5e-3, -1.5e-3]]\n",
     }.items():
         path = tmp_path / f"{name}.toml"
         path.write_text(f'extends = "{SCENARIOS_DIR / "navigate" / "V_45.toml"}"\n{body}')

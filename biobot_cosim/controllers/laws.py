@@ -7,7 +7,8 @@
   (klinokinesis, as a bacterium's run and tumble or a worm's pirouettes): it runs straight while the
   O2 falls per beat at least ``run_fraction`` of the fastest fall it remembers, and turns (the
   ``turn_side`` arm at ``gain_min``) otherwise.
-- ``Bilateral``: delta as the paper's, with integral action (``k_i_per_s``, bounded) and, with
+- ``Bilateral``: delta as the paper's (with more than two sensors, in (left, right) pairs: the right
+  sensors' mean O2 minus the left's), with integral action (``k_i_per_s``, bounded) and, with
   ``hysteresis`` > 0, a latch: it turns fully once |delta| exceeds the hysteresis and keeps turning
   until delta changes sign; with ``turn_when_rising`` it also turns (to ``turn_side``) while the
   sensors' mean O2 rose over the last beat and delta is inside the hysteresis (the core behind it).
@@ -117,6 +118,7 @@ class Bilateral:
 
     def __init__(self, c: ControllerSettings, O2_ref: float = 1.0):
         self.c = c
+        self.pairs = len(c.sensors_m) > 2  # sensors in (left, right) pairs: each side's mean
         self.reset(None)
 
     def reset(self, info: ControllerInfo | None) -> None:
@@ -128,13 +130,17 @@ class Bilateral:
 
     def step(self, obs: Observation) -> tuple[float, float]:
         c = self.c
-        delta = sensed_delta(obs.o2[0], obs.o2[1], c.deadband)
+        o2 = obs.o2
+        if self.pairs:
+            delta = sensed_delta(float(np.mean(o2[0::2])), float(np.mean(o2[1::2])), c.deadband)
+        else:
+            delta = sensed_delta(o2[0], o2[1], c.deadband)
         lim = c.integral_limit
         self.integral = _clip(self.integral + c.k_i_per_s * delta * obs.dt_s, -lim, lim)
         if c.turn_when_rising and obs.beat[0] != self.beat:  # once a beat: the temporal tie-break
-            o2 = float(np.mean(obs.o2))
-            self.rising = self.beat_o2 is not None and o2 > self.beat_o2
-            self.beat, self.beat_o2 = obs.beat[0], o2
+            mean = float(np.mean(o2))
+            self.rising = self.beat_o2 is not None and mean > self.beat_o2
+            self.beat, self.beat_o2 = obs.beat[0], mean
         if c.hysteresis > 0:
             if self.turn == 0 and abs(delta) > c.hysteresis:
                 self.turn = 1 if delta > 0 else -1

@@ -89,7 +89,7 @@ class ControllerSettings(BaseModel):
         max_length=MAX_SENSORS,
         description=(
             "O2 sensors [x_m, y_m] in the robot's frame (x forward, y left, from the rod midpoint); "
-            "empty: the two anterior corner legs (left, right)"
+            "empty: the two anterior corner legs (left, right); the bilateral law takes them in (left, right) pairs"
         ),
     )
     k_i_per_s: float = Field(0.0, ge=0, le=1e6, description="bilateral: integral gain on delta [1/s]")
@@ -181,10 +181,21 @@ class ControllerSettings(BaseModel):
             raise ValueError(
                 f"sensors_m: the difference law needs two sensors (left, right), got {len(self.sensors_m)}"
             )
-        if self.law in ("local", "bilateral") and len(self.sensors_m) not in (0, 2):
-            raise ValueError(
-                f"sensors_m: the {self.law} law needs two sensors (left, right), got {len(self.sensors_m)}"
-            )
+        if self.law == "local" and len(self.sensors_m) not in (0, 2):
+            raise ValueError(f"sensors_m: the local law needs two sensors (left, right), got {len(self.sensors_m)}")
+        if self.law == "bilateral":
+            n = len(self.sensors_m)
+            if n % 2:
+                raise ValueError(
+                    f"sensors_m: the bilateral law needs its sensors in (left, right) pairs, got {n} sensors"
+                )
+            for k in range(0, n, 2):
+                (_, y_left), (_, y_right) = self.sensors_m[k], self.sensors_m[k + 1]
+                if y_left <= y_right:
+                    raise ValueError(
+                        f"sensors_m[{k}], sensors_m[{k + 1}]: a (left, right) pair, but the left sensor's y_m "
+                        f"{y_left:g} is not greater than the right's {y_right:g} (y points left)"
+                    )
         return self
 
     def effective_rate(self) -> str:

@@ -285,7 +285,7 @@ class Steering:
                 points = np.asarray(anterior_legs_m())[:, :2]
             else:
                 points = self.sensor_positions_m(*pose())
-            self._o2 = self._sample(points, t_s)
+            self._o2 = self.o2_at(points, t_s)
             self._o2_key = key
         return self._o2
 
@@ -295,7 +295,9 @@ class Steering:
         p = self.sensors_m
         return np.column_stack((rod_m[0] + c * p[:, 0] - s * p[:, 1], rod_m[1] + s * p[:, 0] + c * p[:, 1]))
 
-    def _sample(self, points: np.ndarray, t_s: float) -> np.ndarray:
+    def o2_at(self, points: np.ndarray, t_s: float) -> np.ndarray:
+        """The field's O2 at the world points (n, 2) [m] (t_s names the time in an error): no sensor's
+        reading, nothing cached."""
         try:
             return np.asarray(self.field.value(points), dtype=float)
         except OutsideFieldError as exc:
@@ -304,7 +306,7 @@ class Steering:
     def _arm_hypoxia(self, t_s, arm_legs_m, legs_version):
         key = self._sample_key(legs_version)
         if key != self._arm_key and arm_legs_m is not None:
-            o2 = self._sample(np.asarray(arm_legs_m())[:, :2], t_s)  # (2,): each arm's legs' mean position
+            o2 = self.o2_at(np.asarray(arm_legs_m())[:, :2], t_s)  # (2,): each arm's legs' mean position
             self._arm_o2 = o2
             self._arm_factor = tuple(hypoxia_factor(float(v), *self.hypoxia) for v in o2)
             self._arm_key = key

@@ -105,7 +105,10 @@ class MechanicsModel:
         self.stretch, self.rate = self.stretch_of(self.angles, mech.joint_rates_rad_s)
 
     def o2_at_anterior_legs(self) -> np.ndarray:
-        """The O2 at the left and right anterior leg (the controller's inputs; the samples it took)."""
+        """The O2 at the left and right anterior leg: the controller's inputs and the samples it took, or,
+        where ``controller.sensors_m`` puts its sensors elsewhere, a sample of its own."""
+        if self.steering.sensors_m is not None:
+            return self.steering.o2_at(self._anterior_leg_positions_m()[:, :2], self.t_s)
         return self.steering.o2(self.t_s, self._anterior_leg_positions_m, self.mech.kinematics_version)
 
     def step(self, t_s: float, dt_s: float, tau_in) -> None:

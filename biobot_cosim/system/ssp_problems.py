@@ -50,18 +50,19 @@ def pacing_problems(scenario: Scenario, why: str) -> list[str]:
 
 
 def controller_fmu_problems_in_package(scenario: Scenario) -> list[str]:
-    """What keeps a controller FMU from being a component of its own in the package: sensors other than
-    the anterior legs (the mechanics FMU outputs O2_L and O2_R only), the cells' own hypoxia (the mechanics
-    FMU applies it to its own gains, which the cells then do not take), an events switch of the law."""
+    """What keeps a controller FMU from being a component of its own in the package (a built-in law runs in
+    the mechanics FMU, on any sensors): sensors other than the anterior legs (the mechanics FMU outputs
+    O2_L and O2_R only), the cells' own hypoxia (the mechanics FMU applies it to its own gains, which the
+    cells then do not take), an events switch of the law."""
     c, where = scenario.settings.controller, str(scenario.path)
+    if c.law != "fmu":  # a built-in law runs inside the mechanics FMU, on its own sensors
+        return []
     out = []
     if c.sensors_m:  # the mechanics FMU outputs two O2 samples, O2_L and O2_R
         out.append(
             f"{where}: controller.sensors_m: the package's mechanics FMU outputs the O2 at the anterior legs "
-            "(O2_L, O2_R) only; leave sensors_m empty to export"
+            "(O2_L, O2_R) only, the inputs of a controller FMU; leave sensors_m empty to export"
         )
-    if c.law != "fmu":
-        return out
     if scenario.cell.hypoxia_force_drop > 0:
         out.append(
             f"{where}: cell.hypoxia_force_drop: with a controller FMU the cells take its gains, without the cells' "
