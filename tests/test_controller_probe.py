@@ -2,6 +2,8 @@
 every kind named in one line, a user's class left as it is, events capped and checked, a changed file
 refused, close() said, a KeyboardInterrupt of the class's own at check, a batch whose worker dies."""
 
+import warnings
+
 import pytest
 from helpers import assert_a_bad_controller_ends_the_run, controller_scenario
 
@@ -181,3 +183,14 @@ def test_a_labelled_series_is_a_mapping_of_its_labels_not_a_pair_by_position():
     assert checked_command_set("m", 1.0, pd.Series({"gain_R": 0.5, "gain_L": 1.0}), 1.0) == ((1.0, 0.5), None)
     with pytest.raises(SimulationError, match="returned the key 'L'; a command holds gain_L, gain_R"):
         checked_command_set("m", 1.0, pd.Series([1.0, 0.5], index=["R", "L"]), 1.0)
+
+
+def test_a_controller_enabled_after_the_run_ends_is_noted_at_check():
+    # issue 36 (a leftover): controller.t_enable_s beyond the run's end passed check without a word
+    from biobot_cosim.cosim.checks import load_checked
+
+    with pytest.warns(UserWarning, match=r"controller.t_enable_s: 70 s is not before the end of the run .*60 s"):
+        load_checked(PAPER_SCENARIOS["VG"], ["controller.t_enable_s=70"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # before the end: nothing to say
+        load_checked(PAPER_SCENARIOS["VG"], ["controller.t_enable_s=59"])

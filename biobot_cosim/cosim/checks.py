@@ -64,12 +64,29 @@ def check_cell_models(scenario: Scenario) -> list[str]:
         if len(_CHECKED) >= 64:  # a study plans thousands of scenarios: keep the latest few
             del _CHECKED[next(iter(_CHECKED))]
         _CHECKED[key] = _cell_model_problems(scenario)
+        for note in _controller_notes(scenario):
+            warnings.warn(note, stacklevel=1)
     return (
         list(_CHECKED[key])
         + controller_problems(scenario)
         + event_controller_problems(scenario)
         + variability_problems(scenario)
     )
+
+
+def _controller_notes(scenario: Scenario) -> list[str]:
+    """What is allowed but does nothing: a controller enabled at or after the run's end never steers."""
+    c, end_s = scenario.settings.controller, scenario.settings.simulation.duration_s
+    if (
+        c.enabled
+        and c.t_enable_s >= end_s
+        and not any(ev.set == "controller.t_enable_s" for ev in scenario.settings.events)
+    ):
+        return [
+            f"{scenario.path}: controller.t_enable_s: {c.t_enable_s:g} s is not before the end of the run "
+            f"(simulation.duration_s = {end_s:g} s): the controller never steers (both commands stay 1)"
+        ]
+    return []
 
 
 def variability_problems(scenario: Scenario) -> list[str]:
