@@ -99,11 +99,15 @@ def test_an_episode_ends_at_the_target(land_fmus):
         ({"duration_s": "6"}, "duration_s = '6': a number of seconds above 0"),
         ({"pacing": "no"}, "pacing = 'no': True or False"),
         ({"render_mode": "human"}, "render_mode = 'human': this environment renders nothing"),
+        # a leftover of issue 36: the problem named set['simulation.duration_s'], which the user never typed
+        ({"duration_s": 0.0031}, "V_0.toml: duration_s = 0.0031: simulation.duration_s: 0.0031 is not a whole number"),
     ],
 )
 def test_bad_arguments_are_refused_in_one_line_before_any_work(kwargs, message):
     # issue 36: step_s=0 meant one beat, -1 and 1e-9 one 2 ms step, 0.003 4 ms, True a 1 s episode, "no" pacing on
-    with pytest.raises(ValueError) as err, warnings.catch_warnings():
+    from biobot_cosim.errors import ScenarioError
+
+    with pytest.raises((ValueError, ScenarioError)) as err, warnings.catch_warnings():
         warnings.simplefilter("ignore")  # gym.make's own note of a render mode the env does not list
         gym.make("biobot_cosim/Navigate-v0", **kwargs)
     assert message in str(err.value) and "\n" not in str(err.value)

@@ -22,6 +22,7 @@ import numpy as np
 from ..controllers.interface import real_number
 from ..cosim.orchestrator import CoSimulation
 from ..cosim.scenario import Scenario
+from ..errors import ScenarioError
 from .runs import load_scenario
 
 DEFAULT_SCENARIO = "packaged:navigate/V_0.toml"
@@ -107,10 +108,26 @@ class NavigateEnv(gym.Env):
         )
         if duration_s is not None:
             changes["simulation.duration_s"] = float(duration_s)
-        if isinstance(scenario, Scenario):  # a loaded scenario, as bc.run takes one
-            self.base = scenario.with_(changes)
-        else:
-            self.base = load_scenario(scenario, changes)
+        # a problem of a key the environment set is named by what the user gave: its argument, or the
+        # environment itself (the keys it owns), not a set[...] the user never typed
+        given_as = {
+            "simulation.duration_s": f"duration_s = {duration_s!r}",
+            "controller.pacing": f"pacing = {pacing!r}",
+        }
+        given_as.update({k: f"Navigate-v0's own {k} = {changes[k]!r}" for k in ENV_OWNED if k in changes})
+        try:
+            if isinstance(scenario, Scenario):  # a loaded scenario, as bc.run takes one
+                self.base = scenario.with_(changes)
+            else:
+                self.base = load_scenario(scenario, changes)
+        except ScenarioError as exc:
+            renamed = []
+            for problem in exc.problems:
+                for key, what in given_as.items():
+                    if key not in given:
+                        problem = problem.replace(f"set[{key!r}]", what)
+                renamed.append(problem)
+            raise ScenarioError(renamed) from None
         for k, ev in enumerate(self.base.settings.events):  # an event would rebuild the agent's controller
             if ev.set.startswith("controller."):
                 raise ValueError(
