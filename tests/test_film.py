@@ -37,6 +37,9 @@ def test_a_gif_and_an_mp4_have_the_frames_and_size_asked_for(short_run, tmp_path
     # 1.5 s at speed 1 and 10 frames per second: a frame every 0.1 s, t = 0 .. 1.5: 16 frames
     assert main(["animate", str(short_run), "-o", str(tmp_path / "f.gif"), "--speed", "1", "--fps", "10", "-q"]) == 0
     assert "16 frames, 960 x 544 px" in capsys.readouterr().out
+    # a leftover of issue 36: at fps 2.5 and speed 2.5 a 1.5 s beat spans 1.5 frames, said "2 frames per beat"
+    assert main(["animate", str(short_run), "-o", str(tmp_path / "g.gif"), "--speed", "2.5", "--fps", "2.5", "-q"]) == 0
+    assert "1.5 frames per beat" in capsys.readouterr().out
     with Image.open(tmp_path / "f.gif") as gif:
         assert gif.n_frames == 16 and gif.size == (960, 544)
     made = film.render(short_run, tmp_path / "f.mp4", speed=0.5, fps=4)  # a frame every 0.125 s: 13

@@ -40,7 +40,7 @@ def cmd_animate(args) -> int:
         if bar is not None:
             bar.close()
     seconds = made.n_frames / (args.fps or film.FPS)
-    per_beat = f", {made.frames_per_beat:.0f} frames per beat" if made.frames_per_beat else ""
+    per_beat = f", {made.frames_per_beat:.3g} frames per beat" if made.frames_per_beat else ""  # 1.5, not "2"
     print(
         f"{made.path}: {made.n_frames} frames, {made.size_px[0]} x {made.size_px[1]} px, "
         f"{seconds:.1f} s of film{per_beat}"
