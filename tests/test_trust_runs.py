@@ -148,10 +148,10 @@ def test_runs_in_threads_take_turns_and_leave_the_process_as_it_was(land_fmus, t
 def test_a_boolean_is_not_a_number_for_a_real_parameter(land_fmus, capsys):
     assert main(["check", str(VS), "--set", "cell.parameters.T_ref=true"]) == 2
     out = capsys.readouterr().out
-    assert "--set 'cell.parameters.T_ref=true': cell.parameters.T_ref: expected a number, got true" in out
+    assert "--set 'cell.parameters.T_ref=true': cell.parameters.T_ref: expected a finite real number, got true" in out
     assert "T_ref is a Real variable of LandCardiomyocyte.fmu" in out
     with pytest.raises(
-        ScenarioError, match=r"set\['cell.parameters.T_ref'\]: cell.parameters.T_ref: expected a number"
+        ScenarioError, match=r"set\['cell.parameters.T_ref'\]: cell.parameters.T_ref: expected a finite real number"
     ):
         bc.run("paper:VS", set={"cell.parameters.T_ref": True})
 

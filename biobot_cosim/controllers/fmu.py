@@ -14,13 +14,13 @@ exactly the built-in law's value). The first call initialises it at that time wi
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 from ..errors import FmuError, ScenarioError
 from ..fmi.build import fmu_file
 from ..fmi.description import load_model_description
-from .interface import ControllerInfo, Observation, real_number
+from ..fmi.value_access import start_value_problem
+from .interface import ControllerInfo, Observation
 
 OUTPUTS = ("gain_L", "gain_R")
 # the scenario's controller keys an FMU may take
@@ -73,29 +73,10 @@ def controller_fmu_problems(path: str | Path, n_sensors: int = 0, parameters: di
         if v is None or v.causality != "parameter":
             problems.append(f"controller.parameters.{name}: the FMU has no parameter {name}")
             continue
-        why = parameter_value_problem(v.type, value)
+        why = start_value_problem(v.type, value)
         if why:
             problems.append(f"controller.parameters.{name} = {value!r}: {why} ({name} is a {v.type} parameter)")
     return problems
-
-
-_REALS = ("Real", "Float64", "Float32")
-_WHOLES = ("Integer", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Enumeration")
-
-
-def parameter_value_problem(kind: str, value) -> str | None:
-    """Why ``value`` cannot be set to an FMU variable of type ``kind`` (None: it can), before the run: a
-    bool or a string is no number, a number is no bool, a whole-number variable takes no fraction."""
-    x = real_number(value)
-    if kind in _REALS:
-        return None if x is not None and math.isfinite(x) else "expected a finite real number"
-    if kind in _WHOLES:
-        return None if x is not None and math.isfinite(x) and x.is_integer() else "expected a whole number"
-    if kind == "Boolean":
-        return None if isinstance(value, bool) else "expected true or false"
-    if kind == "String":
-        return None if isinstance(value, str) else "expected a string"
-    return None
 
 
 def check_controller_fmu(path: str | Path, n_sensors: int = 0) -> list[str]:

@@ -21,13 +21,13 @@ computed so far are kept; metadata.json says how the run ended).
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import SimulationError
+from ..fmi.value_access import real_number
 
 SIDES = ("L", "R")
 
@@ -79,29 +79,6 @@ class Observation:
     beat_phase: tuple[float, float] = (0.0, 0.0)
     dt_s: float = 0.0
     extra: dict = field(default_factory=dict)
-
-
-def real_number(value) -> float | None:
-    """``value`` as a float if it is a real number (an int, a float, a Fraction, a NumPy integer or floating
-    scalar, or a 0-d array of one: a torch or JAX scalar tensor too), else None: a bool, a string, a
-    complex number are no command."""
-    if isinstance(value, bool | np.bool_ | np.timedelta64 | np.datetime64):  # a duration is no number here
-        return None
-    if np.ma.isMaskedArray(value):  # a masked value is a missing one
-        return None
-    try:
-        if isinstance(value, numbers.Real):
-            return float(value)
-        if hasattr(value, "__array__") and not isinstance(value, str | bytes):
-            try:
-                a = np.asarray(value)
-            except Exception:  # noqa: BLE001 - an object that says it is an array but is not
-                return None
-            if a.ndim == 0 and a.dtype.kind in "iuf":
-                return float(a)
-    except OverflowError:  # an integer or a fraction beyond any float (10**400)
-        return None
-    return None
 
 
 def _ordered_pair(value):

@@ -19,6 +19,7 @@ from ..controllers import make_controller
 from ..errors import FmuError, ScenarioError, SimulationError
 from ..fmi.build import fmu_file
 from ..fmi.description import load_model_description
+from ..fmi.value_access import REAL_TYPES, start_value_problem
 from ..mechanics.robot import JOINT_NAMES, SIDES
 from .coupling import ARM_KEYS, PACE_ROLES, absent_preset_keys, open_joint
 from .overrides import blame_overrides
@@ -121,7 +122,7 @@ def variability_problems(scenario: Scenario) -> list[str]:
                 binding, unbound = bind(fmu, scenario.cell.mapping, scenario.cell.torque_from_tension)
                 variables = load_model_description(fmu).modelVariables
                 # what a multiplier can scale: a real parameter (not an output, a state or an input)
-                scalable = {v.name for v in variables if v.causality == "parameter" and v.type in _NUMBER_TYPES}
+                scalable = {v.name for v in variables if v.causality == "parameter" and v.type in REAL_TYPES}
                 seen[fmu] = (binding, unbound, {v.name for v in variables}, scalable)
             binding, unbound, names, scalable = seen[fmu]
             if unbound:
@@ -309,24 +310,14 @@ def _cell_model_problems(scenario: Scenario) -> list[str]:
     return merge_arms(problems or _initialisation_problems(scenario))  # a problem of both arms: one line
 
 
-_NUMBER_TYPES = ("Real", "Float64", "Float32")
-_WHOLE_TYPES = ("Integer", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Enumeration")
-
-
 def value_type_problem(variable, value, fmu_name: str) -> str | None:
-    """Why ``value`` cannot be the start value of the FMU's ``variable`` (None: it can): a boolean is not
-    a number, a number is not a boolean, a whole-number variable takes no fraction."""
-    kind = variable.type
+    """Why ``value`` cannot be the start value of the FMU's ``variable`` (None: it can), as
+    ``start_value_problem`` says, with the value and the variable named."""
+    why = start_value_problem(variable.type, value)
+    if why is None:
+        return None
     shown = "true" if value is True else "false" if value is False else repr(value)
-    if kind in _NUMBER_TYPES + _WHOLE_TYPES and isinstance(value, bool):
-        return f"expected a number, got {shown} ({variable.name} is a {kind} variable of {fmu_name})"
-    if kind in _WHOLE_TYPES and isinstance(value, float) and not value.is_integer():
-        return f"expected a whole number, got {shown} ({variable.name} is an {kind} variable of {fmu_name})"
-    if kind == "Boolean" and not isinstance(value, bool):
-        return f"expected true or false, got {shown} ({variable.name} is a Boolean variable of {fmu_name})"
-    if kind == "String":
-        return f"{variable.name} is a String variable of {fmu_name}: scenario parameters are numbers or booleans"
-    return None
+    return f"{why}, got {shown} ({variable.name} is a {variable.type} variable of {fmu_name})"
 
 
 def _key_setting(scenario: Scenario, side: str, joint: str, name: str) -> str:

@@ -8,9 +8,54 @@ value-reference arrays and buffers prepared once. Both FMI 2.0 and 3.0.
 from __future__ import annotations
 
 import ctypes
+import math
+import numbers
 from collections.abc import Sequence
 
 import numpy as np
+
+REAL_TYPES = ("Real", "Float64", "Float32")
+WHOLE_TYPES = ("Integer", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Enumeration")
+
+
+def real_number(value) -> float | None:
+    """``value`` as a float if it is a real number (an int, a float, a Fraction, a NumPy integer or floating
+    scalar, or a 0-d array of one: a torch or JAX scalar tensor too), else None: a bool, a string, a
+    complex number are no command."""
+    if isinstance(value, bool | np.bool_ | np.timedelta64 | np.datetime64):  # a duration is no number here
+        return None
+    if np.ma.isMaskedArray(value):  # a masked value is a missing one
+        return None
+    try:
+        if isinstance(value, numbers.Real):
+            return float(value)
+        if hasattr(value, "__array__") and not isinstance(value, str | bytes):
+            try:
+                a = np.asarray(value)
+            except Exception:  # noqa: BLE001 - an object that says it is an array but is not
+                return None
+            if a.ndim == 0 and a.dtype.kind in "iuf":
+                return float(a)
+    except OverflowError:  # an integer or a fraction beyond any float (10**400)
+        return None
+    return None
+
+
+def start_value_problem(kind: str, value) -> str | None:
+    """Why ``value`` cannot be set to an FMU variable of type ``kind`` (None: it can), before the run: a
+    bool or a string is no number, a number is no bool, a whole-number variable takes no fraction, a
+    String variable takes a string."""
+    x = real_number(value)
+    if kind in REAL_TYPES:
+        return None if x is not None and math.isfinite(x) else "expected a finite real number"
+    if kind in WHOLE_TYPES:
+        return None if x is not None and math.isfinite(x) and x.is_integer() else "expected a whole number"
+    if kind == "Boolean":
+        return None if isinstance(value, bool) else "expected true or false"
+    if kind == "String":
+        return None if isinstance(value, str) else "expected a string"
+    return None
+
 
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
 
