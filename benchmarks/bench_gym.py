@@ -4,7 +4,7 @@ in a plain run of the orchestrator (``CoSimulation.run`` without rows), and of a
 Goal (issue 29): a step of one beat costs at most 50 ms on the issue's machine. The figure printed is
 the median over 40 steps after a warm-up, best of three rounds (the machine is shared).
 
-Run: .venv/bin/python benchmarks/bench_gym.py
+Run: .venv/bin/python benchmarks/bench_gym.py [--docs]
 """
 
 from __future__ import annotations
@@ -48,15 +48,7 @@ def controller_call_us(law: dict) -> float:
     return t["controller_s"] / max(1, t["controller_calls"]) * 1e6
 
 
-def main(argv=None) -> int:
-    import argparse
-
-    from biobot_cosim.doc_blocks import measured_by, write_block
-    from biobot_cosim.paths import CHECKOUT_DIR
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--docs", action="store_true", help="write the figures into docs/controller-interface.md")
-    args = ap.parse_args(argv)
+def figures() -> dict[str, list[str]]:
     env = min(env_step_ms() for _ in range(3))
     run, timings = min((run_beat_ms() for _ in range(3)), key=lambda x: x[0])
     per_call_us = timings["controller_s"] / max(1, timings["controller_calls"]) * 1e6
@@ -77,12 +69,15 @@ def main(argv=None) -> int:
         f'- a call of the DifferenceController FMU (controller.law = "fmu"): {fmu:.1f} us, against {law:.1f} us '
         f"for the same law built in: {fmu / law:.1f}x, both measured in this run (20 s of V_45, best of two)"
     )
-    print("\n".join(lines))
-    if args.docs:
-        doc = CHECKOUT_DIR / "docs" / "controller-interface.md"
-        write_block(doc, "gym step cost", lines, measured_by("python benchmarks/bench_gym.py --docs"))
-        print(f"wrote {doc}")
-    return 0
+    return {"gym step cost": lines}
+
+
+def main(argv=None) -> int:
+    from biobot_cosim.doc_blocks import docs_main
+    from biobot_cosim.paths import CHECKOUT_DIR
+
+    doc = CHECKOUT_DIR / "docs" / "controller-interface.md"
+    return docs_main(argv, __doc__.splitlines()[0], doc, "python benchmarks/bench_gym.py --docs", figures)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ studies/navigate_designed.toml on scenarios/navigate/designed.toml alone (the co
 that stop at the core, on an embedded cluster of two workers, into a fresh folder; and the same
 study run again (a resume: nothing left to run).
 
-Run: .venv/bin/python benchmarks/bench_navigate.py
+Run: .venv/bin/python benchmarks/bench_navigate.py [--docs]
 """
 
 from __future__ import annotations
@@ -20,14 +20,7 @@ GOAL_S = 75.0
 HEADINGS = [float(h) for h in range(0, 360, 30)]
 
 
-def main(argv=None) -> int:
-    import argparse
-
-    from biobot_cosim.doc_blocks import measured_by, write_block
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--docs", action="store_true", help="write the figures into docs/navigation.md")
-    args = ap.parse_args(argv)
+def figures() -> dict[str, list[str]]:
     with tempfile.TemporaryDirectory() as tmp:
         study = Path(tmp) / "bench_navigate.toml"
         study.write_text(
@@ -52,12 +45,14 @@ def main(argv=None) -> int:
         "the runs' own time over two workers (the cluster's start and the longest run's tail), in this run",
         f"- the same study again (a resume, nothing to run): {again:.1f} s",
     ]
-    print("\n".join(lines))
-    if args.docs:
-        doc = CHECKOUT_DIR / "docs" / "navigation.md"
-        write_block(doc, "navigation benchmark cost", lines, measured_by("python benchmarks/bench_navigate.py --docs"))
-        print(f"wrote {doc}")
-    return 0
+    return {"navigation benchmark cost": lines}
+
+
+def main(argv=None) -> int:
+    from biobot_cosim.doc_blocks import docs_main
+
+    doc = CHECKOUT_DIR / "docs" / "navigation.md"
+    return docs_main(argv, __doc__.splitlines()[0], doc, "python benchmarks/bench_navigate.py --docs", figures)
 
 
 if __name__ == "__main__":
