@@ -116,8 +116,8 @@ def test_an_events_controller_parameters_are_checked_at_check_as_the_starts_are(
         "p": ('[controller]\nlaw = "python"\npython = "ctl.py:P"\n', "{ nosuchkw = 1 }", "unexpected keyword argument"),
         "f": (
             '[controller]\nlaw = "fmu"\nfmu = "builtin:DifferenceController"\n',
-            '{ k_p = "abc" }',
-            "controller.parameters.k_p = 'abc': expected a finite real number",
+            '{ k_p = "abc" }',  # a key the scenario's controller.k_p gives the FMU
+            "parameters.k_p: the scenario's controller.k_p is the FMU's k_p",
         ),
     }
     for name, (controller, value, message) in cases.items():
@@ -194,3 +194,22 @@ def test_a_controller_enabled_after_the_run_ends_is_noted_at_check():
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # before the end: nothing to say
         load_checked(PAPER_SCENARIOS["VG"], ["controller.t_enable_s=59"])
+
+
+def test_a_controller_fmus_parameters_are_its_own_and_checked_as_a_run_initialises_them(land_fmus):
+    # a third probe: controller.parameters.k_p overrode controller.k_p without a word (and t_enable_s in it did
+    # nothing); a parameter named after an input was "no parameter"; a value the FMU refuses at initialisation
+    # passed check and failed the run at 1 s as "raised in step"
+    from biobot_cosim.controllers.fmu import FmuController
+    from biobot_cosim.fmi.build import fmu_file
+
+    fmu = {"controller.law": "fmu", "controller.fmu": "builtin:DifferenceController"}
+    for key in ("k_p", "t_enable_s", "gain_max"):
+        with pytest.raises(ScenarioError, match=rf"controller.parameters.{key}: the scenario's controller.{key} is"):
+            bc.load_scenario(PAPER_SCENARIOS["VG"], {**fmu, "controller.parameters": {key: 1.0}})
+    with pytest.raises(ScenarioError, match=r"controller.parameters.O2_L: the FMU has O2_L as an input, not a param"):
+        bc.load_scenario(PAPER_SCENARIOS["VG"], {**fmu, "controller.parameters": {"O2_L": 0.5}})
+    # what the FMU itself refuses (the schema keeps a scenario from giving it): said before any step
+    refused = FmuController("builtin:DifferenceController", {"k_p": -5.0}).initialisation_problem()
+    assert "invalid parameter k_p = -5: must be >= 0" in refused
+    assert FmuController(fmu_file("builtin:DifferenceController"), {"k_p": 2.0}).initialisation_problem() is None

@@ -547,14 +547,30 @@ def test_a_cell_fmu_is_no_controller_fmu_and_is_refused_before_any_work(tmp_path
     assert res.returncode == 1 and "output gain_L is missing" in res.stdout
 
 
+def test_a_controller_fmus_parameters_are_checked_against_its_variables(land_fmus):
+    # issue 36: k_p = "abc" passed `check` and failed at 1 s; k_p = true ran with k_p = 1. (A scenario now gives
+    # the DifferenceController's k_p by controller.k_p alone, which the schema checks: the check of the FMU's
+    # own parameters is what a user's FMU gets, tried here on the one FMU at hand)
+    from biobot_cosim.controllers.fmu import controller_fmu_problems
+    from biobot_cosim.fmi.build import fmu_file
+
+    path = fmu_file("builtin:DifferenceController")
+    for value, why in (
+        ("abc", "controller.parameters.k_p = 'abc': expected a finite real number (k_p is a Real parameter)"),
+        (True, "controller.parameters.k_p = True: expected a finite real number (k_p is a Real parameter)"),
+    ):
+        assert controller_fmu_problems(path, 0, {"k_p": value}) == [why]
+    assert controller_fmu_problems(path, 0, {"k_p": 2.0}) == []
+
+
 @pytest.mark.parametrize(
     "value, toml, why",
     [
-        ("abc", '"abc"', "controller.parameters.k_p = 'abc': expected a finite real number (k_p is a Real parameter)"),
-        (True, "true", "controller.parameters.k_p = True: expected a finite real number (k_p is a Real parameter)"),
+        ("abc", '"abc"', "controller.parameters.k_p: the scenario's controller.k_p is the FMU's k_p"),
+        (True, "true", "controller.parameters.k_p: the scenario's controller.k_p is the FMU's k_p"),
     ],
 )
-def test_a_controller_fmus_parameters_are_checked_against_its_variables_at_check(tmp_path, land_fmus, value, toml, why):
+def test_a_controller_fmus_parameters_are_refused_at_check(tmp_path, land_fmus, value, toml, why):
     # issue 36: k_p = "abc" passed `check` and failed at 1 s; k_p = true ran with k_p = 1
     f = tmp_path / "ctl_fmu.toml"
     f.write_text(
@@ -563,7 +579,7 @@ def test_a_controller_fmus_parameters_are_checked_against_its_variables_at_check
     )
     res = _check(f)
     assert res.returncode == 2 and why in res.stdout + res.stderr, res.stdout + res.stderr
-    ok = f.read_text().replace(f"k_p = {toml}", "k_p = 2")
+    ok = f.read_text().replace(f"parameters = {{ k_p = {toml} }}", "k_p = 2")
     f.write_text(ok)
     assert _check(f).returncode == 0
 

@@ -101,6 +101,12 @@ def test_an_episode_ends_at_the_target(land_fmus):
         ({"render_mode": "human"}, "render_mode = 'human': this environment renders nothing"),
         # a leftover of issue 36: the problem named set['simulation.duration_s'], which the user never typed
         ({"duration_s": 0.0031}, "V_0.toml: duration_s = 0.0031: simulation.duration_s: 0.0031 is not a whole number"),
+        # a third probe: an argument and a set key that give one key were resolved silently; the old name of
+        # controller.law was blamed on controller.rate
+        ({"pacing": True, "set": {"controller.pacing": False}}, "set['controller.pacing']: the environment's pacing"),
+        ({"set": {"controller": {"pacing": True}}}, "set['controller.pacing']: the environment's pacing argument"),
+        ({"duration_s": 5, "set": {"simulation.duration_s": 8}}, "duration_s = 5 and set['simulation.duration_s']"),
+        ({"set": {"controller.gain_source": "local"}}, "set['controller.gain_source']: the environment sets it"),
     ],
 )
 def test_bad_arguments_are_refused_in_one_line_before_any_work(kwargs, message):

@@ -29,7 +29,14 @@ DEFAULT_SCENARIO = "packaged:navigate/V_0.toml"
 EXTERNAL = "biobot_cosim.controllers.external:External"
 RESET_OPTIONS = ("start_heading_deg",)  # what reset(options=...) takes
 # the keys the environment sets itself: its agent is the controller
-ENV_OWNED = ("controller.law", "controller.python", "controller.enabled", "controller.t_enable_s", "controller.rate")
+ENV_OWNED = (
+    "controller.law",
+    "controller.gain_source",  # the old name of controller.law
+    "controller.python",
+    "controller.enabled",
+    "controller.t_enable_s",
+    "controller.rate",
+)
 O2_BOUND = 10.0  # the observation space: normalised O2 within +-10 (a value outside is clipped, with a warning)
 
 
@@ -94,6 +101,16 @@ class NavigateEnv(gym.Env):
             raise ValueError(
                 f"Navigate-v0: set[{owned[0]!r}]: the environment sets it (the agent's actions are the commands: "
                 "controller.law, python, enabled, t_enable_s and rate are the environment's; step_s sets the rate)"
+            )
+        if "controller.pacing" in given:
+            raise ValueError(
+                "Navigate-v0: set['controller.pacing']: the environment's pacing argument sets it (pacing=True: the "
+                "actions then hold each arm's period too)"
+            )
+        if duration_s is not None and "simulation.duration_s" in given:
+            raise ValueError(
+                f"Navigate-v0: duration_s = {duration_s!r} and set['simulation.duration_s'] both give the episode's "
+                "length: give it once"
             )
         self.pacing = bool(pacing)
         if self.pacing:

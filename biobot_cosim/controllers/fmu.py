@@ -16,15 +16,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import FmuError, ScenarioError
 from ..fmi.build import fmu_file
 from ..fmi.description import load_model_description
 from ..fmi.value_access import start_value_problem
 from .interface import ControllerInfo, Observation
+from .settings import SHARED_KEYS
 
 OUTPUTS = ("gain_L", "gain_R")
-# the scenario's controller keys an FMU may take
-SHARED_KEYS = ("k_p", "deadband", "gain_min", "gain_max", "t_enable_s")
 
 
 def shared_parameters(settings) -> dict[str, float]:
@@ -71,7 +72,8 @@ def controller_fmu_problems(path: str | Path, n_sensors: int = 0, parameters: di
     for name, value in (parameters or {}).items():
         v = by_name.get(name)
         if v is None or v.causality != "parameter":
-            problems.append(f"controller.parameters.{name}: the FMU has no parameter {name}")
+            what = f"no parameter {name}" if v is None else f"{name} as an {v.causality}, not a parameter"
+            problems.append(f"controller.parameters.{name}: the FMU has {what}")
             continue
         why = start_value_problem(v.type, value)
         if why:
@@ -99,8 +101,15 @@ class FmuController:
     def __init__(self, reference: str, parameters: dict | None = None, n_sensors: int = 0):
         path = fmu_file(reference)
         problems = controller_fmu_problems(path, n_sensors, parameters)
-        if problems:
-            raise ScenarioError([f"controller.fmu: {reference}: {p}" for p in problems])
+        if problems:  # a parameter's problem is named by its key first, the FMU's by controller.fmu
+            raise ScenarioError(
+                [
+                    f"{p} (the FMU {reference})"
+                    if p.startswith("controller.parameters.")
+                    else f"controller.fmu: {reference}: {p}"
+                    for p in problems
+                ]
+            )
         self.name = str(reference)
         self.path = path
         self.parameters = dict(parameters or {})
@@ -110,6 +119,17 @@ class FmuController:
 
     def reset(self, info: ControllerInfo | None) -> None:
         self.close()
+
+    def initialisation_problem(self) -> str | None:
+        """Why the FMU does not initialise with its parameters (None: it does), tried as a run's first call
+        does (at t = 0, every O2 at 1) and closed again: ``check`` says it before any work."""
+        try:
+            self._open(Observation(t_s=0.0, o2=np.ones(len(self.inputs))))
+        except FmuError as exc:
+            return str(exc)
+        finally:
+            self.close()
+        return None
 
     def _open(self, obs: Observation):
         from ..fmi.instance import FmuInstance

@@ -17,6 +17,10 @@ LAWS = ("difference", "local", "temporal", "bilateral", "python", "fmu")
 MAX_SENSORS = 16
 
 
+# the scenario's controller keys a controller FMU takes as its parameters of the same names, where it has them
+SHARED_KEYS = ("k_p", "deadband", "gain_min", "gain_max", "t_enable_s")
+
+
 def _sensor(value):
     if isinstance(value, list):
         value = tuple(value)
@@ -171,6 +175,12 @@ class ControllerSettings(BaseModel):
             raise ValueError(f"python: set, but law = {self.law!r} (set law = 'python' to use it)")
         if self.parameters and self.law not in ("python", "fmu"):
             raise ValueError("parameters: only a python or fmu controller takes parameters")
+        shared = [k for k in SHARED_KEYS if k in self.parameters]
+        if self.law == "fmu" and shared:  # the master hands the FMU these keys
+            raise ValueError(
+                f"parameters.{shared[0]}: the scenario's controller.{shared[0]} is the FMU's {shared[0]} "
+                f"(set controller.{shared[0]} instead)"
+            )
         if self.turn_when_rising and self.law == "bilateral" and self.hysteresis <= 0:
             raise ValueError("turn_when_rising: the tie-break latches a turn, so it needs hysteresis > 0")
         if self.law == "fmu" and not self.fmu:

@@ -179,9 +179,9 @@ def controller_problems(scenario: Scenario) -> list[str]:
         return [f"{scenario.path}: {p}" for p in exc.problems]
     except FmuError as exc:  # a builtin: name of no project FMU
         return [f"{scenario.path}: controller.fmu: {exc}"]
-    close = getattr(law, "close", None)
-    if callable(close):
-        close()
+    why = law.initialisation_problem()  # the parameters it refuses (k_p = -5), before the run's first call
+    if why:
+        return [f"{scenario.path}: controller.parameters: the FMU {c.fmu} does not initialise with them: {why}"]
     return []
 
 
