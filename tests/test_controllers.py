@@ -289,6 +289,36 @@ def test_a_helper_beside_the_controller_is_in_the_scenarios_hash(stateful_scenar
     assert scenario.load(stateful_scenario).hash != sc.hash
 
 
+def test_the_helpers_a_helper_imports_and_a_named_import_module_are_fresh_and_hashed(tmp_path):
+    # a third probe: ha.py imported hb.py, and importlib.import_module("hc") loaded hc.py: three runs in one
+    # process counted 1, 2, 3 in hb and hc, and neither file was in the hash
+    from biobot_cosim.controllers.python_class import helper_files
+
+    for name in ("ha", "hb", "hc"):
+        (tmp_path / f"{name}.py").write_text(("import hb\n" if name == "ha" else "") + "calls = []\n")
+    (tmp_path / "ctl.py").write_text(  # gain_R 0 once either helper has counted more than one run's calls
+        'import importlib\nimport ha\nhc = importlib.import_module("hc")\n\n\nclass C:\n'
+        "    def step(self, obs):\n        ha.hb.calls.append(1)\n        hc.calls.append(1)\n"
+        "        return (1.0, 0.0 if max(len(ha.hb.calls), len(hc.calls)) > 10 else 1.0)\n"
+    )
+    (tmp_path / "s.toml").write_text(  # 6 calls a run: at 0, 2, ..., 10 ms
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\n[simulation]\nduration_s = 0.01\n'
+        '[controller]\nlaw = "python"\npython = "ctl.py:C"\nt_enable_s = 0.0\n'
+    )
+    assert helper_files(tmp_path / "ctl.py") == [str((tmp_path / f"{n}.py").resolve()) for n in ("ha", "hb", "hc")]
+    for _ in range(3):  # each run counts from 0 again
+        assert bc.run(tmp_path / "s.toml").timeseries["gain_R"].min() == 1.0
+    sc = scenario.load(tmp_path / "s.toml")
+    (tmp_path / "hb.py").write_text("calls = []  # edited\n")
+    assert scenario.load(tmp_path / "s.toml").hash != sc.hash
+    # a module whose name the code computes cannot be hashed beforehand: the run says so
+    (tmp_path / "ctl.py").write_text(
+        (tmp_path / "ctl.py").read_text().replace('import_module("hc")', 'import_module("h" + "c")')
+    )
+    with pytest.warns(UserWarning, match=r"its code imported .*hc\.py, which the run's hash does not cover"):
+        bc.run(tmp_path / "s.toml")
+
+
 def test_what_a_controller_is_handed_is_its_own(stateful_scenario, tmp_path):
     # the same gains from a controller that writes into nothing it is handed: the same run, to the bit
     clean = STATEFUL.replace("        info.sensors_m[:] = 0.0", "        pass").replace(

@@ -21,6 +21,7 @@ import os
 import signal
 import sys
 import threading
+import warnings
 from pathlib import Path
 
 from ..errors import ScenarioError
@@ -55,32 +56,59 @@ def source_file(spec: str) -> str | None:
     return found.origin if found is not None and found.origin not in (None, "built-in", "frozen") else None
 
 
-def helper_files(path: str | Path) -> list[str]:
-    """The Python files beside the controller file ``path`` that its code imports (``import helper``,
-    ``from helper import x``, ``from pkg.sub import y`` for a package beside it): the scenario hashes
-    them with the file, and each run imports them afresh. Found from the file's text (its own top level
-    and functions alike); a name that is no file beside it (numpy, biobot_cosim) is left out."""
-    path = Path(path)
+def _imported_names(file: Path) -> list[tuple[Path, str]]:
+    """What ``file`` imports, as (folder the name is found from, dotted name): ``import x``, ``from x import
+    y`` (x and x.y: a module of a package), relative imports from the file's own folder, and
+    ``importlib.import_module("x")`` or ``__import__("x")`` with the name written out."""
     try:
-        tree = ast.parse(path.read_bytes(), str(path))
+        tree = ast.parse(file.read_bytes(), str(file))
     except (OSError, SyntaxError, ValueError):
         return []
-    names = set()
+    out = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            names.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
-            names.add(node.module)
-            names.update(f"{node.module}.{a.name}" for a in node.names)  # from pkg import sub: pkg/sub.py
-    found = []
-    for name in sorted(names):
-        parts = name.split(".")
-        for k in range(1, len(parts) + 1):
-            base = path.parent.joinpath(*parts[:k])
-            for candidate in (base.with_suffix(".py"), base / "__init__.py"):
-                if candidate.is_file() and candidate.resolve() != path.resolve():
-                    found.append(str(candidate.resolve()))
-    return sorted(dict.fromkeys(found))
+            out += [(None, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = None if not node.level else file.parent.parents[node.level - 2] if node.level > 1 else file.parent
+            if node.module:
+                out.append((base, node.module))
+            out += [(base, f"{node.module}.{a.name}" if node.module else a.name) for a in node.names]
+        elif (
+            isinstance(node, ast.Call)
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+            and isinstance(node.args[0].value, str)
+            and (
+                (isinstance(node.func, ast.Attribute) and node.func.attr == "import_module")
+                or (isinstance(node.func, ast.Name) and node.func.id in ("__import__", "import_module"))
+            )
+        ):
+            out.append((None, node.args[0].value))
+    return out
+
+
+def helper_files(path: str | Path) -> list[str]:
+    """The Python files beside the controller file ``path`` that its code imports, and that theirs import
+    in turn (``import helper``, ``from helper import x``, ``from pkg.sub import y`` for a package beside
+    it, a relative import inside such a package, ``importlib.import_module("helper")``): the scenario
+    hashes them with the file, and each run imports them afresh. Found from the files' text (their top
+    level and functions alike); a name that is no file beside it (numpy, biobot_cosim) is left out, and so
+    is a module whose name the code computes (the run warns of one it loads)."""
+    path = Path(path).resolve()
+    found: dict[str, None] = {}
+    todo = [path]
+    while todo:
+        file = todo.pop()
+        for base, name in _imported_names(file):
+            parts = name.split(".")
+            for k in range(1, len(parts) + 1):
+                where = (base or path.parent).joinpath(*parts[:k])
+                for candidate in (where.with_suffix(".py"), where / "__init__.py"):
+                    key = str(candidate.resolve()) if candidate.is_file() else None
+                    if key and candidate.resolve() != path and key not in found:
+                        found[key] = None
+                        todo.append(candidate.resolve())
+    return sorted(found)
 
 
 def helper_files_cached(path: str) -> list[str]:
@@ -159,11 +187,22 @@ def load_class(spec: str) -> type:
                 finally:
                     with contextlib.suppress(ValueError):
                         sys.path.remove(folder)
-                beside = set(helper_files_cached(str(path)))
+                hashed = set(helper_files_cached(str(path)))
                 for added in set(sys.modules) - before:
                     file = getattr(sys.modules[added], "__file__", None)
-                    if isinstance(file, str) and str(Path(file).resolve()) in beside:
-                        _HELPERS.add(added)
+                    if (
+                        isinstance(file, str)
+                        and Path(file).resolve() != path.resolve()
+                        and _beside(Path(file).resolve(), Path(folder))
+                    ):
+                        _HELPERS.add(added)  # imported afresh by the next execution
+                        if str(Path(file).resolve()) not in hashed:
+                            warnings.warn(
+                                f"controller.python: {spec}: its code imported {file}, which the run's hash does not "
+                                "cover (its name is computed, not written in an import): an edit to it is not a "
+                                "new scenario, so a study resumed after one would mix both versions",
+                                stacklevel=2,
+                            )
             else:
                 found = importlib.util.find_spec(where)
                 if found is None or found.origin in (None, "built-in", "frozen") or found.loader is None:
@@ -190,6 +229,12 @@ def load_class(spec: str) -> type:
         if not callable(getattr(cls, "step", None)):
             raise ScenarioError(f"controller.python: {spec}: {name} has no step(obs) method")
         return cls
+
+
+def _beside(file: Path, folder: Path) -> bool:
+    """Whether the module file lies in the controller's folder or below it, and not in an installed
+    package there (a virtual environment beside the controller: numpy is never imported afresh)."""
+    return file.is_relative_to(folder) and not {"site-packages", "dist-packages"} & set(file.parts)
 
 
 def _fresh_name(stem: str) -> str:
