@@ -200,6 +200,11 @@ def test_a_table_override_merges_into_the_base():
         ("simulation.bogus=1", "--set 'simulation.bogus=1': simulation.bogus: unknown key"),
         ("robot={bogus=1}", "--set 'robot={bogus=1}': robot.bogus: unknown key"),
         ("simulation.duration_s.x=1", "--set 'simulation.duration_s.x=1': simulation.duration_s is not a section"),
+        # a third probe: a rule between two keys, named by the one not overridden, did not name the override
+        (
+            "controller.gain_max=1e-300",
+            "--set 'controller.gain_max=1e-300': controller.gain_min: 0.3 is greater than gain_max = 1e-300",
+        ),
     ],
 )
 def test_a_bad_override_is_named_as_such(land_fmus, capsys, override, message):

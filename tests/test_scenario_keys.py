@@ -18,6 +18,7 @@ CASES = [
     ("robot.arm_length_m=1e9", "robot.arm_length_m: value 1000000000.0 is out of range (must be <= 0.1)"),
     ("friction.v_reg_m_s=0", "friction.v_reg_m_s: value 0 is out of range (must be > 0)"),
     ("controller.gain_min=2", "controller.gain_min: 2.0 is greater than gain_max = 1.0"),
+    ("cell.me_max_step_s=1e-300", "cell.me_max_step_s: value 1e-300 is out of range (must be >= 1e-07)"),
     ('cell.joint_x_m=["a", 0.001, 0.002, 0.003]', "cell.joint_x_m[0]: expected a number, got 'a'"),
     ('cell.parameters.T_ref="abc"', "cell.parameters.T_ref: expected"),
     ("environment.O2_ref=nan", "environment.O2_ref: nan is not finite"),

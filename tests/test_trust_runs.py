@@ -509,9 +509,19 @@ def test_one_key_set_twice_on_a_command_line_is_refused(capsys):
     args = ["check", str(VS), "--set", "simulation.duration_s=1", "--set", "simulation.duration_s=2"]
     assert main(args) == 2
     assert _one_error_line(capsys.readouterr().err) == (
-        "error: --set 'simulation.duration_s=2': simulation.duration_s is already set by "
-        "--set 'simulation.duration_s=1' on this command line"
+        "error: --set 'simulation.duration_s=2': sets what --set 'simulation.duration_s=1' sets on this command "
+        "line: give each key once"
     )
+    # a third probe: a key and a table holding it, in either order, on the command line and in bc's set
+    for first, second in (
+        ("controller.k_p=2", "controller={k_p=3.0}"),
+        ("cell.parameters={T_ref=9.0}", "cell.parameters.T_ref=12"),
+    ):
+        assert main(["check", str(VS), "--set", first, "--set", second]) == 2
+        assert f"--set {second!r}: sets what --set {first!r} sets" in capsys.readouterr().err
+    assert main(["check", str(VS), "--set", "controller.k_p=2", "--set", "controller={deadband=0.01}"]) == 0
+    with pytest.raises(ScenarioError, match=r"set 'controller': sets what set 'controller.k_p' sets too"):
+        bc.load_scenario("paper:VS", {"controller.k_p": 2.0, "controller": {"k_p": 3.0}})
 
 
 @pytest.mark.slow  # long (a study, a cluster, a film or a process of its own): the slow tier, which CI runs

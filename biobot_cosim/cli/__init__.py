@@ -15,6 +15,7 @@ import signal
 import sys
 import warnings
 
+from ..cosim.overrides import first_overlap
 from ..errors import BiobotError, ScenarioError
 from . import film, fmu, interop, run, study, system
 
@@ -83,16 +84,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _refuse_a_key_set_twice(items: list[str] | None) -> None:
-    """Two ``--set`` of one key on one command line: refused (which was meant?), as a study's ``set``
-    refuses it; a later override of a file's key is what ``--set`` is for."""
-    seen: dict[str, str] = {}
-    for item in items or []:
-        key = item.split("=", 1)[0].strip() if "=" in item else None
-        if key is None:
-            continue
-        if key in seen:
-            raise BiobotError(f"--set {item!r}: {key} is already set by --set {seen[key]!r} on this command line")
-        seen[key] = item
+    """Two ``--set`` of one key on one command line (``controller.k_p=2`` and ``controller={k_p=3.0}`` too):
+    refused (which was meant?), as a study's ``set`` refuses it; a later override of a file's key is what
+    ``--set`` is for."""
+    items = list(items or [])
+    both = first_overlap(items)
+    if both:
+        later, earlier = (items[k] for k in both)
+        raise BiobotError(f"--set {later!r}: sets what --set {earlier!r} sets on this command line: give each key once")
 
 
 def _raise_interrupt(signum, frame) -> None:

@@ -62,6 +62,10 @@ def override_strings(changes: Mapping[str, object], origin: str = "--set") -> li
             problems.append(f"{origin} {key}: {exc}")
     if problems:
         raise ScenarioError(problems)
+    both = first_overlap(out)
+    if both:
+        later, earlier = (list(changes)[k] for k in both)
+        raise ScenarioError(f"{origin} {later!r}: sets what {origin} {earlier!r} sets too: give each key once")
     return out
 
 
@@ -87,6 +91,34 @@ def _leaves(parts: list[str], value) -> list[str]:
     if isinstance(value, dict) and value:
         return [leaf for k, v in value.items() for leaf in _leaves([*parts, str(k)], v)]
     return [".".join(parts)]
+
+
+def overlaps(a: str, b: str) -> bool:
+    """Whether two scenario key paths set the same value (equal, or one a table holding the other)."""
+    a, b = a.strip(), b.strip()
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
+
+
+def override_leaves(item: str) -> list[str]:
+    """The key paths ``section.key=value`` sets: its key, or each key of a table value
+    (``controller={k_p=3.0}`` sets controller.k_p); the key as written where the value does not parse."""
+    try:
+        return _leaves(*_split_override(item))
+    except ValueError:
+        return [item.split("=", 1)[0].strip()] if "=" in item else []
+
+
+def first_overlap(items: list[str]) -> tuple[int, int] | None:
+    """(i, j), j < i: the first override that sets a value an earlier one set (``controller.k_p=2`` and
+    ``controller={k_p=3.0}``: which was meant?), or None."""
+    seen: list[tuple[int, list[str]]] = []
+    for i, item in enumerate(items):
+        leaves = override_leaves(item)
+        for j, earlier in seen:
+            if any(overlaps(a, b) for a in leaves for b in earlier):
+                return i, j
+        seen.append((i, leaves))
+    return None
 
 
 def apply_overrides(data: dict, overrides: list[str], origin: str = "--set") -> dict:
@@ -138,6 +170,14 @@ def blame_overrides(
         for label, item, leaves in sets:
             if any(leaf == key or leaf.startswith(key + ".") or key.startswith(leaf + ".") for leaf in leaves):
                 culprit = (label, item)
+        if culprit is None and key:  # a rule between two keys, named by the other ("gain_min: ... gain_max = x")
+            section = key.rpartition(".")[0]
+            for label, item, leaves in sets:
+                if any(
+                    leaf.rpartition(".")[0] == section and f" {leaf.rpartition('.')[2]} = " in problem
+                    for leaf in leaves
+                ):
+                    culprit = (label, item)
         if culprit is None or not key or not problem.startswith(f"{where}: "):
             out.append(problem)
         else:

@@ -246,7 +246,10 @@ class Cell(BaseModel):
         "auto", description="the FMI interface: co-simulation where the FMU has it (auto), else model exchange"
     )
     me_max_step_s: float = Field(
-        1e-4, gt=0, le=1.0, description="model exchange: the longest RK4 step the orchestrator takes"
+        1e-4,
+        ge=1e-7,  # the finest step any model here needs (cells.importer.solvers.MIN_STEP_S); 1e-300 never ended
+        le=1.0,
+        description="model exchange: the longest RK4 step the orchestrator takes (1e-7 s at the finest)",
     )
     hypoxia_force_drop: float = Field(
         0.0,

@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..cosim.overrides import override_with_paths_from
+from ..cosim.overrides import overlaps, override_with_paths_from
 from ..cosim.scenario_validation import describe_problem
 from ..cosim.schema import check_name
 from ..errors import ScenarioError
@@ -231,12 +231,6 @@ class StudySettings(BaseModel):
     timeseries: list[str] = Field(default_factory=list, description="signals kept per point (none by default)")
     plots: list[str] = Field(default_factory=lambda: ["speed_um_s"], description="metrics the report draws")
     design: Design
-
-
-def overlaps(a: str, b: str) -> bool:
-    """Whether two scenario key paths set the same value (equal, or one a table holding the other)."""
-    a, b = a.strip(), b.strip()
-    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
 
 
 def scenario_path(reference: str, study_dir: Path) -> Path:
