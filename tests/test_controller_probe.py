@@ -213,3 +213,21 @@ def test_a_controller_fmus_parameters_are_its_own_and_checked_as_a_run_initialis
     refused = FmuController("builtin:DifferenceController", {"k_p": -5.0}).initialisation_problem()
     assert "invalid parameter k_p = -5: must be >= 0" in refused
     assert FmuController(fmu_file("builtin:DifferenceController"), {"k_p": 2.0}).initialisation_problem() is None
+
+
+def test_a_long_double_beyond_any_float_and_a_reset_that_is_no_method_are_refused(tmp_path):
+    # a third probe: np.longdouble("1e4000") was "gain_L = inf", not the value returned; reset = 5 was skipped
+    import numpy as np
+
+    from biobot_cosim.controllers import checked_commands
+    from biobot_cosim.errors import SimulationError
+
+    if np.finfo(np.longdouble).max > 1e308:  # an 80- or 128-bit long double (x86, not every platform)
+        with pytest.raises(SimulationError, match=r"expected \(gain_L, gain_R\), two real numbers"):
+            checked_commands("mine", 1.0, (np.longdouble("1e4000"), 1.0), 1.0)
+    (tmp_path / "c.py").write_text("class C:\n    reset = 5\n    def step(self, obs):\n        return (1.0, 1.0)\n")
+    (tmp_path / "s.toml").write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\n[controller]\nlaw = "python"\npython = "c.py:C"\n'
+    )
+    with pytest.raises(ScenarioError, match=r"C\.reset is 5, not a method \(reset\(\) is optional"):
+        bc.load_scenario(tmp_path / "s.toml")

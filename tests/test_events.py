@@ -59,3 +59,15 @@ def test_an_event_must_name_a_real_key_and_a_value_of_its_type(tmp_path, event, 
     with pytest.raises(ScenarioError) as info:
         scenario.load(f)
     assert message in str(info.value)
+
+
+def test_the_keys_an_unknown_event_key_is_offered_are_those_an_event_may_set(tmp_path):
+    # a third probe: the list offered controller.pacing and environment.target_*, which events are refused for
+    f = tmp_path / "bad.toml"
+    f.write_text('name = "x"\n[[events]]\nt_s = 1.0\nset = "controller.nope"\nvalue = 1.0\n')
+    with pytest.raises(ScenarioError) as info:
+        scenario.load(f)
+    known = str(info.value).split("(known: ")[1]
+    assert "controller.k_p" in known and "environment.centre_x_m" in known
+    for fixed in ("controller.pacing", "environment.target_x_m", "environment.target_radius_m", "gain_source"):
+        assert fixed not in known

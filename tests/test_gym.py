@@ -107,6 +107,8 @@ def test_an_episode_ends_at_the_target(land_fmus):
         ({"set": {"controller": {"pacing": True}}}, "set['controller.pacing']: the environment's pacing argument"),
         ({"duration_s": 5, "set": {"simulation.duration_s": 8}}, "duration_s = 5 and set['simulation.duration_s']"),
         ({"set": {"controller.gain_source": "local"}}, "set['controller.gain_source']: the environment sets it"),
+        ({"set": {"controller.fmu": "mine.fmu"}}, "set['controller.fmu']: the environment sets it"),
+        ({"set": {"controller.parameters": {"x": 1}}}, "set['controller.parameters.x']: the environment sets it"),
     ],
 )
 def test_bad_arguments_are_refused_in_one_line_before_any_work(kwargs, message):

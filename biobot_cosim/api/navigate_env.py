@@ -33,6 +33,8 @@ ENV_OWNED = (
     "controller.law",
     "controller.gain_source",  # the old name of controller.law
     "controller.python",
+    "controller.fmu",
+    "controller.parameters",  # the agent's own: the environment's class takes none
     "controller.enabled",
     "controller.t_enable_s",
     "controller.rate",
@@ -100,7 +102,8 @@ class NavigateEnv(gym.Env):
         if owned:  # the agent is the controller: a key that would take it from the agent is refused
             raise ValueError(
                 f"Navigate-v0: set[{owned[0]!r}]: the environment sets it (the agent's actions are the commands: "
-                "controller.law, python, enabled, t_enable_s and rate are the environment's; step_s sets the rate)"
+                "controller.law, python, fmu, parameters, enabled, t_enable_s and rate are the environment's; "
+                "step_s sets the rate)"
             )
         if "controller.pacing" in given:
             raise ValueError(

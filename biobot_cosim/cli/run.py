@@ -119,8 +119,8 @@ def batch_jobs(requested: int, n_scenarios: int) -> int:
     limit = MAX_JOBS_PER_CORE * cores
     if requested < 1:
         raise BiobotError(
-            f"--jobs {requested}: must be a whole number from 1 (one scenario at a time) to {limit} "
-            f"({MAX_JOBS_PER_CORE} per CPU core here)"
+            f"--jobs {requested}: must be a whole number of at least 1 (one scenario at a time); more than "
+            f"{limit} ({MAX_JOBS_PER_CORE} per CPU core here) run {limit} at a time"
         )
     jobs = min(requested, n_scenarios)
     if jobs > limit:

@@ -228,6 +228,12 @@ def load_class(spec: str) -> type:
             raise ScenarioError(f"controller.python: {spec}: {where} has no class {name}")
         if not callable(getattr(cls, "step", None)):
             raise ScenarioError(f"controller.python: {spec}: {name} has no step(obs) method")
+        for optional in ("reset", "close"):  # optional, but not an attribute of another kind under that name
+            if hasattr(cls, optional) and not callable(getattr(cls, optional)):
+                raise ScenarioError(
+                    f"controller.python: {spec}: {name}.{optional} is {getattr(cls, optional)!r}, not a method "
+                    f"({optional}() is optional: leave it out, or define it)"
+                )
         return cls
 
 

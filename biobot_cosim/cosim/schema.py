@@ -335,7 +335,10 @@ class Event(BaseModel):
         section, _, key = self.set.partition(".")
         model = EVENT_SECTIONS.get(section)
         if model is None or key not in model.model_fields:
-            known = ", ".join(f"{s}.{k}" for s, m in EVENT_SECTIONS.items() for k in m.model_fields)
+            fixed = (*FIXED_BY_EVENTS, "controller.pacing", "controller.gain_source")  # set for the whole run
+            known = ", ".join(
+                f"{s}.{k}" for s, m in EVENT_SECTIONS.items() for k in m.model_fields if f"{s}.{k}" not in fixed
+            )
             raise ValueError(f"set: {self.set!r} is not an environment.* or controller.* key (known: {known})")
         if self.set in FIXED_BY_EVENTS:  # the run's arrival and every navigation metric measure from it
             raise ValueError(
@@ -490,7 +493,8 @@ def _type_name(annotation) -> str:
     if origin is tuple:
         return "list of numbers" if args[-1:] == (Ellipsis,) else f"{len(args)} numbers"
     if origin is list:
-        return f"list of {_type_name(args[0])}s"
+        inner = _type_name(args[0])
+        return f"list of ({inner})" if inner.endswith("s") else f"list of {inner}s"  # of (2 numbers): pairs
     if origin is dict:
         return "table"
     return {float: "number", int: "integer", bool: "boolean", str: "string"}.get(
@@ -514,6 +518,7 @@ UNIT_SUFFIXES = {  # the unit a key name ends with, longest first
     "_N_s_m": "N.s/m",
     "_kg_m3": "kg/m^3",
     "_per_m": "1/m",
+    "_per_s": "1/s",
     "_m_s2": "m/s^2",
     "_N_m": "N/m",
     "_m_s": "m/s",

@@ -28,7 +28,10 @@ def real_number(value) -> float | None:
         return None
     try:
         if isinstance(value, numbers.Real):
-            return float(value)
+            x = float(value)
+            if math.isinf(x) and np.isfinite(value):  # a finite number beyond any float (a long double 1e4000)
+                return None
+            return x
         if hasattr(value, "__array__") and not isinstance(value, str | bytes):
             try:
                 a = np.asarray(value)
