@@ -308,6 +308,11 @@ def test_the_helpers_a_helper_imports_and_a_named_import_module_are_fresh_and_ha
     assert helper_files(tmp_path / "ctl.py") == [str((tmp_path / f"{n}.py").resolve()) for n in ("ha", "hb", "hc")]
     for _ in range(3):  # each run counts from 0 again
         assert bc.run(tmp_path / "s.toml").timeseries["gain_R"].min() == 1.0
+    (tmp_path / "pkg").mkdir()  # a package beside it, whose __init__ imports its module relatively
+    (tmp_path / "pkg" / "__init__.py").write_text("from . import sub\n")
+    (tmp_path / "pkg" / "sub.py").write_text("x = 1\n")
+    (tmp_path / "p.py").write_text("import pkg\n")
+    assert helper_files(tmp_path / "p.py") == [str((tmp_path / "pkg" / n).resolve()) for n in ("__init__.py", "sub.py")]
     sc = scenario.load(tmp_path / "s.toml")
     (tmp_path / "hb.py").write_text("calls = []  # edited\n")
     assert scenario.load(tmp_path / "s.toml").hash != sc.hash

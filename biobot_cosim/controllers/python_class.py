@@ -69,7 +69,7 @@ def _imported_names(file: Path) -> list[tuple[Path, str]]:
         if isinstance(node, ast.Import):
             out += [(None, a.name) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
-            base = None if not node.level else file.parent.parents[node.level - 2] if node.level > 1 else file.parent
+            base = file.parents[node.level - 1] if node.level else None  # from . import x: the file's folder
             if node.module:
                 out.append((base, node.module))
             out += [(base, f"{node.module}.{a.name}" if node.module else a.name) for a in node.names]
@@ -190,13 +190,10 @@ def load_class(spec: str) -> type:
                 hashed = set(helper_files_cached(str(path)))
                 for added in set(sys.modules) - before:
                     file = getattr(sys.modules[added], "__file__", None)
-                    if (
-                        isinstance(file, str)
-                        and Path(file).resolve() != path.resolve()
-                        and _beside(Path(file).resolve(), Path(folder))
-                    ):
+                    file = Path(file).resolve() if isinstance(file, str) else None
+                    if file is not None and file != path.resolve() and _beside(file, Path(folder)):
                         _HELPERS.add(added)  # imported afresh by the next execution
-                        if str(Path(file).resolve()) not in hashed:
+                        if str(file) not in hashed:
                             warnings.warn(
                                 f"controller.python: {spec}: its code imported {file}, which the run's hash does not "
                                 "cover (its name is computed, not written in an import): an edit to it is not a "
