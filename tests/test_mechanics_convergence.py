@@ -20,6 +20,7 @@ def _cycle(dt_s, scheme="implicit", kinematics_every_s=DEFAULT_KINEMATICS_S):
     )
 
 
+@pytest.mark.slow  # a convergence check (about 10 s): the slow tier, which CI runs too
 def test_the_default_step_matches_the_explicit_reference_over_a_cycle():
     # friction as an explicit force at 1e-5 s is the fine-step reference (docs/mechanics.md); the
     # default step (2 ms, Jacobians every 10 ms) is within 0.5 % of it (measured: -0.03 %)

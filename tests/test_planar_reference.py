@@ -38,6 +38,7 @@ def test_creep_matches_the_planar_model():
     assert v_pybullet == pytest.approx(v_planar, rel=0.02)
 
 
+@pytest.mark.slow  # a comparison check (about 10 s): the slow tier, which CI runs too
 def test_crawling_matches_the_planar_model_over_one_cycle():
     # symmetric torques: the H-robot moves straight, like one arm with half the rod and load; two
     # models that share only the force laws agree to 1 % (measured over 1.5 s: -0.06 %, docs/mechanics.md)
