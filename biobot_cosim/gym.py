@@ -21,7 +21,11 @@ def register_envs() -> None:
     from gymnasium.envs.registration import register, registry
 
     if ENV_ID not in registry:
-        register(id=ENV_ID, entry_point="biobot_cosim.api.navigate_env:NavigateEnv")
+        # without gymnasium's passive checker: the environment passes its full check_env (tests/test_gym.py),
+        # and the passive checker of gymnasium 1.x marks its first reset checked before running it, so that a
+        # first reset the environment refuses (a bad option) breaks the next two steps with a TypeError of
+        # its own (gym.make(..., disable_env_checker=False) puts it back, with that flaw)
+        register(id=ENV_ID, entry_point="biobot_cosim.api.navigate_env:NavigateEnv", disable_env_checker=True)
 
 
 register_envs()

@@ -277,7 +277,9 @@ def test_an_accuracy_preset_with_its_own_keys_is_one_problem():
 @pytest.mark.parametrize("jobs", ["0", "-1"])
 def test_jobs_below_one_is_refused_before_anything(tmp_path, capsys, jobs):
     assert main(["run", VS, "-o", str(tmp_path), "--jobs", jobs, *SHORT]) == 2
-    _one_error(capsys, f"--jobs {jobs}: must be a whole number of at least 1", f"({MAX_JOBS_PER_CORE} per CPU core here)")
+    _one_error(
+        capsys, f"--jobs {jobs}: must be a whole number of at least 1", f"({MAX_JOBS_PER_CORE} per CPU core here)"
+    )
     assert not (tmp_path / "VS").exists()
 
 

@@ -189,8 +189,11 @@ def test_a_controller_enabled_after_the_run_ends_is_noted_at_check():
     # issue 36 (a leftover): controller.t_enable_s beyond the run's end passed check without a word
     from biobot_cosim.cosim.checks import load_checked
 
-    with pytest.warns(UserWarning, match=r"controller.t_enable_s: 70 s is not before the end of the run .*60 s"):
+    with pytest.warns(UserWarning, match=r"controller.t_enable_s: 70 s is after the end of the run .*60 s.*never"):
         load_checked(PAPER_SCENARIOS["VG"], ["controller.t_enable_s=70"])
+    # a fourth probe: at the end itself the controller is called once, for the last row: said so
+    with pytest.warns(UserWarning, match=r"60 s is the end of the run: the controller is called once, for the last"):
+        load_checked(PAPER_SCENARIOS["VG"], ["controller.t_enable_s=60"])
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # before the end: nothing to say
         load_checked(PAPER_SCENARIOS["VG"], ["controller.t_enable_s=59"])
@@ -231,3 +234,43 @@ def test_a_long_double_beyond_any_float_and_a_reset_that_is_no_method_are_refuse
     )
     with pytest.raises(ScenarioError, match=r"C\.reset is 5, not a method \(reset\(\) is optional"):
         bc.load_scenario(tmp_path / "s.toml")
+
+
+def test_a_command_whose_repr_or_lookup_raises_is_named_in_one_line():
+    # a fourth probe: a value whose repr raises, or a mapping whose lookup raises, crashed with a raw traceback
+    from collections.abc import Mapping
+
+    from biobot_cosim.controllers.interface import checked_command_set
+    from biobot_cosim.errors import SimulationError
+
+    class BadRepr:
+        def __repr__(self):
+            raise RuntimeError("repr boom")
+
+    class BadMap(Mapping):
+        def __getitem__(self, k):
+            raise KeyError(k)
+
+        def __iter__(self):
+            return iter(("gain_L", "gain_R"))
+
+        def __len__(self):
+            return 2
+
+    with pytest.raises(SimulationError, match=r"controller mine returned a BadRepr \(its repr cannot be shown\)"):
+        checked_command_set("mine", 1.0, BadRepr(), 1.0)
+    with pytest.raises(SimulationError, match=r"controller mine returned a BadMap that raised KeyError when it was"):
+        checked_command_set("mine", 1.0, BadMap(), 1.0)
+
+
+def test_an_event_that_moves_a_controller_fmus_sensors_is_checked_at_check(tmp_path):
+    # a fourth probe: an event giving a controller FMU three sensors passed check and failed the run at 1 s
+    from biobot_cosim.cosim.checks import load_checked
+
+    (tmp_path / "e.toml").write_text(
+        f'extends = "{V_45.as_posix()}"\n[simulation]\nduration_s = 2.0\n[controller]\nlaw = "fmu"\n'
+        'fmu = "builtin:DifferenceController"\n[[events]]\nt_s = 1.0\nset = "controller.sensors_m"\n'
+        "value = [[1e-3, 1e-3], [1e-3, -1e-3], [0.0, 0.0]]\n"
+    )
+    with pytest.raises(ScenarioError, match=r"events\[0\]: at t = 1 s, controller.sensors_m = .*input O2_1 is missing"):
+        load_checked(tmp_path / "e.toml")

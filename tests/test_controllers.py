@@ -110,6 +110,11 @@ def test_the_bilateral_law_takes_its_sensors_in_left_right_pairs():
     ):
         with pytest.raises(ValueError, match=re.escape(message)):
             ControllerSettings(law="bilateral", sensors_m=sensors)
+    # a fourth probe: the difference and local laws took a swapped pair, and would steer the wrong way
+    for law in ("difference", "local", "bilateral"):
+        with pytest.raises(ValueError, match=re.escape("sensors_m[0], sensors_m[1]: a (left, right) pair, but the")):
+            ControllerSettings(law=law, sensors_m=[[1e-3, -1e-3], [1e-3, 1e-3]])
+        assert ControllerSettings(law=law, sensors_m=[[1e-3, 1e-3], [1e-3, -1e-3]]).sensors_m[0] == (1e-3, 1e-3)
 
 
 @pytest.mark.slow  # two 33 s runs of the designed robot (about 1.5 s)

@@ -108,6 +108,8 @@ def test_an_episode_ends_at_the_target(land_fmus):
         ({"duration_s": 5, "set": {"simulation.duration_s": 8}}, "duration_s = 5 and set['simulation.duration_s']"),
         ({"set": {"controller.gain_source": "local"}}, "set['controller.gain_source']: the environment sets it"),
         ({"set": {"controller.fmu": "mine.fmu"}}, "set['controller.fmu']: the environment sets it"),
+        # a fourth probe: a start heading given by set was silently replaced by each reset's
+        ({"set": {"simulation.start_heading_deg": 45.0}}, "set['simulation.start_heading_deg']: each reset() sets"),
         ({"set": {"controller.parameters": {"x": 1}}}, "set['controller.parameters.x']: the environment sets it"),
     ],
 )
@@ -342,3 +344,14 @@ def test_an_action_outside_the_space_is_clipped_with_a_warning_once():
         assert tuple(env._law.command) == (0.0, 1.0)
     finally:
         env.close()
+
+
+def test_after_a_refused_first_reset_the_next_reset_and_steps_work(land_fmus):
+    # a fourth probe: gymnasium's passive checker broke the two steps after a refused first reset (TypeError)
+    env = gym.make("biobot_cosim/Navigate-v0", duration_s=3.0)
+    with pytest.raises(ValueError, match="reset option start_heading_deg = True"):
+        env.reset(options={"start_heading_deg": True})
+    env.reset(seed=0)
+    ts = [env.step((1.0, 0.5))[4]["t_s"] for _ in range(2)]
+    assert ts == pytest.approx([1.5, 3.0])
+    env.close()

@@ -110,6 +110,11 @@ class NavigateEnv(gym.Env):
                 "Navigate-v0: set['controller.pacing']: the environment's pacing argument sets it (pacing=True: the "
                 "actions then hold each arm's period too)"
             )
+        if "simulation.start_heading_deg" in given:  # each reset sets it: drawn, or its option
+            raise ValueError(
+                "Navigate-v0: set['simulation.start_heading_deg']: each reset() sets the start heading (drawn from "
+                "the seed, or reset(options={'start_heading_deg': ...}))"
+            )
         if duration_s is not None and "simulation.duration_s" in given:
             raise ValueError(
                 f"Navigate-v0: duration_s = {duration_s!r} and set['simulation.duration_s'] both give the episode's "

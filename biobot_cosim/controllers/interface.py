@@ -145,8 +145,23 @@ def checked_command_set(
     """((gain_L, gain_R), (period_L_s, period_R_s) or None) from what a controller returned: a pair of
     gains, or a mapping of gains and (with pacing: ``period_range`` = (period_min_s, period_max_s)) beat
     periods, a period None where the mapping has none. A SimulationError names the controller, the time
-    and the value of anything else. A labelled vector (a pandas Series whose index is not 0, 1, ...) is a
-    mapping of its labels, not a pair by position."""
+    and the value of anything else, and of a value that raises when it is read (a mapping whose lookup
+    raises, an object whose length or items do). A labelled vector (a pandas Series whose index is not 0,
+    1, ...) is a mapping of its labels, not a pair by position."""
+    try:
+        return _command_set(name, t_s, value, gain_max, period_range)
+    except SimulationError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the value's own code raised while it was read
+        raise SimulationError(
+            f"controller {name} returned a {type(value).__name__} that raised {type(exc).__name__} when it was "
+            "read as a command",
+            t_s=t_s,
+            participant=f"controller {name}",
+        ) from None
+
+
+def _command_set(name, t_s, value, gain_max, period_range):
     labels = getattr(value, "index", None)
     if hasattr(value, "to_dict") and labels is not None and list(labels) != list(range(len(labels))):
         value = value.to_dict()
@@ -193,5 +208,8 @@ def checked_command_set(
 
 
 def _short(value) -> str:
-    text = " ".join(repr(value).split())  # one line, whatever the value's repr spreads over
+    try:
+        text = " ".join(repr(value).split())  # one line, whatever the value's repr spreads over
+    except Exception:  # noqa: BLE001 - a repr of the user's that raises
+        return f"a {type(value).__name__} (its repr cannot be shown)"
     return text if len(text) <= 80 else text[:77] + "..."

@@ -187,18 +187,12 @@ class ControllerSettings(BaseModel):
             raise ValueError("fmu: law = 'fmu' needs controller.fmu = 'file.fmu' or 'builtin:DifferenceController'")
         if self.fmu and self.law != "fmu":
             raise ValueError(f"fmu: set, but law = {self.law!r} (set law = 'fmu' to use it)")
-        if self.law == "difference" and len(self.sensors_m) not in (0, 2):
-            raise ValueError(
-                f"sensors_m: the difference law needs two sensors (left, right), got {len(self.sensors_m)}"
-            )
-        if self.law == "local" and len(self.sensors_m) not in (0, 2):
-            raise ValueError(f"sensors_m: the local law needs two sensors (left, right), got {len(self.sensors_m)}")
-        if self.law == "bilateral":
-            n = len(self.sensors_m)
-            if n % 2:
-                raise ValueError(
-                    f"sensors_m: the bilateral law needs its sensors in (left, right) pairs, got {n} sensors"
-                )
+        n = len(self.sensors_m)
+        if self.law in ("difference", "local") and n not in (0, 2):
+            raise ValueError(f"sensors_m: the {self.law} law needs two sensors (left, right), got {n}")
+        if self.law == "bilateral" and n % 2:
+            raise ValueError(f"sensors_m: the bilateral law needs its sensors in (left, right) pairs, got {n} sensors")
+        if self.law in ("difference", "local", "bilateral"):  # a swapped pair would steer the wrong way
             for k in range(0, n, 2):
                 (_, y_left), (_, y_right) = self.sensors_m[k], self.sensors_m[k + 1]
                 if y_left <= y_right:

@@ -76,17 +76,20 @@ def check_cell_models(scenario: Scenario) -> list[str]:
 
 
 def _controller_notes(scenario: Scenario) -> list[str]:
-    """What is allowed but does nothing: a controller enabled at or after the run's end never steers."""
+    """What is allowed but does nothing: a controller enabled at or after the run's end steers no step."""
     c, end_s = scenario.settings.controller, scenario.settings.simulation.duration_s
     if (
         c.enabled
         and c.t_enable_s >= end_s
         and not any(ev.set == "controller.t_enable_s" for ev in scenario.settings.events)
     ):
-        return [
-            f"{scenario.path}: controller.t_enable_s: {c.t_enable_s:g} s is not before the end of the run "
-            f"(simulation.duration_s = {end_s:g} s): the controller never steers (both commands stay 1)"
-        ]
+        what = (
+            "after the end of the run (simulation.duration_s = {end:g} s): the controller is never called (both "
+            "commands stay 1)"
+            if c.t_enable_s > end_s
+            else "the end of the run: the controller is called once, for the last row, and steers no step"
+        )
+        return [f"{scenario.path}: controller.t_enable_s: {c.t_enable_s:g} s is {what.format(end=end_s)}"]
     return []
 
 
@@ -209,8 +212,8 @@ def event_controller_problems(scenario: Scenario) -> list[str]:
 
 
 def _event_parameter_problems(scenario: Scenario) -> list[str]:
-    """An event that sets ``controller.parameters`` (or switches the law to a class or an FMU) with values the
-    controller cannot be made with, as the start's are checked: the controller as the events leave it, made."""
+    """An event that sets ``controller.parameters`` or ``sensors_m`` (or switches the law to a class or an FMU)
+    with values the controller cannot be made with (an FMU's inputs for the sensors), as the start's are checked: the controller as the events leave it, made."""
     from pydantic import ValidationError
 
     c = scenario.settings.controller
@@ -223,7 +226,7 @@ def _event_parameter_problems(scenario: Scenario) -> list[str]:
             c = type(c).model_validate({**c.model_dump(), key: ev.value})
         except ValidationError:
             continue  # the schema refused it already
-        if key not in ("parameters", "law") or c.law not in ("python", "fmu"):
+        if key not in ("parameters", "law", "sensors_m") or c.law not in ("python", "fmu"):
             continue
         at = f"{scenario.path}: events[{k}]: at t = {ev.t_s:g} s, {ev.set} = {ev.value!r}"
         try:
