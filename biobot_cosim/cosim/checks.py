@@ -212,8 +212,9 @@ def event_controller_problems(scenario: Scenario) -> list[str]:
 
 
 def _event_parameter_problems(scenario: Scenario) -> list[str]:
-    """An event that sets ``controller.parameters`` or ``sensors_m`` (or switches the law to a class or an FMU)
-    with values the controller cannot be made with (an FMU's inputs for the sensors), as the start's are checked: the controller as the events leave it, made."""
+    """An event that sets ``controller.parameters`` or ``sensors_m`` (or switches the law to a class or an
+    FMU) with values the controller cannot be made with (an FMU's inputs for the sensors), as the start's
+    are checked: the controller as the events leave it, made."""
     from pydantic import ValidationError
 
     c = scenario.settings.controller
