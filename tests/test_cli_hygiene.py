@@ -429,3 +429,12 @@ def test_report_docs_replaces_its_block_and_keeps_the_rest(tmp_path):
     bare.write_text("# Bare\n")
     update_docs(bare, table, "biobot-cosim report x")
     assert bare.read_text().startswith("# Bare\n\n" + BEGIN) and bare.read_text().rstrip().endswith(END)
+
+
+@pytest.mark.parametrize("command", [["run", VS, *SHORT], ["report", "x"], ["study", "x.toml"]])
+def test_an_empty_output_path_is_refused(tmp_path, capsys, monkeypatch, command):
+    # a fourth probe: run -o '' wrote into the working folder (bc.run(output='') refused it)
+    monkeypatch.chdir(tmp_path)
+    assert main([*command, "-o", ""]) == 2
+    _one_error(capsys, "-o '': names no folder or file")
+    assert list(tmp_path.iterdir()) == []

@@ -458,7 +458,7 @@ def test_a_role_mapped_twice_and_empty_options_are_refused(tmp_path, decay, guar
     assert main([*args, "--map", "tension=cell.x", "--map", "tension=cell.T_active"]) == 2
     _one_error(capsys, str(decay), "--map tension=cell.T_active: tension is already mapped (--map tension=cell.x)")
     assert main(["fmu", "import", str(decay), "-o", ""]) == 2
-    _one_error(capsys, str(decay), "-o '': empty")
+    _one_error(capsys, "-o '': names no folder or file")  # the CLI's one check of every command's -o
     assert main([*args, "--mapping", ""]) == 2
     _one_error(capsys, str(decay), "--mapping '': empty")
 

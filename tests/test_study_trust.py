@@ -375,6 +375,10 @@ def test_overrides_conflicts_and_the_command_line_winning(tmp_path):
     twice = _study(tmp_path, extra='set = ["robot.E_Pa=6e4", "robot.E_Pa=7e4"]')
     with pytest.raises(ScenarioError, match=r"set\[1\]: sets robot.E_Pa again .*set\[0\] did"):
         load_study(twice)
+    # a fourth probe: a --set over a key of the file's own set was refused as "again", though --set wins
+    own = _study(tmp_path, extra='set = ["robot.E_Pa=6e4"]')
+    bases = check_study(load_study(own, ["robot.E_Pa=7e4"]))
+    assert bases.scenarios["paper:VS"].robot.E_Pa == 7e4
     both = _study(tmp_path, extra='set = ["simulation.duration_s=1.0"]')
     with pytest.raises(ScenarioError, match=r"set\[0\]: sets simulation.duration_s, and duration_s sets it too"):
         load_study(both)

@@ -239,7 +239,8 @@ class NavigateEnv(gym.Env):
             self._warned_clip = True  # once an environment: an agent exploring past the bounds would flood
             warnings.warn(
                 f"Navigate-v0: action {a.tolist()} at t = {self._cs.t_s:.6g} s is outside the action space "
-                f"[{space.low.tolist()}, {space.high.tolist()}]: clipped to it (said once)",
+                f"[{', '.join(f'{x:.6g}' for x in space.low)}] to [{', '.join(f'{x:.6g}' for x in space.high)}]: "
+                "clipped to it (said once)",
                 stacklevel=2,
             )
         gains = tuple(float(g) for g in np.clip(a[:2], 0.0, self.gain_max))

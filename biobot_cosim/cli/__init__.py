@@ -48,6 +48,9 @@ def main(argv: list[str] | None = None) -> int:
     old_term = _sigterm_as_interrupt()
     try:
         _refuse_a_key_set_twice(getattr(args, "set", None))
+        output = getattr(args, "output", None)
+        if isinstance(output, str) and not output.strip():  # "" is no path: it would be the working folder
+            raise BiobotError(f"-o {output!r}: names no folder or file; give one, or leave -o out for the default")
         return int(args.func(args) or 0)
     except BiobotError as exc:
         problems = getattr(exc, "problems", None)

@@ -20,13 +20,14 @@ def _cmd_export_ssp(args) -> int:
 def _cmd_export_fmu(args) -> int:
     from ..api.runs import checked_scenario as load_checked  # a file or a packaged name (paper:VS)
     from ..system.robot_export import export_robot_fmu
+    from ..system.robot_fmu import OUTPUTS
     from ..system.ssp_problems import stop_at_target_note
 
     sc = load_checked(args.scenario, args.set)
     path = export_robot_fmu(sc, Path(args.output), overwrite=args.overwrite)
     for note in stop_at_target_note(sc, "an FMU"):
         print(f"note: {note}")
-    print(f"wrote {path} (inputs gain_L, gain_R; outputs rod_x_m, rod_y_m, heading_rad, speed_m_s)")
+    print(f"wrote {path} (inputs gain_L, gain_R; outputs {', '.join(OUTPUTS)})")
     return 0
 
 

@@ -39,7 +39,7 @@ def _parameter(value):
     """A user controller's parameter: a finite number, a Boolean or a string (a TOML scalar)."""
     if isinstance(value, bool | str) or (isinstance(value, int | float) and math.isfinite(value)):
         return value
-    raise ValueError(f"expected a number, a Boolean or a string, got {value!r}")
+    raise ValueError(f"expected a finite number, a Boolean or a string, got {value!r}")
 
 
 class ControllerSettings(BaseModel):

@@ -49,7 +49,7 @@ def _parameter_value(value):
     """An FMU parameter: a finite number, or true/false for a Boolean one."""
     if isinstance(value, bool) or (isinstance(value, int | float) and math.isfinite(value)):
         return value
-    raise ValueError(f"expected a number, got {value!r}")
+    raise ValueError(f"expected a finite number (or true or false), got {value!r}")
 
 
 ParameterValue = Annotated[Any, BeforeValidator(_parameter_value)]

@@ -384,11 +384,11 @@ def render(
             f"{out}: a file of that name exists; {words.overwrite_option} to replace it, or give another name"
         )
     ensure_writable_file(out, "film")
-    for name, value in (("speed", speed), ("fps", fps)):
+    for name, value in (("speed", speed), ("fps", fps)):  # each named alone: fps 0 is not the speed's fault
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise OutputError(f"{name}: {value!r} is not a number")
-    if not (speed > 0 and fps > 0 and math.isfinite(speed) and math.isfinite(fps)):
-        raise OutputError(f"speed {speed} and fps {fps} must be positive numbers")
+        if not (value > 0 and math.isfinite(value)):
+            raise OutputError(f"{name} {value:g}: must be a positive number")
     if out.suffix.lower() == ".gif" and fps > 50:
         raise OutputError(
             f"fps {fps:g}: a GIF's frame delays are in hundredths of a second and viewers slow delays under "

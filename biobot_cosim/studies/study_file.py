@@ -371,7 +371,10 @@ def load_study(path: str | Path, overrides: list[str] | None = None, base_dir: s
     keys_set: dict[str, int] = {}
     for i, item in enumerate(settings.set):
         key = item.split("=", 1)[0].strip()
-        earlier = next((j for k, j in keys_set.items() if key and overlaps(k, key)), None)
+        own = i < len(study.own_set)  # a --set over the file's own set is what --set is for: it wins
+        earlier = next(
+            (j for k, j in keys_set.items() if key and overlaps(k, key) and (j < len(study.own_set)) == own), None
+        )
         if earlier is not None:
             problems.append(
                 f"{study.override_origin(i)}: sets {key} again ({study.override_origin(earlier)} did): once each"

@@ -16,6 +16,7 @@ the comparison starts at t = dt.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +26,7 @@ import numpy as np
 from ..cosim.checks import load_checked
 from ..cosim.orchestrator import CoSimulation
 from ..cosim.scenario import Scenario, load
-from ..errors import FmuError, SimulationError
+from ..errors import FmuError, ScenarioError, SimulationError
 from ..mechanics.robot import JOINT_IDS
 from ..paths import make_output_dir, refuse_to_replace
 from .isolation import in_child_process
@@ -353,11 +354,16 @@ def compare_system(
         missing = libcosim_missing() if m == "libcosim" else omsimulator_missing()
         if missing:
             raise FmuError(f"{m}: {missing}")
+    if duration_s is not None and not (
+        isinstance(duration_s, int | float) and math.isfinite(duration_s) and duration_s > 0
+    ):
+        raise ScenarioError(f"--duration {duration_s!r}: a number of seconds above 0 (or none: the scenario's)")
     refuse_to_replace(out_dir, "interop folder", overwrite)
-    out_dir = make_output_dir(out_dir, "interop folder")
+    # the scenario loaded and checked before the folder is made: bad input leaves nothing behind
     base = load(scenario_path, [f"simulation.duration_s={duration_s!r}"] if duration_s else None)  # its steps
     matching = matching_overrides(base, duration_s)
     jacobi = load_checked(scenario_path, matching)
+    out_dir = make_output_dir(out_dir, "interop folder")
     sim = jacobi.simulation
     packages = [("FMI 2.0", jacobi, 2)]
     if "omsimulator" in masters:
