@@ -376,6 +376,10 @@ def test_overrides_conflicts_and_the_command_line_winning(tmp_path):
     with pytest.raises(ScenarioError, match=r"set\[1\]: sets robot.E_Pa again .*set\[0\] did"):
         load_study(twice)
     # a fourth probe: a --set over a key of the file's own set was refused as "again", though --set wins
+    table = tmp_path / "table.toml"  # a fourth probe: a table said "expected an array", with no hint of the form
+    table.write_text(_study(tmp_path).read_text() + '\n[set]\n"robot.E_Pa" = 6e4\n')
+    with pytest.raises(ScenarioError, match=r"set: a list of 'section.key=value' strings, not a table: e.g. set = "):
+        load_study(table)
     own = _study(tmp_path, extra='set = ["robot.E_Pa=6e4"]')
     bases = check_study(load_study(own, ["robot.E_Pa=7e4"]))
     assert bases.scenarios["paper:VS"].robot.E_Pa == 7e4

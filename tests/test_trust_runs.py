@@ -520,6 +520,7 @@ def test_one_key_set_twice_on_a_command_line_is_refused(capsys):
         assert main(["check", str(VS), "--set", first, "--set", second]) == 2
         assert f"--set {second!r}: sets what --set {first!r} sets" in capsys.readouterr().err
     assert main(["check", str(VS), "--set", "controller.k_p=2", "--set", "controller={deadband=0.01}"]) == 0
+    assert main(["check", str(VS), "--set", "simulation.duration_s=1", "--set", "simulation={}"]) == 0  # sets nothing
     with pytest.raises(ScenarioError, match=r"set 'controller': sets what set 'controller.k_p' sets too"):
         bc.load_scenario("paper:VS", {"controller.k_p": 2.0, "controller": {"k_p": 3.0}})
 

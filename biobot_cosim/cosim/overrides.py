@@ -103,7 +103,10 @@ def override_leaves(item: str) -> list[str]:
     """The key paths ``section.key=value`` sets: its key, or each key of a table value
     (``controller={k_p=3.0}`` sets controller.k_p); the key as written where the value does not parse."""
     try:
-        return _leaves(*_split_override(item))
+        parts, value = _split_override(item)
+        if isinstance(value, dict) and not value and _model_at(parts) is not None:
+            return []  # an empty table for a section of the schema is merged: it sets nothing (simulation={})
+        return _leaves(parts, value)
     except ValueError:
         return [item.split("=", 1)[0].strip()] if "=" in item else []
 

@@ -232,6 +232,19 @@ class StudySettings(BaseModel):
     plots: list[str] = Field(default_factory=lambda: ["speed_um_s"], description="metrics the report draws")
     design: Design
 
+    @model_validator(mode="before")
+    @classmethod
+    def _set_is_a_list_of_strings(cls, data):
+        given = data.get("set") if isinstance(data, dict) else None
+        if isinstance(given, dict):  # set = {...} or [set]: the overrides are strings in a list
+            key, value = next(iter(given.items()), ("section.key", "value"))
+            try:
+                example = f"{key}={toml_literal(value)}"
+            except TypeError:
+                example = f"{key}=..."
+            raise ValueError(f"set: a list of 'section.key=value' strings, not a table: e.g. set = [{example!r}]")
+        return data
+
 
 def scenario_path(reference: str, study_dir: Path) -> Path:
     """``paper:VS`` is the packaged paper condition; ``packaged:<path>`` a packaged scenario; anything else
