@@ -195,8 +195,9 @@ def test_a_controller_enabled_after_the_run_ends_is_noted_at_check():
     with pytest.warns(UserWarning, match=r"60 s is the end of the run: the controller is called once, for the last"):
         load_checked(PAPER_SCENARIOS["VG"], ["controller.t_enable_s=60"])
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # before the end: nothing to say
+        warnings.simplefilter("error")  # before the end: nothing to say; nor of the default 1 s in a short run
         load_checked(PAPER_SCENARIOS["VG"], ["controller.t_enable_s=59"])
+        load_checked(PAPER_SCENARIOS["VG"], ["simulation.duration_s=0.3"])
 
 
 def test_a_controller_fmus_parameters_are_its_own_and_checked_as_a_run_initialises_them(land_fmus):

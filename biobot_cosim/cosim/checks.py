@@ -76,10 +76,12 @@ def check_cell_models(scenario: Scenario) -> list[str]:
 
 
 def _controller_notes(scenario: Scenario) -> list[str]:
-    """What is allowed but does nothing: a controller enabled at or after the run's end steers no step."""
+    """What is allowed but does nothing: a controller enabled at or after the run's end steers no step, where
+    the scenario gives that time (the default 1 s under a short run is the default's: no word)."""
     c, end_s = scenario.settings.controller, scenario.settings.simulation.duration_s
     if (
-        c.enabled
+        "t_enable_s" in c.model_fields_set
+        and c.enabled
         and c.t_enable_s >= end_s
         and not any(ev.set == "controller.t_enable_s" for ev in scenario.settings.events)
     ):
