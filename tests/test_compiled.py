@@ -33,6 +33,7 @@ def test_the_compiled_laws_are_cached_in_the_users_cache_by_content():
     assert path.name == f"mechanics-{compiled._folder_digest(Path(force_laws.__file__).parent)}"
 
 
+@pytest.mark.slow  # a process of its own and a comparison with numba (about 2.5 s): the slow tier, which CI runs too
 def test_a_run_uses_the_aot_kernels_imports_neither_numba_nor_scipy_and_matches_numba():
     # make fmus built the AOT module: a run finds every kernel in it and never loads numba (0.7 s of
     # start-up) nor SciPy (BLAS, LAPACK: 0.18 s); numba's versions of the same sources give the same
@@ -57,6 +58,7 @@ def _as_if_edited(name: str) -> str:
     )
 
 
+@pytest.mark.slow  # a process of its own (about 2 s): the slow tier, which CI runs too
 def test_kernels_whose_sources_changed_are_numbas_not_the_stale_aot_versions():
     # force_laws.py (which the step calls into) as if edited: the step's kernels are not in the module
     # under that digest, so they are numba's; the first call of one makes every kernel numba's (numba's

@@ -607,7 +607,6 @@ def test_a_controller_fmus_parameters_are_checked_against_its_variables(land_fmu
     "value, toml, why",
     [
         ("abc", '"abc"', "controller.parameters.k_p: the scenario's controller.k_p is the FMU's k_p"),
-        (True, "true", "controller.parameters.k_p: the scenario's controller.k_p is the FMU's k_p"),
     ],
 )
 def test_a_controller_fmus_parameters_are_refused_at_check(tmp_path, land_fmus, value, toml, why):

@@ -72,6 +72,7 @@ def test_a_rerun_with_another_design_or_set_is_refused_and_says_how_to_go_on(lan
     assert run_study(f, out, client=client).reused == 2  # the same design still resumes
 
 
+@pytest.mark.slow  # a killed study on a cluster (about 4 s): the slow tier, which CI runs too
 def test_a_journal_line_cut_off_by_a_kill_is_healed(land_fmus, tmp_path, client):
     out = tmp_path / "out"
     f = _study(tmp_path)

@@ -148,6 +148,7 @@ def test_a_calibration_whose_target_is_undefined_says_so_and_still_reports(
 
 
 # -- 3. the report of a study that is still running ---------------------------------------------------
+@pytest.mark.slow  # a study left running on a cluster (about 2 s): the slow tier, which CI runs too
 def test_the_report_of_a_study_still_running_says_so_and_is_partial(land_fmus, tmp_path, client, capsys):
     out = tmp_path / "out"
     f = _study(tmp_path)
