@@ -11,10 +11,16 @@ from __future__ import annotations
 import multiprocessing
 import os
 import pickle
+import signal
 import traceback
 
 
 def _child(conn, func, args):
+    # Ctrl-C reaches the whole process group: the parent takes it and ends this child with SIGTERM, which
+    # ends it at once (the parent's own handlers, inherited by the fork, turned both into a KeyboardInterrupt
+    # here, which could land in libcosim's finalisers and print "Exception ignored ... Traceback")
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
         conn.send_bytes(pickle.dumps((True, func(*args))))
     except BaseException as exc:  # noqa: BLE001 - everything goes back to the parent, which re-raises it
