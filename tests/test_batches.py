@@ -128,6 +128,7 @@ def test_a_name_that_is_no_folder_name_is_refused(tmp_path, name, why):
     assert f"{f}: name" in str(info.value) and why in str(info.value)
 
 
+@pytest.mark.slow  # a process killed (about 1.5 s): the slow tier, which CI runs too
 def test_a_killed_run_is_known_as_such_by_report_and_rerun(land_fmus, tmp_path, capsys):
     out = tmp_path / "k"
     proc = _start_batch(out, names=("VS",))

@@ -23,6 +23,7 @@ def test_modelica_twin_matches_the_c_fmu(land_fmus, protocol):
     assert max_relative_difference(a, b) < 5e-3
 
 
+@pytest.mark.slow  # three importers and a report (about 1.5 s): the slow tier, which CI runs too
 def test_interop_command_writes_the_report(land_fmus, tmp_path):
     from biobot_cosim.cli import main
 

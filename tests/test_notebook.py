@@ -56,6 +56,7 @@ def test_the_notebook_finds_what_the_paper_and_the_model_say(executed):
     assert all(a < b for a, b in zip(speeds, speeds[1:], strict=False)), speeds
 
 
+@pytest.mark.slow  # a kernel of its own (about 2 s): the slow tier, which CI runs too
 def test_jupyters_interrupt_stops_a_run_and_keeps_the_partial_result(land_fmus, tmp_path):
     from jupyter_client.manager import start_new_kernel
 

@@ -97,6 +97,7 @@ def _alone(fmu):
         return cell.interface, max(cell.exchange(k * 2e-4, 2e-4, [1.0, 0.0, 1.0])[0] for k in range(1500))
 
 
+@pytest.mark.slow  # a Python FMU built and integrated (about 2 s): the slow tier, which CI runs too
 def test_a_model_exchange_fmu_is_integrated_by_the_orchestrator(me_fmu):
     # the activation a follows the twitch with a 20 ms lag: integrated here (RK4, 0.1 ms steps), its
     # peak is 0.975 of the twitch's, i.e. 0.39 of the 0.4 uN.m scale

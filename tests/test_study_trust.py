@@ -180,6 +180,7 @@ def test_calibration_targets_are_checked_before_the_cluster_starts(tmp_path, tar
     assert time.perf_counter() - t0 < 10 and not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow  # a calibration on a cluster (about 2 s): the slow tier, which CI runs too
 def test_a_calibration_where_no_candidate_scores_says_so(land_fmus, tmp_path, client, capsys):
     f = _study(tmp_path, text=CALIBRATE.format(target='metric = "speed_um_s"\nscenario = "VS"\nvalue = 10.0'))
     out = tmp_path / "out"
