@@ -438,3 +438,13 @@ def test_an_empty_output_path_is_refused(tmp_path, capsys, monkeypatch, command)
     assert main([*command, "-o", ""]) == 2
     _one_error(capsys, "-o '': names no folder or file")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_rule_of_a_whole_section_names_the_override_its_message_names(capsys):
+    # a fourth probe: with law and sensors_m both given, a swapped pair named whichever override came last
+    for order in ((0, 1), (1, 0)):
+        sets = ["controller.sensors_m=[[0.001,-0.001],[0.001,0.001]]", 'controller.law="bilateral"']
+        args = [a for k in order for a in ("--set", sets[k])]
+        assert main(["check", VS, *args]) == 2
+        out = capsys.readouterr().out
+        assert f"--set {sets[0]!r}: controller: sensors_m[0], sensors_m[1]: a (left, right) pair" in out, out

@@ -5,6 +5,7 @@ problem blamed on the override that set its key."""
 from __future__ import annotations
 
 import copy
+import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -169,10 +170,17 @@ def blame_overrides(
     out = []
     for problem in problems:
         key = _key_of(problem, where)
-        culprit = None
+        culprit = named = None
         for label, item, leaves in sets:
             if any(leaf == key or leaf.startswith(key + ".") or key.startswith(leaf + ".") for leaf in leaves):
                 culprit = (label, item)
+                # a rule of a whole section ("controller: sensors_m[0], ..."): the override its text names
+                if any(
+                    leaf.startswith(key + ".") and re.search(rf"\b{re.escape(leaf.rpartition('.')[2])}\b", problem)
+                    for leaf in leaves
+                ):
+                    named = culprit
+        culprit = named or culprit
         if culprit is None and key:  # a rule between two keys, named by the other ("gain_min: ... gain_max = x")
             section = key.rpartition(".")[0]
             for label, item, leaves in sets:
