@@ -275,3 +275,16 @@ def test_an_event_that_moves_a_controller_fmus_sensors_is_checked_at_check(tmp_p
     )
     with pytest.raises(ScenarioError, match=r"events\[0\]: at t = 1 s, controller.sensors_m = .*input O2_1 is missing"):
         load_checked(tmp_path / "e.toml")
+
+
+def test_a_module_that_raises_an_exception_whose_message_raises_is_named_in_one_line(tmp_path):
+    # review: the import's and the constructor's messages were formatted apart from the run's, and an
+    # exception whose str() raises escaped them as a raw traceback
+    (tmp_path / "c.py").write_text(
+        "class Odd(Exception):\n    def __str__(self):\n        raise RuntimeError('no text')\n\nraise Odd()\n"
+    )
+    (tmp_path / "s.toml").write_text(
+        f'extends = "{PAPER_SCENARIOS["VS"].as_posix()}"\n[controller]\nlaw = "python"\npython = "c.py:C"\n'
+    )
+    with pytest.raises(ScenarioError, match=r"the module does not import: Odd: \(its message cannot be shown\)"):
+        bc.load_scenario(tmp_path / "s.toml")

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..controllers.interface import real_number
 from ..cosim.orchestrator import CoSimulation
+from ..cosim.overrides import overlaps
 from ..cosim.scenario import Scenario
 from ..errors import ScenarioError
 from .runs import load_scenario
@@ -96,9 +97,7 @@ class NavigateEnv(gym.Env):
             return [prefix]
 
         given = keys("", changes)
-        owned = sorted(
-            k for k in given if any(k == o or k.startswith(o + ".") or o.startswith(k + ".") for o in ENV_OWNED)
-        )
+        owned = sorted(k for k in given if any(overlaps(k, o) for o in ENV_OWNED))
         if owned:  # the agent is the controller: a key that would take it from the agent is refused
             raise ValueError(
                 f"Navigate-v0: set[{owned[0]!r}]: the environment sets it (the agent's actions are the commands: "

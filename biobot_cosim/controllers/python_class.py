@@ -104,10 +104,10 @@ def helper_files(path: str | Path) -> list[str]:
             for k in range(1, len(parts) + 1):
                 where = (base or path.parent).joinpath(*parts[:k])
                 for candidate in (where.with_suffix(".py"), where / "__init__.py"):
-                    key = str(candidate.resolve()) if candidate.is_file() else None
-                    if key and candidate.resolve() != path and key not in found:
-                        found[key] = None
-                        todo.append(candidate.resolve())
+                    resolved = candidate.resolve() if candidate.is_file() else None
+                    if resolved is not None and resolved != path and str(resolved) not in found:
+                        found[str(resolved)] = None
+                        todo.append(resolved)
     return sorted(found)
 
 
@@ -281,4 +281,14 @@ def _own_error(exc: BaseException, whose: str) -> str:
         if not CLASS_INTERRUPTS.get():
             raise exc
         return f"KeyboardInterrupt (raised by the {whose} itself)"
-    return f"{type(exc).__name__}: {exc}"
+    return error_line(exc)
+
+
+def error_line(exc: BaseException) -> str:
+    """What the user's code raised, in one line: its type and message (a message over several lines
+    joined; one whose text itself raises said so)."""
+    try:
+        said = " ".join(str(exc).split())
+    except Exception:  # noqa: BLE001 - an exception whose message itself raises
+        said = "(its message cannot be shown)"
+    return f"{type(exc).__name__}: {said}" if said else type(exc).__name__

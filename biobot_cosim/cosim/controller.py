@@ -19,7 +19,7 @@ from pydantic import ValidationError
 from ..controllers import ControllerInfo, Observation, controller_name, make_controller
 from ..controllers.interface import checked_command_set
 from ..controllers.laws import BUILT_IN
-from ..controllers.python_class import CLASS_INTERRUPTS
+from ..controllers.python_class import CLASS_INTERRUPTS, error_line
 from ..environment.oxygen import OutsideFieldError, OxygenSettings, field_from
 from ..errors import BiobotError, SimulationError
 from .schema import Controller
@@ -153,11 +153,7 @@ class Steering:
 
     def _raised(self, fn, t_s: float, exc: BaseException):
         what = getattr(fn, "__name__", "call")
-        try:
-            said = " ".join(str(exc).split())  # one line, however many its message has
-        except Exception:  # noqa: BLE001 - an exception whose message itself raises
-            said = "(its message cannot be shown)"
-        text = f"{type(exc).__name__}: {said}" if said else type(exc).__name__
+        text = error_line(exc)
         if isinstance(exc, SystemExit | KeyboardInterrupt):
             # in a run its rows are kept; at check (signals held, no run) there is nothing to keep
             text += " (a controller cannot stop the process" + (

@@ -172,7 +172,7 @@ def blame_overrides(
         key = _key_of(problem, where)
         culprit = named = None
         for label, item, leaves in sets:
-            if any(leaf == key or leaf.startswith(key + ".") or key.startswith(leaf + ".") for leaf in leaves):
+            if any(overlaps(leaf, key) for leaf in leaves):
                 culprit = (label, item)
                 # a rule of a whole section ("controller: sensors_m[0], ..."): the override its text names
                 if any(
